@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from .errors import SpecError
+from .signals import Signals
 
 #: Upper bound on the Taylor order: beyond it δ_max^N underflows the LMI scaling and the full box
 #: has over 10^6 vertices.
@@ -239,6 +240,8 @@ class Spec:
     problem: TrackingProblem | GeneralProblem
     synthesis: SynthesisSpec
     source: str = ""
+    #: Names, units and actuator limits of u, y, the tracked rows (and w, z for the general kind).
+    signals: Signals | None = None
 
     @property
     def sha256(self) -> str:
@@ -472,7 +475,12 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
         problem = GeneralProblem(general, bandwidth, inputs, outputs)
     synthesis = _synthesis(top.table("synthesis"))
     top.finish()
-    return Spec(name, kind, plant, sampling, problem, synthesis, text)
+    if kind == "tracking":
+        signals = Signals.defaults(plant.B.shape[1], plant.C.shape[0], problem.tracked.shape[0])
+    else:
+        signals = Signals.defaults(general.Bu.shape[1], general.Cy.shape[0], 0, general.Bw.shape[1],
+                                   general.Cz.shape[0])
+    return Spec(name, kind, plant, sampling, problem, synthesis, text, signals)
 
 
 def load_spec(path: str | Path) -> Spec:

@@ -18,7 +18,7 @@ import numpy as np
 from . import __version__
 from .augment import AugmentedPlant, build_augmented_plant
 from .controller import LPVController, VertexMatrices
-from .errors import InfeasibleError, NotCertifiedError, SpecError
+from .errors import InfeasibleError, LmiFailedError, NotCertifiedError, SpecError
 from .lmi import LmiOptions, synthesise
 from .polytope import Polytope
 from .reconstruct import balanced_realisation, implemented_controller, reconstruct
@@ -52,7 +52,8 @@ class Design:
     certificate : dict
         The certificate summary (:meth:`Certificate.as_dict`).
     timings : dict
-        Wall time per stage (s).
+        Wall time per stage (s); ``solver`` is the sum of the solve times the solver itself reported
+        for the SDPs of the certified attempt, ``total`` the wall time of the whole ``design()``.
     lpvgen_version : str
         Version that made the design.
     """
@@ -266,7 +267,7 @@ def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
         except InfeasibleError as error:
             problems.append(str(error))
             log.info("%s (bound ×%g): %s", solver, factor, error)
-            if "no verified solution" in str(error):
+            if isinstance(error, LmiFailedError):
                 # the LMIs themselves failed: another bound will not help this solver
                 attempts[attempt + 1:] = [a for a in attempts[attempt + 1:] if a[0] != solver]
             continue
@@ -288,7 +289,9 @@ def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
         stage_time = {r.stage: r.wall_time for r in solution.reports}
         timings.update({"lmi": stage_time.get("presolve", 0.0) + stage_time.get("gamma", 0.0),
                         "backoff": stage_time.get("backoff", 0.0),
-                        "synthesis_total": t1 - t0, "reconstruct": t2 - t1, "certificate": t3 - t2})
+                        "synthesis_total": t1 - t0, "reconstruct": t2 - t1, "certificate": t3 - t2,
+                        "solver": sum(r.solve_time or 0.0 for r in solution.reports + recon.reports),
+                        "total": time.perf_counter() - start})
         return Design(
             spec=spec,
             controller=LPVController(augmented.polytope, implemented, augmented.y_names, augmented.u_names),
@@ -304,6 +307,7 @@ def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
                                 "backoff": options.backoff, "margin": options.margin},
                     "coupling_margin": solution.coupling_margin,
                     "vertex_gammas": list(recon.vertex_gammas),
+                    "reconstruction": list(recon.methods),
                     "reports": [r.as_dict() for r in solution.reports + recon.reports]},
             certificate=cert.as_dict(), timings=timings,
         )

@@ -19,6 +19,14 @@ class InfeasibleError(LpvgenError):
     exit_code = 3
 
 
+class LmiFailedError(InfeasibleError):
+    """No solver produced a verified solution of the synthesis LMIs (exit code 3).
+
+    Raised by :func:`lpvgen.lmi.synthesise`; unlike a failed reconstruction, another Lyapunov bound
+    will not help, so the design loop skips the remaining bounds of that solver.
+    """
+
+
 class NotCertifiedError(LpvgenError):
     """A controller was computed but failed the independent certificate (exit code 3)."""
 

@@ -35,14 +35,17 @@ import logging
 import time
 import warnings
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
-import cvxpy as cp
 import numpy as np
-from scipy.linalg import block_diag, matrix_balance, null_space
+from scipy.linalg import matrix_balance, null_space
 
 from .augment import AugmentedPlant
-from .errors import InfeasibleError
+from .errors import LmiFailedError
 from .lyapunov import balancing_similarity, projected_lmis, scaled_max_eigenvalue, smallest_gamma
+
+if TYPE_CHECKING:  # cvxpy (~0.7 s to import) is imported by the functions that build SDPs
+    import cvxpy as cp
 
 log = logging.getLogger(__name__)
 
@@ -146,11 +149,6 @@ def balancing_transform(dp: DeltaPlant) -> np.ndarray:
     return np.diag(scale[:n] / (np.exp(np.mean(np.log(rest))) if rest.size else 1.0))
 
 
-def lyapunov_balancing(R_hat: np.ndarray, S_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """T with ``T⁻¹R̂T⁻ᵀ = TᵀŜT = Σ`` (balanced-truncation style); returns ``(T, diag Σ)``."""
-    return balancing_similarity(R_hat, S_hat)
-
-
 @dataclass(frozen=True, eq=False)
 class SolverReport:
     """What a solver said about one SDP."""
@@ -183,9 +181,11 @@ SOLVER_OPTIONS: dict[str, dict] = {
 }
 
 
-def run_solver(problem: cp.Problem, solver: str, stage: str = "",
+def run_solver(problem: "cp.Problem", solver: str, stage: str = "",
                time_limit: float | None = None) -> SolverReport:
     """Solve ``problem`` with ``solver``; a solver crash or time-out becomes a status, not an exception."""
+    import cvxpy as cp
+
     options = dict(SOLVER_OPTIONS.get(solver, {}))
     if time_limit is not None:
         if solver == "CLARABEL":
@@ -264,13 +264,15 @@ class LmiOptions:
     h_scale: float | None = None
 
 
-def _sym(expr: cp.Expression) -> cp.Expression:
+def _sym(expr: "cp.Expression") -> "cp.Expression":
     return (expr + expr.T) / 2
 
 
-def vertex_lmi_constraints(dp: DeltaPlant, R: cp.Variable, S: cp.Variable, gamma: cp.Expression | float,
-                           margin: float) -> list:
+def vertex_lmi_constraints(dp: DeltaPlant, R: "cp.Variable", S: "cp.Variable",
+                           gamma: "cp.Expression | float", margin: float) -> list:
     """Constraints (33)-(34) in δ-form at every vertex (see the module docstring)."""
+    import cvxpy as cp
+
     mw, pz = dp.B1.shape[2], dp.C1.shape[1]
     N_R = null_space(np.hstack([dp.B2.T, dp.D12.T]))
     N_S = null_space(np.hstack([dp.C2, dp.D21]))
@@ -312,11 +314,13 @@ def verified_gamma(dp: DeltaPlant, R_hat: np.ndarray, S_hat: np.ndarray, gamma_h
     coupling = np.block([[R_hat, np.eye(n)], [np.eye(n), S_hat]])
     if not np.all(np.isfinite(coupling)) or -scaled_max_eigenvalue(-coupling) < -COUPLING_TOLERANCE:
         return float("inf")
-    return smallest_gamma(lambda g: block_diag(*projected_lmis(dp, R_hat, S_hat, g)),
-                          max(gamma_hint, 1e-6), tolerance=1e-10)
+    # One eigen-decomposition per vertex LMI: the largest eigenvalue of the block diagonal is the
+    # largest over its blocks, and the Jacobi scaling is per row, so this is the same number in O(r).
+    return smallest_gamma(lambda g: projected_lmis(dp, R_hat, S_hat, g), max(gamma_hint, 1e-6),
+                          tolerance=1e-10)
 
 
-def _bound_constraints(R: cp.Variable, S: cp.Variable, bound: float, G: np.ndarray | None) -> list:
+def _bound_constraints(R: "cp.Variable", S: "cp.Variable", bound: float, G: np.ndarray | None) -> list:
     """``G R Gᵀ ⪯ ρI`` and ``G⁻ᵀ S G⁻¹ ⪯ ρI``: the bound in the reference coordinates ``x = G x̃``."""
     eye = np.eye(R.shape[0])
     if G is None:
@@ -328,6 +332,8 @@ def _bound_constraints(R: cp.Variable, S: cp.Variable, bound: float, G: np.ndarr
 def _minimise_gamma(dp: DeltaPlant, bound: float, margin: float, solver: str, stage: str,
                     time_limit: float | None, G: np.ndarray | None = None
                     ) -> tuple[float, np.ndarray | None, np.ndarray | None, SolverReport]:
+    import cvxpy as cp
+
     n = dp.n
     R = cp.Variable((n, n), symmetric=True)
     S = cp.Variable((n, n), symmetric=True)
@@ -344,6 +350,8 @@ def _minimise_gamma(dp: DeltaPlant, bound: float, margin: float, solver: str, st
 def _backoff(dp: DeltaPlant, gamma_target: float, bound: float, margin: float, solver: str,
              time_limit: float | None, G: np.ndarray | None = None
              ) -> tuple[np.ndarray | None, np.ndarray | None, float, SolverReport]:
+    import cvxpy as cp
+
     n = dp.n
     R = cp.Variable((n, n), symmetric=True)
     S = cp.Variable((n, n), symmetric=True)
@@ -405,7 +413,7 @@ def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL"
 
     Raises
     ------
-    InfeasibleError
+    LmiFailedError
         If no solver produced a verified pair (the message names each solver and its status).
     """
     options = options or LmiOptions()
@@ -430,7 +438,7 @@ def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL"
             failures.append(f"{solver} {describe_status(report.status)}")
             log.info("synthesis presolve with %s failed (%s)", solver, report.status)
             continue
-        T, _ = lyapunov_balancing(R0, S0)
+        T, _ = balancing_similarity(R0, S0)
         dp = dp_base.transformed(T)
         # The largest bound whose result verifies: ρ, then ρ/10, ρ/100.
         for bound in (options.bound, options.bound / 10.0, options.bound / 100.0):
@@ -456,11 +464,11 @@ def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL"
             else:
                 log.info("back-off with %s not verified (%s); keeping the γ_opt pair", solver,
                             report_b.status)
-        T3, sigma = lyapunov_balancing(R, S)
+        T3, sigma = balancing_similarity(R, S)
         dp_final = dp.transformed(T3)
         return LmiSolution(gamma, checked, gamma_b, t, np.diag(sigma), np.diag(sigma), dp_final,
                            tuple(reports), solver, bound)
-    raise InfeasibleError("no verified solution of the synthesis LMIs (" + "; ".join(failures)
+    raise LmiFailedError("no verified solution of the synthesis LMIs (" + "; ".join(failures)
                           + "); relax the weights or the period range, or try another synthesis.solver")
 
 

@@ -14,17 +14,6 @@ def factor_coupling(R_hat: np.ndarray, S_hat: np.ndarray) -> tuple[np.ndarray, n
     return U * root, Vt.T * root
 
 
-def closed_loop_lyapunov(R_hat: np.ndarray, S_hat: np.ndarray) -> np.ndarray:
-    """``P̂ = Π₂ Π₁⁻¹`` with ``Π₁ = [[R̂, I], [Mᵀ, 0]]`` and ``Π₂ = [[I, Ŝ], [0, Nᵀ]]``."""
-    n = R_hat.shape[0]
-    M, N = factor_coupling(R_hat, S_hat)
-    Z, eye = np.zeros((n, n)), np.eye(n)
-    Pi1 = np.block([[R_hat, eye], [M.T, Z]])
-    Pi2 = np.block([[eye, S_hat], [Z, N.T]])
-    P = np.linalg.solve(Pi1.T, Pi2.T).T
-    return (P + P.T) / 2
-
-
 def lyapunov_congruence(R_hat: np.ndarray, S_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(Π₁D, Π₂D)``: ``Π₁ = [[R̂, I], [Mᵀ, 0]]``, ``Π₂ = [[I, Ŝ], [0, Nᵀ]]``, ``D = diag(R̂^-½, Ŝ^-½)``.
 
@@ -74,11 +63,16 @@ def smallest_gamma(lmi_of_gamma, gamma_high: float, tolerance: float = 1e-9,
                    margin: float = 0.0) -> float:
     """Smallest γ in ``(0, gamma_high·2^k]`` with ``scaled_max_eigenvalue(lmi_of_gamma(γ)) < -margin``.
 
-    The LMIs of lpvgen are monotone in γ (a larger γ only adds ``−(Δγ)I`` blocks), so bisection finds
-    the threshold. Returns ``inf`` if no γ up to 1e12 works.
+    ``lmi_of_gamma(γ)`` returns one matrix, or a list of the diagonal blocks of one: each block is
+    checked on its own (the largest eigenvalue of a block diagonal is the largest over its blocks,
+    and the Jacobi scaling is per row), so r blocks cost r small eigen-decompositions instead of
+    one large one. The LMIs of lpvgen are monotone in γ (a larger γ only adds ``−(Δγ)I`` blocks),
+    so bisection finds the threshold. Returns ``inf`` if no γ up to 1e12 works.
     """
     def holds(gamma: float) -> bool:
-        return scaled_max_eigenvalue(lmi_of_gamma(gamma)) < -margin
+        lmis = lmi_of_gamma(gamma)
+        blocks = [lmis] if isinstance(lmis, np.ndarray) else lmis
+        return all(scaled_max_eigenvalue(block) < -margin for block in blocks)
 
     high = gamma_high
     while not holds(high):

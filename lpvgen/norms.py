@@ -1,14 +1,15 @@
-"""System norms through well-kept routines (slycot ``ab13dd`` via python-control).
+"""System norms through well-kept routines (slycot ``ab13dd``, called directly).
 
 python-control's ``norm(sys, 'inf')`` returns inf as soon as a pole lies within 1e-5 of the unit
 circle. The h-independent weights of lpvgen have poles at ``e^{-1.5e-5}`` and closer, so we call
-``control.linfnorm`` (slycot ``ab13dd``) directly. It computes the L∞ norm, which equals the
-H∞ norm for a stable system and is finite for an unstable one without poles on the circle.
+slycot's ``ab13dd`` itself, with the arguments ``control.linfnorm`` would pass (identity E, scaling
+``'S'``, D used only when non-zero). It computes the L∞ norm, which equals the H∞ norm for a
+stable system and is finite for an unstable one without poles on the circle. Calling it directly
+keeps python-control (and the matplotlib it imports, ~0.75 s) out of the design and emit paths.
 """
 
 import warnings
 
-import control
 import numpy as np
 
 
@@ -31,10 +32,16 @@ def linf_norm_discrete(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarra
         The peak gain (absolute, not dB).
 
     """
-    system = control.StateSpace(A, B, C, D, dt)
+    from slycot import ab13dd
+
+    A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C, D))
+    n, m, p = A.shape[0], D.shape[1], D.shape[0]
+    if n == 0:
+        return float(np.linalg.norm(D, 2)) if D.size else 0.0
+    jobd = "Z" if not np.any(D) else "D"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        gain, _ = control.linfnorm(system, tol=tol)
+        gain, _ = ab13dd("D", "I", "S", jobd, n, m, p, A, np.eye(n), B, C, D, tol)
     return float(gain)
 
 

@@ -9,33 +9,40 @@ applied to the δ-plant):
 ``𝒜 = [[ÂX̂ + B̂2Ĉ_K, Â + B̂2D̂_KC2], [Â_K, ŶÂ + B̂_KC2]]``, ``ℬ = [[B̂1 + B̂2D̂_KD21], [ŶB̂1 + B̂_KD21]]``,
 ``𝒞 = [C1X̂ + D12Ĉ_K, C1 + D12D̂_KC2]``, ``𝒟 = D11 + D12D̂_KD21``, ``𝒫 = [[X̂, I], [I, Ŷ]]``.
 
-It is solved per vertex (minimising γ_i); because B2, C2, D12, D21 are constant (A2) the closed loop
-is affine in the controller, so ``K(α) = Σ α_i Θ_i`` keeps the bound over the polytope with the
-common Lyapunov matrix. The controller matrices follow by inverting the change of variables.
+It is solved per vertex: in closed form (the central solution of the elimination lemma,
+:mod:`lpvgen.explicit`) when that solution passes an eigenvalue check, else by one SDP minimising
+γ_i. Because B2, C2, D12, D21 are constant (A2) the closed loop is affine in the controller, so
+``K(α) = Σ α_i Θ_i`` keeps the bound over the polytope with the common Lyapunov matrix. The
+controller matrices follow by inverting the change of variables.
 """
 
 import logging
 from dataclasses import dataclass
 
-import cvxpy as cp
 import numpy as np
 
 from .augment import AugmentedPlant
-from .controller import LPVController, VertexMatrices
+from .controller import VertexMatrices
 from .errors import InfeasibleError
+from .explicit import affine_cov_lmi, central_controller
 from .lmi import DeltaPlant, LmiSolution, SolverReport, run_solver
-from .lyapunov import balancing_similarity, factor_coupling, psd_sqrt
+from .lyapunov import balancing_similarity, factor_coupling, psd_sqrt, scaled_max_eigenvalue, smallest_gamma
 
 log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, eq=False)
 class Reconstruction:
-    """The raw vertex controllers K_i (synthesis coordinates) and the per-vertex γ_i."""
+    """The raw vertex controllers K_i (synthesis coordinates) and the per-vertex γ_i.
+
+    ``reports`` holds one solver report per SDP solved (none for an explicit vertex); ``methods``
+    says per vertex how K_i was found: ``"explicit"`` or ``"sdp"``.
+    """
 
     vertex_controllers: tuple[VertexMatrices, ...]
     vertex_gammas: tuple[float, ...]
     reports: tuple[SolverReport, ...]
+    methods: tuple[str, ...] = ()
 
 
 def _cov_lmi(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], At, Bt, Ct, DK, gamma):
@@ -46,6 +53,8 @@ def _cov_lmi(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], At, Bt, Ct, 
     eigenvalues in ``1 ± 1/σ``: the LMI is well scaled even when X̂ and Ŷ span decades.
     ``roots`` is ``(X̂^{1/2}, X̂^{-1/2}, Ŷ^{1/2}, Ŷ^{-1/2})``, computed once for all vertices.
     """
+    import cvxpy as cp
+
     A, B1, C1, D11 = dp.A[i], dp.B1[i], dp.C1[i], dp.D11[i]
     B2, C2, D12, D21 = dp.B2, dp.C2, dp.D12, dp.D21
     n, mw, pz = dp.n, B1.shape[1], C1.shape[0]
@@ -72,60 +81,120 @@ def _cov_lmi(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], At, Bt, Ct, 
     return (lmi + lmi.T) / 2
 
 
+#: Relative steps above γ_backoff at which the explicit controller is tried, smallest first. At
+#: γ_backoff itself the projections are only semi-definite (it is their threshold).
+EXPLICIT_GAMMA_STEPS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
+#: Margin on the Jacobi-scaled eigenvalues when an explicit controller is checked.
+EXPLICIT_CHECK_MARGIN = 1e-9
+
+
 def reconstruct(solution: LmiSolution, solver: str | None = None, margin: float = 1e-8,
-                time_limit: float | None = None) -> Reconstruction:
-    """Vertex controllers from the (balanced) Lyapunov pair of ``solution``: one small SDP per vertex.
+                time_limit: float | None = None, method: str = "explicit") -> Reconstruction:
+    """Vertex controllers from the (balanced) Lyapunov pair of ``solution``.
 
     Parameters
     ----------
     solution : LmiSolution
         The back-off pair and the δ-plant in its coordinates.
     solver : str, optional
-        cvxpy solver, default the one that solved the LMIs.
+        cvxpy solver of the SDP, default the one that solved the LMIs.
     margin : float
-        Strictness margin of the LMI.
+        Strictness margin of the SDP's LMI.
     time_limit : float, optional
         Per-solve time limit (s).
+    method : {"explicit", "sdp"}
+        ``"explicit"``: the central solution of :mod:`lpvgen.explicit` at the smallest γ of
+        ``γ_backoff·(1 + EXPLICIT_GAMMA_STEPS)`` whose controller passes the eigenvalue check,
+        and the SDP (minimising γ_i) at a vertex where none does. ``"sdp"``: one SDP per vertex.
 
     Returns
     -------
     Reconstruction
         Controllers ``x_K⁺ = A_K x_K + B_K y``, ``u = C_K x_K + D_K y`` (y = controller input).
     """
+    if method not in ("explicit", "sdp"):
+        raise ValueError(f"unknown reconstruction method {method!r}")
     dp, X, Y = solution.delta_plant, solution.R_hat, solution.S_hat
     solver = solver or solution.solver
-    n, py, mu = dp.n, dp.C2.shape[0], dp.B2.shape[1]
-    M, N = factor_coupling(X, Y)
-    M_inv_T = np.linalg.inv(M).T
-    N_inv = np.linalg.inv(N)
     roots = psd_sqrt(X) + psd_sqrt(Y)
-    X_half, Y_half = roots[0], roots[2]
-    B2, C2, h = dp.B2, dp.C2, dp.h_scale
-    controllers, gammas, reports = [], [], []
+    undo = _ChangeOfVariables(dp, X, Y, roots)
+    controllers, gammas, reports, methods = [], [], [], []
     for i in range(dp.num_vertices):
-        A_var = cp.Variable((n, n))
-        B_var = cp.Variable((n, py))
-        C_var = cp.Variable((mu, n))
-        D_var = cp.Variable((mu, py))
-        gamma = cp.Variable()
-        lmi = _cov_lmi(dp, i, roots, A_var, B_var, C_var, D_var, gamma)
-        problem = cp.Problem(cp.Minimize(gamma), [lmi << -margin * np.eye(lmi.shape[0])])
-        report = run_solver(problem, solver, f"reconstruct vertex {i}", time_limit)
-        reports.append(report)
-        if D_var.value is None:
-            raise InfeasibleError(f"controller reconstruction failed at vertex {i} ({solver}: "
-                                  f"{report.status}); try another synthesis.solver")
-        # Undo the variable scaling of _cov_lmi, then the change of variables.
-        A_cov, B_cov, C_cov = Y_half @ A_var.value @ X_half, Y_half @ B_var.value, C_var.value @ X_half
-        D_K = D_var.value
-        C_K = (C_cov - D_K @ C2 @ X) @ M_inv_T
-        B_delta = N_inv @ (B_cov - Y @ B2 @ D_K)
-        A_delta = N_inv @ (A_cov - Y @ (dp.A[i] + B2 @ D_K @ C2) @ X - Y @ B2 @ C_K @ M.T
-                           - N @ B_delta @ C2 @ X) @ M_inv_T
-        controllers.append(VertexMatrices(np.eye(n) + h * A_delta, h * B_delta, C_K, D_K))
-        gammas.append(float(gamma.value))
-        log.info("vertex %d: γ_i = %.6g (%s, %s)", i, gamma.value, solver, report.status)
-    return Reconstruction(tuple(controllers), tuple(gammas), tuple(reports))
+        found = _explicit_vertex(dp, i, roots, solution.gamma_backoff) if method == "explicit" else None
+        if found is not None:
+            theta, gamma_i = found
+            methods.append("explicit")
+        else:
+            if method == "explicit":
+                log.info("vertex %d: no explicit controller passed the check; solving the SDP", i)
+            theta, gamma_i, report = _sdp_vertex(dp, i, roots, solver, margin, time_limit)
+            reports.append(report)
+            methods.append("sdp")
+        controllers.append(undo.vertex(i, theta))
+        gammas.append(gamma_i)
+        log.info("vertex %d: γ_i = %.6g (%s)", i, gamma_i, methods[-1])
+    return Reconstruction(tuple(controllers), tuple(gammas), tuple(reports), tuple(methods))
+
+
+def _explicit_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...],
+                     gamma_backoff: float) -> tuple[np.ndarray, float] | None:
+    """The first explicit Θ of vertex i that satisfies its LMI, and its γ_i (None if none does)."""
+    lmi = affine_cov_lmi(dp, i, roots)
+    for step in EXPLICIT_GAMMA_STEPS:
+        gamma = gamma_backoff * (1.0 + step)
+        theta = central_controller(lmi, gamma)
+        if theta is None or scaled_max_eigenvalue(lmi.at(theta, gamma)) >= -EXPLICIT_CHECK_MARGIN:
+            continue
+        gamma_i = smallest_gamma(lambda g, t=theta: lmi.at(t, g), gamma, tolerance=1e-10,
+                                 margin=EXPLICIT_CHECK_MARGIN)
+        return theta, gamma_i
+    return None
+
+
+def _sdp_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], solver: str, margin: float,
+                time_limit: float | None) -> tuple[np.ndarray, float, SolverReport]:
+    """Θ of vertex i minimising γ_i, by one SDP; raises InfeasibleError if the solver finds none."""
+    import cvxpy as cp
+
+    n, py, mu = dp.n, dp.C2.shape[0], dp.B2.shape[1]
+    A_var = cp.Variable((n, n))
+    B_var = cp.Variable((n, py))
+    C_var = cp.Variable((mu, n))
+    D_var = cp.Variable((mu, py))
+    gamma = cp.Variable()
+    lmi = _cov_lmi(dp, i, roots, A_var, B_var, C_var, D_var, gamma)
+    problem = cp.Problem(cp.Minimize(gamma), [lmi << -margin * np.eye(lmi.shape[0])])
+    report = run_solver(problem, solver, f"reconstruct vertex {i}", time_limit)
+    if D_var.value is None:
+        raise InfeasibleError(f"controller reconstruction failed at vertex {i} ({solver}: "
+                              f"{report.status}); try another synthesis.solver")
+    theta = np.block([[A_var.value, B_var.value], [C_var.value, D_var.value]])
+    return theta, float(gamma.value), report
+
+
+class _ChangeOfVariables:
+    """Undo the variable scaling of :func:`_cov_lmi`, then the change of variables (NUMERICS §4)."""
+
+    def __init__(self, dp: DeltaPlant, X: np.ndarray, Y: np.ndarray, roots: tuple[np.ndarray, ...]):
+        self.dp, self.X, self.Y = dp, X, Y
+        self.M, self.N = factor_coupling(X, Y)
+        self.M_inv_T = np.linalg.inv(self.M).T
+        self.N_inv = np.linalg.inv(self.N)
+        self.X_half, self.Y_half = roots[0], roots[2]
+
+    def vertex(self, i: int, theta: np.ndarray) -> VertexMatrices:
+        """K_i (discrete, ``A_K = I + h_s Â_K``) from the scaled variables Θ of vertex i."""
+        dp, X, Y, M, N = self.dp, self.X, self.Y, self.M, self.N
+        n, B2, C2, h = dp.n, dp.B2, dp.C2, dp.h_scale
+        A_cov = self.Y_half @ theta[:n, :n] @ self.X_half
+        B_cov = self.Y_half @ theta[:n, n:]
+        C_cov = theta[n:, :n] @ self.X_half
+        D_K = theta[n:, n:]
+        C_K = (C_cov - D_K @ C2 @ X) @ self.M_inv_T
+        B_delta = self.N_inv @ (B_cov - Y @ B2 @ D_K)
+        A_delta = self.N_inv @ (A_cov - Y @ (dp.A[i] + B2 @ D_K @ C2) @ X - Y @ B2 @ C_K @ M.T
+                                - N @ B_delta @ C2 @ X) @ self.M_inv_T
+        return VertexMatrices(np.eye(n) + h * A_delta, h * B_delta, C_K, D_K)
 
 
 def implemented_controller(raw: tuple[VertexMatrices, ...],
@@ -174,10 +243,3 @@ def balanced_realisation(vertices: tuple[VertexMatrices, ...]
         return vertices, None
     T_inv = np.linalg.inv(T)
     return tuple(VertexMatrices(T_inv @ k.A @ T, T_inv @ k.B, k.C @ T, k.D) for k in vertices), T
-
-
-def as_lpv_controller(vertices: tuple[VertexMatrices, ...], augmented: AugmentedPlant,
-                      implemented: bool) -> LPVController:
-    """Wrap vertex matrices with the polytope and signal names."""
-    outputs = augmented.u_names if implemented else tuple(f"{u}_cmd" for u in augmented.u_names)
-    return LPVController(augmented.polytope, vertices, augmented.y_names, outputs)

@@ -103,3 +103,41 @@ def test_delta_form_is_an_exact_rewriting_of_the_discrete_lmi():
     plain = Pi.T @ L1 @ Pi
     # Same inertia (Sylvester): both describe the same LMI through an invertible congruence.
     assert np.sum(np.linalg.eigvalsh(plain) < 0) == np.sum(np.linalg.eigvalsh(delta_lmi) < 0)
+
+
+def test_failed_lmis_skip_the_other_bounds_of_that_solver_by_type(monkeypatch):
+    """The design loop recognises an LMI failure by its type, not its text (issue 16).
+
+    The message here does not contain "no verified solution": a text match would retry each
+    solver at 10ρ and ρ/10 (three calls each), the typed check calls each solver once.
+    """
+    import importlib
+
+    from lpvgen.errors import InfeasibleError, LmiFailedError
+
+    design_module = importlib.import_module("lpvgen.design")  # lpvgen.design is also a function
+    calls = []
+
+    def failing(augmented, solvers, options, time_limit):
+        calls.append((solvers, options.bound))
+        raise LmiFailedError(f"{solvers[0]} gave up")
+
+    monkeypatch.setattr(design_module, "synthesise", failing)
+    spec = servo(0.01)
+    with pytest.raises(InfeasibleError, match="every solver failed"):
+        design_module.design(spec)
+    assert [c[0] for c in calls] == [(s,) for s in (spec.synthesis.solver, *spec.synthesis.fallback_solvers)]
+    assert issubclass(LmiFailedError, InfeasibleError)
+
+
+def test_design_timings_hold_the_solver_time_and_the_total():
+    """``timings.solver`` is the sum of the solve times in the design's own solver reports."""
+    from lpvgen.design import design
+
+    result = design(servo(0.01))
+    timings = result.timings
+    reported = sum(r["solve_time"] or 0.0 for r in result.solver["reports"])
+    assert timings["solver"] == pytest.approx(reported, rel=1e-12)
+    assert 0.0 < timings["solver"] < timings["total"]
+    assert timings["total"] >= timings["synthesis_total"] + timings["reconstruct"] + timings["certificate"]
+    assert result.solver["reconstruction"] == ["explicit"]

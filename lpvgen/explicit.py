@@ -1,0 +1,109 @@
+"""Explicit vertex controllers: the central solution of the elimination lemma, no SDP.
+
+With R̂, Ŝ and γ fixed, the change-of-variables LMI of one vertex (:func:`lpvgen.reconstruct._cov_lmi`)
+is affine in the scaled controller variables ``Θ = [[Ã, B̃], [C̃, D̂_K]]``:
+``Ψ(γ) + ΓΘΛ + (ΓΘΛ)ᵀ ≺ 0``. By the elimination lemma it is solvable exactly when both projections
+of Ψ(γ) (onto ker Γᵀ and ker Λ) are negative definite, which is what (33)-(34) say of R̂, Ŝ at γ.
+Iwasaki and Skelton (1994, "All controllers for the general H∞ control problem", Thm 2.3) give
+every solution in closed form; the central one (their R = I/ρ, L = 0) is
+``Θ = −ρ ΓᵀΦΛᵀ(ΛΦΛᵀ)⁻¹`` with ``Φ = (ρΓΓᵀ − Ψ)⁻¹ ≻ 0``. It costs a few factorisations of a
+(4n + m_w + p_z)-square matrix instead of an interior-point solve with (n + m_u)(n + p_y)
+unknowns. Nothing of it is trusted: :func:`lpvgen.reconstruct.reconstruct` checks the LMI it
+returns by eigenvalues, and falls back to the SDP where the check fails.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import eigh
+
+from .lmi import DeltaPlant
+
+
+@dataclass(frozen=True, eq=False)
+class AffineLmi:
+    """The change-of-variables LMI of one vertex as ``Ψ(γ) + Γ Θ Λ + (Γ Θ Λ)ᵀ ≺ 0`` in numpy.
+
+    ``Θ = [[Ã, B̃], [C̃, D̂_K]]`` are the scaled variables of :func:`_cov_lmi`; ``Ψ(γ) = psi0 − γ·E``
+    where E is the identity on the w and z rows. Γ has full column rank (B2, D12) and Λ full row
+    rank (C2, D21), the form of the elimination lemma.
+    """
+
+    psi0: np.ndarray
+    gamma_rows: np.ndarray
+    Gamma: np.ndarray
+    Lambda: np.ndarray
+
+    def psi(self, gamma: float) -> np.ndarray:
+        """Ψ(γ): the LMI at Θ = 0."""
+        return self.psi0 - gamma * np.diag(self.gamma_rows)
+
+    def at(self, theta: np.ndarray, gamma: float) -> np.ndarray:
+        """The LMI matrix with the controller Θ at γ (negative definite when it holds)."""
+        term = self.Gamma @ theta @ self.Lambda
+        return self.psi(gamma) + term + term.T
+
+
+def affine_cov_lmi(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...]) -> AffineLmi:
+    """The LMI of :func:`_cov_lmi` at vertex i, split into its constant and controller parts.
+
+    With ``L_a = [[0, X̂^{-1/2}B2], [I, 0]]``, ``R_a = [[I, 0], [0, C2Ŷ^{-1/2}]]``,
+    ``R_b = [[0], [D21]]`` and ``L_c = [0, D12]``, the controller enters ``𝒜`` as ``L_a Θ R_a``,
+    ``ℬ`` as ``L_a Θ R_b``, ``𝒞`` as ``L_c Θ R_a`` and ``𝒟`` as ``L_c Θ R_b``; so
+    ``Γ = [L_a; 0; L_c; √h L_a]`` and ``Λ = [R_a, R_b, 0, 0]``.
+    """
+    A, B1, C1, D11 = dp.A[i], dp.B1[i], dp.C1[i], dp.D11[i]
+    B2, C2, D12, D21 = dp.B2, dp.C2, dp.D12, dp.D21
+    n, mw, pz, mu, py = dp.n, B1.shape[1], C1.shape[0], B2.shape[1], C2.shape[0]
+    Xh, Xih, Yh, Yih = roots
+    Z = np.zeros
+    calA = np.block([[Xih @ A @ Xh, Xih @ A @ Yih], [Z((n, n)), Yh @ A @ Yih]])
+    calB = np.vstack([Xih @ B1, Yh @ B1])
+    calC = np.hstack([C1 @ Xh, C1 @ Yih])
+    coupling = Xih @ Yih
+    calP = np.block([[np.eye(n), coupling], [coupling.T, np.eye(n)]])
+    r = np.sqrt(dp.h_scale)
+    psi0 = np.block([
+        [calA + calA.T, calB, calC.T, r * calA.T],
+        [calB.T, Z((mw, mw)), D11.T, r * calB.T],
+        [calC, D11, Z((pz, pz)), Z((pz, 2 * n))],
+        [r * calA, r * calB, Z((2 * n, pz)), -calP],
+    ])
+    gamma_rows = np.concatenate([Z(2 * n), np.ones(mw + pz), Z(2 * n)])
+    L_a = np.block([[Z((n, n)), Xih @ B2], [np.eye(n), Z((n, mu))]])
+    L_c = np.hstack([Z((pz, n)), D12])
+    Gamma = np.vstack([L_a, Z((mw, n + mu)), L_c, r * L_a])
+    R_a = np.block([[np.eye(n), Z((n, n))], [Z((py, n)), C2 @ Yih]])
+    R_b = np.vstack([Z((n, mw)), D21])
+    Lambda = np.hstack([R_a, R_b, Z((n + py, pz + 2 * n))])
+    return AffineLmi((psi0 + psi0.T) / 2, gamma_rows, Gamma, Lambda)
+
+
+def central_controller(lmi: AffineLmi, gamma: float, rho_factor: float = 2.0) -> np.ndarray | None:
+    """The central solution Θ of ``Ψ(γ) + ΓΘΛ + (ΓΘΛ)ᵀ ≺ 0``, or None if the LMI has none at γ.
+
+    ``Θ = −ρ ΓᵀΦΛᵀ(ΛΦΛᵀ)⁻¹`` with ``Φ = (ρΓΓᵀ − Ψ)⁻¹``. ρ is ``rho_factor`` times the smallest
+    ρ that makes ``ρΓΓᵀ − Ψ`` positive definite: with ``[U₁ U₂]`` an orthonormal basis of
+    range Γ and ker Γᵀ, that is the largest generalised eigenvalue of
+    ``(Ψ₁₁ − Ψ₁₂Ψ₂₂⁻¹Ψ₂₁, (U₁ᵀΓ)(U₁ᵀΓ)ᵀ)``, and it exists when ``Ψ₂₂ = U₂ᵀΨU₂ ≺ 0`` (one of the
+    two projections). Measured on the pendulum, the result does not depend on the factor
+    between 1.01 and 100.
+    """
+    psi = lmi.psi(gamma)
+    basis, _ = np.linalg.qr(lmi.Gamma, mode="complete")
+    k = lmi.Gamma.shape[1]
+    U1, U2 = basis[:, :k], basis[:, k:]
+    psi22 = U2.T @ psi @ U2
+    try:
+        np.linalg.cholesky(-(psi22 + psi22.T) / 2)
+        schur = U1.T @ psi @ U1 - U1.T @ psi @ U2 @ np.linalg.solve(psi22, U2.T @ psi @ U1)
+        G = U1.T @ lmi.Gamma
+        rho = rho_factor * max(float(eigh((schur + schur.T) / 2, G @ G.T, eigvals_only=True)[-1]), 1e-12)
+        chol = np.linalg.cholesky(rho * lmi.Gamma @ lmi.Gamma.T - psi)
+    except np.linalg.LinAlgError:
+        return None
+    # Φ = Q⁻¹ = L⁻ᵀL⁻¹: ΓᵀΦΛᵀ = W_Γᵀ W_Λ and ΛΦΛᵀ = W_Λᵀ W_Λ with W = L⁻¹(·).
+    W_lambda = np.linalg.solve(chol, lmi.Lambda.T)
+    W_gamma = np.linalg.solve(chol, lmi.Gamma)
+    theta = -rho * np.linalg.solve(W_lambda.T @ W_lambda, (W_gamma.T @ W_lambda).T).T
+    return theta if np.all(np.isfinite(theta)) else None

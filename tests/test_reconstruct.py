@@ -1,0 +1,141 @@
+"""Vertex controllers from R̂, Ŝ: the explicit central solution against the SDP (issue 14)."""
+
+import numpy as np
+import pytest
+from conftest import pendulum_spec_text
+
+from lpvgen import explicit
+from lpvgen import reconstruct as reconstruct_module
+from lpvgen.augment import build_augmented_plant
+from lpvgen.explicit import AffineLmi, affine_cov_lmi, central_controller
+from lpvgen.lmi import LmiOptions, synthesise
+from lpvgen.lyapunov import psd_sqrt
+from lpvgen.norms import linf_norm_discrete
+from lpvgen.reconstruct import _cov_lmi, implemented_controller, reconstruct
+from lpvgen.spec import parse_spec
+from lpvgen.verify import LyapunovData, certify, closed_loop
+
+
+@pytest.fixture(scope="module")
+def pendulum_solution():
+    spec = parse_spec(pendulum_spec_text())
+    augmented = build_augmented_plant(spec)
+    options = LmiOptions(bound=spec.synthesis.lyapunov_bound, backoff=spec.synthesis.backoff)
+    return spec, augmented, synthesise(augmented, (spec.synthesis.solver,), options)
+
+
+@pytest.fixture(scope="module")
+def both(pendulum_solution):
+    _, _, solution = pendulum_solution
+    return reconstruct(solution, method="explicit"), reconstruct(solution, method="sdp")
+
+
+def test_affine_split_is_the_change_of_variables_lmi(pendulum_solution):
+    """Ψ(γ) + ΓΘΛ + (ΓΘΛ)ᵀ equals the cvxpy LMI of the SDP at random Θ and γ, at every vertex."""
+    _, _, solution = pendulum_solution
+    dp = solution.delta_plant
+    roots = psd_sqrt(solution.R_hat) + psd_sqrt(solution.S_hat)
+    n, py, mu = dp.n, dp.C2.shape[0], dp.B2.shape[1]
+    rng = np.random.default_rng(3)
+    for i in range(dp.num_vertices):
+        A, B, C, D = (rng.standard_normal(s) for s in ((n, n), (n, py), (mu, n), (mu, py)))
+        gamma = float(rng.uniform(0.5, 2.0))
+        reference = _cov_lmi(dp, i, roots, A, B, C, D, gamma).value
+        split = affine_cov_lmi(dp, i, roots).at(np.block([[A, B], [C, D]]), gamma)
+        assert np.max(np.abs(split - reference)) <= 1e-12 * np.max(np.abs(reference))
+
+
+def random_feasible_lmi(rng, size=14, k=4, q=3) -> tuple[AffineLmi, float]:
+    """An LMI with a known solution Θ₀: Ψ(γ) = N − He(ΓΘ₀Λ) with N ≺ 0 (γ enters on two rows)."""
+    Gamma, Lambda = rng.standard_normal((size, k)), rng.standard_normal((q, size))
+    theta0 = rng.standard_normal((k, q))
+    F = rng.standard_normal((size, size))
+    negative = -(F @ F.T / size + 0.1 * np.eye(size))
+    rows = np.zeros(size)
+    rows[:2] = 1.0
+    gamma = 1.0
+    term = Gamma @ theta0 @ Lambda
+    psi0 = negative - term - term.T + gamma * np.diag(rows)
+    return AffineLmi(psi0, rows, Gamma, Lambda), gamma
+
+
+def test_central_controller_solves_a_feasible_lmi():
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        lmi, gamma = random_feasible_lmi(rng)
+        theta = central_controller(lmi, gamma)
+        assert theta is not None
+        assert np.max(np.linalg.eigvalsh(lmi.at(theta, gamma))) < 0
+
+
+def test_central_controller_reports_an_lmi_without_solution():
+    """Ψ positive on ker Γᵀ: no Θ can help (elimination lemma), so no controller is returned."""
+    rng = np.random.default_rng(5)
+    lmi, gamma = random_feasible_lmi(rng)
+    basis, _ = np.linalg.qr(lmi.Gamma, mode="complete")
+    U2 = basis[:, lmi.Gamma.shape[1]:]
+    bad = AffineLmi(lmi.psi0 + 100.0 * U2 @ U2.T, lmi.gamma_rows, lmi.Gamma, lmi.Lambda)
+    assert central_controller(bad, gamma) is None
+
+
+def test_explicit_controllers_are_certified_with_the_sdp_gamma(pendulum_solution, both):
+    spec, augmented, solution = pendulum_solution
+    explicit_recon, sdp_recon = both
+    assert explicit_recon.methods == ("explicit",) * augmented.polytope.num_vertices
+    assert explicit_recon.reports == ()
+    assert sdp_recon.methods == ("sdp",) * augmented.polytope.num_vertices
+    lyapunov = LyapunovData(solution.delta_plant.h_scale, solution.delta_plant.transform,
+                            solution.R_hat, solution.S_hat)
+    certified = []
+    for recon in both:
+        cert = certify(augmented, recon.vertex_controllers,
+                       implemented_controller(recon.vertex_controllers, augmented), lyapunov,
+                       max(recon.vertex_gammas), spec.synthesis.certificate_periods)
+        assert cert.passed, cert.failures
+        certified.append(cert.gamma_certified)
+    # The SDP minimises γ_i; the explicit form sits on the back-off level too, within 1e-6.
+    assert certified[0] == pytest.approx(certified[1], rel=1e-6)
+    np.testing.assert_allclose(explicit_recon.vertex_gammas, sdp_recon.vertex_gammas, rtol=1e-6)
+    assert max(explicit_recon.vertex_gammas) <= solution.gamma_backoff * (1 + 1e-5)
+
+
+def test_explicit_vertex_gamma_bounds_the_frozen_closed_loop_norm(pendulum_solution, both):
+    """γ_i bounds the H∞ norm of vertex i's LTI closed loop (slycot ab13dd, independent)."""
+    _, augmented, _ = pendulum_solution
+    explicit_recon, _ = both
+    for vertex, K, gamma_i in zip(augmented.vertices, explicit_recon.vertex_controllers,
+                                  explicit_recon.vertex_gammas, strict=True):
+        A, B, C, D = closed_loop(vertex, K)
+        assert np.max(np.abs(np.linalg.eigvals(A))) < 1.0
+        norm = linf_norm_discrete(A, B, C, D, augmented.polytope.h_min)
+        assert 0.5 * gamma_i < norm <= gamma_i * (1 + 1e-9)
+
+
+def test_sdp_is_the_fallback_where_the_explicit_check_fails(pendulum_solution, monkeypatch):
+    _, augmented, solution = pendulum_solution
+    real = explicit.central_controller
+    # vertex 1 gets 50 × the central solution, which violates its LMI at every γ step (the
+    # eigenvalue check must catch it); the others get the real central solution
+    def broken_at_vertex_1(lmi, gamma, rho_factor=2.0):
+        theta = real(lmi, gamma, rho_factor)
+        return theta * 50.0 if theta is not None and lmi is broken_at_vertex_1.target else theta
+
+    original_affine = reconstruct_module.affine_cov_lmi
+
+    def affine(dp, i, roots):
+        lmi = original_affine(dp, i, roots)
+        if i == 1:
+            broken_at_vertex_1.target = lmi
+        return lmi
+
+    broken_at_vertex_1.target = None
+    monkeypatch.setattr(reconstruct_module, "central_controller", broken_at_vertex_1)
+    monkeypatch.setattr(reconstruct_module, "affine_cov_lmi", affine)
+    recon = reconstruct(solution)
+    assert recon.methods == ("explicit", "sdp", "explicit")
+    assert [r.stage for r in recon.reports] == ["reconstruct vertex 1"]
+
+
+def test_unknown_method_is_refused(pendulum_solution):
+    with pytest.raises(ValueError, match="unknown reconstruction method"):
+        reconstruct(pendulum_solution[2], method="guess")

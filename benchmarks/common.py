@@ -38,10 +38,12 @@ def pendulum_spec_text(order: int = 2, polytope: str = "reduced") -> str:
 
 
 #: Eigenvalues (rad/s) of the random plants, pendulum-like: one unstable real mode, a damped pair,
-#: then stable modes spread over a decade. Taken in order, as many as the plant order needs.
+#: then stable modes spread over a decade. Taken in order, as many as the plant order needs (up to
+#: 32; poles appended for larger orders leave the smaller plants unchanged).
 RANDOM_PLANT_POLES = (5.0, complex(-4.5, 3.0), -5.2, complex(-2.0, 6.0), -1.0, -12.0,
                       complex(-8.0, 10.0), -3.0, complex(-1.5, 2.5), -20.0, complex(-6.0, 15.0),
-                      -0.5, -30.0, complex(-3.5, 4.0), -15.0, -7.0, -25.0, -9.0)
+                      -0.5, -30.0, complex(-3.5, 4.0), -15.0, -7.0, -25.0, -9.0,
+                      complex(-2.5, 8.0), -40.0, complex(-10.0, 12.0), -0.8, complex(-4.0, 20.0))
 
 
 #: Seed of the random plants (seed 0 at order 8 makes the reconstruction SDP fail with CLARABEL).

@@ -1,356 +1,365 @@
-"""Where design time goes: per stage, over the Taylor order N, the polytope kind and the plant order.
+"""Where design time goes, against the solver's own time: targets, stages, explicit vs SDP, scaling.
 
-Stages (``common.run_design_stages``, the calls of ``lpvgen.design.design`` timed one by one):
-spec load (TOML parse and checks), augment (vertex models, weights, A1-A3), LMI = presolve + γ
-minimisation (``Design.timings["lmi"]``), back-off, the rest of the synthesis (cvxpy expression
-building, balancing, eigenvalue checks), reconstruct (one SDP per vertex) and certificate. Solve
-stages are split into the solver's own time and the rest (cvxpy compile).
+Every design runs in a fresh Python process (``--child``), so that its wall time, CPU time
+(user + system, ``os.wait4``) and peak resident memory (``ru_maxrss``) are its own. The child
+times each library call of :func:`lpvgen.design.design` (spec, augment, presolve, γ, back-off,
+reconstruct, certificate) and sums the solve times Clarabel itself reports.
 
-1. The pendulum of examples/t_pendulum/design.toml at N = 1..6, reduced (N + 1 vertices) and full
-   box (2^N vertices), with the ratio full/reduced and the growth of time and γ with N.
-2. Random plants of order n = 4, 8, 16 (``common.random_plant``: one input, two outputs,
-   pendulum-like poles rotated by a random orthogonal matrix, seed 1; the pendulum's weights and
-   sampling, reduced N = 2).
-3. ``lpvgen design`` on the pendulum end to end (a subprocess, imports included) against the 1 s
-   target, and where its time goes: interpreter start, each imported package (``-X importtime``),
-   and the in-process stages split into cvxpy compile, solver and the rest.
+Rows:
 
-Wall times on a shared machine vary with its load (printed); each design runs once (``--repeats``
-to take the minimum of several). The sweeps (1, 2) run with ``OPENBLAS_NUM_THREADS=1`` by default
-(``--blas-threads``; the script re-executes itself with it set): on this 2-core machine, when it
-is busy with other jobs (load average ≈ 5), OpenBLAS's threads make each tiny-matrix call wait
-for a descheduled thread; that once made the pendulum's certificate (then 400 ``expm`` calls)
-~500× slower and hid every other cost. Section 3 measures ``lpvgen design`` both as is and with
-one BLAS thread.
+1. targets of issue 14: ``lpvgen design`` on the pendulum end to end (N = 2, reduced) against
+   1.0 s and against 2.5 × its solver time + import time; ``lpvgen --version`` and ``import
+   lpvgen``; ``lpvgen emit`` from design.json; full box N = 4 / 6; plant order 16 and 32;
+   peak memory;
+2. the stage breakdown and the solver's share of every configuration;
+3. the explicit reconstruction against the per-vertex SDP on the same Lyapunov pair (same
+   process), up to ``--sdp-max-order``;
+4. the scaling table: plant order 4, 8, 16, 24, 32 (reduced N = 2, 3 vertices) and the pendulum
+   with 3 to 64 vertices (reduced and full box), with wall, CPU, solver, memory and γ.
+
+With ``--before TREE`` (a checkout of an older lpvgen, e.g. ``git worktree add /tmp/before
+c2db1f9``) each CLI row and each design up to ``--before-max-order`` also runs with that tree
+first on ``PYTHONPATH``, interleaved with this one, so that before and after see the same load.
+The machine is shared: each row prints the 1-minute load average when it ran, and CPU time,
+which depends less on the load than wall time.
 
 Run::
 
-    PYTHONPATH=. python benchmarks/design_cost.py [--max-order 6] [--full-max-order 6]
-                                                  [--plant-orders 4,8,16] [--repeats 1]
+    PYTHONPATH=. python benchmarks/design_cost.py [--before TREE] [--quick]
 """
 
 import argparse
+import json
 import logging
 import os
-import re
-import statistics
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
-from common import (
-    PENDULUM_SPEC,
-    PLANT_SEED,
-    ROOT,
-    machine_summary,
-    pendulum_spec_text,
-    random_plant_spec_text,
-    run_design_stages,
-    scratch_folder,
-    table,
-)
+from common import PENDULUM_SPEC, ROOT, machine_summary, pendulum_spec_text, random_plant_spec_text, table
 
 END_TO_END_TARGET_S = 1.0
-STAGE_HEADERS = ["spec", "augment", "presolve", "gamma", "backoff", "synth. other", "reconstruct",
-                 "certificate", "total", "of it solver", "CPU"]
+SOLVER_FACTOR_TARGET = 2.5
+VERSION_TARGET_S = 0.3
+EMIT_TARGET_S = 0.5
+#: Wall-time targets (s) of configurations.
+DESIGN_TARGETS = {"pendulum N=4 full": 3.0, "pendulum N=6 full": 6.0, "random n=16": 6.0, "random n=32": 60.0}
+MEMORY_TARGET_MB = 2048.0
+#: What ``lpvgen design`` imports (cvxpy and slycot are imported when the design runs).
+DESIGN_IMPORTS = ("import lpvgen.cli, lpvgen.commands, lpvgen.commands_analysis, lpvgen.design, "
+                  "lpvgen.spec, cvxpy, slycot")
 
 
-def best_of(repeats: int, run):
-    """The run with the smallest total of ``repeats`` runs (the least disturbed by load)."""
-    results = [run() for _ in range(max(repeats, 1))]
-    return min(results, key=lambda r: r.total)
+# ------------------------------------------------------------------------------------ child
+def config_text(config: str) -> str:
+    """Spec text of a configuration name: ``pendulum N=<N> <reduced|full>`` or ``random n=<n>``."""
+    kind, rest = config.split(" ", 1)
+    if kind == "pendulum":
+        order, polytope = rest.split(" ")
+        return pendulum_spec_text(int(order.split("=")[1]), polytope)
+    return random_plant_spec_text(int(rest.split("=")[1]))
 
 
-def stage_row(s) -> list:
-    return [f"{s.spec:.4f}", f"{s.augment:.3f}", f"{s.presolve_wall:.2f}", f"{s.gamma_wall:.2f}",
-            f"{s.backoff_wall:.2f}", f"{s.synthesis_other:.2f}", f"{s.reconstruct_wall:.2f}",
-            f"{s.certificate:.2f}", f"{s.total:.2f}", f"{s.solver:.2f}", f"{s.cpu:.2f}"]
+def run_child(config: str, compare_sdp: bool) -> dict:
+    """One design, stage by stage (the calls of ``lpvgen.design.design``, primary solver only)."""
+    import inspect
+    import resource
 
+    import cvxpy  # noqa: F401  (imported before the clock starts: imports are measured apart)
 
-def pendulum_sweep(max_order: int, full_max_order: int, repeats: int) -> dict:
-    results = {}
-    for order in range(1, max_order + 1):
-        for kind in ("reduced", "full"):
-            if kind == "full" and order > full_max_order:
-                continue
-            start = time.perf_counter()
-            results[(order, kind)] = best_of(repeats, lambda o=order, k=kind: run_design_stages(
-                pendulum_spec_text(o, k), f"pendulum N={o} {k}"))
-            print(f"  pendulum N={order} {kind}: {time.perf_counter() - start:.1f} s", file=sys.stderr,
-                  flush=True)
-    return results
+    from lpvgen.augment import build_augmented_plant
+    from lpvgen.lmi import LmiOptions, synthesise
+    from lpvgen.reconstruct import implemented_controller, reconstruct
+    from lpvgen.spec import parse_spec
+    from lpvgen.verify import LyapunovData, certify
 
+    has_methods = "method" in inspect.signature(reconstruct).parameters  # False on an older tree
+    cpu0, t0 = time.process_time(), time.perf_counter()
+    spec = parse_spec(config_text(config), config)
+    t1 = time.perf_counter()
+    augmented = build_augmented_plant(spec)
+    t2 = time.perf_counter()
+    options = LmiOptions(bound=spec.synthesis.lyapunov_bound, backoff=spec.synthesis.backoff)
+    solution = synthesise(augmented, (spec.synthesis.solver,), options, spec.synthesis.time_limit)
+    t3 = time.perf_counter()
+    lyapunov = LyapunovData(solution.delta_plant.h_scale, solution.delta_plant.transform,
+                            solution.R_hat, solution.S_hat)
 
-def plant_sweep(orders: list[int], repeats: int) -> dict:
-    results = {}
-    for n in orders:
+    def reconstruct_and_certify(method: str | None) -> dict:
         start = time.perf_counter()
-        try:
-            results[n] = best_of(repeats, lambda n=n: run_design_stages(
-                random_plant_spec_text(n, seed=PLANT_SEED), f"random n={n}"))
-        except Exception as error:  # noqa: BLE001 - reported in the table
-            results[n] = f"{type(error).__name__}: {str(error).splitlines()[0][:80]}"
-        print(f"  random n={n}: {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
-    return results
+        kwargs = {"method": method} if method else {}
+        recon = reconstruct(solution, time_limit=spec.synthesis.time_limit, **kwargs)
+        middle = time.perf_counter()
+        cert = certify(augmented, recon.vertex_controllers,
+                       implemented_controller(recon.vertex_controllers, augmented), lyapunov,
+                       max(recon.vertex_gammas), spec.synthesis.certificate_periods)
+        return {"reconstruct": middle - start, "certificate": time.perf_counter() - middle,
+                "reconstruct_solver": sum(float(r.solve_time or 0.0) for r in recon.reports),
+                "methods": list(getattr(recon, "methods", ())) or ["sdp"] * len(recon.vertex_gammas),
+                "gamma_certified": cert.gamma_certified, "certified": cert.passed}
+
+    default = reconstruct_and_certify("explicit" if has_methods else None)
+    wall = time.perf_counter() - t0
+    cpu = time.process_time() - cpu0
+    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    sdp = reconstruct_and_certify("sdp") if compare_sdp and has_methods else None
+
+    def stage(name: str, field: str) -> float:
+        return sum(float(getattr(r, field) or 0.0) for r in solution.reports if r.stage == name)
+
+    solves = sum(r.wall_time for r in solution.reports)
+    return {
+        "config": config, "spec": t1 - t0, "augment": t2 - t1,
+        "presolve": stage("presolve", "wall_time"), "gamma": stage("gamma", "wall_time"),
+        "backoff": stage("backoff", "wall_time"), "synthesis_other": (t3 - t2) - solves,
+        "lmi_solver": sum(float(r.solve_time or 0.0) for r in solution.reports),
+        "default": default, "sdp": sdp, "wall": wall, "cpu": cpu, "peak_mb": peak_kb / 1024.0,
+        "vertices": augmented.polytope.num_vertices, "augmented_order": augmented.order,
+        "gamma_opt": solution.gamma_opt,
+    }
 
 
-# ------------------------------------------------------------------------------- end to end
-def _environment(extra_env: dict | None) -> dict:
-    """This process's environment with the repository on PYTHONPATH, without OPENBLAS_NUM_THREADS
-    unless ``extra_env`` sets it (so that "as is" means the user's default)."""
-    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
-    return {**env, "PYTHONPATH": str(ROOT), **(extra_env or {})}
-
-
-def cli_wall_times(repeats: int, folder, extra_env: dict | None = None) -> list[tuple[float, float]]:
-    """(wall, CPU) seconds of ``python -m lpvgen design`` on the pendulum, ``repeats`` times."""
-    env = _environment(extra_env)
-    times = []
-    for i in range(repeats):
-        before = os.times()
-        start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "lpvgen", "design", str(PENDULUM_SPEC), "-o",
-                        str(folder / f"d{i}.json")], check=True, env=env, cwd=folder, capture_output=True)
+# ----------------------------------------------------------------------------------- parent
+def run_process(command: list[str], tree: Path, cwd: Path | None = None) -> tuple[float, float, float, str]:
+    """(wall s, CPU s, peak MB, stdout) of ``command`` with ``tree`` first on PYTHONPATH."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    start = time.perf_counter()
+    with tempfile.TemporaryFile() as out:
+        process = subprocess.Popen(command, env=env, cwd=cwd, stdout=out, stderr=subprocess.PIPE)
+        _, status, usage = os.wait4(process.pid, 0)
         wall = time.perf_counter() - start
-        after = os.times()
-        times.append((wall, (after.children_user - before.children_user)
-                      + (after.children_system - before.children_system)))
-    return times
+        out.seek(0)
+        text = out.read().decode()
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise RuntimeError(f"{' '.join(command)} failed: {process.stderr.read().decode()[-500:]}")
+    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0, text
 
 
-def interpreter_start(repeats: int) -> float:
-    """Wall time of ``python -c pass`` (min of ``repeats``)."""
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        subprocess.run([sys.executable, "-c", "pass"], check=True)
-        best = min(best, time.perf_counter() - start)
+def design_in_child(config: str, tree: Path, compare_sdp: bool) -> dict:
+    load = os.getloadavg()[0]
+    command = [sys.executable, str(Path(__file__).resolve()), "--child", config]
+    if compare_sdp:
+        command.append("--compare-sdp")
+    wall, cpu, peak, text = run_process(command, tree)
+    result = json.loads(text.strip().splitlines()[-1])
+    result.update({"process_wall": wall, "process_cpu": cpu, "process_peak_mb": peak, "load": load})
+    return result
+
+
+def best_cli(trees: dict[str, Path], arguments: list[str], runs: int, folder: Path) -> dict:
+    """Min over ``runs`` of ``python -m lpvgen <arguments>`` per tree, interleaved; with CPU, memory."""
+    best = {label: None for label in trees}
+    for _ in range(runs):
+        for label, tree in trees.items():
+            load = os.getloadavg()[0]
+            wall, cpu, peak, _ = run_process([sys.executable, "-m", "lpvgen", *arguments], tree, folder)
+            if best[label] is None or wall < best[label][0]:
+                best[label] = (wall, cpu, peak, load)
     return best
 
 
-#: The modules ``lpvgen design`` imports, in its order (cli → commands → design → ...).
-CLI_IMPORTS = "import lpvgen.cli, lpvgen.commands, lpvgen.commands_analysis, lpvgen.design, lpvgen.spec"
+def python_wall(statement: str, tree: Path, runs: int) -> float:
+    return min(run_process([sys.executable, "-c", statement], tree)[0] for _ in range(runs))
 
 
-def import_breakdown() -> tuple[float, list[tuple[str, float]]]:
-    """``-X importtime`` of :data:`CLI_IMPORTS`: total (s) and per top-level package (s), largest first.
-
-    Each package is charged what it imports first (numpy, then scipy without numpy, ...), in the
-    order lpvgen imports them.
-    """
-    env = _environment(None)
-    done = subprocess.run([sys.executable, "-X", "importtime", "-c", CLI_IMPORTS], check=True, env=env,
-                          capture_output=True, text=True)
-    per_package: dict[str, float] = {}
-    for line in done.stderr.splitlines():
-        match = re.match(r"import time:\s+(\d+) \|\s+\d+ \| *(\S+)", line)
-        if match is not None:
-            package = match.group(2).split(".")[0]
-            per_package[package] = per_package.get(package, 0.0) + int(match.group(1)) * 1e-6
-    ranked = sorted(per_package.items(), key=lambda kv: -kv[1])
-    return sum(per_package.values()), ranked
+def solver_time_of(design_json: Path) -> float:
+    reports = json.loads(design_json.read_text())["solver"]["reports"]
+    return sum(float(r["solve_time"] or 0.0) for r in reports)
 
 
-_FRESH = """
-import dataclasses, json, sys
-sys.path.insert(0, {benchmarks!r})
-from common import PENDULUM_SPEC, run_design_stages
-text = PENDULUM_SPEC.read_text(encoding="utf-8")
-runs = [dataclasses.asdict(run_design_stages(text)) for _ in range(2)]
-print(json.dumps(runs))
-"""
+def cli_rows(trees: dict[str, Path], runs: int, folder: Path) -> tuple[list, dict]:
+    """The CLI targets: design end to end, --version, import lpvgen, emit."""
+    rows, facts = [], {}
+    start = {label: python_wall("pass", tree, runs) for label, tree in trees.items()}
+    imports = {label: python_wall(DESIGN_IMPORTS, tree, runs) - start[label] for label, tree in trees.items()}
+    designs = {}
+    for label in trees:
+        designs[label] = folder / f"design-{label}.json"
+    best = {label: None for label in trees}
+    solver = {}
+    for i in range(runs):
+        for label, tree in trees.items():
+            load = os.getloadavg()[0]
+            out = folder / f"design-{label}-{i}.json"
+            wall, cpu, peak, _ = run_process([sys.executable, "-m", "lpvgen", "design", str(PENDULUM_SPEC),
+                                              "-o", str(out)], tree, folder)
+            if best[label] is None or wall < best[label][0]:
+                best[label] = (wall, cpu, peak, load)
+                solver[label] = solver_time_of(out)
+                out.replace(designs[label])
+    for label in trees:
+        wall, cpu, peak, load = best[label]
+        allowance = SOLVER_FACTOR_TARGET * solver[label] + imports[label]
+        rows.append([f"`lpvgen design` pendulum N=2 reduced ({label})", f"{wall:.2f}", f"{cpu:.2f}",
+                     f"{peak:.0f}", f"{load:.1f}",
+                     f"solver {solver[label]:.3f}, imports {imports[label]:.2f}",
+                     f"≤ {END_TO_END_TARGET_S} and ≤ {allowance:.2f}",
+                     wall <= END_TO_END_TARGET_S and wall <= allowance])
+        facts[label] = {"design_wall": wall, "solver": solver[label], "imports": imports[label],
+                        "start": start[label]}
+    for name, arguments, target in (("`lpvgen --version`", ["--version"], VERSION_TARGET_S),):
+        for label, (wall, cpu, peak, load) in best_cli(trees, arguments, runs, folder).items():
+            rows.append([f"{name} ({label})", f"{wall:.3f}", f"{cpu:.3f}", f"{peak:.0f}", f"{load:.1f}",
+                         f"interpreter start {start[label]:.3f}", f"≤ {target}", wall <= target])
+    for label, tree in trees.items():
+        wall = python_wall("import lpvgen", tree, runs)
+        rows.append([f"`import lpvgen` ({label})", f"{wall:.3f}", "", "", f"{os.getloadavg()[0]:.1f}",
+                     f"interpreter start {start[label]:.3f}", f"≤ {VERSION_TARGET_S}",
+                     wall <= VERSION_TARGET_S])
+    for label, tree in trees.items():
+        emit_best = None
+        for i in range(runs):
+            load = os.getloadavg()[0]
+            wall, cpu, peak, _ = run_process([sys.executable, "-m", "lpvgen", "emit", str(designs[label]),
+                                              "-o", str(folder / f"emit-{label}-{i}")], tree, folder)
+            if emit_best is None or wall < emit_best[0]:
+                emit_best = (wall, cpu, peak, load)
+        wall, cpu, peak, load = emit_best
+        rows.append([f"`lpvgen emit` from design.json ({label})", f"{wall:.3f}", f"{cpu:.3f}", f"{peak:.0f}",
+                     f"{load:.1f}", f"interpreter start {start[label]:.3f}", f"≤ {EMIT_TARGET_S}",
+                     wall <= EMIT_TARGET_S])
+    return rows, facts
 
 
-def fresh_process_stages(extra_env: dict | None = None) -> tuple:
-    """The pendulum's stages in a new process: the first design (as the CLI runs it) and a second."""
-    import json
-
-    from common import StagedDesign
-
-    env = _environment(extra_env)
-    done = subprocess.run([sys.executable, "-c", _FRESH.format(benchmarks=str(ROOT / "benchmarks"))],
-                          check=True, env=env, capture_output=True, text=True)
-    first, second = (StagedDesign(**d) for d in json.loads(done.stdout.splitlines()[-1]))
-    return first, second
-
-
-#: Import sets: what ``lpvgen design`` imports now, and what it would without python-control
-#: (imported by controller.py for ``at()`` and by norms.py for ``linfnorm``, i.e. slycot ab13dd),
-#: and without cvxpy too (the SDPs handed to clarabel directly).
-IMPORT_SCENARIOS = (
-    ("as is (lpvgen.cli, commands, design, spec)", CLI_IMPORTS),
-    ("numpy, scipy.linalg, cvxpy, slycot (no python-control)", "import numpy, scipy.linalg, cvxpy, slycot"),
-    ("numpy, scipy.linalg, clarabel, slycot (no python-control, no cvxpy)",
-     "import numpy, scipy.linalg, clarabel, slycot"),
-)
-
-
-def import_scenarios(repeats: int) -> list[tuple[str, float]]:
-    """Wall time (s) of ``python -c "<imports>"`` minus ``python -c pass``, min of ``repeats``."""
-    env = _environment(None)
-    start = interpreter_start(repeats)
-    out = []
-    for label, statement in IMPORT_SCENARIOS:
-        best = float("inf")
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-c", statement], check=True, env=env)
-            best = min(best, time.perf_counter() - t0)
-        out.append((label, best - start))
-    return out
-
-
-def certificate_periods_sweep(periods: list[int]) -> list[tuple[int, float]]:
-    """Certificate time against ``synthesis.certificate_periods`` (the h grid), pendulum N = 2."""
-    base = PENDULUM_SPEC.read_text(encoding="utf-8")
-    out = []
-    for p in periods:
-        text = base.replace('[synthesis]\n', f'[synthesis]\ncertificate_periods = {p}\n')
-        out.append((p, run_design_stages(text).certificate))
-    return out
-
-
-# ----------------------------------------------------------------------------------- report
-def print_pendulum(results: dict, max_order: int, full_max_order: int) -> None:
+def stage_rows(results: list[dict]) -> list:
     rows = []
-    for (order, kind), s in sorted(results.items(), key=lambda item: (item[0][0], item[0][1] != "reduced")):
-        rows.append([order, kind, s.num_vertices, *stage_row(s), f"{s.gamma_opt:.5g}",
-                     f"{s.gamma_certified:.5g}", s.certified])
-    print(table(["N", "polytope", "r", *STAGE_HEADERS, "γ_opt", "γ_certified", "certified"], rows,
-                "Pendulum: wall time per stage (s)"))
-    rows = []
-    for order in range(1, min(max_order, full_max_order) + 1):
-        red, full = results[(order, "reduced")], results[(order, "full")]
-        rows.append([order, f"{full.num_vertices}/{red.num_vertices}", f"{full.lmi / red.lmi:.2f}",
-                     f"{full.backoff_wall / red.backoff_wall:.2f}",
-                     f"{full.reconstruct_wall / red.reconstruct_wall:.2f}",
-                     f"{full.certificate / red.certificate:.2f}", f"{full.total / red.total:.2f}",
-                     f"{full.gamma_opt / red.gamma_opt:.5f}"])
-    print(table(["N", "vertices full/reduced", "LMI", "backoff", "reconstruct", "certificate", "total",
-                 "γ_opt"], rows, "Pendulum: ratio full / reduced"))
-    if full_max_order < max_order:
-        print(f"(full box capped at N = {full_max_order}: --full-max-order)\n")
-    rows = []
-    for kind in ("reduced", "full"):
-        first = results[(1, kind)]
-        for order in range(1, max_order + 1):
-            s = results.get((order, kind))
-            if s is None:
-                continue
-            rows.append([kind, order, s.num_vertices, f"{s.total / first.total:.2f}",
-                         f"{s.lmi / first.lmi:.2f}", f"{s.reconstruct_wall / first.reconstruct_wall:.2f}",
-                         f"{s.gamma_opt / first.gamma_opt:.5f}",
-                         f"{s.gamma_certified / first.gamma_certified:.5f}"])
-    print(table(["polytope", "N", "r", "total / N=1", "LMI / N=1", "reconstruct / N=1", "γ_opt / N=1",
-                 "γ_cert / N=1"], rows, "Pendulum: growth with N"))
+    for r in results:
+        d = r["default"]
+        solver = r["lmi_solver"] + d["reconstruct_solver"]
+        rows.append([r["label"], r["config"], r["vertices"], r["augmented_order"],
+                     f"{r['spec'] + r['augment']:.3f}",
+                     f"{r['presolve']:.2f}", f"{r['gamma']:.2f}", f"{r['backoff']:.2f}",
+                     f"{r['synthesis_other']:.2f}", f"{d['reconstruct']:.3f}", f"{d['certificate']:.2f}",
+                     f"{r['wall']:.2f}", f"{solver:.2f}", f"{solver / r['wall']:.0%}", f"{r['cpu']:.2f}",
+                     f"{r['process_wall']:.2f}", f"{r['process_peak_mb']:.0f}", f"{r['load']:.1f}"])
+    return rows
 
 
-def print_plants(results: dict) -> None:
+def comparison_rows(results: list[dict]) -> list:
     rows = []
-    for n, s in results.items():
-        if isinstance(s, str):
-            rows.append([n, "-", "-", s] + [""] * (len(STAGE_HEADERS) + 2))
+    for r in results:
+        e, s = r["default"], r["sdp"]
+        if s is None:
             continue
-        rows.append([n, s.augmented_order, s.controller_order, s.num_vertices, *stage_row(s),
-                     f"{s.gamma_opt:.5g}", s.certified])
-    print(table(["plant n", "augmented n", "controller n_K", "r", *STAGE_HEADERS, "γ_opt", "certified"],
-                rows, f"Random plants (seed {PLANT_SEED}, reduced N = 2): wall time per stage (s)"))
-    ok = {n: s for n, s in results.items() if not isinstance(s, str)}
-    if len(ok) > 1:
-        first_n = min(ok)
-        rows = [[n, f"{ok[n].total / ok[first_n].total:.2f}", f"{ok[n].lmi / ok[first_n].lmi:.2f}",
-                 f"{ok[n].reconstruct_wall / ok[first_n].reconstruct_wall:.2f}",
-                 f"{ok[n].certificate / ok[first_n].certificate:.2f}"] for n in sorted(ok)]
-        print(table(["plant n", f"total / n={first_n}", "LMI", "reconstruct", "certificate"], rows,
-                    "Random plants: growth with n"))
+        rows.append([r["config"], r["vertices"], f"{e['reconstruct']:.3f}", f"{s['reconstruct']:.2f}",
+                     f"{s['reconstruct_solver']:.2f}", f"{s['reconstruct'] / e['reconstruct']:.0f}",
+                     "".join("e" if m == "explicit" else "s" for m in e["methods"]),
+                     f"{e['gamma_certified']:.10g}", f"{s['gamma_certified']:.10g}",
+                     f"{e['gamma_certified'] / s['gamma_certified'] - 1:+.1e}", e["certified"],
+                     s["certified"]])
+    return rows
 
 
-def print_end_to_end(walls, walls_one_thread, start, imports, scenarios, all_stages, periods) -> None:
+def scaling_rows(results: list[dict]) -> list:
     rows = []
-    for label, runs in (("as is", walls), ("OPENBLAS_NUM_THREADS=1", walls_one_thread)):
-        wall = [w for w, _ in runs]
-        cpu = [c for _, c in runs]
-        rows.append([label, len(wall), f"{min(wall):.2f}", f"{statistics.median(wall):.2f}",
-                     f"{min(cpu):.2f}", END_TO_END_TARGET_S, min(wall) <= END_TO_END_TARGET_S])
-    best = min(w for w, _ in walls)
-    print(table(["environment", "runs", "wall min (s)", "wall median (s)", "CPU min (s)", "target (s)",
-                 "met"], rows, "`lpvgen design examples/t_pendulum/design.toml` end to end (subprocess)"))
-    total_imports, ranked = imports
-    rows = [["interpreter start (`python -c pass`)", f"{start:.3f}", ""],
-            [f"imports of `lpvgen design`, all ({total_imports:.2f} s), of which:", "", ""]]
-    shown = 0.0
-    for package, seconds in ranked[:8]:
-        rows.append([f"    {package}", f"{seconds:.3f}", ""])
-        shown += seconds
-    rows.append(["    others", f"{total_imports - shown:.3f}", ""])
+    base = results[0]
 
-    def compile_time(s) -> float:
-        return s.presolve_wall + s.gamma_wall + s.backoff_wall + s.reconstruct_wall - s.solver
+    def solver_of(r):
+        return r["lmi_solver"] + r["default"]["reconstruct_solver"]
 
-    first, second, single_thread = all_stages
-    for label, getter in (("spec load", lambda s: s.spec), ("augment", lambda s: s.augment),
-                          ("cvxpy compile and call overhead (6 SDPs: presolve, γ, backoff, 3 reconstruct)",
-                           compile_time),
-                          ("solver (CLARABEL's own solve time)", lambda s: s.solver),
-                          ("synthesis other (expression building, balancing, eigenvalue checks)",
-                           lambda s: s.synthesis_other),
-                          ("certificate", lambda s: s.certificate)):
-        rows.append([label, f"{getter(first):.3f}", f"{getter(second):.3f}", f"{getter(single_thread):.3f}"])
-    rows.append(["design total (spec to certificate)", f"{first.total:.2f}", f"{second.total:.2f}",
-                 f"{single_thread.total:.2f}"])
-    rows.append(["sum (start + imports + first design)", f"{start + total_imports + first.total:.2f}", "",
-                 f"{start + total_imports + single_thread.total:.2f}"])
-    best_one = min(w for w, _ in walls_one_thread)
-    rows.append(["measured end to end (min; includes writing design.json)", f"{best:.2f}", "",
-                 f"{best_one:.2f}"])
-    for row in rows[: len(ranked[:8]) + 3]:
-        row += [""] * (4 - len(row))
-    print(table(["where the time goes", "s: first design in a process (as the CLI)", "s: second design",
-                 "s: first design, OPENBLAS_NUM_THREADS=1"], rows, "End to end, broken down"))
-    print(table(["imports", "s (beyond interpreter start)"], [[label, f"{t:.3f}"] for label, t in scenarios],
-                "Import cost of lpvgen's dependencies, and without python-control / cvxpy"))
-    print(table(["certificate_periods", "certificate (s)"], [[p, f"{t:.3f}"] for p, t in periods],
-                "Certificate time against its h grid (pendulum N = 2)"))
+    base_rest = base["wall"] - solver_of(base)
+    for r in results:
+        solver = solver_of(r)
+        rows.append([r["config"], r["augmented_order"], r["vertices"], f"{r['wall']:.2f}", f"{r['cpu']:.2f}",
+                     f"{solver:.2f}", f"{r['wall'] - solver:.2f}", f"{r['wall'] / base['wall']:.1f}",
+                     f"{solver / solver_of(base):.1f}", f"{(r['wall'] - solver) / base_rest:.1f}",
+                     f"{r['process_peak_mb']:.0f}", f"{r['gamma_opt']:.6g}",
+                     f"{r['default']['gamma_certified']:.6g}", r["default"]["certified"], f"{r['load']:.1f}"])
+    return rows
+
+
+def target_rows(results: list[dict]) -> list:
+    rows = []
+    for r in results:
+        target = DESIGN_TARGETS.get(r["config"])
+        if target is None or r["label"] != "after":
+            continue
+        solver = r["lmi_solver"] + r["default"]["reconstruct_solver"]
+        rows.append([f"design {r['config']}", f"{r['process_wall']:.2f}", f"{r['process_cpu']:.2f}",
+                     f"{r['process_peak_mb']:.0f}", f"{r['load']:.1f}",
+                     f"solver {solver:.2f} (in-process wall {r['wall']:.2f})", f"≤ {target}",
+                     r["process_wall"] <= target and r["default"]["certified"]])
+    peak = max(r["process_peak_mb"] for r in results if r["label"] == "after")
+    rows.append(["peak memory of any design above (after)", "", "", f"{peak:.0f}", "", "MB",
+                 f"< {MEMORY_TARGET_MB:.0f} MB", peak < MEMORY_TARGET_MB])
+    return rows
+
+
+def configurations(quick: bool) -> tuple[list[str], list[str]]:
+    """(scaling over plant order, scaling over vertices)."""
+    if quick:
+        return ["random n=4", "random n=8"], ["pendulum N=2 reduced", "pendulum N=4 full"]
+    orders = [f"random n={n}" for n in (4, 8, 16, 24, 32)]
+    vertices = [f"pendulum N={N} {kind}" for kind in ("reduced", "full") for N in range(2, 7)]
+    return orders, vertices
+
+
+def order_of(config: str) -> int:
+    return int(config.split("n=")[1]) if config.startswith("random") else 4
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--max-order", type=int, default=6, help="largest Taylor order N (default 6)")
-    parser.add_argument("--full-max-order", type=int, default=6,
-                        help="largest N for the full box (2^N vertices; default 6)")
-    parser.add_argument("--plant-orders", default="4,8,16", help="random plant orders (default 4,8,16)")
-    parser.add_argument("--repeats", type=int, default=1, help="runs per design; the fastest is shown")
-    parser.add_argument("--cli-runs", type=int, default=5, help="runs of `lpvgen design` end to end")
-    parser.add_argument("--blas-threads", default="1",
-                        help="OPENBLAS_NUM_THREADS for the sweeps (default 1; 'keep': leave the environment)")
+    parser.add_argument("--child", help=argparse.SUPPRESS)
+    parser.add_argument("--compare-sdp", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--before", type=Path, help="an older lpvgen tree to run side by side")
+    parser.add_argument("--before-max-order", type=int, default=16,
+                        help="largest plant order run with --before (its SDP reconstruction is slow)")
+    parser.add_argument("--sdp-max-order", type=int, default=16,
+                        help="largest plant order where the SDP reconstruction is compared (default 16)")
+    parser.add_argument("--runs", type=int, default=5, help="runs of each CLI command (the fastest is shown)")
+    parser.add_argument("--quick", action="store_true", help="a few small configurations only")
     args = parser.parse_args(argv)
-    if args.blas_threads != "keep" and os.environ.get("OPENBLAS_NUM_THREADS") != args.blas_threads:
-        os.environ["OPENBLAS_NUM_THREADS"] = args.blas_threads  # before numpy loads OpenBLAS: re-exec
-        os.execv(sys.executable, [sys.executable, __file__, *(sys.argv[1:] if argv is None else argv)])
     logging.basicConfig(level=logging.ERROR)
-    folder = scratch_folder("design-cost")
+    if args.child:
+        print(json.dumps(run_child(args.child, args.compare_sdp)))
+        return 0
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the CLI sets it; inherited by children
+    trees = {"after": ROOT}
+    if args.before is not None:
+        trees = {"before": args.before.resolve(), "after": ROOT}
+    folder = Path(tempfile.mkdtemp(prefix="lpvgen-design-cost-"))
     print(machine_summary(), file=sys.stderr)
-
-    print("end to end ...", file=sys.stderr, flush=True)
-    walls, walls_one_thread = [], []
-    for _ in range(args.cli_runs):  # interleaved, so that both see the same load
-        walls += cli_wall_times(1, folder)
-        walls_one_thread += cli_wall_times(1, folder, {"OPENBLAS_NUM_THREADS": "1"})
-    start = interpreter_start(5)
-    imports = import_breakdown()
-    stages = (*fresh_process_stages(), fresh_process_stages({"OPENBLAS_NUM_THREADS": "1"})[0])
-    scenarios = import_scenarios(3)
-    periods = certificate_periods_sweep([25, 50, 100, 200])
-    print("pendulum sweep ...", file=sys.stderr, flush=True)
-    pendulum = pendulum_sweep(args.max_order, args.full_max_order, args.repeats)
-    print("plant sweep ...", file=sys.stderr, flush=True)
-    plants = plant_sweep([int(n) for n in args.plant_orders.split(",") if n], args.repeats)
+    print(f"scratch folder {folder}", file=sys.stderr)
+    print("CLI rows ...", file=sys.stderr, flush=True)
+    cli, facts = cli_rows(trees, args.runs, folder)
+    orders, vertices = configurations(args.quick)
+    results = []
+    for config in orders + vertices:
+        for label, tree in trees.items():
+            if label == "before" and order_of(config) > args.before_max_order:
+                continue
+            compare = label == "after" and order_of(config) <= args.sdp_max_order
+            start = time.perf_counter()
+            result = design_in_child(config, tree, compare)
+            result["label"] = label
+            results.append(result)
+            print(f"  {config} ({label}): {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
 
     print(machine_summary())
-    print(f"sweeps with OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', '(unset)')}\n")
-    print_end_to_end(walls, walls_one_thread, start, imports, scenarios, stages, periods)
-    print_pendulum(pendulum, args.max_order, args.full_max_order)
-    print_plants(plants)
+    print(f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}; trees: "
+          + ", ".join(f"{k} = {v}" for k, v in trees.items()) + "\n")
+    target_headers = ["measure", "wall (s)", "CPU (s)", "peak MB", "load", "measured alongside", "target",
+                      "met"]
+    print(table(target_headers, cli + target_rows(results),
+                "Targets (min of the CLI runs; one run per design)"))
+    print(table(["tree", "config", "r", "n aug", "spec+augment", "presolve", "gamma", "backoff",
+                 "synth. other", "reconstruct", "certificate", "total", "solver", "solver share", "CPU",
+                 "process wall", "peak MB", "load"], stage_rows(results),
+                "Stages (s, in the child process, imports excluded; process wall includes them)"))
+    print(table(["config", "r", "explicit (s)", "SDP (s)", "of it solver", "SDP / explicit", "vertices",
+                 "γ_certified explicit", "γ_certified SDP", "relative", "explicit certified",
+                 "SDP certified"], comparison_rows([r for r in results if r["label"] == "after"]),
+                "Reconstruction: explicit (e) or SDP fallback (s) per vertex, against the SDP everywhere"))
+    after = [r for r in results if r["label"] == "after"]
+    for title, group in (("plant order (reduced N = 2)", orders), ("vertices (pendulum)", vertices)):
+        chosen = [r for r in after if r["config"] in group]
+        print(table(["config", "n aug", "r", "wall (s)", "CPU (s)", "solver (s)", "wall − solver",
+                     "wall / first", "solver / first", "(wall − solver) / first", "peak MB", "γ_opt",
+                     "γ_certified", "certified", "load"], scaling_rows(chosen), f"Scaling over {title}"))
+    print(json.dumps({"cli": facts}, indent=1), file=sys.stderr)
     return 0
 
 

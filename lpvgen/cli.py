@@ -6,8 +6,14 @@ Every expected error becomes one line on stderr, without a traceback.
 
 import argparse
 import logging
+import os
 import sys
 from collections.abc import Callable, Sequence
+
+# Every matrix of a design is small (< 200 × 200): OpenBLAS threads only cost time, and on a busy
+# machine a descheduled thread stalls each call (docs/benchmarks.md). Set before numpy loads; the
+# user's own setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from . import __version__
 from .errors import LpvgenError

@@ -173,17 +173,29 @@ class StagedDesign:
         return self.presolve_solver + self.gamma_solver + self.backoff_solver + self.reconstruct_solver
 
 
-def run_design_stages(text: str, origin: str = "<benchmark>") -> StagedDesign:
-    """Run the design pipeline of :func:`lpvgen.design.design` stage by stage, timing each.
+@dataclass
+class TimedSynthesis:
+    """Spec, augmented plant and LMI solution of one design, with the clock readings around them."""
 
-    It calls the same library functions in the same order with the spec's primary solver (no
-    fallback), and returns the times even when the certificate fails (``certified`` False).
-    """
+    spec: object
+    augmented: object
+    solution: object
+    times: tuple[float, float, float, float]  # perf_counter before spec, after spec, augment, synthesis
+    cpu_start: float
+
+    def lyapunov(self):
+        """The certificate's view of the solution's Lyapunov pair."""
+        from lpvgen.verify import LyapunovData
+
+        dp = self.solution.delta_plant
+        return LyapunovData(dp.h_scale, dp.transform, self.solution.R_hat, self.solution.S_hat)
+
+
+def timed_synthesis(text: str, origin: str = "<benchmark>") -> TimedSynthesis:
+    """Parse, augment and solve the LMIs as :func:`lpvgen.design.design` does (primary solver)."""
     from lpvgen.augment import build_augmented_plant
     from lpvgen.lmi import LmiOptions, synthesise
-    from lpvgen.reconstruct import implemented_controller, reconstruct
     from lpvgen.spec import parse_spec
-    from lpvgen.verify import LyapunovData, certify
 
     cpu0 = time.process_time()
     t0 = time.perf_counter()
@@ -193,13 +205,25 @@ def run_design_stages(text: str, origin: str = "<benchmark>") -> StagedDesign:
     t2 = time.perf_counter()
     options = LmiOptions(bound=spec.synthesis.lyapunov_bound, backoff=spec.synthesis.backoff)
     solution = synthesise(augmented, (spec.synthesis.solver,), options, spec.synthesis.time_limit)
-    t3 = time.perf_counter()
+    return TimedSynthesis(spec, augmented, solution, (t0, t1, t2, time.perf_counter()), cpu0)
+
+
+def run_design_stages(text: str, origin: str = "<benchmark>") -> StagedDesign:
+    """Run the design pipeline of :func:`lpvgen.design.design` stage by stage, timing each.
+
+    It calls the same library functions in the same order with the spec's primary solver (no
+    fallback), and returns the times even when the certificate fails (``certified`` False).
+    """
+    from lpvgen.reconstruct import implemented_controller, reconstruct
+    from lpvgen.verify import certify
+
+    run = timed_synthesis(text, origin)
+    spec, augmented, solution, cpu0 = run.spec, run.augmented, run.solution, run.cpu_start
+    t0, t1, t2, t3 = run.times
     recon = reconstruct(solution, time_limit=spec.synthesis.time_limit)
     t4 = time.perf_counter()
     implemented = implemented_controller(recon.vertex_controllers, augmented)
-    lyapunov = LyapunovData(solution.delta_plant.h_scale, solution.delta_plant.transform,
-                            solution.R_hat, solution.S_hat)
-    cert = certify(augmented, recon.vertex_controllers, implemented, lyapunov, max(recon.vertex_gammas),
+    cert = certify(augmented, recon.vertex_controllers, implemented, run.lyapunov(), max(recon.vertex_gammas),
                    spec.synthesis.certificate_periods)
     t5 = time.perf_counter()
 

@@ -38,7 +38,15 @@ import tempfile
 import time
 from pathlib import Path
 
-from common import PENDULUM_SPEC, ROOT, machine_summary, pendulum_spec_text, random_plant_spec_text, table
+from common import (
+    PENDULUM_SPEC,
+    ROOT,
+    machine_summary,
+    pendulum_spec_text,
+    random_plant_spec_text,
+    table,
+    timed_synthesis,
+)
 
 END_TO_END_TARGET_S = 1.0
 SOLVER_FACTOR_TARGET = 2.5
@@ -54,12 +62,15 @@ DESIGN_IMPORTS = ("import lpvgen.cli, lpvgen.commands, lpvgen.commands_analysis,
 
 # ------------------------------------------------------------------------------------ child
 def config_text(config: str) -> str:
-    """Spec text of a configuration name: ``pendulum N=<N> <reduced|full>`` or ``random n=<n>``."""
-    kind, rest = config.split(" ", 1)
-    if kind == "pendulum":
-        order, polytope = rest.split(" ")
-        return pendulum_spec_text(int(order.split("=")[1]), polytope)
-    return random_plant_spec_text(int(rest.split("=")[1]))
+    """Spec text of a configuration name: ``pendulum N=<N> <reduced|full> [beta=<β>]`` or
+    ``random n=<n>``."""
+    kind, *words = config.split(" ")
+    if kind != "pendulum":
+        return random_plant_spec_text(int(words[0].split("=")[1]))
+    text = pendulum_spec_text(int(words[0].split("=")[1]), words[1])
+    if len(words) > 2:
+        text = text.replace("[synthesis]\n", f"[synthesis]\nbackoff = {float(words[2].split('=')[1])!r}\n")
+    return text
 
 
 def run_child(config: str, compare_sdp: bool) -> dict:
@@ -69,23 +80,13 @@ def run_child(config: str, compare_sdp: bool) -> dict:
 
     import cvxpy  # noqa: F401  (imported before the clock starts: imports are measured apart)
 
-    from lpvgen.augment import build_augmented_plant
-    from lpvgen.lmi import LmiOptions, synthesise
     from lpvgen.reconstruct import implemented_controller, reconstruct
-    from lpvgen.spec import parse_spec
-    from lpvgen.verify import LyapunovData, certify
+    from lpvgen.verify import certify
 
     has_methods = "method" in inspect.signature(reconstruct).parameters  # False on an older tree
-    cpu0, t0 = time.process_time(), time.perf_counter()
-    spec = parse_spec(config_text(config), config)
-    t1 = time.perf_counter()
-    augmented = build_augmented_plant(spec)
-    t2 = time.perf_counter()
-    options = LmiOptions(bound=spec.synthesis.lyapunov_bound, backoff=spec.synthesis.backoff)
-    solution = synthesise(augmented, (spec.synthesis.solver,), options, spec.synthesis.time_limit)
-    t3 = time.perf_counter()
-    lyapunov = LyapunovData(solution.delta_plant.h_scale, solution.delta_plant.transform,
-                            solution.R_hat, solution.S_hat)
+    run = timed_synthesis(config_text(config), config)
+    spec, augmented, solution, lyapunov = run.spec, run.augmented, run.solution, run.lyapunov()
+    t0, t1, t2, t3 = run.times
 
     def reconstruct_and_certify(method: str | None) -> dict:
         start = time.perf_counter()
@@ -102,7 +103,7 @@ def run_child(config: str, compare_sdp: bool) -> dict:
 
     default = reconstruct_and_certify("explicit" if has_methods else None)
     wall = time.perf_counter() - t0
-    cpu = time.process_time() - cpu0
+    cpu = time.process_time() - run.cpu_start
     peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     sdp = reconstruct_and_certify("sdp") if compare_sdp and has_methods else None
 
@@ -223,6 +224,12 @@ def cli_rows(trees: dict[str, Path], runs: int, folder: Path) -> tuple[list, dic
     return rows, facts
 
 
+def failed_rows(results: list[dict]) -> list:
+    """Designs that raised: wall, CPU and memory until the error, and the error."""
+    return [[r["label"], r["config"], f"{r['wall']:.1f}", f"{r['cpu']:.1f}", f"{r['process_peak_mb']:.0f}",
+             f"{r['load']:.1f}", r["error"]] for r in results if "error" in r]
+
+
 def stage_rows(results: list[dict]) -> list:
     rows = []
     for r in results:
@@ -276,14 +283,35 @@ def target_rows(results: list[dict]) -> list:
         target = DESIGN_TARGETS.get(r["config"])
         if target is None or r["label"] != "after":
             continue
+        if "error" in r:
+            rows.append([f"design {r['config']}", f"{r['process_wall']:.2f}", f"{r['process_cpu']:.2f}",
+                         f"{r['process_peak_mb']:.0f}", f"{r['load']:.1f}", f"failed: {r['error'][:60]}",
+                         f"≤ {target}", False])
+            continue
         solver = r["lmi_solver"] + r["default"]["reconstruct_solver"]
         rows.append([f"design {r['config']}", f"{r['process_wall']:.2f}", f"{r['process_cpu']:.2f}",
                      f"{r['process_peak_mb']:.0f}", f"{r['load']:.1f}",
                      f"solver {solver:.2f} (in-process wall {r['wall']:.2f})", f"≤ {target}",
                      r["process_wall"] <= target and r["default"]["certified"]])
-    peak = max(r["process_peak_mb"] for r in results if r["label"] == "after")
+    peak = max(r["process_peak_mb"] for r in results if r["label"] == "after" and "error" not in r)
     rows.append(["peak memory of any design above (after)", "", "", f"{peak:.0f}", "", "MB",
                  f"< {MEMORY_TARGET_MB:.0f} MB", peak < MEMORY_TARGET_MB])
+    return rows
+
+
+#: The configurations of the README's γ table and of the β table of docs/synthesis.md.
+GAMMA_TABLE = ("pendulum N=2 full", "pendulum N=2 reduced", "pendulum N=4 full", "pendulum N=4 reduced",
+               *(f"pendulum N=2 reduced beta={b}" for b in (0.001, 0.003, 0.03, 0.1)))
+
+
+def gamma_table_rows(results: list[dict]) -> list:
+    rows = []
+    for r in results:
+        e, s = r["default"], r["sdp"]
+        rows.append([r["config"], f"{r['gamma_opt']:.7g}", f"{e['gamma_certified']:.10g}",
+                     f"{s['gamma_certified']:.10g}",
+                     f"{e['gamma_certified'] / s['gamma_certified'] - 1:+.1e}",
+                     "".join("e" if m == "explicit" else "s" for m in e["methods"]), e["certified"]])
     return rows
 
 
@@ -311,12 +339,29 @@ def main(argv: list[str] | None = None) -> int:
                         help="largest plant order where the SDP reconstruction is compared (default 16)")
     parser.add_argument("--runs", type=int, default=5, help="runs of each CLI command (the fastest is shown)")
     parser.add_argument("--quick", action="store_true", help="a few small configurations only")
+    parser.add_argument("--gamma-table", action="store_true",
+                        help="only γ_certified, explicit against SDP, of the documented γ tables")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.ERROR)
     if args.child:
-        print(json.dumps(run_child(args.child, args.compare_sdp)))
+        start, cpu = time.perf_counter(), time.process_time()
+        try:
+            result = run_child(args.child, args.compare_sdp)
+        except Exception as error:  # noqa: BLE001 - a failed design is a row of the tables, not a crash
+            import resource
+
+            result = {"config": args.child, "error": f"{type(error).__name__}: {error}"[:300],
+                      "wall": time.perf_counter() - start, "cpu": time.process_time() - cpu,
+                      "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
+        print(json.dumps(result))
         return 0
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the CLI sets it; inherited by children
+    if args.gamma_table:
+        results = [design_in_child(config, ROOT, True) for config in GAMMA_TABLE]
+        print(table(["config", "γ_opt", "γ_certified explicit", "γ_certified SDP", "relative", "vertices",
+                     "certified"], gamma_table_rows(results),
+                    "γ of the README and docs/synthesis.md tables: explicit reconstruction against the SDP"))
+        return 0
     trees = {"after": ROOT}
     if args.before is not None:
         trees = {"before": args.before.resolve(), "after": ROOT}
@@ -338,12 +383,14 @@ def main(argv: list[str] | None = None) -> int:
             results.append(result)
             print(f"  {config} ({label}): {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
 
+    failed = [r for r in results if "error" in r]
+    results = [r for r in results if "error" not in r]
     print(machine_summary())
     print(f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}; trees: "
           + ", ".join(f"{k} = {v}" for k, v in trees.items()) + "\n")
     target_headers = ["measure", "wall (s)", "CPU (s)", "peak MB", "load", "measured alongside", "target",
                       "met"]
-    print(table(target_headers, cli + target_rows(results),
+    print(table(target_headers, cli + target_rows(results + failed),
                 "Targets (min of the CLI runs; one run per design)"))
     print(table(["tree", "config", "r", "n aug", "spec+augment", "presolve", "gamma", "backoff",
                  "synth. other", "reconstruct", "certificate", "total", "solver", "solver share", "CPU",
@@ -353,6 +400,9 @@ def main(argv: list[str] | None = None) -> int:
                  "γ_certified explicit", "γ_certified SDP", "relative", "explicit certified",
                  "SDP certified"], comparison_rows([r for r in results if r["label"] == "after"]),
                 "Reconstruction: explicit (e) or SDP fallback (s) per vertex, against the SDP everywhere"))
+    if failed:
+        print(table(["tree", "config", "wall (s)", "CPU (s)", "peak MB", "load", "error"],
+                    failed_rows(failed), "Designs that failed"))
     after = [r for r in results if r["label"] == "after"]
     for title, group in (("plant order (reduced N = 2)", orders), ("vertices (pendulum)", vertices)):
         chosen = [r for r in after if r["config"] in group]

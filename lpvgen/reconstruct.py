@@ -82,8 +82,9 @@ def _cov_lmi(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], At, Bt, Ct, 
 
 
 #: Relative steps above γ_backoff at which the explicit controller is tried, smallest first. At
-#: γ_backoff itself the projections are only semi-definite (it is their threshold).
-EXPLICIT_GAMMA_STEPS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
+#: γ_backoff itself the projections are only semi-definite (it is their threshold). A failed step
+#: costs one QR and two Cholesky factorisations of the (4n + m_w + p_z)-square LMI.
+EXPLICIT_GAMMA_STEPS = (1e-8, 3e-8, 1e-7, 3e-7, 1e-6, 3e-6, 1e-5, 3e-5, 1e-4, 1e-3, 1e-2)
 #: Margin on the Jacobi-scaled eigenvalues when an explicit controller is checked.
 EXPLICIT_CHECK_MARGIN = 1e-9
 

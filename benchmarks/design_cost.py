@@ -124,8 +124,13 @@ def run_child(config: str, compare_sdp: bool) -> dict:
 
 # ----------------------------------------------------------------------------------- parent
 def run_process(command: list[str], tree: Path, cwd: Path | None = None) -> tuple[float, float, float, str]:
-    """(wall s, CPU s, peak MB, stdout) of ``command`` with ``tree`` first on PYTHONPATH."""
+    """(wall s, CPU s, peak MB, stdout) of ``command`` with ``tree`` first on PYTHONPATH.
+
+    It runs in ``cwd``, by default the temporary folder: ``python -c`` puts the working folder
+    first on sys.path, and the repository root would shadow ``tree``.
+    """
     env = {**os.environ, "PYTHONPATH": str(tree)}
+    cwd = cwd or Path(tempfile.gettempdir())
     start = time.perf_counter()
     with tempfile.TemporaryFile() as out:
         process = subprocess.Popen(command, env=env, cwd=cwd, stdout=out, stderr=subprocess.PIPE)
@@ -320,8 +325,12 @@ def configurations(quick: bool) -> tuple[list[str], list[str]]:
     if quick:
         return ["random n=4", "random n=8"], ["pendulum N=2 reduced", "pendulum N=4 full"]
     orders = [f"random n={n}" for n in (4, 8, 16, 24, 32)]
-    vertices = [f"pendulum N={N} {kind}" for kind in ("reduced", "full") for N in range(2, 7)]
+    vertices = [f"pendulum N={N} reduced" for N in (2, 4, 6)] + [f"pendulum N={N} full" for N in range(2, 7)]
     return orders, vertices
+
+
+#: The pendulum configurations also run with ``--before`` (the targets' rows).
+BEFORE_PENDULUM = ("pendulum N=2 reduced", "pendulum N=4 full", "pendulum N=6 full")
 
 
 def order_of(config: str) -> int:
@@ -337,7 +346,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="largest plant order run with --before (its SDP reconstruction is slow)")
     parser.add_argument("--sdp-max-order", type=int, default=16,
                         help="largest plant order where the SDP reconstruction is compared (default 16)")
-    parser.add_argument("--runs", type=int, default=5, help="runs of each CLI command (the fastest is shown)")
+    parser.add_argument("--runs", type=int, default=3, help="runs of each CLI command (the fastest is shown)")
     parser.add_argument("--quick", action="store_true", help="a few small configurations only")
     parser.add_argument("--gamma-table", action="store_true",
                         help="only γ_certified, explicit against SDP, of the documented γ tables")
@@ -374,7 +383,8 @@ def main(argv: list[str] | None = None) -> int:
     results = []
     for config in orders + vertices:
         for label, tree in trees.items():
-            if label == "before" and order_of(config) > args.before_max_order:
+            if label == "before" and (order_of(config) > args.before_max_order or (
+                    config.startswith("pendulum") and config not in BEFORE_PENDULUM)):
                 continue
             compare = label == "after" and order_of(config) <= args.sdp_max_order
             start = time.perf_counter()

@@ -77,11 +77,14 @@ def _emit_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--precision", choices=["double", "single"], default="double",
                         help="C floating-point type (default: double)")
     parser.add_argument("--prefix", help="C identifier prefix (default: the spec's name)")
+    parser.add_argument("--force", action="store_true",
+                        help="write into a folder that holds other files and no lpvgen-manifest.json "
+                             "(they are left alone; lpvgen never replaces a file it did not write)")
 
 
 @command("emit", "emit the controller as C99 sources (tables, α(h), runtime, CMake, example)", _emit_args)
 def run_emit(args: argparse.Namespace) -> int:
-    """``lpvgen emit --target c (SPEC|DESIGN) [-o DIR] [--precision ...] [--prefix ...]``."""
+    """``lpvgen emit --target c (SPEC|DESIGN) [-o DIR] [--precision ...] [--prefix ...] [--force]``."""
     from .emit import emit
 
     prefix = args.prefix
@@ -89,7 +92,7 @@ def run_emit(args: argparse.Namespace) -> int:
         raise SpecError("--prefix: must not be empty")
     loaded = _load_design_or_spec(args.source)
     outdir = Path(args.output) if args.output else Path("build") / (prefix or loaded.name)
-    emit(loaded, outdir, target=args.target, precision=args.precision, prefix=prefix)
+    emit(loaded, outdir, target=args.target, precision=args.precision, prefix=prefix, force=args.force)
     print(f"{loaded.name}: wrote {args.target.upper()} ({args.precision}) to {outdir}")
     return 0
 

@@ -7,28 +7,27 @@ A design that fails its certificate is never returned: :class:`NotCertifiedError
 import hashlib
 import json
 import logging
-import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from . import __version__
 from .augment import AugmentedPlant, build_augmented_plant
-from .controller import LPVController, VertexMatrices
-from .errors import InfeasibleError, NotCertifiedError, SpecError
+from .controller import LPVController
+from .errors import InfeasibleError, NotCertifiedError
 from .lmi import LmiOptions, synthesise
+from .outputs import write_text_atomic
 from .polytope import Polytope
 from .reconstruct import balanced_realisation, implemented_controller, reconstruct
-from .spec import Spec, parse_spec
+from .spec import Spec
 from .verify import Certificate, LyapunovData, certify
 
 log = logging.getLogger(__name__)
 
 #: Version of the design.json format.
 FORMAT_VERSION = 1
+#: Largest design.json read (a full box of order 10 with a 20-state controller is ~40 MB).
+MAX_DESIGN_BYTES = 128 * 1024 * 1024
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,17 +78,17 @@ class Design:
 
     # ------------------------------------------------------------------------------ artifact
     def to_dict(self) -> dict:
-        """The JSON-ready content of ``design.json``."""
-        poly = self.polytope
-        return {
+        """The JSON-ready content of ``design.json``, with its ``integrity`` hash last.
+
+        The period range, Taylor order and polytope are not stored: they are read from the
+        embedded spec, their one source (:meth:`loads` rebuilds the polytope from it).
+        """
+        data = {
             "format": FORMAT_VERSION,
             "lpvgen_version": self.lpvgen_version,
             "name": self.name,
             "spec": self.spec.source,
             "spec_sha256": self.spec.sha256,
-            "sampling": {"h_min": poly.h_min, "h_max": poly.h_max, "h0": poly.h0,
-                         "taylor_order": poly.order, "polytope": poly.kind},
-            "vertices": poly.vertices.tolist(),
             "controller": _controller_dict(self.controller),
             "synthesis_controller": _controller_dict(self.synthesis_controller),
             "gamma": dict(self.gamma),
@@ -99,77 +98,53 @@ class Design:
             "certificate": self.certificate,
             "timings": self.timings,
         }
+        data["integrity"] = integrity_hash(json.loads(json.dumps(data, allow_nan=True)))
+        return data
 
     def dumps(self) -> str:
         """``design.json`` as text: floats by ``repr``, key order fixed, so it is deterministic."""
         return json.dumps(self.to_dict(), indent=1, allow_nan=True) + "\n"
 
     def save(self, path: str | Path) -> Path:
-        """Write ``design.json`` atomically (temporary file, then rename)."""
-        return write_atomically(Path(path), self.dumps())
+        """Write ``design.json`` atomically, mode by umask (:func:`lpvgen.outputs.write_text_atomic`)."""
+        return write_text_atomic(path, self.dumps())
 
     @classmethod
     def loads(cls, text: str, origin: str = "design.json") -> "Design":
-        """Read a design from its JSON text, checking the format, the spec and its hash."""
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as error:
-            raise SpecError(f"{origin}: not valid JSON ({error.msg} at line {error.lineno}); "
-                            "re-run `lpvgen design`") from None
-        if not isinstance(data, dict):
-            raise SpecError(f"{origin}: not a design file (expected a JSON object)")
-        version = data.get("format")
-        if version != FORMAT_VERSION:
-            raise SpecError(f"{origin}: format {version!r} is not supported (this lpvgen reads format "
-                            f"{FORMAT_VERSION}); re-run `lpvgen design` on its spec")
-        try:
-            source = data["spec"]
-            digest = hashlib.sha256(source.encode("utf-8")).hexdigest()
-            if digest != data["spec_sha256"]:
-                raise SpecError(f"{origin}: spec_sha256 does not match the embedded spec (the file was "
-                                "edited); re-run `lpvgen design`")
-            spec = parse_spec(source, f"{origin}:spec")
-            sampling = data["sampling"]
-            polytope = Polytope.build(sampling["polytope"], int(sampling["taylor_order"]),
-                                      float(sampling["h_min"]), float(sampling["h_max"]),
-                                      float(sampling["h0"]))
-            if not np.array_equal(polytope.vertices, np.array(data["vertices"], dtype=float)):
-                raise SpecError(f"{origin}: vertices do not match the sampling section")
-            lyap = data["lyapunov"]
-            return cls(
-                spec=spec,
-                controller=_controller_from(data["controller"], polytope, origin, "controller"),
-                synthesis_controller=_controller_from(data["synthesis_controller"], polytope, origin,
-                                                      "synthesis_controller"),
-                gamma={k: float(v) for k, v in data["gamma"].items()},
-                lyapunov=LyapunovData(float(lyap["h_scale"]), np.array(lyap["transform"], dtype=float),
-                                      np.array(lyap["R_hat"], dtype=float),
-                                      np.array(lyap["S_hat"], dtype=float)),
-                solver=data["solver"], certificate=data["certificate"],
-                timings=data.get("timings", {}), lpvgen_version=data.get("lpvgen_version", "?"),
-            )
-        except SpecError:
-            raise
-        except (KeyError, TypeError, ValueError, AttributeError) as error:
-            raise SpecError(f"{origin}: corrupt design file ({type(error).__name__}: {error}); "
-                            "re-run `lpvgen design`") from None
+        """Read a design from its JSON text, checking every field where it is read.
+
+        The integrity hash and the spec's sha256 must match (an edited file is refused), the
+        polytope and period range come from the embedded spec, and every number, shape and name
+        is range-checked against the spec's augmented plant, so that a hand-made file gives one
+        :class:`SpecError` naming the field, never a traceback.
+
+        Raises
+        ------
+        SpecError
+            On anything that is not a design file this lpvgen wrote.
+        """
+        from .design_file import read_design
+
+        return read_design(cls, text, origin)
 
     @classmethod
     def load(cls, path: str | Path) -> "Design":
-        """Read ``design.json`` from ``path``."""
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise SpecError(f"{path}: no such design file") from None
-        except (OSError, UnicodeDecodeError) as error:
-            raise SpecError(f"{path}: cannot read the design ({error})") from None
-        return cls.loads(text, str(path))
+        """Read ``design.json`` from ``path`` (at most :data:`MAX_DESIGN_BYTES`, a regular file)."""
+        from .design_file import read_capped
+
+        return cls.loads(read_capped(Path(path), MAX_DESIGN_BYTES, "design"), str(path))
 
     def __eq__(self, other: object) -> bool:
         return isinstance(other, Design) and self.dumps() == other.dumps()
 
     __hash__ = None  # type: ignore[assignment]
+
+
+def integrity_hash(data: dict) -> str:
+    """sha256 of everything in ``data`` but ``integrity``, as canonical JSON (sorted keys, no spaces)."""
+    body = {key: value for key, value in data.items() if key != "integrity"}
+    canonical = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=True, ensure_ascii=True)
+    return hashlib.sha256(canonical.encode("ascii")).hexdigest()
 
 
 def _controller_dict(controller: LPVController) -> dict:
@@ -179,39 +154,6 @@ def _controller_dict(controller: LPVController) -> dict:
         "vertices": [{name: getattr(v, name).tolist() for name in ("A", "B", "C", "D")}
                      for v in controller.vertices],
     }
-
-
-def _controller_from(data: dict, polytope: Polytope, origin: str, key: str) -> LPVController:
-    nx, ny, nu = int(data["nx"]), int(data["ny"]), int(data["nu"])
-    vertices = []
-    for i, v in enumerate(data["vertices"]):
-        mats = [np.array(v[name], dtype=float).reshape(shape) for name, shape in
-                (("A", (nx, nx)), ("B", (nx, ny)), ("C", (nu, nx)), ("D", (nu, ny)))]
-        if not all(np.all(np.isfinite(m)) for m in mats):
-            raise SpecError(f"{origin}: {key}.vertices[{i}] has NaN or inf entries; re-run `lpvgen design`")
-        vertices.append(VertexMatrices(*mats))
-    if len(vertices) != polytope.num_vertices:
-        raise SpecError(f"{origin}: {key} has {len(vertices)} vertices, the polytope {polytope.num_vertices}")
-    return LPVController(polytope, tuple(vertices), tuple(data["inputs"]), tuple(data["outputs"]))
-
-
-def write_atomically(path: Path, text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise SpecError(f"{path}: the folder {folder} does not exist; create it or choose another -o")
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    except OSError as error:
-        raise SpecError(f"{path}: cannot write here ({error.strerror}); choose another -o") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except OSError as error:
-        Path(tmp).unlink(missing_ok=True)
-        raise SpecError(f"{path}: cannot write ({error.strerror}); choose another -o") from None
-    return path
 
 
 def _solver_order(spec: Spec) -> tuple[str, ...]:

@@ -108,6 +108,17 @@ class Polytope:
                    vertices=vertices)
 
     @property
+    def power_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Smallest and largest value of δ^j over the period range, j = 1..N (the box of eq. 14).
+
+        Returns
+        -------
+        lower, upper : ndarray, shape (N,)
+            With ``δ = h - h0``; ``lower[j-1] = 0`` for even j when ``h0`` is inside the range.
+        """
+        return _power_bounds(self.h_min - self.h0, self.h_max - self.h0, self.order)
+
+    @property
     def num_vertices(self) -> int:
         """Number of vertices r."""
         return self.vertices.shape[0]
@@ -149,7 +160,7 @@ class Polytope:
             alpha[:-1] = powers[:-1] - powers[1:]
             alpha[-1] = powers[-1]
             return alpha
-        lower, upper = _power_bounds(self.h_min - self.h0, self.h_max - self.h0, self.order)
+        lower, upper = self.power_bounds
         H = self.parameters(h)
         span = upper - lower
         s = np.where(span > 0.0, (H - lower) / np.where(span > 0.0, span, 1.0), 0.0)

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from .errors import SpecError
+from .identifiers import is_c_identifier, prefix_problem  # noqa: F401  (is_c_identifier: one rule)
 from .signals import Signals
 
 #: Upper bound on the Taylor order: beyond it δ_max^N underflows the LMI scaling and the full box
@@ -250,20 +251,6 @@ class Spec:
 
 
 # -------------------------------------------------------------------------------------- loaders
-def is_c_identifier(name: str) -> bool:
-    """Whether ``name`` is a valid C identifier (not a keyword, not reserved ``_X``/``__``)."""
-    import re
-
-    c_keywords = {
-        "auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else",
-        "enum", "extern", "float", "for", "goto", "if", "inline", "int", "long", "register",
-        "restrict", "return", "short", "signed", "sizeof", "static", "struct", "switch", "typedef",
-        "union", "unsigned", "void", "volatile", "while", "_Bool", "_Complex", "_Imaginary",
-    }
-    return bool(re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", name)) and name not in c_keywords \
-        and "__" not in name
-
-
 def _sampling(table: _Table) -> SamplingSpec:
     h_min = table.number("h_min", positive=True)
     h_max = table.number("h_max", positive=True)
@@ -439,9 +426,8 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
         raise SpecError(f"{origin}: not valid TOML ({error}); fix the syntax") from None
     top = _Table(data, "")
     name = top.string("name")
-    if not is_c_identifier(name):
-        raise SpecError(f"name = {name!r}: must be a C identifier (letters, digits, _; not starting with a "
-                        "digit or _, no '__', not a C keyword), it prefixes the generated C")
+    if (problem := prefix_problem(name)) is not None:
+        raise SpecError(f"name = {name!r}: {problem}; it prefixes the generated C")
     sampling = _sampling(top.table("sampling", required=True))
     problem_table = top.table("problem", required=True)
     kind = problem_table.string("kind", "tracking", ("tracking", "general"))

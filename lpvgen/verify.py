@@ -130,6 +130,51 @@ def _implemented_loop(augmented: AugmentedPlant, K: VertexMatrices, A_d: np.ndar
                      [K.B @ plant.Cy, K.A + K.B @ plant.Dyu @ K.C]])
 
 
+def certificate_periods(augmented: AugmentedPlant, num_periods: int) -> np.ndarray:
+    """The grid of h of the exact-plant checks: ``num_periods`` (>= 2) points over [h_min, h_max]."""
+    return np.linspace(augmented.polytope.h_min, augmented.polytope.h_max, max(num_periods, 2))
+
+
+def _exact_loops(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
+                 implemented: tuple[VertexMatrices, ...], h: float):
+    """At period h: K(α(h)), the weighted loop with the exact ZOH plant, the implemented loop's A."""
+    alpha = augmented.polytope.coordinates(h)
+    K = _blend(raw, alpha)
+    plant = augmented.continuous
+    A_d, B_d = zoh(plant.A, np.hstack([plant.Bw, plant.Bu]), h)  # once per period, for both loops
+    exact = closed_loop(augmented.interconnect_discrete(A_d, B_d), K)
+    impl_loop = _implemented_loop(augmented, _blend(implemented, alpha), A_d, B_d[:, plant.Bw.shape[1]:])
+    return K, exact, impl_loop
+
+
+def grid_spectral_radii(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
+                        implemented: tuple[VertexMatrices, ...],
+                        num_periods: int = 200) -> tuple[float, float]:
+    """The cheap part of the certificate: closed-loop spectral radii with the exact ZOH plant.
+
+    Parameters
+    ----------
+    augmented : AugmentedPlant
+        The polytopic augmented plant (its polytope gives the period range).
+    raw, implemented : tuple of VertexMatrices
+        The synthesis controllers K_i and the implemented controllers (K then the input filter).
+    num_periods : int
+        Size of the grid of h (:func:`certificate_periods`).
+
+    Returns
+    -------
+    weighted, implemented : float
+        Largest spectral radius over the grid of the weighted loop with K and of the implemented
+        loop (plant + K + filter); both must be < 1.
+    """
+    weighted = implemented_radius = 0.0
+    for h in certificate_periods(augmented, num_periods):
+        _, exact, impl_loop = _exact_loops(augmented, raw, implemented, h)
+        weighted = max(weighted, _spectral_radius(exact[0]))
+        implemented_radius = max(implemented_radius, _spectral_radius(impl_loop))
+    return weighted, implemented_radius
+
+
 def certify(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
             implemented: tuple[VertexMatrices, ...], lyapunov: LyapunovData, gamma_claimed: float,
             num_periods: int = 200, excess_tolerance: float = 1e-3) -> Certificate:
@@ -183,19 +228,12 @@ def certify(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
     elif gamma_cert > gamma_claimed * 1.05:
         failures.append(f"γ_certified = {gamma_cert:.6g} is more than 5 % above the synthesis γ "
                         f"{gamma_claimed:.6g}: the reconstruction lost accuracy")
-    periods = np.linspace(augmented.polytope.h_min, augmented.polytope.h_max, max(num_periods, 2))
+    periods = certificate_periods(augmented, num_periods)
     grid_radius = impl_radius = hinf_exact = hinf_taylor = 0.0
     worst_period = float(periods[0])
-    plant = augmented.continuous
-    mw = plant.Bw.shape[1]
     for k, h in enumerate(periods):
-        alpha = augmented.polytope.coordinates(h)
-        K = _blend(raw, alpha)
-        K_impl = _blend(implemented, alpha)
-        A_d, B_d = zoh(plant.A, np.hstack([plant.Bw, plant.Bu]), h)  # once per period, for both loops
-        exact = closed_loop(augmented.interconnect_discrete(A_d, B_d), K)
+        K, exact, impl_loop = _exact_loops(augmented, raw, implemented, h)
         grid_radius = max(grid_radius, _spectral_radius(exact[0]))
-        impl_loop = _implemented_loop(augmented, K_impl, A_d, B_d[:, mw:])
         impl_radius = max(impl_radius, _spectral_radius(impl_loop))
         if _spectral_radius(exact[0]) < 1.0:
             norm = linf_norm_discrete(*exact, h)

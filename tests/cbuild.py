@@ -12,7 +12,7 @@ The test harness for generated C code, reusable by any test (closed-loop simulat
 :class:`CController` has the reference API of :class:`lpvgen.controller.LPVController`
 (``reset``, ``set_period``, ``output``, ``update``, ``step``, ``state``, ``period``), so a
 simulator can take either. It also exposes what only C has: ``flags``, ``coordinates(h)`` (the
-generated α(h)), ``theta`` (the blended matrix in the C layout [C D; A B]) and ``matrices``.
+generated α(h)), ``theta`` (the blended matrix in the C layout [C D; A - I B]) and ``matrices``.
 
 The module is compiled from the emitted folder exactly as shipped (``{prefix}.c`` and
 ``lpv_runtime.c`` as separate translation units, ``-DLPV_USE_FLOAT`` for single precision).

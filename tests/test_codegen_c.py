@@ -6,6 +6,8 @@ single vertex, two sizes and both precisions. Each emitted folder is compiled on
 cbuild.py) and compared with :class:`lpvgen.controller.LPVController`.
 """
 
+import hashlib
+import json
 import os
 import re
 import shutil
@@ -177,7 +179,11 @@ def test_emitted_folder_holds_the_generated_and_runtime_files(workshop):
     folder = workshop.emitted(CASES[0], "double")
     assert sorted(p.name for p in folder.iterdir()) == sorted(
         [f"{PREFIX}.h", f"{PREFIX}.c", "CMakeLists.txt", "main.c", "README.md", "lpv_runtime.h",
-         "lpv_runtime.c"])
+         "lpv_runtime.c", "lpvgen-manifest.json"])
+    manifest = json.loads((folder / "lpvgen-manifest.json").read_text())
+    assert sorted(manifest["files"]) == sorted(p.name for p in folder.iterdir() if p.name != "lpvgen-manifest.json")
+    for name, digest in manifest["files"].items():
+        assert hashlib.sha256((folder / name).read_bytes()).hexdigest() == digest, name
 
 
 @pytest.mark.parametrize("compiler", ["gcc", "clang"])
@@ -423,29 +429,11 @@ def test_emit_into_read_only_parent_raises_and_leaves_nothing(tmp_path):
         parent.chmod(0o755)
 
 
-def test_failed_write_restores_the_earlier_emit_and_leaves_no_temporary(tmp_path, monkeypatch):
-    outdir = tmp_path / "out"
-    emit_c(synthetic_controller(CASES[0]), outdir, prefix=PREFIX)
-    before = {p.name: p.read_bytes() for p in outdir.iterdir()}
-    real_rename = Path.rename
-
-    def failing_rename(self, target):
-        if self.name == "new":  # the staged folder moving into place
-            raise OSError(28, "No space left on device")
-        return real_rename(self, target)
-
-    monkeypatch.setattr(Path, "rename", failing_rename)
-    with pytest.raises(SpecError, match="cannot be written"):
-        emit_c(synthetic_controller(CASES[1]), outdir, prefix=PREFIX)
-    assert {p.name: p.read_bytes() for p in outdir.iterdir()} == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
-
-
 def test_emit_refuses_to_replace_a_folder_it_did_not_write(tmp_path):
     outdir = tmp_path / "src"
     outdir.mkdir()
     (outdir / "precious.c").write_text("int x;\n")
-    with pytest.raises(SpecError, match="not an earlier lpvgen emit"):
+    with pytest.raises(SpecError, match="holds files lpvgen did not write"):
         emit_c(synthetic_controller(CASES[0]), outdir, prefix=PREFIX)
     assert [p.name for p in outdir.iterdir()] == ["precious.c"]
 

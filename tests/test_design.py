@@ -62,15 +62,16 @@ def test_design_json_round_trips_and_is_deterministic(pendulum_design, tmp_path)
     assert loaded == pendulum_design
     assert loaded.dumps() == path.read_text()
     data = json.loads(path.read_text())
-    for key in ("format", "lpvgen_version", "name", "spec", "spec_sha256", "sampling", "vertices",
-                "controller", "synthesis_controller", "gamma", "solver", "certificate"):
+    for key in ("format", "lpvgen_version", "name", "spec", "spec_sha256", "controller",
+                "synthesis_controller", "gamma", "solver", "certificate", "integrity"):
         assert key in data, key
+    # one source for the period range and the polytope: the embedded spec (issue 16)
+    assert "sampling" not in data and "vertices" not in data
     assert data["format"] == 1
     assert data["controller"]["inputs"] == ["r0", "y0", "y1"] and data["controller"]["outputs"] == ["u0"]
     assert data["controller"]["nx"] == 7  # K (6) + input filter (1)
     assert set(data["gamma"]) >= {"optimal", "certified"}
-    assert data["sampling"] == {"h_min": 0.001, "h_max": 0.003, "h0": 0.001, "taylor_order": 2,
-                                "polytope": "reduced"}
+    assert (loaded.polytope.h_min, loaded.polytope.h_max, loaded.polytope.order) == (0.001, 0.003, 2)
 
 
 def test_implemented_controller_is_strictly_proper_and_matches_k_then_filter(pendulum_design):
@@ -91,7 +92,7 @@ def test_tampered_design_is_rejected(pendulum_design, tmp_path):
     data = json.loads(path.read_text())
     data["spec"] = data["spec"].replace("M_U = 5.0", "M_U = 6.0")
     path.write_text(json.dumps(data))
-    with pytest.raises(SpecError, match="spec_sha256 does not match"):
+    with pytest.raises(SpecError, match="integrity hash does not match"):
         Design.load(path)
 
 

@@ -10,6 +10,7 @@ import pytest
 from conftest import cached_design, pendulum_spec_text, servo_spec_text
 
 from lpvgen.cli import main
+from lpvgen.design import integrity_hash
 
 BASE = pendulum_spec_text()
 
@@ -89,8 +90,10 @@ CASES = [
         'solver = "CLARABEL"', 'solver = "CLARABEL"\nfallback_solvers = []'), 3, "no certified controller"),
     Case("design_corrupt", "emit", None, 2, "not valid JSON", design_edit="truncate"),
     Case("design_unknown_format", "emit", None, 2, "format 7 is not supported", design_edit="format"),
-    Case("design_hash_mismatch", "verify", None, 2, "spec_sha256 does not match the embedded spec", design_edit="hash"),
-    Case("design_missing_field", "emit", None, 2, "corrupt design file", design_edit="drop"),
+    Case("design_hash_mismatch", "verify", None, 2, "integrity hash does not match the content", design_edit="hash"),
+    Case("design_spec_sha_mismatch", "verify", None, 2, "spec_sha256 does not match the embedded spec",
+         design_edit="hash+rehash"),
+    Case("design_missing_field", "emit", None, 2, "lyapunov: missing", design_edit="drop+rehash"),
     Case("emit_bad_prefix", "emit", None, 2, "prefix", extra_args=("--prefix", "9lives")),
     Case("emit_unwritable_folder", "emit", None, 2, "cannot", extra_args=("-o", "{tmp}/a_file/out")),
     Case("design_output_folder_missing", "design", BASE, 2, "does not exist", extra_args=("-o", "{tmp}/no/such/d.json")),
@@ -118,10 +121,12 @@ def _prepare(case: Case, tmp_path, design_json: str):
     data = json.loads(design_json)
     if case.design_edit == "format":
         data["format"] = 7
-    elif case.design_edit == "hash":
+    elif case.design_edit.startswith("hash"):
         data["spec"] = data["spec"].replace("M_U = 5.0", "M_U = 50.0")
-    elif case.design_edit == "drop":
+    elif case.design_edit.startswith("drop"):
         del data["lyapunov"]
+    if case.design_edit.endswith("+rehash"):  # a hand-made file with a correct integrity hash
+        data["integrity"] = integrity_hash(data)
     text = json.dumps(data)
     if case.design_edit == "truncate":
         text = text[: len(text) // 2]

@@ -43,8 +43,10 @@ import numpy as np
 HARNESS = Path(__file__).resolve().parent
 ROOT = HARNESS.parents[1]
 
-#: Compiler flags of the target build (the size benchmark uses the same).
-ARM_FLAGS = ("-std=c99", "-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16", "-Os")
+#: Compiler flags of the target build (the size benchmark uses the same): a release build, so
+#: -DNDEBUG removes the generated code's null-pointer asserts (and -nostdlib needs no assert handler).
+ARM_FLAGS = ("-std=c99", "-DNDEBUG", "-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16",
+             "-Os")
 HARNESS_SOURCES = ("startup.c", "semihosting.c", "main.c")
 LINKER_SCRIPT = HARNESS / "mps2_an386.ld"
 QEMU = ("qemu-system-arm", "-M", "mps2-an386", "-nographic", "-monitor", "none", "-serial", "none",

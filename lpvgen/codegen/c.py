@@ -2,16 +2,15 @@
 
 The pipeline is three small stages: :func:`template_context` turns the controller into plain
 strings (exact C literals, sanitised comments), :func:`render_files` renders ``templates/c/*.j2``
-with it and adds the hand-written ``c_runtime/`` files, and :func:`write_folder` puts the result
-in place atomically. :func:`emit_c` runs the three. The output depends on nothing but the
-arguments: no timestamps, no paths, no dictionary order.
+with it and adds the hand-written ``c_runtime/`` files, and :func:`lpvgen.outputs.write_folder`
+puts the result in place (only lpvgen's own files, listed in a manifest, are ever replaced).
+:func:`emit_c` runs the three. The output depends on nothing but the arguments: no timestamps,
+no paths, no dictionary order.
 """
 
 import logging
 import math
 import re
-import shutil
-import tempfile
 from collections.abc import Callable, Mapping
 from fractions import Fraction
 from pathlib import Path
@@ -22,7 +21,8 @@ import numpy as np
 
 from ..controller import LPVController
 from ..errors import SpecError
-from ..polytope import _power_bounds
+from ..identifiers import prefix_problem
+from ..outputs import write_folder
 from ..resources import data_folder
 
 log = logging.getLogger(__name__)
@@ -41,12 +41,6 @@ TEMPLATES: tuple[tuple[str, str], ...] = (
 #: Hand-written runtime files copied verbatim from ``c_runtime/``.
 RUNTIME_FILES: tuple[str, ...] = ("lpv_runtime.h", "lpv_runtime.c")
 
-#: A file that marks a folder as an earlier emit, which :func:`write_folder` may replace.
-EMIT_MARKER = "lpv_runtime.h"
-
-_IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
-#: Prefixes whose generated names or files would clash with the runtime or the example.
-_RESERVED_PREFIXES = frozenset({"lpv", "lpv_runtime", "main"})
 
 
 # ------------------------------------------------------------------------------------ literals
@@ -121,15 +115,23 @@ def _parenthesised(literal: str) -> str:
 
 
 def _comment(text: Any) -> str:
-    """``text`` on one line, safe inside a C block comment."""
+    """``text`` as one line that is safe inside a C block comment and a Markdown or CMake line.
+
+    Whitespace runs (newlines included) become one space and other unprintable characters ``?``;
+    ``/*`` and ``*/`` get a backslash between their characters (no nested or early end of the
+    comment, no ``-Wcomment``), and so does every ``??`` (no trigraph such as ``??/``, a line
+    splice, under ``-trigraphs`` or C89). A trailing backslash gets a space after it.
+    """
     line = " ".join(str(text).split())
     line = "".join(ch if ch.isprintable() else "?" for ch in line)
-    return line.replace("*/", "*\\/").replace("??", "?\\?")
+    while "/*" in line or "*/" in line or "??" in line:
+        line = line.replace("/*", "/\\*").replace("*/", "*\\/").replace("??", "?\\?")
+    return line + " " if line.endswith("\\") else line
 
 
 # ----------------------------------------------------------------------------------- validation
 def check_prefix(prefix: str) -> str:
-    """Return ``prefix`` if it can name the generated C files and identifiers.
+    """Return ``prefix`` if it can name the generated C files, CMake targets and identifiers.
 
     Parameters
     ----------
@@ -144,19 +146,13 @@ def check_prefix(prefix: str) -> str:
     Raises
     ------
     SpecError
-        If it is not a C identifier starting with a letter, or clashes with a runtime name.
+        If :func:`lpvgen.identifiers.prefix_problem` finds a problem (not a C identifier, a
+        runtime name, a system header, a CMake reserved target, too long).
 
     """
-    if not isinstance(prefix, str) or not _IDENTIFIER.match(prefix):
-        raise SpecError(
-            f"prefix = {prefix!r}: must be a C identifier: a letter, then letters, digits or '_' "
-            "(e.g. \"t_pendulum\"); it names the generated files and functions"
-        )
-    if prefix.lower() in _RESERVED_PREFIXES:
-        raise SpecError(
-            f"prefix = {prefix!r}: clashes with a file or name of the C runtime or the example "
-            f"({', '.join(sorted(_RESERVED_PREFIXES))}); choose another prefix"
-        )
+    problem = prefix_problem(prefix)
+    if problem is not None:
+        raise SpecError(f"prefix = {prefix!r}: {problem}; it names the generated files and functions")
     return prefix
 
 
@@ -200,7 +196,7 @@ def _coordinate_context(controller: LPVController, lit: Callable[[float, str], s
             "delta_max_repr": repr(delta_max),
             "inv_delta_max": lit(1.0 / delta_max, "1/delta_max"),
         }
-    lower, upper = _power_bounds(poly.h_min - poly.h0, poly.h_max - poly.h0, poly.order)
+    lower, upper = poly.power_bounds
     coordinates = []
     for j in range(1, poly.order + 1):
         low, high = float(lower[j - 1]), float(upper[j - 1])
@@ -351,80 +347,9 @@ def render_files(context: Mapping[str, Any]) -> dict[str, bytes]:
     return files
 
 
-# -------------------------------------------------------------------------------------- writing
-def _unwritable(outdir: Path, error: OSError) -> SpecError:
-    reason = error.strerror or type(error).__name__
-    return SpecError(f"output folder '{outdir}' cannot be written ({reason}); "
-                     "choose a writable folder (-o DIR)")
-
-
-def write_folder(files: Mapping[str, bytes], outdir: str | Path) -> Path:
-    """Write ``files`` into the folder ``outdir`` atomically.
-
-    The files are written into a temporary sibling folder, which is then renamed into place. An
-    existing ``outdir`` is replaced only if it is empty or an earlier emit (it holds
-    ``lpv_runtime.h``): it is renamed away, the new folder renamed in, then the old one removed.
-    On any error the temporary folder is removed and an earlier ``outdir`` is restored, so no
-    partial output is ever left at ``outdir``.
-
-    Parameters
-    ----------
-    files : mapping of str to bytes
-        File name (no folders) to content.
-    outdir : str or Path
-        The folder to create or replace.
-
-    Returns
-    -------
-    Path
-        ``outdir``.
-
-    Raises
-    ------
-    SpecError
-        If ``outdir`` cannot be written, or exists and is not an earlier emit.
-
-    """
-    outdir = Path(outdir)
-    here = Path.cwd().resolve()
-    if outdir.resolve() == here or outdir.resolve() in here.parents:
-        raise SpecError(f"output folder '{outdir}' is the current folder or holds it; "
-                        "choose a subfolder (-o DIR)")
-    if outdir.is_symlink() or (outdir.exists() and not outdir.is_dir()):
-        raise SpecError(f"output folder '{outdir}' exists and is not a folder; choose another path (-o DIR)")
-    if outdir.is_dir() and any(outdir.iterdir()) and not (outdir / EMIT_MARKER).is_file():
-        raise SpecError(
-            f"output folder '{outdir}' exists and is not an earlier lpvgen emit (no {EMIT_MARKER}); "
-            "remove it or choose another folder (-o DIR)"
-        )
-    try:
-        outdir.parent.mkdir(parents=True, exist_ok=True)
-        holder = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.lpvgen-", dir=outdir.parent))
-    except OSError as error:
-        raise _unwritable(outdir, error) from error
-    staging, previous = holder / "new", holder / "old"
-    moved_away = False
-    try:
-        staging.mkdir()  # not mkdtemp's mode 0700: the umask applies as for any new folder
-        for name, content in files.items():
-            (staging / name).write_bytes(content)
-        if outdir.exists():
-            outdir.rename(previous)
-            moved_away = True
-        staging.rename(outdir)
-    except BaseException as error:
-        if moved_away and not outdir.exists():
-            previous.rename(outdir)
-        shutil.rmtree(holder, ignore_errors=True)
-        if isinstance(error, OSError):
-            raise _unwritable(outdir, error) from error
-        raise
-    shutil.rmtree(holder, ignore_errors=True)
-    return outdir
-
-
 def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
-           precision: Precision = "double", provenance: Mapping[str, Any] | None = None) -> Path:
+           precision: Precision = "double", provenance: Mapping[str, Any] | None = None,
+           force: bool = False) -> Path:
     """Emit ``controller`` as a folder of C99 sources.
 
     The folder holds ``{prefix}.h`` (the API), ``{prefix}.c`` (vertex tables and α(h)),
@@ -436,7 +361,9 @@ def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
     controller : LPVController
         The controller: vertex matrices and polytope.
     outdir : str or Path
-        Output folder; created, or replaced if it holds an earlier emit. Written atomically.
+        Output folder, created if needed. lpvgen owns the files listed in its manifest
+        ``lpvgen-manifest.json`` and replaces only those; every other file stays
+        (:func:`lpvgen.outputs.write_folder`).
     prefix : str
         C identifier that prefixes every generated name (``{prefix}_step``, ``{PREFIX}_NX``, ...).
     precision : {"double", "single"}, default "double"
@@ -444,6 +371,8 @@ def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
     provenance : mapping, optional
         Key-value pairs written sorted into the header comments, e.g. ``lpvgen`` version,
         design name, spec sha256, γ.
+    force : bool, default False
+        Write into a folder that holds other files and no manifest (they are left alone).
 
     Returns
     -------
@@ -454,11 +383,12 @@ def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
     ------
     SpecError
         On an invalid ``prefix`` or ``precision``, a controller that cannot be emitted (non-finite
-        or too large for the precision), or an ``outdir`` that cannot be written.
+        or too large for the precision), or an ``outdir`` that cannot be written or holds
+        files that are not lpvgen's where the generated ones go.
 
     """
     context = template_context(controller, prefix=prefix, precision=precision, provenance=provenance)
     files = render_files(context)
-    path = write_folder(files, outdir)
+    path = write_folder(files, outdir, force=force)
     log.info("emitted C controller '%s' (%s precision) into %s", prefix, precision, path)
     return path

@@ -1,0 +1,229 @@
+"""Reading ``design.json``: size cap, integrity hash, and a range check of every field where it is read.
+
+A design file decides the C that ``lpvgen emit`` writes, so nothing in it is trusted:
+
+* at most a fixed number of bytes is read, from a regular file (not ``/dev/zero``);
+* JSON too deeply nested is refused (no RecursionError);
+* the ``integrity`` sha256 (canonical JSON of everything else, :func:`lpvgen.design.integrity_hash`)
+  and the spec's sha256 must match: an edited file is refused;
+* the polytope and the period range are rebuilt from the embedded spec, never from a copy;
+* every count, matrix shape, number and name is checked against the spec's augmented plant.
+
+Each failure is one :class:`~lpvgen.errors.SpecError` naming the file and the field.
+"""
+
+import hashlib
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .augment import build_augmented_plant
+from .controller import LPVController, VertexMatrices
+from .errors import SpecError
+from .polytope import Polytope
+from .spec import parse_spec
+from .verify import LyapunovData
+
+#: Longest name or version string accepted from a design file (they reach C comments).
+MAX_TEXT_LENGTH = 256
+_RERUN = "re-run `lpvgen design`"
+
+
+def read_capped(path: Path, max_bytes: int, what: str) -> str:
+    """The UTF-8 text of the regular file ``path``, refusing more than ``max_bytes`` bytes.
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+    max_bytes : int
+        The cap; at most ``max_bytes + 1`` bytes are ever read.
+    what : str
+        What the file is (``"design"``, ``"spec"``), for the messages.
+
+    Returns
+    -------
+    str
+        The text.
+
+    Raises
+    ------
+    SpecError
+        If the file is missing, not a regular file, larger than the cap, unreadable or not UTF-8.
+
+    """
+    try:
+        if not path.is_file():
+            if not path.exists():
+                raise SpecError(f"{path}: no such {what} file")
+            raise SpecError(f"{path}: not a regular file; give the path of a {what} file")
+        with path.open("rb") as handle:
+            raw = handle.read(max_bytes + 1)
+    except OSError as error:
+        raise SpecError(f"{path}: cannot read the {what} ({error.strerror or error})") from None
+    if len(raw) > max_bytes:
+        raise SpecError(f"{path}: larger than {max_bytes} bytes, not a {what} file lpvgen wrote")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise SpecError(f"{path}: not UTF-8 text ({error.reason} at byte {error.start}); "
+                        f"give a {what} file") from None
+
+
+class _Fields:
+    """Typed, range-checked access to one JSON object of a design file."""
+
+    def __init__(self, data: Any, path: str, origin: str):
+        self.origin, self.path = origin, path
+        if not isinstance(data, dict):
+            raise self.error(path, f"expected a JSON object, got {type(data).__name__}")
+        self.data = data
+
+    def error(self, field: str, what: str) -> SpecError:
+        return SpecError(f"{self.origin}: {field}: {what}; {_RERUN}")
+
+    def field(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def get(self, key: str) -> Any:
+        if key not in self.data:
+            raise self.error(self.field(key), "missing")
+        return self.data[key]
+
+    def object(self, key: str) -> "_Fields":
+        return _Fields(self.get(key), self.field(key), self.origin)
+
+    def integer(self, key: str, low: int, high: int) -> int:
+        value = self.get(key)
+        if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+            raise self.error(self.field(key), f"{_short(value)} is not an integer in [{low}, {high}]")
+        return value
+
+    def number(self, key: str, positive: bool = False) -> float:
+        return _number(self.get(key), self.field(key), self, positive)
+
+    def text(self, key: str) -> str:
+        value = self.get(key)
+        if not isinstance(value, str) or len(value) > MAX_TEXT_LENGTH:
+            raise self.error(self.field(key), f"{_short(value)} is not a string of at most "
+                             f"{MAX_TEXT_LENGTH} characters")
+        return value
+
+    def texts(self, key: str, count: int) -> tuple[str, ...]:
+        value = self.get(key)
+        if not isinstance(value, list) or len(value) != count or not all(
+                isinstance(v, str) and len(v) <= MAX_TEXT_LENGTH for v in value):
+            raise self.error(self.field(key), f"must be a list of {count} names")
+        return tuple(value)
+
+    def matrix(self, key: str, shape: tuple[int, int]) -> np.ndarray:
+        value, field = self.get(key), self.field(key)
+        try:
+            array = np.array(value)
+        except (ValueError, TypeError):  # ragged nesting
+            raise self.error(field, f"is not a {shape[0]}x{shape[1]} matrix") from None
+        if array.shape != shape or array.dtype.kind not in "iuf":
+            raise self.error(field, f"is not a {shape[0]}x{shape[1]} matrix of numbers "
+                             f"(shape {array.shape}, {array.dtype.kind!r} entries)")
+        array = array.astype(float)
+        if not np.all(np.isfinite(array)):
+            raise self.error(field, "has NaN or inf entries")
+        return array
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _number(value: Any, field: str, fields: _Fields, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) \
+            or (positive and value <= 0):
+        raise fields.error(field, f"{_short(value)} is not a finite{' positive' if positive else ''} number")
+    return float(value)
+
+
+def _parse_json(text: str, origin: str) -> dict:
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise SpecError(f"{origin}: not valid JSON ({error.msg} at line {error.lineno}); {_RERUN}") from None
+    except RecursionError:
+        raise SpecError(f"{origin}: JSON nested too deeply, not a design file; {_RERUN}") from None
+    except ValueError as error:  # e.g. an integer of more digits than Python converts
+        raise SpecError(f"{origin}: not valid JSON ({error}); {_RERUN}") from None
+    if not isinstance(data, dict):
+        raise SpecError(f"{origin}: not a design file (expected a JSON object)")
+    return data
+
+
+def _controller(fields: _Fields, key: str, polytope: Polytope, shape: tuple[int, int, int]) -> LPVController:
+    block = fields.object(key)
+    dims = {}
+    for name, expected in zip(("nx", "ny", "nu"), shape, strict=True):
+        dims[name] = block.integer(name, 1, 100_000)
+        if dims[name] != expected:
+            raise block.error(block.field(name), f"= {dims[name]}, but the spec's augmented plant needs "
+                              f"{expected}")
+    nx, ny, nu = shape
+    vertices_value = block.get("vertices")
+    if not isinstance(vertices_value, list) or len(vertices_value) != polytope.num_vertices:
+        count = len(vertices_value) if isinstance(vertices_value, list) else _short(vertices_value)
+        raise block.error(block.field("vertices"), f"has {count} vertices, the spec's polytope "
+                          f"{polytope.num_vertices}")
+    vertices = []
+    for i, vertex in enumerate(vertices_value):
+        matrices = _Fields(vertex, block.field(f"vertices[{i}]"), fields.origin)
+        shapes = (("A", (nx, nx)), ("B", (nx, ny)), ("C", (nu, nx)), ("D", (nu, ny)))
+        vertices.append(VertexMatrices(*(matrices.matrix(name, size) for name, size in shapes)))
+    return LPVController(polytope, tuple(vertices), block.texts("inputs", ny), block.texts("outputs", nu))
+
+
+def read_design(cls: type, text: str, origin: str):
+    """The :class:`~lpvgen.design.Design` in ``text`` (``cls`` is that class); see the module doc."""
+    from .design import FORMAT_VERSION, integrity_hash
+
+    data = _parse_json(text, origin)
+    version = data.get("format")
+    if version != FORMAT_VERSION or isinstance(version, bool):
+        raise SpecError(f"{origin}: format {_short(version)} is not supported (this lpvgen reads format "
+                        f"{FORMAT_VERSION}); re-run `lpvgen design` on its spec")
+    stored = data.get("integrity")
+    if not isinstance(stored, str):
+        raise SpecError(f"{origin}: no integrity hash (written by an older lpvgen, or edited); {_RERUN}")
+    if stored != integrity_hash(data):
+        raise SpecError(f"{origin}: integrity hash does not match the content (the file was edited); "
+                        f"{_RERUN}")
+    top = _Fields(data, "", origin)
+    source = top.get("spec")
+    if not isinstance(source, str):
+        raise top.error("spec", "is not the spec text")
+    if hashlib.sha256(source.encode("utf-8")).hexdigest() != top.get("spec_sha256"):
+        raise SpecError(f"{origin}: spec_sha256 does not match the embedded spec (the file was edited); "
+                        f"{_RERUN}")
+    spec = parse_spec(source, f"{origin}:spec")
+    if top.text("name") != spec.name:
+        raise top.error("name", f"{_short(data['name'])} differs from the spec's name {spec.name!r}")
+    augmented = build_augmented_plant(spec)
+    polytope = augmented.polytope
+    n, ny, nu = augmented.order, len(augmented.y_names), len(augmented.u_names)
+    controller = _controller(top, "controller", polytope, (n + augmented.input_filter.order, ny, nu))
+    synthesis = _controller(top, "synthesis_controller", polytope, (n, ny, nu))
+    gamma_fields = top.object("gamma")
+    gamma = {str(key): _number(value, gamma_fields.field(str(key)), gamma_fields)
+             for key, value in gamma_fields.data.items()}
+    for key in ("backoff", "certified"):
+        gamma[key] = gamma_fields.number(key, positive=True)
+    lyapunov = top.object("lyapunov")
+    lyap = LyapunovData(lyapunov.number("h_scale", positive=True), lyapunov.matrix("transform", (n, n)),
+                        lyapunov.matrix("R_hat", (n, n)), lyapunov.matrix("S_hat", (n, n)))
+    solver = top.object("solver")
+    solver.text("name")
+    certificate = top.object("certificate")
+    timings = top.object("timings") if "timings" in data else _Fields({}, "timings", origin)
+    return cls(spec=spec, controller=controller, synthesis_controller=synthesis, gamma=gamma,
+               lyapunov=lyap, solver=solver.data, certificate=certificate.data, timings=timings.data,
+               lpvgen_version=top.text("lpvgen_version"))

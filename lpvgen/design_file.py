@@ -166,7 +166,7 @@ def _controller(fields: _Fields, key: str, polytope: Polytope, shape: tuple[int,
     for name, expected in zip(("nx", "ny", "nu"), shape, strict=True):
         dims[name] = block.integer(name, 1, 100_000)
         if dims[name] != expected:
-            raise block.error(block.field(name), f"= {dims[name]}, but the spec's augmented plant needs "
+            raise block.error(block.field(name), f"is {dims[name]}, but the spec's augmented plant needs "
                               f"{expected}")
     nx, ny, nu = shape
     vertices_value = block.get("vertices")

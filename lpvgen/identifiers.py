@@ -75,9 +75,9 @@ def identifier_problem(name: object) -> str | None:
         return ("must be a C identifier (letters, digits, _; not starting with a digit or _, no '__', "
                 "not a C keyword)")
     if "__" in name:
-        return "must not contain '__' (reserved for the C implementation)"
+        return "must be a C identifier without '__' (reserved for the C implementation)"
     if name in C_KEYWORDS:
-        return "is a C or C++ keyword; choose another name"
+        return "must be a C identifier that is not a C or C++ keyword; choose another name"
     return None
 
 

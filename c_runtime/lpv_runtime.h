@@ -36,7 +36,33 @@ extern "C" {
 #endif
 
 /** Interface version; a generated header refuses a runtime of another version. */
-#define LPV_RUNTIME_VERSION 2
+#define LPV_RUNTIME_VERSION 3
+
+/*
+ * LPV_ASSERT(condition): the generated API's precondition checks (pointers not null). With
+ * NDEBUG defined it expands to nothing; otherwise to assert() where <assert.h> exists (hosted
+ * builds), and to nothing on a freestanding toolchain without it. Define LPV_ASSERT before
+ * including this header to route the checks elsewhere (a firmware fault handler, say).
+ */
+#ifndef LPV_ASSERT
+#ifdef NDEBUG
+#define LPV_ASSERT(condition) ((void)0)
+#else
+#if defined(__has_include)
+#if __has_include(<assert.h>)
+#define LPV_HAS_ASSERT_H 1
+#endif
+#elif !defined(__STDC_HOSTED__) || __STDC_HOSTED__
+#define LPV_HAS_ASSERT_H 1
+#endif
+#ifdef LPV_HAS_ASSERT_H
+#include <assert.h>
+#define LPV_ASSERT(condition) assert(condition)
+#else
+#define LPV_ASSERT(condition) ((void)0)
+#endif
+#endif
+#endif
 
 #ifdef LPV_USE_FLOAT
 typedef float lpv_real;

@@ -174,7 +174,7 @@ def test_the_asserts_cost_nothing_with_ndebug(emitted, tmp_path):
     source = (emitted / "t_lpv.c").read_text()
     stripped = tmp_path / "t_lpv.c"
     stripped.write_text("".join(line for line in source.splitlines(keepends=True)
-                                if not line.strip().startswith("assert(")))
+                                if not line.strip().startswith("LPV_ASSERT(")))
     assert stripped.read_text() != source
 
     def code(path: Path) -> str:

@@ -105,24 +105,9 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
         If the folder does not exist, ``path`` is a folder, or the file cannot be written.
 
     """
-    path = Path(path)
-    folder = _check_file_target(path)
-    try:
-        fd, temporary = _create_temporary(folder, path.name)
-    except OSError as error:
-        raise _cannot_write(path, error) from None
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(temporary, path)
-    except BaseException as error:
-        temporary.unlink(missing_ok=True)
-        if isinstance(error, OSError):
-            raise _cannot_write(path, error) from None
-        raise
-    return path
+    with atomic_output(path) as temporary, temporary.open("wb") as handle:
+        handle.write(data)
+    return Path(path)
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
@@ -164,6 +149,7 @@ def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
         raise _cannot_write(path, error) from None
     try:
         yield temporary
+        _fsync_file(temporary)
         os.replace(temporary, path)
     except BaseException as error:
         temporary.unlink(missing_ok=True)
@@ -481,6 +467,15 @@ def _roll_back(outdir: Path, done: list[str], backups: dict[str, Path], staged: 
     for folder in created:  # innermost first; only folders this call made, and only if empty
         with contextlib.suppress(OSError):
             folder.rmdir()
+
+
+def _fsync_file(path: Path) -> None:
+    """Flush ``path`` (written and closed by someone else) to the disk before it is renamed."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def _fsync_folder(folder: Path) -> None:

@@ -372,12 +372,13 @@ def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
         Key-value pairs written sorted into the header comments, e.g. ``lpvgen`` version,
         design name, spec sha256, γ.
     force : bool, default False
-        Write into a folder that holds other files and no manifest (they are left alone).
+        Passed to :func:`lpvgen.outputs.write_folder`: also write into a folder that has foreign
+        files and no manifest.
 
     Returns
     -------
     Path
-        ``outdir``.
+        The output folder ``outdir``.
 
     Raises
     ------

@@ -39,7 +39,8 @@ TEMPORARY_TAG = ".lpvgen-tmp"
 
 #: Test hook: called with the name of each step of :func:`write_folder` (``"staged NAME"``,
 #: ``"commit"``, ``"backed-up NAME"``, ``"replaced NAME"``, ``"manifest"``, ``"removed NAME"``,
-#: ``"done"``), so that tests can inject a signal or an error between any two steps.
+#: ``"done"``) and of :func:`atomic_output` (``"write NAME"``, just before the rename), so that
+#: tests can inject a signal or an error between any two steps.
 _STEP_HOOK: Callable[[str], None] | None = None
 
 
@@ -121,8 +122,8 @@ def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
 
     For writers that take a path, e.g. ``with atomic_output("fig.png") as tmp: fig.savefig(tmp)``.
     The temporary file exists (empty, with the umask's mode) and has the suffix of ``path``, so
-    writers that choose the format by suffix work. On an exception it is removed and ``path`` is
-    left as it was.
+    writers that choose the format by suffix work. On an exception, SIGINT or SIGTERM it is
+    removed and ``path`` is left as it was (the signal then takes effect).
 
     Parameters
     ----------
@@ -147,15 +148,19 @@ def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
         os.close(fd)
     except OSError as error:
         raise _cannot_write(path, error) from None
-    try:
-        yield temporary
-        _fsync_file(temporary)
-        os.replace(temporary, path)
-    except BaseException as error:
-        temporary.unlink(missing_ok=True)
-        if isinstance(error, OSError):
-            raise _cannot_write(path, error) from None
-        raise
+    with _SignalGuard() as guard:
+        try:
+            yield temporary
+            _fsync_file(temporary)
+            _step(f"write {path.name}")
+            guard.commit()
+            os.replace(temporary, path)
+        except BaseException as error:
+            guard.commit()
+            temporary.unlink(missing_ok=True)
+            if isinstance(error, OSError):
+                raise _cannot_write(path, error) from None
+            raise
 
 
 # --------------------------------------------------------------------------------- the manifest

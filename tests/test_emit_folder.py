@@ -356,6 +356,19 @@ def test_atomic_output_keeps_the_old_file_when_the_writer_fails(tmp_path):
     assert target.read_bytes() == b"old" and sorted(p.name for p in tmp_path.iterdir()) == ["figure.png"]
 
 
+def test_sigint_before_the_rename_of_a_single_file_keeps_the_old_file(tmp_path):
+    target = tmp_path / "design.json"
+    target.write_text("old")
+    outputs._STEP_HOOK = lambda name: os.kill(os.getpid(), signal.SIGINT) if name == "write design.json" else None
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            write_text_atomic(target, "new")
+    finally:
+        outputs._STEP_HOOK = None
+    assert target.read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == ["design.json"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
 @pytest.mark.parametrize("writer", [write_text_atomic, write_bytes_atomic])
 def test_a_file_output_into_a_folder_path_or_a_missing_folder_is_one_named_error(tmp_path, writer):
     content = "x" if writer is write_text_atomic else b"x"

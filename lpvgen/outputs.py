@@ -18,6 +18,7 @@ import hashlib
 import json
 import logging
 import os
+import re
 import secrets
 import signal
 import threading
@@ -60,6 +61,14 @@ def _step(name: str) -> None:
 # ------------------------------------------------------------------------------------ one file
 def _folder_of(path: Path) -> Path:
     return path.parent if str(path.parent) else Path(".")
+
+
+_TEMPORARY_NAME = re.compile(r"\..+\.[0-9a-f]{8}" + re.escape(TEMPORARY_TAG) + r"(\.[A-Za-z0-9]+)?\Z")
+
+
+def is_temporary(name: str) -> bool:
+    """Whether ``name`` is one of lpvgen's temporary files (left by a killed process)."""
+    return bool(_TEMPORARY_NAME.match(name))
 
 
 def _create_temporary(folder: Path, name: str, suffix: str = "") -> tuple[int, Path]:
@@ -302,7 +311,7 @@ def _plan(files: Mapping[str, bytes], outdir: Path, owned: dict[str, str] | None
           force: bool) -> tuple[list[str], list[str]]:
     """Which existing files get replaced and which owned files become obsolete; refuse the rest."""
     if owned is None and outdir.is_dir():
-        foreign = [p.name for p in outdir.iterdir() if p.name not in files]
+        foreign = [p.name for p in outdir.iterdir() if p.name not in files and not is_temporary(p.name)]
         if foreign and not force:
             raise SpecError(
                 f"output folder '{outdir}' holds files lpvgen did not write ({_listing(foreign)}) and "
@@ -435,6 +444,10 @@ def write_folder(files: Mapping[str, bytes], outdir: str | os.PathLike, *, force
             _step(f"removed {name}")
         for backup in backups.values():
             backup.unlink(missing_ok=True)
+        for leftover in outdir.iterdir():  # temporary files of a killed earlier write
+            if is_temporary(leftover.name) and leftover.is_file() and not leftover.is_symlink():
+                with contextlib.suppress(OSError):
+                    leftover.unlink()
         _fsync_folder(outdir)
         _step("done")
     return outdir

@@ -274,6 +274,20 @@ def test_an_error_at_any_step_before_the_commit_ends_restores_the_old_output(tmp
         assert no_temporaries(out), step
 
 
+def test_temporary_files_of_a_killed_write_do_not_block_the_next_and_are_removed(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    leftovers = [".t_lpv.c.0123abcd.lpvgen-tmp", ".main.c.deadbeef.lpvgen-tmp.old"]
+    for name in leftovers:
+        (out / name).write_text("half")
+    (out / ".t_lpv.c.notours.lpvgen-tmp").write_text("a user's file that only looks alike")
+    with pytest.raises(SpecError, match="notours"):  # foreign: refused without a manifest
+        emit(out)
+    (out / ".t_lpv.c.notours.lpvgen-tmp").unlink()
+    emit(out)
+    assert not any((out / name).exists() for name in leftovers)
+
+
 def test_interrupted_first_emit_leaves_no_folder_behind(tmp_path):
     target = tmp_path / "new" / "deeper" / "out"
     outputs._STEP_HOOK = lambda name: os.kill(os.getpid(), signal.SIGINT) if name == "commit" else None

@@ -188,3 +188,15 @@ def test_the_asserts_cost_nothing_with_ndebug(emitted, tmp_path):
     release = code(emitted / "t_lpv.c")
     assert "__assert_fail" not in release
     assert release == code(stripped)
+
+
+# ------------------------------------------------------------------------------- true comments
+def test_comments_describe_the_tables_as_the_generator_writes_them(emitted):
+    """Issue 16: the state rows hold A_i - I (their values: test_vertex_table_literals_are_exact)."""
+    source = (emitted / "t_lpv.c").read_text()
+    layout = source[:source.index("t_lpv_vertex_tables[")]
+    assert "[ A_i - I  B_i ]" in layout and "[ A_i  B_i ]" not in layout
+    header = (emitted / "t_lpv.h").read_text()
+    assert "theta = [C D; A-I B]" in header and "x = x + ((A - I) x + B y)" in header
+    cbuild = (Path(__file__).parent / "cbuild.py").read_text()
+    assert "[C D; A B]" not in cbuild

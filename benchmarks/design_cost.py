@@ -245,7 +245,7 @@ def stage_rows(results: list[dict]) -> list:
                      f"{r['presolve']:.2f}", f"{r['gamma']:.2f}", f"{r['backoff']:.2f}",
                      f"{r['synthesis_other']:.2f}", f"{d['reconstruct']:.3f}", f"{d['certificate']:.2f}",
                      f"{r['wall']:.2f}", f"{solver:.2f}", f"{solver / r['wall']:.0%}", f"{r['cpu']:.2f}",
-                     f"{r['process_wall']:.2f}", f"{r['process_peak_mb']:.0f}", f"{r['load']:.1f}"])
+                     f"{r['process_wall']:.2f}", f"{r['peak_mb']:.0f}", f"{r['load']:.1f}"])
     return rows
 
 
@@ -277,7 +277,7 @@ def scaling_rows(results: list[dict]) -> list:
         rows.append([r["config"], r["augmented_order"], r["vertices"], f"{r['wall']:.2f}", f"{r['cpu']:.2f}",
                      f"{solver:.2f}", f"{r['wall'] - solver:.2f}", f"{r['wall'] / base['wall']:.1f}",
                      f"{solver / solver_of(base):.1f}", f"{(r['wall'] - solver) / base_rest:.1f}",
-                     f"{r['process_peak_mb']:.0f}", f"{r['gamma_opt']:.6g}",
+                     f"{r['peak_mb']:.0f}", f"{r['gamma_opt']:.6g}",
                      f"{r['default']['gamma_certified']:.6g}", r["default"]["certified"], f"{r['load']:.1f}"])
     return rows
 
@@ -293,12 +293,13 @@ def target_rows(results: list[dict]) -> list:
                          f"{r['process_peak_mb']:.0f}", f"{r['load']:.1f}", f"failed: {r['error'][:60]}",
                          f"≤ {target}", False])
             continue
+        # The design's own times (spec to certificate, imports excluded): the process totals also
+        # hold the SDP comparison that follows it.
         solver = r["lmi_solver"] + r["default"]["reconstruct_solver"]
-        rows.append([f"design {r['config']}", f"{r['process_wall']:.2f}", f"{r['process_cpu']:.2f}",
-                     f"{r['process_peak_mb']:.0f}", f"{r['load']:.1f}",
-                     f"solver {solver:.2f} (in-process wall {r['wall']:.2f})", f"≤ {target}",
-                     r["process_wall"] <= target and r["default"]["certified"]])
-    peak = max(r["process_peak_mb"] for r in results if r["label"] == "after" and "error" not in r)
+        rows.append([f"design {r['config']}", f"{r['wall']:.2f}", f"{r['cpu']:.2f}",
+                     f"{r['peak_mb']:.0f}", f"{r['load']:.1f}", f"solver {solver:.2f}", f"≤ {target}",
+                     r["wall"] <= target and r["default"]["certified"]])
+    peak = max(r["peak_mb"] for r in results if r["label"] == "after" and "error" not in r)
     rows.append(["peak memory of any design above (after)", "", "", f"{peak:.0f}", "", "MB",
                  f"< {MEMORY_TARGET_MB:.0f} MB", peak < MEMORY_TARGET_MB])
     return rows

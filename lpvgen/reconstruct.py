@@ -90,7 +90,7 @@ EXPLICIT_CHECK_MARGIN = 1e-9
 
 
 def reconstruct(solution: LmiSolution, solver: str | None = None, margin: float = 1e-8,
-                time_limit: float | None = None, method: str = "explicit") -> Reconstruction:
+                time_limit: float | None = None, method: str = "sdp") -> Reconstruction:
     """Vertex controllers from the (balanced) Lyapunov pair of ``solution``.
 
     Parameters
@@ -103,10 +103,14 @@ def reconstruct(solution: LmiSolution, solver: str | None = None, margin: float 
         Strictness margin of the SDP's LMI.
     time_limit : float, optional
         Per-solve time limit (s).
-    method : {"explicit", "sdp"}
-        ``"explicit"``: the central solution of :mod:`lpvgen.explicit` at the smallest γ of
-        ``γ_backoff·(1 + EXPLICIT_GAMMA_STEPS)`` whose controller passes the eigenvalue check,
-        and the SDP (minimising γ_i) at a vertex where none does. ``"sdp"``: one SDP per vertex.
+    method : {"sdp", "explicit"}
+        ``"sdp"`` (default): one SDP per vertex, minimising γ_i. ``"explicit"``: the central
+        solution of :mod:`lpvgen.explicit` at the smallest γ of
+        ``γ_backoff·(1 + EXPLICIT_GAMMA_STEPS)`` whose controller passes the eigenvalue check, and
+        the SDP at a vertex where none does. The explicit controllers certify with the same γ (to
+        1e-6) at 30-1000× less cost, but on the pendulum they fail the report's 60 s sine-profile
+        tracking claim (end-of-step error above the settling band), so they are not the default
+        yet (docs/benchmarks.md, section 1.6).
 
     Returns
     -------

@@ -140,4 +140,4 @@ def test_design_timings_hold_the_solver_time_and_the_total():
     assert timings["solver"] == pytest.approx(reported, rel=1e-12)
     assert 0.0 < timings["solver"] < timings["total"]
     assert timings["total"] >= timings["synthesis_total"] + timings["reconstruct"] + timings["certificate"]
-    assert result.solver["reconstruction"] == ["explicit"]
+    assert result.solver["reconstruction"] == ["sdp"]  # the default (docs/benchmarks.md, 1.6)

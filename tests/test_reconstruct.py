@@ -131,7 +131,7 @@ def test_sdp_is_the_fallback_where_the_explicit_check_fails(pendulum_solution, m
     broken_at_vertex_1.target = None
     monkeypatch.setattr(reconstruct_module, "central_controller", broken_at_vertex_1)
     monkeypatch.setattr(reconstruct_module, "affine_cov_lmi", affine)
-    recon = reconstruct(solution)
+    recon = reconstruct(solution, method="explicit")
     assert recon.methods == ("explicit", "sdp", "explicit")
     assert [r.stage for r in recon.reports] == ["reconstruct vertex 1"]
 

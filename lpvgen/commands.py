@@ -1,11 +1,10 @@
-"""The subcommands of the CLI (registered into :mod:`lpvgen.cli`). Each is a thin wrapper."""
+"""The subcommands of the CLI (registered in :mod:`lpvgen.cli_registry`). Each is a thin wrapper."""
 
 import argparse
 import logging
-import sys
 from pathlib import Path
 
-from .cli import command
+from .cli_registry import command
 from .errors import SpecError
 
 log = logging.getLogger("lpvgen")
@@ -24,6 +23,17 @@ def _load_design_or_spec(path: str):
     return Design.load(file)
 
 
+def design_output_path(value: str) -> Path:
+    """The design file of ``-o``: an existing folder or a path ending in ``/`` gets ``design.json`` inside."""
+    path = Path(value)
+    if value.endswith(("/", "\\")) or path.is_dir():
+        if not path.is_dir():
+            raise SpecError(f"-o {value}: the folder does not exist; create it, or give a file name such "
+                            "as design.json")
+        return path / "design.json"
+    return path
+
+
 def _design_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("spec", help="design specification (TOML)")
     parser.add_argument("-o", "--output", default="design.json",
@@ -36,13 +46,14 @@ def run_design(args: argparse.Namespace) -> int:
     from .design import design
     from .spec import load_spec
 
+    output = design_output_path(args.output)
     spec = load_spec(args.spec)
     result = design(spec)
-    result.save(args.output)
+    result.save(output)
     g = result.gamma
     print(f"{result.name}: {result.polytope.kind} polytope, N = {result.polytope.order}, "
           f"{result.polytope.num_vertices} vertices; γ_opt = {g['optimal']:.6g}, "
-          f"γ_certified = {g['certified']:.6g} ({result.solver['name']}); wrote {args.output}")
+          f"γ_certified = {g['certified']:.6g} ({result.solver['name']}); wrote {output}")
     return 0
 
 
@@ -93,9 +104,3 @@ def run_emit(args: argparse.Namespace) -> int:
     print(f"{loaded.name}: wrote {args.target.upper()} ({args.precision}) to {outdir}")
     return 0
 
-
-def main_help() -> None:  # pragma: no cover - convenience for `python -m lpvgen.commands`
-    """Print the CLI help."""
-    from .cli import build_parser
-
-    build_parser().print_help(sys.stdout)

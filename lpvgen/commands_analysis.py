@@ -5,7 +5,7 @@ import logging
 import math
 from pathlib import Path
 
-from .cli import command
+from .cli_registry import command
 from .errors import SpecError
 
 log = logging.getLogger("lpvgen")

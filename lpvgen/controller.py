@@ -8,11 +8,14 @@ the same row-major dot products. The C equivalence tests compare against it.
 """
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from .polytope import Polytope
+
+if TYPE_CHECKING:  # python-control imports matplotlib: only where a frozen system is asked for
+    import control
 
 #: Status flags returned by :meth:`LPVController.set_period` and held in ``flags``; the generated C
 #: defines the same values as ``LPV_FLAG_*``.
@@ -106,9 +109,11 @@ class LPVController:
         nx = self.nx
         return VertexMatrices(theta[:nx, :nx], theta[:nx, nx:], theta[nx:, :nx], theta[nx:, nx:])
 
-    def at(self, h: float) -> control.StateSpace:
+    def at(self, h: float) -> "control.StateSpace":
         """The frozen controller at period ``h`` as a discrete ``control.StateSpace(dt=h)``."""
         m = self.matrices_at(h)
+        import control
+
         return control.StateSpace(m.A, m.B, m.C, m.D, h)
 
     # ----------------------------------------------------------------- reference step (C mirror)

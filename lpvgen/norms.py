@@ -8,7 +8,6 @@ H∞ norm for a stable system and is finite for an unstable one without poles on
 
 import warnings
 
-import control
 import numpy as np
 
 
@@ -31,6 +30,8 @@ def linf_norm_discrete(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarra
         The peak gain (absolute, not dB).
 
     """
+    import control  # imports matplotlib: only when a norm is computed, not on import of lpvgen
+
     system = control.StateSpace(A, B, C, D, dt)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

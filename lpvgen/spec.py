@@ -8,7 +8,6 @@ defaults is in ``docs/spec.md``.
 
 import hashlib
 import logging
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,7 +15,9 @@ from typing import Any
 
 import numpy as np
 
+from . import limits
 from .errors import SpecError
+from .limits import FREQUENCY, PERIOD, POSITIVE_BOUND, Range
 from .signals import Signals
 
 #: Upper bound on the Taylor order: beyond it δ_max^N underflows the LMI scaling and the full box
@@ -30,6 +31,13 @@ log = logging.getLogger(__name__)
 
 #: Solvers lpvgen can drive through cvxpy (those not installed are reported when used).
 KNOWN_SOLVERS = ("CLARABEL", "SCS", "CVXOPT", "SDPA", "MOSEK")
+
+#: Ranges of the synthesis settings (docs/spec.md, Ranges).
+TIME_LIMIT = Range(1e-6, 1e6, "s")
+LYAPUNOV_BOUND = Range(10.0, 1e12)
+MAX_CERTIFICATE_PERIODS = 100_000
+#: Largest spec file read (a spec is a few kB; /dev/zero must not exhaust the memory).
+MAX_SPEC_BYTES = 1 << 20
 
 _MISSING = object()
 
@@ -57,21 +65,24 @@ class _Table:
         value = self.take(key, _MISSING if required else {})
         return _Table(value, self.field(key))
 
-    def number(self, key: str, default: Any = _MISSING, positive: bool = False) -> float:
-        value = self.take(key, default)
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise SpecError(f"{self.field(key)} = {value!r}: expected a number")
-        value = float(value)
-        if not math.isfinite(value):
-            raise SpecError(f"{self.field(key)} = {value!r}: must be finite")
+    def number(self, key: str, default: Any = _MISSING, positive: bool = False,
+               allowed: Range | None = None) -> float:
+        raw = self.take(key, default)
+        if allowed is not None and isinstance(raw, int) and not isinstance(raw, bool) \
+                and not allowed.low <= raw <= allowed.high:
+            raise SpecError(f"{self.field(key)} = {limits.short_int(raw)}: outside the supported range "
+                            f"{allowed.describe()}; see docs/spec.md (Ranges)")
+        value = limits.finite_number(raw, self.field(key))
         if positive and value <= 0.0:
             raise SpecError(f"{self.field(key)} = {value!r}: must be > 0")
-        return value
+        return value if allowed is None else limits.in_range(value, self.field(key), allowed)
 
-    def integer(self, key: str, default: Any = _MISSING) -> int:
+    def integer(self, key: str, default: Any = _MISSING, high: int | None = None) -> int:
         value = self.take(key, default)
         if isinstance(value, bool) or not isinstance(value, int):
             raise SpecError(f"{self.field(key)} = {value!r}: expected an integer")
+        if high is not None and value > high:
+            raise SpecError(f"{self.field(key)} = {limits.short_int(value)}: at most {high}")
         return value
 
     def string(self, key: str, default: Any = _MISSING, choices: tuple[str, ...] | None = None) -> str:
@@ -110,14 +121,22 @@ def to_matrix(value: Any, field_path: str, rows: int | None = None, cols: int | 
     lengths = {len(r) for r in value}
     if len(lengths) != 1 or 0 in lengths:
         raise SpecError(f"{field_path}: rows have different lengths {sorted(lengths)}")
-    try:
-        matrix = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise SpecError(f"{field_path}: every entry must be a number") from None
-    if any(isinstance(x, bool) for r in value for x in r):
-        raise SpecError(f"{field_path}: every entry must be a number, not true/false")
+    for i, row in enumerate(value):
+        for j, x in enumerate(row):
+            if isinstance(x, list):
+                raise SpecError(f"{field_path}: entry [{i}][{j}] is a list; a matrix is a list of rows "
+                                "of numbers, e.g. [[1.0, 0.0]] (nested one level, not deeper)")
+            if isinstance(x, bool) or not isinstance(x, int | float):
+                raise SpecError(f"{field_path}: every entry must be a number ([{i}][{j}] is {x!r})")
+            if isinstance(x, int) and abs(x) > limits.MAX_MAGNITUDE:
+                limits.finite_number(x, f"{field_path}[{i}][{j}]")
+    matrix = np.array(value, dtype=float)
     if not np.all(np.isfinite(matrix)):
         raise SpecError(f"{field_path}: contains NaN or inf; give finite numbers")
+    if np.max(np.abs(matrix)) > limits.MAX_MAGNITUDE:
+        i, j = np.unravel_index(np.argmax(np.abs(matrix)), matrix.shape)
+        raise SpecError(f"{field_path}[{i}][{j}] = {float(matrix[i, j])!r}: outside the supported range "
+                        f"(|entry| <= {limits.MAX_MAGNITUDE:g}); see docs/spec.md (Ranges)")
     if rows is not None and matrix.shape[0] != rows:
         raise SpecError(f"{field_path}: has {matrix.shape[0]} rows, expected {rows}")
     if cols is not None and matrix.shape[1] != cols:
@@ -265,8 +284,8 @@ def is_c_identifier(name: str) -> bool:
 
 
 def _sampling(table: _Table) -> SamplingSpec:
-    h_min = table.number("h_min", positive=True)
-    h_max = table.number("h_max", positive=True)
+    h_min = table.number("h_min", positive=True, allowed=PERIOD)
+    h_max = table.number("h_max", positive=True, allowed=PERIOD)
     if h_max < h_min:
         raise SpecError(f"sampling.h_max = {h_max!r} < h_min = {h_min!r}: h_max must be >= h_min")
     order = table.integer("taylor_order", 2)
@@ -285,7 +304,7 @@ def _sampling(table: _Table) -> SamplingSpec:
                         f"use polytope = \"reduced\" ({order + 1} vertices) or N <= {MAX_FULL_BOX_ORDER}")
     h0 = None
     if "h0" in table.data:
-        h0 = table.number("h0", positive=True)
+        h0 = table.number("h0", positive=True, allowed=PERIOD)
         if not h_min <= h0 <= h_max:
             raise SpecError(f"sampling.h0 = {h0!r}: must lie in [h_min, h_max]")
         if polytope == "reduced" and h0 != h_min:
@@ -307,6 +326,9 @@ def _plant(table: _Table) -> PlantSpec:
         params = table.take("params", {})
         if not isinstance(params, dict):
             raise SpecError("plant.params: expected a table of parameter overrides")
+        for key, value in params.items():
+            if isinstance(value, int | float) and not isinstance(value, bool):
+                limits.magnitude(limits.finite_number(value, f"plant.params.{key}"), f"plant.params.{key}")
         table.finish()
         from .models.t_pendulum import TPendulumParameters, linearise
 
@@ -353,7 +375,7 @@ def _weight_list(value: Any, path: str, count: int) -> tuple[WeightSpec, ...]:
     weights = []
     for i, item in enumerate(value):
         t = _Table(item, f"{path}[{i}]")
-        gain = t.number("gain", 1.0)
+        gain = limits.magnitude(t.number("gain", 1.0), t.field("gain"), allow_zero=False)
 
         def number_list(key: str, t: _Table = t) -> tuple:
             items = t.take(key, [])
@@ -379,16 +401,16 @@ def _error_weights(weights: _Table, count: int) -> tuple[SensitivityWeightSpec, 
     result = []
     for i, item in enumerate(items):
         t = _Table(item, "weights.error" if not isinstance(raw, list) else f"weights.error[{i}]")
-        result.append(SensitivityWeightSpec(t.number("M_S", 2.0, positive=True),
-                                            t.number("eps_S", 0.01, positive=True),
-                                            t.number("w_S_max", 1.5, positive=True)))
+        result.append(SensitivityWeightSpec(t.number("M_S", 2.0, positive=True, allowed=POSITIVE_BOUND),
+                                            t.number("eps_S", 0.01, positive=True, allowed=POSITIVE_BOUND),
+                                            t.number("w_S_max", 1.5, positive=True, allowed=FREQUENCY)))
         t.finish()
     return tuple(result)
 
 
 def _input_filter(problem: _Table) -> float:
     filt = problem.table("input_filter")
-    bandwidth = filt.number("bandwidth", 100.0, positive=True)
+    bandwidth = filt.number("bandwidth", 100.0, positive=True, allowed=FREQUENCY)
     filt.finish()
     return bandwidth
 
@@ -407,16 +429,31 @@ def _synthesis(table: _Table) -> SynthesisSpec:
     backoff = table.number("backoff", 0.01)
     if not 0.0 <= backoff <= 1.0:
         raise SpecError(f"synthesis.backoff = {backoff!r}: must be in [0, 1] (a fraction of γ_opt)")
-    time_limit = table.number("time_limit", 300.0, positive=True)
-    periods = table.integer("certificate_periods", 200)
+    time_limit = table.number("time_limit", 300.0, positive=True, allowed=TIME_LIMIT)
+    periods = table.integer("certificate_periods", 200, high=MAX_CERTIFICATE_PERIODS)
     if periods < 2:
         raise SpecError(f"synthesis.certificate_periods = {periods}: must be >= 2")
     bound = table.number("lyapunov_bound", 1e5, positive=True)
     if bound < 10.0:
         raise SpecError(f"synthesis.lyapunov_bound = {bound!r}: must be >= 10 (it bounds R̂ and Ŝ, "
                         "see docs/synthesis.md)")
+    limits.in_range(bound, "synthesis.lyapunov_bound", LYAPUNOV_BOUND)
     table.finish()
     return SynthesisSpec(solver, fallback, backoff, time_limit, periods, bound)
+
+
+#: Largest Re(λ)·h_max of a plant mode: e^50 ≈ 5e21 growth per sample is beyond any controller, and
+#: far beyond it the exact ZOH overflows (a mode at 1e9 rad/s raised a LinAlgError, issue 12).
+MAX_GROWTH_EXPONENT = 50.0
+
+
+def _check_growth(A: np.ndarray, h_max: float) -> None:
+    """Refuse a plant whose fastest unstable mode grows beyond ``e^MAX_GROWTH_EXPONENT`` in h_max."""
+    growth = float(np.max(np.linalg.eigvals(A).real)) * h_max
+    if growth > MAX_GROWTH_EXPONENT:
+        raise SpecError(f"plant.A: an unstable mode with Re(λ)·h_max = {growth:.3g} grows by e^{growth:.3g} "
+                        f"per sample (at most e^{MAX_GROWTH_EXPONENT:g}); sample faster (lower "
+                        "sampling.h_max) or check the units of A")
 
 
 def parse_spec(text: str, origin: str = "<spec>") -> Spec:
@@ -437,8 +474,14 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise SpecError(f"{origin}: not valid TOML ({error}); fix the syntax") from None
+    except RecursionError:
+        raise SpecError(f"{origin}: arrays or tables nested too deep for a spec; a spec nests at most "
+                        "a few levels (see docs/spec.md)") from None
     top = _Table(data, "")
     name = top.string("name")
+    if len(name) > limits.MAX_NAME_LENGTH:
+        raise SpecError(f"name = {name[:20]!r}…: {len(name)} characters, at most {limits.MAX_NAME_LENGTH}; "
+                        "it prefixes every generated C identifier and file name")
     if not is_c_identifier(name):
         raise SpecError(f"name = {name!r}: must be a C identifier (letters, digits, _; not starting with a "
                         "digit or _, no '__', not a C keyword), it prefixes the generated C")
@@ -459,7 +502,7 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
         problem_table.finish()
         error_weights = _error_weights(weights, tracked.shape[0])
         control = weights.table("control")
-        M_U = control.number("M_U", 5.0, positive=True)
+        M_U = control.number("M_U", 5.0, positive=True, allowed=POSITIVE_BOUND)
         control.finish()
         weights.finish()
         problem: TrackingProblem | GeneralProblem = TrackingProblem(
@@ -475,6 +518,7 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
         problem = GeneralProblem(general, bandwidth, inputs, outputs)
     synthesis = _synthesis(top.table("synthesis"))
     top.finish()
+    _check_growth(plant.A if kind == "tracking" else general.A, sampling.h_max)
     if kind == "tracking":
         signals = Signals.defaults(plant.B.shape[1], plant.C.shape[0], problem.tracked.shape[0])
     else:
@@ -497,9 +541,20 @@ def load_spec(path: str | Path) -> Spec:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        with path.open("rb") as handle:
+            raw = handle.read(MAX_SPEC_BYTES + 1)
     except FileNotFoundError:
         raise SpecError(f"{path}: no such spec file") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise SpecError(f"{path}: cannot read the spec ({error})") from None
+    except IsADirectoryError:
+        raise SpecError(f"{path}: is a folder; give the spec file (.toml)") from None
+    except OSError as error:
+        raise SpecError(f"{path}: cannot read the spec ({error.strerror or error})") from None
+    if len(raw) > MAX_SPEC_BYTES:
+        raise SpecError(f"{path}: larger than {MAX_SPEC_BYTES} bytes; a spec is a small TOML file "
+                        "(is this the right file?)")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise SpecError(f"{path}: not UTF-8 text ({error.reason} at byte {error.start}); save the spec "
+                        "as UTF-8") from None
     return parse_spec(text, str(path))

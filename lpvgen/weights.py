@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import SpecError
+from .limits import MAX_FREQUENCY, MIN_FREQUENCY, finite_number
 from .sampling import zoh
 from .statespace import StateSpaceMatrices
 
@@ -24,11 +25,12 @@ def _as_real(value: object, field: str) -> float:
     if isinstance(value, bool):
         raise SpecError(f"{field} = {value!r}: expected a real number (rad/s)")
     if isinstance(value, int | float):
-        number = complex(float(value))
+        number = complex(finite_number(value, field, "rad/s"))
     elif isinstance(value, complex):
         number = value
     elif isinstance(value, list | tuple) and len(value) == 2:
-        number = complex(float(value[0]), float(value[1]))
+        number = complex(finite_number(value[0], f"{field}[0]", "rad/s"),
+                         finite_number(value[1], f"{field}[1]", "rad/s"))
     elif isinstance(value, str):
         try:
             number = complex(value.replace(" ", ""))
@@ -43,6 +45,9 @@ def _as_real(value: object, field: str) -> float:
         )
     if not np.isfinite(number.real):
         raise SpecError(f"{field} = {value!r}: must be finite")
+    if abs(number.real) > MAX_FREQUENCY:
+        raise SpecError(f"{field} = {number.real!r}: outside the supported range (|value| <= "
+                        f"{MAX_FREQUENCY:g} rad/s at h_min); see docs/spec.md (Ranges)")
     return number.real
 
 
@@ -173,6 +178,10 @@ def sensitivity_weight(h_min: float, M_S: float, eps_S: float, w_S_max: float,
         if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value) \
                 or value <= 0:
             raise SpecError(f"{field}.{name} = {value!r}: must be a finite number > 0")
+    for name, corner in (("M_S", M_S * w_S_max), ("eps_S", eps_S * w_S_max)):
+        if not MIN_FREQUENCY <= corner <= MAX_FREQUENCY:
+            raise SpecError(f"{field}: {name}·w_S_max = {corner:.3g} rad/s (a corner of W_e) is outside "
+                            f"[{MIN_FREQUENCY:g}, {MAX_FREQUENCY:g}] rad/s; lower {name} or w_S_max")
     return VariableWeight.from_rad_per_s(h_min, 1.0 / M_S, [-M_S * w_S_max], [-eps_S * w_S_max],
                                          field=field)
 

@@ -1,0 +1,72 @@
+"""SIGINT and SIGTERM end the CLI within a fraction of a second, with nothing written (issue 12, 7-8).
+
+Python runs a signal handler only between bytecodes of the main thread. The synthesis solver
+(Clarabel, through cvxpy) runs in native code that holds the GIL and does not check for signals: a
+SIGINT during a solve was honoured only when the solve returned (75 s and more, issue 12). So:
+
+* outside native solver calls, the CLI's handlers raise :class:`Interrupted` (a KeyboardInterrupt)
+  for SIGINT and SIGTERM; the CLI prints one line and exits 130 (SIGINT) or 143 (SIGTERM);
+* around a native solver call (:func:`native_call`), the handlers are the system default, so the
+  signal ends the process at once (a shell sees exit status 130 or 143). Nothing is being written
+  then: every output is written after the design, through a temporary file and a rename.
+
+Library use is unaffected: :func:`native_call` changes nothing unless the CLI installed its handlers.
+"""
+
+import contextlib
+import signal
+import threading
+from collections.abc import Callable, Iterator
+
+#: The signals the CLI handles, with the exit code of each (128 + signal number).
+HANDLED = {signal.SIGINT: 130, signal.SIGTERM: 143}
+
+_installed = False
+
+
+class Interrupted(KeyboardInterrupt):
+    """A SIGINT or SIGTERM received by the CLI."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+    @property
+    def exit_code(self) -> int:
+        """128 + the signal number (130 for SIGINT, 143 for SIGTERM)."""
+        return HANDLED.get(self.signum, 128 + self.signum)
+
+
+def _raise_interrupted(signum: int, frame: object) -> None:
+    raise Interrupted(signum)
+
+
+def install() -> Callable[[], None]:
+    """Install the CLI's handlers (main thread only); returns a function that restores the old ones."""
+    global _installed
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    previous = {sig: signal.signal(sig, _raise_interrupted) for sig in HANDLED}
+    _installed = True
+
+    def restore() -> None:
+        global _installed
+        _installed = False
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return restore
+
+
+@contextlib.contextmanager
+def native_call() -> Iterator[None]:
+    """Let SIGINT/SIGTERM end the process at once while native code that ignores signals runs."""
+    if not _installed or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    for sig in HANDLED:
+        signal.signal(sig, signal.SIG_DFL)
+    try:
+        yield
+    finally:
+        for sig in HANDLED:
+            signal.signal(sig, _raise_interrupted)

@@ -15,9 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, progress, sdp_size
 from .augment import AugmentedPlant, build_augmented_plant
 from .controller import LPVController, VertexMatrices
+from .deadline import Deadline
 from .errors import InfeasibleError, NotCertifiedError, SpecError
 from .lmi import LmiOptions, synthesise
 from .polytope import Polytope
@@ -243,9 +244,12 @@ def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
         Controllers were found but none passed the certificate.
     """
     timings: dict[str, float] = {}
+    deadline = Deadline.after(spec.synthesis.time_limit)  # one budget for every solve of the design
     start = time.perf_counter()
     augmented = augmented or build_augmented_plant(spec)
     timings["augment"] = time.perf_counter() - start
+    progress.stage_done("augmented plant", timings["augment"])
+    sdp_size.check(sdp_size.estimate_for(augmented), spec.synthesis.max_memory)
     problems = []
     not_certified = None
     bound = spec.synthesis.lyapunov_bound
@@ -256,13 +260,19 @@ def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
     while attempt + 1 < len(attempts):
         attempt += 1
         solver, factor = attempts[attempt]
+        if deadline.expired():
+            problems.append(f"time limit reached before the {solver} attempt (synthesis.time_limit = "
+                            f"{deadline.limit:g} s covers the whole design); raise synthesis.time_limit")
+            break
         options = LmiOptions(bound=bound * factor, backoff=spec.synthesis.backoff)
         try:
             t0 = time.perf_counter()
-            solution = synthesise(augmented, (solver,), options, spec.synthesis.time_limit)
+            solution = synthesise(augmented, (solver,), options, deadline)
             t1 = time.perf_counter()
-            recon = reconstruct(solution, time_limit=spec.synthesis.time_limit)
+            progress.stage_done(f"synthesis ({solver})", t1 - t0)
+            recon = reconstruct(solution, time_limit=deadline)
             t2 = time.perf_counter()
+            progress.stage_done("reconstruction", t2 - t1)
         except InfeasibleError as error:
             problems.append(str(error))
             log.info("%s (bound ×%g): %s", solver, factor, error)
@@ -276,6 +286,7 @@ def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
         cert: Certificate = certify(augmented, recon.vertex_controllers, implemented, lyapunov,
                                     max(recon.vertex_gammas), spec.synthesis.certificate_periods)
         t3 = time.perf_counter()
+        progress.stage_done("certificate", t3 - t2)
         if not cert.passed:
             not_certified = f"{solver}: {cert.failures[0]}"
             problems.append(not_certified)

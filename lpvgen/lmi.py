@@ -40,7 +40,9 @@ import cvxpy as cp
 import numpy as np
 from scipy.linalg import block_diag, matrix_balance, null_space
 
+from . import interrupts
 from .augment import AugmentedPlant
+from .deadline import Deadline, seconds_left
 from .errors import InfeasibleError
 from .lyapunov import balancing_similarity, projected_lmis, scaled_max_eigenvalue, smallest_gamma
 
@@ -184,21 +186,28 @@ SOLVER_OPTIONS: dict[str, dict] = {
 
 
 def run_solver(problem: cp.Problem, solver: str, stage: str = "",
-               time_limit: float | None = None) -> SolverReport:
-    """Solve ``problem`` with ``solver``; a solver crash or time-out becomes a status, not an exception."""
+               time_limit: "float | Deadline | None" = None) -> SolverReport:
+    """Solve ``problem`` with ``solver``; a solver crash or time-out becomes a status, not an exception.
+
+    ``time_limit`` is a per-solve limit (s) or the design's :class:`Deadline` (its remainder).
+    """
     options = dict(SOLVER_OPTIONS.get(solver, {}))
-    if time_limit is not None:
+    limit = seconds_left(time_limit)
+    if limit is not None:
         if solver == "CLARABEL":
-            options["time_limit"] = float(time_limit)
+            options["time_limit"] = float(limit)
         elif solver == "SCS":
-            options["time_limit_secs"] = float(time_limit)
+            options["time_limit_secs"] = float(limit)
     start = time.perf_counter()
     if solver not in cp.installed_solvers():
         status = "not_installed"
+    elif limit is not None and limit <= 0.0:
+        status = "user_limit"  # the design's time is up: do not start another solve
     else:
+        log.debug("solving %s with %s", stage or "an SDP", solver)
         try:
-            with warnings.catch_warnings():  # "may be inaccurate": the status is reported and the
-                warnings.simplefilter("ignore")  # result verified by eigenvalues anyway
+            with warnings.catch_warnings(), interrupts.native_call():
+                warnings.simplefilter("ignore")  # "may be inaccurate": reported, verified by eigenvalues
                 problem.solve(solver=solver, **options)
             status = str(problem.status)
         except cp.error.SolverError as error:

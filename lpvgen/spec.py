@@ -18,6 +18,7 @@ import numpy as np
 from . import limits
 from .errors import SpecError
 from .limits import FREQUENCY, PERIOD, POSITIVE_BOUND, Range
+from .sdp_size import DEFAULT_MAX_MEMORY_GB
 from .signals import Signals
 
 #: Upper bound on the Taylor order: beyond it δ_max^N underflows the LMI scaling and the full box
@@ -35,6 +36,7 @@ KNOWN_SOLVERS = ("CLARABEL", "SCS", "CVXOPT", "SDPA", "MOSEK")
 #: Ranges of the synthesis settings (docs/spec.md, Ranges).
 TIME_LIMIT = Range(1e-6, 1e6, "s")
 LYAPUNOV_BOUND = Range(10.0, 1e12)
+MAX_MEMORY = Range(0.1, 1024.0, "GB")
 MAX_CERTIFICATE_PERIODS = 100_000
 #: Largest spec file read (a spec is a few kB; /dev/zero must not exhaust the memory).
 MAX_SPEC_BYTES = 1 << 20
@@ -246,6 +248,8 @@ class SynthesisSpec:
     time_limit: float = 300.0
     certificate_periods: int = 200
     lyapunov_bound: float = 1e5
+    #: Largest estimated memory of one synthesis SDP (GB); above it the design is refused (exit 3).
+    max_memory: float = DEFAULT_MAX_MEMORY_GB
 
 
 @dataclass(frozen=True, eq=False)
@@ -438,8 +442,9 @@ def _synthesis(table: _Table) -> SynthesisSpec:
         raise SpecError(f"synthesis.lyapunov_bound = {bound!r}: must be >= 10 (it bounds R̂ and Ŝ, "
                         "see docs/synthesis.md)")
     limits.in_range(bound, "synthesis.lyapunov_bound", LYAPUNOV_BOUND)
+    max_memory = table.number("max_memory", DEFAULT_MAX_MEMORY_GB, positive=True, allowed=MAX_MEMORY)
     table.finish()
-    return SynthesisSpec(solver, fallback, backoff, time_limit, periods, bound)
+    return SynthesisSpec(solver, fallback, backoff, time_limit, periods, bound, max_memory)
 
 
 #: Largest Re(λ)·h_max of a plant mode: e^50 ≈ 5e21 growth per sample is beyond any controller, and

@@ -36,10 +36,84 @@ class Case:
     message: str             # a fragment the one-line message must contain
     design_edit: str = ""    # how to spoil the design file
     extra_args: tuple = ()
+    argv: tuple = ()         # the whole command line instead ({tmp}: the test folder)
 
 
 def r(old, new, count=1):
     return BASE.replace(old, new, count)
+
+
+# ------------------------------------------------------------------ issue 12 (items 9, 10, 14, 15, 7-8)
+BIG = "9" * 400
+
+
+def _general(pole: str, gain: str = "0.5") -> str:
+    return GENERAL.format(pole=pole, extra="").replace("gain = 0.5", f"gain = {gain}")
+
+
+def _plant(a: str, b: str = "[[0.0], [1.0]]", c: str = "[[1.0, 0.0]]", tracked: str = "[[1.0, 0.0]]") -> str:
+    return r('model = "t_pendulum"', f"A = {a}\nB = {b}\nC = {c}").replace("tracked = [[0, 0, 1, 0]]",
+                                                                        f"tracked = {tracked}")
+
+
+def _params(line: str) -> str:
+    return r("# [plant.params]", f"[plant.params]\n{line}\n#")
+
+
+def _large_plant(n: int = 60) -> str:
+    """A stable n-state plant: its synthesis SDP is estimated at about 9 GB."""
+    import numpy as np
+    from conftest import random_plant
+
+    A, B, C = random_plant(np.random.default_rng(1), n, 1, 2, stable=True)
+    fmt = lambda m: "[" + ", ".join("[" + ", ".join(repr(float(x)) for x in row) + "]" for row in m) + "]"  # noqa: E731
+    return _plant(fmt(A), fmt(B), fmt(C), fmt(np.ones((1, n))))
+
+
+ISSUE_12B_CASES = [
+    Case("big_integer_period", "design", r("h_max = 0.003", f"h_max = {BIG}"), 2, "sampling.h_max = 999999999999…(400 digits)"),
+    Case("big_integer_weight", "design", r("M_S = 2.0", f"M_S = {BIG}"), 2, "weights.error.M_S = 999999999999…(400 digits)"),
+    Case("big_integer_tracked", "design", r("tracked = [[0, 0, 1, 0]]", f"tracked = [[0, 0, {BIG}, 0]]"), 2,
+         "problem.tracked[0][2] = 999999999999…(400 digits)"),
+    Case("big_integer_parameter", "design", _params(f"m1 = {BIG}"), 2, "plant.params.m1 = 999999999999…(400 digits)"),
+    Case("big_integer_pole", "design", _general(f"-{BIG}"), 2, "weights.output[0].poles[0] = -99999999999…(401 digits)"),
+    Case("certificate_periods_huge", "design", r('solver = "CLARABEL"', 'solver = "CLARABEL"\ncertificate_periods = 1' + "0" * 400),
+         2, "synthesis.certificate_periods = 100000000000…(401 digits): at most 100000"),
+    Case("period_huge", "design", r("h_max = 0.003", "h_max = 1e308"), 2, "sampling.h_max = 1e+308: outside the supported range"),
+    Case("plant_entry_huge", "design", _plant("[[1e300, 1.0], [0.0, -1.0]]"), 2, "plant.A[0][0] = 1e+300: outside the supported range"),
+    Case("plant_mode_too_fast", "design", _plant("[[1e9, 1.0], [0.0, -1.0]]"), 2,
+         "plant.A: an unstable mode with Re(λ)·h_max = 3e+06"),
+    Case("parameter_tiny", "design", _params("m1 = 1e-300"), 2, "plant.params.m1 = 1e-300: outside the supported range"),
+    Case("parameter_huge", "design", _params("g = 1e300"), 2, "plant.params.g = 1e+300: outside the supported range"),
+    Case("arrays_nested_deep", "design", r("M_U = 5.0", "M_U = " + "[" * 5000 + "]" * 5000), 2, "nested too deep"),
+    Case("tables_nested_deep", "design", r("M_U = 5.0", "M_U = " + "{a=" * 3000 + "1" + "}" * 3000), 2, "nested too deep"),
+    Case("pole_pair_not_a_number", "design", _general('["x", 0]'), 2, "weights.output[0].poles[0][0] = 'x': expected a number"),
+    Case("bandwidth_huge", "design", r("bandwidth = 100.0", "bandwidth = 1e300"), 2,
+         "problem.input_filter.bandwidth = 1e+300: outside the supported range"),
+    Case("eps_S_huge", "design", r("eps_S = 0.01", "eps_S = 1e300"), 2, "weights.error.eps_S = 1e+300: outside the supported range"),
+    Case("w_S_max_huge", "design", r("w_S_max = 1.5", "w_S_max = 1e300"), 2, "weights.error.w_S_max = 1e+300: outside the supported range"),
+    Case("weight_corner_out_of_range", "design", r("w_S_max = 1.5", "w_S_max = 1e6"), 2,
+         "weights.error: M_S·w_S_max = 2e+06 rad/s (a corner of W_e) is outside"),
+    Case("matrix_nested_too_deep", "design", _plant("[[[1.0]]]", "[[1.0]]", "[[1.0]]", "[[1.0]]"), 2,
+         "plant.A: entry [0][0] is a list"),
+    Case("name_too_long", "design", r('name = "t_pendulum"', 'name = "' + "a" * 300 + '"'), 2, "300 characters, at most 40"),
+    Case("spec_too_large", "design", None, 2, "larger than 1048576 bytes", argv=("design", "/dev/zero", "-o", "{tmp}/d.json")),
+    Case("sdp_too_large", "design", _large_plant(), 3, "the synthesis SDP is too large for synthesis.max_memory = 4 GB"),
+    Case("sdp_over_max_memory", "design", r('solver = "CLARABEL"', 'solver = "CLARABEL"\nmax_memory = 0.1'), 3,
+         "too large for synthesis.max_memory = 0.1 GB"),
+    Case("max_memory_out_of_range", "design", r('solver = "CLARABEL"', 'solver = "CLARABEL"\nmax_memory = 1e9'), 2,
+         "synthesis.max_memory = 1000000000.0: outside the supported range [0.1, 1024] GB"),
+    Case("cli_bad_choice", "emit", None, 2, "lpvgen emit: error: argument --target: invalid choice: 'x'",
+         extra_args=("--target", "x")),
+    Case("cli_missing_argument", "design", None, 2, "lpvgen design: error: the following arguments are required: spec",
+         argv=("design",)),
+    Case("cli_extra_argument", "design", BASE, 2, "lpvgen design: error: unrecognized arguments: extra",
+         argv=("design", "{tmp}/spec.toml", "extra", "-o", "{tmp}/d.json")),
+    Case("cli_unknown_command", "design", None, 2, "lpvgen: error: unknown command 'desgin'; use one of design",
+         argv=("desgin", "{tmp}/spec.toml")),
+    Case("design_output_folder_slash", "design", BASE, 2, "-o {tmp}/newdir/: the folder does not exist",
+         argv=("design", "{tmp}/spec.toml", "-o", "{tmp}/newdir/")),
+]
 
 
 CASES = [
@@ -96,7 +170,7 @@ CASES = [
     Case("design_output_folder_missing", "design", BASE, 2, "does not exist", extra_args=("-o", "{tmp}/no/such/d.json")),
     Case("spec_file_missing", "design", None, 2, "no such spec file"),
     Case("design_file_missing", "emit", None, 2, "no such design file", design_edit="missing"),
-]
+] + ISSUE_12B_CASES
 
 
 @pytest.fixture(scope="module")
@@ -106,6 +180,10 @@ def design_json(tmp_path_factory):
 
 def _prepare(case: Case, tmp_path, design_json: str):
     (tmp_path / "a_file").write_text("not a folder")
+    if case.argv:
+        if case.spec is not None:
+            (tmp_path / "spec.toml").write_text(case.spec)
+        return [a.replace("{tmp}", str(tmp_path)) for a in case.argv]
     args = [a.replace("{tmp}", str(tmp_path)) for a in case.extra_args]
     if case.command == "design":
         spec = tmp_path / "spec.toml"
@@ -146,7 +224,7 @@ def test_bad_input_gives_one_named_line_and_writes_nothing(case, tmp_path, desig
     errors = [line for line in captured.err.splitlines() if ": error: " in line]
     assert code == case.exit_code, captured.err
     assert len(errors) == 1, captured.err
-    assert case.message in errors[0], errors[0]
+    assert case.message.replace("{tmp}", str(tmp_path)) in errors[0], errors[0]
     assert "Traceback" not in captured.err
     assert _snapshot(tmp_path) == before, "something was written"
 
@@ -168,3 +246,116 @@ def test_cli_error_in_a_subprocess_has_no_traceback(tmp_path):
     assert result.returncode == 2
     assert result.stderr.strip().count("\n") == 0 and "Traceback" not in result.stderr
     assert result.stderr.startswith("lpvgen design: error: sampling.h_min = -1.0: must be > 0")
+
+
+# ------------------------------------------------------------------------ the CLI itself (issue 12)
+def test_command_modules_do_not_import_the_cli():
+    """The registry was an import cycle (cli → commands → cli); now the commands import the registry."""
+    code = ("import sys, lpvgen.commands, lpvgen.commands_analysis; "
+            "print('lpvgen.cli' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_verbose_is_accepted_after_the_subcommand(tmp_path, capsys):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(r("h_min = 0.001", "h_min = 0.0"))
+    assert main(["design", str(spec), "-v", "-o", str(tmp_path / "d.json")]) == 2
+    assert "sampling.h_min = 0.0: must be > 0" in capsys.readouterr().err
+
+
+@pytest.fixture
+def instant_design(monkeypatch):
+    """`lpvgen design` without the synthesis: the cached pendulum design, after one slow stage."""
+    import lpvgen.design
+    from lpvgen import progress
+
+    def fake_design(spec):
+        progress.stage_done("synthesis (CLARABEL)", 2.5)
+        return cached_design(BASE)
+    monkeypatch.setattr(lpvgen.design, "design", fake_design)
+
+
+def test_design_into_an_existing_folder_writes_design_json_inside(tmp_path, instant_design, capsys):
+    (tmp_path / "spec.toml").write_text(BASE)
+    (tmp_path / "out").mkdir()
+    for target in (str(tmp_path / "out"), str(tmp_path / "out") + "/"):
+        assert main(["design", str(tmp_path / "spec.toml"), "-o", target]) == 0
+        assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["design.json"]
+        assert json.loads((tmp_path / "out" / "design.json").read_text())["name"] == "t_pendulum"
+
+
+def test_progress_line_of_a_slow_stage_shows_with_verbose_only_off_a_terminal(tmp_path, instant_design, capsys):
+    (tmp_path / "spec.toml").write_text(BASE)
+    args = ["design", str(tmp_path / "spec.toml"), "-o", str(tmp_path / "d.json")]
+    assert main(args) == 0
+    assert capsys.readouterr().err == ""
+    assert main(args + ["-v"]) == 0
+    assert "lpvgen design: synthesis (CLARABEL) 2.5 s" in capsys.readouterr().err.splitlines()
+
+
+def test_design_passes_one_deadline_to_every_solve(monkeypatch):
+    """time_limit covers the whole design: every synthesis attempt gets the same Deadline."""
+    import lpvgen.design
+    from lpvgen.deadline import Deadline
+    from lpvgen.errors import InfeasibleError
+    from lpvgen.spec import parse_spec
+
+    seen = []
+
+    def failing_synthesise(augmented, solvers, options, time_limit):
+        seen.append(time_limit)
+        raise InfeasibleError("presolve failed")
+    monkeypatch.setattr(lpvgen.design, "synthesise", failing_synthesise)
+    spec = parse_spec(r('solver = "CLARABEL"', 'solver = "CLARABEL"\ntime_limit = 7.5'))
+    with pytest.raises(InfeasibleError):
+        lpvgen.design.design(spec)
+    assert len(seen) == 6 and all(t is seen[0] for t in seen)  # 2 solvers × 3 bounds, one clock
+    assert isinstance(seen[0], Deadline) and seen[0].limit == 7.5 and 0 < seen[0].remaining() <= 7.5
+
+
+def test_run_solver_starts_no_solve_once_the_deadline_has_passed(monkeypatch):
+    import cvxpy as cp
+
+    from lpvgen.deadline import Deadline
+    from lpvgen.lmi import run_solver
+
+    calls = []
+    monkeypatch.setattr(cp.Problem, "solve", lambda self, **kw: calls.append(kw))
+    x = cp.Variable()
+    problem = cp.Problem(cp.Minimize(x), [x >= 1])
+    assert run_solver(problem, "CLARABEL", "gamma", Deadline.after(0.0)).status == "user_limit"
+    assert calls == []
+    run_solver(problem, "CLARABEL", "gamma", Deadline.after(100.0))
+    assert 99.0 < calls[0]["time_limit"] <= 100.0  # the remainder, handed to Clarabel
+
+
+def _mpl_env(tmp_path):
+    home = tmp_path / "home"
+    home.mkdir()
+    (tmp_path / "not_a_folder").write_text("")
+    env = {k: v for k, v in __import__("os").environ.items() if k not in ("MPLCONFIGDIR", "XDG_CACHE_HOME")}
+    # a config folder that cannot be created, even by root: its parent is a file
+    env.update(HOME=str(home), XDG_CONFIG_HOME=str(tmp_path / "not_a_folder" / "config"),
+               TMPDIR=str(tmp_path))
+    return home, env
+
+
+def test_emit_with_an_unwritable_config_folder_prints_nothing_and_leaves_no_matplotlib_cache(tmp_path, design_json):
+    home, env = _mpl_env(tmp_path)
+    (tmp_path / "d.json").write_text(design_json)
+    result = subprocess.run([sys.executable, "-m", "lpvgen", "emit", str(tmp_path / "d.json"), "-o",
+                             str(tmp_path / "out")], capture_output=True, text=True, env=env)
+    assert result.returncode == 0, result.stderr
+    assert result.stderr == ""
+    assert not (home / ".cache" / "matplotlib").exists()
+
+
+def test_a_plot_with_an_unwritable_config_folder_prints_no_matplotlib_complaint(tmp_path, design_json):
+    _, env = _mpl_env(tmp_path)
+    (tmp_path / "d.json").write_text(design_json)
+    result = subprocess.run([sys.executable, "-m", "lpvgen", "simulate", str(tmp_path / "d.json"), "--duration",
+                             "0.2", "--plot", str(tmp_path / "run.png")], capture_output=True, text=True, env=env)
+    assert result.returncode == 0, result.stderr
+    assert result.stderr == ""
+    assert (tmp_path / "run.png").read_bytes()[:4] == b"\x89PNG"

@@ -151,7 +151,7 @@ class Design:
             )
         except SpecError:
             raise
-        except (KeyError, TypeError, ValueError, AttributeError) as error:
+        except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as error:
             raise SpecError(f"{origin}: corrupt design file ({type(error).__name__}: {error}); "
                             "re-run `lpvgen design`") from None
 

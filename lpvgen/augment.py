@@ -315,6 +315,12 @@ def check_assumptions(vertices: tuple[GeneralizedPlant, ...]) -> None:
     """
     first = vertices[0]
     for i, vertex in enumerate(vertices):
+        for name in ("A", "Bw", "Bu", "Cz", "Cy", "Dzw", "Dzu", "Dyw", "Dyu"):
+            if not np.all(np.isfinite(getattr(vertex, name))):
+                # before this check the NaN made "B'_u differs between vertex 0 and vertex 0" (issue 12)
+                raise SpecError(f"the augmented plant overflows: {name}' has NaN or inf entries at vertex "
+                                f"{i}; lower the weight frequencies, problem.input_filter.bandwidth or "
+                                "sampling.h_max (docs/spec.md, Ranges)")
         if np.any(vertex.Dyu != 0):
             raise SpecError(f"A1 violated: D'_yu is non-zero at vertex {i}; the controller input must not "
                             "depend directly on u")

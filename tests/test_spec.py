@@ -106,3 +106,77 @@ def test_pendulum_params_override_and_unknown_param():
 def test_missing_file_is_a_spec_error(tmp_path):
     with pytest.raises(SpecError, match="no such spec file"):
         load_spec(tmp_path / "nope.toml")
+
+
+# ------------------------------------------------------------- documented ranges (issue 12, item 9)
+def _pendulum(old: str, new: str) -> str:
+    from conftest import pendulum_spec_text
+
+    text = pendulum_spec_text()
+    assert old in text
+    return text.replace(old, new, 1)
+
+
+@pytest.mark.parametrize("old, edge, beyond, field", [
+    ("h_min = 0.001", "h_min = 1e-6", "h_min = 0.9e-6", "sampling.h_min"),
+    ("bandwidth = 100.0", "bandwidth = 1e6", "bandwidth = 1.01e6", "problem.input_filter.bandwidth"),
+    ("M_U = 5.0", "M_U = 1e-9", "M_U = 0.9e-9", "weights.control.M_U"),
+    ("M_U = 5.0", "M_U = 1e9", "M_U = 1000000001", "weights.control.M_U"),
+    ('solver = "CLARABEL"', 'solver = "CLARABEL"\ncertificate_periods = 100000',
+     'solver = "CLARABEL"\ncertificate_periods = 100001', "synthesis.certificate_periods"),
+    ('solver = "CLARABEL"', 'solver = "CLARABEL"\nmax_memory = 1024', 'solver = "CLARABEL"\nmax_memory = 1025',
+     "synthesis.max_memory"),
+])
+def test_a_value_at_the_edge_of_its_range_is_read_and_one_beyond_is_refused_naming_it(old, edge, beyond, field):
+    parse_spec(_pendulum(old, edge))
+    with pytest.raises(SpecError, match=f"^{field} = "):
+        parse_spec(_pendulum(old, beyond))
+
+
+def test_the_longest_period_is_read_for_a_plant_without_unstable_modes():
+    from conftest import servo_spec_text
+
+    parse_spec(servo_spec_text("h_min = 0.01\nh_max = 1000.0"))
+    with pytest.raises(SpecError, match="^sampling.h_max = 1000.5: outside the supported range"):
+        parse_spec(servo_spec_text("h_min = 0.01\nh_max = 1000.5"))
+
+
+def test_edge_values_build_an_augmented_plant_without_overflow():
+    """The ranges are safe: at their edges the augmented plant is finite (no NaN, no RuntimeWarning)."""
+    import warnings
+
+    from lpvgen.augment import build_augmented_plant
+
+    for old, new in [("bandwidth = 100.0", "bandwidth = 1e6"), ("w_S_max = 1.5", "w_S_max = 5e5"),
+                     ("M_U = 5.0", "M_U = 1e-9"), ("h_min = 0.001", "h_min = 1e-6")]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            augmented = build_augmented_plant(parse_spec(_pendulum(old, new)))
+        assert all(np.all(np.isfinite(v.A)) and np.all(np.isfinite(v.Bw)) for v in augmented.vertices), new
+
+
+def test_an_overflowing_vertex_is_named_instead_of_a_vertex_differing_from_itself():
+    from dataclasses import replace
+
+    from conftest import pendulum_spec_text
+
+    from lpvgen.augment import build_augmented_plant, check_assumptions
+
+    vertices = build_augmented_plant(parse_spec(pendulum_spec_text())).vertices
+    spoiled = (replace(vertices[0], Bu=vertices[0].Bu * np.nan),) + vertices[1:]
+    with pytest.raises(SpecError, match="^the augmented plant overflows: Bu' has NaN or inf entries at vertex 0"):
+        check_assumptions(spoiled)
+
+
+def test_load_spec_reads_at_most_one_mebibyte(tmp_path):
+    from lpvgen.spec import MAX_SPEC_BYTES
+
+    spec = tmp_path / "s.toml"
+    spec.write_bytes(b"# " + b"x" * MAX_SPEC_BYTES)
+    with pytest.raises(SpecError, match="larger than 1048576 bytes"):
+        load_spec(spec)
+    with pytest.raises(SpecError, match="^/dev/zero: larger than"):
+        load_spec("/dev/zero")
+    spec.write_bytes(b"name = \"\xff\"")
+    with pytest.raises(SpecError, match="not UTF-8 text"):
+        load_spec(spec)

@@ -21,9 +21,6 @@ MIN_FREQUENCY = 1e-6
 #: Sampling periods (s).
 MIN_PERIOD = 1e-6
 MAX_PERIOD = 1e3
-#: Longest spec name: every generated C identifier and file name stays within C99's 63 significant
-#: characters of an internal identifier (the longest generated suffix is 23 characters).
-MAX_NAME_LENGTH = 40
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ import numpy as np
 
 from . import limits
 from .errors import SpecError
+from .identifiers import is_c_identifier, prefix_problem  # noqa: F401  (is_c_identifier: one rule)
 from .limits import FREQUENCY, PERIOD, POSITIVE_BOUND, Range
 from .sdp_size import DEFAULT_MAX_MEMORY_GB
 from .signals import Signals
@@ -273,20 +274,6 @@ class Spec:
 
 
 # -------------------------------------------------------------------------------------- loaders
-def is_c_identifier(name: str) -> bool:
-    """Whether ``name`` is a valid C identifier (not a keyword, not reserved ``_X``/``__``)."""
-    import re
-
-    c_keywords = {
-        "auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else",
-        "enum", "extern", "float", "for", "goto", "if", "inline", "int", "long", "register",
-        "restrict", "return", "short", "signed", "sizeof", "static", "struct", "switch", "typedef",
-        "union", "unsigned", "void", "volatile", "while", "_Bool", "_Complex", "_Imaginary",
-    }
-    return bool(re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", name)) and name not in c_keywords \
-        and "__" not in name
-
-
 def _sampling(table: _Table) -> SamplingSpec:
     h_min = table.number("h_min", positive=True, allowed=PERIOD)
     h_max = table.number("h_max", positive=True, allowed=PERIOD)
@@ -484,12 +471,8 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
                         "a few levels (see docs/spec.md)") from None
     top = _Table(data, "")
     name = top.string("name")
-    if len(name) > limits.MAX_NAME_LENGTH:
-        raise SpecError(f"name = {name[:20]!r}…: {len(name)} characters, at most {limits.MAX_NAME_LENGTH}; "
-                        "it prefixes every generated C identifier and file name")
-    if not is_c_identifier(name):
-        raise SpecError(f"name = {name!r}: must be a C identifier (letters, digits, _; not starting with a "
-                        "digit or _, no '__', not a C keyword), it prefixes the generated C")
+    if (problem := prefix_problem(name)) is not None:
+        raise SpecError(f"name = {name!r}: {problem}; it prefixes the generated C")
     sampling = _sampling(top.table("sampling", required=True))
     problem_table = top.table("problem", required=True)
     kind = problem_table.string("kind", "tracking", ("tracking", "general"))

@@ -10,6 +10,7 @@ import pytest
 from conftest import cached_design, pendulum_spec_text, servo_spec_text
 
 from lpvgen.cli import main
+from lpvgen.design import integrity_hash
 
 BASE = pendulum_spec_text()
 
@@ -96,7 +97,7 @@ ISSUE_12B_CASES = [
          "weights.error: M_S·w_S_max = 2e+06 rad/s (a corner of W_e) is outside"),
     Case("matrix_nested_too_deep", "design", _plant("[[[1.0]]]", "[[1.0]]", "[[1.0]]", "[[1.0]]"), 2,
          "plant.A: entry [0][0] is a list"),
-    Case("name_too_long", "design", r('name = "t_pendulum"', 'name = "' + "a" * 300 + '"'), 2, "300 characters, at most 40"),
+    Case("name_too_long", "design", r('name = "t_pendulum"', 'name = "' + "a" * 300 + '"'), 2, "is 300 characters long, at most 32"),
     Case("spec_too_large", "design", None, 2, "larger than 1048576 bytes", argv=("design", "/dev/zero", "-o", "{tmp}/d.json")),
     Case("sdp_too_large", "design", _large_plant(), 3, "the synthesis SDP is too large for synthesis.max_memory = 4 GB"),
     Case("sdp_over_max_memory", "design", r('solver = "CLARABEL"', 'solver = "CLARABEL"\nmax_memory = 0.1'), 3,
@@ -163,8 +164,10 @@ CASES = [
         'solver = "CLARABEL"', 'solver = "CLARABEL"\nfallback_solvers = []'), 3, "no certified controller"),
     Case("design_corrupt", "emit", None, 2, "not valid JSON", design_edit="truncate"),
     Case("design_unknown_format", "emit", None, 2, "format 7 is not supported", design_edit="format"),
-    Case("design_hash_mismatch", "verify", None, 2, "spec_sha256 does not match the embedded spec", design_edit="hash"),
-    Case("design_missing_field", "emit", None, 2, "corrupt design file", design_edit="drop"),
+    Case("design_hash_mismatch", "verify", None, 2, "integrity hash does not match the content", design_edit="hash"),
+    Case("design_spec_sha_mismatch", "verify", None, 2, "spec_sha256 does not match the embedded spec",
+         design_edit="hash+rehash"),
+    Case("design_missing_field", "emit", None, 2, "lyapunov: missing", design_edit="drop+rehash"),
     Case("emit_bad_prefix", "emit", None, 2, "prefix", extra_args=("--prefix", "9lives")),
     Case("emit_unwritable_folder", "emit", None, 2, "cannot", extra_args=("-o", "{tmp}/a_file/out")),
     Case("design_output_folder_missing", "design", BASE, 2, "does not exist", extra_args=("-o", "{tmp}/no/such/d.json")),
@@ -196,10 +199,12 @@ def _prepare(case: Case, tmp_path, design_json: str):
     data = json.loads(design_json)
     if case.design_edit == "format":
         data["format"] = 7
-    elif case.design_edit == "hash":
+    elif case.design_edit.startswith("hash"):
         data["spec"] = data["spec"].replace("M_U = 5.0", "M_U = 50.0")
-    elif case.design_edit == "drop":
+    elif case.design_edit.startswith("drop"):
         del data["lyapunov"]
+    if case.design_edit.endswith("+rehash"):  # a hand-made file with a correct integrity hash
+        data["integrity"] = integrity_hash(data)
     text = json.dumps(data)
     if case.design_edit == "truncate":
         text = text[: len(text) // 2]

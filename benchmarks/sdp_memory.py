@@ -22,7 +22,6 @@ from common import machine_summary, pendulum_spec_text, random_plant_spec_text, 
 CHILD = r"""
 import json, resource, sys, time
 import cvxpy as cp
-import numpy as np
 from lpvgen import lmi, sdp_size
 from lpvgen.augment import build_augmented_plant
 from lpvgen.spec import parse_spec
@@ -30,15 +29,9 @@ augmented = build_augmented_plant(parse_spec(sys.stdin.read()))
 size = sdp_size.estimate_for(augmented)
 dp = lmi.delta_form(augmented)
 dp = dp.transformed(lmi.balancing_transform(dp))
-n = dp.n
-R = cp.Variable((n, n), symmetric=True)
-S = cp.Variable((n, n), symmetric=True)
-gamma = cp.Variable()
-eye = np.eye(n)
-constraints = lmi.vertex_lmi_constraints(dp, R, S, gamma, 1e-8)
-constraints += [lmi._sym(cp.bmat([[R, eye], [eye, S]])) >> 0, R << 1e5 * eye, S << 1e5 * eye]
+problem, _, _, _ = lmi.gamma_problem(dp, 1e5, 1e-8)
 start = time.perf_counter()
-cp.Problem(cp.Minimize(gamma), constraints).solve(solver=cp.CLARABEL, max_iter=int(sys.argv[1]))
+problem.solve(solver=cp.CLARABEL, max_iter=int(sys.argv[1]))
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1e3
 print(json.dumps({"estimate": size.memory_bytes, "peak": peak,
                   "seconds": time.perf_counter() - start, "vertices": size.vertices, "states": size.states}))

@@ -334,9 +334,9 @@ def _bound_constraints(R: cp.Variable, S: cp.Variable, bound: float, G: np.ndarr
     return [_sym(G @ R @ G.T) << bound * eye, _sym(G_inv.T @ S @ G_inv) << bound * eye]
 
 
-def _minimise_gamma(dp: DeltaPlant, bound: float, margin: float, solver: str, stage: str,
-                    time_limit: float | None, G: np.ndarray | None = None
-                    ) -> tuple[float, np.ndarray | None, np.ndarray | None, SolverReport]:
+def gamma_problem(dp: DeltaPlant, bound: float, margin: float, G: np.ndarray | None = None
+                  ) -> tuple[cp.Problem, cp.Variable, cp.Variable, cp.Variable]:
+    """The γ-minimisation SDP (33)-(35) with the bound ρ: ``(problem, R̂, Ŝ, γ)``."""
     n = dp.n
     R = cp.Variable((n, n), symmetric=True)
     S = cp.Variable((n, n), symmetric=True)
@@ -344,7 +344,14 @@ def _minimise_gamma(dp: DeltaPlant, bound: float, margin: float, solver: str, st
     eye = np.eye(n)
     constraints = vertex_lmi_constraints(dp, R, S, gamma, margin)
     constraints += [_sym(cp.bmat([[R, eye], [eye, S]])) >> 0] + _bound_constraints(R, S, bound, G)
-    report = run_solver(cp.Problem(cp.Minimize(gamma), constraints), solver, stage, time_limit)
+    return cp.Problem(cp.Minimize(gamma), constraints), R, S, gamma
+
+
+def _minimise_gamma(dp: DeltaPlant, bound: float, margin: float, solver: str, stage: str,
+                    time_limit: float | None, G: np.ndarray | None = None
+                    ) -> tuple[float, np.ndarray | None, np.ndarray | None, SolverReport]:
+    problem, R, S, gamma = gamma_problem(dp, bound, margin, G)
+    report = run_solver(problem, solver, stage, time_limit)
     if R.value is None or gamma.value is None:
         return float("nan"), None, None, report
     return float(gamma.value), R.value, S.value, report

@@ -4,7 +4,6 @@ The memory part of the estimate is compared with measured peak RSS in benchmarks
 """
 
 import cvxpy as cp
-import numpy as np
 import pytest
 from conftest import pendulum_spec_text, servo_spec_text
 
@@ -22,15 +21,8 @@ SERVO = servo_spec_text("h_min = 0.01\nh_max = 0.03\ntaylor_order = 3", "[[weigh
 def test_estimate_counts_the_blocks_rows_and_variables_cvxpy_builds(text):
     augmented = build_augmented_plant(parse_spec(text))
     size = sdp_size.estimate_for(augmented)
-    dp = lmi.delta_form(augmented)
-    n = dp.n
-    R = cp.Variable((n, n), symmetric=True)
-    S = cp.Variable((n, n), symmetric=True)
-    gamma = cp.Variable()
-    eye = np.eye(n)
-    constraints = lmi.vertex_lmi_constraints(dp, R, S, gamma, 1e-8)
-    constraints += [lmi._sym(cp.bmat([[R, eye], [eye, S]])) >> 0] + lmi._bound_constraints(R, S, 1e5, None)
-    data, _, _ = cp.Problem(cp.Minimize(gamma), constraints).get_problem_data(cp.CLARABEL)
+    problem, _, _, _ = lmi.gamma_problem(lmi.delta_form(augmented), 1e5, 1e-8)
+    data, _, _ = problem.get_problem_data(cp.CLARABEL)
     assert sorted(size.lmi_sizes) == sorted(data["dims"].psd)
     assert size.cone_rows == data["A"].shape[0]
     assert size.variables == data["A"].shape[1]

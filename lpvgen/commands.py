@@ -20,8 +20,39 @@ def _load_design_or_spec(path: str):
     if file.suffix.lower() == ".toml":
         spec = load_spec(file)
         log.info("designing %s from %s", spec.name, file)
-        return design(spec)
+        result = design(spec)
+        for line in gamma_lines(result):
+            print(line)
+        return result
     return Design.load(file)
+
+
+def gamma_lines(result) -> list[str]:
+    """What a design guarantees, in words: γ_opt, γ_certified, the frozen-period lower bound, the gap.
+
+    A second line says when ``γ_certified > 1`` that the weighted specs are not met, naming the output
+    with the largest frozen gain and the period where it peaks.
+    """
+    g = result.gamma
+    lines = [f"{result.name}: γ_opt = {g['optimal']:.6g}, γ_certified = {g['certified']:.6g} (exact sampled "
+             f"plant, arbitrary switching of h; Taylor vertices {g['taylor_vertices']:.6g}), frozen-period "
+             f"lower bound {g['lti_lower_bound']:.6g} (conservatism gap {100 * g['conservatism_gap']:.3g} %)"]
+    worst = result.certificate.get("worst_channel")
+    if g["certified"] > 1.0 and worst:
+        lines.append(f"{result.name}: γ_certified = {g['certified']:.6g} > 1: the weighted specs are not "
+                     f"met; the largest frozen gain is {_z_name(result, worst['index'])} = "
+                     f"{worst['gain']:.4g} at h = {1e3 * worst['period']:.6g} ms")
+    return lines
+
+
+def _z_name(result, index: int) -> str:
+    """The name of performance output ``index``: from spec.signals.z, else the augmented plant's."""
+    signals = result.spec.signals
+    if signals is not None and len(signals.z) > index:
+        return signals.z[index].label()
+    from .augment import build_augmented_plant
+
+    return build_augmented_plant(result.spec).z_names[index]
 
 
 def _design_args(parser: argparse.ArgumentParser) -> None:
@@ -39,10 +70,10 @@ def run_design(args: argparse.Namespace) -> int:
     spec = load_spec(args.spec)
     result = design(spec)
     result.save(args.output)
-    g = result.gamma
     print(f"{result.name}: {result.polytope.kind} polytope, N = {result.polytope.order}, "
-          f"{result.polytope.num_vertices} vertices; γ_opt = {g['optimal']:.6g}, "
-          f"γ_certified = {g['certified']:.6g} ({result.solver['name']}); wrote {args.output}")
+          f"{result.polytope.num_vertices} vertices ({result.solver['name']}); wrote {args.output}")
+    for line in gamma_lines(result):
+        print(line)
     return 0
 
 
@@ -61,12 +92,21 @@ def run_verify(args: argparse.Namespace) -> int:
     loaded = Design.load(args.design)
     augmented = build_augmented_plant(loaded.spec)
     cert = certify(augmented, loaded.synthesis_controller.vertices, loaded.controller.vertices,
-                   loaded.lyapunov, loaded.gamma["backoff"], loaded.spec.synthesis.certificate_periods)
+                   loaded.lyapunov, loaded.gamma["backoff"], loaded.spec.synthesis.certificate_periods,
+                   solver=loaded.solver.get("name", loaded.spec.synthesis.solver))
     if not cert.passed:
         raise NotCertifiedError(f"{args.design}: {cert.failures[0]}")
-    print(f"{args.design}: certified, γ = {cert.gamma_certified:.6g}; exact-plant H∞ max "
-          f"{cert.hinf_exact_max:.6g} over {cert.num_periods} periods; closed-loop spectral radius "
-          f"<= {max(cert.grid_spectral_radius, cert.implemented_spectral_radius):.9f}")
+    saved = loaded.gamma.get("certified", float("nan"))
+    if not cert.gamma_certified <= saved * (1 + 1e-6):
+        raise NotCertifiedError(f"{args.design}: γ_certified: the exact-plant certificate proves "
+                                f"{cert.gamma_certified:.9g}, the file claims {saved:.9g}; "
+                                "re-run `lpvgen design`")
+    proof = cert.exact
+    print(f"{args.design}: certified, γ = {cert.gamma_certified:.6g} for the exact sampled plant under "
+          f"arbitrary switching ({proof['lyapunov']} Lyapunov matrix, {proof['seconds']:.2g} s); Taylor "
+          f"vertices {cert.gamma_taylor_vertices:.6g}; frozen-period H∞ max {cert.hinf_exact_max:.6g} over "
+          f"{cert.num_periods} periods (gap {100 * cert.conservatism_gap:.3g} %); closed-loop spectral "
+          f"radius <= {max(cert.grid_spectral_radius, cert.implemented_spectral_radius):.9f}")
     return 0
 
 

@@ -10,7 +10,7 @@ import logging
 import os
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,12 +23,17 @@ from .lmi import LmiOptions, synthesise
 from .polytope import Polytope
 from .reconstruct import balanced_realisation, implemented_controller, reconstruct
 from .spec import Spec, parse_spec
-from .verify import Certificate, LyapunovData, certify
+from .verify import EXACT_TOLERANCE, Certificate, LyapunovData, certify
 
 log = logging.getLogger(__name__)
 
 #: Version of the design.json format.
 FORMAT_VERSION = 1
+#: ``taylor_order = "auto"`` stops at the first N whose exact-plant γ is within this fraction of the
+#: Taylor-vertex γ (at AUTO_MAX_ORDER the ordinary EXACT_TOLERANCE applies).
+AUTO_TOLERANCE = 0.01
+#: Largest N that ``taylor_order = "auto"`` tries.
+AUTO_MAX_ORDER = 5
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,7 +49,10 @@ class Design:
     synthesis_controller : LPVController
         The raw vertex controllers K_i of the synthesis.
     gamma : dict
-        ``optimal`` (solver), ``optimal_verified``, ``backoff`` and ``certified``.
+        ``optimal`` (solver), ``optimal_verified``, ``backoff``, ``taylor_vertices`` (the LMI at the
+        Taylor vertices), ``certified`` (the exact sampled plant under arbitrary switching, the
+        guarantee), ``lti_lower_bound`` (the largest frozen-period H∞ norm: no certificate can be
+        below it) and ``conservatism_gap`` (``certified / lti_lower_bound − 1``).
     lyapunov : LyapunovData
         The Lyapunov pair the certificate uses.
     solver : dict
@@ -94,7 +102,8 @@ class Design:
             "synthesis_controller": _controller_dict(self.synthesis_controller),
             "gamma": dict(self.gamma),
             "lyapunov": {"h_scale": self.lyapunov.h_scale, "transform": self.lyapunov.transform.tolist(),
-                         "R_hat": self.lyapunov.R_hat.tolist(), "S_hat": self.lyapunov.S_hat.tolist()},
+                         "R_hat": self.lyapunov.R_hat.tolist(), "S_hat": self.lyapunov.S_hat.tolist(),
+                         "exact": None if self.lyapunov.exact is None else self.lyapunov.exact.tolist()},
             "solver": self.solver,
             "certificate": self.certificate,
             "timings": self.timings,
@@ -130,6 +139,9 @@ class Design:
                                 "edited); re-run `lpvgen design`")
             spec = parse_spec(source, f"{origin}:spec")
             sampling = data["sampling"]
+            if spec.sampling.auto_order:  # the order the design chose
+                chosen = replace(spec.sampling, taylor_order=int(sampling["taylor_order"]))
+                spec = replace(spec, sampling=chosen)
             polytope = Polytope.build(sampling["polytope"], int(sampling["taylor_order"]),
                                       float(sampling["h_min"]), float(sampling["h_max"]),
                                       float(sampling["h0"]))
@@ -144,7 +156,9 @@ class Design:
                 gamma={k: float(v) for k, v in data["gamma"].items()},
                 lyapunov=LyapunovData(float(lyap["h_scale"]), np.array(lyap["transform"], dtype=float),
                                       np.array(lyap["R_hat"], dtype=float),
-                                      np.array(lyap["S_hat"], dtype=float)),
+                                      np.array(lyap["S_hat"], dtype=float),
+                                      None if lyap.get("exact") is None else
+                                      np.array(lyap["exact"], dtype=float)),
                 solver=data["solver"], certificate=data["certificate"],
                 timings=data.get("timings", {}), lpvgen_version=data.get("lpvgen_version", "?"),
             )
@@ -226,7 +240,9 @@ def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
     """Run the whole pipeline on a spec and return the certified design.
 
     Each solver (``synthesis.solver``, then ``synthesis.fallback_solvers``) is tried in turn; the
-    first whose controller passes the certificate is used (a fallback is logged).
+    first whose controller passes the certificate is used (a fallback is logged). With
+    ``taylor_order = "auto"`` the pipeline runs for N = 1, 2, ... until the exact-plant γ is within
+    ``AUTO_TOLERANCE`` of the Taylor-vertex γ (``EXACT_TOLERANCE`` at ``AUTO_MAX_ORDER``).
 
     Parameters
     ----------
@@ -242,6 +258,25 @@ def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
     NotCertifiedError
         Controllers were found but none passed the certificate.
     """
+    if not spec.sampling.auto_order:
+        return _design_at_order(spec, augmented, EXACT_TOLERANCE)
+    last = AUTO_MAX_ORDER if spec.sampling.polytope == "reduced" else min(AUTO_MAX_ORDER, 4)
+    for order in range(spec.sampling.taylor_order, last + 1):
+        fixed = replace(spec, sampling=replace(spec.sampling, taylor_order=order))
+        try:
+            result = _design_at_order(fixed, None, AUTO_TOLERANCE if order < last else EXACT_TOLERANCE)
+        except NotCertifiedError as error:
+            if order == last or not getattr(error, "order_too_low", False):
+                raise
+            log.info("taylor_order = auto: N = %d not enough (%s)", order, error)
+            continue
+        log.info("taylor_order = auto: N = %d", order)
+        return result
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_tolerance: float) -> Design:
+    """:func:`design` at the spec's Taylor order."""
     timings: dict[str, float] = {}
     start = time.perf_counter()
     augmented = augmented or build_augmented_plant(spec)
@@ -274,8 +309,14 @@ def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
         lyapunov = LyapunovData(solution.delta_plant.h_scale, solution.delta_plant.transform,
                                 solution.R_hat, solution.S_hat)
         cert: Certificate = certify(augmented, recon.vertex_controllers, implemented, lyapunov,
-                                    max(recon.vertex_gammas), spec.synthesis.certificate_periods)
+                                    max(recon.vertex_gammas), spec.synthesis.certificate_periods,
+                                    solver=solver, exact_tolerance=exact_tolerance)
         t3 = time.perf_counter()
+        if cert.exact_failure is not None:
+            # the Taylor order is too low for the range: another bound or solver will not fix that
+            error = NotCertifiedError(cert.exact_failure)
+            error.order_too_low = True
+            raise error
         if not cert.passed:
             not_certified = f"{solver}: {cert.failures[0]}"
             problems.append(not_certified)
@@ -288,7 +329,9 @@ def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
         stage_time = {r.stage: r.wall_time for r in solution.reports}
         timings.update({"lmi": stage_time.get("presolve", 0.0) + stage_time.get("gamma", 0.0),
                         "backoff": stage_time.get("backoff", 0.0),
-                        "synthesis_total": t1 - t0, "reconstruct": t2 - t1, "certificate": t3 - t2})
+                        "synthesis_total": t1 - t0, "reconstruct": t2 - t1, "certificate": t3 - t2,
+                        "exact_certificate": cert.exact.get("seconds", 0.0)})
+        lyapunov = replace(lyapunov, exact=cert.exact_lyapunov)
         return Design(
             spec=spec,
             controller=LPVController(augmented.polytope, implemented, augmented.y_names, augmented.u_names),
@@ -296,7 +339,9 @@ def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
                 augmented.polytope, recon.vertex_controllers, augmented.y_names,
                 tuple(f"{u}_cmd" for u in augmented.u_names)),
             gamma={"optimal": solution.gamma_opt, "optimal_verified": solution.gamma_opt_verified,
-                   "backoff": solution.gamma_backoff, "certified": cert.gamma_certified},
+                   "backoff": solution.gamma_backoff, "taylor_vertices": cert.gamma_taylor_vertices,
+                   "certified": cert.gamma_certified, "lti_lower_bound": cert.lti_lower_bound,
+                   "conservatism_gap": cert.conservatism_gap},
             lyapunov=lyapunov,
             solver={"name": solver, "fallback_used": solver != spec.synthesis.solver,
                     "options": {"lyapunov_bound": options.bound, "lyapunov_bound_used": solution.bound,

@@ -75,10 +75,14 @@ def smallest_gamma(lmi_of_gamma, gamma_high: float, tolerance: float = 1e-9,
     """Smallest γ in ``(0, gamma_high·2^k]`` with ``scaled_max_eigenvalue(lmi_of_gamma(γ)) < -margin``.
 
     The LMIs of lpvgen are monotone in γ (a larger γ only adds ``−(Δγ)I`` blocks), so bisection finds
-    the threshold. Returns ``inf`` if no γ up to 1e12 works.
+    the threshold. Returns ``inf`` if no γ up to 1e12 works. ``lmi_of_gamma`` may return a list of
+    blocks (of a block-diagonal LMI): each is decomposed on its own.
     """
     def holds(gamma: float) -> bool:
-        return scaled_max_eigenvalue(lmi_of_gamma(gamma)) < -margin
+        blocks = lmi_of_gamma(gamma)
+        if isinstance(blocks, np.ndarray):
+            blocks = [blocks]
+        return max(scaled_max_eigenvalue(block) for block in blocks) < -margin
 
     high = gamma_high
     while not holds(high):

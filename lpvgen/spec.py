@@ -166,6 +166,9 @@ class SamplingSpec:
     taylor_order: int = 2
     polytope: str = "reduced"
     h0: float | None = None
+    #: ``taylor_order = "auto"``: the design raises N from ``taylor_order`` (then 1) until the
+    #: exact-plant certificate is within ``AUTO_TOLERANCE`` of the Taylor-vertex γ.
+    auto_order: bool = False
 
     @property
     def expansion_point(self) -> float:
@@ -269,7 +272,13 @@ def _sampling(table: _Table) -> SamplingSpec:
     h_max = table.number("h_max", positive=True)
     if h_max < h_min:
         raise SpecError(f"sampling.h_max = {h_max!r} < h_min = {h_min!r}: h_max must be >= h_min")
-    order = table.integer("taylor_order", 2)
+    given = table.data.get("taylor_order", 2)
+    auto = given == "auto"
+    if isinstance(given, str) and not auto:
+        raise SpecError(f"sampling.taylor_order = {given!r}: expected an integer >= 1 or \"auto\"")
+    order = 1 if auto else table.integer("taylor_order", 2)
+    if auto:
+        table.take("taylor_order")
     if order < 1:
         raise SpecError(f"sampling.taylor_order = {order}: must be >= 1")
     if order > MAX_TAYLOR_ORDER:
@@ -292,7 +301,7 @@ def _sampling(table: _Table) -> SamplingSpec:
             raise SpecError(f"sampling.h0 = {h0!r}: the reduced polytope needs h0 = h_min; remove h0 or "
                             "use polytope = \"full\"")
     table.finish()
-    return SamplingSpec(h_min, h_max, order, polytope, h0)
+    return SamplingSpec(h_min, h_max, order, polytope, h0, auto)
 
 
 def _plant(table: _Table) -> PlantSpec:

@@ -1,28 +1,38 @@
-"""The independent certificate of a design (issue 4, NUMERICS §5).
+"""The independent certificate of a design (issues 4 and 11, NUMERICS §5).
 
 It uses nothing from the solver but the Lyapunov pair R̂, Ŝ (with its δ scale and similarity) and
 the matrices, and recomputes everything in numpy/scipy/slycot:
 
-1. the closed-loop bounded-real LMI with the common Lyapunov matrix ``P̂`` at every vertex, in δ-form
-   ``[[Â_clᵀP̂ + P̂Â_cl + hÂ_clᵀP̂Â_cl, (I + hÂ_cl)ᵀP̂B̂_cl, C_clᵀ], [·, hB̂_clᵀP̂B̂_cl − γI, D_clᵀ],
-   [C_cl, D_cl, −γI]] ≺ 0``, checked by (Jacobi-scaled) eigenvalues; ``γ_certified`` is the smallest
-   γ for which it holds at all vertices. With ``P̂`` common, it bounds the L2 gain for arbitrarily
-   fast variations of h on the Taylor polytope;
-2. the closed-loop spectral radius at every vertex, and on a grid of h with the **exact** ZOH plant,
+1. the closed-loop bounded-real LMI with the common Lyapunov matrix ``P̂`` at every **Taylor
+   vertex**, in δ-form (:class:`~lpvgen.brl.CongruentBrl`), one Jacobi-scaled eigen-decomposition per
+   vertex block; ``γ_taylor_vertices`` is the smallest γ for which it holds at all vertices. It
+   bounds the L2 gain of the Taylor model under arbitrary variations of h, and checks the
+   reconstruction;
+2. the **exact-plant certificate** (:mod:`lpvgen.exact_certificate`): the same BRL for the exact ZOH
+   plant with K blended by α(h), proved on the continuum ``[h_min, h_max]`` with one common
+   Lyapunov matrix (the synthesis's, or a fresh one from a small SDP on the exact loop, proved in
+   numpy). ``γ_certified`` is the γ it proves: the L2 gain of the sampled loop under arbitrary
+   switching of h is below it;
+3. the closed-loop spectral radius at every vertex, and on a grid of h with the exact ZOH plant,
    both for the weighted loop and for the implemented loop (plant + K + filter);
-3. the frozen-h closed-loop H∞ norm (weights included) on that grid with the exact plant, by slycot
-   ``ab13dd``, against ``γ_certified``; the excess caused by the Taylor error is reported.
+4. the frozen-h closed-loop H∞ norm (weights included) on that grid with the exact plant, by slycot
+   ``ab13dd``: its maximum is a lower bound of the switching gain (``lti_lower_bound``), and the
+   certificate is inconsistent if it exceeds ``γ_certified``.
 """
 
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .augment import AugmentedPlant, GeneralizedPlant
+from .augment import AugmentedPlant
+from .brl import CongruentBrl, LyapunovData, closed_loop
 from .controller import VertexMatrices
-from .lyapunov import lyapunov_congruence, scaled_max_eigenvalue, smallest_gamma
+from .exact_certificate import certify_exact
+from .lyapunov import scaled_max_eigenvalue, smallest_gamma
 from .norms import linf_norm_discrete
 from .sampling import zoh
+
+__all__ = ["Certificate", "LyapunovData", "certify", "closed_loop"]
 
 #: Margin on the Jacobi-scaled eigenvalues of the closed-loop LMI (rounding is ~1e-14).
 LMI_MARGIN = 1e-10
@@ -30,26 +40,24 @@ LMI_MARGIN = 1e-10
 TAYLOR_CHECK_STRIDE = 10
 
 
-@dataclass(frozen=True, eq=False)
-class LyapunovData:
-    """The Lyapunov pair in the coordinates the controllers were built in.
-
-    ``R = h_scale·T R̂ Tᵀ`` and ``S = T⁻ᵀ Ŝ T⁻¹ / h_scale`` are the pair of eqs. 33-35 in the
-    coordinates of P'.
-    """
-
-    h_scale: float
-    transform: np.ndarray
-    R_hat: np.ndarray
-    S_hat: np.ndarray
+#: The exact-plant γ may exceed the Taylor-vertex γ by this fraction; beyond it the design fails
+#: (the Taylor order is too low for the period range).
+EXACT_TOLERANCE = 0.10
 
 
 @dataclass(frozen=True)
 class Certificate:
-    """What the certificate found. ``passed`` is False if any check failed (see ``failures``)."""
+    """What the certificate found. ``passed`` is False if any check failed (see ``failures``).
+
+    ``gamma_certified`` is the exact-plant γ (the guarantee); ``gamma_taylor_vertices`` the γ of the
+    Taylor-vertex LMI; ``hinf_exact_max`` (= ``lti_lower_bound``) the largest frozen-h H∞ norm on
+    the grid, a lower bound of the switching gain; ``worst_channel`` the output z with the largest
+    frozen gain (its index, gain and period; only computed when ``gamma_certified > 1``).
+    """
 
     gamma_certified: float
     gamma_claimed: float
+    gamma_taylor_vertices: float
     vertex_lmi_margins: tuple[float, ...]
     lyapunov_min_eigenvalue: float
     vertex_spectral_radii: tuple[float, ...]
@@ -60,62 +68,48 @@ class Certificate:
     hinf_taylor_max: float
     excess: float
     num_periods: int
+    exact: dict = field(default_factory=dict)
+    exact_lyapunov: np.ndarray | None = None
+    worst_channel: tuple[int, float, float] | None = None
     failures: tuple[str, ...] = field(default_factory=tuple)
+    #: The exact-plant failure, if that is what failed (the Taylor order is too low for the range).
+    exact_failure: str | None = None
 
     @property
     def passed(self) -> bool:
         """True if every check passed."""
         return not self.failures
 
+    @property
+    def lti_lower_bound(self) -> float:
+        """The largest frozen-period γ_LTI on the grid: no certificate can prove less."""
+        return self.hinf_exact_max
+
+    @property
+    def conservatism_gap(self) -> float:
+        """``γ_certified / lti_lower_bound − 1``."""
+        if not (np.isfinite(self.gamma_certified) and self.hinf_exact_max > 0):
+            return float("inf")
+        return self.gamma_certified / self.hinf_exact_max - 1.0
+
     def as_dict(self) -> dict:
         """A JSON-ready dict."""
         return {
             "passed": self.passed, "failures": list(self.failures),
             "gamma_certified": self.gamma_certified, "gamma_claimed": self.gamma_claimed,
+            "gamma_taylor_vertices": self.gamma_taylor_vertices,
             "vertex_lmi_margins": list(self.vertex_lmi_margins),
             "lyapunov_min_eigenvalue": self.lyapunov_min_eigenvalue,
             "vertex_spectral_radii": list(self.vertex_spectral_radii),
             "grid_spectral_radius": self.grid_spectral_radius,
             "implemented_spectral_radius": self.implemented_spectral_radius,
             "hinf_exact_max": self.hinf_exact_max, "hinf_exact_worst_period": self.hinf_exact_worst_period,
+            "lti_lower_bound": self.lti_lower_bound, "conservatism_gap": self.conservatism_gap,
             "hinf_taylor_max": self.hinf_taylor_max, "excess": self.excess,
-            "num_periods": self.num_periods,
+            "num_periods": self.num_periods, "exact": self.exact,
+            "worst_channel": None if self.worst_channel is None else
+            {"index": self.worst_channel[0], "gain": self.worst_channel[1], "period": self.worst_channel[2]},
         }
-
-
-def closed_loop(P: GeneralizedPlant, K: VertexMatrices) -> tuple[np.ndarray, ...]:
-    """Closed loop of the generalised plant with K (``D'_yu = 0``): ``(A, B, C, D)`` from w to z."""
-    A = np.block([[P.A + P.Bu @ K.D @ P.Cy, P.Bu @ K.C], [K.B @ P.Cy, K.A]])
-    B = np.vstack([P.Bw + P.Bu @ K.D @ P.Dyw, K.B @ P.Dyw])
-    C = np.hstack([P.Cz + P.Dzu @ K.D @ P.Cy, P.Dzu @ K.C])
-    D = P.Dzw + P.Dzu @ K.D @ P.Dyw
-    return A, B, C, D
-
-
-def _congruent_brl(A_cl, B_cl, C_cl, D_cl, Pi1: np.ndarray, Pi2: np.ndarray, h: float):
-    """The closed-loop δ-BRL with ``P̂ = Π₂Π₁⁻¹``, after the congruence by ``Π₁`` (a function of γ).
-
-    ``𝒜 = Π₂ᵀÂ_clΠ₁``, ``ℬ = Π₂ᵀB̂_cl``, ``𝒞 = C_clΠ₁``, ``𝒫 = Π₁ᵀΠ₂ = Π₁ᵀP̂Π₁``; the matrix is
-    ``[[𝒜 + 𝒜ᵀ, ℬ, 𝒞ᵀ, √h𝒜ᵀ], [ℬᵀ, −γI, 𝒟ᵀ, √hℬᵀ], [𝒞, 𝒟, −γI, 0], [√h𝒜, √hℬ, 0, −𝒫]]``, the Schur
-    form of ``Πᵀ(X + h VᵀP̂V)Π`` with ``V = [Â_cl, B̂_cl, 0]``. Sylvester's law makes it negative
-    definite exactly when the BRL with P̂ is, and P̂ itself (condition ~1e8) is never formed.
-    """
-    calA = Pi2.T @ A_cl @ Pi1
-    calB = Pi2.T @ B_cl
-    calC = C_cl @ Pi1
-    calP = Pi1.T @ Pi2
-    calP = (calP + calP.T) / 2
-    m, p, n2 = B_cl.shape[1], C_cl.shape[0], calA.shape[0]
-    r = np.sqrt(h)
-
-    def lmi(gamma: float) -> np.ndarray:
-        return np.block([
-            [calA + calA.T, calB, calC.T, r * calA.T],
-            [calB.T, -gamma * np.eye(m), D_cl.T, r * calB.T],
-            [calC, D_cl, -gamma * np.eye(p), np.zeros((p, n2))],
-            [r * calA, r * calB, np.zeros((n2, p)), -calP],
-        ])
-    return lmi, calP
 
 
 def _spectral_radius(A: np.ndarray) -> float:
@@ -132,7 +126,8 @@ def _implemented_loop(augmented: AugmentedPlant, K: VertexMatrices, A_d: np.ndar
 
 def certify(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
             implemented: tuple[VertexMatrices, ...], lyapunov: LyapunovData, gamma_claimed: float,
-            num_periods: int = 200, excess_tolerance: float = 1e-3) -> Certificate:
+            num_periods: int = 200, excess_tolerance: float = 1e-3, solver: str = "CLARABEL",
+            exact_tolerance: float = EXACT_TOLERANCE) -> Certificate:
     """Check a design independently of the solver.
 
     Parameters
@@ -144,92 +139,126 @@ def certify(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
     implemented : tuple of VertexMatrices
         The implemented controllers (K followed by the input filter).
     lyapunov : LyapunovData
-        The pair R̂, Ŝ in the coordinates the controllers were built in.
+        The pair R̂, Ŝ in the coordinates the controllers were built in (and, optionally, the
+        fresh exact-plant matrix of an earlier run).
     gamma_claimed : float
         The γ the synthesis reached (only reported and compared).
     num_periods : int
-        Size of the grid of h for the exact-plant checks (>= 2).
+        Size of the grid of h for the frozen-period checks (>= 2).
     excess_tolerance : float
-        Largest accepted relative excess of the exact-plant H∞ norm over ``γ_certified``.
+        Largest accepted relative excess of the frozen exact-plant H∞ norm over ``γ_certified``.
+    solver : str
+        cvxpy solver of the fresh Lyapunov SDP of the exact-plant certificate.
+    exact_tolerance : float
+        Largest accepted relative excess of the exact-plant γ over the Taylor-vertex γ.
     """
     failures = []
-    h_s, T = lyapunov.h_scale, lyapunov.transform
-    T_inv = np.linalg.inv(T)
-    Pi1, Pi2 = lyapunov_congruence(lyapunov.R_hat, lyapunov.S_hat)
+    brl = CongruentBrl.from_lyapunov(lyapunov, raw[0].A.shape[0])
     lmis, radii = [], []
     for vertex, K in zip(augmented.vertices, raw, strict=True):
-        A, B, C, D = closed_loop(vertex, K)
-        radii.append(_spectral_radius(A))
-        nK = K.A.shape[0]
-        S_in = np.block([[T_inv, np.zeros((T.shape[0], nK))], [np.zeros((nK, T.shape[0])), np.eye(nK)]])
-        S_out = np.block([[T, np.zeros((T.shape[0], nK))], [np.zeros((nK, T.shape[0])), np.eye(nK)]])
-        A_delta = (S_in @ A @ S_out - np.eye(A.shape[0])) / h_s
-        lmi, calP = _congruent_brl(A_delta, S_in @ B / h_s, C @ S_out, D, Pi1, Pi2, h_s)
-        lmis.append(lmi)
+        loop = closed_loop(vertex, K)
+        radii.append(_spectral_radius(loop[0]))
+        lmis.append(brl.lmi(*loop))
     # 𝒫 = Π₁ᵀP̂Π₁ is the same at every vertex: P̂ ≻ 0 exactly when 𝒫 ≻ 0.
-    lyap_min = -scaled_max_eigenvalue(-calP)
+    lyap_min = -scaled_max_eigenvalue(-brl.lyapunov_block)
     if lyap_min <= 0:
         failures.append(f"the closed-loop Lyapunov matrix is not positive definite (λ_min = {lyap_min:.3g})")
     if max(radii) >= 1.0:
         failures.append(f"closed loop unstable at a vertex (spectral radius {max(radii):.9g})")
-    gamma_cert = float("inf")
+    gamma_taylor = float("inf")
     if lyap_min > 0:
-        gamma_cert = smallest_gamma(lambda g: _stack(lmis, g), max(gamma_claimed, 1e-6), tolerance=1e-9,
-                                    margin=LMI_MARGIN)
-    margins = tuple(scaled_max_eigenvalue(lmi(gamma_cert)) if np.isfinite(gamma_cert) else float("inf")
+        # one Jacobi-scaled eigen-decomposition per vertex block (not of the block-diagonal matrix)
+        gamma_taylor = smallest_gamma(lambda g: [lmi(g) for lmi in lmis], max(gamma_claimed, 1e-6),
+                                      tolerance=1e-9, margin=LMI_MARGIN)
+    margins = tuple(scaled_max_eigenvalue(lmi(gamma_taylor)) if np.isfinite(gamma_taylor) else float("inf")
                     for lmi in lmis)
-    if not np.isfinite(gamma_cert):
+    if not np.isfinite(gamma_taylor):
         failures.append("the closed-loop LMI with the common Lyapunov matrix holds for no γ")
-    elif gamma_cert > gamma_claimed * 1.05:
-        failures.append(f"γ_certified = {gamma_cert:.6g} is more than 5 % above the synthesis γ "
+    elif gamma_taylor > gamma_claimed * 1.05:
+        failures.append(f"γ_certified = {gamma_taylor:.6g} is more than 5 % above the synthesis γ "
                         f"{gamma_claimed:.6g}: the reconstruction lost accuracy")
-    periods = np.linspace(augmented.polytope.h_min, augmented.polytope.h_max, max(num_periods, 2))
+    exact = certify_exact(augmented, raw, lyapunov, gamma_taylor, solver)
+    gamma_cert = exact.gamma
+    polytope = augmented.polytope
+    vertex_failures = len(failures)
+    if not np.isfinite(gamma_cert):
+        failures.append(f"{_order_hint(polytope)}: no common quadratic certificate of the exact sampled "
+                        "loop under switching; raise sampling.taylor_order (or set it to \"auto\")")
+    elif np.isfinite(gamma_taylor) and gamma_cert > gamma_taylor * (1 + exact_tolerance):
+        failures.append(f"{_order_hint(polytope)}: the exact sampled plant is certified only for γ = "
+                        f"{gamma_cert:.4g} under switching (Taylor vertices: {gamma_taylor:.4g}; accepted: "
+                        f"+{100 * exact_tolerance:.3g} %); raise sampling.taylor_order "
+                        "(or set it to \"auto\")")
+    exact_failure = failures[-1] if len(failures) > vertex_failures and not vertex_failures else None
+    periods = np.linspace(polytope.h_min, polytope.h_max, max(num_periods, 2))
     grid_radius = impl_radius = hinf_exact = hinf_taylor = 0.0
     worst_period = float(periods[0])
     plant = augmented.continuous
     mw = plant.Bw.shape[1]
+    channels = np.isfinite(gamma_cert) and gamma_cert > 1.0
+    channel_gain = np.zeros(augmented.vertices[0].Cz.shape[0])
+    channel_period = np.full(channel_gain.shape, float(periods[0]))
     for k, h in enumerate(periods):
-        alpha = augmented.polytope.coordinates(h)
+        alpha = polytope.coordinates(h)
         K = _blend(raw, alpha)
         K_impl = _blend(implemented, alpha)
         A_d, B_d = zoh(plant.A, np.hstack([plant.Bw, plant.Bu]), h)  # once per period, for both loops
-        exact = closed_loop(augmented.interconnect_discrete(A_d, B_d), K)
-        grid_radius = max(grid_radius, _spectral_radius(exact[0]))
+        loop = closed_loop(augmented.interconnect_discrete(A_d, B_d), K)
+        grid_radius = max(grid_radius, _spectral_radius(loop[0]))
         impl_loop = _implemented_loop(augmented, K_impl, A_d, B_d[:, mw:])
         impl_radius = max(impl_radius, _spectral_radius(impl_loop))
-        if _spectral_radius(exact[0]) < 1.0:
-            norm = linf_norm_discrete(*exact, h)
+        spot = k % TAYLOR_CHECK_STRIDE == 0 or k == len(periods) - 1
+        if _spectral_radius(loop[0]) < 1.0:
+            norm = linf_norm_discrete(*loop, h)
             if norm > hinf_exact:
                 hinf_exact, worst_period = norm, float(h)
-        if k % TAYLOR_CHECK_STRIDE == 0 or k == len(periods) - 1:  # covered by the LMI: a spot check
+            if channels and spot:
+                _channel_gains(loop, h, channel_gain, channel_period)
+        if spot:  # covered by the LMI: a spot check
             taylor = closed_loop(augmented.taylor_at_period(h), K)
             if _spectral_radius(taylor[0]) < 1.0:
                 hinf_taylor = max(hinf_taylor, linf_norm_discrete(*taylor, h))
+    worst_channel = None
+    if channels:
+        i = int(np.argmax(channel_gain))
+        worst_channel = (i, float(channel_gain[i]), float(channel_period[i]))
     if grid_radius >= 1.0:
         failures.append(f"closed loop with the exact ZOH plant unstable on the grid (ρ = {grid_radius:.9g})")
     if impl_radius >= 1.0:
         failures.append(f"implemented loop (plant + K + filter) unstable on the grid (ρ = {impl_radius:.9g})")
     excess = hinf_exact / gamma_cert - 1.0 if np.isfinite(gamma_cert) and gamma_cert > 0 else float("inf")
-    if excess > excess_tolerance:
+    if np.isfinite(gamma_cert) and excess > excess_tolerance:
         failures.append(f"frozen-h H∞ norm with the exact plant {hinf_exact:.6g} exceeds γ_certified "
-                        f"{gamma_cert:.6g} by {100 * excess:.3g} % (at h = {worst_period:.6g} s)")
-    if np.isfinite(gamma_cert) and hinf_taylor > gamma_cert * (1 + 1e-6):
-        failures.append(f"frozen-h H∞ norm of the Taylor model {hinf_taylor:.6g} exceeds γ_certified "
-                        f"{gamma_cert:.6g}: the LMI certificate is inconsistent")
+                        f"{gamma_cert:.6g} by {100 * excess:.3g} % (at h = {worst_period:.6g} s): the "
+                        "exact-plant certificate is inconsistent")
+    if np.isfinite(gamma_taylor) and hinf_taylor > gamma_taylor * (1 + 1e-6):
+        failures.append(f"frozen-h H∞ norm of the Taylor model {hinf_taylor:.6g} exceeds the Taylor-vertex γ "
+                        f"{gamma_taylor:.6g}: the LMI certificate is inconsistent")
     return Certificate(
         gamma_certified=float(gamma_cert), gamma_claimed=float(gamma_claimed),
+        gamma_taylor_vertices=float(gamma_taylor),
         vertex_lmi_margins=margins, lyapunov_min_eigenvalue=lyap_min,
         vertex_spectral_radii=tuple(radii), grid_spectral_radius=grid_radius,
         implemented_spectral_radius=impl_radius, hinf_exact_max=hinf_exact,
         hinf_exact_worst_period=worst_period, hinf_taylor_max=hinf_taylor, excess=float(excess),
-        num_periods=len(periods), failures=tuple(failures),
+        num_periods=len(periods), exact=exact.as_dict(), exact_lyapunov=exact.fresh_lyapunov,
+        worst_channel=worst_channel, failures=tuple(failures), exact_failure=exact_failure,
     )
 
 
-def _stack(lmis, gamma: float) -> np.ndarray:
-    from scipy.linalg import block_diag
+def _order_hint(polytope) -> str:
+    """"Taylor order N = 1 is too low for [1, 20] ms"."""
+    return (f"Taylor order N = {polytope.order} is too low for [{1e3 * polytope.h_min:.6g}, "
+            f"{1e3 * polytope.h_max:.6g}] ms")
 
-    return block_diag(*[lmi(gamma) for lmi in lmis])
+
+def _channel_gains(loop: tuple[np.ndarray, ...], h: float, gains: np.ndarray, periods: np.ndarray) -> None:
+    """Update the largest frozen H∞ norm of each output z_i (and where it peaks) with this period."""
+    A, B, C, D = loop
+    for i in range(C.shape[0]):
+        norm = linf_norm_discrete(A, B, C[i:i + 1], D[i:i + 1], h)
+        if norm > gains[i]:
+            gains[i], periods[i] = norm, h
 
 
 def _blend(vertices: tuple[VertexMatrices, ...], alpha: np.ndarray) -> VertexMatrices:

@@ -1,0 +1,120 @@
+"""The closed-loop bounded-real LMI in the certificate's coordinates (NUMERICS §5).
+
+Shared by the Taylor-vertex check (:mod:`lpvgen.verify`) and the exact-plant proof
+(:mod:`lpvgen.exact_certificate`): both must use the same closed loop, the same δ-form and the same
+congruence by ``Π₁`` of the synthesis's Lyapunov pair, so that their γ values are comparable.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .augment import GeneralizedPlant
+from .controller import VertexMatrices
+from .lyapunov import lyapunov_congruence
+
+
+@dataclass(frozen=True, eq=False)
+class LyapunovData:
+    """The Lyapunov pair in the coordinates the controllers were built in.
+
+    ``R = h_scale·T R̂ Tᵀ`` and ``S = T⁻ᵀ Ŝ T⁻¹ / h_scale`` are the pair of eqs. 33-35 in the
+    coordinates of P'. ``exact`` is an optional fresh Lyapunov matrix of the exact-plant
+    certificate, ``𝒫`` in the congruent coordinates of :class:`CongruentBrl` (None: the synthesis's).
+    """
+
+    h_scale: float
+    transform: np.ndarray
+    R_hat: np.ndarray
+    S_hat: np.ndarray
+    exact: np.ndarray | None = None
+
+
+def closed_loop(P: GeneralizedPlant, K: VertexMatrices) -> tuple[np.ndarray, ...]:
+    """Closed loop of the generalised plant with K (``D'_yu = 0``): ``(A, B, C, D)`` from w to z."""
+    A = np.block([[P.A + P.Bu @ K.D @ P.Cy, P.Bu @ K.C], [K.B @ P.Cy, K.A]])
+    B = np.vstack([P.Bw + P.Bu @ K.D @ P.Dyw, K.B @ P.Dyw])
+    C = np.hstack([P.Cz + P.Dzu @ K.D @ P.Cy, P.Dzu @ K.C])
+    D = P.Dzw + P.Dzu @ K.D @ P.Dyw
+    return A, B, C, D
+
+
+@dataclass(frozen=True, eq=False)
+class CongruentBrl:
+    """Builds the closed-loop δ-BRL with ``P̂ = Π₂Π₁⁻¹`` after the congruence by ``Π₁``.
+
+    ``left`` is ``Π₂ᵀ`` for the synthesis's pair, ``XΠ₁⁻¹`` for another Lyapunov matrix
+    (:meth:`with_lyapunov`). For a closed loop ``(A, B, C, D)`` in the coordinates of P' (plant
+    states first, then the controller's), :meth:`blocks` returns the γ-free matrix
+    ``F = [[𝒜 + 𝒜ᵀ, ℬ, 𝒞ᵀ, √h𝒜ᵀ], [ℬᵀ, 0, 𝒟ᵀ, √hℬᵀ], [𝒞, 𝒟, 0, 0], [√h𝒜, √hℬ, 0, −𝒫]]`` with
+    ``𝒜 = leftÂΠ₁``, ``ℬ = leftB̂``, ``𝒞 = CΠ₁``, ``𝒫 = Π₁ᵀΠ₂``, ``Â = (S_in A S_out − I)/h``,
+    ``B̂ = S_in B/h``. The BRL at γ is ``F − γE ≺ 0``, ``E`` the identity on the w and z blocks
+    (:meth:`gamma_mask`): the Schur form of ``Πᵀ(X + h VᵀP̂V)Π``, negative definite exactly when
+    the discrete BRL ``[[AᵀP̂A − P̂, AᵀP̂B, Cᵀ], [·, BᵀP̂B − γI, Dᵀ], [C, D, −γI]] ≺ 0`` is
+    (Sylvester's law), and P̂ itself (condition ~1e8) is never formed. ``F`` is affine in
+    ``(A, B, C, D)``.
+    """
+
+    h_scale: float
+    Pi1: np.ndarray
+    left: np.ndarray
+    calP: np.ndarray
+    S_in: np.ndarray
+    S_out: np.ndarray
+
+    @classmethod
+    def from_lyapunov(cls, lyapunov: LyapunovData, controller_order: int) -> "CongruentBrl":
+        """The congruence of the synthesis's pair, for controllers of order ``controller_order``."""
+        T = lyapunov.transform
+        n, nK = T.shape[0], controller_order
+        Z = np.zeros
+        S_in = np.block([[np.linalg.inv(T), Z((n, nK))], [Z((nK, n)), np.eye(nK)]])
+        S_out = np.block([[T, Z((n, nK))], [Z((nK, n)), np.eye(nK)]])
+        Pi1, Pi2 = lyapunov_congruence(lyapunov.R_hat, lyapunov.S_hat)
+        calP = Pi1.T @ Pi2
+        return cls(float(lyapunov.h_scale), Pi1, Pi2.T, (calP + calP.T) / 2, S_in, S_out)
+
+    def with_lyapunov(self, X: np.ndarray) -> "CongruentBrl":
+        """The same coordinates with another Lyapunov matrix: ``𝒫 = X``, i.e. ``P̂ = Π₁⁻ᵀXΠ₁⁻¹``."""
+        X = (X + X.T) / 2
+        return CongruentBrl(self.h_scale, self.Pi1, X @ np.linalg.inv(self.Pi1), X, self.S_in, self.S_out)
+
+    @property
+    def lyapunov_block(self) -> np.ndarray:
+        """``𝒫 = Π₁ᵀP̂Π₁`` (symmetrised): ``P̂ ≻ 0`` exactly when it is."""
+        return self.calP
+
+    def blocks(self, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
+               linear: bool = False) -> np.ndarray:
+        """The γ-free BRL matrix ``F`` of the closed loop ``(A, B, C, D)``.
+
+        With ``linear=True`` only the linear part of the affine map ``(A, B, C, D) ↦ F`` (no ``−I``
+        in ``Â`` and no ``−𝒫`` block): the map of a perturbation of the closed loop.
+        """
+        h = self.h_scale
+        A_delta = self.S_in @ A @ self.S_out
+        if not linear:
+            A_delta = A_delta - np.eye(A.shape[0])
+        A_delta = A_delta / h
+        calA = self.left @ A_delta @ self.Pi1
+        calB = self.left @ (self.S_in @ B) / h
+        calC = C @ self.S_out @ self.Pi1
+        m, p, n2 = B.shape[1], C.shape[0], calA.shape[0]
+        r = np.sqrt(h)
+        return np.block([
+            [calA + calA.T, calB, calC.T, r * calA.T],
+            [calB.T, np.zeros((m, m)), D.T, r * calB.T],
+            [calC, D, np.zeros((p, p)), np.zeros((p, n2))],
+            [r * calA, r * calB, np.zeros((n2, p)), np.zeros((n2, n2)) if linear else -self.lyapunov_block],
+        ])
+
+    @staticmethod
+    def gamma_mask(n_closed: int, m: int, p: int) -> np.ndarray:
+        """Diagonal of ``E``: 1 on the w and z blocks, 0 on the two state blocks."""
+        return np.concatenate([np.zeros(n_closed), np.ones(m + p), np.zeros(n_closed)])
+
+    def lmi(self, A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray):
+        """``γ ↦ F − γE`` for the closed loop ``(A, B, C, D)``."""
+        F = self.blocks(A, B, C, D)
+        mask = self.gamma_mask(A.shape[0], B.shape[1], C.shape[0])
+        return lambda gamma: F - gamma * np.diag(mask)

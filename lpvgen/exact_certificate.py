@@ -1,0 +1,473 @@
+"""The exact-plant certificate: the bounded-real LMI on the continuum h ∈ [h_min, h_max] (issue 11).
+
+The Taylor-vertex LMI of :mod:`lpvgen.verify` proves the L2 gain for the *Taylor model* of the
+sampled plant. This module proves it for the **exact** ZOH plant ``e^{Ah}``, with the controller
+blended by α(h) as implemented, under arbitrary switching of h, with the synthesis's common
+Lyapunov matrix ``P̂``.
+
+The closed-loop BRL matrix in the certificate's coordinates (:class:`~lpvgen.brl.CongruentBrl`),
+Jacobi-scaled by a fixed diagonal ``D``, is affine in the ZOH matrices and in the monomials of α:
+
+``F̃(h) = F̃₀ + Σ_ab Φ̃_ab(h) G_ab + Σ_q t(h)^q H_q``, ``Φ̃(h) = [e^{Ah} − I, ∫₀ʰe^{As}ds B]``,
+``t = (h − h_min)/(h_max − h_min)``; the BRL at γ is ``F̃(h) − γc²E ≺ 0`` (c the scale of the w, z
+blocks). On a cell ``|h − h_k| <= r`` Weyl's inequality and Taylor's theorem give
+``‖F̃(h) − F̃(h_k)‖₂ <= b_k = r‖F̃'(h_k)‖₂ + r²/2·sup‖F̃''‖₂ + margin``, with
+``F̃' = Σ Φ'_ab G_ab + Σ (t^q)' H_q``, ``Φ' = [e^{Ah}, ∫e^{As}B]·Z`` (``Z = [[A, B], [0, 0]]``)
+and the bound ``‖F̃''‖₂ <= σ_G‖Φ(h_k)‖_F e^{‖Z‖r}‖Z²‖₂ + Σ_q |(t^q)''|_max ‖H_q‖₂``
+(σ_G the largest singular value of the map ``vec Φ ↦ vec F̃``). So ``F̃(h_k) + b_kI − γc²E ≺ 0``
+proves the BRL on the whole cell; by the Schur complement on the γ-free blocks J this holds iff
+``F̃_JJ + b_kI ≺ 0`` and ``γc² > b_k + λ_max(F̃_KK + F̃_KJ(−F̃_JJ − b_kI)⁻¹F̃_JK)``: one symmetric
+eigen-decomposition per cell gives the smallest γ the cell proves, without a bisection. Cells
+whose bound is above the best grid value by more than ``rtol`` are split in three, until none is.
+
+What it rests on: exact arithmetic on the computed matrices, with ``margin`` (1e-9 on the scaled
+matrix, whose diagonal is ~1) covering the rounding of expm, the products and the eigenvalues
+(measured at ~1e-13; it is not interval arithmetic).
+"""
+
+import logging
+import time
+from dataclasses import dataclass
+from math import factorial
+
+import numpy as np
+from numpy.polynomial import polynomial as npoly
+from scipy.linalg import expm
+
+from .augment import AugmentedPlant
+from .brl import CongruentBrl, LyapunovData, closed_loop
+from .controller import VertexMatrices
+from .polytope import Polytope
+
+log = logging.getLogger(__name__)
+
+#: Rounding allowance on the Jacobi-scaled BRL matrix (its diagonal is ~1).
+ROUNDING_MARGIN = 1e-9
+#: Order of the Taylor expansion of F̃ in h on each cell (the next derivative is bounded globally).
+ORDER = 3
+#: How often the γ tried may be raised by 1 + 10·rtol when the cell budget runs out.
+MAX_GAMMA_RAISES = 20
+#: Largest accepted disagreement between the affine expansion and a direct evaluation (self-check).
+EXPANSION_TOLERANCE = 1e-8
+
+
+@dataclass(frozen=True)
+class ExactProof:
+    """What the exact-plant proof established.
+
+    Attributes
+    ----------
+    gamma : float
+        Every γ above this is proved on the continuum ``[h_min, h_max]`` (``inf``: none).
+    gamma_grid : float
+        The largest γ needed at a cell centre: the proof cannot go below it with this P̂.
+    stable : bool
+        ``F̃_JJ(h) ≺ 0`` on every cell: quadratic stability under arbitrary switching.
+    worst_period : float
+        The cell centre (s) that needs the largest γ.
+    num_cells : int
+        Cells of the final partition.
+    num_evaluations : int
+        Cells evaluated in all rounds.
+    refinements : int
+        Rounds of splitting.
+    seconds : float
+        Wall time.
+    """
+
+    gamma: float
+    gamma_grid: float
+    stable: bool
+    worst_period: float
+    num_cells: int
+    num_evaluations: int
+    refinements: int
+    seconds: float
+
+    def as_dict(self) -> dict:
+        """A JSON-ready dict."""
+        return dict(self.__dict__)
+
+
+def alpha_polynomials(polytope: Polytope) -> np.ndarray:
+    """Coefficients ``a[i, q]`` with ``α_i(h) = Σ_q a[i, q] t^q``, ``t = (h − h_min)/(h_max − h_min)``.
+
+    α(h) of both polytopes is a polynomial in h (degree N reduced, N(N+1)/2 full box); the
+    coefficients are checked against :meth:`Polytope.coordinates` at five periods.
+    """
+    r, N = polytope.num_vertices, polytope.order
+    span = polytope.h_max - polytope.h_min
+    if r == 1 or span == 0.0:
+        return np.ones((r, 1)) / r
+    if polytope.kind == "reduced":
+        polys = [npoly.polysub([1.0], [0.0, 1.0])]
+        polys += [npoly.polysub([0.0] * n + [1.0], [0.0] * (n + 1) + [1.0]) for n in range(1, N)]
+        polys.append(np.array([0.0] * N + [1.0]))
+    else:
+        lower, upper = polytope.vertices.min(axis=0), polytope.vertices.max(axis=0)
+        delta = np.array([polytope.h_min - polytope.h0, span])  # δ(t) = δ_min + span·t
+        s = []
+        for j in range(N):
+            power = npoly.polypow(delta, j + 1)
+            width = upper[j] - lower[j]
+            s.append(npoly.polysub(power, [lower[j]]) / width if width > 0 else np.zeros(1))
+        polys = []
+        for i in range(r):
+            p = np.ones(1)
+            for j in range(N):
+                p = npoly.polymul(p, s[j] if (i >> j) & 1 else npoly.polysub([1.0], s[j]))
+            polys.append(p)
+    degree = max(len(p) for p in polys)
+    coeffs = np.zeros((r, degree))
+    for i, p in enumerate(polys):
+        coeffs[i, :len(p)] = p
+    for t in np.linspace(0.0, 1.0, 5):
+        direct = polytope.coordinates(polytope.h_min + t * span)
+        if np.max(np.abs(npoly.polyval(t, coeffs.T) - direct)) > 1e-9:
+            raise RuntimeError("α(h) polynomial expansion disagrees with the polytope coordinates")
+    return coeffs
+
+
+@dataclass(frozen=True, eq=False)
+class _Expansion:
+    """``F̃(h) = F0 + Σ Φ̃_ab G_ab + Σ t^q H_q`` (scaled), with what the bounds need."""
+
+    F0: np.ndarray            # (d, d)
+    G: np.ndarray             # (n·(n+m), d, d)
+    H: np.ndarray             # (Q, d, d)
+    sigma_G: float
+    H_norms: np.ndarray       # (Q,)
+    Z: np.ndarray
+    Z_norm: float
+    Zp_norm: float            # ‖Z^(ORDER+1)‖₂
+    J: np.ndarray             # indices of the γ-free blocks
+    K: np.ndarray             # indices of the w, z blocks
+    c2: float                 # scale² of the w, z blocks: the BRL is F̃ − γ·c2·E
+    scale: np.ndarray         # the diagonal D of F̃ = D F D
+
+
+def _expand(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
+            gamma_scale: float) -> _Expansion:
+    plant = augmented.continuous
+    n, mw, mu = plant.A.shape[0], plant.Bw.shape[1], plant.Bu.shape[1]
+    m = mw + mu
+    Z = np.zeros((n + m, n + m))
+    Z[:n, :n], Z[:n, n:n + mw], Z[:n, n + mw:] = plant.A, plant.Bw, plant.Bu
+    coeffs = alpha_polynomials(augmented.polytope)
+    zero_K = VertexMatrices(*(np.zeros_like(getattr(raw[0], k)) for k in "ABCD"))
+    identity = np.hstack([np.eye(n), np.zeros((n, m))])
+
+    def plant_at(phi: np.ndarray):
+        return augmented.interconnect_discrete(phi[:, :n], phi[:, n:])
+
+    base = plant_at(identity)
+    F0 = brl.blocks(*closed_loop(base, zero_K))
+    origin = plant_at(np.zeros((n, n + m)))
+    G = []
+    for a in range(n):
+        for b in range(n + m):
+            E = np.zeros((n, n + m))
+            E[a, b] = 1.0
+            P = plant_at(E)
+            # the Φ-dependent part of P' only (the weight rows are constant)
+            Pd = type(P)(**{k: getattr(P, k) - getattr(origin, k) for k in P.__dict__})
+            G.append(brl.blocks(*closed_loop(Pd, zero_K), linear=True))
+    Pc = type(base)(**{k: getattr(base, k) if k in ("Bu", "Cy", "Dzu", "Dyw", "Dyu") else
+                       np.zeros_like(getattr(base, k)) for k in base.__dict__})
+    H = []
+    for q in range(coeffs.shape[1]):
+        Kq = VertexMatrices(*(sum(coeffs[i, q] * getattr(v, k) for i, v in enumerate(raw)) for k in "ABCD"))
+        H.append(brl.blocks(*closed_loop(Pc, Kq), linear=True))
+    G, H = np.array(G), np.array(H)
+    n2 = base.A.shape[0] + raw[0].A.shape[0]
+    mwp = base.Bw.shape[1] + base.Cz.shape[0]
+    K_idx = np.arange(n2, n2 + mwp)
+    J_idx = np.concatenate([np.arange(n2), np.arange(n2 + mwp, F0.shape[0])])
+    # a fixed Jacobi scaling from the midpoint; the w, z blocks share one scale 1/√γ_ref
+    mid = np.abs(np.diag(_direct(augmented, raw, brl, 0.5 * (augmented.polytope.h_min +
+                                                             augmented.polytope.h_max))))
+    d = 1.0 / np.sqrt(np.maximum(mid, 1e-12 * mid.max()))
+    d[K_idx] = 1.0 / np.sqrt(gamma_scale)
+    outer = d[:, None] * d[None, :]
+    F0, G, H = F0 * outer, G * outer, H * outer
+    sigma_G = float(np.linalg.svd(G.reshape(G.shape[0], -1), compute_uv=False)[0])
+    H_norms = np.array([np.max(np.abs(np.linalg.eigvalsh(h))) for h in H])
+    return _Expansion(F0, G, H, sigma_G, H_norms, Z, float(np.linalg.norm(Z, 2)),
+                      float(np.linalg.norm(np.linalg.matrix_power(Z, ORDER + 1), 2)), J_idx, K_idx,
+                      1.0 / gamma_scale, d)
+
+
+def _direct(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
+            h: float) -> np.ndarray:
+    """F (unscaled) at h by the direct route: exact ZOH, P', K(α(h)), closed loop."""
+    alpha = augmented.polytope.coordinates(h)
+    K = VertexMatrices(*(sum(a * getattr(v, k) for a, v in zip(alpha, raw, strict=True)) for k in "ABCD"))
+    return brl.blocks(*closed_loop(augmented.exact_at_period(h), K))
+
+
+def _taylor_terms(ex: _Expansion, polytope: Polytope, n: int, centres: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``F̃(h_k)`` and its derivatives ``F̃^(p)(h_k)``, p = 1..ORDER, and ``‖Φ(h_k)‖_F``."""
+    span = polytope.h_max - polytope.h_min
+    k = len(centres)
+    exps = expm(centres[:, None, None] * ex.Z[None])[:, :n, :]          # Φ(h_k) = [A_d, B_d]
+    phi_tilde = exps.copy()
+    phi_tilde[:, :, :n] -= np.eye(n)
+    t = (centres - polytope.h_min) / span if span > 0 else np.zeros_like(centres)
+    Q = ex.H.shape[0]
+    F = ex.F0[None] + np.tensordot(phi_tilde.reshape(k, -1), ex.G, axes=1) + \
+        np.tensordot(t[:, None] ** np.arange(Q)[None, :], ex.H, axes=1)
+    derivatives = []
+    phi_p = exps
+    for p in range(1, ORDER + 1):
+        phi_p = phi_p @ ex.Z                                              # Φ^(p) = Φ Z^p
+        coef = np.zeros((k, Q))
+        if span > 0:
+            for q in range(p, Q):
+                coef[:, q] = _falling(q, p) * t ** (q - p) / span**p
+        derivatives.append(np.tensordot(phi_p.reshape(k, -1), ex.G, axes=1)
+                           + np.tensordot(coef, ex.H, axes=1))
+    return F, np.array(derivatives), np.linalg.norm(exps.reshape(k, -1), axis=1)
+
+
+def _falling(q: int, p: int) -> float:
+    """q(q−1)…(q−p+1)."""
+    return float(np.prod(np.arange(q - p + 1, q + 1))) if p <= q else 0.0
+
+
+def _remainder_bound(ex: _Expansion, polytope: Polytope, phi_norms: np.ndarray,
+                     radii: np.ndarray) -> np.ndarray:
+    """``sup_{|τ|<=r} ‖F̃^(ORDER+1)(h_k + τ)‖₂ · r^(ORDER+1)/(ORDER+1)!`` per cell."""
+    p = ORDER + 1
+    span = polytope.h_max - polytope.h_min
+    bound = ex.sigma_G * phi_norms * np.exp(ex.Z_norm * radii) * ex.Zp_norm
+    if span > 0:
+        bound = bound + sum(_falling(q, p) * ex.H_norms[q] for q in range(p, ex.H.shape[0])) / span**p
+    return bound * radii**p / factorial(p)
+
+
+def _cells_hold(ex: _Expansion, F: np.ndarray, derivatives: np.ndarray, remainder: np.ndarray,
+                radii: np.ndarray, gamma: float) -> np.ndarray:
+    """Per cell: whether ``F̃(h) − γc²E ≺ 0`` holds for every ``|h − h_k| <= r``.
+
+    With ``M = −(F̃(h_k) − γc²E) ≻ 0`` and ``W = M^{-1/2}``, it holds when
+    ``Σ_p r^p/p!‖W F̃^(p) W‖₂ + ‖W‖₂²(remainder + margin) < 1`` (Weyl on ``I − WΔW``).
+    """
+    M = -F
+    M[:, ex.K, ex.K] += gamma * ex.c2
+    w, V = np.linalg.eigh(M)
+    ok = w[:, 0] > 0
+    root = np.where(w > 0, 1.0 / np.sqrt(np.where(w > 0, w, 1.0)), 0.0)
+    total = np.where(ok, (remainder + ROUNDING_MARGIN) * np.where(ok, root[:, 0] ** 2, 0.0), np.inf)
+    for p, Dp in enumerate(derivatives, start=1):
+        Y = np.swapaxes(V, 1, 2) @ Dp @ V * root[:, :, None] * root[:, None, :]
+        total = total + radii**p / factorial(p) * np.max(np.abs(np.linalg.eigvalsh(Y)), axis=1)
+    return ok & (total < 1.0)
+
+
+def _schur_gamma(ex: _Expansion, F: np.ndarray, bound: float) -> np.ndarray:
+    """Smallest γ with ``F + bI − γ·c2·E ≺ 0`` per matrix (``inf`` if ``F_JJ + bI`` is not ≺ 0)."""
+    J, K = ex.J, ex.K
+    FJJ = F[:, J][:, :, J]
+    FKJ = F[:, K][:, :, J]
+    FKK = F[:, K][:, :, K]
+    lam, V = np.linalg.eigh(FJJ)
+    gap = -(lam + bound)                                                  # > 0 when feasible
+    ok = np.all(gap > 0, axis=1)
+    W = FKJ @ V
+    inv = np.where(gap > 0, 1.0 / np.where(gap > 0, gap, 1.0), 0.0)
+    S = FKK + (W * inv[:, None, :]) @ np.swapaxes(W, 1, 2)
+    top = np.linalg.eigvalsh((S + np.swapaxes(S, 1, 2)) / 2)[:, -1]
+    gamma = (bound + top) / ex.c2
+    return np.where(ok, np.maximum(gamma, 0.0), np.inf)
+
+
+def prove_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
+                gamma_scale: float, initial_cells: int = 16, rtol: float = 1e-4,
+                max_evaluations: int = 20000) -> ExactProof:
+    """Prove the L2 gain of the exact sampled loop on the continuum of h, with one common P̂.
+
+    Parameters
+    ----------
+    augmented : AugmentedPlant
+        The polytopic augmented plant (its continuous part and weights define the exact loop).
+    raw : tuple of VertexMatrices
+        The synthesis controllers K_i, blended by α(h) as the implementation does.
+    brl : CongruentBrl
+        The coordinates and the common Lyapunov matrix (the synthesis's, or a fresh one).
+    gamma_scale : float
+        A γ of the right size (the Taylor-vertex γ): it only scales the w, z blocks.
+    initial_cells : int
+        Cells of the first uniform partition of [h_min, h_max].
+    rtol : float
+        The γ tried is ``(1 + rtol)`` times the largest γ needed at a cell centre; raised by that
+        factor again whenever the cell budget runs out.
+    max_evaluations : int
+        Budget of cell evaluations per γ tried.
+
+    Returns
+    -------
+    ExactProof
+    """
+    start = time.perf_counter()
+    ex = _expand(augmented, raw, brl, gamma_scale)
+    polytope = augmented.polytope
+    n = augmented.continuous.A.shape[0]
+    h_min, h_max = polytope.h_min, polytope.h_max
+    _self_check(ex, augmented, raw, brl, n)
+    if h_max == h_min:
+        centres, radii = np.array([h_min]), np.zeros(1)
+    else:
+        edges = np.linspace(h_min, h_max, initial_cells + 1)
+        centres, radii = 0.5 * (edges[1:] + edges[:-1]), 0.5 * np.diff(edges)
+        # the end points are where the Taylor error peaks: make them centres of small cells too
+        centres = np.concatenate([centres, [h_min, h_max]])
+        radii = np.concatenate([radii, [0.0, 0.0]])
+    evaluations, rounds, attempts, proven = 0, 0, 0, 0
+    grid_best, grid_period = 0.0, h_min
+    gamma = 0.0
+    terms = _taylor_terms(ex, polytope, n, centres)
+    fresh = True
+    while True:
+        F, derivatives, phi_norms = terms
+        if fresh:
+            evaluations += len(centres)
+            point = _schur_gamma(ex, F, ROUNDING_MARGIN)
+            worst = int(np.argmax(point))
+            if point[worst] > grid_best:
+                grid_best, grid_period = float(point[worst]), float(centres[worst])
+            if not np.isfinite(grid_best):
+                break
+            gamma = max(gamma, grid_best * (1.0 + rtol))
+        holds = _cells_hold(ex, F, derivatives, _remainder_bound(ex, polytope, phi_norms, radii), radii,
+                            gamma)
+        proven += int(np.sum(holds))
+        centres, radii = centres[~holds], radii[~holds]
+        terms = (F[~holds], derivatives[:, ~holds], phi_norms[~holds])
+        if not len(centres):
+            break
+        if evaluations + 3 * len(centres) > max_evaluations or np.min(radii) < 1e-12 * h_max:
+            # out of budget: the remaining cells are tried at a larger γ (every proven cell still holds)
+            attempts += 1
+            if attempts > MAX_GAMMA_RAISES:
+                gamma = float("inf")
+                break
+            gamma *= 1.0 + 10 * rtol
+            evaluations, fresh = 0, False
+            continue
+        r = radii / 3.0
+        centres = np.concatenate([centres - 2 * r, centres, centres + 2 * r])
+        radii = np.concatenate([r, r, r])
+        terms = _taylor_terms(ex, polytope, n, centres)
+        fresh = True
+        rounds += 1
+    if not np.isfinite(grid_best):
+        gamma = float("inf")
+    proof = ExactProof(
+        gamma=float(gamma), gamma_grid=float(grid_best), stable=bool(np.isfinite(gamma)),
+        worst_period=grid_period, num_cells=proven, num_evaluations=evaluations,
+        refinements=rounds, seconds=time.perf_counter() - start)
+    log.info("exact-plant proof: γ = %.9g (grid %.9g) on %d cells, %d rounds, %.3f s", proof.gamma,
+             proof.gamma_grid, proof.num_cells, rounds, proof.seconds)
+    return proof
+
+
+def _self_check(ex: _Expansion, augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
+                brl: CongruentBrl, n: int) -> None:
+    """The affine expansion must reproduce the direct closed loop (three periods)."""
+    polytope = augmented.polytope
+    for h in np.linspace(polytope.h_min, polytope.h_max, 3):
+        direct = _direct(augmented, raw, brl, h) * ex.scale[:, None] * ex.scale[None, :]
+        exps = expm(h * ex.Z)[:n, :]
+        phi = exps.copy()
+        phi[:, :n] -= np.eye(n)
+        span = polytope.h_max - polytope.h_min
+        t = (h - polytope.h_min) / span if span > 0 else 0.0
+        F = ex.F0 + np.tensordot(phi.reshape(-1), ex.G, axes=1) + \
+            np.tensordot(t ** np.arange(ex.H.shape[0]), ex.H, axes=1)
+        error = np.max(np.abs(F - direct)) / max(1.0, np.max(np.abs(direct)))
+        if error > EXPANSION_TOLERANCE:
+            raise RuntimeError(f"exact-plant certificate: the affine expansion is off by {error:.3g} at "
+                               f"h = {h:.6g} s")
+
+
+@dataclass(frozen=True)
+class ExactCertificate:
+    """The exact-plant certificate: the best of the synthesis's P̂ and a fresh one.
+
+    Attributes
+    ----------
+    gamma : float
+        The smallest γ proved for the exact sampled loop under arbitrary switching (``inf``: none).
+    synthesis : ExactProof
+        The proof with the synthesis's Lyapunov matrix.
+    fresh : ExactProof or None
+        The proof with the matrix of :func:`~lpvgen.exact_lyapunov.fresh_lyapunov` (when tried).
+    fresh_lyapunov : ndarray or None
+        That matrix ``X`` (``𝒫`` in the congruent coordinates), if it gave ``gamma``.
+    seconds : float
+        Wall time, SDP included.
+    """
+
+    gamma: float
+    synthesis: ExactProof
+    fresh: ExactProof | None
+    fresh_lyapunov: np.ndarray | None
+    seconds: float
+
+    def as_dict(self) -> dict:
+        """A JSON-ready summary (the matrix is stored with the Lyapunov data, not here)."""
+        return {"gamma": self.gamma, "lyapunov": "fresh" if self.fresh_lyapunov is not None else "synthesis",
+                "synthesis": self.synthesis.as_dict(),
+                "fresh": None if self.fresh is None else self.fresh.as_dict(), "seconds": self.seconds}
+
+
+#: The fresh SDP is tried when the synthesis's P̂ proves more than (1 + FRESH_TRIGGER)·γ_Taylor.
+FRESH_TRIGGER = 1e-3
+#: Periods of the fresh SDP (uniform on [h_min, h_max]).
+FRESH_PERIODS = 9
+
+
+def certify_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], lyapunov: LyapunovData,
+                  gamma_taylor: float, solver: str = "CLARABEL") -> ExactCertificate:
+    """The exact-plant certificate of a design (issue 11).
+
+    The synthesis's P̂ is proved first; if it needs more than ``(1 + FRESH_TRIGGER)·γ_taylor``, a
+    fresh common matrix is computed by a small SDP on the exact loop (or taken from
+    ``lyapunov.exact``, saved by an earlier run) and proved in the same way; the smaller γ counts.
+
+    Parameters
+    ----------
+    augmented : AugmentedPlant
+        The augmented plant.
+    raw : tuple of VertexMatrices
+        The synthesis controllers.
+    lyapunov : LyapunovData
+        The synthesis's pair, and optionally a saved fresh matrix.
+    gamma_taylor : float
+        The Taylor-vertex γ (scale of the w, z blocks and the trigger of the fresh SDP).
+    solver : str
+        cvxpy solver of the fresh SDP.
+    """
+    from .exact_lyapunov import fresh_lyapunov
+
+    start = time.perf_counter()
+    scale_gamma = gamma_taylor if np.isfinite(gamma_taylor) and gamma_taylor > 0 else 1.0
+    brl = CongruentBrl.from_lyapunov(lyapunov, raw[0].A.shape[0])
+    synthesis = prove_exact(augmented, raw, brl, scale_gamma)
+    fresh, X = None, None
+    if synthesis.gamma > scale_gamma * (1 + FRESH_TRIGGER):
+        if lyapunov.exact is not None:
+            candidate = brl.with_lyapunov(lyapunov.exact)
+        else:
+            polytope = augmented.polytope
+            periods = np.linspace(polytope.h_min, polytope.h_max, FRESH_PERIODS)
+            scale = _expand(augmented, raw, brl, scale_gamma).scale
+            result = fresh_lyapunov(augmented, raw, brl, periods, scale, scale_gamma * (1 + FRESH_TRIGGER),
+                                    solver)
+            candidate = None if result is None else result[0]
+        if candidate is not None and np.all(np.linalg.eigvalsh(candidate.calP) > 0):
+            fresh = prove_exact(augmented, raw, candidate, scale_gamma)
+            X = candidate.calP if fresh.gamma < synthesis.gamma else None
+    gamma = min(synthesis.gamma, fresh.gamma if fresh is not None else float("inf"))
+    return ExactCertificate(float(gamma), synthesis, fresh, X, time.perf_counter() - start)

@@ -1,0 +1,142 @@
+"""A fresh common Lyapunov matrix for the exact sampled loop: a small SDP on a grid of periods.
+
+The synthesis's P̂ is optimal for the Taylor polytope, and its bounded-real LMI is nearly singular
+(the tracking problem is singular, NUMERICS §4): on the exact plant it can need a much larger γ, or
+none. With the controller fixed, the closed-loop BRL is an LMI in ``(X, γ)``; in the congruent
+coordinates ``ξ = Π₁⁻¹x`` of :class:`~lpvgen.brl.CongruentBrl` (where the synthesis's matrix is the
+well-conditioned 𝒫) it reads, at each grid period,
+``[[ÃᵀX + XÃ + hÃᵀXÃ, (I + hÃ)ᵀXB̃, C̃ᵀ], [·, hB̃ᵀXB̃ − γI, Dᵀ], [C̃, D, −γI]] ≺ 0``
+with ``Ã = Π₁⁻¹ÂΠ₁``, ``B̃ = Π₁⁻¹B̂``, ``C̃ = CΠ₁`` (the Schur-free δ form, smaller: the interior-point
+cost grows with the cone size). Maximising the margin at a target γ gives an X whose LMI has room
+between the grid points.
+Nothing the solver returns is trusted: :func:`~lpvgen.exact_certificate.prove_exact` proves X on
+the continuum in numpy.
+"""
+
+import logging
+import warnings
+
+import cvxpy as cp
+import numpy as np
+
+from .augment import AugmentedPlant
+from .brl import CongruentBrl, closed_loop
+from .controller import VertexMatrices
+
+log = logging.getLogger(__name__)
+
+#: When the target γ leaves no margin: the margin solve is at (1 + BACKOFF)·γ_min.
+BACKOFF = 3e-2
+#: A margin (on the Jacobi-scaled LMI) below this counts as none.
+MIN_MARGIN = 1e-7
+#: Bounds ``1e-6 I ⪯ X ⪯ BOUND·I`` (𝒫 of the synthesis has eigenvalues in (0, 2)).
+BOUND = 1e4
+
+
+def fresh_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
+                   periods: np.ndarray, scale: np.ndarray, gamma_target: float,
+                   solver: str = "CLARABEL") -> tuple[CongruentBrl, float] | None:
+    """The common X of the exact loop at ``periods`` (s), or None if the solver fails.
+
+    Parameters
+    ----------
+    augmented : AugmentedPlant
+        The augmented plant (its continuous part gives the exact ZOH).
+    raw : tuple of VertexMatrices
+        The synthesis controllers, blended by α(h).
+    brl : CongruentBrl
+        The synthesis's coordinates (Π₁, the δ scale and the state similarity).
+    periods : ndarray
+        Grid of h for the LMIs.
+    scale : ndarray
+        The fixed diagonal scaling of the BRL matrix (Jacobi, from the exact-plant proof).
+    gamma_target : float
+        The γ to reach: the widest margin at it is sought first (one solve); only if it has none,
+        the smallest γ, then the widest margin at ``(1 + BACKOFF)`` times it (two more).
+    solver : str
+        cvxpy solver name.
+
+    Returns
+    -------
+    (CongruentBrl, float) or None
+        The coordinates with ``𝒫 = X``, and the γ of the margin solve (a hint; it is proved elsewhere).
+    """
+    Pi1 = brl.Pi1
+    Pi1_inv = np.linalg.inv(Pi1)
+    h = brl.h_scale
+    data = []
+    for period in periods:
+        alpha = augmented.polytope.coordinates(float(period))
+        K = VertexMatrices(*(sum(a * getattr(v, k) for a, v in zip(alpha, raw, strict=True)) for k in "ABCD"))
+        A, B, C, D = closed_loop(augmented.exact_at_period(float(period)), K)
+        A_delta = (brl.S_in @ A @ brl.S_out - np.eye(A.shape[0])) / h
+        data.append((Pi1_inv @ A_delta @ Pi1, Pi1_inv @ brl.S_in @ B / h, C @ brl.S_out @ Pi1, D))
+    n2, m, p = data[0][0].shape[0], data[0][1].shape[1], data[0][2].shape[0]
+    size = n2 + m + p
+    rows, cols = np.triu_indices(n2)
+    # F_j(X, γ) = F_j0 + Σ_k x_k F_jk − γE, with X = Σ_k x_k (e_a e_bᵀ + e_b e_aᵀ)/(1 + δ_ab)
+    basis = np.zeros((len(rows), n2, n2))
+    basis[np.arange(len(rows)), rows, cols] = 1.0
+    basis[np.arange(len(rows)), cols, rows] = 1.0
+    scale = scale[:size]
+    outer = scale[:, None] * scale[None, :]
+    mask = np.diag(np.concatenate([np.zeros(n2), np.ones(m + p)]) * scale**2)
+    x = cp.Variable(len(rows))
+    gamma = cp.Variable()
+    margin = cp.Variable()
+    lmis = []
+    for At, Bt, Ct, Dd in data:
+        constant = _delta_brl(np.zeros((n2, n2)), At, Bt, Ct, Dd, h) * outer
+        linear = np.array([_delta_brl(E, At, Bt, Ct, Dd, h) for E in basis]) * outer[None] - constant[None]
+        F = cp.reshape(linear.reshape(len(rows), -1).T @ x, (size, size), order="C") + constant - gamma * mask
+        lmis.append(F)
+    X = cp.reshape(basis.reshape(len(rows), -1).T @ x, (n2, n2), order="C")
+    bounds = [X >> 1e-6 * np.eye(n2), X << BOUND * np.eye(n2)]
+    widest = [F << -margin * np.eye(size) for F in lmis] + bounds + [margin <= 1.0]
+
+    def solve(objective, constraints) -> bool:
+        problem = cp.Problem(objective, constraints)
+        problem.solve(solver=solver, **_options(solver))
+        log.debug("fresh Lyapunov SDP: %s in %s iterations", problem.status, problem.solver_stats.num_iters)
+        return problem.status in ("optimal", "optimal_inaccurate") and x.value is not None
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            # the widest margin at the target γ; if there is none, the smallest γ and then the margin
+            if not solve(cp.Maximize(margin), widest + [gamma == gamma_target]) or margin.value <= MIN_MARGIN:
+                if not solve(cp.Minimize(gamma), [F << -1e-9 * np.eye(size) for F in lmis] + bounds):
+                    return None
+                gamma_min = float(gamma.value)
+                if not solve(cp.Maximize(margin), widest + [gamma == (1 + BACKOFF) * gamma_min]):
+                    return None
+    except cp.SolverError as error:
+        log.info("fresh Lyapunov SDP failed: %s", error)
+        return None
+    X_value = np.tensordot(np.array(x.value), basis, axes=1)
+    log.info("fresh Lyapunov SDP: margin %.3g at γ = %.9g on %d periods", float(margin.value),
+             float(gamma.value), len(periods))
+    return brl.with_lyapunov(X_value), float(gamma.value)
+
+
+def _delta_brl(X: np.ndarray, At: np.ndarray, Bt: np.ndarray, Ct: np.ndarray, Dd: np.ndarray,
+               h: float) -> np.ndarray:
+    """The γ-free δ-BRL ``[[ÃᵀX + XÃ + hÃᵀXÃ, (I + hÃ)ᵀXB̃, C̃ᵀ], [·, hB̃ᵀXB̃, Dᵀ], [C̃, D, 0]]``.
+
+    It is the discrete BRL of ``(I + hÃ, hB̃, C̃, D)`` with ``P = X/h``, affine in X; smaller than the
+    Schur form (n + m + p instead of 2n + m + p), which the interior-point cost grows with.
+    """
+    p = Ct.shape[0]
+    XA, XB = X @ At, X @ Bt
+    top = XA.T + XA + h * At.T @ XA
+    cross = XB + h * At.T @ XB
+    return np.block([
+        [top, cross, Ct.T],
+        [cross.T, h * Bt.T @ XB, Dd.T],
+        [Ct, Dd, np.zeros((p, p))],
+    ])
+
+
+def _options(solver: str) -> dict:
+    """Solver settings: Clarabel's chordal decomposition only costs time on these dense LMIs."""
+    return {"chordal_decomposition_enable": False} if solver == "CLARABEL" else {}

@@ -71,3 +71,43 @@ Dyw = [[0.0, 0.1]]
 def servo_spec_text(sampling: str, rest: str = "") -> str:
     """A general-kind servo spec: ``sampling`` is the [sampling] body, ``rest`` any further tables."""
     return f'name = "servo"\n{SERVO_PLANT}[sampling]\n{sampling}\n[problem]\nkind = "general"\n{rest}'
+
+
+_CANDIDATES: dict = {}
+
+
+def candidate_design(text: str):
+    """Synthesis and reconstruction only (no certificate), once per session: for designs the
+    certificate refuses. Returns a namespace with ``spec``, ``augmented``, ``polytope``,
+    ``synthesis_controller``, ``implemented``, ``lyapunov`` and ``vertex_gammas``."""
+    from types import SimpleNamespace
+
+    from lpvgen.augment import build_augmented_plant
+    from lpvgen.brl import LyapunovData
+    from lpvgen.controller import LPVController
+    from lpvgen.lmi import LmiOptions, synthesise
+    from lpvgen.reconstruct import implemented_controller, reconstruct
+    from lpvgen.spec import parse_spec
+
+    if text not in _CANDIDATES:
+        spec = parse_spec(text)
+        augmented = build_augmented_plant(spec)
+        options = LmiOptions(bound=spec.synthesis.lyapunov_bound, backoff=spec.synthesis.backoff)
+        solution = synthesise(augmented, (spec.synthesis.solver,), options, spec.synthesis.time_limit)
+        recon = reconstruct(solution, time_limit=spec.synthesis.time_limit)
+        _CANDIDATES[text] = SimpleNamespace(
+            spec=spec, augmented=augmented, polytope=augmented.polytope,
+            synthesis_controller=LPVController(augmented.polytope, recon.vertex_controllers,
+                                               augmented.y_names, augmented.u_names),
+            implemented=implemented_controller(recon.vertex_controllers, augmented),
+            lyapunov=LyapunovData(solution.delta_plant.h_scale, solution.delta_plant.transform,
+                                  solution.R_hat, solution.S_hat),
+            vertex_gammas=recon.vertex_gammas)
+    return _CANDIDATES[text]
+
+
+def pendulum_range_text(h_max: float, order) -> str:
+    """The bundled pendulum spec over [1 ms, h_max] with Taylor order ``order`` (an int or "auto")."""
+    order_text = f'"{order}"' if isinstance(order, str) else str(order)
+    return pendulum_spec_text().replace("h_max = 0.003", f"h_max = {h_max!r}").replace(
+        "taylor_order = 2", f"taylor_order = {order_text}")

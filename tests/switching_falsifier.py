@@ -1,0 +1,166 @@
+"""A worst-case switching search, independent of lpvgen's certificate (issue 11).
+
+Nothing here imports lpvgen.verify, lpvgen.brl or lpvgen.exact_certificate. It takes a design's
+blended controller (``LPVController.matrices_at``, the implementation's blend) and the augmented
+plant's weights, discretises the plant itself (scipy ``expm`` of the ZOH block matrix), and looks for
+a switching signal h_k in [h_min, h_max] whose ℓ2 gain from w to z is large:
+
+* periodic patterns over a period grid (each constant period, and a^j b^k for every pair a, b): the monodromy product gives the spectral
+  radius (a lower bound of the joint spectral radius), and the lifted LTI system over one pattern
+  (state x_{kL}, inputs and outputs stacked) has an H∞ norm equal to the ℓ2 gain of the periodic
+  loop; it is found by a frequency sweep refined around the peak (a lower bound);
+* the finite-horizon ℓ2 gain of a given switching sequence from zero state, by power iteration on
+  ``TᵀT`` (forward simulation and its adjoint, backwards): also a lower bound of the switching gain.
+
+Every number returned is a gain some admissible switching signal attains (up to the sweep's
+resolution), so a certified γ must never be below it.
+"""
+
+from dataclasses import dataclass
+from itertools import combinations
+
+import numpy as np
+from lti_reference import closed_loop_matrices
+from scipy.linalg import expm
+
+
+@dataclass(frozen=True)
+class SwitchingWitness:
+    """The worst switching found: its gain, the pattern of periods (s) and the largest ρ^(1/L)."""
+
+    gain: float
+    pattern: tuple[float, ...]
+    spectral_radius: float
+
+
+def exact_loops(design, augmented, periods) -> list[tuple[np.ndarray, ...]]:
+    """Closed loops (A, B, C, D) of the exact ZOH plant with the blended K at each period."""
+    plant = augmented.continuous
+    n = plant.A.shape[0]
+    B = np.hstack([plant.Bw, plant.Bu])
+    block = np.zeros((n + B.shape[1], n + B.shape[1]))
+    block[:n, :n], block[:n, n:] = plant.A, B
+    loops = []
+    for h in periods:
+        E = expm(block * h)
+        P = augmented.interconnect_discrete(E[:n, :n], E[:n, n:])
+        loops.append(closed_loop_matrices(P, design.synthesis_controller.matrices_at(float(h))))
+    return loops
+
+
+def lifted(loops) -> tuple[np.ndarray, ...]:
+    """The LTI lifting of the periodic loop x_{k+1} = A_k x_k + B_k w_k, z_k = C_k x_k + D_k w_k."""
+    L = len(loops)
+    n, m = loops[0][1].shape
+    p = loops[0][2].shape[0]
+    A = np.eye(n)
+    C_rows, B_cols = [], []
+    D = np.zeros((L * p, L * m))
+    transitions = [np.eye(n)]  # A_{i-1}···A_0
+    for A_i, _, _, _ in loops:
+        transitions.append(A_i @ transitions[-1])
+    A = transitions[-1]
+    for i, (_, _, C_i, D_i) in enumerate(loops):
+        C_rows.append(C_i @ transitions[i])
+        D[i * p:(i + 1) * p, i * m:(i + 1) * m] = D_i
+    for j, (_, B_j, _, _) in enumerate(loops):
+        tail = np.eye(n)
+        for A_k, _, _, _ in loops[j + 1:]:
+            tail = A_k @ tail
+        B_cols.append(tail @ B_j)
+        carry = B_j
+        for i in range(j + 1, L):
+            D[i * p:(i + 1) * p, j * m:(j + 1) * m] = loops[i][2] @ carry
+            carry = loops[i][0] @ carry
+    return A, np.hstack(B_cols), np.vstack(C_rows), D
+
+
+def hinf_sweep(A, B, C, D, points: int = 400) -> float:
+    """max σ(G(e^{jω})) on a log grid of ω in (0, π], refined around the peak: a lower bound of ‖G‖∞."""
+    if np.max(np.abs(np.linalg.eigvals(A))) >= 1.0:
+        return float("inf")
+    n = A.shape[0]
+
+    def gains(omegas):
+        z = np.exp(1j * omegas)[:, None, None]
+        G = C[None] @ np.linalg.solve(z * np.eye(n)[None] - A[None], np.broadcast_to(B, (len(omegas),) + B.shape))
+        return np.linalg.norm(G + D[None], ord=2, axis=(1, 2))
+
+    omegas = np.concatenate([[0.0], np.logspace(-6, np.log10(np.pi), points)])
+    values = gains(omegas)
+    best = int(np.argmax(values))
+    for _ in range(3):  # zoom around the peak
+        low, high = omegas[max(best - 1, 0)], omegas[min(best + 1, len(omegas) - 1)]
+        omegas = np.linspace(low, high, 60)
+        local = gains(omegas)
+        best = int(np.argmax(local))
+        values = np.append(values, local[best])
+    return float(values.max())
+
+
+#: Repetitions (j, k) of the two-period patterns a^j b^k (the slow period held longer, or not).
+REPEATS = ((1, 1), (1, 2), (1, 3), (1, 4), (2, 1), (3, 1), (4, 1))
+
+
+def periodic_search(design, augmented, grid_size: int = 5) -> SwitchingWitness:
+    """The worst of the constant periods and the patterns a^j b^k on a uniform grid of periods."""
+    polytope = design.polytope
+    periods = np.linspace(polytope.h_min, polytope.h_max, grid_size)
+    loops = dict(zip(periods, exact_loops(design, augmented, periods), strict=True))
+    patterns = [(h,) for h in periods]
+    patterns += [(a,) * j + (b,) * k for a, b in combinations(periods, 2) for j, k in REPEATS]
+    worst, radius = SwitchingWitness(0.0, (), 0.0), 0.0
+    for pattern in patterns:
+        A, B, C, D = lifted([loops[h] for h in pattern])
+        radius = max(radius, float(np.max(np.abs(np.linalg.eigvals(A)))) ** (1.0 / len(pattern)))
+        gain = hinf_sweep(A, B, C, D)
+        if gain > worst.gain:
+            worst = SwitchingWitness(gain, tuple(float(h) for h in pattern), 0.0)
+    return SwitchingWitness(worst.gain, worst.pattern, radius)
+
+
+def finite_horizon_gain(loops, iterations: int = 60, seed: int = 0) -> float:
+    """Power iteration for ‖T‖ of w ↦ z over the sequence ``loops`` (x_0 = 0): a lower bound."""
+    rng = np.random.default_rng(seed)
+    m = loops[0][1].shape[1]
+    w = rng.standard_normal((len(loops), m))
+    w /= np.linalg.norm(w)
+    gain = 0.0
+    for _ in range(iterations):
+        z = _forward(loops, w)
+        gain = max(gain, float(np.linalg.norm(z)))
+        w = _adjoint(loops, z)
+        norm = np.linalg.norm(w)
+        if norm == 0.0:
+            break
+        w /= norm
+    return gain
+
+
+def _forward(loops, w):
+    x = np.zeros(loops[0][0].shape[0])
+    z = []
+    for (A, B, C, D), w_k in zip(loops, w, strict=True):
+        z.append(C @ x + D @ w_k)
+        x = A @ x + B @ w_k
+    return np.array(z)
+
+
+def _adjoint(loops, z):
+    """Tᵀz: λ_k = A_kᵀλ_{k+1} + C_kᵀz_k backwards, w_k = B_kᵀλ_{k+1} + D_kᵀz_k."""
+    lam = np.zeros(loops[0][0].shape[0])
+    w = []
+    for (A, B, C, D), z_k in zip(reversed(loops), reversed(z), strict=True):
+        w.append(B.T @ lam + D.T @ z_k)
+        lam = A.T @ lam + C.T @ z_k
+    return np.array(w[::-1])
+
+
+def check_design(design, augmented) -> SwitchingWitness:
+    """The periodic search, then power iteration over 200+ steps of its worst pattern."""
+    witness = periodic_search(design, augmented)
+    pattern = witness.pattern or (design.polytope.h_min,)
+    loops = exact_loops(design, augmented, pattern)
+    horizon = [loops[k % len(loops)] for k in range(max(200, 2 * len(loops)))]
+    finite = finite_horizon_gain(horizon)
+    return SwitchingWitness(max(witness.gain, finite), witness.pattern, witness.spectral_radius)

@@ -20,9 +20,10 @@ proves the BRL on the whole cell; by the Schur complement on the γ-free blocks 
 eigen-decomposition per cell gives the smallest γ the cell proves, without a bisection. Cells
 whose bound is above the best grid value by more than ``rtol`` are split in three, until none is.
 
-What it rests on: exact arithmetic on the computed matrices, with ``margin`` (1e-9 on the scaled
-matrix, whose diagonal is ~1) covering the rounding of expm, the products and the eigenvalues
-(measured at ~1e-13; it is not interval arithmetic).
+What it rests on: exact arithmetic on the computed matrices, with a margin covering the rounding of
+expm, the products and the eigenvalues: 1e-9 on the scaled matrix (whose diagonal is ~1) plus ten
+times the largest disagreement of the expansion with a direct evaluation at five periods (measured
+~1e-13 on the pendulum). It is not interval arithmetic.
 """
 
 import logging
@@ -47,8 +48,11 @@ ROUNDING_MARGIN = 1e-9
 ORDER = 3
 #: How often the γ tried may be raised by 1 + 10·rtol when the cell budget runs out.
 MAX_GAMMA_RAISES = 20
-#: Largest accepted disagreement between the affine expansion and a direct evaluation (self-check).
-EXPANSION_TOLERANCE = 1e-8
+#: Largest relative disagreement between the affine expansion and a direct evaluation before the
+#: proof gives up (an internal error); below it, ten times the disagreement joins the margin.
+EXPANSION_TOLERANCE = 1e-6
+#: Periods of that self-check.
+SELF_CHECK_PERIODS = 5
 
 
 @dataclass(frozen=True)
@@ -251,14 +255,15 @@ def _cells_hold(ex: _Expansion, F: np.ndarray, derivatives: np.ndarray, remainde
     """Per cell: whether ``F̃(h) − γc²E ≺ 0`` holds for every ``|h − h_k| <= r``.
 
     With ``M = −(F̃(h_k) − γc²E) ≻ 0`` and ``W = M^{-1/2}``, it holds when
-    ``Σ_p r^p/p!‖W F̃^(p) W‖₂ + ‖W‖₂²(remainder + margin) < 1`` (Weyl on ``I − WΔW``).
+    ``Σ_p r^p/p!‖W F̃^(p) W‖₂ + ‖W‖₂²·remainder < 1`` (Weyl on ``I − WΔW``; ``remainder`` includes
+    the rounding allowance).
     """
     M = -F
     M[:, ex.K, ex.K] += gamma * ex.c2
     w, V = np.linalg.eigh(M)
     ok = w[:, 0] > 0
     root = np.where(w > 0, 1.0 / np.sqrt(np.where(w > 0, w, 1.0)), 0.0)
-    total = np.where(ok, (remainder + ROUNDING_MARGIN) * np.where(ok, root[:, 0] ** 2, 0.0), np.inf)
+    total = np.where(ok, remainder * np.where(ok, root[:, 0] ** 2, 0.0), np.inf)
     for p, Dp in enumerate(derivatives, start=1):
         Y = np.swapaxes(V, 1, 2) @ Dp @ V * root[:, :, None] * root[:, None, :]
         total = total + radii**p / factorial(p) * np.max(np.abs(np.linalg.eigvalsh(Y)), axis=1)
@@ -314,7 +319,7 @@ def prove_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
     polytope = augmented.polytope
     n = augmented.continuous.A.shape[0]
     h_min, h_max = polytope.h_min, polytope.h_max
-    _self_check(ex, augmented, raw, brl, n)
+    margin = _self_check(ex, augmented, raw, brl, n)
     if h_max == h_min:
         centres, radii = np.array([h_min]), np.zeros(1)
     else:
@@ -332,15 +337,15 @@ def prove_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
         F, derivatives, phi_norms = terms
         if fresh:
             evaluations += len(centres)
-            point = _schur_gamma(ex, F, ROUNDING_MARGIN)
+            point = _schur_gamma(ex, F, margin)
             worst = int(np.argmax(point))
             if point[worst] > grid_best:
                 grid_best, grid_period = float(point[worst]), float(centres[worst])
             if not np.isfinite(grid_best):
                 break
             gamma = max(gamma, grid_best * (1.0 + rtol))
-        holds = _cells_hold(ex, F, derivatives, _remainder_bound(ex, polytope, phi_norms, radii), radii,
-                            gamma)
+        holds = _cells_hold(ex, F, derivatives, _remainder_bound(ex, polytope, phi_norms, radii) + margin,
+                            radii, gamma)
         proven += int(np.sum(holds))
         centres, radii = centres[~holds], radii[~holds]
         terms = (F[~holds], derivatives[:, ~holds], phi_norms[~holds])
@@ -373,10 +378,15 @@ def prove_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
 
 
 def _self_check(ex: _Expansion, augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
-                brl: CongruentBrl, n: int) -> None:
-    """The affine expansion must reproduce the direct closed loop (three periods)."""
+                brl: CongruentBrl, n: int) -> float:
+    """The rounding allowance: the expansion against the direct closed loop at a few periods.
+
+    Returns ``ROUNDING_MARGIN + 10·d·max|F̃_expanded − F̃_direct|`` (d the matrix size: a bound of the
+    spectral norm by the entries); raises if the relative disagreement exceeds EXPANSION_TOLERANCE.
+    """
     polytope = augmented.polytope
-    for h in np.linspace(polytope.h_min, polytope.h_max, 3):
+    worst = 0.0
+    for h in np.linspace(polytope.h_min, polytope.h_max, SELF_CHECK_PERIODS):
         direct = _direct(augmented, raw, brl, h) * ex.scale[:, None] * ex.scale[None, :]
         exps = expm(h * ex.Z)[:n, :]
         phi = exps.copy()
@@ -385,10 +395,12 @@ def _self_check(ex: _Expansion, augmented: AugmentedPlant, raw: tuple[VertexMatr
         t = (h - polytope.h_min) / span if span > 0 else 0.0
         F = ex.F0 + np.tensordot(phi.reshape(-1), ex.G, axes=1) + \
             np.tensordot(t ** np.arange(ex.H.shape[0]), ex.H, axes=1)
-        error = np.max(np.abs(F - direct)) / max(1.0, np.max(np.abs(direct)))
-        if error > EXPANSION_TOLERANCE:
-            raise RuntimeError(f"exact-plant certificate: the affine expansion is off by {error:.3g} at "
+        gap = float(np.max(np.abs(F - direct)))
+        worst = max(worst, gap)
+        if gap > EXPANSION_TOLERANCE * max(1.0, np.max(np.abs(direct))):
+            raise RuntimeError(f"exact-plant certificate: the affine expansion is off by {gap:.3g} at "
                                f"h = {h:.6g} s")
+    return ROUNDING_MARGIN + 10.0 * F.shape[0] * worst
 
 
 @dataclass(frozen=True)

@@ -96,23 +96,23 @@ def fresh_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], b
 
     def solve(objective, constraints) -> bool:
         problem = cp.Problem(objective, constraints)
-        problem.solve(solver=solver, **_options(solver))
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                problem.solve(solver=solver, **_options(solver))
+        except cp.SolverError as error:
+            log.info("fresh Lyapunov SDP: %s", error)
+            return False
         log.debug("fresh Lyapunov SDP: %s in %s iterations", problem.status, problem.solver_stats.num_iters)
         return problem.status in ("optimal", "optimal_inaccurate") and x.value is not None
 
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            # the widest margin at the target γ; if there is none, the smallest γ and then the margin
-            if not solve(cp.Maximize(margin), widest + [gamma == gamma_target]) or margin.value <= MIN_MARGIN:
-                if not solve(cp.Minimize(gamma), [F << -1e-9 * np.eye(size) for F in lmis] + bounds):
-                    return None
-                gamma_min = float(gamma.value)
-                if not solve(cp.Maximize(margin), widest + [gamma == (1 + BACKOFF) * gamma_min]):
-                    return None
-    except cp.SolverError as error:
-        log.info("fresh Lyapunov SDP failed: %s", error)
-        return None
+    # the widest margin at the target γ; if there is none, the smallest γ and then the margin
+    if not solve(cp.Maximize(margin), widest + [gamma == gamma_target]) or margin.value <= MIN_MARGIN:
+        if not solve(cp.Minimize(gamma), [F << -1e-9 * np.eye(size) for F in lmis] + bounds):
+            return None
+        gamma_min = float(gamma.value)
+        if not solve(cp.Maximize(margin), widest + [gamma == (1 + BACKOFF) * gamma_min]):
+            return None
     X_value = np.tensordot(np.array(x.value), basis, axes=1)
     log.info("fresh Lyapunov SDP: margin %.3g at γ = %.9g on %d periods", float(margin.value),
              float(gamma.value), len(periods))
@@ -138,5 +138,5 @@ def _delta_brl(X: np.ndarray, At: np.ndarray, Bt: np.ndarray, Ct: np.ndarray, Dd
 
 
 def _options(solver: str) -> dict:
-    """Solver settings: Clarabel's chordal decomposition only costs time on these dense LMIs."""
-    return {"chordal_decomposition_enable": False} if solver == "CLARABEL" else {}
+    """Solver settings (Clarabel: no chordal decomposition, one thread; both only cost time here)."""
+    return {"chordal_decomposition_enable": False, "max_threads": 1} if solver == "CLARABEL" else {}

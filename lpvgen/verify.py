@@ -183,7 +183,7 @@ def certify(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
     vertex_failures = len(failures)
     if not np.isfinite(gamma_cert):
         failures.append(f"{_order_hint(polytope)}: no common quadratic certificate of the exact sampled "
-                        "loop under switching; raise sampling.taylor_order (or set it to \"auto\")")
+                        "loop under switching was found; raise sampling.taylor_order (or set it to \"auto\")")
     elif np.isfinite(gamma_taylor) and gamma_cert > gamma_taylor * (1 + exact_tolerance):
         failures.append(f"{_order_hint(polytope)}: the exact sampled plant is certified only for γ = "
                         f"{gamma_cert:.4g} under switching (Taylor vertices: {gamma_taylor:.4g}; accepted: "

@@ -28,7 +28,9 @@ def test_all_four_pendulum_configurations_are_certified(pendulum_designs):
         cert = d.certificate
         assert cert["passed"], cert["failures"]
         assert d.polytope.num_vertices == (2**n if kind == "full" else n + 1)
-        assert d.gamma["certified"] <= d.gamma["optimal"] * (1 + d.spec.synthesis.backoff) * (1 + 1e-6)
+        assert d.gamma["taylor_vertices"] <= d.gamma["optimal"] * (1 + d.spec.synthesis.backoff) * (1 + 1e-6)
+        # the exact-plant γ (issue 11): measured within +0.1 % of the Taylor-vertex γ on all four
+        assert d.gamma["certified"] <= d.gamma["taylor_vertices"] * 1.001
         assert cert["hinf_exact_max"] <= d.gamma["certified"]
         assert cert["grid_spectral_radius"] < 1 and cert["implemented_spectral_radius"] < 1
         rows.append(f"N={n} {kind:7s} r={d.polytope.num_vertices:2d} γ_opt={d.gamma['optimal']:.5f} "
@@ -125,11 +127,14 @@ def test_cli_infeasible_spec_exits_3_with_one_line_and_writes_nothing(tmp_path):
 
 
 def test_cli_uncertifiable_spec_exits_3(tmp_path):
-    """N = 1 over [1, 50] ms: the Taylor error destabilises the exact plant; the certificate says so."""
+    """N = 1 over [1, 50] ms: the Taylor error breaks the exact plant; the certificate says so in one line."""
     spec = tmp_path / "wide.toml"
     spec.write_text(pendulum_spec_text(1).replace("h_max = 0.003", "h_max = 0.05").replace(
         'solver = "CLARABEL"', 'solver = "CLARABEL"\nfallback_solvers = []'))
     result = run_cli("design", str(spec), "-o", str(tmp_path / "d.json"))
     assert result.returncode == 3
-    assert "no certified controller" in result.stderr and "exact ZOH plant unstable" in result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("lpvgen design: error: Taylor order N = 1 is too low for "
+                                                   "[1, 50] ms:"), result.stderr
+    assert "raise sampling.taylor_order" in lines[0]
     assert not (tmp_path / "d.json").exists()

@@ -86,7 +86,10 @@ CASES = [
     Case("infeasible", "design", r("h_min = 0.001", "h_min = 0.5").replace("h_max = 0.003", "h_max = 1.0"), 3,
          "no verified solution of the synthesis LMIs"),
     Case("not_certified", "design", r("taylor_order = 2", "taylor_order = 1").replace("h_max = 0.003", "h_max = 0.05").replace(
-        'solver = "CLARABEL"', 'solver = "CLARABEL"\nfallback_solvers = []'), 3, "no certified controller"),
+        'solver = "CLARABEL"', 'solver = "CLARABEL"\nfallback_solvers = []'), 3,
+         "Taylor order N = 1 is too low for [1, 50] ms: no common quadratic certificate of the exact sampled loop under switching was found"),
+    Case("order_not_integer", "design", r("taylor_order = 2", 'taylor_order = "high"'), 2,
+         'sampling.taylor_order = \'high\': expected an integer >= 1 or "auto"'),
     Case("design_corrupt", "emit", None, 2, "not valid JSON", design_edit="truncate"),
     Case("design_unknown_format", "emit", None, 2, "format 7 is not supported", design_edit="format"),
     Case("design_hash_mismatch", "verify", None, 2, "spec_sha256 does not match the embedded spec", design_edit="hash"),

@@ -30,10 +30,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+import switching_falsifier
 from cbuild import build_c_controller
 from hypothesis import HealthCheck, Phase, given, settings, target
 from hypothesis import strategies as st
 
+from lpvgen.augment import build_augmented_plant
 from lpvgen.codegen import emit_c
 from lpvgen.controller import LPVController, VertexMatrices
 from lpvgen.design import design
@@ -281,6 +283,9 @@ def test_certified_random_designs_are_stable_on_a_fresh_grid_and_c_matches_pytho
     worst = int(np.argmax(radii))
     target(max(radii), label="closed-loop spectral radius")
     assert radii[worst] < 1.0, f"ρ = {radii[worst]!r} at h = {grid[worst]!r}\n{text}"
+    # no switching signal the independent search finds beats γ_certified (issue 11)
+    witness = switching_falsifier.check_design(result, build_augmented_plant(spec))
+    assert witness.gain <= result.gamma["certified"], f"{witness}\n{text}"
 
     # 2. the emitted C against the Python reference, each in its own closed loop
     assert all(not np.any(v.D) for v in controller.vertices)  # the implemented K is strictly proper

@@ -62,6 +62,8 @@ MALFORMED = [
      r"^sampling.taylor_order = 0: must be >= 1"),
     ("order_huge", dict(sampling="[sampling]\nh_min = 0.01\nh_max = 0.03\ntaylor_order = 40"),
      r"^sampling.taylor_order = 40: at most"),
+    ("order_word", dict(sampling='[sampling]\nh_min = 0.01\nh_max = 0.03\ntaylor_order = "max"'),
+     r"^sampling.taylor_order = 'max': expected an integer >= 1 or \"auto\""),
     ("full_box_big", dict(sampling='[sampling]\nh_min = 0.01\nh_max = 0.03\ntaylor_order = 12\npolytope = "full"'),
      r"2\^12 vertices"),
     ("polytope_kind", dict(sampling='[sampling]\nh_min = 0.01\nh_max = 0.03\npolytope = "cube"'),
@@ -106,3 +108,9 @@ def test_pendulum_params_override_and_unknown_param():
 def test_missing_file_is_a_spec_error(tmp_path):
     with pytest.raises(SpecError, match="no such spec file"):
         load_spec(tmp_path / "nope.toml")
+
+
+def test_taylor_order_auto_starts_at_one_and_is_flagged():
+    spec = parse_spec(spec_text(sampling='[sampling]\nh_min = 0.01\nh_max = 0.03\ntaylor_order = "auto"'))
+    assert spec.sampling.auto_order and spec.sampling.taylor_order == 1
+    assert not parse_spec(spec_text()).sampling.auto_order

@@ -1,6 +1,7 @@
 """The certificate checks what it claims, against independent computations (issue 4)."""
 
 import numpy as np
+import pytest
 from lti_reference import closed_loop_matrices
 
 from lpvgen.augment import build_augmented_plant
@@ -54,3 +55,84 @@ def test_certificate_passes_again_from_the_saved_data(pendulum_design):
     assert cert.passed, cert.failures
     assert abs(cert.gamma_certified - pendulum_design.gamma["certified"]) <= 1e-8 * cert.gamma_certified
     assert max(cert.vertex_lmi_margins) < 0
+
+
+# ------------------------------------------------------------------ exact-plant certificate (issue 11)
+def _exact_lmi_at(design, augmented, h, X=None):
+    """The scaled exact-plant BRL at h built the direct way: exact ZOH, P', K(α(h)), closed loop."""
+    from lpvgen.brl import CongruentBrl
+
+    brl = CongruentBrl.from_lyapunov(design.lyapunov, design.synthesis_controller.nx)
+    if X is not None:
+        brl = brl.with_lyapunov(X)
+    K = design.synthesis_controller.matrices_at(h)
+    return brl.lmi(*closed_loop_matrices(augmented.exact_at_period(h), K))
+
+
+def test_exact_certificate_holds_at_random_periods_between_its_cells(pendulum_design):
+    """The claim is for the continuum: the exact-plant BRL at γ_certified, with the saved Lyapunov
+    matrix, must be negative definite at periods the proof never evaluated."""
+    from lpvgen.lyapunov import scaled_max_eigenvalue
+
+    aug = build_augmented_plant(pendulum_design.spec)
+    gamma = pendulum_design.gamma["certified"]
+    rng = np.random.default_rng(11)
+    worst = -np.inf
+    for h in np.concatenate([rng.uniform(1e-3, 3e-3, 60), [1e-3, 3e-3]]):
+        lmi = _exact_lmi_at(pendulum_design, aug, h, pendulum_design.lyapunov.exact)
+        assert scaled_max_eigenvalue(lmi(gamma)) < 0, h
+        worst = max(worst, scaled_max_eigenvalue(lmi(gamma * (1 - 2e-3))))
+    # and it is tight: 0.2 % less fails somewhere (the proof is not loose by more than that)
+    assert worst > 0
+
+
+def test_exact_gamma_is_between_the_frozen_lower_bound_and_the_taylor_vertex_gamma(pendulum_design):
+    g = pendulum_design.gamma
+    assert g["lti_lower_bound"] <= g["certified"]
+    assert g["certified"] <= g["taylor_vertices"] * 1.001  # measured: +0.003 % on the pendulum
+    assert g["conservatism_gap"] == pytest.approx(g["certified"] / g["lti_lower_bound"] - 1, rel=1e-12)
+
+
+@pytest.mark.parametrize("kind, order", [("reduced", 1), ("reduced", 3), ("full", 2), ("full", 3)])
+def test_alpha_polynomials_reproduce_the_polytope_coordinates(kind, order):
+    from lpvgen.exact_certificate import alpha_polynomials
+    from lpvgen.polytope import Polytope
+
+    h0 = 1e-3 if kind == "reduced" else 1.7e-3
+    polytope = Polytope.build(kind, order, 1e-3, 3e-3, h0)
+    coeffs = alpha_polynomials(polytope)
+    for h in np.random.default_rng(order).uniform(1e-3, 3e-3, 20):
+        t = (h - 1e-3) / 2e-3
+        assert np.allclose(coeffs @ t ** np.arange(coeffs.shape[1]), polytope.coordinates(h), atol=1e-12)
+
+
+def test_one_to_twenty_ms_with_n_1_is_refused_with_the_exact_plant_gamma():
+    """The Taylor-vertex LMI holds (γ 1.742) but the exact sampled loop needs far more: not certified."""
+    from conftest import candidate_design, pendulum_range_text
+
+    c = candidate_design(pendulum_range_text(0.02, 1))
+    cert = certify(c.augmented, c.synthesis_controller.vertices, c.implemented, c.lyapunov,
+                   max(c.vertex_gammas), num_periods=20)
+    assert cert.gamma_taylor_vertices == pytest.approx(1.742, abs=2e-3)
+    assert not cert.passed and cert.exact_failure == cert.failures[0]
+    assert cert.exact_failure.startswith("Taylor order N = 1 is too low for [1, 20] ms: the exact sampled "
+                                         "plant is certified only for γ = ")
+    assert "raise sampling.taylor_order" in cert.exact_failure
+    # the audit's best common-P γ on the exact plant was 6.07: the proof cannot be below it
+    assert cert.gamma_certified >= 6.0
+
+
+def test_taylor_order_auto_raises_n_until_the_exact_certificate_agrees():
+    from conftest import pendulum_range_text
+
+    from lpvgen.design import AUTO_TOLERANCE, Design, design
+    from lpvgen.spec import parse_spec
+
+    text = pendulum_range_text(0.02, "auto")
+    result = design(parse_spec(text))
+    assert result.polytope.order == 2  # N = 1 is refused (previous test)
+    g = result.gamma
+    assert g["certified"] <= g["taylor_vertices"] * (1 + AUTO_TOLERANCE)
+    again = Design.loads(result.dumps())
+    assert again.spec.sampling.taylor_order == 2 and again.spec.sampling.auto_order
+    assert again == result

@@ -25,8 +25,9 @@ from .controller import VertexMatrices
 
 log = logging.getLogger(__name__)
 
-#: When the target γ leaves no margin: the margin solve is at (1 + BACKOFF)·γ_min.
-BACKOFF = 3e-2
+#: When the target γ leaves no margin: the margin solve is at (1 + b)·γ_min, b the first of these
+#: that leaves a margin.
+BACKOFFS = (1e-3, 1e-2, 3e-2)
 #: A margin (on the Jacobi-scaled LMI) below this counts as none.
 MIN_MARGIN = 1e-7
 #: Bounds ``1e-6 I ⪯ X ⪯ BOUND·I`` (𝒫 of the synthesis has eigenvalues in (0, 2)).
@@ -52,7 +53,7 @@ def fresh_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], b
         The fixed diagonal scaling of the BRL matrix (Jacobi, from the exact-plant proof).
     gamma_target : float
         The γ to reach: the widest margin at it is sought first (one solve); only if it has none,
-        the smallest γ, then the widest margin at ``(1 + BACKOFF)`` times it (two more).
+        the smallest γ, then the widest margin at ``(1 + b)`` times it for b in ``BACKOFFS``.
     solver : str
         cvxpy solver name.
 
@@ -111,8 +112,11 @@ def fresh_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], b
         if not solve(cp.Minimize(gamma), [F << -1e-9 * np.eye(size) for F in lmis] + bounds):
             return None
         gamma_min = float(gamma.value)
-        if not solve(cp.Maximize(margin), widest + [gamma == (1 + BACKOFF) * gamma_min]):
-            return None
+        for backoff in BACKOFFS:
+            if not solve(cp.Maximize(margin), widest + [gamma == (1 + backoff) * gamma_min]):
+                return None
+            if margin.value > MIN_MARGIN:
+                break
     X_value = np.tensordot(np.array(x.value), basis, axes=1)
     log.info("fresh Lyapunov SDP: margin %.3g at γ = %.9g on %d periods", float(margin.value),
              float(gamma.value), len(periods))

@@ -58,8 +58,8 @@ def design_variants() -> tuple[list[dict], object]:
         elapsed = time.perf_counter() - start
         result.save(path.with_suffix(".json"))
         rows.append({"polytope": kind, "N": order, "vertices": result.polytope.num_vertices,
-                     "gamma_opt": result.gamma["optimal"], "gamma_certified": result.gamma["certified"],
-                     "paper": paper, "time_s": elapsed})
+                     "gamma_opt": result.gamma["optimal"], "gamma_taylor": result.gamma["taylor_vertices"],
+                     "gamma_certified": result.gamma["certified"], "paper": paper, "time_s": elapsed})
         if (order, kind) == (base_spec.sampling.taylor_order, base_spec.sampling.polytope):
             chosen = result
     if chosen is None:
@@ -69,11 +69,14 @@ def design_variants() -> tuple[list[dict], object]:
 
 def print_table(rows: list[dict]) -> None:
     print("γ table (paper §V.D; our plant parameters differ, compare the pattern):")
-    print(f"  {'polytope':<9} {'N':>2} {'vertices':>8} {'γ_opt':>9} {'γ_certified':>12} {'paper γ_opt':>11} "
-          f"{'solve (s)':>9}")
+    print("  (Taylor vertices: the LMI at the Taylor-model vertices; γ_certified: the exact sampled plant")
+    print("  under arbitrary switching of h, the guarantee)")
+    print(f"  {'polytope':<9} {'N':>2} {'vertices':>8} {'γ_opt':>9} {'Taylor vert.':>12} {'γ_certified':>12} "
+          f"{'paper γ_opt':>11} {'solve (s)':>9}")
     for r in rows:
         print(f"  {r['polytope']:<9} {r['N']:>2} {r['vertices']:>8} {r['gamma_opt']:>9.5f} "
-              f"{r['gamma_certified']:>12.5f} {r['paper']:>11.4f} {r['time_s']:>9.2f}")
+              f"{r['gamma_taylor']:>12.5f} {r['gamma_certified']:>12.5f} {r['paper']:>11.4f} "
+              f"{r['time_s']:>9.2f}")
     ours = {(r["N"], r["polytope"]): r["gamma_opt"] for r in rows}
     paper = {(order, kind): gamma for order, kind, gamma in VARIANTS}
     for order in (2, 4):

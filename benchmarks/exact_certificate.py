@@ -22,14 +22,10 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import switching_falsifier  # noqa: E402  (the falsifier of the test suite, independent of lpvgen.verify)
 from common import machine_summary, pendulum_spec_text, table  # noqa: E402
+from conftest import candidate_design  # noqa: E402  (synthesis and reconstruction without the certificate)
 
-from lpvgen.augment import build_augmented_plant  # noqa: E402
 from lpvgen.brl import LyapunovData  # noqa: E402
-from lpvgen.controller import LPVController  # noqa: E402
 from lpvgen.exact_certificate import certify_exact  # noqa: E402
-from lpvgen.lmi import LmiOptions, synthesise  # noqa: E402
-from lpvgen.reconstruct import implemented_controller, reconstruct  # noqa: E402
-from lpvgen.spec import parse_spec  # noqa: E402
 from lpvgen.verify import certify  # noqa: E402
 
 
@@ -40,31 +36,23 @@ def pendulum(h_min: float, h_max: float, order: int, kind: str = "reduced") -> s
 
 
 def row(label: str, text: str) -> list:
-    spec = parse_spec(text)
-    augmented = build_augmented_plant(spec)
-    options = LmiOptions(bound=spec.synthesis.lyapunov_bound, backoff=spec.synthesis.backoff)
-    solution = synthesise(augmented, (spec.synthesis.solver,), options, spec.synthesis.time_limit)
-    recon = reconstruct(solution, time_limit=spec.synthesis.time_limit)
-    implemented = implemented_controller(recon.vertex_controllers, augmented)
-    lyapunov = LyapunovData(solution.delta_plant.h_scale, solution.delta_plant.transform,
-                            solution.R_hat, solution.S_hat)
-    cert = certify(augmented, recon.vertex_controllers, implemented, lyapunov, max(recon.vertex_gammas),
+    candidate = candidate_design(text)  # synthesis and reconstruction, no certificate
+    augmented, lyapunov, spec = candidate.augmented, candidate.lyapunov, candidate.spec
+    raw = candidate.synthesis_controller.vertices
+    cert = certify(augmented, raw, candidate.implemented, lyapunov, max(candidate.vertex_gammas),
                    spec.synthesis.certificate_periods)
     # the exact-plant certificate alone, timed in CPU seconds: first as design runs it (SDP included),
     # then as verify runs it (the fresh matrix saved)
     cpu = time.process_time()
-    first = certify_exact(augmented, recon.vertex_controllers, lyapunov, cert.gamma_taylor_vertices)
+    first = certify_exact(augmented, raw, lyapunov, cert.gamma_taylor_vertices)
     cpu_design = time.process_time() - cpu
     saved = LyapunovData(lyapunov.h_scale, lyapunov.transform, lyapunov.R_hat, lyapunov.S_hat,
                          first.fresh_lyapunov)
     cpu = time.process_time()
-    certify_exact(augmented, recon.vertex_controllers, saved, cert.gamma_taylor_vertices)
+    certify_exact(augmented, raw, saved, cert.gamma_taylor_vertices)
     cpu_verify = time.process_time() - cpu
-    controller = LPVController(augmented.polytope, recon.vertex_controllers, augmented.y_names,
-                               augmented.u_names)
-    candidate = type("Candidate", (), {"synthesis_controller": controller, "polytope": augmented.polytope})()
     witness = switching_falsifier.check_design(candidate, augmented)
-    return [label, f"{solution.gamma_opt:.6g}", f"{cert.gamma_taylor_vertices:.6g}",
+    return [label, f"{candidate.gamma_opt:.6g}", f"{cert.gamma_taylor_vertices:.6g}",
             f"{cert.gamma_certified:.6g}", f"{cert.lti_lower_bound:.6g}", f"{witness.gain:.4g}",
             "yes" if cert.passed else "**no**", first.as_dict()["lyapunov"], f"{cpu_design:.2f}",
             f"{cpu_verify:.2f}"]

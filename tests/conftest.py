@@ -79,7 +79,7 @@ _CANDIDATES: dict = {}
 def candidate_design(text: str):
     """Synthesis and reconstruction only (no certificate), once per session: for designs the
     certificate refuses. Returns a namespace with ``spec``, ``augmented``, ``polytope``,
-    ``synthesis_controller``, ``implemented``, ``lyapunov`` and ``vertex_gammas``."""
+    ``synthesis_controller``, ``implemented``, ``lyapunov``, ``vertex_gammas`` and ``gamma_opt``."""
     from types import SimpleNamespace
 
     from lpvgen.augment import build_augmented_plant
@@ -102,7 +102,7 @@ def candidate_design(text: str):
             implemented=implemented_controller(recon.vertex_controllers, augmented),
             lyapunov=LyapunovData(solution.delta_plant.h_scale, solution.delta_plant.transform,
                                   solution.R_hat, solution.S_hat),
-            vertex_gammas=recon.vertex_gammas)
+            vertex_gammas=recon.vertex_gammas, gamma_opt=solution.gamma_opt)
     return _CANDIDATES[text]
 
 

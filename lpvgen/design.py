@@ -89,7 +89,8 @@ class Design:
         """The JSON-ready content of ``design.json``, with its ``integrity`` hash last.
 
         The period range, Taylor order and polytope are not stored: they are read from the
-        embedded spec, their one source (:meth:`loads` rebuilds the polytope from it).
+        embedded spec, their one source (:meth:`loads` rebuilds the polytope from it); only with
+        ``taylor_order = "auto"`` is the order chosen stored, as ``auto_taylor_order``.
         """
         data = {
             "format": FORMAT_VERSION,
@@ -107,6 +108,8 @@ class Design:
             "certificate": self.certificate,
             "timings": self.timings,
         }
+        if self.spec.sampling.auto_order:  # taylor_order = "auto" in the spec: the N it chose
+            data["auto_taylor_order"] = self.polytope.order
         data["integrity"] = integrity_hash(json.loads(json.dumps(data, allow_nan=True)))
         return data
 

@@ -207,7 +207,7 @@ def read_design(cls: type, text: str, origin: str):
                         f"{_RERUN}")
     spec = parse_spec(source, f"{origin}:spec")
     if spec.sampling.auto_order:  # taylor_order = "auto": the order the design chose
-        order = top.object("sampling").integer("taylor_order", 1, MAX_TAYLOR_ORDER)
+        order = top.integer("auto_taylor_order", 1, MAX_TAYLOR_ORDER)
         spec = replace(spec, sampling=replace(spec.sampling, taylor_order=order))
     if top.text("name") != spec.name:
         raise top.error("name", f"{_short(data['name'])} differs from the spec's name {spec.name!r}")

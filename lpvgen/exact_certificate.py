@@ -10,15 +10,17 @@ Jacobi-scaled by a fixed diagonal ``D``, is affine in the ZOH matrices and in th
 
 ``F̃(h) = F̃₀ + Σ_ab Φ̃_ab(h) G_ab + Σ_q t(h)^q H_q``, ``Φ̃(h) = [e^{Ah} − I, ∫₀ʰe^{As}ds B]``,
 ``t = (h − h_min)/(h_max − h_min)``; the BRL at γ is ``F̃(h) − γc²E ≺ 0`` (c the scale of the w, z
-blocks). On a cell ``|h − h_k| <= r`` Weyl's inequality and Taylor's theorem give
-``‖F̃(h) − F̃(h_k)‖₂ <= b_k = r‖F̃'(h_k)‖₂ + r²/2·sup‖F̃''‖₂ + margin``, with
-``F̃' = Σ Φ'_ab G_ab + Σ (t^q)' H_q``, ``Φ' = [e^{Ah}, ∫e^{As}B]·Z`` (``Z = [[A, B], [0, 0]]``)
-and the bound ``‖F̃''‖₂ <= σ_G‖Φ(h_k)‖_F e^{‖Z‖r}‖Z²‖₂ + Σ_q |(t^q)''|_max ‖H_q‖₂``
-(σ_G the largest singular value of the map ``vec Φ ↦ vec F̃``). So ``F̃(h_k) + b_kI − γc²E ≺ 0``
-proves the BRL on the whole cell; by the Schur complement on the γ-free blocks J this holds iff
-``F̃_JJ + b_kI ≺ 0`` and ``γc² > b_k + λ_max(F̃_KK + F̃_KJ(−F̃_JJ − b_kI)⁻¹F̃_JK)``: one symmetric
-eigen-decomposition per cell gives the smallest γ the cell proves, without a bisection. Cells
-whose bound is above the best grid value by more than ``rtol`` are split in three, until none is.
+blocks). Its derivatives are explicit: ``Φ^(p) = Φ Z^p`` with ``Φ = [e^{Ah}, ∫e^{As}ds B]`` and
+``Z = [[A, B], [0, 0]]``, and the α part is a polynomial. On a cell ``|h − h_k| <= r``, with
+``M = −(F̃(h_k) − γc²E) ≻ 0`` and ``W = M^{-1/2}``, Taylor's theorem to order ORDER = 3 and Weyl's
+inequality prove the BRL on the whole cell when
+``Σ_p r^p/p!‖W F̃^(p)(h_k) W‖₂ + ‖W‖₂²(R₄ + margin) < 1``, where
+``R₄ = r⁴/4!·(σ_G‖Φ(h_k)‖_F e^{‖Z‖r}‖Z⁴‖₂ + Σ_q |(t^q)⁗|_max ‖H_q‖₂)`` bounds the remainder (σ_G the
+largest singular value of the map ``vec Φ ↦ vec F̃``). Weighting by W measures each derivative
+against the local margin in its own directions: the synthesis's LMI is nearly singular, and an
+unweighted ``r‖F̃'‖`` bound would need ~1e5 cells. γ is fixed per pass at ``(1 + rtol)`` times the
+largest γ a cell centre needs (a Schur complement on the γ-free blocks gives it without
+bisection); failing cells are split in three until every cell holds.
 
 What it rests on: exact arithmetic on the computed matrices, with a margin covering the rounding of
 expm, the products and the eigenvalues: 1e-9 on the scaled matrix (whose diagonal is ~1) plus ten

@@ -109,6 +109,11 @@ def test_cli_design_then_verify(tmp_path):
     result = run_cli("design", str(spec), "-o", str(out))
     assert result.returncode == 0, result.stderr
     assert "γ_certified" in result.stdout and out.exists()
+    # issue 13 §5: the lower bound, the gap, and (γ_certified > 1) the channel that misses its spec
+    saved = json.loads(out.read_text())["gamma"]
+    assert f"frozen-period lower bound {saved['lti_lower_bound']:.6g}" in result.stdout
+    assert f"conservatism gap {100 * saved['conservatism_gap']:.3g} %" in result.stdout
+    assert "the weighted specs are not met; the largest frozen gain is W_e*e0" in result.stdout
     verify = run_cli("verify", str(out))
     assert verify.returncode == 0, verify.stderr
     assert "certified" in verify.stdout

@@ -429,7 +429,8 @@ def write_folder(files: Mapping[str, bytes], outdir: str | os.PathLike, *, force
                 backups[name] = _keep_old(outdir / name, outdir)
                 _step(f"backed-up {name}")
             for name in [*all_files, MANIFEST_NAME]:
-                os.replace(staged.pop(name), outdir / name)
+                os.replace(staged[name], outdir / name)
+                del staged[name]  # after the rename: a failed rename leaves it to the roll-back
                 done.append(name)
                 _step(f"replaced {name}" if name != MANIFEST_NAME else "manifest")
         except BaseException as error:

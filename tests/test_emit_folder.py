@@ -400,3 +400,22 @@ def test_manifest_is_reproducible_and_lists_the_sha256_of_every_file(tmp_path):
     assert first.read_bytes() == second.read_bytes()
     listed = json.loads(first.read_text())["files"]
     assert listed == {name: hashlib.sha256(content).hexdigest() for name, content in files.items()}
+
+
+def test_a_failed_rename_in_the_commit_restores_the_old_output_and_leaves_no_temporary(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    write_case(out, 1)
+    before = tree(out)
+    real_replace = os.replace
+    calls = []
+
+    def failing_replace(source, target):
+        calls.append(target)
+        if Path(target).name == f"{PREFIX}.c" and outputs.TEMPORARY_TAG in Path(source).name:
+            raise OSError(28, "No space left on device")
+        return real_replace(source, target)
+
+    monkeypatch.setattr(outputs.os, "replace", failing_replace)
+    with pytest.raises(SpecError, match="No space left on device"):
+        write_case(out, 0)
+    assert tree(out) == before and calls

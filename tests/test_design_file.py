@@ -13,6 +13,7 @@ import importlib
 import io
 import json
 import math
+import os
 
 import pytest
 from conftest import cached_design, pendulum_spec_text
@@ -239,7 +240,11 @@ REPLACEMENTS = st.one_of(st.none(), st.booleans(), st.integers(-10, 10), st.samp
                          st.just({}), st.just([[1.0]]))
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+#: 40 examples in CI; more with e.g. LPVGEN_FUZZ_EXAMPLES=2000 pytest tests/test_design_file.py -k mutations
+FUZZ_EXAMPLES = int(os.environ.get("LPVGEN_FUZZ_EXAMPLES", "40"))
+
+
+@settings(max_examples=FUZZ_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_random_mutations_give_a_named_exit_and_never_uncertified_c(tmp_path_factory, design_data, data):
     mutated = copy.deepcopy(design_data)

@@ -29,6 +29,15 @@ from .verify import LyapunovData
 
 #: Longest name or version string accepted from a design file (they reach C comments).
 MAX_TEXT_LENGTH = 256
+#: Largest magnitude of a matrix entry or a γ: far above any design lpvgen makes (the pendulum's
+#: largest entry is 3.5e4), and small enough that products of a few matrices stay finite in the
+#: certificate (1e308 entries made verify overflow into a traceback).
+MAX_MAGNITUDE = 1e15
+#: Range of the δ scale of the Lyapunov pair (the certificate divides by it).
+H_SCALE_RANGE = (1e-12, 1e6)
+#: Largest condition number accepted for the similarity T and the Lyapunov pair R̂, Ŝ (the
+#: pendulum's are ~1e3; the certificate inverts T and takes square roots of R̂ and Ŝ).
+MAX_CONDITION = 1e12
 _RERUN = "re-run `lpvgen design`"
 
 
@@ -102,8 +111,9 @@ class _Fields:
             raise self.error(self.field(key), f"{_short(value)} is not an integer in [{low}, {high}]")
         return value
 
-    def number(self, key: str, positive: bool = False) -> float:
-        return _number(self.get(key), self.field(key), self, positive)
+    def number(self, key: str, positive: bool = False,
+               bounds: tuple[float, float] = (-MAX_MAGNITUDE, MAX_MAGNITUDE)) -> float:
+        return _number(self.get(key), self.field(key), self, positive, bounds)
 
     def text(self, key: str) -> str:
         value = self.get(key)
@@ -131,7 +141,27 @@ class _Fields:
         array = array.astype(float)
         if not np.all(np.isfinite(array)):
             raise self.error(field, "has NaN or inf entries")
+        if np.any(np.abs(array) > MAX_MAGNITUDE):
+            raise self.error(field, f"has entries beyond ±{MAX_MAGNITUDE:g}, which no lpvgen design has")
         return array
+
+
+def _well_conditioned(fields: _Fields, key: str, n: int, positive_definite: bool) -> np.ndarray:
+    """An n x n matrix, invertible (or symmetric positive definite) within :data:`MAX_CONDITION`."""
+    matrix, field = fields.matrix(key, (n, n)), fields.field(key)
+    if positive_definite:
+        if np.max(np.abs(matrix - matrix.T)) > 1e-9 * np.max(np.abs(matrix)):
+            raise fields.error(field, "is not symmetric")
+        eigenvalues = np.linalg.eigvalsh(matrix)
+        if not eigenvalues[0] > eigenvalues[-1] / MAX_CONDITION:
+            low, high = eigenvalues[0], eigenvalues[-1]
+            raise fields.error(field, f"is not positive definite within a condition number of "
+                               f"{MAX_CONDITION:g} (eigenvalues {low:.3g} to {high:.3g})")
+    else:
+        singular = np.linalg.svd(matrix, compute_uv=False)
+        if not singular[-1] > singular[0] / MAX_CONDITION:
+            raise fields.error(field, f"is singular or has a condition number above {MAX_CONDITION:g}")
+    return matrix
 
 
 def _short(value: Any) -> str:
@@ -139,10 +169,13 @@ def _short(value: Any) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
-def _number(value: Any, field: str, fields: _Fields, positive: bool = False) -> float:
+def _number(value: Any, field: str, fields: _Fields, positive: bool = False,
+            bounds: tuple[float, float] = (-MAX_MAGNITUDE, MAX_MAGNITUDE)) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) \
             or (positive and value <= 0):
         raise fields.error(field, f"{_short(value)} is not a finite{' positive' if positive else ''} number")
+    if not bounds[0] <= value <= bounds[1]:
+        raise fields.error(field, f"{_short(value)} is outside [{bounds[0]:g}, {bounds[1]:g}]")
     return float(value)
 
 
@@ -218,8 +251,10 @@ def read_design(cls: type, text: str, origin: str):
     for key in ("backoff", "certified"):
         gamma[key] = gamma_fields.number(key, positive=True)
     lyapunov = top.object("lyapunov")
-    lyap = LyapunovData(lyapunov.number("h_scale", positive=True), lyapunov.matrix("transform", (n, n)),
-                        lyapunov.matrix("R_hat", (n, n)), lyapunov.matrix("S_hat", (n, n)))
+    lyap = LyapunovData(lyapunov.number("h_scale", positive=True, bounds=H_SCALE_RANGE),
+                        _well_conditioned(lyapunov, "transform", n, positive_definite=False),
+                        _well_conditioned(lyapunov, "R_hat", n, positive_definite=True),
+                        _well_conditioned(lyapunov, "S_hat", n, positive_definite=True))
     solver = top.object("solver")
     solver.text("name")
     certificate = top.object("certificate")

@@ -164,6 +164,16 @@ RANGE_CASES = {
     "input_names": (_set(("controller", "inputs"), ["r0"]), "controller.inputs: must be a list of 3 names"),
     "name_differs": (_set(("name",), "other"), "name: 'other' differs from the spec's name"),
     "lyapunov_not_object": (_set(("lyapunov",), [1, 2]), "lyapunov: expected a JSON object"),
+    "transform_singular": (lambda d: d["lyapunov"].update(transform=[[0.0] * 6] * 6),
+                           "lyapunov.transform: is singular"),
+    "R_hat_negative": (lambda d: d["lyapunov"].update(R_hat=[[-x for x in row] for row in d["lyapunov"]["R_hat"]]),
+                       "lyapunov.R_hat: is not positive definite"),
+    "S_hat_zero": (lambda d: d["lyapunov"].update(S_hat=[[0.0] * 6] * 6), "lyapunov.S_hat: is not positive definite"),
+    "S_hat_asymmetric": (_set(("lyapunov", "S_hat", 0, 1), 1.0), "lyapunov.S_hat: is not symmetric"),
+    "entry_huge": (_set(("synthesis_controller", "vertices", 0, "C", 0, 0), 1e308),
+                   "synthesis_controller.vertices[0].C: has entries beyond ±1e+15"),
+    "gamma_huge": (_set(("gamma", "backoff"), 1e300), "gamma.backoff: 1e+300 is outside [-1e+15, 1e+15]"),
+    "h_scale_tiny": (_set(("lyapunov", "h_scale"), 1e-300), "lyapunov.h_scale: 1e-300 is outside [1e-12, 1e+06]"),
 }
 
 

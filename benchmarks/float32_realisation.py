@@ -124,11 +124,12 @@ def replay(controller, recording) -> np.ndarray:
 
 
 def closed_loop(design, controller, steps: int):
-    from lpvgen import simulate as sim
+    from lpvgen import analysis as sim
+    from lpvgen.models import t_pendulum
 
     poly = design.polytope
-    profile = sim.square(poly.h_min, poly.h_max, run_pil.PERIOD_SWITCH_S)
-    run = sim.simulate(sim.t_pendulum_plant(), controller, profile, 1.05 * steps * poly.h_max,
+    profile = sim.square_period(poly.h_min, poly.h_max, run_pil.PERIOD_SWITCH_S)
+    run = sim.run_loop(t_pendulum.simulation_plant(), controller, profile, 1.05 * steps * poly.h_max,
                        sim.square_reference(run_pil.REFERENCE_AMPLITUDE_RAD, run_pil.REFERENCE_PERIOD_S))
     return run.u[:steps, 0], run.y[:steps, 1]
 

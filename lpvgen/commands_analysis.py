@@ -47,6 +47,14 @@ def _output_path(value: str | None, option: str, suffix: str) -> Path | None:
     return path
 
 
+def _positive(value: str | None, option: str, unit: str) -> float | None:
+    """A finite float > 0 from an option's text (None stays None)."""
+    number = _number(value, option, unit)
+    if number is not None and not number > 0.0:
+        raise SpecError(f"{option} {value}: must be > 0 ({unit})")
+    return number
+
+
 def _simulate_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("design", help="design.json to simulate")
     parser.add_argument("--profile", default="sine",
@@ -54,12 +62,13 @@ def _simulate_args(parser: argparse.ArgumentParser) -> None:
                              "jitter (default: sine)")
     parser.add_argument("--duration", default="60", help="length of the run in s (default: 60)")
     parser.add_argument("--plant", default=None,
-                        help="linear or nonlinear (default: nonlinear if the spec has that model)")
+                        help="linear or nonlinear (default: nonlinear if the spec's model has that form)")
     parser.add_argument("--period", default=None,
                         help="constant: the period in s (default h_min); jitter: the nominal period "
                              "(default mid-range)")
-    parser.add_argument("--amplitude", default="0.05",
-                        help="level of the square reference in rad (default: 0.05)")
+    parser.add_argument("--amplitude", default=None,
+                        help="level of the square reference, in the tracked signal's unit (default: the "
+                             "report's, 1 unless the spec's model gives its own)")
     parser.add_argument("--reference-period", default="20",
                         help="period of the square reference in s (default: 20)")
     parser.add_argument("--seed", default=None, help="seed of the random and jitter profiles (default: 0)")
@@ -72,41 +81,46 @@ def run_simulate(args: argparse.Namespace) -> int:
     """``lpvgen simulate DESIGN [--profile P] [--duration S] [--plant K] [-o run.csv] [--plot run.png]``."""
     import numpy as np
 
-    from . import report
+    from .analysis import closed_loop, figures, plants, settings
     from .design import Design
 
     csv_path = _output_path(args.output, "-o", ".csv")
     png_path = _output_path(args.plot, "--plot", ".png")
     if csv_path is None and png_path is None:
         raise SpecError("nothing to write; give -o run.csv and/or --plot run.png")
-    duration = _number(args.duration, "--duration", "s")
-    amplitude = _number(args.amplitude, "--amplitude", "rad")
-    reference_period = _number(args.reference_period, "--reference-period", "s")
+    duration = _positive(args.duration, "--duration", "s")
+    amplitude = _positive(args.amplitude, "--amplitude", "the tracked signal's unit")
+    reference_period = _positive(args.reference_period, "--reference-period", "s")
     period = _number(args.period, "--period", "s")
     seed = _integer(args.seed, "--seed")
-    loaded = Design.load(args.design)
-    plant_kind = args.plant or report.default_plant_kind(loaded)
     if period is not None and args.profile not in ("constant", "jitter"):
         raise SpecError(f"--period: only used with --profile constant or jitter, not {args.profile!r}")
-    profile = report.period_profile(args.profile, loaded, period=period, seed=seed)
-    report.simulation_plant(loaded, plant_kind)  # reject a bad --plant before the run
-    result = report.run_closed_loop(loaded, profile, duration, plant_kind, amplitude, reference_period)
+    loaded = Design.load(args.design)
+    closed_loop.require_tracking(loaded, "lpvgen simulate")
+    plant = plants.plant_for(loaded, args.plant)  # rejects a bad --plant before the run
+    plant_kind = args.plant or plants.default_plant_kind(loaded)
+    amplitude = settings.ScenarioSettings.for_design(loaded).amplitude if amplitude is None else amplitude
+    result = closed_loop.simulate(loaded, args.profile, duration, plant, amplitude=amplitude,
+                                  reference_period_s=reference_period, period=period, seed=seed)
     written = []
     if csv_path is not None:
         result.to_csv(csv_path)
         written.append(str(csv_path))
     if png_path is not None:
-        title = (f"{loaded.name}: {plant_kind} plant, {args.profile} period, ±{amplitude:g} rad "
-                 "square reference")
-        report.write_png(report.response_figure(result, title), png_path)
+        title = (f"{loaded.name}: {plant_kind} plant, {args.profile} period, "
+                 f"{figures.reference_text(loaded, amplitude)}")
+        figures.write_png(figures.response_figure(result, title, closed_loop.untracked_outputs(loaded)),
+                          png_path)
         written.append(str(png_path))
-    tracked = result.x @ loaded.spec.problem.tracked.T
     state = "DIVERGED (stopped early)" if result.diverged else "bounded"
+    peaks = ", ".join(f"max|{name}| = {np.max(np.abs(values)):.4g}{unit}" for name, unit, values in (
+        *((s.name, f" {s.unit}" if s.unit else "", result.tracked[:, j])
+          for j, s in enumerate(loaded.spec.signals.tracked)),
+        *((s.name, f" {s.unit}" if s.unit else "", result.u[:, i])
+          for i, s in enumerate(loaded.spec.signals.inputs))))
     print(f"{loaded.name}: {args.profile} profile, {plant_kind} plant, {result.t.size} samples over "
-          f"{result.t[-1] + result.h[-1]:.4g} s, h in [{1e3 * result.h.min():.4g}, "
-          f"{1e3 * result.h.max():.4g}] ms; "
-          f"max|tracked| = {np.max(np.abs(tracked)):.4g}, max|u| = {np.max(np.abs(result.u)):.4g}; {state}; "
-          f"wrote {', '.join(written)}")
+          f"{result.end_time:.4g} s, h in [{1e3 * result.h.min():.4g}, {1e3 * result.h.max():.4g}] ms; "
+          f"{peaks}; {state}; wrote {', '.join(written)}")
     return 0
 
 
@@ -117,12 +131,20 @@ def _report_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", default=None,
                         help="processes for the closed-loop runs (default: one per CPU)")
     parser.add_argument("--dpi", default="100", help="resolution of the PNG figures (default: 100)")
+    parser.add_argument("--check", action="store_true",
+                        help="exit 3 when a measured claim fails (the report is written all the same)")
 
 
 @command("report", "write the paper's figures (Figs. 5-8), the measured claims and summary.md", _report_args)
 def run_report(args: argparse.Namespace) -> int:
-    """``lpvgen report DESIGN -o DIR``: figures, ``summary.md`` and ``claims.json``."""
-    from . import report
+    """``lpvgen report DESIGN -o DIR [--check]``: figures, ``summary.md`` and ``claims.json``.
+
+    Each failing claim is one line on stderr; with ``--check`` any failure makes the exit code 3.
+    """
+    import sys
+
+    from .analysis import claims as claim_checks
+    from .analysis import closed_loop, report
     from .design import Design
 
     workers = _integer(args.workers, "--workers")
@@ -132,14 +154,19 @@ def run_report(args: argparse.Namespace) -> int:
     if dpi is None or not 20 <= dpi <= 600:
         raise SpecError(f"--dpi {args.dpi}: must be an integer in [20, 600]")
     loaded = Design.load(args.design)
-    report.require_tracking(loaded, "the report")
+    closed_loop.require_tracking(loaded, "the report")
     report.check_output_folder(Path(args.output))
     claims = report.write_report(loaded, args.output, dpi=dpi, workers=workers)
-    verdict = report.claims_hold(claims)
+    verdict = claim_checks.claims_hold(claims)
     st, bw, sw = claims["settling"], claims["bandwidth"], claims["switching"]
+    u_unit = f" {claims['units']['input']}" if claims["units"]["input"] else ""
     print(f"{loaded.name}: wrote {args.output} (γ_certified = {loaded.gamma['certified']:.6g})")
     print(f"  settling {st['at_h_min_s']:.4g} s at h_min, {st['at_h_max_s']:.4g} s at h_max "
           f"(ratio {st['ratio']:.3g}); S_e bandwidth ratio {bw['ratio']:.3g}; "
-          f"|Δu| at switch {sw['max_du_at_switch_N']:.3g} vs {sw['max_du_elsewhere_N']:.3g} elsewhere")
+          f"|Δu| at switch {sw['max_du_at_switch']:.3g}{u_unit} vs {sw['max_du_elsewhere']:.3g}{u_unit} "
+          "elsewhere")
     print("  claims: " + ", ".join(f"{name} {'holds' if ok else 'FAILS'}" for name, ok in verdict.items()))
-    return 0
+    failures = claim_checks.failed_claims(claims)
+    for line in failures:
+        print(f"lpvgen report: claim fails: {line}", file=sys.stderr)
+    return 3 if failures and args.check else 0

@@ -11,8 +11,9 @@ import pytest
 from cbuild import build_c_controller
 from conftest import cached_design, pendulum_spec_text, servo_spec_text
 
-from lpvgen import simulate as sim
+from lpvgen import analysis as sim
 from lpvgen.codegen import emit_c
+from lpvgen.models import t_pendulum
 from lpvgen.spec import parse_spec
 
 STEPS = 10_000
@@ -57,7 +58,7 @@ class MixedProfile:
 
 
 def _run(plant, controller, profile, duration, reference):
-    return sim.simulate(plant, controller, profile, duration, reference, state_limit=None)
+    return sim.run_loop(plant, controller, profile, duration, reference, state_limit=None)
 
 
 def _compare(design, plant, reference, precision, tmp_path, duration, tolerance):
@@ -86,14 +87,14 @@ def _duration(design):
 
 @pytest.mark.parametrize("precision, tolerance", [("double", 1e-12), ("single", 1e-4)])
 def test_linear_pendulum_closed_loop_c_equals_python(pendulum_design, tmp_path, precision, tolerance):
-    plant = sim.t_pendulum_plant(linear=True)
+    plant = t_pendulum.simulation_plant(linear=True)
     reference = sim.square_reference(0.1, 8.0)
     _compare(pendulum_design, plant, reference, precision, tmp_path, _duration(pendulum_design), tolerance)
 
 
 @pytest.mark.parametrize("precision, tolerance", [("double", 1e-12), ("single", 1e-4)])
 def test_nonlinear_pendulum_closed_loop_c_equals_python(pendulum_design, tmp_path, precision, tolerance):
-    plant = sim.t_pendulum_plant(linear=False)
+    plant = t_pendulum.simulation_plant(linear=False)
     reference = sim.square_reference(0.1, 8.0)
     _compare(pendulum_design, plant, reference, precision, tmp_path, _duration(pendulum_design), tolerance)
 
@@ -127,9 +128,9 @@ def test_general_kind_design_closed_loop_c_equals_python(tmp_path, precision, to
     poly = design.polytope
     outside = (0.5 * poly.h_min, 1.5 * poly.h_max)
     duration = _duration(design)
-    run_c = sim.simulate(plant, c_controller, MixedProfile(poly.h_min, poly.h_max, outside), duration, None,
+    run_c = sim.run_loop(plant, c_controller, MixedProfile(poly.h_min, poly.h_max, outside), duration, None,
                          x0=x0, state_limit=None)
-    run_py = sim.simulate(plant, design.controller, MixedProfile(poly.h_min, poly.h_max, outside), duration,
+    run_py = sim.run_loop(plant, design.controller, MixedProfile(poly.h_min, poly.h_max, outside), duration,
                           None, x0=x0, state_limit=None)
     assert len(run_c.u) >= STEPS
     error = np.abs(run_c.u - run_py.u) / (1.0 + np.abs(run_py.u))

@@ -1,10 +1,13 @@
-"""lpvgen.report and the `simulate`/`report` subcommands: figures, summary, CLI and the paper's claims.
+"""lpvgen.analysis and the `simulate`/`report` subcommands: figures, summary, CLI and the paper's claims.
 
 One pendulum design, one set of closed-loop runs and one report folder are made per module (about
 20-30 s in all, most of it the 60 s nonlinear runs behind the claims).
 """
 
+import copy
 import csv
+import dataclasses
+import logging
 import math
 import shutil
 from pathlib import Path
@@ -14,13 +17,15 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from lpvgen import report
-from lpvgen import simulate as sim
+from lpvgen import analysis
+from lpvgen.analysis import claims as claim_checks
+from lpvgen.analysis import frequency, report, summary
+from lpvgen.analysis import scenarios as scenarios_module
 from lpvgen.cli import main
 from lpvgen.design import design
 from lpvgen.errors import SpecError
 from lpvgen.models import t_pendulum
-from lpvgen.spec import load_spec
+from lpvgen.spec import load_spec, parse_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE_SPEC = ROOT / "examples" / "t_pendulum" / "design.toml"
@@ -40,18 +45,18 @@ def design_file(pendulum_design, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def scenarios(pendulum_design):
-    return report.run_scenarios(pendulum_design)
+    return analysis.run_scenarios(pendulum_design)
 
 
 @pytest.fixture(scope="module")
 def claims(pendulum_design, scenarios):
-    return report.measure_claims(pendulum_design, scenarios)
+    return analysis.measure_claims(pendulum_design, scenarios)
 
 
 @pytest.fixture(scope="module")
 def report_dir(pendulum_design, scenarios, claims, tmp_path_factory):
     outdir = tmp_path_factory.mktemp("report") / "out"
-    report.write_report(pendulum_design, outdir, scenarios, claims, dpi=60)
+    analysis.write_report(pendulum_design, outdir, scenarios, claims, dpi=60)
     return outdir
 
 
@@ -80,7 +85,7 @@ def test_summary_states_the_certified_gamma_of_the_design(report_dir, pendulum_d
 def test_report_refuses_a_folder_with_foreign_files(pendulum_design, scenarios, claims, tmp_path):
     (tmp_path / "notes.txt").write_text("keep me")
     with pytest.raises(SpecError, match="not part of a report"):
-        report.write_report(pendulum_design, tmp_path, scenarios, claims)
+        analysis.write_report(pendulum_design, tmp_path, scenarios, claims)
     assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]
 
 
@@ -91,7 +96,7 @@ def test_report_replaces_a_previous_report(report_dir, tmp_path):
     fresh = tmp_path / "new"
     fresh.mkdir()
     (fresh / "summary.md").write_text("fresh")
-    report._replace_folder(fresh, old)
+    report.replace_folder(fresh, old)
     assert (old / "summary.md").read_text() == "fresh"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
 
@@ -107,7 +112,7 @@ def test_sensitivities_match_a_python_control_interconnection(pendulum_design):
     K = control.ss(Kh.A, Kh.B, Kh.C, Kh.D, h, inputs=["r", "z", "theta"], outputs=["u"], name="K")
     loop = control.interconnect([P, K], inplist=["r", "d"], outlist=["theta", "u"])
     w = np.array([0.01, 0.3, 1.0, 5.0, 40.0, 700.0])
-    s = report.sensitivities(pendulum_design, h, w)
+    s = frequency.sensitivities(pendulum_design, h, w)
     response = np.array([loop(np.exp(1j * wi * h)) for wi in w])  # (F, outputs, inputs)
     np.testing.assert_allclose(s.S_e, np.abs(1.0 - response[:, 0, 0]), rtol=1e-8)
     np.testing.assert_allclose(s.S_u_K1, np.abs(response[:, 1, 0]), rtol=1e-8)
@@ -116,43 +121,46 @@ def test_sensitivities_match_a_python_control_interconnection(pendulum_design):
 
 def test_bandwidth_is_the_first_half_power_crossing_of_S_e(pendulum_design):
     h = 1e-3
-    bandwidth = report.sensitivity_bandwidth(pendulum_design, h)
-    at = report.sensitivities(pendulum_design, h, np.array([bandwidth]))
+    bandwidth = frequency.sensitivity_bandwidth(pendulum_design, h)
+    at = frequency.sensitivities(pendulum_design, h, np.array([bandwidth]))
     assert at.S_e[0] == pytest.approx(1 / math.sqrt(2), rel=1e-8)
-    below = report.sensitivities(pendulum_design, h, np.logspace(-4, math.log10(bandwidth * 0.999), 400))
+    below = frequency.sensitivities(pendulum_design, h, np.logspace(-4, math.log10(bandwidth * 0.999), 400))
     assert np.all(below.S_e < 1 / math.sqrt(2))
 
 
 # ------------------------------------------------------------------------------ simulation pieces
 def test_runge_kutta_plant_matches_the_solve_ivp_plant(pendulum_design):
-    reference = sim.square_reference(0.05, 2.0)
-    profile = sim.random(1e-3, 3e-3, seed=3, hold_s=0.1)
-    exact = sim.simulate(sim.t_pendulum_plant(), pendulum_design.controller, profile, 1.5, reference)
-    fast = sim.simulate(report.RungeKuttaPlant(sim.t_pendulum_plant()), pendulum_design.controller,
-                        profile, 1.5, reference)
+    reference = analysis.square_reference(0.05, 2.0)
+    profile = analysis.random_period(1e-3, 3e-3, seed=3, hold_s=0.1)
+    exact = analysis.run_loop(t_pendulum.simulation_plant(), pendulum_design.controller, profile, 1.5, reference)
+    fast = analysis.run_loop(analysis.RungeKuttaPlant(t_pendulum.simulation_plant()), pendulum_design.controller,
+                             profile, 1.5, reference)
     np.testing.assert_allclose(fast.x, exact.x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.u, exact.u, rtol=0, atol=1e-9)
 
 
 def test_schedule_on_change_leaves_the_run_bit_identical(pendulum_design):
-    plant = sim.t_pendulum_plant(linear=True)
-    profile = sim.square(1e-3, 3e-3, 0.05)
-    reference = sim.square_reference(0.05, 0.08)
-    bare = sim.simulate(plant, pendulum_design.controller, profile, 0.3, reference)
-    wrapped = sim.simulate(plant, report.ScheduleOnChange(pendulum_design.controller), profile, 0.3, reference)
+    plant = t_pendulum.simulation_plant(linear=True)
+    profile = analysis.square_period(1e-3, 3e-3, 0.05)
+    reference = analysis.square_reference(0.05, 0.08)
+    bare = analysis.run_loop(plant, pendulum_design.controller, profile, 0.3, reference)
+    wrapped = analysis.run_loop(plant, analysis.ScheduleOnChange(pendulum_design.controller), profile, 0.3,
+                                reference)
     np.testing.assert_array_equal(wrapped.u, bare.u)
     np.testing.assert_array_equal(wrapped.x, bare.x)
 
 
 # ------------------------------------------------------------------------------ the simulate CLI
-def test_simulate_cli_writes_a_csv_whose_rows_parse(design_file, tmp_path, capsys):
+def test_simulate_cli_writes_a_csv_whose_rows_parse(design_file, pendulum_design, tmp_path, capsys):
     out = tmp_path / "run.csv"
     assert main(["simulate", str(design_file), "--profile", "square", "--duration", "0.4",
                  "-o", str(out)]) == 0
     with open(out, newline="") as handle:
         rows = list(csv.reader(handle))
     header, body = rows[0], rows[1:]
-    assert header[:2] == ["t [s]", "h [s]"] and "u:u [N]" in header
+    signals = pendulum_design.spec.signals
+    assert header[:2] == ["t (s)", "h (s)"] and f"u:{signals.inputs[0].label()}" in header
+    assert f"tracked:{signals.tracked[0].label()}" in header and f"y:{signals.outputs[1].label()}" in header
     values = np.array([[float(v) for v in row] for row in body])
     assert values.shape == (400, len(header))
     assert np.all(np.isfinite(values))
@@ -216,7 +224,7 @@ def test_sensitivity_bandwidth_falls_as_the_period_grows(claims):
 def test_period_switch_gives_no_larger_control_increment_than_elsewhere(claims):
     switching = claims["switching"]
     assert len(switching["switch_times_s"]) == 4  # 1 → 3 → 1 → 3 → 1 ms over 60 s
-    assert switching["max_du_at_switch_N"] <= switching["max_du_elsewhere_N"]
+    assert switching["max_du_at_switch"] <= switching["max_du_elsewhere"]
 
 
 @pytest.mark.parametrize("profile", ["sine", "square", "random"])
@@ -228,6 +236,147 @@ def test_loop_stays_bounded_and_tracking_under_a_varying_period(claims, profile)
 
 
 def test_claims_hold_lists_every_verdict(claims):
-    assert report.claims_hold(claims) == {
+    assert analysis.claims_hold(claims) == {
         "settling": True, "bandwidth": True, "switching": True,
         "stability_sine": True, "stability_square": True, "stability_random": True}
+
+
+# ------------------------------------------------------------------------------ failing claims
+def _with_failure(claims: dict, profile: str = "sine") -> dict:
+    failed = copy.deepcopy(claims)
+    failed["stability"][profile]["holds"] = False
+    failed["stability"][profile]["bounded"] = False
+    return failed
+
+
+def test_a_failing_claim_is_listed_first_in_the_summary(pendulum_design, claims):
+    text = summary.summary_markdown(pendulum_design, _with_failure(claims))
+    sections = [line for line in text.splitlines() if line.startswith("## ")]
+    assert sections[0] == "## Failing claims"
+    first = text.split("## Failing claims", 1)[1].split("##", 1)[0]
+    assert "stability_sine" in first and "stability_square" not in first
+    assert "## Failing claims" not in summary.summary_markdown(pendulum_design, claims)
+
+
+def test_failed_claims_is_one_line_per_failure(claims):
+    assert claim_checks.failed_claims(claims) == []
+    failed = _with_failure(_with_failure(claims), "random")
+    failed["settling"]["holds"] = False
+    lines = claim_checks.failed_claims(failed)
+    assert [line.split(":")[0] for line in lines] == ["settling", "stability_sine", "stability_random"]
+
+
+@pytest.mark.parametrize("check, code", [(False, 0), (True, 3)])
+def test_report_check_exits_3_with_one_stderr_line_per_failing_claim(design_file, claims, tmp_path, capsys,
+                                                                    monkeypatch, check, code):
+    failed = _with_failure(_with_failure(claims), "square")
+    monkeypatch.setattr(report, "write_report", lambda *args, **kwargs: failed)
+    arguments = ["report", str(design_file), "-o", str(tmp_path / "rep")] + (["--check"] if check else [])
+    assert main(arguments) == code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2
+    assert "stability_sine" in err[0] and "stability_square" in err[1]
+
+
+def test_report_check_exits_0_when_every_claim_holds(design_file, claims, tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(report, "write_report", lambda *args, **kwargs: claims)
+    assert main(["report", str(design_file), "-o", str(tmp_path / "rep"), "--check"]) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_the_informational_run_that_leaves_its_bound_says_what_it_is(pendulum_design, caplog, monkeypatch):
+    # A 1 rad step takes θ past 0.5 within the second; the other runs (±0.05 rad) stay far below.
+    monkeypatch.setattr(scenarios_module, "STATE_LIMIT", 0.5)
+    settings = analysis.ScenarioSettings(amplitude=0.05, reference_period_s=1.0, stability_duration_s=0.2,
+                                         large_amplitude=1.0)
+    with caplog.at_level(logging.WARNING, logger="lpvgen.analysis"):
+        scenarios = analysis.run_scenarios(pendulum_design, settings, workers=1)
+    large = scenarios.runs["large_amplitude"]
+    assert large.diverged and 0.0 < large.end_time < 1.0
+    assert np.max(np.abs(large.x)) <= 0.5 and not any(run.diverged for name, run in scenarios.runs.items()
+                                                      if name != "large_amplitude")
+    unit = pendulum_design.spec.signals.tracked[0].unit
+    expected = (f"informational ±1{' ' + unit if unit else ''} run left the bound |x| ≤ 0.5 at "
+                f"t = {large.end_time:.4g} s: kept as NOT bounded")
+    assert [record.getMessage() for record in caplog.records] == [expected]
+
+
+# ------------------------------------------------------------------------------ limits, names
+def _with_signals(design_, signals):
+    return dataclasses.replace(design_, spec=dataclasses.replace(design_.spec, signals=signals))
+
+
+def test_simulate_saturates_u_at_the_spec_limits(pendulum_design):
+    free = analysis.simulate(pendulum_design, "constant", 1.0, "linear", amplitude=0.05)
+    limit = 0.5 * float(np.max(np.abs(free.u)))
+    signals = pendulum_design.spec.signals
+    limited = dataclasses.replace(signals, inputs=(dataclasses.replace(signals.inputs[0], min=-limit, max=limit),))
+    run = analysis.simulate(_with_signals(pendulum_design, limited), "constant", 1.0, "linear", amplitude=0.05)
+    assert np.max(np.abs(run.u)) == pytest.approx(limit, rel=0, abs=0)
+    assert np.count_nonzero(np.abs(run.u) == limit) > 10
+    unsaturated = analysis.simulate(_with_signals(pendulum_design, limited), "constant", 1.0, "linear",
+                                    amplitude=0.05, saturate=False)
+    np.testing.assert_array_equal(unsaturated.u, free.u)
+
+
+MOTOR_SPEC = """name = "dc_motor"
+[plant]
+A = [[0.0, 1.0], [0.0, -20.0]]
+B = [[0.0], [200.0]]
+C = [[1.0, 0.0]]
+D = [[0.0]]
+[sampling]
+h_min = 0.0005
+h_max = 0.005
+taylor_order = 2
+polytope = "reduced"
+[problem]
+kind = "tracking"
+tracked = [[1.0, 0.0]]
+input_disturbance = true
+[problem.input_filter]
+bandwidth = 500.0
+[weights.error]
+M_S = 2.0
+eps_S = 0.01
+w_S_max = 20.0
+[weights.control]
+M_U = 5.0
+"""
+
+
+@pytest.fixture(scope="module")
+def motor_design():
+    from lpvgen.signals import Signal, Signals
+
+    named = Signals(inputs=(Signal("voltage", "V", -12.0, 12.0),), outputs=(Signal("angle", "rad"),),
+                    tracked=(Signal("angle", "rad"),))
+    return _with_signals(design(parse_spec(MOTOR_SPEC)), named)
+
+
+def test_a_new_plant_gets_its_own_names_in_the_csv_figure_and_summary(motor_design, tmp_path):
+    run = analysis.simulate(motor_design, "square", 1.0, amplitude=1.0, reference_period_s=0.5)
+    run.to_csv(tmp_path / "run.csv")
+    header = (tmp_path / "run.csv").read_text(encoding="utf-8").splitlines()[0].split(",")
+    assert header == ["t (s)", "h (s)", "r:angle (rad)", "y:angle (rad)", "u:voltage (V)", "x:x0", "x:x1",
+                      "tracked:angle (rad)", "flags"]
+    figure = analysis.response_figure(run, "motor", outputs=())
+    labels = [axis.get_ylabel() for axis in figure.axes]
+    assert labels == ["angle (rad)", "voltage (V)", "h [ms]"]
+    settings = analysis.ScenarioSettings(reference_period_s=0.5, stability_duration_s=1.0, square_period_s=0.6)
+    scenarios = analysis.run_scenarios(motor_design, settings, workers=1)
+    measured = analysis.measure_claims(motor_design, scenarios)
+    assert measured["units"] == {"tracked": "rad", "input": "V"}
+    text = summary.summary_markdown(motor_design, measured)
+    assert "±1 rad on angle" in text and "max abs voltage (V)" in text and "max abs angle (rad)" in text
+    assert "θ" not in text and "theta" not in text and "(N)" not in text and " N elsewhere" not in text
+
+
+GENERIC_CODE = sorted((ROOT / "lpvgen" / "analysis").glob("*.py")) + [ROOT / "lpvgen" / "commands_analysis.py"]
+
+
+@pytest.mark.parametrize("path", GENERIC_CODE, ids=lambda p: p.name)
+def test_the_analysis_code_names_no_pendulum_signal(path):
+    text = path.read_text(encoding="utf-8")
+    for word in ("θ", "theta", "pendulum", "(N)", "[N]", "(rad)", "[rad]", " rad ", "N/rad", "rad/N"):
+        assert word not in text, f"{path.name} mentions {word!r}"

@@ -6,11 +6,14 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from lpvgen import simulate as sim
+from lpvgen import analysis as sim
+from lpvgen.analysis.plants import ExactZoh
 from lpvgen.controller import FLAG_H_ABOVE_RANGE, FLAG_OK, LPVController, VertexMatrices
 from lpvgen.errors import SpecError
 from lpvgen.models import t_pendulum
 from lpvgen.polytope import Polytope
+from lpvgen.sampling import zoh
+from lpvgen.signals import Signal, Signals
 
 H_DESIGN = 2e-3  # s
 
@@ -75,19 +78,19 @@ def closed_loop_statespace(controller, h):
 
 # ------------------------------------------------------------------------------ profiles
 def test_constant_profile_gives_its_period():
-    t, h = sim.sample_schedule(sim.constant(2e-3), 1.0)
+    t, h = sim.sample_schedule(sim.constant_period(2e-3), 1.0)
     np.testing.assert_array_equal(h, 2e-3)
     assert t[-1] < 1.0 <= t[-1] + h[-1]
 
 
 def test_schedule_times_are_cumulative_intervals():
-    t, h = sim.sample_schedule(sim.jitter(2e-3, 5e-4, seed=3), 0.5)
+    t, h = sim.sample_schedule(sim.jitter_period(2e-3, 5e-4, seed=3), 0.5)
     assert t[0] == 0.0
     np.testing.assert_allclose(np.diff(t), h[:-1], rtol=0, atol=1e-15)
 
 
 def test_sine_profile_starts_mid_range_and_peaks_at_quarter_period():
-    profile = sim.sine(1e-3, 3e-3)
+    profile = sim.sine_period(1e-3, 3e-3)
     t = np.linspace(0, 80, 4001)
     h = np.array([profile.period(k, tk) for k, tk in enumerate(t)])
     assert h.min() >= 1e-3 and h.max() <= 3e-3
@@ -98,38 +101,38 @@ def test_sine_profile_starts_mid_range_and_peaks_at_quarter_period():
 
 
 def test_square_profile_steps_low_high_low():
-    profile = sim.square(1e-3, 3e-3, 20.0)
+    profile = sim.square_period(1e-3, 3e-3, 20.0)
     assert [profile.period(0, t) for t in (0.0, 9.99, 10.0, 19.99, 20.0, 30.5)] == \
         [1e-3, 1e-3, 3e-3, 3e-3, 1e-3, 3e-3]
     assert (profile.h_min, profile.h_max) == (1e-3, 3e-3)
 
 
 def test_random_profile_is_piecewise_constant_in_range_and_seeded():
-    profile = sim.random(1e-3, 3e-3, seed=7)
+    profile = sim.random_period(1e-3, 3e-3, seed=7)
     t = np.arange(0, 10, 0.01)
     h = np.array([profile.period(k, tk) for k, tk in enumerate(t)])
     assert h.min() >= 1e-3 and h.max() <= 3e-3
     levels = h.reshape(20, 50)  # 0.5 s blocks of 50 samples
     np.testing.assert_array_equal(levels, levels[:, :1] * np.ones((1, 50)))
     assert len(np.unique(levels[:, 0])) == 20
-    again = [sim.random(1e-3, 3e-3, seed=7).period(k, tk) for k, tk in enumerate(t)]
+    again = [sim.random_period(1e-3, 3e-3, seed=7).period(k, tk) for k, tk in enumerate(t)]
     np.testing.assert_array_equal(h, again)
-    assert sim.random(1e-3, 3e-3, seed=8).period(0, 0.0) != h[0]
+    assert sim.random_period(1e-3, 3e-3, seed=8).period(0, 0.0) != h[0]
 
 
 def test_jitter_profile_is_iid_per_sample_in_range():
-    profile = sim.jitter(2e-3, 2e-4, seed=1)
+    profile = sim.jitter_period(2e-3, 2e-4, seed=1)
     h = np.array([profile.period(k, 0.0) for k in range(4000)])
     assert h.min() >= 1.8e-3 and h.max() <= 2.2e-3
     assert abs(h.mean() - 2e-3) < 1e-5
     assert abs(np.corrcoef(h[:-1], h[1:])[0, 1]) < 0.05
     assert len(np.unique(h)) == len(h)
-    assert sim.jitter(2e-3, 2e-4, seed=1).period(17, 3.0) == h[17]
+    assert sim.jitter_period(2e-3, 2e-4, seed=1).period(17, 3.0) == h[17]
 
 
-@pytest.mark.parametrize("make", [lambda: sim.constant(0.0), lambda: sim.sine(3e-3, 1e-3),
-                                  lambda: sim.square(1e-3, -1.0, 1.0), lambda: sim.random(1e-3, 3e-3, -1),
-                                  lambda: sim.jitter(1e-3, 1e-3)])
+@pytest.mark.parametrize("make", [lambda: sim.constant_period(0.0), lambda: sim.sine_period(3e-3, 1e-3),
+                                  lambda: sim.square_period(1e-3, -1.0, 1.0), lambda: sim.random_period(1e-3, 3e-3, -1),
+                                  lambda: sim.jitter_period(1e-3, 1e-3)])
 def test_invalid_profile_raises_spec_error(make):
     with pytest.raises(SpecError, match="profile"):
         make()
@@ -142,8 +145,8 @@ def test_linear_plant_open_loop_equals_forced_response_on_zoh_model():
     rng = np.random.default_rng(0)
     u_seq = rng.standard_normal(1000)
     x0 = np.array([0.01, 0.0, -0.02, 0.1])
-    result = sim.simulate(sim.t_pendulum_plant(linear=True), OpenLoop(lambda k: u_seq[k]),
-                          sim.constant(h), duration, None, x0=x0)
+    result = sim.run_loop(t_pendulum.simulation_plant(linear=True), OpenLoop(lambda k: u_seq[k]),
+                          sim.constant_period(h), duration, None, x0=x0)
     reference = control.forced_response(control.c2d(control.ss(A, B, C, D), h), T=result.t,
                                         U=result.u[:, 0], X0=x0, return_x=True)
     np.testing.assert_allclose(result.y, reference.outputs.T, rtol=0, atol=1e-10)
@@ -153,7 +156,7 @@ def test_linear_plant_open_loop_equals_forced_response_on_zoh_model():
 def test_closed_loop_equals_forced_response_of_interconnection(lqg):
     h, duration = H_DESIGN, 6.0
     reference = sim.square_reference(0.05, 4.0)
-    result = sim.simulate(sim.t_pendulum_plant(linear=True), lqg, sim.constant(h), duration, reference)
+    result = sim.run_loop(t_pendulum.simulation_plant(linear=True), lqg, sim.constant_period(h), duration, reference)
     loop = closed_loop_statespace(lqg, h)
     response = control.forced_response(loop, T=result.t, U=result.r[:, 0])
     np.testing.assert_allclose(result.y, response.outputs[:2].T, rtol=0, atol=1e-10)
@@ -164,14 +167,14 @@ def test_closed_loop_equals_forced_response_of_interconnection(lqg):
 
 def test_zoh_stepping_equals_ode_integration_under_varying_period():
     A, B, C, D = t_pendulum.linearise()
-    linear = sim.t_pendulum_plant(linear=True)
+    linear = t_pendulum.simulation_plant(linear=True)
     ode = sim.NonlinearPlant(lambda x, u: A @ x + B @ u, lambda x: C @ x, nx=4)
-    profile = sim.random(1e-3, 3e-3, seed=4, hold_s=0.05)
+    profile = sim.random_period(1e-3, 3e-3, seed=4, hold_s=0.05)
     def signal(k):
         return math.sin(0.01 * k) + 0.3 * (-1) ** (k // 37)
     x0 = np.array([0.0, 0.01, 0.02, 0.0])
-    exact = sim.simulate(linear, OpenLoop(signal), profile, 0.8, None, x0=x0)
-    integrated = sim.simulate(ode, OpenLoop(signal), profile, 0.8, None, x0=x0)
+    exact = sim.run_loop(linear, OpenLoop(signal), profile, 0.8, None, x0=x0)
+    integrated = sim.run_loop(ode, OpenLoop(signal), profile, 0.8, None, x0=x0)
     assert len(np.unique(exact.h)) > 10
     np.testing.assert_array_equal(exact.t, integrated.t)
     scale = np.abs(exact.x).max(axis=0)
@@ -179,7 +182,7 @@ def test_zoh_stepping_equals_ode_integration_under_varying_period():
 
 
 def test_linear_plant_caches_one_discretisation_per_period():
-    plant = sim.t_pendulum_plant(linear=True)
+    plant = t_pendulum.simulation_plant(linear=True)
     first = plant.discrete(2e-3)
     assert plant.discrete(2e-3) is first
     A, B, _, _ = t_pendulum.linearise()
@@ -187,21 +190,41 @@ def test_linear_plant_caches_one_discretisation_per_period():
     np.testing.assert_allclose(first[0], reference.A, atol=1e-12)
 
 
+def test_exact_zoh_equals_the_matrix_exponential_at_random_periods():
+    """ExactZoh (grid expm × degree-6 Taylor factor) against lpvgen.sampling.zoh (one expm per h)."""
+    rng = np.random.default_rng(5)
+    cases = [t_pendulum.linearise()[:2], (rng.standard_normal((6, 6)) * 20.0, rng.standard_normal((6, 2)))]
+    for A, B in cases:
+        exact = ExactZoh(A, B)
+        periods = np.concatenate([rng.uniform(1e-5, 5e-3, 200), [0.5 * exact.step, 1.5 * exact.step, 0.2]])
+        for h in periods:
+            A_d, B_d = exact(h)
+            A_ref, B_ref = zoh(A, B, h)
+            assert np.abs(A_d - A_ref).max() <= 1e-12 * np.abs(A_ref).max()
+            assert np.abs(B_d - B_ref).max() <= 1e-12 * np.abs(B_ref).max()
+
+
+def test_exact_zoh_of_a_zero_system_is_the_identity():
+    A_d, B_d = ExactZoh(np.zeros((2, 2)), np.zeros((2, 1)))(0.1)
+    np.testing.assert_array_equal(A_d, np.eye(2))
+    np.testing.assert_array_equal(B_d, np.zeros((2, 1)))
+
+
 # ------------------------------------------------------------------------------ nonlinear plant
 def test_nonlinear_matches_linear_with_quadratically_shrinking_error(lqg):
-    nonlinear, linear = sim.t_pendulum_plant(), sim.t_pendulum_plant(linear=True)
+    nonlinear, linear = t_pendulum.simulation_plant(), t_pendulum.simulation_plant(linear=True)
     errors = []
     for amplitude in (1e-2, 1e-3):
         reference = sim.square_reference(amplitude, 10.0)
-        run_nl = sim.simulate(nonlinear, lqg, sim.constant(H_DESIGN), 1.5, reference)
-        run_lin = sim.simulate(linear, lqg, sim.constant(H_DESIGN), 1.5, reference)
+        run_nl = sim.run_loop(nonlinear, lqg, sim.constant_period(H_DESIGN), 1.5, reference)
+        run_lin = sim.run_loop(linear, lqg, sim.constant_period(H_DESIGN), 1.5, reference)
         errors.append(np.abs(run_nl.x - run_lin.x).max() / np.abs(run_lin.x).max())
     assert errors[0] < 1e-2
     assert 50 < errors[0] / errors[1] < 200  # quadratic: 100 for a 10x smaller amplitude
 
 
 def test_nonlinear_plant_integrates_the_pendulum_dynamics():
-    plant = sim.t_pendulum_plant()
+    plant = t_pendulum.simulation_plant()
     x0 = np.array([0.02, 0.0, 0.05, 0.0])
     x1 = plant.advance(x0, np.array([0.3]), 0.05)
     params = t_pendulum.TPendulumParameters()
@@ -213,7 +236,7 @@ def test_nonlinear_plant_integrates_the_pendulum_dynamics():
 # ------------------------------------------------------------------------------ closed loop
 def test_lqg_loop_is_stable_over_20_s_on_linear_plant(lqg):
     reference = sim.square_reference(0.05, 10.0)
-    result = sim.simulate(sim.t_pendulum_plant(linear=True), lqg, sim.constant(H_DESIGN), 20.0, reference)
+    result = sim.run_loop(t_pendulum.simulation_plant(linear=True), lqg, sim.constant_period(H_DESIGN), 20.0, reference)
     assert not result.diverged and sim.is_bounded(result.x, 1.0)
     assert np.all(result.flags == FLAG_OK)
     first_half = result.t < 5.0
@@ -223,8 +246,8 @@ def test_lqg_loop_is_stable_over_20_s_on_linear_plant(lqg):
 
 def test_lqg_loop_is_stable_over_20_s_on_nonlinear_quantised_plant(lqg):
     reference = sim.square_reference(0.02, 10.0)
-    result = sim.simulate(sim.t_pendulum_plant(), lqg, sim.constant(H_DESIGN), 20.0, reference,
-                          quantisation=sim.ecp505_quantisation(), saturation=5.0)
+    result = sim.run_loop(t_pendulum.simulation_plant(), lqg, sim.constant_period(H_DESIGN), 20.0, reference,
+                          quantisation=sim.Quantisation(t_pendulum.ECP505_RESOLUTION), saturation=5.0)
     assert not result.diverged and sim.is_bounded(result.x, 1.0)
     late = result.t > 18.0  # the reference is −0.02 rad from t = 15 s
     # θ counts are 3.9e-4 rad; this LQG (no integral action) wanders by ~10 counts around −0.02.
@@ -239,7 +262,7 @@ def test_frozen_period_outside_design_diverges_as_eigenvalues_predict(lqg):
     m = lqg.matrices_at(H_DESIGN)  # the controller clamps h to its range [2, 2] ms
     closed = np.block([[plant_d.A, plant_d.B @ m.C], [m.B[:, 1:] @ C, m.A]])
     assert np.abs(np.linalg.eigvals(closed)).max() > 1.0
-    result = sim.simulate(sim.t_pendulum_plant(linear=True), lqg, sim.constant(h), 30.0,
+    result = sim.run_loop(t_pendulum.simulation_plant(linear=True), lqg, sim.constant_period(h), 30.0,
                           sim.square_reference(0.05, 10.0), state_limit=10.0)
     assert result.diverged
     assert np.all(result.flags == FLAG_H_ABOVE_RANGE)
@@ -248,7 +271,7 @@ def test_frozen_period_outside_design_diverges_as_eigenvalues_predict(lqg):
 def test_controller_sees_references_first_and_the_interval_to_the_next_sample():
     controller = OpenLoop(lambda k: 0.0)
     reference = sim.square_reference(0.1, 0.2, channels=(2.0, 1.0))
-    result = sim.simulate(sim.t_pendulum_plant(linear=True), controller, sim.jitter(2e-3, 5e-4, 2), 0.3,
+    result = sim.run_loop(t_pendulum.simulation_plant(linear=True), controller, sim.jitter_period(2e-3, 5e-4, 2), 0.3,
                           reference, x0=np.array([0.01, 0.0, 0.02, 0.0]))
     calls = controller.calls
     assert calls[0] == ("reset",)
@@ -264,9 +287,9 @@ def test_controller_sees_references_first_and_the_interval_to_the_next_sample():
 
 
 def test_quantisation_rounds_measurements_to_encoder_counts():
-    q = sim.ecp505_quantisation()
+    q = sim.Quantisation(t_pendulum.ECP505_RESOLUTION)
     np.testing.assert_allclose(q.resolution, [1 / 12800, 2 * np.pi / 16000])
-    result = sim.simulate(sim.t_pendulum_plant(linear=True), OpenLoop(lambda k: 0.01), sim.constant(1e-3),
+    result = sim.run_loop(t_pendulum.simulation_plant(linear=True), OpenLoop(lambda k: 0.01), sim.constant_period(1e-3),
                           0.3, None, x0=np.array([0.0123, 0.0, 0.0234, 0.0]), quantisation=q)
     counts = result.y / q.resolution
     np.testing.assert_allclose(counts, np.round(counts), atol=1e-6)
@@ -275,31 +298,48 @@ def test_quantisation_rounds_measurements_to_encoder_counts():
 
 
 def test_saturation_clips_the_controller_output():
-    result = sim.simulate(sim.t_pendulum_plant(linear=True), OpenLoop(lambda k: 3.0 * math.sin(0.1 * k)),
-                          sim.constant(1e-3), 0.2, None, saturation=(-1.0, 2.0))
+    result = sim.run_loop(t_pendulum.simulation_plant(linear=True), OpenLoop(lambda k: 3.0 * math.sin(0.1 * k)),
+                          sim.constant_period(1e-3), 0.2, None, saturation=(-1.0, 2.0))
     assert result.u.min() == -1.0 and result.u.max() == 2.0
 
 
+def test_saturation_takes_one_limit_per_input_as_the_spec_signals_give_them():
+    limits = Signals((Signal("force", "N", -0.5, 0.25),), (Signal("z", "m"), Signal("theta", "rad"))).input_limits
+    result = sim.run_loop(t_pendulum.simulation_plant(linear=True), OpenLoop(lambda k: math.sin(0.1 * k)),
+                          sim.constant_period(1e-3), 0.2, None, saturation=limits)
+    assert result.u.min() == -0.5 and result.u.max() == 0.25
+    free = sim.run_loop(t_pendulum.simulation_plant(linear=True), OpenLoop(lambda k: math.sin(0.1 * k)),
+                        sim.constant_period(1e-3), 0.2, None, saturation=[None])
+    assert free.u.min() < -0.9 and free.u.max() > 0.9
+
+
+@pytest.mark.parametrize("bad", [(1.0, 1.0), [(0.0, -1.0)], [(-1.0, 1.0), (-1.0, 1.0)], -2.0])
+def test_bad_saturation_is_a_spec_error(bad):
+    with pytest.raises(SpecError, match="saturation"):
+        sim.run_loop(t_pendulum.simulation_plant(linear=True), OpenLoop(lambda k: 0.0),
+                     sim.constant_period(1e-3), 0.01, None, saturation=bad)
+
+
 def test_held_input_disturbance_adds_to_the_plant_input():
-    plant = sim.t_pendulum_plant(linear=True)
-    with_disturbance = sim.simulate(plant, OpenLoop(lambda k: 0.5), sim.constant(2e-3), 0.5, None,
+    plant = t_pendulum.simulation_plant(linear=True)
+    with_disturbance = sim.run_loop(plant, OpenLoop(lambda k: 0.5), sim.constant_period(2e-3), 0.5, None,
                                     disturbance=lambda t: np.array([0.25]))
-    shifted = sim.simulate(plant, OpenLoop(lambda k: 0.75), sim.constant(2e-3), 0.5, None)
+    shifted = sim.run_loop(plant, OpenLoop(lambda k: 0.75), sim.constant_period(2e-3), 0.5, None)
     np.testing.assert_allclose(with_disturbance.x, shifted.x, rtol=0, atol=1e-14)
     np.testing.assert_array_equal(with_disturbance.u, 0.5)
 
 
 def test_simulation_restarts_the_controller(lqg):
-    plant, reference = sim.t_pendulum_plant(linear=True), sim.square_reference(0.05, 1.0)
-    first = sim.simulate(plant, lqg, sim.constant(H_DESIGN), 1.0, reference)
-    second = sim.simulate(plant, lqg, sim.constant(H_DESIGN), 1.0, reference)
+    plant, reference = t_pendulum.simulation_plant(linear=True), sim.square_reference(0.05, 1.0)
+    first = sim.run_loop(plant, lqg, sim.constant_period(H_DESIGN), 1.0, reference)
+    second = sim.run_loop(plant, lqg, sim.constant_period(H_DESIGN), 1.0, reference)
     np.testing.assert_array_equal(first.u, second.u)
 
 
 def test_unbounded_state_stops_the_run_with_a_warning(caplog):
-    with caplog.at_level(logging.WARNING, logger="lpvgen.simulate"):
-        result = sim.simulate(sim.t_pendulum_plant(linear=True), OpenLoop(lambda k: 0.0),
-                              sim.constant(2e-3), 10.0, None, x0=np.array([0.0, 0.0, 0.01, 0.0]),
+    with caplog.at_level(logging.WARNING, logger="lpvgen.analysis.loop"):
+        result = sim.run_loop(t_pendulum.simulation_plant(linear=True), OpenLoop(lambda k: 0.0),
+                              sim.constant_period(2e-3), 10.0, None, x0=np.array([0.0, 0.0, 0.01, 0.0]),
                               state_limit=1.0)
     assert result.diverged and result.t[-1] < 10.0
     assert np.abs(result.x).max() <= 1.0
@@ -308,8 +348,9 @@ def test_unbounded_state_stops_the_run_with_a_warning(caplog):
 
 # ------------------------------------------------------------------------------ result files
 def small_result(lqg):
-    return sim.simulate(sim.t_pendulum_plant(linear=True), lqg, sim.sine(1e-3, 3e-3, omega=10.0), 0.2,
-                        sim.square_reference(0.05, 0.1))
+    return sim.run_loop(t_pendulum.simulation_plant(linear=True), lqg, sim.sine_period(1e-3, 3e-3, omega=10.0), 0.2,
+                        sim.square_reference(0.05, 0.1), tracked=[[0.0, 0.0, 1.0, 0.0]],
+                        tracked_labels=("theta (rad)",))
 
 
 def test_csv_round_trips_exactly_with_units_in_header(tmp_path, lqg):
@@ -317,14 +358,16 @@ def test_csv_round_trips_exactly_with_units_in_header(tmp_path, lqg):
     path = tmp_path / "run.csv"
     result.to_csv(path)
     header = path.read_text(encoding="utf-8").splitlines()[0].split(",")
-    assert header[:3] == ["t [s]", "h [s]", "r:theta [rad]"]
-    assert "y:z [m]" in header and "u:u [N]" in header and "x:theta_dot [rad/s]" in header
-    assert header[-1] == "flags [-]"
+    assert header[:3] == ["t (s)", "h (s)", "r:theta (rad)"]
+    assert "y:z (m)" in header and "u:force (N)" in header and "x:theta_dot (rad/s)" in header
+    assert header[-2:] == ["tracked:theta (rad)", "flags"]
     loaded = sim.SimulationResult.from_csv(path)
-    for name in ("t", "h", "r", "y", "u", "x", "flags"):
+    np.testing.assert_array_equal(result.tracked[:, 0], result.x[:, 2])
+    for name in ("t", "h", "r", "y", "u", "x", "tracked", "flags"):
         np.testing.assert_array_equal(getattr(loaded, name), getattr(result, name))
     assert loaded.output_labels == result.output_labels
     assert loaded.reference_labels == result.reference_labels
+    assert loaded.tracked_labels == result.tracked_labels
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv"]
 
 

@@ -100,12 +100,13 @@ class Recording:
 
 def record_closed_loop(design, steps: int = STEPS) -> Recording:
     """Run the Python closed loop of the module docstring and keep its first ``steps`` samples."""
-    from lpvgen import simulate as sim
+    from lpvgen import analysis as sim
+    from lpvgen.models import t_pendulum
 
     poly = design.polytope
-    profile = sim.square(poly.h_min, poly.h_max, PERIOD_SWITCH_S)
+    profile = sim.square_period(poly.h_min, poly.h_max, PERIOD_SWITCH_S)
     duration = 1.05 * steps * poly.h_max  # enough for `steps` samples at any period of the profile
-    run = sim.simulate(sim.t_pendulum_plant(), design.controller, profile, duration,
+    run = sim.run_loop(t_pendulum.simulation_plant(), design.controller, profile, duration,
                        sim.square_reference(REFERENCE_AMPLITUDE_RAD, REFERENCE_PERIOD_S))
     if run.diverged or len(run.t) < steps:
         raise RuntimeError(f"the recorded closed loop gave {len(run.t)} samples (diverged: {run.diverged})")

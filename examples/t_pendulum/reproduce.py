@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-from lpvgen import report
+from lpvgen import analysis
 from lpvgen.design import design
 from lpvgen.spec import load_spec
 
@@ -88,8 +88,8 @@ def _s(value: float) -> str:
 
 def print_claims(claims: dict) -> None:
     s, st, bw, sw = claims["settings"], claims["settling"], claims["bandwidth"], claims["switching"]
-    ok = report.claims_hold(claims)
-    print(f"Measured claims ({claims['plant']} plant, square θ reference ±{s['amplitude_rad']:g} rad, "
+    ok = analysis.claims_hold(claims)
+    print(f"Measured claims ({claims['plant']} plant, square θ reference ±{s['amplitude']:g} rad, "
           f"period {s['reference_period_s']:g} s):")
     verdict = {name: "holds" if value else "FAILS" for name, value in ok.items()}
     print(f"  settling time grows with h [{verdict['settling']}]: {_s(st['at_h_min_s'])} at "
@@ -99,15 +99,15 @@ def print_claims(claims: dict) -> None:
     print(f"  S_e bandwidth falls with h [{verdict['bandwidth']}]: {bw['at_h_min_rad_s']:.3f} → "
           f"{bw['at_h_max_rad_s']:.3f} rad/s, ratio {bw['ratio']:.2f} (specified {bw['specified_ratio']:g})")
     print(f"  no abrupt transient at h switches [{verdict['switching']}]: max |Δu| at a switch "
-          f"{sw['max_du_at_switch_N']:.3g} N, elsewhere {sw['max_du_elsewhere_N']:.3g} N, in the second "
-          f"before a switch {sw['max_du_second_before_switch_N']:.3g} N")
+          f"{sw['max_du_at_switch']:.3g} N, elsewhere {sw['max_du_elsewhere']:.3g} N, in the second "
+          f"before a switch {sw['max_du_second_before_switch']:.3g} N")
     for name, entry in claims["stability"].items():
         print(f"  stable under the {name} profile for {entry['duration_s']:.0f} s "
               f"[{'holds' if entry['holds'] else 'FAILS'}]: max|θ| {entry['max_abs_tracked']:.4f} rad, "
-              f"max|u| {entry['max_abs_u_N']:.3f} N, worst end-of-step error "
+              f"max|u| {entry['max_abs_u']:.3f} N, worst end-of-step error "
               f"{100 * entry['worst_end_of_step_error_relative']:.2f} % of the step")
     large = claims["large_amplitude"]
-    print(f"  (informational) ±{large['amplitude_rad']:g} rad at constant {1e3 * large['h_s']:g} ms: "
+    print(f"  (informational) ±{large['amplitude']:g} rad at constant {1e3 * large['h_s']:g} ms: "
           f"{'bounded' if large['bounded'] else 'NOT bounded'}, max|θ| {large['max_abs_tracked']:.3g} rad")
 
 
@@ -124,9 +124,9 @@ def main(argv: list[str] | None = None) -> int:
     print_table(rows)
     print(f"Report of {chosen.polytope.kind} N = {chosen.polytope.order} "
           f"(γ_certified = {chosen.gamma['certified']:.6g}) → {FIGURES}")
-    scenarios = report.run_scenarios(chosen, workers=args.workers)
-    claims = report.measure_claims(chosen, scenarios)
-    report.write_report(chosen, FIGURES, scenarios, claims, dpi=args.dpi)
+    scenarios = analysis.run_scenarios(chosen, workers=args.workers)
+    claims = analysis.measure_claims(chosen, scenarios)
+    analysis.write_report(chosen, FIGURES, scenarios, claims, dpi=args.dpi)
     print_claims(claims)
     print(f"done in {time.perf_counter() - start:.0f} s")
     return 0

@@ -13,16 +13,35 @@ outputs ``y = [z (m), θ (rad)]``.
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
+from functools import partial
 from numbers import Real
 
 import numpy as np
 
 from ..errors import SpecError
 
-#: Labels ``name [unit]`` of the state, input and output entries, in order.
-STATE_LABELS = ("z [m]", "z_dot [m/s]", "theta [rad]", "theta_dot [rad/s]")
-INPUT_LABELS = ("u [N]",)
-OUTPUT_LABELS = ("z [m]", "theta [rad]")
+#: Labels ``name (unit)`` of the state, input and output entries, in order (as ``Signal.label()``).
+STATE_LABELS = ("z (m)", "z_dot (m/s)", "theta (rad)", "theta_dot (rad/s)")
+INPUT_LABELS = ("force (N)",)
+OUTPUT_LABELS = ("z (m)", "theta (rad)")
+
+#: ECP Model 505 encoder resolutions (product page) of ``y = [z, θ]``: 12 800 counts/m on z and
+#: 16 000 counts/rev on θ (m, rad per count); a ``lpvgen.analysis.Quantisation`` of the measurements.
+ECP505_RESOLUTION = (1.0 / 12800.0, 2.0 * math.pi / 16000.0)
+
+#: Reference levels of the report's closed-loop runs (rad of θ). ±0.05 rad: each half period of the
+#: 20 s square reference is about twice the slowest settling time measured (≈4.5 s at 3 ms), so every
+#: step settles before the next. ±0.1 rad is too large for the nonlinear pendulum at the slow end of
+#: the range: with ``examples/t_pendulum/design.toml`` θ overshoots to 0.6 rad at 2 ms and the
+#: pendulum falls at 2.5 and 3 ms (±0.07 rad stays bounded at every h). The loop linearised about the
+#: tilted equilibrium θ0 = 0.15 rad is already unstable at 2-3 ms (measured), plausibly because θ/u
+#: has a RHP zero (5.45 rad/s) close to the RHP pole (4.96 rad/s), which leaves the slow loop little
+#: margin. The report keeps a ±0.1 rad run at h_max as information instead of hiding it.
+SCENARIO_SETTINGS = {"amplitude": 0.05, "large_amplitude": 0.1}
+
+#: The paper's Fig. 6 figures of merit, printed under the report's frequency table.
+REPORT_NOTE = ("Paper (§V.D): S_e below −46 dB at low frequency, bandwidth 0.4 → 1.2 rad/s (ratio 3), "
+               "S_u·K1 peak 1.2 → 10.8 dB. Our plant parameters and filter differ (NUMERICS §1, §6).")
 
 #: Index of θ in the state and in the outputs.
 THETA_STATE_INDEX = 2
@@ -168,6 +187,40 @@ def outputs(x: np.ndarray) -> np.ndarray:
     """The measured outputs ``y = [z (m), θ (rad)]`` of the state ``x``."""
     x = np.asarray(x, dtype=float)
     return np.array([x[0], x[THETA_STATE_INDEX]])
+
+
+def nonlinear_model(overrides: Mapping[str, object] | None = None):
+    """The nonlinear model for a closed-loop simulation: ``(dynamics(x, u), outputs(x), STATE_LABELS)``.
+
+    Parameters
+    ----------
+    overrides : mapping, optional
+        The spec's ``[plant.params]`` (see :meth:`TPendulumParameters.from_overrides`).
+    """
+    return partial(_dynamics_of, params=TPendulumParameters.from_overrides(overrides)), outputs, STATE_LABELS
+
+
+def _dynamics_of(x: np.ndarray, u: np.ndarray, params: TPendulumParameters) -> np.ndarray:
+    return dynamics(x, u, params)
+
+
+def simulation_plant(params: TPendulumParameters | None = None, linear: bool = False):
+    """The T-pendulum as a simulation plant: nonlinear (eq. 41 corrected, ``solve_ivp``) or linearised at 0.
+
+    Parameters
+    ----------
+    params : TPendulumParameters, optional
+        Physical parameters, default NUMERICS §1.
+    linear : bool
+        Return the ``LinearPlant`` of :func:`linearise` instead of the ``NonlinearPlant``.
+    """
+    from ..analysis.plants import LinearPlant, NonlinearPlant
+
+    params = TPendulumParameters() if params is None else params
+    labels = dict(state_labels=STATE_LABELS, input_labels=INPUT_LABELS, output_labels=OUTPUT_LABELS)
+    if linear:
+        return LinearPlant(*linearise(params), **labels)
+    return NonlinearPlant(partial(_dynamics_of, params=params), outputs, nx=4, nu=1, **labels)
 
 
 def linearise(params: TPendulumParameters | None = None

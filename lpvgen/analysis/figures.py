@@ -1,0 +1,210 @@
+"""The figures of the report (paper Figs. 5-8), in the spec's names and units.
+
+* :func:`taylor_error_figure` — Fig. 5, J_N (eq. 12) over h;
+* :func:`sensitivity_figure` — Fig. 6, ``S_e``, ``S_u·K1``, ``M·S_y·G`` at frozen h with the bounds from γ;
+* :func:`response_figure` — Figs. 7-8 and ``lpvgen simulate --plot``: one closed-loop run against time.
+
+Every figure is a matplotlib ``Figure`` on its own Agg canvas (no pyplot, no global backend state).
+"""
+
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ..norms import gain_db
+from ..sampling import approximation_error
+from .closed_loop import require_tracking
+from .files import write_atomically
+from .frequency import HALF_POWER, figure_periods, sensitivities, sensitivity_bandwidth
+from .result import SimulationResult
+
+#: Taylor orders drawn in Fig. 5.
+TAYLOR_ORDERS = (1, 2, 3, 4, 5)
+
+
+def new_figure(width: float, height: float):
+    """A matplotlib Figure on its own Agg canvas."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(figure)
+    return figure
+
+
+def ms(h: float) -> str:
+    """A period in ms, 4 significant digits: ``"2.5 ms"``."""
+    return f"{1e3 * h:.4g} ms"
+
+
+def reference_text(design, amplitude: float) -> str:
+    """``"±0.5 V square reference on speed"``: the reference of a run, in the spec's names and unit."""
+    tracked = design.spec.signals.tracked
+    _, unit = _common(tracked, "")
+    names = ", ".join(s.name for s in tracked)
+    return f"±{amplitude:g}{' ' + unit if unit else ''} square reference on {names}"
+
+
+def _common(signals, symbol: str) -> tuple[str, str]:
+    """Name and unit of a single signal, or ``symbol`` and the unit all of them share ("" if they differ)."""
+    if len(signals) == 1:
+        return signals[0].name, signals[0].unit
+    units = {s.unit for s in signals}
+    return symbol, units.pop() if len(units) == 1 else ""
+
+
+def _per(numerator: str, denominator: str) -> str:
+    """`` V/m``-style unit of a gain, or "" when both units are unknown."""
+    if not (numerator or denominator):
+        return ""
+    return f" {numerator or '1'}/{denominator}" if denominator else f" {numerator}"
+
+
+def taylor_error_figure(design, orders: Sequence[int] = TAYLOR_ORDERS, num_periods: int = 41):
+    """Fig. 5: J_N (eq. 12) over h for each Taylor order, in dB, for the design's plant and range."""
+    require_tracking(design, "Fig. 5")
+    plant, p = design.spec.plant, design.polytope
+    figure = new_figure(7.0, 4.2)
+    axis = figure.add_subplot()
+    for order in orders:
+        periods, errors = approximation_error(plant.A, plant.B, plant.C, plant.D, p.h_min, p.h_max, order,
+                                              p.h0, num_periods)
+        keep = errors > 0.0  # J_N = 0 at h = h0
+        style = dict(linewidth=2.4) if order == p.order else dict(linewidth=1.2)
+        label = f"N = {order}" + (" (design)" if order == p.order else "")
+        axis.plot(1e3 * periods[keep], gain_db(errors[keep]), marker=".", label=label, **style)
+    axis.set_xlabel("sampling period h [ms]")
+    axis.set_ylabel(r"$\|G_{exact}(h) - G_{Taylor,N}(h)\|_\infty$ [dB]")
+    axis.set_title(f"Fig. 5 — Taylor approximation error, h0 = {ms(p.h0)} (eq. 12)")
+    axis.grid(True, which="both", alpha=0.3)
+    axis.legend(loc="lower right", fontsize="small")
+    axis.set_xlim(1e3 * p.h_min, 1e3 * p.h_max)
+    return figure
+
+
+
+def sensitivity_figure(design, periods: Sequence[float] | None = None, augmented=None):
+    """Fig. 6: ``S_e``, ``S_u·K1`` and ``M·S_y·G`` at frozen h, in dB over rad/s up to π/h.
+
+    Solid: the frozen loop (exact ZOH plant, implemented controller). Dashed: the bounds that the
+    certified γ puts on each (γ/|W_e| and γ·M_U). The −3 dB line and the ``S_e`` bandwidths are marked.
+    """
+    from ..augment import build_augmented_plant
+
+    require_tracking(design, "Fig. 6")
+    augmented = augmented or build_augmented_plant(design.spec)
+    periods = figure_periods(design) if periods is None else tuple(periods)
+    figure = new_figure(8.0, 9.0)
+    axes = figure.subplots(3, 1, sharex=True)
+    colours = ["tab:blue", "tab:green", "tab:red", "tab:purple", "tab:orange"]
+    lowest = -60.0
+    for i, h in enumerate(periods):
+        colour = colours[i % len(colours)]
+        s = sensitivities(design, h, augmented=augmented)
+        w = s.frequencies
+        axes[0].semilogx(w, gain_db(s.S_e), color=colour, label=f"h = {ms(h)}")
+        axes[0].semilogx(w, gain_db(s.error_template), "--", color=colour, linewidth=0.9)
+        bandwidth = sensitivity_bandwidth(design, h)
+        if math.isfinite(bandwidth):
+            axes[0].plot([bandwidth], [gain_db(HALF_POWER)], "o", color=colour)
+            axes[0].annotate(f"{bandwidth:.3g} rad/s", (bandwidth, gain_db(HALF_POWER)),
+                             textcoords="offset points", xytext=(4, -12 - 10 * i), color=colour,
+                             fontsize="small")
+        axes[1].semilogx(w, gain_db(s.S_u_K1), color=colour, label=f"h = {ms(h)}")
+        axes[1].axhline(gain_db(s.control_template), linestyle="--", color=colour, linewidth=0.9)
+        axes[2].semilogx(w, gain_db(s.M_S_y_G), color=colour, label=f"h = {ms(h)}")
+        axes[2].semilogx(w, gain_db(s.error_template), "--", color=colour, linewidth=0.9)
+        lowest = min(lowest, float(np.min(gain_db(s.M_S_y_G))))
+    axes[0].axhline(gain_db(HALF_POWER), color="grey", linewidth=0.8, linestyle=":")
+    axes[0].set_ylabel(r"$|S_e|$ = |e/r| [dB]")
+    axes[0].set_title("Fig. 6 — sensitivity functions at frozen h (exact ZOH plant, implemented K(h))")
+    signals = design.spec.signals
+    u_name, u_unit = _common(signals.inputs, "u")
+    e_name, e_unit = _common(signals.tracked, "Mx")
+    axes[1].set_ylabel(rf"$|S_u K_1|$ = |{u_name}/r| [dB{_per(u_unit, e_unit)}]")
+    axes[2].set_ylabel(rf"$|M S_y G|$ = |{e_name}/$d_u$| [dB{_per(e_unit, u_unit)}]")
+    axes[2].set_xlabel("ω [rad/s] (each curve up to its Nyquist frequency π/h)")
+    axes[2].set_ylim(max(lowest - 5.0, -140.0), None)
+    from matplotlib.lines import Line2D
+
+    bound = Line2D([], [], color="black", linestyle="--", linewidth=0.9)
+    texts = (r"bound $\gamma/|W_e|$", r"bound $\gamma M_U$", r"bound $\gamma/|W_e|$")
+    for axis, text, where in zip(axes, texts, ("lower right", "lower left", "lower left"), strict=True):
+        handles, labels = axis.get_legend_handles_labels()
+        axis.legend(handles + [bound], labels + [text], loc=where, fontsize="small")
+        axis.grid(True, which="both", alpha=0.3)
+    return figure
+
+
+def response_figure(result: SimulationResult, title: str, outputs: Sequence[int] | None = None):
+    """Figs. 7-8: each tracked signal with its reference, the other outputs, u and h against time.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    title : str
+        Figure title.
+    outputs : sequence of int, optional
+        The outputs to draw in their own panels; default every output not labelled like a tracked
+        signal (:func:`~lpvgen.analysis.closed_loop.tracked_outputs` gives the ones that are).
+
+    Period switches (a change of h between two samples larger than 10 % of the range) are marked
+    by thin vertical lines.
+    """
+    n_tracked = result.tracked.shape[1]
+    paired = n_tracked if n_tracked == result.r.shape[1] else 0
+    if outputs is None:
+        outputs = [i for i, label in enumerate(result.output_labels) if label not in result.tracked_labels]
+    unmatched = [] if paired else list(range(result.r.shape[1]))
+    panels = paired + len(outputs) + (1 if unmatched else 0) + 2
+    figure = new_figure(8.0, 1.9 * panels + 0.6)
+    axes = figure.subplots(panels, 1, sharex=True)
+    row = 0
+    for j in range(paired):
+        label = result.tracked_labels[j]
+        axes[row].step(result.t, result.r[:, j], where="post", color="tab:orange", linestyle="--",
+                       linewidth=1.0, label="reference")
+        axes[row].plot(result.t, result.tracked[:, j], color="tab:blue", label=label.split(" ")[0])
+        axes[row].set_ylabel(label)
+        axes[row].legend(loc="best", fontsize="small")
+        row += 1
+    if unmatched:
+        for j in unmatched:
+            axes[row].step(result.t, result.r[:, j], where="post", label=result.reference_labels[j])
+        axes[row].set_ylabel("references")
+        axes[row].legend(loc="upper right", fontsize="small")
+        row += 1
+    for i in outputs:
+        axes[row].plot(result.t, result.y[:, i], color="tab:green")
+        axes[row].set_ylabel(result.output_labels[i])
+        row += 1
+    for i in range(len(result.input_labels)):
+        axes[row].step(result.t, result.u[:, i], where="post", linewidth=0.9, color="tab:red")
+    axes[row].set_ylabel(", ".join(result.input_labels))
+    row += 1
+    axes[row].step(result.t, 1e3 * result.h, where="post", color="black", label="h")
+    axes[row].set_ylabel("h [ms]")
+    axes[row].set_xlabel("t [s]")
+    span = float(np.max(result.h) - np.min(result.h)) if result.h.size else 0.0
+    switches = np.flatnonzero(np.abs(np.diff(result.h)) > 0.1 * span) + 1 if span > 0.0 else []
+    for n, k in enumerate(switches):
+        for axis in axes:
+            axis.axvline(result.t[k], color="grey", linewidth=0.7, linestyle=":",
+                         label="period switch" if (axis is axes[-1] and n == 0) else None)
+    if len(switches):
+        axes[-1].legend(loc="upper right", fontsize="small")
+    for axis in axes:
+        axis.grid(True, alpha=0.3)
+    if result.t.size:
+        axes[-1].set_xlim(0.0, result.end_time)
+    figure.suptitle(title + ("  [diverged: run stopped early]" if result.diverged else ""), fontsize="medium")
+    return figure
+
+
+def write_png(figure, path: str | os.PathLike, dpi: int = 100) -> Path:
+    """Save a figure as PNG atomically (temporary file in the same folder, then a rename)."""
+    return write_atomically(path, lambda handle: figure.savefig(handle, format="png", dpi=dpi), text=False)

@@ -10,6 +10,8 @@ import dataclasses
 import logging
 import math
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import control
@@ -380,3 +382,20 @@ def test_the_analysis_code_names_no_pendulum_signal(path):
     text = path.read_text(encoding="utf-8")
     for word in ("θ", "theta", "pendulum", "(N)", "[N]", "(rad)", "[rad]", " rad ", "N/rad", "rad/N"):
         assert word not in text, f"{path.name} mentions {word!r}"
+
+
+def test_simulate_takes_a_design_file_as_well_as_a_design(design_file, pendulum_design):
+    from_file = analysis.simulate(design_file, "square", 0.2, "linear")
+    from_design = analysis.simulate(pendulum_design, "square", 0.2, "linear")
+    np.testing.assert_array_equal(from_file.u, from_design.u)
+    np.testing.assert_array_equal(from_file.r, 0.05)  # the pendulum's reference level (models/t_pendulum.py)
+
+
+def test_importing_lpvgen_analysis_loads_no_numerics():
+    code = ("import sys, lpvgen.analysis as a; a.sine_period; "
+            "print(sorted(m for m in ('numpy', 'scipy', 'matplotlib', 'control', 'cvxpy') if m in sys.modules))")
+    loaded = subprocess.run([sys.executable, "-c", code.replace("a.sine_period; ", "")], capture_output=True,
+                            text=True, check=True).stdout.strip()
+    assert loaded == "[]"
+    after_use = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert after_use.strip() == "['numpy']"

@@ -1,7 +1,8 @@
 """Processor-in-the-loop under QEMU: the generated controller, bare metal on a Cortex-M4F.
 
-1. Record a closed loop in Python: the nonlinear pendulum (``t_pendulum_plant``) with the design's
-   Python reference controller, under the square period profile (h_min ↔ h_max every 0.25 s) and
+1. Record a closed loop in Python: the nonlinear pendulum
+   (``lpvgen.models.t_pendulum.simulation_plant``) with the design's Python reference controller,
+   under the square period profile (h_min ↔ h_max every 0.25 s) and
    a ±0.05 rad square θ reference (period 2 s); keep the first ``steps`` samples (h_k, v_k).
 2. Write them, rounded to the controller's precision, to ``pil_input.bin``.
 3. Emit the controller, cross-compile it with the harness in this folder (``startup.c``: vector

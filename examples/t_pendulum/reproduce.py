@@ -116,6 +116,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dpi", type=int, default=100, help="resolution of the figures (default 100)")
     parser.add_argument("--workers", type=int, default=None, help="processes for the simulations")
     parser.add_argument("-v", "--verbose", action="store_true", help="show progress")
+    parser.add_argument("--figures", type=Path, default=FIGURES,
+                        help=f"report folder (default {FIGURES.relative_to(HERE.parents[1])})")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(name)s: %(message)s")
@@ -123,10 +125,10 @@ def main(argv: list[str] | None = None) -> int:
     rows, chosen = design_variants()
     print_table(rows)
     print(f"Report of {chosen.polytope.kind} N = {chosen.polytope.order} "
-          f"(γ_certified = {chosen.gamma['certified']:.6g}) → {FIGURES}")
+          f"(γ_certified = {chosen.gamma['certified']:.6g}) → {args.figures}")
     scenarios = analysis.run_scenarios(chosen, workers=args.workers)
     claims = analysis.measure_claims(chosen, scenarios)
-    analysis.write_report(chosen, FIGURES, scenarios, claims, dpi=args.dpi)
+    analysis.write_report(chosen, args.figures, scenarios, claims, dpi=args.dpi)
     print_claims(claims)
     print(f"done in {time.perf_counter() - start:.0f} s")
     return 0

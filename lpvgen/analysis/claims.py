@@ -187,8 +187,8 @@ def claims_hold(claims: dict) -> dict[str, bool]:
     return verdict
 
 
-def _fmt(value: float) -> str:
-    return "not settled" if math.isinf(value) else f"{value:.4g}"
+def _seconds(value: float) -> str:
+    return "not settled" if math.isinf(value) else f"{value:.4g} s"
 
 
 def failed_claims(claims: dict) -> list[str]:
@@ -199,8 +199,8 @@ def failed_claims(claims: dict) -> list[str]:
     st, bw, sw = claims["settling"], claims["bandwidth"], claims["switching"]
     lines = []
     if not st["holds"]:
-        lines.append(f"settling: the settling time does not grow with h: {_fmt(st['at_h_min_s'])} s at "
-                     f"h_min, {_fmt(st['at_h_max_s'])} s at h_max")
+        lines.append(f"settling: the settling time does not grow with h: {_seconds(st['at_h_min_s'])} at "
+                     f"h_min, {_seconds(st['at_h_max_s'])} at h_max")
     if not bw["holds"]:
         lines.append(f"bandwidth: the S_e bandwidth does not fall with h: {bw['at_h_min_rad_s']:.4g} "
                      f"rad/s at h_min, {bw['at_h_max_rad_s']:.4g} rad/s at h_max")

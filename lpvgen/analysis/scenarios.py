@@ -110,7 +110,8 @@ def run_scenarios(design, settings: ScenarioSettings | None = None, plant_kind: 
     unit = tracked[0].unit if len({s.unit for s in tracked}) == 1 else ""
     for job, result in zip(jobs, results, strict=True):
         if result.diverged:
-            log.warning("%s left the bound |x| ≤ %g at t = %.4g s: kept as NOT bounded",
-                        job.describe(unit), STATE_LIMIT, result.end_time)
+            limit = f"{STATE_LIMIT:g}".replace("e+0", "e").replace("e+", "e")  # 1e+06 -> 1e6
+            log.warning("%s left the bound |x| ≤ %s at t = %.4g s: kept as NOT bounded",
+                        job.describe(unit), limit, result.end_time)
     runs = {job.name: result for job, result in zip(jobs, results, strict=True)}
     return Scenarios(settings, plant_kind, runs)

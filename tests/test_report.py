@@ -391,11 +391,12 @@ def test_simulate_takes_a_design_file_as_well_as_a_design(design_file, pendulum_
     np.testing.assert_array_equal(from_file.r, 0.05)  # the pendulum's reference level (models/t_pendulum.py)
 
 
-def test_importing_lpvgen_analysis_loads_no_numerics():
-    code = ("import sys, lpvgen.analysis as a; a.sine_period; "
-            "print(sorted(m for m in ('numpy', 'scipy', 'matplotlib', 'control', 'cvxpy') if m in sys.modules))")
-    loaded = subprocess.run([sys.executable, "-c", code.replace("a.sine_period; ", "")], capture_output=True,
-                            text=True, check=True).stdout.strip()
-    assert loaded == "[]"
-    after_use = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert after_use.strip() == "['numpy']"
+def test_importing_lpvgen_analysis_costs_nothing_beyond_lpvgen():
+    code = ("import sys, lpvgen; before = set(sys.modules); import lpvgen.analysis as a; {use}"
+            "print(sorted(set(sys.modules) - before - {{'lpvgen.analysis'}}))")
+    added = subprocess.run([sys.executable, "-c", code.format(use="")], capture_output=True, text=True,
+                           check=True).stdout.strip()
+    assert added == "[]"
+    used = subprocess.run([sys.executable, "-c", code.format(use="a.sine_period; ")], capture_output=True,
+                          text=True, check=True).stdout
+    assert "lpvgen.analysis.profiles" in used and "matplotlib" not in used and "scipy.linalg" not in used

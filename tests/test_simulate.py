@@ -1,5 +1,6 @@
 import logging
 import math
+import os
 
 import control
 import numpy as np
@@ -376,6 +377,18 @@ def test_plot_writes_a_png_atomically(tmp_path, lqg):
     small_result(lqg).plot(path)
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.png"]
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".png"])
+def test_csv_and_png_honour_the_umask(tmp_path, lqg, suffix):
+    path = tmp_path / f"run{suffix}"
+    old = os.umask(0o027)
+    try:
+        result = small_result(lqg)
+        result.to_csv(path) if suffix == ".csv" else result.plot(path)
+    finally:
+        os.umask(old)
+    assert path.stat().st_mode & 0o777 == 0o640
 
 
 # ------------------------------------------------------------------------------ evaluation helpers

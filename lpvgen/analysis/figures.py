@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from ..norms import gain_db
+from ..outputs import atomic_output
 from ..sampling import approximation_error
 from .closed_loop import require_tracking
-from .files import write_atomically
 from .frequency import HALF_POWER, figure_periods, sensitivities, sensitivity_bandwidth
 from .result import SimulationResult
 
@@ -206,5 +206,7 @@ def response_figure(result: SimulationResult, title: str, outputs: Sequence[int]
 
 
 def write_png(figure, path: str | os.PathLike, dpi: int = 100) -> Path:
-    """Save a figure as PNG atomically (temporary file in the same folder, then a rename)."""
-    return write_atomically(path, lambda handle: figure.savefig(handle, format="png", dpi=dpi), text=False)
+    """Save a figure as PNG atomically (:func:`lpvgen.outputs.atomic_output`)."""
+    with atomic_output(path) as temporary:
+        figure.savefig(temporary, format="png", dpi=dpi)
+    return Path(path)

@@ -1,12 +1,13 @@
 """The record of one closed-loop run and its CSV form."""
 
 import csv
+import io
 import os
 from dataclasses import dataclass
 
 import numpy as np
 
-from .files import write_atomically
+from ..outputs import write_text_atomic
 
 #: Column groups of the CSV, in order: prefix and attribute.
 _GROUPS = (("r", "r", "reference_labels"), ("y", "y", "output_labels"), ("u", "u", "input_labels"),
@@ -68,7 +69,7 @@ class SimulationResult:
         return float(self.t[-1] + self.h[-1]) if self.t.size else 0.0
 
     def to_csv(self, path: str | os.PathLike) -> None:
-        """Write the run as CSV, one header row of labels, atomically.
+        """Write the run as CSV, one header row of labels, atomically (:mod:`lpvgen.outputs`).
 
         Columns: ``t (s)``, ``h (s)``, then ``r:``, ``y:``, ``u:``, ``x:`` and ``tracked:`` columns with
         their labels, then ``flags``. Floats are written with ``repr`` (shortest round-trip form), so
@@ -82,13 +83,12 @@ class SimulationResult:
         header.append("flags")
         data = np.hstack(blocks) if len(self.t) else np.empty((0, len(header) - 1))
 
-        def write(handle) -> None:
-            writer = csv.writer(handle, lineterminator="\n")
-            writer.writerow(header)
-            writer.writerows([*map(repr, row.tolist()), str(int(flag))]
-                             for row, flag in zip(data, self.flags, strict=True))
-
-        write_atomically(path, write, text=True)
+        text = io.StringIO()
+        writer = csv.writer(text, lineterminator="\n")
+        writer.writerow(header)
+        writer.writerows([*map(repr, row.tolist()), str(int(flag))]
+                         for row, flag in zip(data, self.flags, strict=True))
+        write_text_atomic(path, text.getvalue())
 
     @classmethod
     def from_csv(cls, path: str | os.PathLike) -> "SimulationResult":

@@ -1,7 +1,8 @@
 """Processor-in-the-loop under QEMU: the generated controller, bare metal on a Cortex-M4F.
 
-1. Record a closed loop in Python: the nonlinear pendulum (``t_pendulum_plant``) with the design's
-   Python reference controller, under the square period profile (h_min ↔ h_max every 0.25 s) and
+1. Record a closed loop in Python: the nonlinear pendulum
+   (``lpvgen.models.t_pendulum.simulation_plant``) with the design's Python reference controller,
+   under the square period profile (h_min ↔ h_max every 0.25 s) and
    a ±0.05 rad square θ reference (period 2 s); keep the first ``steps`` samples (h_k, v_k).
 2. Write them, rounded to the controller's precision, to ``pil_input.bin``.
 3. Emit the controller, cross-compile it with the harness in this folder (``startup.c``: vector
@@ -102,12 +103,13 @@ class Recording:
 
 def record_closed_loop(design, steps: int = STEPS) -> Recording:
     """Run the Python closed loop of the module docstring and keep its first ``steps`` samples."""
-    from lpvgen import simulate as sim
+    from lpvgen import analysis as sim
+    from lpvgen.models import t_pendulum
 
     poly = design.polytope
-    profile = sim.square(poly.h_min, poly.h_max, PERIOD_SWITCH_S)
+    profile = sim.square_period(poly.h_min, poly.h_max, PERIOD_SWITCH_S)
     duration = 1.05 * steps * poly.h_max  # enough for `steps` samples at any period of the profile
-    run = sim.simulate(sim.t_pendulum_plant(), design.controller, profile, duration,
+    run = sim.run_loop(t_pendulum.simulation_plant(), design.controller, profile, duration,
                        sim.square_reference(REFERENCE_AMPLITUDE_RAD, REFERENCE_PERIOD_S))
     if run.diverged or len(run.t) < steps:
         raise RuntimeError(f"the recorded closed loop gave {len(run.t)} samples (diverged: {run.diverged})")

@@ -22,7 +22,7 @@
      ``|Δu_k| <= rtol·|u_ref,k| + atol·max_j |u_ref,j|``: the absolute floor is relative to the
      signal's range, as rounding accumulated over the run is (single: both 1e-4; see
      :data:`TRAJECTORY_TOLERANCE`).
-   * **host**: the same emitted C compiled for x86-64 (``tests/cbuild.py``) on the same inputs.
+   * **host**: the same emitted C compiled for x86-64 (``lpvgen.codegen.build``) on the same inputs.
 
 Run (prints a table for both precisions)::
 
@@ -248,13 +248,10 @@ def trajectory_ratio(u: np.ndarray, u_reference: np.ndarray, precision: str) -> 
 
 def host_replay(emitted: Path, prefix: str, recording: Recording,
                 folder: Path) -> tuple[np.ndarray, np.ndarray]:
-    """The same emitted C built for the host (cffi, ``tests/cbuild.py``): ``(u, x after step k)``."""
-    tests = str(ROOT / "tests")
-    if tests not in sys.path:
-        sys.path.insert(0, tests)
-    from cbuild import build_c_controller
+    """The same emitted C built for the host (cffi, ``lpvgen.codegen.build``): ``(u, x after step k)``."""
+    from lpvgen.codegen.build import build_controller
 
-    c = build_c_controller(emitted, prefix, build_dir=folder)
+    c = build_controller(emitted, prefix, build_dir=folder)
     steps = len(recording.h)
     u = np.empty((steps, c.nu))
     x = np.empty((steps, c.nx))

@@ -159,7 +159,7 @@ class Cpu:
     segments: list[Segment] = field(default_factory=list)
     jobs: list[JobRecord] = field(default_factory=list)
     _busy: dict[str, float] = field(default_factory=dict)
-    _running: tuple[str, float] | None = None
+    _running: tuple[str, int, float] | None = None
 
     def __post_init__(self) -> None:
         if self.policy not in POLICIES:
@@ -176,8 +176,15 @@ class Cpu:
         """Time (s) the core has spent on ``tasks`` (all if None) so far, the running job included."""
         total = sum(t for name, t in self._busy.items() if tasks is None or name in tasks)
         if self._running is not None and (tasks is None or self._running[0] in tasks):
-            total += self.env.now - self._running[1]
+            total += self.env.now - self._running[2]
         return total
+
+    def segments_so_far(self) -> tuple[Segment, ...]:
+        """Every execution segment up to now, the running job's current stretch included."""
+        if self._running is None or self._running[2] >= self.env.now:
+            return tuple(self.segments)
+        task, index, began = self._running
+        return (*self.segments, Segment(task, index, began, self.env.now))
 
     def execute(self, task: str, index: int, release: float, deadline: float, demand: float,
                 priority: int | None, order: int) -> simpy.Process:
@@ -202,7 +209,7 @@ class Cpu:
                 try:
                     yield request
                     began = self.env.now
-                    self._running = (task, began)
+                    self._running = (task, index, began)
                     yield self.env.timeout(remaining)
                 except simpy.Interrupt:  # preempted, possibly before it could start
                     ran = 0.0 if began is None else self._ran(task, index, began)

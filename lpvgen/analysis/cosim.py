@@ -1,0 +1,239 @@
+"""``lpvgen cosim``: the design's generated C controller in a feedback-scheduled real-time loop.
+
+:func:`cosim` runs each controller of a scenario on the same load trace and seed:
+
+* ``lpv``: the design's LPV controller, scheduled with the actual period h_k;
+* ``lpv_quantised``: the same, with the feedback scheduler restricted to ``scheduler.quantise``;
+* ``fixed_hmin``: an LTI controller designed by lpvgen at h_min alone (a single vertex, the same
+  weights), run at whatever period the scheduler gives: the practice that ignores period changes;
+* ``fixed_hmax``: an LTI controller designed at h_max, with a scheduler that always uses h_max.
+
+Every controller is emitted as C and compiled with :mod:`lpvgen.codegen.build`; the control task
+calls the compiled ``*_set_period`` and ``*_step``. The timing model is in
+:mod:`lpvgen.analysis.cosim_loop`, the CPU in :mod:`lpvgen.analysis.cosim_kernel`.
+"""
+
+import logging
+import tempfile
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..codegen.build import CController, build
+from ..design import Design
+from ..errors import SpecError
+from ..models import t_pendulum
+from ..spec import GeneralProblem, SamplingSpec, Spec, TrackingProblem
+from .cosim_kernel import rate_monotonic
+from .cosim_loop import CONTROL, LoopRun, LoopSetup, PeriodPolicy, run_loop
+from .cosim_plant import PendulumPlant, PlantClock, ZohPlant
+from .cosim_scenario import Scenario, load_scenario
+
+log = logging.getLogger(__name__)
+
+#: Metrics of each controller, in the order of metrics.json.
+METRIC_KEYS = ("ise", "iu2", "max_abs_error", "bounded", "deadline_misses", "jobs", "mean_period",
+               "min_period", "max_period", "utilisation", "c_flags", "controller_code")
+
+_SINGLE_PERIOD_DESIGNS: dict[tuple[str, float], Design] = {}
+
+
+@dataclass(frozen=True, eq=False)
+class CosimResult:
+    """The runs of one scenario and their metrics.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        What was run.
+    design : Design
+        The LPV design.
+    runs : dict of str to LoopRun
+        One run per controller, in the scenario's order.
+    metrics : dict
+        The content of metrics.json.
+    design_seconds : dict of str to float
+        Wall time (s) of designing each single-period controller (0 if cached).
+    run_seconds : dict of str to float
+        Wall time (s) of each run.
+    """
+
+    scenario: Scenario
+    design: Design
+    runs: dict
+    metrics: dict
+    design_seconds: dict
+    run_seconds: dict
+
+
+def single_period_spec(spec: Spec, h: float) -> Spec:
+    """The spec of an LTI design at the one period ``h`` with the same weights as the LPV design at ``h``.
+
+    Frequencies of a spec are in rad/s at h_min and scale with 1/h, so the discrete weights are the
+    same at every period. With ``h_min = h_max = h`` they would be read at ``h``; scaling them by
+    ``h_min/h`` keeps the discrete weights, hence the design problem at ``h``, unchanged.
+    """
+    scale = spec.sampling.h_min / h
+    problem = spec.problem
+    if isinstance(problem, TrackingProblem):
+        problem = replace(problem, filter_bandwidth=problem.filter_bandwidth * scale,
+                          error_weights=tuple(replace(w, w_S_max=w.w_S_max * scale)
+                                              for w in problem.error_weights))
+    elif isinstance(problem, GeneralProblem):
+        def scaled(weights):
+            return tuple(replace(w, zeros=tuple(z * scale for z in w.zeros),
+                                 poles=tuple(p * scale for p in w.poles)) for w in weights)
+        problem = replace(problem, filter_bandwidth=problem.filter_bandwidth * scale,
+                          input_weights=scaled(problem.input_weights),
+                          output_weights=scaled(problem.output_weights))
+    sampling = SamplingSpec(h, h, spec.sampling.taylor_order, spec.sampling.polytope, None)
+    return replace(spec, sampling=sampling, problem=problem)
+
+
+def single_period_design(spec: Spec, h: float) -> tuple[Design, float]:
+    """An LTI design at ``h`` (cached per process); returns it and the wall time it took (s)."""
+    from ..design import design
+
+    key = (spec.sha256 + repr(spec.sampling), float(h))
+    if key in _SINGLE_PERIOD_DESIGNS:
+        return _SINGLE_PERIOD_DESIGNS[key], 0.0
+    started = time.perf_counter()
+    log.info("designing the LTI controller at h = %g s", h)
+    result = design(single_period_spec(spec, h))
+    _SINGLE_PERIOD_DESIGNS[key] = result
+    return result, time.perf_counter() - started
+
+
+def _plant(design: Design, kind: str | None) -> ZohPlant | PendulumPlant:
+    plant = design.spec.plant
+    kind = kind or ("nonlinear" if plant.model == "t_pendulum" else "linear")
+    if kind == "nonlinear":
+        if plant.model != "t_pendulum":
+            raise SpecError("plant = \"nonlinear\": the design's plant is given by matrices; use "
+                            "plant = \"linear\" or a spec with plant.model = \"t_pendulum\"")
+        return PendulumPlant(t_pendulum.TPendulumParameters.from_overrides(plant.params))
+    return ZohPlant(plant.A, plant.B, plant.C, plant.D)
+
+
+def _reference(scenario: Scenario, channels: int):
+    from ..simulate import SquareReference
+
+    if scenario.reference.kind == "none":
+        return lambda t: np.zeros(channels)
+    return SquareReference(scenario.reference.amplitude, scenario.reference.period, (1.0,) * channels)
+
+
+def _setup(scenario: Scenario, h_min: float) -> LoopSetup:
+    priorities = [scenario.control.priority, scenario.scheduler.priority]
+    priorities += [t.priority for t in scenario.tasks]
+    tasks = scenario.tasks
+    if scenario.policy == "fp" and all(p is None for p in priorities):
+        priorities = rate_monotonic([h_min, scenario.scheduler.period] + [t.period for t in tasks])
+        tasks = tuple(replace(t, priority=p) for t, p in zip(tasks, priorities[2:], strict=True))
+    return LoopSetup(scenario.policy, scenario.duration, scenario.seed, scenario.control.execution,
+                     priorities[0], scenario.control.latency == "zero", scenario.scheduler.period,
+                     scenario.scheduler.wcet, priorities[1], tasks)
+
+
+def _compiled(design: Design, precision: str, folder: Path) -> tuple[object, str]:
+    from ..emit import emit
+
+    emit(design, folder, precision=precision)
+    return build(folder, design.name), design.name
+
+
+def metrics_of(run: LoopRun, step: float) -> dict:
+    """The metrics.json entry of one run (see docs/cosim.md)."""
+    error = run.grid_error.reshape(len(run.grid_t), -1)
+    periods = np.array([job.h for job in run.jobs[1:]])  # release-to-release, as passed to the C
+    busy = sum(min(s.end, run.duration) - s.start for s in run.schedule.segments if s.start < run.duration)
+
+    def number(values: np.ndarray, reduce) -> float | None:
+        return float(reduce(values)) if values.size else None
+
+    return {
+        "ise": float(np.sum(error**2) * step),
+        "iu2": float(run.iu2),
+        "max_abs_error": number(np.abs(error), np.max),
+        "bounded": run.lost_at is None,
+        "deadline_misses": sum(1 for job in run.jobs if job.finish > job.deadline),
+        "jobs": len(run.jobs),
+        "mean_period": number(periods, np.mean),
+        "min_period": number(periods, np.min),
+        "max_period": number(periods, np.max),
+        "utilisation": float(busy / run.duration),
+        "c_flags": sum(1 for job in run.jobs if job.flags != 0),
+        "controller_code": "c",
+    }
+
+
+def cosim(scenario: Scenario | str | Path, design: Design | None = None) -> CosimResult:
+    """Co-simulate every controller of a scenario on the same load trace.
+
+    Parameters
+    ----------
+    scenario : Scenario or path
+        A parsed scenario or its TOML file.
+    design : Design, optional
+        The LPV design; default: the scenario's ``design`` file, or a design of its ``spec``.
+
+    Returns
+    -------
+    CosimResult
+    """
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    if design is None:
+        if scenario.design is not None:
+            design = Design.load(scenario.design)
+        else:
+            from ..design import design as make_design
+            from ..spec import load_spec
+
+            design = make_design(load_spec(scenario.spec))
+    if design.spec.kind != "tracking":
+        raise SpecError("design: cosim needs a tracking design (a tracked signal and its reference); "
+                        f"{design.name} is of the general kind")
+    h_min, h_max = design.polytope.h_min, design.polytope.h_max
+    if scenario.scheduler.quantise and not all(h_min <= q <= h_max for q in scenario.scheduler.quantise):
+        raise SpecError(f"scheduler.quantise: every period must lie in the design's [h_min, h_max] = "
+                        f"[{h_min!r}, {h_max!r}] s")
+    plant = _plant(design, scenario.plant)
+    tracked = design.spec.problem.tracked
+    reference = _reference(scenario, tracked.shape[0])
+    setup = _setup(scenario, h_min)
+    step = scenario.metrics_step or h_min
+    wcet = scenario.control.execution.wcet
+    feedback = PeriodPolicy(wcet, scenario.scheduler.u_ref, h_min, h_max)
+    rules = {"lpv": feedback, "fixed_hmin": feedback,
+             "lpv_quantised": replace(feedback, quantise=scenario.scheduler.quantise),
+             "fixed_hmax": replace(feedback, fixed=h_max)}
+    design_seconds: dict[str, float] = {}
+    designs: dict[str, Design] = {}
+    for name in scenario.controllers:
+        if name in ("fixed_hmin", "fixed_hmax"):
+            designs[name], design_seconds[name] = single_period_design(
+                design.spec, h_min if name == "fixed_hmin" else h_max)
+        else:
+            designs[name] = design
+    runs, run_seconds = {}, {}
+    with tempfile.TemporaryDirectory(prefix="lpvgen-cosim-") as folder:
+        for name in scenario.controllers:
+            module, prefix = _compiled(designs[name], scenario.precision, Path(folder) / name)
+            controller = CController(module, prefix)
+            clock = PlantClock(plant, tracked, reference, step, scenario.state_limit,
+                               design.spec.plant.B.shape[1])
+            started = time.perf_counter()
+            runs[name] = run_loop(name, setup, rules[name], controller, clock, reference)
+            run_seconds[name] = time.perf_counter() - started
+            log.info("%s: %d control jobs in %.3g s of wall time", name, len(runs[name].jobs),
+                     run_seconds[name])
+    metrics = {"format": 1, "scenario": scenario.as_dict(),
+               "controllers": {name: metrics_of(run, step) for name, run in runs.items()}}
+    return CosimResult(scenario, design, runs, metrics, design_seconds, run_seconds)
+
+
+__all__ = ["CONTROL", "METRIC_KEYS", "CosimResult", "cosim", "metrics_of", "single_period_design",
+           "single_period_spec"]

@@ -1,0 +1,220 @@
+"""One co-simulated run: the CPU, its background tasks, the feedback scheduler and the control loop.
+
+The control task (task order 0) at its release ``r_k``:
+
+1. the plant is sampled, ``y_k``, and the controller input is ``v_k = [r(r_k); y_k]``;
+2. the controller is told ``h_k = r_k − r_(k−1)``, the release-to-release period the task actually
+   got (the commanded period for the first job; an on-time period is passed as the commanded
+   number itself, not as a difference of rounded times), by ``set_period(h_k)``, and computes
+   ``u_k`` by ``step`` (output, then update). Out-of-range ``h_k`` shows up in the returned flags;
+3. a job of its execution time runs on the core; ``u_k`` is applied at the job's completion (or at
+   ``r_k`` with ``latency = "zero"``);
+4. the next release is ``r_k + h`` with ``h`` the period commanded at ``r_k``, or the completion of
+   job k if that is later (a late job delays the next sample: no two control jobs at once).
+
+The feedback scheduler (order 1) is released every ``T_fs``; at its completion it measures the
+utilisation ``U_other`` of every task but the control task over the last ``T_fs`` and commands
+``h = C_ctrl / (U_ref − U_other)`` (``C_ctrl`` the control task's WCET), clamped to [h_min, h_max]
+(h_max when ``U_ref <= U_other``), then rounded up to the next allowed period if a quantisation
+list is given. The background tasks are orders 2, 3, ...; every task draws its execution times from
+its own seeded stream, so every controller sees the same load trace.
+"""
+
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import simpy
+
+from .cosim_kernel import Cpu, ExecutionTime, JobRecord, PeriodicTask, Schedule, periodic, task_rng
+from .cosim_plant import PlantClock
+
+CONTROL = "control"
+SCHEDULER = "scheduler"
+
+
+@dataclass(frozen=True)
+class ControlJob:
+    """One job of the control task: times (s), the period passed to the controller, v, u and flags."""
+
+    index: int
+    release: float
+    start: float
+    finish: float
+    deadline: float
+    h: float
+    reference: tuple[float, ...]
+    y: tuple[float, ...]
+    u: tuple[float, ...]
+    flags: int
+
+    @property
+    def latency(self) -> float:
+        """Sampling-to-actuation delay (s)."""
+        return self.finish - self.release
+
+
+@dataclass(frozen=True)
+class SchedulerSample:
+    """What the feedback scheduler measured at time ``t`` (s) and the period it commanded."""
+
+    t: float
+    u_other: float
+    u_total: float
+    period: float
+
+
+@dataclass(frozen=True, eq=False)
+class LoopRun:
+    """Everything one controller's run produced."""
+
+    name: str
+    jobs: tuple[ControlJob, ...]
+    schedule: Schedule
+    scheduler: tuple[SchedulerSample, ...]
+    grid_t: np.ndarray
+    grid_tracked: np.ndarray
+    grid_error: np.ndarray
+    iu2: float
+    lost_at: float | None
+    duration: float
+
+
+@dataclass(frozen=True)
+class PeriodPolicy:
+    """How the feedback scheduler turns a measurement into a period.
+
+    ``fixed`` set: always that period. Otherwise ``C_ctrl/(u_ref − u_other)`` clamped to
+    [h_min, h_max], then rounded up to ``quantise`` if given.
+    """
+
+    wcet: float
+    u_ref: float
+    h_min: float
+    h_max: float
+    quantise: tuple[float, ...] = ()
+    fixed: float | None = None
+
+    def initial(self) -> float:
+        """The period before the first measurement: the fixed one, else h_min (rounded up if quantised)."""
+        return self.fixed if self.fixed is not None else self._round(self.h_min)
+
+    def _round(self, h: float) -> float:
+        if not self.quantise:
+            return h
+        return next((q for q in self.quantise if q >= h), self.quantise[-1])
+
+    def period(self, u_other: float) -> float:
+        """The commanded period (s) for a measured utilisation of the other tasks."""
+        if self.fixed is not None:
+            return self.fixed
+        room = self.u_ref - u_other
+        h = self.h_max if room <= 0.0 else min(self.h_max, max(self.h_min, self.wcet / room))
+        return self._round(h)
+
+
+@dataclass(frozen=True)
+class LoopSetup:
+    """The parts of a run that do not depend on the controller."""
+
+    policy: str
+    duration: float
+    seed: int
+    control_execution: ExecutionTime
+    control_priority: int | None
+    zero_latency: bool
+    scheduler_period: float
+    scheduler_wcet: float
+    scheduler_priority: int | None
+    tasks: tuple[PeriodicTask, ...]
+
+
+def _control_task(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, controller, clock: PlantClock,
+                  reference: Callable[[float], np.ndarray], command: list, jobs: list) -> Iterator:
+    rng = task_rng(setup.seed, 0)
+    release, interval, index = 0.0, None, 0
+    while release < setup.duration and clock.lost_at is None:
+        if release > env.now:
+            yield env.timeout(release - env.now)
+        clock.advance_to(release)
+        if clock.lost_at is not None:
+            break
+        y = clock.measure()
+        r = np.atleast_1d(np.asarray(reference(release), dtype=float))
+        h_commanded = command[0]
+        h = h_commanded if interval is None else interval
+        u = np.atleast_1d(controller.step(np.concatenate([r, y]), h))
+        flags = int(controller.flags)
+        if setup.zero_latency:
+            clock.actuate(u)
+        deadline = release + h_commanded
+        demand = setup.control_execution.sample(rng)
+        record: JobRecord = yield cpu.execute(CONTROL, index, release, deadline, demand,
+                                              setup.control_priority, 0)
+        if not setup.zero_latency:
+            clock.advance_to(record.finish)
+            clock.actuate(u)
+        jobs.append(ControlJob(index, release, record.start, record.finish, deadline, float(h),
+                               tuple(map(float, r)), tuple(map(float, y)), tuple(map(float, u)), flags))
+        # The next release: on time, or when this job completes if it is late. The interval is kept
+        # as a number (not a difference of times) so an on-time period is passed exactly.
+        interval = h_commanded if record.finish <= deadline else record.finish - release
+        release, index = release + interval, index + 1
+
+
+def _feedback_scheduler(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, rule: PeriodPolicy,
+                        command: list, samples: list, others: Sequence[str]) -> Iterator:
+    period = setup.scheduler_period
+    last_other, last_total, index = 0.0, 0.0, 0
+    while (index + 1) * period < setup.duration:
+        release = (index + 1) * period
+        yield env.timeout(release - env.now)
+        if setup.scheduler_wcet > 0.0:
+            yield cpu.execute(SCHEDULER, index, release, release + period, setup.scheduler_wcet,
+                              setup.scheduler_priority, 1)
+        busy_other, busy_total = cpu.busy_time(others), cpu.busy_time()
+        u_other = (busy_other - last_other) / period
+        u_total = (busy_total - last_total) / period
+        last_other, last_total = busy_other, busy_total
+        command[0] = rule.period(u_other)
+        samples.append(SchedulerSample(env.now, u_other, u_total, command[0]))
+        index += 1
+
+
+def run_loop(name: str, setup: LoopSetup, rule: PeriodPolicy, controller, clock: PlantClock,
+             reference: Callable[[float], np.ndarray]) -> LoopRun:
+    """Co-simulate one controller over ``setup.duration`` seconds.
+
+    Parameters
+    ----------
+    name : str
+        The controller's name in the results.
+    setup : LoopSetup
+        CPU, tasks and timing.
+    rule : PeriodPolicy
+        The feedback scheduler's period rule.
+    controller : object
+        ``reset()``, ``step(v, h) -> u`` and ``flags`` (a :class:`lpvgen.codegen.build.CController`).
+    clock : PlantClock
+        The plant at time 0.
+    reference : callable
+        ``r(t)``.
+
+    Returns
+    -------
+    LoopRun
+    """
+    env = simpy.Environment()
+    cpu = Cpu(env, setup.policy)
+    controller.reset()
+    command, jobs, samples = [rule.initial()], [], []
+    env.process(_control_task(env, cpu, setup, controller, clock, reference, command, jobs))
+    others = [SCHEDULER] + [t.name for t in setup.tasks]
+    env.process(_feedback_scheduler(env, cpu, setup, rule, command, samples, others))
+    for order, task in enumerate(setup.tasks, start=2):
+        env.process(periodic(env, cpu, task, order, task_rng(setup.seed, order), setup.duration))
+    env.run(until=setup.duration)
+    clock.advance_to(setup.duration)
+    return LoopRun(name, tuple(jobs), Schedule(tuple(cpu.jobs), cpu.segments_so_far()), tuple(samples),
+                   np.array(clock.grid_t), np.array(clock.grid_tracked), np.array(clock.grid_error),
+                   clock.iu2, clock.lost_at, setup.duration)

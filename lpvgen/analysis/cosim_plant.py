@@ -1,0 +1,163 @@
+"""The plant between the events of a co-simulation, and the error on a fixed evaluation grid.
+
+:class:`PlantClock` holds the plant state, the held input and the time; :meth:`PlantClock.advance_to`
+integrates up to an event (a sample or an actuation), recording the tracked error on a fixed grid
+``k·step`` on the way. Matrix plants step by the exact ZOH (:func:`lpvgen.sampling.zoh`); the
+``t_pendulum`` model by ``solve_ivp`` (DOP853, rtol 1e-9, atol 1e-12), one call per interval
+between events, so the integrator never crosses a jump of the input.
+"""
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ..models import t_pendulum
+from ..sampling import zoh
+
+
+@dataclass(frozen=True, eq=False)
+class ZohPlant:
+    """``ẋ = A x + B u``, ``y = C x + D u``, advanced exactly with the input held."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+
+    @property
+    def nx(self) -> int:
+        """Number of states."""
+        return self.A.shape[0]
+
+    def measure(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """y = C x + D u."""
+        return self.C @ x + self.D @ u
+
+    def advance(self, x: np.ndarray, u: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """The states at ``times`` (offsets > 0 from now, increasing, s) with ``u`` held."""
+        states, previous = [], 0.0
+        for t in times:
+            A_d, B_d = zoh(self.A, self.B, float(t - previous))
+            x = A_d @ x + B_d @ u
+            states.append(x)
+            previous = t
+        return np.array(states)
+
+    def lost(self, x: np.ndarray) -> bool:
+        """A linear plant is lost only by leaving the state limit."""
+        return False
+
+
+@dataclass(frozen=True, eq=False)
+class PendulumPlant:
+    """The nonlinear T pendulum (eq. 41 corrected), integrated by ``solve_ivp``."""
+
+    params: t_pendulum.TPendulumParameters
+
+    @property
+    def nx(self) -> int:
+        """Number of states."""
+        return 4
+
+    def measure(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """y = [z, θ]."""
+        return t_pendulum.outputs(x)
+
+    def advance(self, x: np.ndarray, u: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """The states at ``times`` (offsets > 0 from now, increasing, s) with ``u`` held."""
+        def rhs(_t: float, state: np.ndarray) -> np.ndarray:
+            return t_pendulum.dynamics(state, u, self.params)
+
+        solution = solve_ivp(rhs, (0.0, float(times[-1])), x, method="DOP853", rtol=1e-9, atol=1e-12,
+                             t_eval=times)
+        if not solution.success:
+            raise RuntimeError(f"solve_ivp failed over {times[-1]!r} s: {solution.message}")
+        return solution.y.T
+
+    def lost(self, x: np.ndarray) -> bool:
+        """The pendulum has fallen: |θ| >= π/2."""
+        return abs(float(x[t_pendulum.THETA_STATE_INDEX])) >= 0.5 * math.pi
+
+
+@dataclass(eq=False)
+class PlantClock:
+    """The plant of one run: state, held input and time, plus the tracked error on a fixed grid.
+
+    Attributes
+    ----------
+    plant : ZohPlant or PendulumPlant
+        The plant model.
+    tracked : ndarray, shape (k, nx)
+        Rows that select the tracked signals from the state.
+    reference : callable
+        ``r(t) -> array (k,)``.
+    step : float
+        Spacing of the evaluation grid (s).
+    state_limit : float
+        The plant is lost when ``max|x|`` exceeds this or the state is not finite.
+    """
+
+    plant: ZohPlant | PendulumPlant
+    tracked: np.ndarray
+    reference: Callable[[float], np.ndarray]
+    step: float
+    state_limit: float
+    nu: int
+    t: float = 0.0
+    x: np.ndarray = None
+    u: np.ndarray = None
+    lost_at: float | None = None
+    grid_t: list = field(default_factory=list)
+    grid_error: list = field(default_factory=list)
+    grid_tracked: list = field(default_factory=list)
+    iu2: float = 0.0
+    _next_grid: int = 0
+
+    def __post_init__(self) -> None:
+        self.x = np.zeros(self.plant.nx) if self.x is None else np.asarray(self.x, dtype=float)
+        self.u = np.zeros(self.nu) if self.u is None else self.u
+        self._record(0.0, self.x)
+        self._next_grid = 1
+
+    def _record(self, t: float, x: np.ndarray) -> None:
+        value = self.tracked @ x
+        self.grid_t.append(t)
+        self.grid_tracked.append(value)
+        self.grid_error.append(np.asarray(self.reference(t), dtype=float) - value)
+
+    def _check(self, t: float, x: np.ndarray) -> bool:
+        if not (np.all(np.isfinite(x)) and np.max(np.abs(x)) <= self.state_limit) or self.plant.lost(x):
+            self.lost_at = t
+            return False
+        return True
+
+    def advance_to(self, t_end: float) -> None:
+        """Integrate with the held input up to ``t_end`` (s); nothing once the plant is lost."""
+        if self.lost_at is not None or t_end <= self.t:
+            return
+        grid = []
+        while self._next_grid * self.step < t_end:
+            grid.append(self._next_grid * self.step)
+            self._next_grid += 1
+        times = np.array(grid + [t_end]) - self.t
+        states = self.plant.advance(self.x, self.u, times)
+        for g, state in zip(grid, states[:-1], strict=False):
+            self._record(g, state)
+            if not self._check(g, state):
+                self.iu2 += float(self.u @ self.u) * (g - self.t)
+                self.t, self.x = g, state
+                return
+        self.iu2 += float(self.u @ self.u) * (t_end - self.t)
+        self.t, self.x = t_end, states[-1]
+        self._check(t_end, self.x)
+
+    def measure(self) -> np.ndarray:
+        """The measured outputs now."""
+        return np.atleast_1d(self.plant.measure(self.x, self.u))
+
+    def actuate(self, u: np.ndarray) -> None:
+        """Hold ``u`` from now on."""
+        self.u = np.asarray(u, dtype=float).reshape(self.nu)

@@ -29,7 +29,7 @@ def command(name: str, help_text: str, add_arguments: Callable[[argparse.Argumen
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``lpvgen`` with every registered subcommand."""
-    from . import commands, commands_analysis  # noqa: F401  (register the subcommands)
+    from . import commands, commands_analysis, commands_cosim  # noqa: F401  (register the subcommands)
 
     parser = argparse.ArgumentParser(
         prog="lpvgen",

@@ -221,8 +221,9 @@ class Cpu:
                 self._ran(task, index, began)
                 start = began if start is None else start
                 remaining = 0.0
-        record = JobRecord(task, index, release, deadline, self.env.now if start is None else start,
-                           self.env.now, demand, preemptions)
+        finish = float(self.env.now)
+        record = JobRecord(task, index, release, deadline, finish if start is None else float(start), finish,
+                           demand, preemptions)
         self.jobs.append(record)
         return record
 

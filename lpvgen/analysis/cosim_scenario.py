@@ -217,11 +217,18 @@ def parse_scenario(text: str, origin: str = "<scenario>", folder: str | Path = "
     Scenario
     """
     try:
+        return _parse(text, origin, Path(folder))
+    except SpecError as error:  # the shared table reader points at the spec's reference
+        message = str(error).replace("docs/spec.md", "docs/cosim.md")
+        raise SpecError(message.replace("to the spec", "to the scenario")) from None
+
+
+def _parse(text: str, origin: str, folder: Path) -> Scenario:
+    try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise SpecError(f"{origin}: not valid TOML ({error}); fix the syntax") from None
     top = _Table(data, "")
-    folder = Path(folder)
     design, spec = _file(top, "design", folder), _file(top, "spec", folder)
     if (design is None) == (spec is None):
         raise SpecError("design: give exactly one of design = \"design.json\" or spec = \"design.toml\"")

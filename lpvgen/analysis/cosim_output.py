@@ -1,0 +1,227 @@
+"""The output folder of ``lpvgen cosim``: metrics.json, trace.csv, schedule.png, response.png, summary.md.
+
+The folder is written into a temporary sibling and renamed into place, so a failed run leaves
+nothing half-written; an existing folder is replaced only if it holds nothing but these files.
+``metrics.json`` holds no wall times, so the same scenario and seed give the same bytes.
+"""
+
+import csv
+import io
+import json
+import logging
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SpecError
+from ..report import _new_figure, _replace_folder, _umask
+from ..signals import Signals
+from .cosim import CosimResult
+from .cosim_loop import CONTROL, SCHEDULER, LoopRun
+
+log = logging.getLogger(__name__)
+
+COSIM_FILES = ("metrics.json", "trace.csv", "schedule.png", "response.png", "summary.md")
+#: Width of the default Gantt window (s).
+GANTT_WIDTH = 0.05
+
+
+def check_output_folder(outdir: Path) -> None:
+    """Raise SpecError unless ``outdir`` can become a cosim folder (new, empty, or an old cosim folder)."""
+    parent = outdir.parent if str(outdir.parent) else Path(".")
+    if not parent.is_dir():
+        raise SpecError(f"-o {outdir}: the parent folder {parent} does not exist; create it or choose "
+                        "another -o")
+    if outdir.exists():
+        if not outdir.is_dir():
+            raise SpecError(f"-o {outdir}: exists and is not a folder; choose another -o")
+        foreign = sorted(p.name for p in outdir.iterdir() if p.name not in COSIM_FILES)
+        if foreign:
+            listed = ", ".join(foreign[:3])
+            raise SpecError(f"-o {outdir}: holds files that are not cosim outputs ({listed}); choose a new "
+                            "or empty folder")
+
+
+def signals_of(result: CosimResult) -> Signals:
+    """The design's named signals (defaults if the spec carries none)."""
+    spec = result.design.spec
+    if spec.signals is not None:
+        return spec.signals
+    return Signals.defaults(spec.plant.B.shape[1], spec.plant.C.shape[0], spec.problem.tracked.shape[0])
+
+
+def metrics_json(result: CosimResult) -> str:
+    """metrics.json: deterministic text (insertion order, shortest round-trip floats)."""
+    return json.dumps(result.metrics, indent=1) + "\n"
+
+
+def trace_csv(result: CosimResult) -> str:
+    """One row per control job of every controller."""
+    signals = signals_of(result)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["controller", "job", "release_s", "start_s", "finish_s", "h_s", "latency_s"]
+                    + [f"r_{s.name}" for s in signals.tracked] + [s.name for s in signals.outputs]
+                    + [s.name for s in signals.inputs] + ["flags"])
+    for name, run in result.runs.items():
+        for job in run.jobs:
+            times = (job.release, job.start, job.finish, job.h, job.latency)
+            values = (*times, *job.reference, *job.y, *job.u)
+            writer.writerow([name, job.index, *map(repr, values), job.flags])
+    return buffer.getvalue()
+
+
+def gantt_window(result: CosimResult) -> tuple[float, float]:
+    """The scenario's window, else ``GANTT_WIDTH`` from the first load step (or from 0)."""
+    scenario = result.scenario
+    if scenario.gantt is not None:
+        return scenario.gantt
+    steps = [step.t for task in scenario.tasks for step in task.load if step.t < scenario.duration]
+    start = min(steps) if steps else 0.0
+    return start, min(scenario.duration, start + GANTT_WIDTH)
+
+
+def schedule_figure(result: CosimResult):
+    """Gantt chart of a window of the first controller's run; utilisation and period over the whole run."""
+    run = next(iter(result.runs.values()))
+    t0, t1 = gantt_window(result)
+    tasks = [CONTROL, SCHEDULER] + [t.name for t in result.scenario.tasks]
+    figure = _new_figure(10.0, 7.5)
+    gantt, load, period = figure.subplots(3, 1, height_ratios=[2.2, 1.0, 1.0])
+    colours = [f"C{i}" for i in range(len(tasks))]
+    for row, task in enumerate(tasks):
+        bars = [(s.start, s.end - s.start) for s in run.schedule.segments
+                if s.task == task and s.end > t0 and s.start < t1]
+        gantt.broken_barh(bars, (row - 0.35, 0.7), facecolors=colours[row], edgecolor="black", linewidth=0.3)
+        jobs = [j for j in run.schedule.jobs if j.task == task and t0 <= j.release <= t1]
+        gantt.plot([j.release for j in jobs], [row + 0.42] * len(jobs), "|", color="black", markersize=5)
+        late = [j.deadline for j in jobs if j.missed and t0 <= j.deadline <= t1]
+        gantt.plot(late, [row] * len(late), "x", color="red", markersize=7,
+                   label="deadline miss" if row == 0 else None)
+    gantt.set_yticks(range(len(tasks)), tasks)
+    gantt.set_ylim(len(tasks) - 0.4, -0.6)
+    gantt.set_xlim(t0, t1)
+    gantt.set_xlabel("t (s)")
+    gantt.set_title(f"{run.name}: schedule over [{t0:g}, {t1:g}] s ({result.scenario.policy.upper()}; "
+                    "| releases, x deadline misses; preempted jobs show as split bars)")
+    for name, other in result.runs.items():
+        t = [s.t for s in other.scheduler]
+        load.step(t, [s.u_total for s in other.scheduler], where="post", label=name)
+        period.plot([j.release for j in other.jobs[1:]], [1e3 * j.h for j in other.jobs[1:]], ".",
+                    markersize=1.5, label=name)
+    load.axhline(result.scenario.scheduler.u_ref, color="black", linestyle=":", label="U_ref")
+    load.set_ylabel("CPU utilisation")
+    load.legend(fontsize="small", ncols=4)
+    h_min, h_max = result.design.polytope.h_min, result.design.polytope.h_max
+    for h in (h_min, h_max):
+        period.axhline(1e3 * h, color="black", linestyle=":")
+    period.set_ylabel("control period h_k (ms)")
+    period.set_xlabel("t (s)")
+    period.legend(fontsize="small", ncols=4, markerscale=6)
+    for axes in (load, period):
+        axes.set_xlim(0.0, result.scenario.duration)
+    return figure
+
+
+def response_figure(result: CosimResult):
+    """Tracked signals with their reference, and the plant inputs, for each controller."""
+    signals = signals_of(result)
+    k, m = len(signals.tracked), len(signals.inputs)
+    figure = _new_figure(10.0, 2.4 * (k + m))
+    axes = np.atleast_1d(figure.subplots(k + m, 1, sharex=True))
+    for name, run in result.runs.items():
+        for i in range(k):
+            axes[i].plot(run.grid_t, run.grid_tracked[:, i], linewidth=0.9, label=name)
+        times = [j.finish for j in run.jobs]
+        for j in range(m):
+            axes[k + j].step(times, [job.u[j] for job in run.jobs], where="post", linewidth=0.7, label=name)
+    first = next(iter(result.runs.values()))
+    reference = first.grid_tracked + first.grid_error
+    for i, signal in enumerate(signals.tracked):
+        axes[i].plot(first.grid_t, reference[:, i], color="black", linestyle="--", linewidth=0.8,
+                     label="reference")
+        axes[i].set_ylabel(signal.label())
+        axes[i].legend(fontsize="small", ncols=5)
+    for j, signal in enumerate(signals.inputs):
+        axes[k + j].set_ylabel(signal.label())
+        axes[k + j].legend(fontsize="small", ncols=4)
+    axes[-1].set_xlabel("t (s)")
+    axes[-1].set_xlim(0.0, result.scenario.duration)
+    figure.suptitle(f"{result.design.name}: {result.scenario.duration:g} s under CPU load "
+                    f"(seed {result.scenario.seed}); u acts at each job's completion")
+    return figure
+
+
+def _cell(value) -> str:
+    if value is None:
+        return "n/a"
+    if isinstance(value, bool):
+        return "yes" if value else "NO"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def _comparison(name: str, run: dict, base: str, reference: dict) -> str:
+    ratio = run["ise"] / reference["ise"] if reference["ise"] else float("nan")
+    state = "kept the plant" if run["bounded"] else "LOST the plant"
+    return (f"- `{name}` vs `{base}`: ISE {run['ise']:.4g} vs {reference['ise']:.4g} (ratio {ratio:.3g}), "
+            f"∫u² {run['iu2']:.4g} vs {reference['iu2']:.4g}, CPU {run['utilisation']:.3g} vs "
+            f"{reference['utilisation']:.3g}, mean period {_cell(run['mean_period'])} vs "
+            f"{_cell(reference['mean_period'])} s; `{name}` {state}.")
+
+
+def summary_markdown(result: CosimResult, wall_seconds: float | None = None) -> str:
+    """The metrics table and one sentence per comparison with ``lpv``."""
+    controllers = result.metrics["controllers"]
+    keys = list(next(iter(controllers.values())))
+    scenario = result.scenario
+    lines = [f"# cosim: {result.design.name}", "",
+             f"{scenario.duration:g} s, seed {scenario.seed}, {scenario.policy.upper()}, latency "
+             f"{scenario.control.latency}; the same load trace for every controller.", "",
+             "| metric | " + " | ".join(controllers) + " |", "|---|" + "---|" * len(controllers)]
+    for key in keys:
+        lines.append(f"| {key} | " + " | ".join(_cell(c[key]) for c in controllers.values()) + " |")
+    lines.append("")
+    if "lpv" in controllers:
+        for name, run in controllers.items():
+            if name != "lpv":
+                lines.append(_comparison(name, run, "lpv", controllers["lpv"]))
+    for name, run in result.runs.items():
+        late = sum(1 for j in run.schedule.jobs if j.task != CONTROL and j.missed)
+        lines.append(f"- `{name}` run: {late} background/scheduler deadline misses.")
+    if wall_seconds is not None:
+        simulated = result.scenario.duration * len(result.runs)
+        designs = ", ".join(f"{k} {v:.3g} s" for k, v in result.design_seconds.items())
+        lines += ["", f"Wall time of the runs: {wall_seconds:.3g} s for {simulated:g} simulated s "
+                  f"({wall_seconds / simulated:.3g} s per simulated second)"
+                  + (f"; single-period designs: {designs}." if designs else ".")]
+    return "\n".join(lines) + "\n"
+
+
+def write_outputs(result: CosimResult, outdir: str | os.PathLike, dpi: int = 100) -> Path:
+    """Write the cosim folder atomically; returns its path."""
+    outdir = Path(outdir)
+    check_output_folder(outdir)
+    parent = outdir.parent if str(outdir.parent) else Path(".")
+    temporary = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.", dir=parent))
+    temporary.chmod(0o777 & ~_umask())
+    try:
+        (temporary / "metrics.json").write_text(metrics_json(result), encoding="utf-8")
+        (temporary / "trace.csv").write_text(trace_csv(result), encoding="utf-8")
+        schedule_figure(result).savefig(temporary / "schedule.png", format="png", dpi=dpi)
+        response_figure(result).savefig(temporary / "response.png", format="png", dpi=dpi)
+        wall = sum(result.run_seconds.values())
+        (temporary / "summary.md").write_text(summary_markdown(result, wall), encoding="utf-8")
+        _replace_folder(temporary, outdir)
+    except BaseException:
+        shutil.rmtree(temporary, ignore_errors=True)
+        raise
+    log.info("wrote %s", outdir)
+    return outdir
+
+
+__all__ = ["COSIM_FILES", "LoopRun", "check_output_folder", "write_outputs"]

@@ -1,0 +1,262 @@
+"""`lpvgen cosim`: the generated C in the scheduled loop, against independent computations."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import cached_design, pendulum_spec_text
+
+from lpvgen.analysis.cosim import cosim, single_period_spec
+from lpvgen.analysis.cosim_output import COSIM_FILES, metrics_json, write_outputs
+from lpvgen.analysis.cosim_scenario import parse_scenario
+from lpvgen.augment import build_augmented_plant
+from lpvgen.cli import main
+from lpvgen.controller import FLAG_H_ABOVE_RANGE
+from lpvgen.errors import SpecError
+from lpvgen.simulate import ConstantPeriod, LinearPlant, SquareReference, simulate
+
+ROOT = Path(__file__).resolve().parent.parent
+
+LOADED = """duration = {duration}
+seed = {seed}
+plant = "linear"
+controllers = {controllers}
+[cpu]
+policy = "{policy}"
+[control]
+wcet = 0.0004
+exec = "uniform"
+[scheduler]
+period = 0.05
+u_ref = 0.8
+wcet = 0.0001
+[[task]]
+name = "vision"
+period = 0.01
+wcet = 0.006
+exec = "lognormal"
+[[task.load]]
+t = 0.3
+scale = 1.8
+[reference]
+amplitude = 0.05
+period = 0.4
+"""
+
+
+def scenario(duration=0.8, seed=1, controllers=("lpv",), policy="fp", text=LOADED):
+    body = text.format(duration=duration, seed=seed, controllers=json.dumps(list(controllers)), policy=policy)
+    return parse_scenario('design = "unused.json"\n' + body)
+
+
+@pytest.fixture(scope="module")
+def design():
+    return cached_design(pendulum_spec_text())
+
+
+@pytest.fixture(scope="module")
+def loaded_run(design):
+    return cosim(scenario(), design)
+
+
+def test_control_u_equals_the_python_reference_replayed_on_the_recorded_trace(design, loaded_run):
+    jobs = loaded_run.runs["lpv"].jobs
+    periods = {job.h for job in jobs}
+    assert len(periods) > 5 and min(periods) == design.polytope.h_min  # the load moved h
+    assert max(periods) > 2.0 * design.polytope.h_min
+    reference = design.controller
+    reference.reset()
+    u_python = np.array([reference.step(np.array(job.reference + job.y), job.h) for job in jobs])
+    u_c = np.array([job.u for job in jobs])
+    assert np.max(np.abs(u_c)) > 1e-3
+    assert np.max(np.abs(u_c - u_python)) <= 1e-12 * np.max(np.abs(u_python))
+
+
+def test_latency_comes_from_the_schedule_and_u_acts_at_completion(loaded_run):
+    jobs = loaded_run.runs["lpv"].jobs
+    latencies = np.array([job.latency for job in jobs])
+    assert np.all(latencies >= 0.0002 - 1e-15) and np.all(latencies <= jobs[0].deadline)
+    # Under RM the control task (shortest period) runs first: latency = its own execution time.
+    demands = {j.index: j.demand for j in loaded_run.runs["lpv"].schedule.jobs if j.task == "control"}
+    assert np.allclose(latencies, [demands[job.index] for job in jobs], rtol=0, atol=1e-15)
+
+
+def test_the_feedback_scheduler_follows_its_rule(design, loaded_run):
+    h_min, h_max = design.polytope.h_min, design.polytope.h_max
+    samples = loaded_run.runs["lpv"].scheduler
+    assert samples
+    for s in samples:
+        room = 0.8 - s.u_other
+        expected = h_max if room <= 0 else min(h_max, max(h_min, 0.0004 / room))
+        assert s.period == expected
+    before = [s.u_other for s in samples if s.t <= 0.3]
+    after = [s.u_other for s in samples if s.t > 0.35]
+    assert np.mean(after) > 1.5 * np.mean(before)  # the load step is measured
+
+
+def test_same_seed_same_metrics_json_byte_for_byte(design, loaded_run):
+    again = cosim(scenario(), design)
+    assert metrics_json(again) == metrics_json(loaded_run)
+    other = cosim(scenario(seed=2), design)
+    assert metrics_json(other) != metrics_json(loaded_run)
+
+
+def test_metrics_match_the_recorded_trace(design, loaded_run):
+    m = loaded_run.metrics["controllers"]["lpv"]
+    run = loaded_run.runs["lpv"]
+    assert m["jobs"] == len(run.jobs) and m["controller_code"] == "c" and m["bounded"] is True
+    h = [job.h for job in run.jobs[1:]]
+    assert m["mean_period"] == pytest.approx(np.mean(h), rel=1e-12)
+    assert m["min_period"] == min(h) and m["max_period"] == max(h)
+    assert m["c_flags"] == sum(1 for job in run.jobs if job.flags)
+    busy = sum(s.end - s.start for s in run.schedule.segments)
+    assert m["utilisation"] == pytest.approx(busy / 0.8, rel=1e-12)
+    assert 0.5 < m["utilisation"] < 0.9
+
+
+def test_output_folder_holds_every_file_and_the_same_metrics(loaded_run, tmp_path):
+    out = write_outputs(loaded_run, tmp_path / "run", dpi=40)
+    assert sorted(p.name for p in out.iterdir()) == sorted(COSIM_FILES)
+    assert (out / "metrics.json").read_text() == metrics_json(loaded_run)
+    data = json.loads((out / "metrics.json").read_text())
+    assert data["format"] == 1 and list(data) == ["format", "scenario", "controllers"]
+    rows = (out / "trace.csv").read_text().splitlines()
+    assert rows[0].startswith("controller,job,release_s,start_s,finish_s,h_s,latency_s")
+    assert len(rows) == 1 + len(loaded_run.runs["lpv"].jobs)
+
+
+CONSTANT = """duration = 0.6
+plant = "linear"
+controllers = ["lpv_quantised"]
+metrics_step = 0.002
+[control]
+wcet = 0.0004
+latency = "zero"
+[scheduler]
+period = 0.05
+u_ref = 0.8
+quantise = [0.002]
+[[task]]
+name = "logger"
+period = 0.005
+wcet = 0.001
+[reference]
+amplitude = 0.05
+period = 0.2
+"""
+
+
+def test_constant_load_gives_the_closed_loop_of_lpvgen_simulate_at_a_constant_period(design):
+    result = cosim(parse_scenario('design = "unused.json"\n' + CONSTANT), design)
+    jobs = result.runs["lpv_quantised"].jobs
+    assert {job.h for job in jobs} == {0.002} and len(jobs) == 300
+    plant = design.spec.plant
+    reference = simulate(LinearPlant(plant.A, plant.B, plant.C, plant.D), design.controller, ConstantPeriod(0.002),
+                         0.6, SquareReference(0.05, 0.2))
+    assert reference.t.size == len(jobs)
+    u_c, y_c = np.array([job.u for job in jobs]), np.array([job.y for job in jobs])
+    assert np.max(np.abs(u_c - reference.u)) <= 1e-9 * np.max(np.abs(reference.u))
+    assert np.max(np.abs(y_c - reference.y)) <= 1e-9 * np.max(np.abs(reference.y))
+
+
+def test_single_period_design_keeps_the_discrete_weights_of_the_lpv_design(design):
+    spec = design.spec
+    lpv = build_augmented_plant(spec)
+    for h in (spec.sampling.h_min, spec.sampling.h_max):
+        lti = build_augmented_plant(single_period_spec(spec, h))
+        assert lti.polytope.num_vertices == 1 and lti.polytope.h_min == lti.polytope.h_max == h
+        for name in ("output_weight", "input_filter"):
+            ours, theirs = getattr(lti, name), getattr(lpv, name)
+            for block in ("A", "B", "C", "D"):
+                np.testing.assert_allclose(getattr(ours, block), getattr(theirs, block), rtol=1e-13, atol=1e-15)
+
+
+def test_three_controllers_on_the_same_trace_flag_what_their_periods_deserve(design):
+    result = cosim(scenario(duration=0.6, controllers=("lpv", "fixed_hmin", "fixed_hmax")), design)
+    h_min, h_max = design.polytope.h_min, design.polytope.h_max
+    runs, metrics = result.runs, result.metrics["controllers"]
+    # fixed_hmin's C is an LTI design with h_min = h_max: every longer period is flagged above range.
+    assert metrics["fixed_hmin"]["c_flags"] == sum(1 for j in runs["fixed_hmin"].jobs if j.h > h_min) > 50
+    assert all(j.flags == FLAG_H_ABOVE_RANGE for j in runs["fixed_hmin"].jobs if j.h > h_min)
+    assert metrics["lpv"]["c_flags"] == 0
+    assert {j.h for j in runs["fixed_hmax"].jobs} == {h_max} and metrics["fixed_hmax"]["c_flags"] == 0
+    # The same load trace: the background jobs' execution times are identical in every run.
+    demands = [[(j.index, j.demand) for j in run.schedule.jobs if j.task == "vision"] for run in runs.values()]
+    assert sorted(demands[0]) == sorted(demands[1]) == sorted(demands[2])
+    assert metrics["fixed_hmax"]["utilisation"] < metrics["lpv"]["utilisation"]
+
+
+OVERRUN = """duration = 0.1
+plant = "linear"
+controllers = ["lpv"]
+[control]
+wcet = 0.0035
+[scheduler]
+period = 0.05
+u_ref = 0.8
+"""
+
+
+def test_a_late_control_job_delays_the_next_sample_and_the_c_flags_the_long_period(design):
+    result = cosim(parse_scenario('design = "unused.json"\n' + OVERRUN), design)
+    jobs, m = result.runs["lpv"].jobs, result.metrics["controllers"]["lpv"]
+    for previous, job in zip(jobs, jobs[1:], strict=False):
+        assert job.release == pytest.approx(previous.finish, abs=1e-15)
+        assert job.h == pytest.approx(0.0035, rel=1e-12) and job.flags == FLAG_H_ABOVE_RANGE
+    assert m["deadline_misses"] == len(jobs) and m["c_flags"] == len(jobs) - 1
+
+
+def test_edf_runs_the_same_loop(design):
+    result = cosim(scenario(duration=0.3, policy="edf"), design)
+    assert result.metrics["controllers"]["lpv"]["bounded"] is True
+    assert result.metrics["scenario"]["cpu"]["policy"] == "edf"
+
+
+# ------------------------------------------------------------------ bad scenarios through the CLI
+BAD = [
+    ("cosim_unknown_key", "seed = 1\n", "seed = 1\nspeed = 2\n", "speed: unknown key"),
+    ("cosim_unknown_control_key", "exec = \"uniform\"", "exec = \"uniform\"\nwcet_ms = 1", "control.wcet_ms: unknown key"),
+    ("cosim_bad_policy", 'policy = "fp"', 'policy = "rr"', "cpu.policy = 'rr': use one of 'fp', 'edf'"),
+    ("cosim_u_ref", "u_ref = 0.8", "u_ref = 1.5", "scheduler.u_ref = 1.5: must be in (0, 1]"),
+    ("cosim_load_scale", "t = 0.3\nscale = 1.8", "t = 0.3\nscale = -1.0", "task[0].load[0].scale = -1.0: must be >= 0"),
+    ("cosim_partial_priorities", 'name = "vision"', 'name = "vision"\npriority = 2', "control.priority: missing"),
+    ("cosim_unknown_controller", '["lpv"]', '["lpv", "pid"]', "controllers = ['lpv', 'pid']"),
+    ("cosim_no_design", 'design = "unused.json"\n', "", "design: give exactly one of"),
+    ("cosim_design_missing", "", "", "no such design file"),
+]
+
+
+@pytest.mark.parametrize("name, old, new, message", BAD, ids=[b[0] for b in BAD])
+def test_bad_scenario_gives_one_named_line_exit_2_and_writes_nothing(name, old, new, message, tmp_path, capsys):
+    text = 'design = "unused.json"\n' + LOADED.format(duration=0.5, seed=1, controllers='["lpv"]', policy="fp")
+    assert old in text
+    path = tmp_path / "scenario.toml"
+    path.write_text(text.replace(old, new, 1))
+    before = sorted(p.name for p in tmp_path.iterdir())
+    code = main(["cosim", str(path), "-o", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if ": error: " in line]
+    assert code == 2 and len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith("lpvgen cosim: error: ") and message in lines[0], lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_bad_scenarios_are_in_the_error_table():
+    doc = (ROOT / "docs" / "errors.md").read_text()
+    for name, *_ in BAD:
+        assert f"`{name}`" in doc, name
+
+
+def test_example_scenario_parses_and_moves_the_load_across_the_range():
+    path = ROOT / "examples" / "t_pendulum" / "cosim.toml"
+    example = parse_scenario(path.read_text(), str(path), path.parent)
+    assert example.spec == path.parent / "design.toml" and example.duration == 30.0
+    scales = [step.scale for task in example.tasks for step in task.load]
+    assert max(scales) > 1.0 and scales[-1] == 1.0  # load rises, then falls back
+
+
+def test_scenario_rejects_quantised_periods_outside_the_design_range(design):
+    bad = parse_scenario('design = "unused.json"\n' + CONSTANT.replace("[0.002]", "[0.002, 0.004]"))
+    with pytest.raises(SpecError, match=r"scheduler.quantise: every period must lie in the design's"):
+        cosim(bad, design)

@@ -959,8 +959,8 @@ def summary_markdown(design, claims: dict, frequency_rows: list[dict] | None = N
 
 
 # --------------------------------------------------------------------------- the report folder
-def check_output_folder(outdir: Path) -> None:
-    """Raise SpecError unless ``outdir`` can become a report folder (new, empty, or an old report)."""
+def check_output_folder(outdir: Path, allowed: Sequence[str] = REPORT_FILES, what: str = "a report") -> None:
+    """Raise SpecError unless ``outdir`` can hold ``allowed`` files (new, empty, or holding only those)."""
     outdir = Path(outdir)
     parent = outdir.parent if str(outdir.parent) else Path(".")
     if not parent.is_dir():
@@ -969,10 +969,10 @@ def check_output_folder(outdir: Path) -> None:
     if outdir.exists():
         if not outdir.is_dir():
             raise SpecError(f"-o {outdir}: exists and is not a folder; choose another -o")
-        foreign = sorted(entry.name for entry in outdir.iterdir() if entry.name not in REPORT_FILES)
+        foreign = sorted(entry.name for entry in outdir.iterdir() if entry.name not in allowed)
         if foreign:
             listed = ", ".join(foreign[:3]) + (", …" if len(foreign) > 3 else "")
-            raise SpecError(f"-o {outdir}: holds files that are not part of a report ({listed}); "
+            raise SpecError(f"-o {outdir}: holds files that are not part of {what} ({listed}); "
                             "choose a new or empty folder")
 
 

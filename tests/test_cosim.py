@@ -45,9 +45,13 @@ period = 0.4
 """
 
 
+def parsed(text):
+    return parse_scenario('design = "unused.json"\n' + text)
+
+
 def scenario(duration=0.8, seed=1, controllers=("lpv",), policy="fp", text=LOADED):
     body = text.format(duration=duration, seed=seed, controllers=json.dumps(list(controllers)), policy=policy)
-    return parse_scenario('design = "unused.json"\n' + body)
+    return parsed(body)
 
 
 @pytest.fixture(scope="module")
@@ -148,7 +152,7 @@ period = 0.2
 
 
 def test_constant_load_gives_the_closed_loop_of_lpvgen_simulate_at_a_constant_period(design):
-    result = cosim(parse_scenario('design = "unused.json"\n' + CONSTANT), design)
+    result = cosim(parsed(CONSTANT), design)
     jobs = result.runs["lpv_quantised"].jobs
     assert {job.h for job in jobs} == {0.002} and len(jobs) == 300
     plant = design.spec.plant
@@ -199,7 +203,7 @@ u_ref = 0.8
 
 
 def test_a_late_control_job_delays_the_next_sample_and_the_c_flags_the_long_period(design):
-    result = cosim(parse_scenario('design = "unused.json"\n' + OVERRUN), design)
+    result = cosim(parsed(OVERRUN), design)
     jobs, m = result.runs["lpv"].jobs, result.metrics["controllers"]["lpv"]
     for previous, job in zip(jobs, jobs[1:], strict=False):
         assert job.release == pytest.approx(previous.finish, abs=1e-15)
@@ -257,6 +261,18 @@ def test_example_scenario_parses_and_moves_the_load_across_the_range():
 
 
 def test_scenario_rejects_quantised_periods_outside_the_design_range(design):
-    bad = parse_scenario('design = "unused.json"\n' + CONSTANT.replace("[0.002]", "[0.002, 0.004]"))
+    bad = parsed(CONSTANT.replace("[0.002]", "[0.002, 0.004]"))
     with pytest.raises(SpecError, match=r"scheduler.quantise: every period must lie in the design's"):
         cosim(bad, design)
+
+
+def test_cosim_refuses_an_output_folder_that_holds_other_files(tmp_path, capsys):
+    path = tmp_path / "scenario.toml"
+    path.write_text('design = "unused.json"\n' + LOADED.format(duration=0.5, seed=1, controllers='["lpv"]',
+                                                              policy="fp"))
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "notes.txt").write_text("mine")
+    code = main(["cosim", str(path), "-o", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "not part of a cosim run (notes.txt)" in err, err
+    assert [p.name for p in (tmp_path / "out").iterdir()] == ["notes.txt"]

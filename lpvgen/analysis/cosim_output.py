@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import SpecError
+from .. import report
 from ..report import _new_figure, _replace_folder, _umask
 from ..signals import Signals
 from .cosim import CosimResult
@@ -31,18 +31,7 @@ GANTT_WIDTH = 0.05
 
 def check_output_folder(outdir: Path) -> None:
     """Raise SpecError unless ``outdir`` can become a cosim folder (new, empty, or an old cosim folder)."""
-    parent = outdir.parent if str(outdir.parent) else Path(".")
-    if not parent.is_dir():
-        raise SpecError(f"-o {outdir}: the parent folder {parent} does not exist; create it or choose "
-                        "another -o")
-    if outdir.exists():
-        if not outdir.is_dir():
-            raise SpecError(f"-o {outdir}: exists and is not a folder; choose another -o")
-        foreign = sorted(p.name for p in outdir.iterdir() if p.name not in COSIM_FILES)
-        if foreign:
-            listed = ", ".join(foreign[:3])
-            raise SpecError(f"-o {outdir}: holds files that are not cosim outputs ({listed}); choose a new "
-                            "or empty folder")
+    report.check_output_folder(Path(outdir), COSIM_FILES, "a cosim run")
 
 
 def signals_of(result: CosimResult) -> Signals:

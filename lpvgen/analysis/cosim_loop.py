@@ -13,7 +13,8 @@ The control task (task order 0) at its release ``r_k``:
    job k if that is later (a late job delays the next sample: no two control jobs at once).
 
 The feedback scheduler (order 1) is released every ``T_fs``; at its completion it measures the
-utilisation ``U_other`` of every task but the control task over the last ``T_fs`` and commands
+utilisation ``U_other`` of every task but the control task since its previous completion (a window
+of about ``T_fs``: busy time over the window's length) and commands
 ``h = C_ctrl / (U_ref − U_other)`` (``C_ctrl`` the control task's WCET), clamped to [h_min, h_max]
 (h_max when ``U_ref <= U_other``), then rounded up to the next allowed period if a quantisation
 list is given. The background tasks are orders 2, 3, ...; every task draws its execution times from
@@ -165,17 +166,17 @@ def _control_task(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, controller
 def _feedback_scheduler(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, rule: PeriodPolicy,
                         command: list, samples: list, others: Sequence[str]) -> Iterator:
     period = setup.scheduler_period
-    last_other, last_total, index = 0.0, 0.0, 0
+    last_other, last_total, last_t, index = 0.0, 0.0, 0.0, 0
     while (index + 1) * period < setup.duration:
         release = (index + 1) * period
         yield env.timeout(release - env.now)
         if setup.scheduler_wcet > 0.0:
             yield cpu.execute(SCHEDULER, index, release, release + period, setup.scheduler_wcet,
                               setup.scheduler_priority, 1)
-        busy_other, busy_total = cpu.busy_time(others), cpu.busy_time()
-        u_other = (busy_other - last_other) / period
-        u_total = (busy_total - last_total) / period
-        last_other, last_total = busy_other, busy_total
+        busy_other, busy_total, window = cpu.busy_time(others), cpu.busy_time(), env.now - last_t
+        u_other = (busy_other - last_other) / window
+        u_total = (busy_total - last_total) / window
+        last_other, last_total, last_t = busy_other, busy_total, env.now
         command[0] = rule.period(u_other)
         samples.append(SchedulerSample(env.now, u_other, u_total, command[0]))
         index += 1

@@ -96,7 +96,7 @@ def schedule_figure(result: CosimResult):
     gantt.set_xlabel("t (s)")
     gantt.set_title(f"{run.name}: schedule over [{t0:g}, {t1:g}] s ({result.scenario.policy.upper()}; "
                     "| releases, x deadline misses; preempted jobs show as split bars)")
-    for name, other in result.runs.items():
+    for name, other in reversed(result.runs.items()):  # the first controller drawn last, on top
         t = [s.t for s in other.scheduler]
         load.step(t, [s.u_total for s in other.scheduler], where="post", label=name)
         period.plot([j.release for j in other.jobs[1:]], [1e3 * j.h for j in other.jobs[1:]], ".",
@@ -121,7 +121,7 @@ def response_figure(result: CosimResult):
     k, m = len(signals.tracked), len(signals.inputs)
     figure = _new_figure(10.0, 2.4 * (k + m))
     axes = np.atleast_1d(figure.subplots(k + m, 1, sharex=True))
-    for name, run in result.runs.items():
+    for name, run in reversed(result.runs.items()):  # the first controller drawn last, on top
         for i in range(k):
             axes[i].plot(run.grid_t, run.grid_tracked[:, i], linewidth=0.9, label=name)
         times = [j.finish for j in run.jobs]

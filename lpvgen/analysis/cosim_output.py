@@ -73,6 +73,11 @@ def gantt_window(result: CosimResult) -> tuple[float, float]:
     return start, min(scenario.duration, start + GANTT_WIDTH)
 
 
+def _colour(result: CosimResult, name: str) -> str:
+    """One colour per controller, by its place in the scenario (tab10 from C4: C0-C3 are the tasks)."""
+    return f"C{4 + list(result.runs).index(name)}"
+
+
 def schedule_figure(result: CosimResult):
     """Gantt chart of a window of the first controller's run; utilisation and period over the whole run."""
     run = next(iter(result.runs.values()))
@@ -98,9 +103,10 @@ def schedule_figure(result: CosimResult):
                     "| releases, x deadline misses; preempted jobs show as split bars)")
     for name, other in reversed(result.runs.items()):  # the first controller drawn last, on top
         t = [s.t for s in other.scheduler]
-        load.step(t, [s.u_total for s in other.scheduler], where="post", label=name)
+        colour = _colour(result, name)
+        load.step(t, [s.u_total for s in other.scheduler], where="post", label=name, color=colour)
         period.plot([j.release for j in other.jobs[1:]], [1e3 * j.h for j in other.jobs[1:]], ".",
-                    markersize=1.5, label=name)
+                    markersize=1.5, label=name, color=colour)
     load.axhline(result.scenario.scheduler.u_ref, color="black", linestyle=":", label="U_ref")
     load.set_ylabel("CPU utilisation")
     load.legend(fontsize="small", ncols=4)
@@ -122,11 +128,13 @@ def response_figure(result: CosimResult):
     figure = _new_figure(10.0, 2.4 * (k + m))
     axes = np.atleast_1d(figure.subplots(k + m, 1, sharex=True))
     for name, run in reversed(result.runs.items()):  # the first controller drawn last, on top
+        colour = _colour(result, name)
         for i in range(k):
-            axes[i].plot(run.grid_t, run.grid_tracked[:, i], linewidth=0.9, label=name)
+            axes[i].plot(run.grid_t, run.grid_tracked[:, i], linewidth=0.9, label=name, color=colour)
         times = [j.finish for j in run.jobs]
         for j in range(m):
-            axes[k + j].step(times, [job.u[j] for job in run.jobs], where="post", linewidth=0.7, label=name)
+            axes[k + j].step(times, [job.u[j] for job in run.jobs], where="post", linewidth=0.7, label=name,
+                             color=colour)
     first = next(iter(result.runs.values()))
     reference = first.grid_tracked + first.grid_error
     for i, signal in enumerate(signals.tracked):

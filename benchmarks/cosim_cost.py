@@ -32,7 +32,7 @@ def main() -> int:
         os.environ["OPENBLAS_NUM_THREADS"] = "1"
         os.execv(sys.executable, [sys.executable, *sys.argv])
 
-    from lpvgen.analysis.cosim import cosim
+    from lpvgen.analysis.cosim_run import cosim
     from lpvgen.analysis.cosim_scenario import load_scenario
     from lpvgen.design import design
     from lpvgen.spec import load_spec

@@ -21,8 +21,8 @@ def _cosim_args(parser: argparse.ArgumentParser) -> None:
          _cosim_args)
 def run_cosim(args: argparse.Namespace) -> int:
     """``lpvgen cosim SCENARIO.toml -o DIR``: metrics.json, trace.csv, two figures and summary.md."""
-    from .analysis.cosim import cosim
     from .analysis.cosim_output import check_output_folder, write_outputs
+    from .analysis.cosim_run import cosim
     from .analysis.cosim_scenario import load_scenario
 
     try:

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from conftest import cached_design, pendulum_spec_text
 
-from lpvgen.analysis.cosim import cosim, single_period_spec
 from lpvgen.analysis.cosim_output import COSIM_FILES, metrics_json, write_outputs
+from lpvgen.analysis.cosim_run import cosim, single_period_spec
 from lpvgen.analysis.cosim_scenario import parse_scenario
 from lpvgen.augment import build_augmented_plant
 from lpvgen.cli import main

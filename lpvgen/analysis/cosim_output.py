@@ -19,8 +19,8 @@ import numpy as np
 from .. import report
 from ..report import _new_figure, _replace_folder, _umask
 from ..signals import Signals
-from .cosim import CosimResult
 from .cosim_loop import CONTROL, SCHEDULER, LoopRun
+from .cosim_run import CosimResult
 
 log = logging.getLogger(__name__)
 

@@ -1,6 +1,7 @@
 """``lpvgen cosim``: the design's generated C controller in a feedback-scheduled real-time loop.
 
-:func:`cosim` runs each controller of a scenario on the same load trace and seed:
+:func:`cosim` (also ``lpvgen.analysis.cosim``) runs each controller of a scenario on the same load
+trace and seed:
 
 * ``lpv``: the design's LPV controller, scheduled with the actual period h_k;
 * ``lpv_quantised``: the same, with the feedback scheduler restricted to ``scheduler.quantise``;

@@ -276,3 +276,18 @@ def test_cosim_refuses_an_output_folder_that_holds_other_files(tmp_path, capsys)
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "not part of a cosim run (notes.txt)" in err, err
     assert [p.name for p in (tmp_path / "out").iterdir()] == ["notes.txt"]
+
+
+def test_the_compile_step_without_cffi_is_one_error_line(design, tmp_path, monkeypatch):
+    import sys
+
+    from lpvgen.codegen.build import build
+    from lpvgen.emit import emit
+    from lpvgen.errors import LpvgenError
+
+    folder = emit(design, tmp_path / "c")
+    monkeypatch.setitem(sys.modules, "cffi", None)  # import cffi now raises ImportError
+    with pytest.raises(LpvgenError, match=r"^cffi is not installed: .*; pip install cffi"):
+        build(folder, extra_compile_args=("-std=c99", "-O1", "-DLPVGEN_NO_CFFI_TEST"))
+    with pytest.raises(SpecError, match="emitted in double, not single"):
+        build(folder, precision="single")

@@ -80,7 +80,7 @@ def test_control_u_equals_the_python_reference_replayed_on_the_recorded_trace(de
 def test_latency_comes_from_the_schedule_and_u_acts_at_completion(loaded_run):
     jobs = loaded_run.runs["lpv"].jobs
     latencies = np.array([job.latency for job in jobs])
-    assert np.all(latencies >= 0.0002 - 1e-15) and np.all(latencies <= jobs[0].deadline)
+    assert np.all(latencies >= 0.0002 - 1e-15) and np.all(latencies <= 0.0004 + 1e-15)  # [bcet, wcet]
     # Under RM the control task (shortest period) runs first: latency = its own execution time.
     demands = {j.index: j.demand for j in loaded_run.runs["lpv"].schedule.jobs if j.task == "control"}
     assert np.allclose(latencies, [demands[job.index] for job in jobs], rtol=0, atol=1e-15)
@@ -291,3 +291,38 @@ def test_the_compile_step_without_cffi_is_one_error_line(design, tmp_path, monke
         build(folder, extra_compile_args=("-std=c99", "-O1", "-DLPVGEN_NO_CFFI_TEST"))
     with pytest.raises(SpecError, match="emitted in double, not single"):
         build(folder, precision="single")
+
+
+STARVED = """duration = 0.5
+plant = "linear"
+controllers = ["lpv"]
+[control]
+wcet = 0.0002
+[scheduler]
+period = 0.05
+u_ref = 0.8
+wcet = 0.0001
+[[task]]
+name = "hog"
+period = 0.005
+wcet = 0.003
+[[task.load]]
+t = 0.1
+scale = 1.5
+[[task.load]]
+t = 0.2
+scale = 1.0
+"""
+
+
+def test_a_starved_feedback_scheduler_keeps_being_released_and_measures_late(design):
+    # Under RM the scheduler (T_fs = 50 ms) ranks below the hog (5 ms), whose jobs need 4.5 ms from
+    # 0.1 s to 0.2 s: the scheduler's job of 0.1 s completes only after its next releases (this crashed).
+    result = cosim(parsed(STARVED), design)
+    run = result.runs["lpv"]
+    jobs = {j.index: j for j in run.schedule.jobs if j.task == "scheduler"}
+    assert jobs[1].release == 0.1 and jobs[1].finish > 0.2
+    assert jobs[2].release == pytest.approx(0.15) and jobs[2].finish > jobs[1].finish
+    assert len(run.scheduler) == len(jobs) == 9 and [s.t for s in run.scheduler] == sorted(j.finish for j in jobs.values())
+    assert result.metrics["controllers"]["lpv"]["bounded"] is True
+    assert all(not j.missed for j in run.schedule.jobs if j.task == "control")

@@ -163,22 +163,39 @@ def _control_task(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, controller
         release, index = release + interval, index + 1
 
 
+@dataclass
+class _Measurement:
+    """Busy times at the feedback scheduler's previous measurement."""
+
+    other: float = 0.0
+    total: float = 0.0
+    t: float = 0.0
+
+
+def _feedback_job(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, rule: PeriodPolicy, index: int,
+                  release: float, last: _Measurement, command: list, samples: list,
+                  others: Sequence[str]) -> Iterator:
+    if setup.scheduler_wcet > 0.0:
+        yield cpu.execute(SCHEDULER, index, release, release + setup.scheduler_period, setup.scheduler_wcet,
+                          setup.scheduler_priority, 1)
+    busy_other, busy_total, window = cpu.busy_time(others), cpu.busy_time(), env.now - last.t
+    if window <= 0.0:  # two measurements at the same instant: nothing new to measure
+        return
+    u_other = (busy_other - last.other) / window
+    u_total = (busy_total - last.total) / window
+    last.other, last.total, last.t = busy_other, busy_total, env.now
+    command[0] = rule.period(u_other)
+    samples.append(SchedulerSample(env.now, u_other, u_total, command[0]))
+
+
 def _feedback_scheduler(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, rule: PeriodPolicy,
                         command: list, samples: list, others: Sequence[str]) -> Iterator:
-    period = setup.scheduler_period
-    last_other, last_total, last_t, index = 0.0, 0.0, 0.0, 0
+    """Release a scheduler job every T_fs, whether or not the previous one has completed."""
+    period, last, index = setup.scheduler_period, _Measurement(), 0
     while (index + 1) * period < setup.duration:
         release = (index + 1) * period
         yield env.timeout(release - env.now)
-        if setup.scheduler_wcet > 0.0:
-            yield cpu.execute(SCHEDULER, index, release, release + period, setup.scheduler_wcet,
-                              setup.scheduler_priority, 1)
-        busy_other, busy_total, window = cpu.busy_time(others), cpu.busy_time(), env.now - last_t
-        u_other = (busy_other - last_other) / window
-        u_total = (busy_total - last_total) / window
-        last_other, last_total, last_t = busy_other, busy_total, env.now
-        command[0] = rule.period(u_other)
-        samples.append(SchedulerSample(env.now, u_other, u_total, command[0]))
+        env.process(_feedback_job(env, cpu, setup, rule, index, release, last, command, samples, others))
         index += 1
 
 

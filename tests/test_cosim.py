@@ -14,6 +14,7 @@ from lpvgen.augment import build_augmented_plant
 from lpvgen.cli import main
 from lpvgen.controller import FLAG_H_ABOVE_RANGE
 from lpvgen.errors import SpecError
+from lpvgen.outputs import MANIFEST_NAME
 from lpvgen.simulate import ConstantPeriod, LinearPlant, SquareReference, simulate
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -121,7 +122,7 @@ def test_metrics_match_the_recorded_trace(design, loaded_run):
 
 def test_output_folder_holds_every_file_and_the_same_metrics(loaded_run, tmp_path):
     out = write_outputs(loaded_run, tmp_path / "run", dpi=40)
-    assert sorted(p.name for p in out.iterdir()) == sorted(COSIM_FILES)
+    assert sorted(p.name for p in out.iterdir()) == sorted((*COSIM_FILES, MANIFEST_NAME))
     assert (out / "metrics.json").read_text() == metrics_json(loaded_run)
     data = json.loads((out / "metrics.json").read_text())
     assert data["format"] == 1 and list(data) == ["format", "scenario", "controllers"]

@@ -1,7 +1,8 @@
 """The output folder of ``lpvgen cosim``: metrics.json, trace.csv, schedule.png, response.png, summary.md.
 
-The folder is written into a temporary sibling and renamed into place, so a failed run leaves
-nothing half-written; an existing folder is replaced only if it holds nothing but these files.
+The files go through :func:`lpvgen.outputs.write_folder` (temporary files, then renames, with a
+manifest), so a failed run leaves nothing half-written; an existing folder is accepted only if it
+holds nothing but these files (checked before the run).
 ``metrics.json`` holds no wall times, so the same scenario and seed give the same bytes.
 """
 
@@ -10,14 +11,13 @@ import io
 import json
 import logging
 import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from .. import report
-from ..report import _new_figure, _replace_folder, _umask
+from ..outputs import MANIFEST_NAME, write_folder
+from ..report import _new_figure
 from ..signals import Signals
 from .cosim_loop import CONTROL, SCHEDULER, LoopRun
 from .cosim_run import CosimResult
@@ -25,13 +25,15 @@ from .cosim_run import CosimResult
 log = logging.getLogger(__name__)
 
 COSIM_FILES = ("metrics.json", "trace.csv", "schedule.png", "response.png", "summary.md")
+#: What a cosim folder may hold: its files and write_folder's manifest.
+_ALLOWED = (*COSIM_FILES, MANIFEST_NAME)
 #: Width of the default Gantt window (s).
 GANTT_WIDTH = 0.05
 
 
 def check_output_folder(outdir: Path) -> None:
     """Raise SpecError unless ``outdir`` can become a cosim folder (new, empty, or an old cosim folder)."""
-    report.check_output_folder(Path(outdir), COSIM_FILES, "a cosim run")
+    report.check_output_folder(Path(outdir), _ALLOWED, "a cosim run")
 
 
 def signals_of(result: CosimResult) -> Signals:
@@ -199,24 +201,24 @@ def summary_markdown(result: CosimResult, wall_seconds: float | None = None) -> 
     return "\n".join(lines) + "\n"
 
 
+def _png(figure, dpi: int) -> bytes:
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=dpi)
+    return buffer.getvalue()
+
+
 def write_outputs(result: CosimResult, outdir: str | os.PathLike, dpi: int = 100) -> Path:
-    """Write the cosim folder atomically; returns its path."""
+    """Write the cosim folder atomically (:func:`lpvgen.outputs.write_folder`); returns its path."""
     outdir = Path(outdir)
     check_output_folder(outdir)
-    parent = outdir.parent if str(outdir.parent) else Path(".")
-    temporary = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.", dir=parent))
-    temporary.chmod(0o777 & ~_umask())
-    try:
-        (temporary / "metrics.json").write_text(metrics_json(result), encoding="utf-8")
-        (temporary / "trace.csv").write_text(trace_csv(result), encoding="utf-8")
-        schedule_figure(result).savefig(temporary / "schedule.png", format="png", dpi=dpi)
-        response_figure(result).savefig(temporary / "response.png", format="png", dpi=dpi)
-        wall = sum(result.run_seconds.values())
-        (temporary / "summary.md").write_text(summary_markdown(result, wall), encoding="utf-8")
-        _replace_folder(temporary, outdir)
-    except BaseException:
-        shutil.rmtree(temporary, ignore_errors=True)
-        raise
+    files = {
+        "metrics.json": metrics_json(result).encode("utf-8"),
+        "trace.csv": trace_csv(result).encode("utf-8"),
+        "schedule.png": _png(schedule_figure(result), dpi),
+        "response.png": _png(response_figure(result), dpi),
+        "summary.md": summary_markdown(result, sum(result.run_seconds.values())).encode("utf-8"),
+    }
+    write_folder(files, outdir)
     log.info("wrote %s", outdir)
     return outdir
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..design_file import read_capped
 from ..errors import SpecError
 from ..spec import _Table
 from .cosim_kernel import EXECUTION_MODELS, POLICIES, ExecutionTime, LoadStep, PeriodicTask
@@ -283,13 +284,11 @@ def _parse(text: str, origin: str, folder: Path) -> Scenario:
                     state_limit, text)
 
 
+#: A scenario is a short TOML file; anything larger is not one.
+MAX_SCENARIO_BYTES = 1 << 20
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate the scenario at ``path`` (relative paths inside are against its folder)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SpecError(f"{path}: no such scenario file") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise SpecError(f"{path}: cannot read the scenario ({error})") from None
-    return parse_scenario(text, str(path), path.parent)
+    return parse_scenario(read_capped(path, MAX_SCENARIO_BYTES, "scenario"), str(path), path.parent)

@@ -10,12 +10,15 @@ from conftest import cached_design, pendulum_spec_text
 from lpvgen.analysis.cosim_output import COSIM_FILES, metrics_json, write_outputs
 from lpvgen.analysis.cosim_run import cosim, single_period_spec
 from lpvgen.analysis.cosim_scenario import parse_scenario
+from lpvgen.analysis.loop import run_loop as simulate
+from lpvgen.analysis.plants import LinearPlant
+from lpvgen.analysis.profiles import ConstantPeriod
+from lpvgen.analysis.references import SquareReference
 from lpvgen.augment import build_augmented_plant
 from lpvgen.cli import main
 from lpvgen.controller import FLAG_H_ABOVE_RANGE
 from lpvgen.errors import SpecError
 from lpvgen.outputs import MANIFEST_NAME
-from lpvgen.simulate import ConstantPeriod, LinearPlant, SquareReference, simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 

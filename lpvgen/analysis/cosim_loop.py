@@ -199,7 +199,7 @@ def _feedback_scheduler(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, rule
         index += 1
 
 
-def run_loop(name: str, setup: LoopSetup, rule: PeriodPolicy, controller, clock: PlantClock,
+def run_cosim_loop(name: str, setup: LoopSetup, rule: PeriodPolicy, controller, clock: PlantClock,
              reference: Callable[[float], np.ndarray]) -> LoopRun:
     """Co-simulate one controller over ``setup.duration`` seconds.
 

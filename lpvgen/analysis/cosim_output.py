@@ -15,12 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import report
 from ..outputs import MANIFEST_NAME, write_folder
-from ..report import _new_figure
 from ..signals import Signals
+from . import report
 from .cosim_loop import CONTROL, SCHEDULER, LoopRun
 from .cosim_run import CosimResult
+from .figures import new_figure
 
 log = logging.getLogger(__name__)
 
@@ -85,7 +85,7 @@ def schedule_figure(result: CosimResult):
     run = next(iter(result.runs.values()))
     t0, t1 = gantt_window(result)
     tasks = [CONTROL, SCHEDULER] + [t.name for t in result.scenario.tasks]
-    figure = _new_figure(10.0, 7.5)
+    figure = new_figure(10.0, 7.5)
     gantt, load, period = figure.subplots(3, 1, height_ratios=[2.2, 1.0, 1.0])
     colours = [f"C{i}" for i in range(len(tasks))]
     for row, task in enumerate(tasks):
@@ -127,7 +127,7 @@ def response_figure(result: CosimResult):
     """Tracked signals with their reference, and the plant inputs, for each controller."""
     signals = signals_of(result)
     k, m = len(signals.tracked), len(signals.inputs)
-    figure = _new_figure(10.0, 2.4 * (k + m))
+    figure = new_figure(10.0, 2.4 * (k + m))
     axes = np.atleast_1d(figure.subplots(k + m, 1, sharex=True))
     for name, run in reversed(result.runs.items()):  # the first controller drawn last, on top
         colour = _colour(result, name)

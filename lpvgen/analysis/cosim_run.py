@@ -28,9 +28,10 @@ from ..errors import SpecError
 from ..models import t_pendulum
 from ..spec import GeneralProblem, SamplingSpec, Spec, TrackingProblem
 from .cosim_kernel import rate_monotonic
-from .cosim_loop import CONTROL, LoopRun, LoopSetup, PeriodPolicy, run_loop
+from .cosim_loop import CONTROL, LoopRun, LoopSetup, PeriodPolicy, run_cosim_loop
 from .cosim_plant import PendulumPlant, PlantClock, ZohPlant
 from .cosim_scenario import Scenario, load_scenario
+from .references import SquareReference
 
 log = logging.getLogger(__name__)
 
@@ -119,8 +120,6 @@ def _plant(design: Design, kind: str | None) -> ZohPlant | PendulumPlant:
 
 
 def _reference(scenario: Scenario, channels: int):
-    from ..simulate import SquareReference
-
     if scenario.reference.kind == "none":
         return lambda t: np.zeros(channels)
     return SquareReference(scenario.reference.amplitude, scenario.reference.period, (1.0,) * channels)
@@ -227,7 +226,7 @@ def cosim(scenario: Scenario | str | Path, design: Design | None = None) -> Cosi
             clock = PlantClock(plant, tracked, reference, step, scenario.state_limit,
                                design.spec.plant.B.shape[1])
             started = time.perf_counter()
-            runs[name] = run_loop(name, setup, rules[name], controller, clock, reference)
+            runs[name] = run_cosim_loop(name, setup, rules[name], controller, clock, reference)
             run_seconds[name] = time.perf_counter() - started
             log.info("%s: %d control jobs in %.3g s of wall time", name, len(runs[name].jobs),
                      run_seconds[name])

@@ -3,18 +3,16 @@
 :class:`PlantClock` holds the plant state, the held input and the time; :meth:`PlantClock.advance_to`
 integrates up to an event (a sample or an actuation), recording the tracked error on a fixed grid
 ``k·step`` on the way. Matrix plants step by the exact ZOH (:func:`lpvgen.sampling.zoh`); the
-``t_pendulum`` model by ``solve_ivp`` (DOP853, rtol 1e-9, atol 1e-12), one call per interval
-between events, so the integrator never crosses a jump of the input.
+nonlinear model of ``plant.model`` by ``solve_ivp`` (DOP853, rtol 1e-9, atol 1e-12), one call per
+interval between events, so the integrator never crosses a jump of the input.
 """
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..models import t_pendulum
 from ..sampling import zoh
 
 
@@ -52,34 +50,41 @@ class ZohPlant:
 
 
 @dataclass(frozen=True, eq=False)
-class PendulumPlant:
-    """The nonlinear T pendulum (eq. 41 corrected), integrated by ``solve_ivp``."""
+class OdePlant:
+    """A nonlinear model ``ẋ = f(x, u)``, ``y = g(x)`` integrated by ``solve_ivp``.
 
-    params: t_pendulum.TPendulumParameters
+    ``model`` is a :class:`lpvgen.analysis.plants.NonlinearPlant` (its dynamics, outputs and
+    tolerances); ``lost(x)`` is the model's own test of a lost plant (its module's ``lost``), if any.
+    """
+
+    model: object
+    is_lost: Callable[[np.ndarray], bool] | None = None
 
     @property
     def nx(self) -> int:
         """Number of states."""
-        return 4
+        return self.model.nx
 
     def measure(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """y = [z, θ]."""
-        return t_pendulum.outputs(x)
+        """y = g(x)."""
+        return np.atleast_1d(np.asarray(self.model.outputs(x), dtype=float))
 
     def advance(self, x: np.ndarray, u: np.ndarray, times: np.ndarray) -> np.ndarray:
         """The states at ``times`` (offsets > 0 from now, increasing, s) with ``u`` held."""
-        def rhs(_t: float, state: np.ndarray) -> np.ndarray:
-            return t_pendulum.dynamics(state, u, self.params)
+        dynamics = self.model.dynamics
 
-        solution = solve_ivp(rhs, (0.0, float(times[-1])), x, method="DOP853", rtol=1e-9, atol=1e-12,
-                             t_eval=times)
+        def rhs(_t: float, state: np.ndarray) -> np.ndarray:
+            return dynamics(state, u)
+
+        solution = solve_ivp(rhs, (0.0, float(times[-1])), x, method=self.model.method, rtol=self.model.rtol,
+                             atol=self.model.atol, t_eval=times)
         if not solution.success:
             raise RuntimeError(f"solve_ivp failed over {times[-1]!r} s: {solution.message}")
         return solution.y.T
 
     def lost(self, x: np.ndarray) -> bool:
-        """The pendulum has fallen: |θ| >= π/2."""
-        return abs(float(x[t_pendulum.THETA_STATE_INDEX])) >= 0.5 * math.pi
+        """The model's own test, if it has one."""
+        return bool(self.is_lost(x)) if self.is_lost is not None else False
 
 
 @dataclass(eq=False)
@@ -88,7 +93,7 @@ class PlantClock:
 
     Attributes
     ----------
-    plant : ZohPlant or PendulumPlant
+    plant : ZohPlant or OdePlant
         The plant model.
     tracked : ndarray, shape (k, nx)
         Rows that select the tracked signals from the state.
@@ -100,7 +105,7 @@ class PlantClock:
         The plant is lost when ``max|x|`` exceeds this or the state is not finite.
     """
 
-    plant: ZohPlant | PendulumPlant
+    plant: ZohPlant | OdePlant
     tracked: np.ndarray
     reference: Callable[[float], np.ndarray]
     step: float

@@ -25,12 +25,12 @@ import numpy as np
 from ..codegen.build import CController, build
 from ..design import Design
 from ..errors import SpecError
-from ..models import t_pendulum
 from ..spec import GeneralProblem, SamplingSpec, Spec, TrackingProblem
 from .cosim_kernel import rate_monotonic
 from .cosim_loop import CONTROL, LoopRun, LoopSetup, PeriodPolicy, run_cosim_loop
-from .cosim_plant import PendulumPlant, PlantClock, ZohPlant
+from .cosim_plant import OdePlant, PlantClock, ZohPlant
 from .cosim_scenario import Scenario, load_scenario
+from .plants import _model_module, default_plant_kind, nonlinear_plant
 from .references import SquareReference
 
 log = logging.getLogger(__name__)
@@ -108,15 +108,18 @@ def single_period_design(spec: Spec, h: float) -> tuple[Design, float]:
     return result, time.perf_counter() - started
 
 
-def _plant(design: Design, kind: str | None) -> ZohPlant | PendulumPlant:
-    plant = design.spec.plant
-    kind = kind or ("nonlinear" if plant.model == "t_pendulum" else "linear")
-    if kind == "nonlinear":
-        if plant.model != "t_pendulum":
-            raise SpecError("plant = \"nonlinear\": the design's plant is given by matrices; use "
-                            "plant = \"linear\" or a spec with plant.model = \"t_pendulum\"")
-        return PendulumPlant(t_pendulum.TPendulumParameters.from_overrides(plant.params))
-    return ZohPlant(plant.A, plant.B, plant.C, plant.D)
+def _plant(design: Design, kind: str | None) -> ZohPlant | OdePlant:
+    """The exact-ZOH linear plant, or the model's nonlinear form by ``solve_ivp`` with its ``lost`` test."""
+    kind = kind or default_plant_kind(design)
+    if kind == "linear":
+        plant = design.spec.plant
+        return ZohPlant(plant.A, plant.B, plant.C, plant.D)
+    try:
+        model = nonlinear_plant(design, fast=False)
+    except SpecError:
+        raise SpecError("plant = \"nonlinear\": the design's plant is given by matrices; use plant = "
+                        "\"linear\" or a spec whose plant.model has a nonlinear form") from None
+    return OdePlant(model, getattr(_model_module(design.spec), "lost", None))
 
 
 def _reference(scenario: Scenario, channels: int):

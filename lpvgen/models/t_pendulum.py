@@ -287,3 +287,8 @@ def mechanical_energy(x: np.ndarray, params: TPendulumParameters) -> float:
     kinetic = 0.5 * p.m1 * z_dot**2 + p.m1 * p.l0 * z_dot * theta_dot + 0.5 * j0 * theta_dot**2
     potential = p.g * ((p.m1 * p.l0 + p.m2 * p.lc) * math.cos(theta) - p.m1 * z * math.sin(theta))
     return kinetic + potential
+
+
+def lost(x: np.ndarray) -> bool:
+    """Whether the pendulum has fallen, |θ| >= π/2 (``lpvgen cosim`` stops that controller's run)."""
+    return abs(float(np.asarray(x, dtype=float)[THETA_STATE_INDEX])) >= 0.5 * math.pi

@@ -41,7 +41,7 @@ def _add_verbose(parser: argparse.ArgumentParser, default: object) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``lpvgen`` with every registered subcommand."""
-    from . import commands, commands_analysis  # noqa: F401  (register the subcommands)
+    from . import commands, commands_analysis, commands_cosim  # noqa: F401  (register the subcommands)
 
     parser = _Parser(
         prog="lpvgen",

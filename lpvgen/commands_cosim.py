@@ -4,7 +4,7 @@ import argparse
 import logging
 from pathlib import Path
 
-from .cli import command
+from .cli_registry import command
 from .errors import SpecError
 
 log = logging.getLogger("lpvgen")

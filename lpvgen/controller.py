@@ -14,7 +14,7 @@ import numpy as np
 
 from .polytope import Polytope
 
-if TYPE_CHECKING:  # python-control (with matplotlib) is imported only where a StateSpace is built
+if TYPE_CHECKING:  # python-control imports matplotlib: only where a frozen system is asked for
     import control
 
 #: Status flags returned by :meth:`LPVController.set_period` and held in ``flags``; the generated C
@@ -114,6 +114,7 @@ class LPVController:
         import control
 
         m = self.matrices_at(h)
+
         return control.StateSpace(m.A, m.B, m.C, m.D, h)
 
     # ----------------------------------------------------------------- reference step (C mirror)

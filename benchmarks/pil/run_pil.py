@@ -1,7 +1,8 @@
 """Processor-in-the-loop under QEMU: the generated controller, bare metal on a Cortex-M4F.
 
-1. Record a closed loop in Python: the nonlinear pendulum (``t_pendulum_plant``) with the design's
-   Python reference controller, under the square period profile (h_min ↔ h_max every 0.25 s) and
+1. Record a closed loop in Python: the nonlinear pendulum
+   (``lpvgen.models.t_pendulum.simulation_plant``) with the design's Python reference controller,
+   under the square period profile (h_min ↔ h_max every 0.25 s) and
    a ±0.05 rad square θ reference (period 2 s); keep the first ``steps`` samples (h_k, v_k).
 2. Write them, rounded to the controller's precision, to ``pil_input.bin``.
 3. Emit the controller, cross-compile it with the harness in this folder (``startup.c``: vector
@@ -22,7 +23,7 @@
      ``|Δu_k| <= rtol·|u_ref,k| + atol·max_j |u_ref,j|``: the absolute floor is relative to the
      signal's range, as rounding accumulated over the run is (single: both 1e-4; see
      :data:`TRAJECTORY_TOLERANCE`).
-   * **host**: the same emitted C compiled for x86-64 (``tests/cbuild.py``) on the same inputs.
+   * **host**: the same emitted C compiled for x86-64 (``lpvgen.codegen.build``) on the same inputs.
 
 Run (prints a table for both precisions)::
 
@@ -102,12 +103,13 @@ class Recording:
 
 def record_closed_loop(design, steps: int = STEPS) -> Recording:
     """Run the Python closed loop of the module docstring and keep its first ``steps`` samples."""
-    from lpvgen import simulate as sim
+    from lpvgen import analysis as sim
+    from lpvgen.models import t_pendulum
 
     poly = design.polytope
-    profile = sim.square(poly.h_min, poly.h_max, PERIOD_SWITCH_S)
+    profile = sim.square_period(poly.h_min, poly.h_max, PERIOD_SWITCH_S)
     duration = 1.05 * steps * poly.h_max  # enough for `steps` samples at any period of the profile
-    run = sim.simulate(sim.t_pendulum_plant(), design.controller, profile, duration,
+    run = sim.run_loop(t_pendulum.simulation_plant(), design.controller, profile, duration,
                        sim.square_reference(REFERENCE_AMPLITUDE_RAD, REFERENCE_PERIOD_S))
     if run.diverged or len(run.t) < steps:
         raise RuntimeError(f"the recorded closed loop gave {len(run.t)} samples (diverged: {run.diverged})")
@@ -250,13 +252,10 @@ def trajectory_ratio(u: np.ndarray, u_reference: np.ndarray, precision: str) -> 
 
 def host_replay(emitted: Path, prefix: str, recording: Recording,
                 folder: Path) -> tuple[np.ndarray, np.ndarray]:
-    """The same emitted C built for the host (cffi, ``tests/cbuild.py``): ``(u, x after step k)``."""
-    tests = str(ROOT / "tests")
-    if tests not in sys.path:
-        sys.path.insert(0, tests)
-    from cbuild import build_c_controller
+    """The same emitted C built for the host (cffi, ``lpvgen.codegen.build``): ``(u, x after step k)``."""
+    from lpvgen.codegen.build import build_controller
 
-    c = build_c_controller(emitted, prefix, build_dir=folder)
+    c = build_controller(emitted, prefix, build_dir=folder)
     steps = len(recording.h)
     u = np.empty((steps, c.nu))
     x = np.empty((steps, c.nx))

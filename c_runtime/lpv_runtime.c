@@ -7,7 +7,9 @@
 
 extern int lpv_is_nan(lpv_real x);
 extern int lpv_is_finite(lpv_real x);
-extern int lpv_clamp_period(lpv_real h, lpv_real h_min, lpv_real h_max, lpv_real *h_scheduled);
+extern int lpv_clamp_period(lpv_real h, lpv_real h_min, lpv_real h_max, lpv_real tolerance,
+                            lpv_real *h_scheduled);
+extern int lpv_saturate(lpv_real *u, lpv_real u_min, lpv_real u_max);
 extern lpv_real lpv_clamp_unit(lpv_real s);
 extern void lpv_blend(const lpv_real *vertex_tables, const lpv_real *alpha, int r, int size,
                       lpv_real *out);

@@ -36,7 +36,7 @@ extern "C" {
 #endif
 
 /** Interface version; a generated header refuses a runtime of another version. */
-#define LPV_RUNTIME_VERSION 2
+#define LPV_RUNTIME_VERSION 3
 
 #ifdef LPV_USE_FLOAT
 typedef float lpv_real;
@@ -49,6 +49,7 @@ typedef float lpv_real;
 #define lpv_load_input          lpv_load_input_f
 #define lpv_output              lpv_output_f
 #define lpv_step                lpv_step_f
+#define lpv_saturate            lpv_saturate_f
 #else
 typedef double lpv_real;
 #define lpv_is_nan              lpv_is_nan_d
@@ -60,6 +61,7 @@ typedef double lpv_real;
 #define lpv_load_input          lpv_load_input_d
 #define lpv_output              lpv_output_d
 #define lpv_step                lpv_step_d
+#define lpv_saturate            lpv_saturate_d
 #endif
 
 /*
@@ -71,6 +73,7 @@ typedef double lpv_real;
 #define LPV_FLAG_H_NOT_A_NUMBER  4 /* h is NaN: the last valid h is kept */
 #define LPV_FLAG_Y_NOT_FINITE    8 /* an input y is NaN or +-inf: the state update was skipped */
 #define LPV_FLAG_STATE_OVERFLOW 16 /* the update would overflow the state (huge finite y): undone */
+#define LPV_FLAG_U_SATURATED    32 /* an output u was clamped to its actuator limits */
 
 /*
  * The kernels. They are C99 inline definitions, so that a generated controller, which calls
@@ -95,23 +98,51 @@ inline int lpv_is_finite(lpv_real x)
  * Clamp a requested period h (s) into [h_min, h_max].
  *
  * *h_scheduled holds the last valid period on entry. It is left unchanged if h is NaN,
- * set to h_min if h < h_min, to h_max if h > h_max, else to h. Returns the LPV_FLAG_H_* flag.
+ * set to h_min if h < h_min - tolerance, to h_max if h > h_max + tolerance (these three cases
+ * return their LPV_FLAG_H_* flag). An h within tolerance of an end is set to that end without a
+ * flag (a period computed as h_min + k * step may land a rounding error past h_max); any other
+ * h is kept. Returns LPV_FLAG_OK or the flag.
  */
-inline int lpv_clamp_period(lpv_real h, lpv_real h_min, lpv_real h_max, lpv_real *h_scheduled)
+inline int lpv_clamp_period(lpv_real h, lpv_real h_min, lpv_real h_max, lpv_real tolerance,
+                            lpv_real *h_scheduled)
 {
     if (lpv_is_nan(h)) {
         return LPV_FLAG_H_NOT_A_NUMBER;
     }
-    if (h < h_min) {
+    if (h < h_min - tolerance) {
         *h_scheduled = h_min;
         return LPV_FLAG_H_BELOW_RANGE;
     }
-    if (h > h_max) {
+    if (h > h_max + tolerance) {
         *h_scheduled = h_max;
         return LPV_FLAG_H_ABOVE_RANGE;
     }
-    *h_scheduled = h;
+    if (h <= h_min + tolerance) {
+        *h_scheduled = h_min;
+    } else if (h >= h_max - tolerance) {
+        *h_scheduled = h_max;
+    } else {
+        *h_scheduled = h;
+    }
     return LPV_FLAG_OK;
+}
+
+/**
+ * Clamp *u into [u_min, u_max] (actuator limits). Returns LPV_FLAG_U_SATURATED if *u was
+ * outside, else 0. A NaN *u is left as it is (it cannot arise: the state stays finite and
+ * non-finite inputs count as 0).
+ */
+inline int lpv_saturate(lpv_real *u, lpv_real u_min, lpv_real u_max)
+{
+    if (*u < u_min) {
+        *u = u_min;
+        return LPV_FLAG_U_SATURATED;
+    }
+    if (*u > u_max) {
+        *u = u_max;
+        return LPV_FLAG_U_SATURATED;
+    }
+    return 0;
 }
 
 /** s clamped into [0, 1]; NaN gives 0. */

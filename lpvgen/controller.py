@@ -1,10 +1,19 @@
 """The gain-scheduled controller K(h) = Σ α_i(h) Θ_i (eq. 36) and its reference step.
 
 :class:`LPVController` holds the vertex matrices of a discrete controller
-``x⁺ = A(α) x + B(α) v``, ``u = C(α) x + D(α) v`` and the polytope that schedules them. The
-reference step (:meth:`set_period`, :meth:`output`, :meth:`update`) follows the generated C code
-operation for operation: the same clamping and status flags, the same blending (vertex 0 first),
-the same row-major dot products. The C equivalence tests compare against it.
+``x⁺ = A(α) x + B(α) v``, ``u = C(α) x + D(α) v``, the polytope that schedules them and the
+actuator limits of u. The reference step (:meth:`set_period`, :meth:`output`, :meth:`update`) does
+what the generated C does, with the same decisions: the same period clamping and snapping to the
+ends of the range, the same status flags, the same clamping of u to its limits, the blend
+accumulated from vertex 0 upwards, the state updated in increment form ``x ← x + ((A − I) x + B y)``.
+It does **not** follow the C operation for operation, so in double precision the two agree to
+rounding, not bit for bit: its tables are laid out ``[[A − I, B], [C, D]]`` where the C has
+``[C D; A − I B]`` (the layout does not change the element-wise blend); α(h) comes from
+:meth:`Polytope.coordinates`, which divides by δ_max and raises s to the powers s**k, where the C
+multiplies by the literal 1/δ_max and keeps a running product; and the products ``C x + D y`` and
+``(A − I) x + B y`` are numpy matrix products, whose summation order is the BLAS library's, where
+the C sums each row left to right. The C equivalence tests (tests/test_codegen_closed_loop.py)
+bound the difference in closed loop.
 """
 
 from dataclasses import dataclass, field
@@ -22,6 +31,11 @@ FLAG_H_ABOVE_RANGE = 2   # h > h_max (or +inf): clamped to h_max
 FLAG_H_NOT_A_NUMBER = 4  # h is NaN: the last valid h is kept
 FLAG_Y_NOT_FINITE = 8    # a measurement is NaN or ±inf: the state update is skipped
 FLAG_STATE_OVERFLOW = 16  # the update would make the state non-finite (huge finite y): undone
+FLAG_U_SATURATED = 32    # an output u was clamped to its actuator limits
+
+#: A period within this fraction of h_max of an end of [h_min, h_max] is scheduled at that end
+#: without a flag (an h computed as h_min + k·step lands a rounding error past h_max).
+PERIOD_END_TOLERANCE = 1e-9
 
 
 @dataclass(frozen=True)
@@ -54,19 +68,30 @@ class LPVController:
         One controller per vertex, in the order of ``polytope.vertices``.
     input_names, output_names : tuple of str
         Names of the controller inputs (references first, then measurements) and outputs.
+    output_limits : tuple of (float, float) or None
+        Per output u, the actuator limits ``(min, max)`` it is clamped to, or None; empty for no
+        limits at all.
     """
 
     polytope: Polytope
     vertices: tuple[VertexMatrices, ...]
     input_names: tuple[str, ...]
     output_names: tuple[str, ...]
+    output_limits: tuple[tuple[float, float] | None, ...] = ()
     _state: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if len(self.vertices) != self.polytope.num_vertices:
             raise ValueError(f"{len(self.vertices)} vertex controllers for "
                              f"{self.polytope.num_vertices} polytope vertices")
+        if self.output_limits and len(self.output_limits) != self.nu:
+            raise ValueError(f"{len(self.output_limits)} output limits for {self.nu} outputs")
         self.reset()
+
+    def with_output_limits(self, output_limits: tuple[tuple[float, float] | None, ...]) -> "LPVController":
+        """The same controller with other actuator limits (a fresh state)."""
+        return LPVController(self.polytope, self.vertices, self.input_names, self.output_names,
+                             tuple(output_limits))
 
     @property
     def nx(self) -> int:
@@ -125,23 +150,36 @@ class LPVController:
         return self._state["x"].copy()
 
     @property
+    def flags(self) -> int:
+        """The flags held: those of the last :meth:`set_period`, OR-ed with later update and clamp flags."""
+        return self._state["flags"]
+
+    @property
     def period(self) -> float:
         """The period (s) the controller is currently scheduled at."""
         return self._state["h"]
 
     def set_period(self, h: float) -> int:
-        """Clamp ``h`` into [h_min, h_max], compute α(h) and blend; return the status flags."""
+        """Clamp ``h`` into [h_min, h_max], compute α(h) and blend; return the status flags.
+
+        An ``h`` within ``PERIOD_END_TOLERANCE·h_max`` of an end is scheduled at that end, unflagged.
+        """
         flags = FLAG_OK
         h_min, h_max = self.polytope.h_min, self.polytope.h_max
+        tolerance = PERIOD_END_TOLERANCE * h_max
         if np.isnan(h):
             h = self._state["h"]
             flags |= FLAG_H_NOT_A_NUMBER
-        elif h < h_min:
+        elif h < h_min - tolerance:
             h = h_min
             flags |= FLAG_H_BELOW_RANGE
-        elif h > h_max:
+        elif h > h_max + tolerance:
             h = h_max
             flags |= FLAG_H_ABOVE_RANGE
+        elif h <= h_min + tolerance:
+            h = h_min
+        elif h >= h_max - tolerance:
+            h = h_max
         if float(h) != self._state["h"] or "theta" not in self._state:
             self._state["theta"] = self.blend(self.polytope.coordinates(h), increment=True)
         self._state["h"] = float(h)
@@ -149,11 +187,25 @@ class LPVController:
         return flags
 
     def output(self, y: np.ndarray) -> np.ndarray:
-        """u = C x + D y with the current blended matrices (non-finite y entries count as 0)."""
+        """u = C x + D y with the current blended matrices (non-finite y entries count as 0).
+
+        Each u with limits is clamped to them; a clamp sets ``FLAG_U_SATURATED``. There is no
+        anti-windup: the state update does not see the clamp.
+        """
         y = np.asarray(y, dtype=float)
         y_used = np.where(np.isfinite(y), y, 0.0)
         theta, nx = self._state["theta"], self.nx
-        return theta[nx:, :nx] @ self._state["x"] + theta[nx:, nx:] @ y_used
+        u = theta[nx:, :nx] @ self._state["x"] + theta[nx:, nx:] @ y_used
+        for i, limits in enumerate(self.output_limits):
+            if limits is None:
+                continue
+            if u[i] < limits[0]:
+                u[i] = limits[0]
+                self._state["flags"] |= FLAG_U_SATURATED
+            elif u[i] > limits[1]:
+                u[i] = limits[1]
+                self._state["flags"] |= FLAG_U_SATURATED
+        return u
 
     def update(self, y: np.ndarray) -> int:
         """x ← x + ((A − I) x + B y); skipped (state unchanged) if any y is NaN or ±inf. Returns the flags."""

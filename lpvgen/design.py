@@ -138,7 +138,8 @@ class Design:
             lyap = data["lyapunov"]
             return cls(
                 spec=spec,
-                controller=_controller_from(data["controller"], polytope, origin, "controller"),
+                controller=_controller_from(data["controller"], polytope, origin, "controller",
+                                            spec.signals.input_limits),
                 synthesis_controller=_controller_from(data["synthesis_controller"], polytope, origin,
                                                       "synthesis_controller"),
                 gamma={k: float(v) for k, v in data["gamma"].items()},
@@ -181,7 +182,8 @@ def _controller_dict(controller: LPVController) -> dict:
     }
 
 
-def _controller_from(data: dict, polytope: Polytope, origin: str, key: str) -> LPVController:
+def _controller_from(data: dict, polytope: Polytope, origin: str, key: str,
+                     output_limits: tuple = ()) -> LPVController:
     nx, ny, nu = int(data["nx"]), int(data["ny"]), int(data["nu"])
     vertices = []
     for i, v in enumerate(data["vertices"]):
@@ -192,7 +194,8 @@ def _controller_from(data: dict, polytope: Polytope, origin: str, key: str) -> L
         vertices.append(VertexMatrices(*mats))
     if len(vertices) != polytope.num_vertices:
         raise SpecError(f"{origin}: {key} has {len(vertices)} vertices, the polytope {polytope.num_vertices}")
-    return LPVController(polytope, tuple(vertices), tuple(data["inputs"]), tuple(data["outputs"]))
+    return LPVController(polytope, tuple(vertices), tuple(data["inputs"]), tuple(data["outputs"]),
+                         output_limits)
 
 
 def write_atomically(path: Path, text: str) -> Path:
@@ -291,7 +294,8 @@ def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
                         "synthesis_total": t1 - t0, "reconstruct": t2 - t1, "certificate": t3 - t2})
         return Design(
             spec=spec,
-            controller=LPVController(augmented.polytope, implemented, augmented.y_names, augmented.u_names),
+            controller=LPVController(augmented.polytope, implemented, augmented.y_names, augmented.u_names,
+                                     spec.signals.input_limits),
             synthesis_controller=LPVController(
                 augmented.polytope, recon.vertex_controllers, augmented.y_names,
                 tuple(f"{u}_cmd" for u in augmented.u_names)),

@@ -38,4 +38,4 @@ def emit(design: Design, outdir: str | Path, target: Literal["c"] = "c",
         "solver": design.solver["name"],
     }
     return emit_c(design.controller, outdir, prefix=prefix or design.name, precision=precision,
-                  provenance=provenance)
+                  provenance=provenance, signals=design.spec.signals)

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from .errors import SpecError
-from .signals import Signals
+from .signals import Signals, signals_from_tables, take_signal_tables
 
 #: Upper bound on the Taylor order: beyond it δ_max^N underflows the LMI scaling and the full box
 #: has over 10^6 vertices.
@@ -447,6 +447,7 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
     kind = problem_table.string("kind", "tracking", ("tracking", "general"))
     weights = top.table("weights")
     plant_table = top.table("plant", required=True)
+    signal_tables = take_signal_tables(plant_table, problem_table)
     if kind == "tracking":
         plant = _plant(plant_table)
         n = plant.A.shape[0]
@@ -476,10 +477,15 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
     synthesis = _synthesis(top.table("synthesis"))
     top.finish()
     if kind == "tracking":
-        signals = Signals.defaults(plant.B.shape[1], plant.C.shape[0], problem.tracked.shape[0])
+        from .models import t_pendulum
+
+        model_signals = t_pendulum.signals() if plant.model == "t_pendulum" else None
+        signals = signals_from_tables(signal_tables, kind, plant.B.shape[1], plant.C.shape[0],
+                                      tracked=problem.tracked, output_matrix=plant.C,
+                                      model_signals=model_signals)
     else:
-        signals = Signals.defaults(general.Bu.shape[1], general.Cy.shape[0], 0, general.Bw.shape[1],
-                                   general.Cz.shape[0])
+        signals = signals_from_tables(signal_tables, kind, general.Bu.shape[1], general.Cy.shape[0],
+                                      num_w=general.Bw.shape[1], num_z=general.Cz.shape[0])
     return Spec(name, kind, plant, sampling, problem, synthesis, text, signals)
 
 

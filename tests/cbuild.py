@@ -72,7 +72,7 @@ def _cdef(prefix: str, real: str) -> str:
         }} {p}_state_t;
         void {p}_init({p}_state_t *s);
         int {p}_set_period({p}_state_t *s, {p}_real h);
-        void {p}_output(const {p}_state_t *s, const {p}_real y[], {p}_real u[]);
+        void {p}_output({p}_state_t *s, const {p}_real y[], {p}_real u[]);
         void {p}_update({p}_state_t *s, const {p}_real y[]);
         void {p}_step({p}_state_t *s, const {p}_real y[], {p}_real u[]);
         int {p}_flags(const {p}_state_t *s);

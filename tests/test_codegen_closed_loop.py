@@ -1,9 +1,12 @@
 """Closed-loop equivalence of the generated C and the Python reference controller (issue 6).
 
 The same closed loop runs twice with the same period profile: once with the C controller compiled
-through cffi (API mode), once with ``LPVController``; u is compared at every step.
+through cffi (API mode), once with ``LPVController``; u is compared at every step. The controllers
+are emitted with the spec's signals, so the C clamps u to the actuator limits as the Python does;
+the saturated runs use limits tight enough that the clamp acts on a few per cent of the steps.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -13,6 +16,8 @@ from conftest import cached_design, pendulum_spec_text, servo_spec_text
 
 from lpvgen import simulate as sim
 from lpvgen.codegen import emit_c
+from lpvgen.controller import FLAG_U_SATURATED
+from lpvgen.signals import Signal
 from lpvgen.spec import parse_spec
 
 STEPS = 10_000
@@ -60,16 +65,22 @@ def _run(plant, controller, profile, duration, reference):
     return sim.simulate(plant, controller, profile, duration, reference, state_limit=None)
 
 
-def _compare(design, plant, reference, precision, tmp_path, duration, tolerance):
+def _compare(design, plant, reference, precision, tmp_path, duration, tolerance, force_limit=None,
+             steps=STEPS):
+    """C against Python; with ``force_limit`` both clamp u to ±force_limit instead of the spec's limits."""
     prefix = design.name
     out = tmp_path / f"{prefix}_{precision}"
-    emit_c(design.controller, out, prefix=prefix, precision=precision)
+    signals, controller = design.spec.signals, design.controller
+    if force_limit is not None:
+        signals = dataclasses.replace(signals, inputs=(Signal("force", "N", -force_limit, force_limit),))
+        controller = controller.with_output_limits(signals.input_limits)
+    emit_c(design.controller, out, prefix=prefix, precision=precision, signals=signals)
     c_controller = build_c_controller(out, prefix)
     poly = design.polytope
     outside = (0.5 * poly.h_min, 1.5 * poly.h_max)
     run_c = _run(plant, c_controller, MixedProfile(poly.h_min, poly.h_max, outside), duration, reference)
-    run_py = _run(plant, design.controller, MixedProfile(poly.h_min, poly.h_max, outside), duration, reference)
-    assert len(run_c.u) == len(run_py.u) >= STEPS
+    run_py = _run(plant, controller, MixedProfile(poly.h_min, poly.h_max, outside), duration, reference)
+    assert len(run_c.u) == len(run_py.u) >= steps
     np.testing.assert_array_equal(run_c.h, run_py.h)
     np.testing.assert_array_equal(run_c.flags, run_py.flags)
     assert np.any(run_c.flags != 0), "the profile must leave the design range"
@@ -79,9 +90,9 @@ def _compare(design, plant, reference, precision, tmp_path, duration, tolerance)
     return run_c, run_py, error.max()
 
 
-def _duration(design):
-    # STEPS samples, each at most h_max (the outside periods are longer, so use the mean safely).
-    return STEPS * 0.5 * (design.polytope.h_min + design.polytope.h_max) * 1.25
+def _duration(design, steps=STEPS):
+    # ``steps`` samples, each at most h_max (the outside periods are longer, so use the mean safely).
+    return steps * 0.5 * (design.polytope.h_min + design.polytope.h_max) * 1.25
 
 
 @pytest.mark.parametrize("precision, tolerance", [("double", 1e-12), ("single", 1e-4)])
@@ -96,6 +107,53 @@ def test_nonlinear_pendulum_closed_loop_c_equals_python(pendulum_design, tmp_pat
     plant = sim.t_pendulum_plant(linear=False)
     reference = sim.square_reference(0.1, 8.0)
     _compare(pendulum_design, plant, reference, precision, tmp_path, _duration(pendulum_design), tolerance)
+
+
+@pytest.mark.parametrize("precision, tolerance", [("double", 1e-12), ("single", 1e-4)])
+def test_saturated_pendulum_closed_loop_c_equals_python(pendulum_design, tmp_path, precision, tolerance):
+    limit = 0.15  # N: this run asks for up to 0.17 N
+    plant = sim.t_pendulum_plant(linear=True)
+    steps = 2000  # the constant and sine segments of the profile; steps of θ at 0, 2 and 4 s
+    run_c, run_py, _ = _compare(pendulum_design, plant, sim.square_reference(0.05, 4.0), precision, tmp_path,
+                                _duration(pendulum_design, steps), tolerance, force_limit=limit, steps=steps)
+    saturated = (run_py.flags & FLAG_U_SATURATED) != 0
+    np.testing.assert_array_equal(saturated, np.abs(run_py.u[:, 0]) == limit)
+    assert 0.001 < saturated.mean() < 0.2, saturated.mean()
+    assert np.abs(run_c.u).max() == pytest.approx(limit, rel=1e-7)
+
+
+def test_pendulum_spec_limits_reach_the_c(pendulum_design, tmp_path):
+    out = tmp_path / "emitted"
+    emit_c(pendulum_design.controller, out, prefix="t_pendulum", signals=pendulum_design.spec.signals)
+    c_controller = build_c_controller(out, "t_pendulum")
+    # A large θ error drives u far beyond the model's ±1 N: clamped, flagged, as in Python.
+    y = np.array([0.0, 0.0, 2.0])
+    for controller in (c_controller, pendulum_design.controller):
+        controller.reset()
+        for _ in range(50):
+            u = controller.step(y, pendulum_design.polytope.h_min)
+        assert u[0] == 1.0 or u[0] == -1.0
+        assert controller.flags & FLAG_U_SATURATED
+        controller.set_period(pendulum_design.polytope.h_min)
+        assert controller.flags == 0  # set_period starts the flags afresh
+    pendulum_design.controller.reset()
+
+
+@pytest.mark.parametrize("offset", [1e-10, -1e-10, 2.9e-12, -2.9e-12, 0.0])
+def test_period_just_past_an_end_is_scheduled_there_without_a_flag(pendulum_design, tmp_path, offset):
+    out = tmp_path / "emitted"
+    emit_c(pendulum_design.controller, out, prefix="t_pendulum", signals=pendulum_design.spec.signals)
+    c_controller = build_c_controller(out, "t_pendulum")
+    poly = pendulum_design.polytope
+    within = abs(offset) <= 1e-9 * poly.h_max
+    for end, flag in ((poly.h_min, 1), (poly.h_max, 2)):
+        h = end + offset
+        outside = (h < poly.h_min) if end == poly.h_min else (h > poly.h_max)
+        for controller in (c_controller, pendulum_design.controller):
+            flags = controller.set_period(h)
+            assert flags == (flag if outside and not within else 0), (end, offset, flags)
+            assert controller.period == (end if within or outside else h)
+    pendulum_design.controller.reset()
 
 
 SERVO = servo_spec_text('h_min = 0.01\nh_max = 0.03\ntaylor_order = 2\npolytope = "full"', """[problem.input_filter]
@@ -122,7 +180,7 @@ def test_general_kind_design_closed_loop_c_equals_python(tmp_path, precision, to
     # General kind: the controller sees y only; the initial state excites the loop.
     prefix = design.name
     out = tmp_path / prefix
-    emit_c(design.controller, out, prefix=prefix, precision=precision)
+    emit_c(design.controller, out, prefix=prefix, precision=precision, signals=design.spec.signals)
     c_controller = build_c_controller(out, prefix)
     poly = design.polytope
     outside = (0.5 * poly.h_min, 1.5 * poly.h_max)

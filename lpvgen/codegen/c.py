@@ -20,10 +20,11 @@ from typing import Any, Literal
 import jinja2
 import numpy as np
 
-from ..controller import LPVController
+from ..controller import PERIOD_END_TOLERANCE, LPVController
 from ..errors import SpecError
 from ..polytope import _power_bounds
 from ..resources import data_folder
+from ..signals import Signals, controller_inputs
 
 log = logging.getLogger(__name__)
 
@@ -243,6 +244,59 @@ def _vertex_context(controller: LPVController, lit: Callable[[float, str], str])
     return vertices
 
 
+#: Macros of the header that do not come from the signal names.
+_FIXED_MACROS = ("NX", "NY", "NU", "NUM_VERTICES", "TAYLOR_ORDER", "H_MIN", "H_MAX", "H_END_TOLERANCE",
+                 "HAS_FEEDTHROUGH", "THETA_ROWS", "THETA_COLS", "THETA_SIZE", "H")
+
+
+def _signal_context(controller: LPVController, signals: Signals | None, PREFIX: str,
+                    lit: Callable[[float, str], str]) -> dict[str, Any]:
+    """The header's table of y and u entries (index, name, unit, role, limits) and their index macros.
+
+    Without ``signals`` the table holds the controller's own names and no macros are defined.
+    """
+    if signals is None:
+        y_rows = [{"name": _comment(n), "unit": "", "role": "", "macro": None}
+                  for n in controller.input_names]
+        u_rows = [{"name": _comment(n), "unit": "", "macro": None, "limits": None}
+                  for n in controller.output_names]
+        return {"y_rows": y_rows, "u_rows": u_rows, "limited_outputs": []}
+    entries = controller_inputs(signals)
+    if len(entries) != controller.ny or len(signals.inputs) != controller.nu:
+        raise SpecError(f"signals: {len(entries)} controller inputs and {len(signals.inputs)} outputs named "
+                        f"for a controller with {controller.ny} and {controller.nu}; re-run `lpvgen design`")
+    macros = {f"{PREFIX}_{name}" for name in _FIXED_MACROS}
+
+    def macro(name: str, where: str) -> str:
+        full = f"{PREFIX}_{name.upper()}"
+        if full in macros:
+            raise SpecError(f"{where}: its C macro {full} clashes with another macro of the header; rename "
+                            "the signal")
+        macros.add(full)
+        return full
+
+    y_rows = [{"name": e.signal.name, "unit": _comment(e.signal.unit), "role": e.role,
+               "macro": macro(f"Y_{e.signal.name}", f"y[{i}] = {e.signal.name!r}")}
+              for i, e in enumerate(entries)]
+    u_rows = []
+    for i, signal in enumerate(signals.inputs):
+        where = f"plant.inputs[{i}].name = {signal.name!r}"
+        row: dict[str, Any] = {"name": signal.name, "unit": _comment(signal.unit), "limits": None,
+                               "macro": macro(f"U_{signal.name}", where)}
+        if signal.limited:
+            assert signal.min is not None and signal.max is not None
+            row["limits"] = {
+                "min_repr": repr(signal.min), "max_repr": repr(signal.max),
+                "min": _parenthesised(lit(signal.min, f"plant.inputs[{i}].min")),
+                "max": _parenthesised(lit(signal.max, f"plant.inputs[{i}].max")),
+                "min_macro": macro(f"U_MIN_{signal.name}", where),
+                "max_macro": macro(f"U_MAX_{signal.name}", where),
+            }
+        u_rows.append(row)
+    return {"y_rows": y_rows, "u_rows": u_rows,
+            "limited_outputs": [row for row in u_rows if row["limits"] is not None]}
+
+
 def _runtime_version() -> str:
     header = data_folder("c_runtime").joinpath("lpv_runtime.h").read_text(encoding="utf-8")
     match = re.search(r"^#define LPV_RUNTIME_VERSION (\d+)\s*$", header, re.MULTILINE)
@@ -252,7 +306,8 @@ def _runtime_version() -> str:
 
 
 def template_context(controller: LPVController, *, prefix: str, precision: Precision = "double",
-                     provenance: Mapping[str, Any] | None = None) -> dict[str, Any]:
+                     provenance: Mapping[str, Any] | None = None,
+                     signals: Signals | None = None) -> dict[str, Any]:
     """Everything the C templates need, as strings and plain values.
 
     Parameters
@@ -266,6 +321,11 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
     provenance : mapping, optional
         Key-value pairs for the header comments (lpvgen version, design name, spec sha256, γ);
         written sorted by key.
+    signals : Signals, optional
+        Names, units and actuator limits (``spec.signals``): the header's signal table, the index
+        macros ``{PREFIX}_Y_<name>``/``{PREFIX}_U_<name>`` and, for inputs with limits,
+        ``{PREFIX}_U_MIN_<name>``/``_MAX_`` and the clamp of u. Without it the table uses the
+        controller's names and there are no macros and no clamp.
 
     Returns
     -------
@@ -298,13 +358,14 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
         "h_max": lit(poly.h_max, "h_max"),
         "h_min_repr": repr(poly.h_min),
         "h_max_repr": repr(poly.h_max),
+        "h_end_tolerance": lit(PERIOD_END_TOLERANCE * poly.h_max, "h end tolerance"),
+        "h_end_tolerance_factor": repr(PERIOD_END_TOLERANCE),
         "zero": lit(0.0, "0"),
         "one": lit(1.0, "1"),
         "has_feedthrough": any(bool(np.any(np.asarray(v.D) != 0.0)) for v in controller.vertices),
-        "input_names": [_comment(name) for name in controller.input_names],
-        "output_names": [_comment(name) for name in controller.output_names],
         "vertices": _vertex_context(controller, lit),
     }
+    context.update(_signal_context(controller, signals, prefix.upper(), lit))
     context.update(_coordinate_context(controller, lit))
     return context
 
@@ -424,7 +485,8 @@ def write_folder(files: Mapping[str, bytes], outdir: str | Path) -> Path:
 
 
 def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
-           precision: Precision = "double", provenance: Mapping[str, Any] | None = None) -> Path:
+           precision: Precision = "double", provenance: Mapping[str, Any] | None = None,
+           signals: Signals | None = None) -> Path:
     """Emit ``controller`` as a folder of C99 sources.
 
     The folder holds ``{prefix}.h`` (the API), ``{prefix}.c`` (vertex tables and α(h)),
@@ -444,6 +506,8 @@ def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
     provenance : mapping, optional
         Key-value pairs written sorted into the header comments, e.g. ``lpvgen`` version,
         design name, spec sha256, γ.
+    signals : Signals, optional
+        Names, units and limits of the signals (``spec.signals``), see :func:`template_context`.
 
     Returns
     -------
@@ -457,7 +521,8 @@ def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
         or too large for the precision), or an ``outdir`` that cannot be written.
 
     """
-    context = template_context(controller, prefix=prefix, precision=precision, provenance=provenance)
+    context = template_context(controller, prefix=prefix, precision=precision, provenance=provenance,
+                               signals=signals)
     files = render_files(context)
     path = write_folder(files, outdir)
     log.info("emitted C controller '%s' (%s precision) into %s", prefix, precision, path)

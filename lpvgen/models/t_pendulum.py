@@ -234,3 +234,24 @@ def mechanical_energy(x: np.ndarray, params: TPendulumParameters) -> float:
     kinetic = 0.5 * p.m1 * z_dot**2 + p.m1 * p.l0 * z_dot * theta_dot + 0.5 * j0 * theta_dot**2
     potential = p.g * ((p.m1 * p.l0 + p.m2 * p.lc) * math.cos(theta) - p.m1 * z * math.sin(theta))
     return kinetic + potential
+
+
+#: Actuator limit of the force on the sliding rod (N), |u| <= FORCE_LIMIT. ECP does not publish the
+#: force range of the Model 505 drive, so this is a representative value, like the parameters: about
+#: 3x the largest force of the paper's ±0.05 rad runs (0.31 N, docs/spec.md "signals"), so that those
+#: runs never saturate.
+FORCE_LIMIT = 1.0
+
+
+def signals():
+    """The named signals of the model: force (N) with its limits; measured z (m) and θ (rad).
+
+    Returns
+    -------
+    lpvgen.signals.Signals
+        Without the tracked rows: a tracked row equal to a row of C takes that output's name.
+    """
+    from ..signals import Signal, Signals
+
+    return Signals(inputs=(Signal("force", "N", -FORCE_LIMIT, FORCE_LIMIT),),
+                   outputs=(Signal("z", "m"), Signal("theta", "rad")))

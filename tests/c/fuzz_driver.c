@@ -22,7 +22,8 @@
  *   - set_period returns and stores the right LPV_FLAG_H_* flag and the right scheduled h,
  *     and the blended theta is finite and equals that of a fresh controller scheduled at the
  *     same h (theta is a function of h alone);
- *   - output leaves the state untouched and counts non-finite y entries as 0 (bit for bit);
+ *   - output leaves the state untouched (but for LPV_FLAG_U_SATURATED when it clamps u) and
+ *     counts non-finite y entries as 0 (bit for bit);
  *   - update/step with a non-finite y leave x, theta and h bit for bit unchanged and OR
  *     LPV_FLAG_Y_NOT_FINITE into the flags; with a finite y they leave the flags alone;
  *   - step equals output followed by update, bit for bit (u, x and flags);
@@ -228,15 +229,17 @@ static int expected_h_flag(real h, real before, real *scheduled)
         *scheduled = before;
         return LPV_FLAG_H_NOT_A_NUMBER;
     }
-    if (h < K(H_MIN)) {
+    if (h < K(H_MIN) - K(H_END_TOLERANCE)) {
         *scheduled = K(H_MIN);
         return LPV_FLAG_H_BELOW_RANGE;
     }
-    if (h > K(H_MAX)) {
+    if (h > K(H_MAX) + K(H_END_TOLERANCE)) {
         *scheduled = K(H_MAX);
         return LPV_FLAG_H_ABOVE_RANGE;
     }
-    *scheduled = h;
+    /* within the tolerance of an end: scheduled at that end, no flag */
+    *scheduled = h <= K(H_MIN) + K(H_END_TOLERANCE) ? K(H_MIN)
+                 : h >= K(H_MAX) - K(H_END_TOLERANCE) ? K(H_MAX) : h;
     return LPV_FLAG_OK;
 }
 
@@ -350,7 +353,10 @@ int main(int argc, char **argv)
         case OP_OUTPUT: {
             (void)random_y(mode, y);
             FN(output)(s, y, u);
-            CHECK(same_data(s, before) && s->flags == before->flags, "output changed the state");
+            /* output may only add LPV_FLAG_U_SATURATED (a u clamped to its actuator limits) */
+            CHECK(same_data(s, before) && (s->flags | LPV_FLAG_U_SATURATED) == (before->flags | LPV_FLAG_U_SATURATED),
+                  "output changed the state");
+            expected_flags |= s->flags & LPV_FLAG_U_SATURATED;
             for (int i = 0; i < NY; ++i) {
                 y_zeroed[i] = isfinite(y[i]) ? y[i] : (real)0;
             }
@@ -379,6 +385,7 @@ int main(int argc, char **argv)
                 if (mode != DIRTY) {
                     CHECK(all_finite(u, NU), "u not finite in a %s epoch", mode_names[mode]);
                 }
+                expected_flags |= s->flags & LPV_FLAG_U_SATURATED;
             }
             if (!finite) {
                 expected_flags |= LPV_FLAG_Y_NOT_FINITE;

@@ -140,8 +140,7 @@ def _count(value: Any, path: str, count: int, what: str, example: str) -> list:
     if not isinstance(value, list):
         raise SpecError(f"{path}: expected an array {example}, one per {what}")
     if len(value) != count:
-        raise SpecError(f"{path}: {len(value)} entries for {count} {what}{'s' if count != 1 else ''}; "
-                        f"give one per {what}, in order")
+        raise SpecError(f"{path}: {len(value)} entries, expected {count}; give one per {what}, in order")
     return value
 
 
@@ -234,9 +233,9 @@ def signals_from_tables(tables: SignalTables, kind: str, num_inputs: int, num_ou
     outputs = defaults.outputs if tables.outputs is None else _signal_table(
         tables.outputs, "plant.outputs", num_outputs, "measured output", limits=False)
     if kind == "general":
-        w = _signal_table(tables.w, "problem.w", num_w, "input w", False) if tables.w is not None \
+        w = _signal_table(tables.w, "problem.w", num_w, "exogenous input w", False) if tables.w is not None \
             else Signals.defaults(0, 0, num_w=num_w).w
-        z = _signal_table(tables.z, "problem.z", num_z, "output z", False) if tables.z is not None \
+        z = _signal_table(tables.z, "problem.z", num_z, "performance output z", False) if tables.z is not None \
             else Signals.defaults(0, 0, num_z=num_z).z
         return Signals(inputs, outputs, (), w, z)
     count = 0 if tracked is None else tracked.shape[0]

@@ -1,4 +1,4 @@
-"""The design pipeline and its artifact ``design.json`` (ARCHITECTURE.md).
+"""The design pipeline and its artifact ``design.json``.
 
 spec → augmented plant → LMIs (γ_opt, back-off) → vertex controllers → certificate → :class:`Design`.
 A design that fails its certificate is never returned: :class:`NotCertifiedError` is raised instead.

@@ -1,4 +1,4 @@
-"""Polytopic H∞ synthesis LMIs (33)-(35), corrected and in δ-operator form (NUMERICS §4-§5).
+"""Polytopic H∞ synthesis LMIs (33)-(35), corrected and in δ-operator form (docs/numerics.md §4-§5).
 
 The discrete LMIs are badly conditioned at kHz sampling because ``A ≈ I + hÂ``. We use the exact
 δ-operator rewriting with a scale ``h_s`` (h_min): ``A_i = I + h_s Â_i``, ``B_i = h_s B̂_i``,
@@ -12,7 +12,7 @@ The discrete LMIs are badly conditioned at kHz sampling because ``A ≈ I + hÂ`
 Every block is O(1) and the LMIs tend to their continuous-time forms as ``h_s → 0``. The quadratic
 term is kept unexpanded: it is linear in R̂ (Ŝ) for fixed vertex data, and ``V ↦ V R̂ Vᵀ`` is
 matrix-convex, so the vertex LMIs imply the LMI at every convex combination. (The Schur-complement
-form of NUMERICS §4 is equivalent but its −R̂ corner made R̂ collapse towards singularity; measured in
+form of docs/numerics.md §4 is equivalent but its −R̂ corner made R̂ collapse towards singularity; measured in
 docs/synthesis.md.)
 
 Conditioning, each step measured on the pendulum (docs/synthesis.md):

@@ -8,7 +8,7 @@ import numpy as np
 
 
 def factor_coupling(R_hat: np.ndarray, S_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Factor ``M Nᵀ = I − R̂Ŝ`` by SVD, splitting the singular values evenly (NUMERICS §4)."""
+    """Factor ``M Nᵀ = I − R̂Ŝ`` by SVD, splitting the singular values evenly (docs/numerics.md §4)."""
     U, sigma, Vt = np.linalg.svd(np.eye(R_hat.shape[0]) - R_hat @ S_hat)
     root = np.sqrt(sigma)
     return U * root, Vt.T * root

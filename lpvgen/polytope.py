@@ -5,7 +5,7 @@ Two polytopes contain the curve ``{H(δ) : δ_min <= δ <= δ_max}``:
 * the **full box** (2^N vertices, eq. 14), vertices in the order of Fig. 1 (the first coordinate
   varies fastest), with the multilinear coordinates ``α = Π_j (s_j or 1 - s_j)``;
 * the **reduced simplex** (N+1 vertices, eq. 19), valid only for ``h0 = h_min``, with the explicit
-  coordinates of NUMERICS §2: ``α_1 = 1 - s, α_n = s^(n-1) - s^n, α_(N+1) = s^N``, ``s = δ/δ_max``.
+  coordinates of docs/numerics.md §2: ``α_1 = 1 - s, α_n = s^(n-1) - s^n, α_(N+1) = s^N``, ``s = δ/δ_max``.
   (The printed eq. 40 drops the powers and is wrong.)
 """
 

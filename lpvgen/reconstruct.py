@@ -1,4 +1,4 @@
-"""Vertex controllers Θ_i from R̂, Ŝ (NUMERICS §4), in δ-form, and the implemented controller.
+"""Vertex controllers Θ_i from R̂, Ŝ (docs/numerics.md §4), in δ-form, and the implemented controller.
 
 With ``X̂ = R̂`` and ``Ŷ = Ŝ`` fixed, the closed-loop δ bounded-real LMI becomes, after the congruence
 ``Π₁ = [[X̂, I], [Mᵀ, 0]]`` (``M Nᵀ = I − X̂Ŷ``), an LMI in the transformed controller variables

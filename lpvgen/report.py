@@ -902,7 +902,8 @@ def summary_markdown(design, claims: dict, frequency_rows: list[dict] | None = N
                   f"| {r['S_e_peak_dB']:.1f} | {r['S_u_K1_peak_dB']:.1f} | {r['M_S_y_G_peak_dB']:.1f} |"
                   for r in frequency_rows]
         lines += ["", "Paper (§V.D): S_e below −46 dB at low frequency, bandwidth 0.4 → 1.2 rad/s (ratio 3), "
-                  "S_u·K1 peak 1.2 → 10.8 dB. Our plant parameters and filter differ (NUMERICS §1, §6).", ""]
+                  "S_u·K1 peak 1.2 → 10.8 dB. Our plant parameters and filter differ "
+                  "(docs/numerics.md §1, §6).", ""]
     st, bw, sw = claims["settling"], claims["bandwidth"], claims["switching"]
     lines += [
         f"## Measured claims ({claims['plant']} plant, closed loop)",

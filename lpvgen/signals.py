@@ -233,10 +233,11 @@ def signals_from_tables(tables: SignalTables, kind: str, num_inputs: int, num_ou
     outputs = defaults.outputs if tables.outputs is None else _signal_table(
         tables.outputs, "plant.outputs", num_outputs, "measured output", limits=False)
     if kind == "general":
-        w = _signal_table(tables.w, "problem.w", num_w, "exogenous input w", False) if tables.w is not None \
-            else Signals.defaults(0, 0, num_w=num_w).w
-        z = _signal_table(tables.z, "problem.z", num_z, "performance output z", False) if tables.z is not None \
-            else Signals.defaults(0, 0, num_z=num_z).z
+        unnamed = Signals.defaults(0, 0, num_w=num_w, num_z=num_z)
+        w = unnamed.w if tables.w is None else _signal_table(tables.w, "problem.w", num_w,
+                                                             "exogenous input w", False)
+        z = unnamed.z if tables.z is None else _signal_table(tables.z, "problem.z", num_z,
+                                                             "performance output z", False)
         return Signals(inputs, outputs, (), w, z)
     count = 0 if tracked is None else tracked.shape[0]
     named = tables.outputs is not None or model_signals is not None

@@ -512,7 +512,7 @@ def t_pendulum_plant(params: t_pendulum.TPendulumParameters | None = None,
     Parameters
     ----------
     params : TPendulumParameters, optional
-        Physical parameters, default NUMERICS §1.
+        Physical parameters, default docs/numerics.md §1.
     linear : bool
         Return the :class:`LinearPlant` of :func:`lpvgen.models.t_pendulum.linearise` instead.
 

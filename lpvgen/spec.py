@@ -1,4 +1,4 @@
-"""Design specification: TOML → frozen dataclasses, every key checked (ARCHITECTURE.md, issue 3).
+"""Design specification: TOML → frozen dataclasses, every key checked (issue 3).
 
 Units: periods in s, frequencies in rad/s **at h = h_min** (they scale with f = 1/h), matrices in the
 plant's own units. Unknown keys are errors. Every error is a :class:`SpecError` whose message starts

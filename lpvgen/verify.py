@@ -1,4 +1,4 @@
-"""The independent certificate of a design (issue 4, NUMERICS §5).
+"""The independent certificate of a design (issue 4, docs/numerics.md §5).
 
 It uses nothing from the solver but the Lyapunov pair R̂, Ŝ (with its δ scale and similarity) and
 the matrices, and recomputes everything in numpy/scipy/slycot:

@@ -6,7 +6,7 @@ in series (eq. 22). Because every pole and zero is *proportional* to f, the ZOH 
 ``e^{A_v f h}``, ``(A_v f)^{-1}(e^{A_v f h} − I) B_v f`` loses its dependence on h (eq. 23).
 
 Poles and zeros are given in rad/s at ``h = h_min``: a pole ``p`` means ``a = p·h_min``, so the pole
-is ``a·f`` at any other period. NUMERICS §3: eq. 23 fails for an affine ``a·f + c`` with ``c ≠ 0``,
+is ``a·f`` at any other period. docs/numerics.md §3: eq. 23 fails for an affine ``a·f + c`` with ``c ≠ 0``,
 and for another realisation of V (``tf2ss`` form); both are rejected or avoided here.
 """
 
@@ -90,7 +90,7 @@ class VariableWeight:
                 if _as_real(c, f"{field}.{name}[{i}]") != 0.0:
                     raise SpecError(
                         f"{field}.{name}[{i}] = {c!r} rad/s: a pole or zero of the variable part must "
-                        "be proportional to f = 1/h (eq. 23 holds only then, NUMERICS §3); put "
+                        "be proportional to f = 1/h (eq. 23 holds only then, docs/numerics.md §3); put "
                         "h-independent dynamics in the constant part (constant_num/constant_den)"
                     )
         if len(zeros_rad) != len(poles_rad):
@@ -150,7 +150,7 @@ class VariableWeight:
 
 def sensitivity_weight(h_min: float, M_S: float, eps_S: float, w_S_max: float,
                        field: str = "weights.error") -> VariableWeight:
-    """The error weight of eq. 45 in its corrected form (NUMERICS §3).
+    """The error weight of eq. 45 in its corrected form (docs/numerics.md §3).
 
     ``W_e = (p/M_S + ω_S(f)) / (p + ω_S(f)·ε_S)`` with ``ω_S(f) = h_min·ω_Smax·f``, i.e.
     ``β = 1/M_S``, a zero at ``−M_S·ω_S`` and a pole at ``−ε_S·ω_S``. High-frequency gain 1/M_S,

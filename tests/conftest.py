@@ -3,7 +3,7 @@ import pytest
 
 
 def pendulum_closed_form() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The T-pendulum linear model, closed form of NUMERICS §1 with its default parameters."""
+    """The T-pendulum linear model, closed form of docs/numerics.md §1 with its default parameters."""
     m1, m2, l0, lc, delta, f_vz, g = 0.2, 1.0, 0.33, 0.05, 0.025, 1.0, 9.81
     A = np.array([
         [0.0, 1.0, 0.0, 0.0],

@@ -54,7 +54,7 @@ def test_discrete_weight_matrices_do_not_depend_on_h():
 
 
 def test_tf2ss_realisation_would_depend_on_h():
-    """NUMERICS §3: only the observable form (21) gives h-independent B_d; tf2ss does not."""
+    """docs/numerics.md §3: only the observable form (21) gives h-independent B_d; tf2ss does not."""
     from scipy.signal import tf2ss
 
     Bs = []

@@ -9,7 +9,7 @@ and their designs into ``examples/t_pendulum/build/`` (git-ignored), prints the 
 report of the chosen design (the one ``design.toml`` describes: N = 2, reduced, as in the paper)
 into ``examples/t_pendulum/figures/`` and prints the measured claims. A few minutes at most.
 
-The plant parameters are the representative set of NUMERICS §1, not the paper's (unpublished)
+The plant parameters are the representative set of docs/numerics.md §1, not the paper's (unpublished)
 ones, so the γ level differs; the pattern (reduced <= full, N = 2 ≈ N = 4) is what is compared.
 """
 

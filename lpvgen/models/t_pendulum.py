@@ -1,4 +1,4 @@
-"""The ECP Model 505 "T" inverted pendulum (paper §V.A, eqs. 41-42, corrected by NUMERICS §1).
+"""The ECP Model 505 "T" inverted pendulum (paper §V.A, eqs. 41-42, corrected by docs/numerics.md §1).
 
 The nonlinear model is eq. 41 with the dissipative friction ``+f_vz·ż`` and the mass matrix
 ``[[m1, m1·l0], [m1·l0, J0(z)]]``, ``J0(z) = J̄ + m1·z²``, solved for the accelerations in closed
@@ -28,14 +28,14 @@ OUTPUT_LABELS = ("z [m]", "theta [rad]")
 THETA_STATE_INDEX = 2
 THETA_OUTPUT_INDEX = 1
 
-_DEFAULT_DELTA = 0.025  # Δ = J̄ − m1·l0² (kg·m²), NUMERICS §1
+_DEFAULT_DELTA = 0.025  # Δ = J̄ − m1·l0² (kg·m²), docs/numerics.md §1
 
 
 @dataclass(frozen=True)
 class TPendulumParameters:
     """Physical parameters of the T-pendulum (eq. 41).
 
-    The defaults are the representative set of NUMERICS §1; the real ECP 505 values are not
+    The defaults are the representative set of docs/numerics.md §1; the real ECP 505 values are not
     published. They put the unstable pole at 4.96 rad/s (0.79 Hz), inside the 0.4-1.2 Hz band of
     the ECP product page.
 
@@ -172,7 +172,7 @@ def outputs(x: np.ndarray) -> np.ndarray:
 
 def linearise(params: TPendulumParameters | None = None
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The Jacobian ``(A, B, C, D)`` of :func:`dynamics` at ``x = 0, u = 0`` (NUMERICS §1).
+    """The Jacobian ``(A, B, C, D)`` of :func:`dynamics` at ``x = 0, u = 0`` (docs/numerics.md §1).
 
     With ``Δ = J̄ − m1·l0²``::
 
@@ -185,7 +185,7 @@ def linearise(params: TPendulumParameters | None = None
     Parameters
     ----------
     params : TPendulumParameters, optional
-        Physical parameters, default the NUMERICS §1 set.
+        Physical parameters, default the docs/numerics.md §1 set.
 
     Returns
     -------

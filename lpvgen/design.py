@@ -17,6 +17,7 @@ import numpy as np
 
 from . import __version__
 from .augment import AugmentedPlant, build_augmented_plant
+from .callable_module import make_callable
 from .controller import LPVController, VertexMatrices
 from .errors import InfeasibleError, NotCertifiedError, SpecError
 from .lmi import LmiOptions, synthesise
@@ -316,3 +317,14 @@ def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
                                 "or narrow the period range")
     raise InfeasibleError(problems[0] if len(problems) == 1 else
                           "every solver failed: " + " | ".join(problems))
+
+
+def _design_spec_or_path(spec: "Spec | str | os.PathLike[str]",
+                         augmented: AugmentedPlant | None = None) -> Design:
+    """``lpvgen.design(spec)``: :func:`design` of a Spec, or of the TOML spec at a path."""
+    from .spec import load_spec
+
+    return design(spec if isinstance(spec, Spec) else load_spec(spec), augmented)
+
+
+make_callable(__name__, _design_spec_or_path)

@@ -3,6 +3,7 @@
 from pathlib import Path
 from typing import Literal
 
+from .callable_module import make_callable
 from .design import Design
 from .errors import SpecError
 
@@ -39,3 +40,6 @@ def emit(design: Design, outdir: str | Path, target: Literal["c"] = "c",
     }
     return emit_c(design.controller, outdir, prefix=prefix or design.name, precision=precision,
                   provenance=provenance, signals=design.spec.signals)
+
+
+make_callable(__name__, emit)  # ``lpvgen.emit(design, outdir)`` although lpvgen.emit is this module

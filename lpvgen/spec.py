@@ -248,6 +248,24 @@ class Spec:
         """sha256 of the verbatim spec text."""
         return hashlib.sha256(self.source.encode("utf-8")).hexdigest()
 
+    def to_toml(self) -> str:
+        """The spec's TOML text, verbatim: saved and loaded again it gives the same spec and sha256."""
+        return self.source
+
+    @staticmethod
+    def tracking(plant: Any, h: Any, tracked: Any, **options: Any) -> "Spec":
+        """A tracking spec from Python objects (see :func:`lpvgen.spec_builder.tracking`)."""
+        from .spec_builder import tracking
+
+        return tracking(plant, h, tracked, **options)
+
+    @staticmethod
+    def general(plant: Any, h: Any, **options: Any) -> "Spec":
+        """A general-kind spec from Python objects (see :func:`lpvgen.spec_builder.general`)."""
+        from .spec_builder import general
+
+        return general(plant, h, **options)
+
 
 # -------------------------------------------------------------------------------------- loaders
 def is_c_identifier(name: str) -> bool:

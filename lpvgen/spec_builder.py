@@ -23,12 +23,14 @@ SignalLike = str | Signal | Mapping[str, Any]
 
 # ------------------------------------------------------------------------------------ TOML text
 def _value(value: Any, what: str) -> str:
-    """One TOML value: floats by ``repr`` (exact), strings JSON-escaped, lists and nested lists."""
+    """One TOML value: integers as such, floats by ``repr`` (exact), strings JSON-escaped, lists."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
         return json.dumps(value, ensure_ascii=False)
-    if isinstance(value, int | float | np.integer | np.floating):
+    if isinstance(value, int | np.integer):
+        return str(int(value))
+    if isinstance(value, float | np.floating):
         number = float(value)
         if not math.isfinite(number):
             raise SpecError(f"{what} = {number!r}: must be finite")

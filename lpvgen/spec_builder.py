@@ -217,16 +217,13 @@ def general(plant: Any, h: Sequence[float], *, num_w: int, num_z: int, name: str
         Names and units of u (with limits), y, w and z.
     input_weights, output_weights : sequence of mapping, optional
         ``[[weights.input]]`` / ``[[weights.output]]`` (gain, zeros, poles, constant_num, constant_den).
-    filter_bandwidth : float, optional
-        ``problem.input_filter.bandwidth`` (rad/s at h_min).
-    synthesis : mapping, optional
-        ``[synthesis]`` keys.
-    **sampling
-        ``taylor_order``, ``polytope``, ``h0``.
+    filter_bandwidth, synthesis, **sampling
+        As for :func:`tracking`.
 
     Returns
     -------
     Spec
+        Parsed from the TOML it wrote.
     """
     A, B, C, D = _plant_matrices(plant)
     if not (0 < num_w < B.shape[1] and 0 < num_z < C.shape[0]):

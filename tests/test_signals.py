@@ -205,3 +205,15 @@ def test_clamping_controller_compiles_warning_free(pendulum_design, tmp_path, co
     literal = "1.0f" if precision == "single" else "1.0"
     assert f"#define T_PENDULUM_U_MAX_FORCE {literal} " in (folder / "t_pendulum.h").read_text()
     assert np.isfinite(pendulum_design.spec.signals.inputs[0].max)
+
+
+def test_python_flags_equal_the_runtime_header():
+    import re
+    from pathlib import Path
+
+    from lpvgen import controller
+
+    header = (Path(__file__).resolve().parents[1] / "c_runtime" / "lpv_runtime.h").read_text()
+    defined = {name: int(value) for name, value in re.findall(r"^#define LPV_FLAG_(\w+)\s+(\d+)", header, re.M)}
+    python = {name[5:]: getattr(controller, name) for name in dir(controller) if name.startswith("FLAG_")}
+    assert defined == python and defined["U_SATURATED"] == 32

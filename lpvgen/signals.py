@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from .errors import SpecError
+from .identifiers import identifier_problem
 
 
 @dataclass(frozen=True)
@@ -117,11 +118,9 @@ def take_signal_tables(plant_table: Any, problem_table: Any) -> SignalTables:
 
 
 def _check_name(name: Any, where: str) -> str:
-    from .spec import is_c_identifier  # moves to lpvgen.identifiers with issue 16
-
-    if not isinstance(name, str) or not is_c_identifier(name):
-        raise SpecError(f"{where} = {name!r}: must be a C identifier (letters, digits, _; not starting with "
-                        "a digit or _, no '__', not a C keyword); it names an index macro in the C")
+    problem = identifier_problem(name)
+    if problem is not None:
+        raise SpecError(f"{where} = {name!r}: {problem}; it names an index macro in the C")
     return name
 
 

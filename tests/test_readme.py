@@ -44,8 +44,9 @@ def test_nothing_in_the_repository_points_outside_it():
     pattern = re.compile(r"\.\./shared|/work/|NUMERICS\b|ARCHITECTURE\.md|STYLE\.md|paper\.txt")
     offenders = []
     for folder, _, files in os.walk(ROOT):
-        if any(part in Path(folder).parts for part in (".git", "build", "__pycache__", "_data", ".pytest_cache",
-                                                       ".ruff_cache")) or ".egg-info" in folder:
+        parts = Path(folder).relative_to(ROOT).parts
+        if any(part.startswith(".") or part in ("build", "__pycache__", "_data") or part.endswith(".egg-info")
+               for part in parts):  # caches, tools' folders, build output: not the repository's text
             continue
         for name in files:
             path = Path(folder) / name

@@ -52,8 +52,9 @@ def test_design_from_python_equals_design_from_its_toml(tmp_path):
     path.write_text(spec.to_toml(), encoding="utf-8")
     from_python = lpvgen.design(spec).to_dict()
     from_file = lpvgen.design(str(path)).to_dict()
-    for data in (from_python, from_file):  # all but the wall-clock times
+    for data in (from_python, from_file):  # all but the wall-clock times (and the hash that covers them)
         data.pop("timings")
+        data.pop("integrity", None)
         for report in data["solver"]["reports"]:
             for key in [k for k in report if k.endswith("_time")]:
                 report.pop(key)

@@ -35,16 +35,6 @@ def motor_spec(weights: dict = WEIGHTS) -> lpvgen.Spec:
         weights=weights, filter_bandwidth=300.0)
 
 
-def motor_plant(spec: lpvgen.Spec) -> "lpvgen.simulate.LinearPlant":
-    """The motor as a simulation plant, labelled with the spec's names and units."""
-    signals = spec.signals
-    return lpvgen.simulate.LinearPlant(
-        spec.plant.A, spec.plant.B, spec.plant.C, spec.plant.D,
-        state_labels=("angle [rad]", "speed [rad/s]"),
-        input_labels=tuple(f"{s.name} [{s.unit}]" for s in signals.inputs),
-        output_labels=tuple(f"{s.name} [{s.unit}]" for s in signals.outputs), tracked_output=0)
-
-
 def main() -> None:
     spec = motor_spec()
     (HERE / "design.toml").write_text(spec.to_toml(), encoding="utf-8")
@@ -56,13 +46,13 @@ def main() -> None:
     lpvgen.emit(design, out / "c")
     figures = HERE / "figures"
     figures.mkdir(exist_ok=True)
-    plant = motor_plant(spec)
-    reference = lpvgen.simulate.square_reference(1.0, 4.0)  # ±1 rad
-    for name, profile in (("step_h_min", lpvgen.simulate.constant(0.0005)),
-                          ("step_h_max", lpvgen.simulate.constant(0.005)),
-                          ("sine_period", lpvgen.simulate.sine(0.0005, 0.005, omega=2.0))):
-        run = lpvgen.simulate.simulate(plant, design.controller, profile, 4.0, reference)
-        run.plot(figures / f"{name}.png")
+    analysis = lpvgen.analysis
+    reference = analysis.square_reference(1.0, 4.0)  # ±1 rad
+    for name, profile in (("step_h_min", analysis.constant_period(0.0005)),
+                          ("step_h_max", analysis.constant_period(0.005)),
+                          ("sine_period", analysis.sine_period(0.0005, 0.005, omega=2.0))):
+        run = analysis.simulate(design, profile=profile, duration=4.0, reference=reference)
+        run.plot(figures / f"{name}.png", title=f"DC motor, {name.replace('_', ' ')}")
         print(f"{name}: max |voltage| {np.abs(run.u).max():.2f} V, final angle {run.y[-1, 0]:+.4f} rad")
 
 

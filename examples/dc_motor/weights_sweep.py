@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from motor import WEIGHTS, motor_plant, motor_spec  # noqa: E402
+from motor import WEIGHTS, motor_spec  # noqa: E402
 
 import lpvgen  # noqa: E402
 
@@ -24,11 +24,12 @@ CHANGES = [{}, {"M_S": 1.5}, {"M_S": 3.0}, {"eps_S": 0.001}, {"eps_S": 0.1}, {"w
 DURATION = 8.0  # s, step at t = 0
 
 
-def step(design: "lpvgen.Design", plant, h: float) -> tuple[float, float, float]:
-    reference = lpvgen.simulate.square_reference(1.0, 2 * DURATION)
-    run = lpvgen.simulate.simulate(plant, design.controller, lpvgen.simulate.constant(h), DURATION, reference)
+def step(design: "lpvgen.Design", h: float) -> tuple[float, float, float]:
+    analysis = lpvgen.analysis
+    run = analysis.simulate(design, profile=analysis.constant_period(h), duration=DURATION,
+                            reference=analysis.square_reference(1.0, 2 * DURATION))
     angle = run.y[:, 0]
-    settling = lpvgen.simulate.settling_time(run.t, angle, 1.0)
+    settling = analysis.settling_time(run.t, angle, 1.0)
     return settling, max(0.0, angle.max() - 1.0) * 100.0, float(np.abs(run.u).max())
 
 
@@ -43,10 +44,9 @@ def main() -> int:
         except lpvgen.LpvgenError as error:
             print(f"| {change or 'chosen set'} | {type(error).__name__}: {error} | | | | | | |")
             continue
-        plant = motor_plant(spec)
         cells = [f"{design.gamma['certified']:.3f}"]
         for h in (spec.sampling.h_min, spec.sampling.h_max):
-            settling, overshoot, peak = step(design, plant, h)
+            settling, overshoot, peak = step(design, h)
             cells += [f"{settling:.3f}", f"{overshoot:.1f}", f"{peak:.2f}"]
         label = ", ".join(f"{k} = {v:g}" for k, v in change.items()) or "chosen set"
         print(f"| {label} | " + " | ".join(cells) + " |", flush=True)

@@ -15,6 +15,7 @@ Each failure is one :class:`~lpvgen.errors.SpecError` naming the file and the fi
 import hashlib
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +25,7 @@ from .augment import build_augmented_plant
 from .controller import LPVController, VertexMatrices
 from .errors import SpecError
 from .polytope import Polytope
-from .spec import parse_spec
+from .spec import MAX_TAYLOR_ORDER, parse_spec
 from .verify import LyapunovData
 
 #: Longest name or version string accepted from a design file (they reach C comments).
@@ -238,6 +239,9 @@ def read_design(cls: type, text: str, origin: str):
         raise SpecError(f"{origin}: spec_sha256 does not match the embedded spec (the file was edited); "
                         f"{_RERUN}")
     spec = parse_spec(source, f"{origin}:spec")
+    if spec.sampling.auto_order:  # taylor_order = "auto": the order the design chose
+        order = top.integer("auto_taylor_order", 1, MAX_TAYLOR_ORDER)
+        spec = replace(spec, sampling=replace(spec.sampling, taylor_order=order))
     if top.text("name") != spec.name:
         raise top.error("name", f"{_short(data['name'])} differs from the spec's name {spec.name!r}")
     augmented = build_augmented_plant(spec)
@@ -252,10 +256,13 @@ def read_design(cls: type, text: str, origin: str):
     for key in ("backoff", "certified"):
         gamma[key] = gamma_fields.number(key, positive=True)
     lyapunov = top.object("lyapunov")
+    exact = None
+    if lyapunov.data.get("exact") is not None:  # the fresh matrix of the exact-plant certificate
+        exact = _well_conditioned(lyapunov, "exact", 2 * n, positive_definite=True)
     lyap = LyapunovData(lyapunov.number("h_scale", positive=True, bounds=H_SCALE_RANGE),
                         _well_conditioned(lyapunov, "transform", n, positive_definite=False),
                         _well_conditioned(lyapunov, "R_hat", n, positive_definite=True),
-                        _well_conditioned(lyapunov, "S_hat", n, positive_definite=True))
+                        _well_conditioned(lyapunov, "S_hat", n, positive_definite=True), exact)
     solver = top.object("solver")
     solver.text("name")
     certificate = top.object("certificate")

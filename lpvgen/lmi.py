@@ -40,7 +40,9 @@ import cvxpy as cp
 import numpy as np
 from scipy.linalg import block_diag, matrix_balance, null_space
 
+from . import interrupts
 from .augment import AugmentedPlant
+from .deadline import Deadline, seconds_left
 from .errors import InfeasibleError
 from .lyapunov import balancing_similarity, projected_lmis, scaled_max_eigenvalue, smallest_gamma
 
@@ -184,21 +186,28 @@ SOLVER_OPTIONS: dict[str, dict] = {
 
 
 def run_solver(problem: cp.Problem, solver: str, stage: str = "",
-               time_limit: float | None = None) -> SolverReport:
-    """Solve ``problem`` with ``solver``; a solver crash or time-out becomes a status, not an exception."""
+               time_limit: "float | Deadline | None" = None) -> SolverReport:
+    """Solve ``problem`` with ``solver``; a solver crash or time-out becomes a status, not an exception.
+
+    ``time_limit`` is a per-solve limit (s) or the design's :class:`Deadline` (its remainder).
+    """
     options = dict(SOLVER_OPTIONS.get(solver, {}))
-    if time_limit is not None:
+    limit = seconds_left(time_limit)
+    if limit is not None:
         if solver == "CLARABEL":
-            options["time_limit"] = float(time_limit)
+            options["time_limit"] = float(limit)
         elif solver == "SCS":
-            options["time_limit_secs"] = float(time_limit)
+            options["time_limit_secs"] = float(limit)
     start = time.perf_counter()
     if solver not in cp.installed_solvers():
         status = "not_installed"
+    elif limit is not None and limit <= 0.0:
+        status = "user_limit"  # the design's time is up: do not start another solve
     else:
+        log.debug("solving %s with %s", stage or "an SDP", solver)
         try:
-            with warnings.catch_warnings():  # "may be inaccurate": the status is reported and the
-                warnings.simplefilter("ignore")  # result verified by eigenvalues anyway
+            with warnings.catch_warnings(), interrupts.native_call():
+                warnings.simplefilter("ignore")  # "may be inaccurate": reported, verified by eigenvalues
                 problem.solve(solver=solver, **options)
             status = str(problem.status)
         except cp.error.SolverError as error:
@@ -325,9 +334,9 @@ def _bound_constraints(R: cp.Variable, S: cp.Variable, bound: float, G: np.ndarr
     return [_sym(G @ R @ G.T) << bound * eye, _sym(G_inv.T @ S @ G_inv) << bound * eye]
 
 
-def _minimise_gamma(dp: DeltaPlant, bound: float, margin: float, solver: str, stage: str,
-                    time_limit: float | None, G: np.ndarray | None = None
-                    ) -> tuple[float, np.ndarray | None, np.ndarray | None, SolverReport]:
+def gamma_problem(dp: DeltaPlant, bound: float, margin: float, G: np.ndarray | None = None
+                  ) -> tuple[cp.Problem, cp.Variable, cp.Variable, cp.Variable]:
+    """The γ-minimisation SDP (33)-(35) with the bound ρ: ``(problem, R̂, Ŝ, γ)``."""
     n = dp.n
     R = cp.Variable((n, n), symmetric=True)
     S = cp.Variable((n, n), symmetric=True)
@@ -335,7 +344,14 @@ def _minimise_gamma(dp: DeltaPlant, bound: float, margin: float, solver: str, st
     eye = np.eye(n)
     constraints = vertex_lmi_constraints(dp, R, S, gamma, margin)
     constraints += [_sym(cp.bmat([[R, eye], [eye, S]])) >> 0] + _bound_constraints(R, S, bound, G)
-    report = run_solver(cp.Problem(cp.Minimize(gamma), constraints), solver, stage, time_limit)
+    return cp.Problem(cp.Minimize(gamma), constraints), R, S, gamma
+
+
+def _minimise_gamma(dp: DeltaPlant, bound: float, margin: float, solver: str, stage: str,
+                    time_limit: float | None, G: np.ndarray | None = None
+                    ) -> tuple[float, np.ndarray | None, np.ndarray | None, SolverReport]:
+    problem, R, S, gamma = gamma_problem(dp, bound, margin, G)
+    report = run_solver(problem, solver, stage, time_limit)
     if R.value is None or gamma.value is None:
         return float("nan"), None, None, report
     return float(gamma.value), R.value, S.value, report

@@ -308,3 +308,8 @@ def signals():
 
     return Signals(inputs=(Signal("force", "N", -FORCE_LIMIT, FORCE_LIMIT),),
                    outputs=(Signal("z", "m"), Signal("theta", "rad")))
+
+
+def lost(x: np.ndarray) -> bool:
+    """Whether the pendulum has fallen, |θ| >= π/2 (``lpvgen cosim`` stops that controller's run)."""
+    return abs(float(np.asarray(x, dtype=float)[THETA_STATE_INDEX])) >= 0.5 * math.pi

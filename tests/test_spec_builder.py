@@ -46,19 +46,23 @@ def test_to_toml_round_trips_through_load_spec(tmp_path):
     assert pendulum.to_toml() == pendulum_spec_text()
 
 
+def _without_clock(value):
+    """design.json content without wall-clock times (and the integrity hash that covers them)."""
+    if isinstance(value, dict):
+        return {k: _without_clock(v) for k, v in value.items()
+                if k not in ("timings", "integrity", "seconds") and not k.endswith("_time")}
+    if isinstance(value, list):
+        return [_without_clock(v) for v in value]
+    return value
+
+
 def test_design_from_python_equals_design_from_its_toml(tmp_path):
     spec = lag_spec()
     path = tmp_path / "lag.toml"
     path.write_text(spec.to_toml(), encoding="utf-8")
     from_python = lpvgen.design(spec).to_dict()
     from_file = lpvgen.design(str(path)).to_dict()
-    for data in (from_python, from_file):  # all but the wall-clock times (and the hash that covers them)
-        data.pop("timings")
-        data.pop("integrity", None)
-        for report in data["solver"]["reports"]:
-            for key in [k for k in report if k.endswith("_time")]:
-                report.pop(key)
-    assert json.dumps(from_python) == json.dumps(from_file)
+    assert json.dumps(_without_clock(from_python)) == json.dumps(_without_clock(from_file))
     assert from_python["spec_sha256"] == spec.sha256
 
 

@@ -1,4 +1,4 @@
-"""The closed-loop bounded-real LMI in the certificate's coordinates (NUMERICS §5).
+"""The closed-loop bounded-real LMI in the certificate's coordinates (docs/numerics.md §5).
 
 Shared by the Taylor-vertex check (:mod:`lpvgen.verify`) and the exact-plant proof
 (:mod:`lpvgen.exact_certificate`): both must use the same closed loop, the same δ-form and the same

@@ -1,4 +1,4 @@
-"""The design pipeline and its artifact ``design.json`` (ARCHITECTURE.md).
+"""The design pipeline and its artifact ``design.json``.
 
 spec → augmented plant → LMIs (γ_opt, back-off) → vertex controllers → certificate → :class:`Design`.
 A design that fails its certificate is never returned: :class:`NotCertifiedError` is raised instead.
@@ -13,6 +13,7 @@ from pathlib import Path
 
 from . import __version__, progress, sdp_size
 from .augment import AugmentedPlant, build_augmented_plant
+from .callable_module import make_callable
 from .controller import LPVController
 from .deadline import Deadline
 from .errors import InfeasibleError, LmiFailedError, NotCertifiedError
@@ -288,7 +289,8 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
         lyapunov = replace(lyapunov, exact=cert.exact_lyapunov)
         return Design(
             spec=spec,
-            controller=LPVController(augmented.polytope, implemented, augmented.y_names, augmented.u_names),
+            controller=LPVController(augmented.polytope, implemented, augmented.y_names, augmented.u_names,
+                                     spec.signals.input_limits),
             synthesis_controller=LPVController(
                 augmented.polytope, recon.vertex_controllers, augmented.y_names,
                 tuple(f"{u}_cmd" for u in augmented.u_names)),
@@ -312,3 +314,14 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                                 "or narrow the period range")
     raise InfeasibleError(problems[0] if len(problems) == 1 else
                           "every solver failed: " + " | ".join(problems))
+
+
+def _design_spec_or_path(spec: "Spec | str | Path",
+                         augmented: AugmentedPlant | None = None) -> Design:
+    """``lpvgen.design(spec)``: :func:`design` of a Spec, or of the TOML spec at a path."""
+    from .spec import load_spec
+
+    return design(spec if isinstance(spec, Spec) else load_spec(spec), augmented)
+
+
+make_callable(__name__, _design_spec_or_path)

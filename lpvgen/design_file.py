@@ -248,6 +248,7 @@ def read_design(cls: type, text: str, origin: str):
     polytope = augmented.polytope
     n, ny, nu = augmented.order, len(augmented.y_names), len(augmented.u_names)
     controller = _controller(top, "controller", polytope, (n + augmented.input_filter.order, ny, nu))
+    controller = controller.with_output_limits(spec.signals.input_limits)  # the spec's actuator limits
     synthesis = _controller(top, "synthesis_controller", polytope, (n, ny, nu))
     gamma_fields = top.object("gamma")
     gamma = {str(key): _number(value, gamma_fields.field(str(key)), gamma_fields)

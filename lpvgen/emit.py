@@ -8,6 +8,7 @@ so that no design file, even one written by hand with a correct hash, yields C f
 from pathlib import Path
 from typing import Literal
 
+from .callable_module import make_callable
 from .design import Design
 from .errors import NotCertifiedError, SpecError
 
@@ -92,4 +93,7 @@ def emit(design: Design, outdir: str | Path, target: Literal["c"] = "c",
         "solver": design.solver["name"],
     }
     return emit_c(design.controller, outdir, prefix=prefix or design.name, precision=precision,
-                  provenance=provenance, force=force)
+                  provenance=provenance, force=force, signals=design.spec.signals)
+
+
+make_callable(__name__, emit)  # ``lpvgen.emit(design, outdir)`` although lpvgen.emit is this module

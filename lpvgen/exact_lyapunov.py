@@ -1,7 +1,7 @@
 """A fresh common Lyapunov matrix for the exact sampled loop: a small SDP on a grid of periods.
 
 The synthesis's P̂ is optimal for the Taylor polytope, and its bounded-real LMI is nearly singular
-(the tracking problem is singular, NUMERICS §4): on the exact plant it can need a much larger γ, or
+(the tracking problem is singular, docs/numerics.md §4): on the exact plant it can need a much larger γ, or
 none. With the controller fixed, the closed-loop BRL is an LMI in ``(X, γ)``; in the congruent
 coordinates ``ξ = Π₁⁻¹x`` of :class:`~lpvgen.brl.CongruentBrl` (where the synthesis's matrix is the
 well-conditioned 𝒫) it reads, at each grid period,

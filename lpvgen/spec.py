@@ -1,4 +1,4 @@
-"""Design specification: TOML → frozen dataclasses, every key checked (ARCHITECTURE.md, issue 3).
+"""Design specification: TOML → frozen dataclasses, every key checked (issue 3).
 
 Units: periods in s, frequencies in rad/s **at h = h_min** (they scale with f = 1/h), matrices in the
 plant's own units. Unknown keys are errors. Every error is a :class:`SpecError` whose message starts
@@ -20,7 +20,7 @@ from .errors import SpecError
 from .identifiers import is_c_identifier, prefix_problem  # noqa: F401  (is_c_identifier: one rule)
 from .limits import FREQUENCY, PERIOD, POSITIVE_BOUND, Range
 from .sdp_size import DEFAULT_MAX_MEMORY_GB
-from .signals import Signals
+from .signals import Signals, signals_from_tables, take_signal_tables
 
 #: Upper bound on the Taylor order: beyond it δ_max^N underflows the LMI scaling and the full box
 #: has over 10^6 vertices.
@@ -275,6 +275,24 @@ class Spec:
         """sha256 of the verbatim spec text."""
         return hashlib.sha256(self.source.encode("utf-8")).hexdigest()
 
+    def to_toml(self) -> str:
+        """The spec's TOML text, verbatim: saved and loaded again it gives the same spec and sha256."""
+        return self.source
+
+    @staticmethod
+    def tracking(plant: Any, h: Any, tracked: Any, **options: Any) -> "Spec":
+        """A tracking spec from Python objects (see :func:`lpvgen.spec_builder.tracking`)."""
+        from .spec_builder import tracking
+
+        return tracking(plant, h, tracked, **options)
+
+    @staticmethod
+    def general(plant: Any, h: Any, **options: Any) -> "Spec":
+        """A general-kind spec from Python objects (see :func:`lpvgen.spec_builder.general`)."""
+        from .spec_builder import general
+
+        return general(plant, h, **options)
+
 
 # -------------------------------------------------------------------------------------- loaders
 def _sampling(table: _Table) -> SamplingSpec:
@@ -487,6 +505,7 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
     kind = problem_table.string("kind", "tracking", ("tracking", "general"))
     weights = top.table("weights")
     plant_table = top.table("plant", required=True)
+    signal_tables = take_signal_tables(plant_table, problem_table)
     if kind == "tracking":
         plant = _plant(plant_table)
         n = plant.A.shape[0]
@@ -517,10 +536,15 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
     top.finish()
     _check_growth(plant.A if kind == "tracking" else general.A, sampling.h_max)
     if kind == "tracking":
-        signals = Signals.defaults(plant.B.shape[1], plant.C.shape[0], problem.tracked.shape[0])
+        from .models import t_pendulum
+
+        model_signals = t_pendulum.signals() if plant.model == "t_pendulum" else None
+        signals = signals_from_tables(signal_tables, kind, plant.B.shape[1], plant.C.shape[0],
+                                      tracked=problem.tracked, output_matrix=plant.C,
+                                      model_signals=model_signals)
     else:
-        signals = Signals.defaults(general.Bu.shape[1], general.Cy.shape[0], 0, general.Bw.shape[1],
-                                   general.Cz.shape[0])
+        signals = signals_from_tables(signal_tables, kind, general.Bu.shape[1], general.Cy.shape[0],
+                                      num_w=general.Bw.shape[1], num_z=general.Cz.shape[0])
     return Spec(name, kind, plant, sampling, problem, synthesis, text, signals)
 
 

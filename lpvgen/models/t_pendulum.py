@@ -1,4 +1,4 @@
-"""The ECP Model 505 "T" inverted pendulum (paper §V.A, eqs. 41-42, corrected by NUMERICS §1).
+"""The ECP Model 505 "T" inverted pendulum (paper §V.A, eqs. 41-42, corrected by docs/numerics.md §1).
 
 The nonlinear model is eq. 41 with the dissipative friction ``+f_vz·ż`` and the mass matrix
 ``[[m1, m1·l0], [m1·l0, J0(z)]]``, ``J0(z) = J̄ + m1·z²``, solved for the accelerations in closed
@@ -41,20 +41,20 @@ SCENARIO_SETTINGS = {"amplitude": 0.05, "large_amplitude": 0.1}
 
 #: The paper's Fig. 6 figures of merit, printed under the report's frequency table.
 REPORT_NOTE = ("Paper (§V.D): S_e below −46 dB at low frequency, bandwidth 0.4 → 1.2 rad/s (ratio 3), "
-               "S_u·K1 peak 1.2 → 10.8 dB. Our plant parameters and filter differ (NUMERICS §1, §6).")
+               "S_u·K1 peak 1.2 → 10.8 dB. Our plant parameters and filter differ (docs/numerics.md §1, §6).")
 
 #: Index of θ in the state and in the outputs.
 THETA_STATE_INDEX = 2
 THETA_OUTPUT_INDEX = 1
 
-_DEFAULT_DELTA = 0.025  # Δ = J̄ − m1·l0² (kg·m²), NUMERICS §1
+_DEFAULT_DELTA = 0.025  # Δ = J̄ − m1·l0² (kg·m²), docs/numerics.md §1
 
 
 @dataclass(frozen=True)
 class TPendulumParameters:
     """Physical parameters of the T-pendulum (eq. 41).
 
-    The defaults are the representative set of NUMERICS §1; the real ECP 505 values are not
+    The defaults are the representative set of docs/numerics.md §1; the real ECP 505 values are not
     published. They put the unstable pole at 4.96 rad/s (0.79 Hz), inside the 0.4-1.2 Hz band of
     the ECP product page.
 
@@ -210,7 +210,7 @@ def simulation_plant(params: TPendulumParameters | None = None, linear: bool = F
     Parameters
     ----------
     params : TPendulumParameters, optional
-        Physical parameters, default NUMERICS §1.
+        Physical parameters, default docs/numerics.md §1.
     linear : bool
         Return the ``LinearPlant`` of :func:`linearise` instead of the ``NonlinearPlant``.
     """
@@ -225,7 +225,7 @@ def simulation_plant(params: TPendulumParameters | None = None, linear: bool = F
 
 def linearise(params: TPendulumParameters | None = None
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The Jacobian ``(A, B, C, D)`` of :func:`dynamics` at ``x = 0, u = 0`` (NUMERICS §1).
+    """The Jacobian ``(A, B, C, D)`` of :func:`dynamics` at ``x = 0, u = 0`` (docs/numerics.md §1).
 
     With ``Δ = J̄ − m1·l0²``::
 
@@ -238,7 +238,7 @@ def linearise(params: TPendulumParameters | None = None
     Parameters
     ----------
     params : TPendulumParameters, optional
-        Physical parameters, default the NUMERICS §1 set.
+        Physical parameters, default the docs/numerics.md §1 set.
 
     Returns
     -------
@@ -287,6 +287,27 @@ def mechanical_energy(x: np.ndarray, params: TPendulumParameters) -> float:
     kinetic = 0.5 * p.m1 * z_dot**2 + p.m1 * p.l0 * z_dot * theta_dot + 0.5 * j0 * theta_dot**2
     potential = p.g * ((p.m1 * p.l0 + p.m2 * p.lc) * math.cos(theta) - p.m1 * z * math.sin(theta))
     return kinetic + potential
+
+
+#: Actuator limit of the force on the sliding rod (N), |u| <= FORCE_LIMIT. ECP does not publish the
+#: force range of the Model 505 drive, so this is a representative value, like the parameters: about
+#: 3x the largest force of the paper's ±0.05 rad runs (0.31 N, docs/spec.md "signals"), so that those
+#: runs never saturate.
+FORCE_LIMIT = 1.0
+
+
+def signals():
+    """The named signals of the model: force (N) with its limits; measured z (m) and θ (rad).
+
+    Returns
+    -------
+    lpvgen.signals.Signals
+        Without the tracked rows: a tracked row equal to a row of C takes that output's name.
+    """
+    from ..signals import Signal, Signals
+
+    return Signals(inputs=(Signal("force", "N", -FORCE_LIMIT, FORCE_LIMIT),),
+                   outputs=(Signal("z", "m"), Signal("theta", "rad")))
 
 
 def lost(x: np.ndarray) -> bool:

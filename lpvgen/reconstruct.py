@@ -178,7 +178,7 @@ def _sdp_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], solver: s
 
 
 class _ChangeOfVariables:
-    """Undo the variable scaling of :func:`_cov_lmi`, then the change of variables (NUMERICS §4)."""
+    """Undo the variable scaling of :func:`_cov_lmi`, then the change of variables (docs/numerics.md §4)."""
 
     def __init__(self, dp: DeltaPlant, X: np.ndarray, Y: np.ndarray, roots: tuple[np.ndarray, ...]):
         self.dp, self.X, self.Y = dp, X, Y

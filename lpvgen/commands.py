@@ -34,6 +34,10 @@ def design_output_path(value: str) -> Path:
             raise SpecError(f"-o {value}: the folder does not exist; create it, or give a file name such "
                             "as design.json")
         return path / "design.json"
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise SpecError(f"-o {value}: the folder {folder} does not exist; create it (mkdir -p {folder}) "
+                        "or choose another -o")
     return path
 
 

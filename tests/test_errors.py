@@ -293,6 +293,19 @@ def test_design_into_an_existing_folder_writes_design_json_inside(tmp_path, inst
         assert json.loads((tmp_path / "out" / "design.json").read_text())["name"] == "t_pendulum"
 
 
+def test_design_into_a_missing_folder_is_refused_before_the_synthesis(tmp_path, monkeypatch, capsys):
+    import lpvgen.design
+
+    def must_not_run(spec):
+        raise AssertionError("the synthesis ran although the output folder is missing")
+    monkeypatch.setattr(lpvgen.design, "design", must_not_run)
+    (tmp_path / "spec.toml").write_text(BASE)
+    assert main(["design", str(tmp_path / "spec.toml"), "-o", str(tmp_path / "no" / "d.json")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "does not exist" in err[0] and "mkdir -p" in err[0]
+    assert not (tmp_path / "no").exists()
+
+
 def test_progress_line_of_a_slow_stage_shows_with_verbose_only_off_a_terminal(tmp_path, instant_design, capsys):
     (tmp_path / "spec.toml").write_text(BASE)
     args = ["design", str(tmp_path / "spec.toml"), "-o", str(tmp_path / "d.json")]

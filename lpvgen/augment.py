@@ -23,35 +23,11 @@ from .errors import SpecError
 from .polytope import Polytope
 from .sampling import TaylorModel, zoh
 from .spec import GeneralProblem, Spec, TrackingProblem
-from .statespace import StateSpaceMatrices, block_diagonal
+from .statespace import GeneralizedPlant, StateSpaceMatrices, block_diagonal
 from .weights import VariableWeight, constant_weight, sensitivity_weight
 
 #: Relative tolerance of the PBH rank test (A3), relative to the matrix norm.
 PBH_TOLERANCE = 1e-9
-
-
-@dataclass(frozen=True, eq=False)
-class GeneralizedPlant:
-    """A generalised plant: ``x⁺ = A x + Bw w + Bu u``, ``z = Cz x + Dzw w + Dzu u``, ``y = Cy x + ...``.
-
-    Continuous (eq. 24, with ``Bu``/``Dyu`` acting on the plant input and ``Dzu`` on the controller
-    output) or discrete (eq. 31), as the context says.
-    """
-
-    A: np.ndarray
-    Bw: np.ndarray
-    Bu: np.ndarray
-    Cz: np.ndarray
-    Dzw: np.ndarray
-    Dzu: np.ndarray
-    Cy: np.ndarray
-    Dyw: np.ndarray
-    Dyu: np.ndarray
-
-    @property
-    def sizes(self) -> tuple[int, int, int, int, int]:
-        """``(n, m_w, m_u, p_z, p_y)``."""
-        return (self.A.shape[0], self.Bw.shape[1], self.Bu.shape[1], self.Cz.shape[0], self.Cy.shape[0])
 
 
 @dataclass(frozen=True, eq=False)

@@ -21,6 +21,7 @@ from .identifiers import is_c_identifier, prefix_problem  # noqa: F401  (is_c_id
 from .limits import FREQUENCY, PERIOD, POSITIVE_BOUND, Range
 from .sdp_size import DEFAULT_MAX_MEMORY_GB
 from .signals import Signals, signals_from_tables, take_signal_tables
+from .statespace import GeneralizedPlant
 
 #: Upper bound on the Taylor order: beyond it δ_max^N underflows the LMI scaling and the full box
 #: has over 10^6 vertices.
@@ -164,19 +165,9 @@ class PlantSpec:
     params: dict = field(default_factory=dict)
 
 
-@dataclass(frozen=True, eq=False)
-class GeneralPlantSpec:
-    """Continuous generalised plant of eq. 24 / Fig. 2 (general kind)."""
-
-    A: np.ndarray
-    Bw: np.ndarray
-    Bu: np.ndarray
-    Cz: np.ndarray
-    Dzw: np.ndarray
-    Dzu: np.ndarray
-    Cy: np.ndarray
-    Dyw: np.ndarray
-    Dyu: np.ndarray
+#: The continuous generalised plant of eq. 24 / Fig. 2 (general kind): the same value type as the
+#: discrete one of the augmented plant.
+GeneralPlantSpec = GeneralizedPlant
 
 
 @dataclass(frozen=True)

@@ -64,3 +64,27 @@ def block_diagonal(*systems: StateSpaceMatrices) -> StateSpaceMatrices:
         block_diag(*[s.C for s in systems]),
         block_diag(*[s.D for s in systems]),
     )
+
+
+@dataclass(frozen=True, eq=False)
+class GeneralizedPlant:
+    """A generalised plant: ``x⁺ = A x + Bw w + Bu u``, ``z = Cz x + Dzw w + Dzu u``, ``y = Cy x + ...``.
+
+    Continuous (eq. 24, with ``Bu``/``Dyu`` acting on the plant input and ``Dzu`` on the controller
+    output) or discrete (eq. 31), as the context says.
+    """
+
+    A: np.ndarray
+    Bw: np.ndarray
+    Bu: np.ndarray
+    Cz: np.ndarray
+    Dzw: np.ndarray
+    Dzu: np.ndarray
+    Cy: np.ndarray
+    Dyw: np.ndarray
+    Dyu: np.ndarray
+
+    @property
+    def sizes(self) -> tuple[int, int, int, int, int]:
+        """``(n, m_w, m_u, p_z, p_y)``."""
+        return (self.A.shape[0], self.Bw.shape[1], self.Bu.shape[1], self.Cz.shape[0], self.Cy.shape[0])

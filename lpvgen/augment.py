@@ -18,6 +18,7 @@ Conventions (documented choices):
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import matrix_balance
 
 from .errors import SpecError
 from .polytope import Polytope
@@ -306,6 +307,20 @@ def _uncontrollable_modes(A: np.ndarray, B: np.ndarray) -> list[complex]:
     return bad
 
 
+def _balanced_for_pbh(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``(T⁻¹AT, T⁻¹B, CT)`` with T diagonal (powers of 2) balancing ``|[[A, B], [C, 0]]|`` (LAPACK gebal).
+
+    The PBH tolerance is relative to the matrix norms, so states in very different units (a similarity)
+    would otherwise make a controllable mode look uncontrollable (issue 18's mixed-units plants).
+    """
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    M = np.zeros((n + max(m, p),) * 2)
+    M[:n, :n], M[:n, n:n + m], M[n:n + p, :n] = np.abs(A), np.abs(B), np.abs(C)
+    _, (scale, _) = matrix_balance(M, permute=False, separate=True)
+    d = scale[:n]
+    return (A * d[None, :]) / d[:, None], B / d[:, None], C * d[None, :]
+
+
 def check_assumptions(vertices: tuple[GeneralizedPlant, ...]) -> None:
     """Check A1-A3 of §IV at every vertex; raise :class:`SpecError` naming matrix and vertex.
 
@@ -323,11 +338,12 @@ def check_assumptions(vertices: tuple[GeneralizedPlant, ...]) -> None:
                 raise SpecError(f"A2 violated: {_PRIMED[name]} differs between vertex 0 and vertex {i}; it "
                                 "must be parameter-independent (add the strictly proper input filter)")
     for i, vertex in enumerate(vertices):
-        bad = _uncontrollable_modes(vertex.A, vertex.Bu)
+        A, Bu, Cy = _balanced_for_pbh(vertex.A, vertex.Bu, vertex.Cy)
+        bad = _uncontrollable_modes(A, Bu)
         if bad:
             raise SpecError(f"A3 violated: (A'_{i}, B'_u) is not stabilisable at vertex {i}: mode(s) "
                             f"{_fmt(bad)} are unstable and uncontrollable; the plant cannot be stabilised")
-        bad = _uncontrollable_modes(vertex.A.T, vertex.Cy.T)
+        bad = _uncontrollable_modes(A.T, Cy.T)
         if bad:
             raise SpecError(f"A3 violated: (A'_{i}, C'_y) is not detectable at vertex {i}: mode(s) "
                             f"{_fmt(bad)} are unstable and unobservable; measure more outputs")

@@ -4,6 +4,7 @@ spec → augmented plant → LMIs (γ_opt, back-off) → vertex controllers → 
 A design that fails its certificate is never returned: :class:`NotCertifiedError` is raised instead.
 """
 
+import functools
 import hashlib
 import json
 import logging
@@ -17,9 +18,13 @@ import numpy as np
 
 from . import __version__
 from .augment import AugmentedPlant, build_augmented_plant
+from .conditioning import data_conditioning
 from .controller import LPVController, VertexMatrices
 from .errors import InfeasibleError, NotCertifiedError, SpecError
-from .lmi import LmiOptions, synthesise
+from .failure import synthesis_failure
+from .gamma_bisection import synthesise_or_bisect
+from .lmi import LmiOptions
+from .lti_bound import gamma_bracket
 from .polytope import Polytope
 from .reconstruct import balanced_realisation, implemented_controller, reconstruct
 from .spec import Spec, parse_spec
@@ -246,6 +251,7 @@ def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
     start = time.perf_counter()
     augmented = augmented or build_augmented_plant(spec)
     timings["augment"] = time.perf_counter() - start
+    bracket = functools.cache(lambda: gamma_bracket(augmented))  # LTI anchors, computed only if needed
     problems = []
     not_certified = None
     bound = spec.synthesis.lyapunov_bound
@@ -259,7 +265,8 @@ def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
         options = LmiOptions(bound=bound * factor, backoff=spec.synthesis.backoff)
         try:
             t0 = time.perf_counter()
-            solution = synthesise(augmented, (solver,), options, spec.synthesis.time_limit)
+            solution = synthesise_or_bisect(augmented, (solver,), options, spec.synthesis.time_limit,
+                                            lambda: bracket().lower)
             t1 = time.perf_counter()
             recon = reconstruct(solution, time_limit=spec.synthesis.time_limit)
             t2 = time.perf_counter()
@@ -310,5 +317,5 @@ def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
     if not_certified is not None:
         raise NotCertifiedError(f"no certified controller ({not_certified}); raise sampling.taylor_order "
                                 "or narrow the period range")
-    raise InfeasibleError(problems[0] if len(problems) == 1 else
-                          "every solver failed: " + " | ".join(problems))
+    raise synthesis_failure(problems, bracket(), data_conditioning(augmented), _solver_order(spec),
+                            tuple(bound * f for f in (10.0, 1.0, 0.1, 0.01, 0.001)))

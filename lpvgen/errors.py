@@ -23,3 +23,15 @@ class NotCertifiedError(LpvgenError):
     """A controller was computed but failed the independent certificate (exit code 3)."""
 
     exit_code = 3
+
+
+# ----------------------------------------------------------------- issue 18: honest failure reasons
+class NumericalFailureError(InfeasibleError):
+    """No solver produced a checked solution, but nothing proves the problem infeasible (exit code 3).
+
+    The message names the LTI lower bound, the condition numbers seen and what was tried. (lpvgen
+    never calls a synthesis "infeasible": every plant that passes A3 has a finite LTI optimum, and
+    the solvers' infeasibility certificates are not checked; see lpvgen.failure.)
+    """
+
+    exit_code = 3

@@ -7,8 +7,10 @@ import pytest
 from conftest import pendulum_spec_text, servo_spec_text
 
 from lpvgen import lmi
+from lpvgen.augment import build_augmented_plant
 from lpvgen.design import design
 from lpvgen.errors import InfeasibleError
+from lpvgen.lti_bound import gamma_bracket
 from lpvgen.spec import parse_spec
 
 SERVO = servo_spec_text("h_min = 0.01\nh_max = 0.02",
@@ -55,8 +57,12 @@ def test_a_status_that_lies_is_caught_by_the_eigenvalue_check(monkeypatch):
 
     monkeypatch.setattr(lmi, "_minimise_gamma", lying)
     spec = parse_spec(SERVO.format(solver="CLARABEL", fallback="[]"))
-    with pytest.raises(InfeasibleError, match="CLARABEL"):
-        design(spec)
+    # The lie fails the eigenvalue check; the fixed-γ bisection from the LTI bound (issue 18) then
+    # finds a verified pair: the design certifies with an honest γ, never the claimed half.
+    result = design(spec)
+    assert any(r["stage"].startswith("bisection") for r in result.solver["reports"])
+    lower = gamma_bracket(build_augmented_plant(spec)).lower
+    assert lower * (1 - 1e-5) <= result.gamma["optimal"] <= result.gamma["certified"]
 
 
 def test_pendulum_design_uses_the_primary_solver_without_fallback(pendulum_design):

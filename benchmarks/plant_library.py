@@ -189,6 +189,27 @@ def totals(records: list[dict]) -> str:
             f"median {median}, worst {worst}")
 
 
+def conditioning_table(names: list[str]) -> str:
+    """Spread of the LMI data before/after the state scaling, for every plant (no solver: seconds)."""
+    from lpvgen.augment import build_augmented_plant
+    from lpvgen.conditioning import data_conditioning
+    from lpvgen.errors import LpvgenError
+    from lpvgen.spec import parse_spec
+
+    lines = ["| plant | spread before | spread after | cond Â₀ before | cond Â₀ after |",
+             "|---|---|---|---|---|"]
+    plants = {p.name: p for p in load_library().library()}
+    for name in names:
+        try:
+            c = data_conditioning(build_augmented_plant(parse_spec(plants[name].spec)))
+        except LpvgenError as error:
+            lines.append(f"| {name} | {str(error)[:60]} | | | |")
+            continue
+        lines.append(f"| {name} | {c.spread_before:.1e} | {c.spread_after:.1e} | {c.cond_A_before:.1e} | "
+                     f"{c.cond_A_after:.1e} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--worker", help=argparse.SUPPRESS)
@@ -197,6 +218,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--results", default="build/plant_library.jsonl", help="JSON-lines results file")
     parser.add_argument("--table", default="build/plant_library.md", help="Markdown table output")
     parser.add_argument("--resume", action="store_true", help="skip plants already in --results")
+    parser.add_argument("--conditioning", action="store_true",
+                        help="only print the LMI-data conditioning table (no synthesis)")
     args = parser.parse_args(argv)
     if args.worker:
         print(json.dumps(run_one(args.worker)))
@@ -208,6 +231,9 @@ def main(argv: list[str] | None = None) -> int:
         if unknown:
             parser.error(f"--only: unknown plants {', '.join(unknown)}")
         names = [n for n in names if n in wanted]
+    if args.conditioning:
+        print(conditioning_table(names), end="")
+        return 0
     results = Path(args.results)
     results.parent.mkdir(parents=True, exist_ok=True)
     recorded = {}

@@ -9,8 +9,9 @@ any coordinates): LAPACK gebal on vertex 0 (:func:`lpvgen.lmi.balancing_transfor
 Lyapunov balancing of the presolve pair.
 
 The measure reported here is the **spread** of the vertex data: the ratio of the largest to the
-smallest non-zero magnitude of the block matrix above (its order of magnitude is what a change of
-units moves), together with the 2-norm condition number of ``Â_0`` when it is invertible.
+smallest non-zero row norm, or column norm, of the block matrix above (what a change of units
+moves), together with the 2-norm condition number of ``Â_0`` (``inf`` when Â₀ is singular, as with
+integrators or unobservable filter states).
 """
 
 from dataclasses import dataclass
@@ -50,9 +51,16 @@ def vertex_data(dp: DeltaPlant, vertex: int = 0) -> np.ndarray:
 
 
 def spread(M: np.ndarray) -> float:
-    """Largest over smallest non-zero magnitude of the entries (1 for a matrix of zeros)."""
-    values = np.abs(M[M != 0])
-    return float(values.max() / values.min()) if values.size else 1.0
+    """Largest over smallest non-zero 2-norm among the rows, and among the columns, of M (the larger).
+
+    A diagonal similarity that balances the data makes these norms comparable; a change of units
+    of the states spreads them by the ratio of the units.
+    """
+    ratios = []
+    for norms in (np.linalg.norm(M, axis=1), np.linalg.norm(M, axis=0)):
+        nonzero = norms[norms > 0]
+        ratios.append(float(nonzero.max() / nonzero.min()) if nonzero.size else 1.0)
+    return max(ratios)
 
 
 def condition_number(A: np.ndarray) -> float:

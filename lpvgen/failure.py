@@ -69,4 +69,4 @@ def synthesis_failure(problems: list[str], bracket: GammaBracket | None,
     return NumericalFailureError(
         f"synthesis: numerical failure, not a proof of infeasibility: {_lower_bound(bracket)}, but no solver "
         f"returned a checked solution ({statuses}); {tried}; {seen}; try another synthesis.solver or "
-        "synthesis.lyapunov_bound, or rescale the plant states to comparable units")
+        "synthesis.lyapunov_bound, narrow the period range, or rescale the plant states to comparable units")

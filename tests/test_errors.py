@@ -84,7 +84,7 @@ CASES = [
     Case("solver_time_limit", "design", r('solver = "CLARABEL"', 'solver = "CLARABEL"\nfallback_solvers = []\ntime_limit = 0.0001'), 3,
          "time limit reached"),
     Case("infeasible", "design", r("h_min = 0.001", "h_min = 0.5").replace("h_max = 0.003", "h_max = 1.0"), 3,
-         "no verified solution of the synthesis LMIs"),
+         "synthesis: numerical failure, not a proof of infeasibility: the LTI optimum at the frozen periods is finite"),
     Case("not_certified", "design", r("taylor_order = 2", "taylor_order = 1").replace("h_max = 0.003", "h_max = 0.05").replace(
         'solver = "CLARABEL"', 'solver = "CLARABEL"\nfallback_solvers = []'), 3, "no certified controller"),
     Case("design_corrupt", "emit", None, 2, "not valid JSON", design_edit="truncate"),

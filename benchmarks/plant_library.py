@@ -71,6 +71,8 @@ def run_one(name: str) -> dict:
         record["gamma_certified"] = result.gamma["certified"]
         record["solver"] = result.solver["name"]
         record["frozen_norms"] = frozen_norms(augmented, result)
+        record["bisection"] = any(r["stage"].startswith("bisection") for r in result.solver["reports"])
+        record["lyapunov_bound_used"] = result.solver["options"]["lyapunov_bound_used"]
         record["exit"] = 0
         record["reason"] = "certified"
     except LpvgenError as error:
@@ -92,8 +94,8 @@ def frozen_norms(augmented, result) -> dict:
     Each is an achieved LTI γ: below an sb10dd anchor it proves that anchor loose (sb10dd inaccurate),
     above γ_certified it would contradict the certificate.
     """
-    from lpvgen.lti_bound import closed_loop
     from lpvgen.norms import linf_norm_discrete
+    from lpvgen.verify import closed_loop
 
     norms = {}
     for label, h in (("h_min", augmented.polytope.h_min), ("h_max", augmented.polytope.h_max)):
@@ -230,7 +232,7 @@ def main(argv: list[str] | None = None) -> int:
         unknown = sorted(set(wanted) - set(names))
         if unknown:
             parser.error(f"--only: unknown plants {', '.join(unknown)}")
-        names = [n for n in names if n in wanted]
+        names = list(dict.fromkeys(wanted))  # in the order given: a batch can put some plants first
     if args.conditioning:
         print(conditioning_table(names), end="")
         return 0

@@ -32,6 +32,7 @@ from scipy.linalg import matrix_balance
 from .augment import AugmentedPlant, GeneralizedPlant
 from .controller import VertexMatrices
 from .norms import linf_norm_discrete
+from .verify import closed_loop
 
 log = logging.getLogger(__name__)
 
@@ -102,15 +103,6 @@ class GammaBracket:
         """A JSON-ready dict."""
         return {"lower": self.lower, "regularised": self.regularised, "failed": len(self.failed),
                 "anchors": [a.as_dict() for a in self.anchors]}
-
-
-def closed_loop(P: GeneralizedPlant, K: VertexMatrices) -> tuple[np.ndarray, ...]:
-    """Closed loop of a discrete generalised plant with ``D_yu = 0`` and the controller K."""
-    A = np.block([[P.A + P.Bu @ K.D @ P.Cy, P.Bu @ K.C], [K.B @ P.Cy, K.A]])
-    B = np.vstack([P.Bw + P.Bu @ K.D @ P.Dyw, K.B @ P.Dyw])
-    C = np.hstack([P.Cz + P.Dzu @ K.D @ P.Cy, P.Dzu @ K.C])
-    D = P.Dzw + P.Dzu @ K.D @ P.Dyw
-    return A, B, C, D
 
 
 def is_singular(P: GeneralizedPlant) -> bool:

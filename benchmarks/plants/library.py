@@ -143,6 +143,13 @@ def change_units(A: np.ndarray, B: np.ndarray, C: np.ndarray, exponents: np.ndar
     return (d[:, None] * A) / d[None, :], d[:, None] * B, C / d[None, :]
 
 
+def from_poles(name: str, family: str, poles: np.ndarray, m: int, p: int, rng: np.random.Generator, note: str,
+               **problem) -> BenchmarkPlant:
+    """:func:`real_modes` then :func:`generalised` (``problem``: its keyword arguments)."""
+    A, B, C = real_modes(poles, m, p, rng)
+    return generalised(name, family, A, B, C, rng, note, **problem)
+
+
 # -------------------------------------------------------------------------------- families
 def _flexible(rng: np.random.Generator) -> list[BenchmarkPlant]:
     plants = []
@@ -172,9 +179,8 @@ def _time_scales(rng: np.random.Generator) -> list[BenchmarkPlant]:
             w = np.sqrt(abs(poles[1] * poles[-2]))
             poles = poles.astype(complex)
             poles[1], poles[2] = complex(-0.02 * w, w), complex(-0.02 * w, -w)
-        A, B, C = real_modes(poles, m, p, rng)
-        plants.append(generalised(f"scales{k:02d}", "time scales", A, B, C, rng,
-                                  f"poles 0.1…{0.1 * spread:g} rad/s"))
+        plants.append(from_poles(f"scales{k:02d}", "time scales", poles, m, p, rng,
+                                 f"poles 0.1…{0.1 * spread:g} rad/s"))
     return plants
 
 
@@ -195,9 +201,8 @@ def _unstable(rng: np.random.Generator) -> list[BenchmarkPlant]:
         unstable = rng.uniform(0.5, 5.0, n_unst)
         stable = -np.logspace(0.0, 3.0, n_stab) * rng.uniform(0.7, 1.3, n_stab)
         poles = np.concatenate([unstable, [0.0], stable])
-        A, B, C = real_modes(poles, m, p, rng)
-        plants.append(generalised(f"unst{k + 3:02d}", "unstable", A, B, C, rng,
-                                  f"{n_unst} unstable, 1 integrator, {n_stab} stable (to 1e3 rad/s)"))
+        plants.append(from_poles(f"unst{k + 3:02d}", "unstable", poles, m, p, rng,
+                                 f"{n_unst} unstable, 1 integrator, {n_stab} stable (to 1e3 rad/s)"))
     return plants
 
 
@@ -257,15 +262,14 @@ def _singular(rng: np.random.Generator) -> list[BenchmarkPlant]:
     for k, (n, m, p, which) in enumerate([(3, 2, 1, "D12"), (4, 1, 2, "D21"), (5, 2, 2, "D12"),
                                           (6, 2, 2, "D21"), (7, 2, 2, "both"), (8, 3, 2, "D12")]):
         poles = np.concatenate([[rng.uniform(0.2, 2.0)], -np.logspace(0.0, 2.0, n - 1)])
-        A, B, C = real_modes(poles, m, p, rng)
         rho = np.full(m, 0.1)
         noise = np.full(p, 0.01)
         if which in ("D12", "both"):
             rho[-1] = 0.0  # one input is free: D12 loses rank
         if which in ("D21", "both"):
             noise[-1] = 0.0  # one output is noise-free: D21 loses rank
-        plants.append(generalised(f"sing{k:02d}", "singular", A, B, C, rng,
-                                  f"{which} rank-deficient", rho=rho, noise=noise))
+        plants.append(from_poles(f"sing{k:02d}", "singular", poles, m, p, rng, f"{which} rank-deficient",
+                                 rho=rho, noise=noise))
     return plants
 
 

@@ -18,6 +18,7 @@ import argparse
 import importlib.util
 import json
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -49,7 +50,8 @@ def run_one(name: str) -> dict:
     from lpvgen.lti_bound import gamma_bracket
     from lpvgen.spec import parse_spec
 
-    logging.basicConfig(level=logging.WARNING)
+    # every stage on stderr (as `lpvgen -v` logs it): the last line says where a timed-out run was
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(relativeCreated).0f ms %(message)s")
     plant = next(p for p in load_library().library() if p.name == name)
     record = {"name": name, "family": plant.family, "n": plant.n, "m": plant.m, "p": plant.p,
               "note": plant.note}
@@ -82,6 +84,7 @@ def run_one(name: str) -> dict:
         record["exit"] = 1
         record["reason"] = f"internal {type(error).__name__}: {error}"
     record["time"] = time.perf_counter() - start
+    record["cpu"] = resource.getrusage(resource.RUSAGE_SELF).ru_utime
     for key, value in list(record.items()):
         if isinstance(value, float) and not np.isfinite(value):
             record[key] = str(value)
@@ -110,8 +113,11 @@ def run_subprocess(name: str, timeout: float) -> dict:
     start = time.perf_counter()
     try:
         done = subprocess.run(command, capture_output=True, text=True, timeout=timeout, env=os.environ.copy())
-    except subprocess.TimeoutExpired:
-        return {"name": name, "exit": "timeout", "reason": f"no answer in {timeout:g} s", "time": timeout}
+    except subprocess.TimeoutExpired as expired:
+        err = expired.stderr.decode(errors="replace") if isinstance(expired.stderr, bytes) else expired.stderr
+        last = (err or "").strip().splitlines()[-1:] or ["nothing logged"]
+        reason = f"no answer in {timeout:g} s (last: {last[0][:160]})"
+        return {"name": name, "exit": "timeout", "reason": reason, "time": timeout}
     lines = [line for line in done.stdout.splitlines() if line.startswith("{")]
     if not lines:
         tail = (done.stderr.strip().splitlines() or ["?"])[-1]

@@ -307,11 +307,12 @@ def _uncontrollable_modes(A: np.ndarray, B: np.ndarray) -> list[complex]:
     return bad
 
 
-def _balanced_for_pbh(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, ...]:
+def diagonally_balanced(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, ...]:
     """``(T⁻¹AT, T⁻¹B, CT)`` with T diagonal (powers of 2) balancing ``|[[A, B], [C, 0]]|`` (LAPACK gebal).
 
-    The PBH tolerance is relative to the matrix norms, so states in very different units (a similarity)
-    would otherwise make a controllable mode look uncontrollable (issue 18's mixed-units plants).
+    A similarity: eigenvalues, controllability and H∞ norms are unchanged. The PBH tolerance is relative
+    to the matrix norms, so states in very different units would otherwise make a controllable mode look
+    uncontrollable (issue 18's mixed-units plants); sb10dd needs it too (lpvgen.lti_bound).
     """
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
     M = np.zeros((n + max(m, p),) * 2)
@@ -338,7 +339,7 @@ def check_assumptions(vertices: tuple[GeneralizedPlant, ...]) -> None:
                 raise SpecError(f"A2 violated: {_PRIMED[name]} differs between vertex 0 and vertex {i}; it "
                                 "must be parameter-independent (add the strictly proper input filter)")
     for i, vertex in enumerate(vertices):
-        A, Bu, Cy = _balanced_for_pbh(vertex.A, vertex.Bu, vertex.Cy)
+        A, Bu, Cy = diagonally_balanced(vertex.A, vertex.Bu, vertex.Cy)
         bad = _uncontrollable_modes(A, Bu)
         if bad:
             raise SpecError(f"A3 violated: (A'_{i}, B'_u) is not stabilisable at vertex {i}: mode(s) "

@@ -27,9 +27,8 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import matrix_balance
 
-from .augment import AugmentedPlant, GeneralizedPlant
+from .augment import AugmentedPlant, GeneralizedPlant, diagonally_balanced
 from .controller import VertexMatrices
 from .norms import linf_norm_discrete
 from .verify import closed_loop
@@ -180,19 +179,18 @@ def lti_anchor(P: GeneralizedPlant, h: float, model: str, relative_tolerance: fl
                     1e-300)
         P = regularised(P, REGULARISATION * scale)
     # sb10dd is sensitive to the state scaling: bisect in the given and in balanced coordinates (a
-    # similarity leaves γ* unchanged) and keep the smaller achieved γ (both are checked closed loops).
+    # similarity leaves γ* unchanged), independently (sb10dd can fail at large γ and pass at small ones),
+    # and keep the smaller achieved γ (both are checked closed loops).
     gamma, evaluations = lti_optimal_gamma(P, h, relative_tolerance=relative_tolerance)
-    gamma_balanced, more = lti_optimal_gamma(balanced(P), h, gamma_start=min(gamma, GAMMA_CEILING),
-                                             relative_tolerance=relative_tolerance)
+    gamma_balanced, more = lti_optimal_gamma(balanced(P), h, relative_tolerance=relative_tolerance)
     return LtiAnchor(float(h), model, float(min(gamma, gamma_balanced)), singular, evaluations + more)
 
 
 def balanced(P: GeneralizedPlant) -> GeneralizedPlant:
-    """P in the coordinates of a diagonal balancing of A (LAPACK gebal, powers of 2: exact)."""
-    _, (scale, _) = matrix_balance(P.A, permute=False, separate=True)
-    T, T_inv = np.diag(scale), np.diag(1.0 / scale)
-    return GeneralizedPlant(T_inv @ P.A @ T, T_inv @ P.Bw, T_inv @ P.Bu, P.Cz @ T, P.Dzw, P.Dzu, P.Cy @ T,
-                            P.Dyw, P.Dyu)
+    """P in the coordinates of a diagonal balancing of ``[[A, B], [C, 0]]`` (gebal, powers of 2: exact)."""
+    mw, pz = P.Bw.shape[1], P.Cz.shape[0]
+    A, B, C = diagonally_balanced(P.A, np.hstack([P.Bw, P.Bu]), np.vstack([P.Cz, P.Cy]))
+    return GeneralizedPlant(A, B[:, :mw], B[:, mw:], C[:pz], P.Dzw, P.Dzu, C[pz:], P.Dyw, P.Dyu)
 
 
 def gamma_bracket(augmented: AugmentedPlant, relative_tolerance: float = 1e-6) -> GammaBracket:

@@ -105,3 +105,17 @@ def test_never_infeasible_when_sb10dd_fails_and_plain_when_no_solver_ran():
     missing = synthesis_failure(["no verified solution of the synthesis LMIs (MOSEK not installed)"],
                                 _bracket(2.0), None, ("MOSEK",), (1e5,))
     assert not isinstance(missing, NumericalFailureError) and "MOSEK not installed" in str(missing)
+
+
+def test_lti_anchor_does_not_depend_on_the_units_of_the_states():
+    """γ* is invariant under a change of units; sb10dd alone is not (it found no controller at all on
+    units01 before the anchors were computed in jointly balanced coordinates too)."""
+    rng = np.random.default_rng(7)
+    poles = np.array([0.8, -0.5, -3.0, -40.0])
+    A, B, C = library.real_modes(poles, 1, 1, rng)
+    exponents = np.array([-5.0, 4.0, 6.0, -2.0])
+    plants = [library.generalised("same", "test", *core, np.random.default_rng(8), "")
+              for core in ((A, B, C), library.change_units(A, B, C, exponents))]
+    brackets = [gamma_bracket(build_augmented_plant(parse_spec(p.spec))) for p in plants]
+    assert all(np.isfinite(b.lower) for b in brackets)
+    assert brackets[1].lower == pytest.approx(brackets[0].lower, rel=1e-4)

@@ -107,6 +107,21 @@ def frozen_norms(augmented, result) -> dict:
     return norms
 
 
+def reanchor(record: dict) -> dict:
+    """The record with its LTI anchors recomputed by the current lpvgen.lti_bound (design results kept)."""
+    import numpy as np
+
+    from lpvgen.augment import build_augmented_plant
+    from lpvgen.lti_bound import gamma_bracket
+    from lpvgen.spec import parse_spec
+
+    plant = next(p for p in load_library().library() if p.name == record["name"])
+    bracket = gamma_bracket(build_augmented_plant(parse_spec(plant.spec)))
+    lower = bracket.lower
+    return {**record, "anchors": [a.as_dict() for a in bracket.anchors],
+            "lti_lower": lower if np.isfinite(lower) else str(lower), "regularised": bracket.regularised}
+
+
 def run_subprocess(name: str, timeout: float) -> dict:
     """:func:`run_one` in a nice'd subprocess with a time limit."""
     command = ["nice", "-n", "10", sys.executable, str(Path(__file__).resolve()), "--worker", name]
@@ -226,6 +241,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--results", default="build/plant_library.jsonl", help="JSON-lines results file")
     parser.add_argument("--table", default="build/plant_library.md", help="Markdown table output")
     parser.add_argument("--resume", action="store_true", help="skip plants already in --results")
+    parser.add_argument("--reanchor", action="store_true",
+                        help="recompute the LTI anchors of the recorded plants (after an lti_bound change)")
     parser.add_argument("--conditioning", action="store_true",
                         help="only print the LMI-data conditioning table (no synthesis)")
     args = parser.parse_args(argv)
@@ -250,10 +267,12 @@ def main(argv: list[str] | None = None) -> int:
             if line.strip():
                 record = json.loads(line)
                 recorded[record["name"]] = record
+    if args.reanchor:
+        names = [n for n in names if n in recorded and "anchors" in recorded[n]]
     for name in names:
         if args.resume and name in recorded:
             continue
-        record = run_subprocess(name, args.timeout)
+        record = reanchor(recorded[name]) if args.reanchor else run_subprocess(name, args.timeout)
         recorded[name] = record
         with results.open("a", encoding="utf-8") as handle:
             handle.write(json.dumps(record) + "\n")

@@ -74,6 +74,8 @@ def test_quick_subset_certifies_above_the_lti_anchor(name):
     if name == "prop4":  # the property-test reproducer: γ* ≈ 172, no longer "infeasible"
         assert bracket.lower == pytest.approx(172.0, rel=3e-3)
         assert certified <= bracket.lower * 1.03
+        # its γ minimisation does not verify: the fixed-γ bisection from the anchor certified it
+        assert any(r["stage"].startswith("bisection") for r in result.solver["reports"])
 
 
 def test_a_plant_in_other_units_passes_a3_like_the_original():

@@ -20,8 +20,8 @@ from .controller import LPVController
 from .deadline import Deadline
 from .errors import InfeasibleError, LmiFailedError, NotCertifiedError
 from .failure import synthesis_failure
-from .gamma_bisection import synthesise_or_bisect
-from .lmi import LmiOptions
+from .gamma_bisection import bisect_after_failure
+from .lmi import LmiOptions, synthesise
 from .lti_bound import gamma_bracket
 from .outputs import write_text_atomic
 from .polytope import Polytope
@@ -250,8 +250,11 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
         options = LmiOptions(bound=bound * factor, backoff=spec.synthesis.backoff)
         try:
             t0 = time.perf_counter()
-            solution = synthesise_or_bisect(augmented, (solver,), options, deadline,
-                                            lambda: bracket().lower)
+            try:
+                solution = synthesise(augmented, (solver,), options, deadline)
+            except LmiFailedError as failure:  # no γ-minimisation result verified: bisect from the anchor
+                solution = bisect_after_failure(failure, augmented, (solver,), options, deadline,
+                                                lambda: bracket().lower)
             t1 = time.perf_counter()
             progress.stage_done(f"synthesis ({solver})", t1 - t0)
             recon = reconstruct(solution, time_limit=deadline)

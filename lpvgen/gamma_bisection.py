@@ -33,9 +33,9 @@ from .lmi import (
     _minimise_gamma,
     balancing_transform,
     delta_form,
-    lyapunov_balancing,
     verified_gamma,
 )
+from .lyapunov import balancing_similarity
 
 log = logging.getLogger(__name__)
 
@@ -74,7 +74,7 @@ def _vertex0_coordinates(dp, options: LmiOptions, solver: str, time_limit: float
                                             "bisection coordinates", time_limit)
         reports.append(report)
         if R0 is not None and min(np.linalg.eigvalsh(R0)[0], np.linalg.eigvalsh(S0)[0]) > 0:
-            return lyapunov_balancing(R0, S0)[0]
+            return balancing_similarity(R0, S0)[0]
     return None
 
 
@@ -132,28 +132,22 @@ def bisect_synthesis(augmented: AugmentedPlant, solver: str, options: LmiOptions
             R, S, t, gamma_b = backed
     log.info("γ by bisection with %s: %.6g (lower bound %.6g), back-off %.6g", solver, high, gamma_low,
              gamma_b)
-    T3, sigma = lyapunov_balancing(R, S)
+    T3, sigma = balancing_similarity(R, S)
     return LmiSolution(high, checked, gamma_b, t, np.diag(sigma), np.diag(sigma), dp.transformed(T3),
                        tuple(reports), solver, options.bound)
 
 
-def synthesise_or_bisect(augmented: AugmentedPlant, solvers: tuple[str, ...], options: LmiOptions,
-                         time_limit: float | None, gamma_low: Callable[[], float]) -> LmiSolution:
-    """:func:`lpvgen.lmi.synthesise`; if no γ-minimisation result verifies, :func:`bisect_synthesis`.
+def bisect_after_failure(first: LmiFailedError, augmented: AugmentedPlant, solvers: tuple[str, ...],
+                         options: LmiOptions, time_limit, gamma_low: Callable[[], float]) -> LmiSolution:
+    """After :func:`lpvgen.lmi.synthesise` raised ``first``, bisect on fixed-γ feasibility instead.
 
     ``gamma_low`` returns the lower bound (the LTI anchor; called only when needed). The bisection
-    runs only with a finite positive bound, and not after a solver was missing or out of time. If it
-    fails too, the :class:`InfeasibleError` names both failures.
+    runs only with a finite positive bound, and not after a solver was missing or out of time
+    (``first`` is then raised again). If it fails too, the :class:`LmiFailedError` names both failures.
     """
-    from .lmi import synthesise
-
-    try:
-        return synthesise(augmented, solvers, options, time_limit)
-    except LmiFailedError as error:  # the LMIs were solved but no result verified
-        message = str(error)
-        if "not installed" in message or "time limit" in message:
-            raise
-        first = error
+    message = str(first)
+    if "not installed" in message or "time limit" in message:
+        raise first
     low = gamma_low()
     if not (np.isfinite(low) and low > 0):
         raise first
@@ -169,4 +163,4 @@ def synthesise_or_bisect(augmented: AugmentedPlant, solvers: tuple[str, ...], op
         except InfeasibleError as error:
             failures.append(str(error))
     # the LMIs failed with this solver even by bisection: another Lyapunov bound will not help it
-    raise LmiFailedError(" | ".join([str(first)] + failures)) from None
+    raise LmiFailedError(" | ".join([message] + failures)) from None

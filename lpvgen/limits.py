@@ -10,8 +10,11 @@ from dataclasses import dataclass
 
 from .errors import SpecError
 
-#: Largest magnitude of a matrix entry, a gain or a model parameter.
+#: Largest magnitude of a gain or a model parameter.
 MAX_MAGNITUDE = 1e9
+#: Largest magnitude of a plant matrix entry: wider than MAX_MAGNITUDE, because states in mixed units
+#: (µm beside km, mrad beside rad) legitimately give entries of 1e9 and more (benchmarks/plants, units03).
+MAX_MATRIX_ENTRY = 1e12
 #: Smallest magnitude of a non-zero model parameter or a positive weight bound.
 MIN_MAGNITUDE = 1e-9
 #: Largest |frequency| of a weight pole/zero or a bandwidth (rad/s at h_min).

@@ -132,15 +132,16 @@ def to_matrix(value: Any, field_path: str, rows: int | None = None, cols: int | 
                                 "of numbers, e.g. [[1.0, 0.0]] (nested one level, not deeper)")
             if isinstance(x, bool) or not isinstance(x, int | float):
                 raise SpecError(f"{field_path}: every entry must be a number ([{i}][{j}] is {x!r})")
-            if isinstance(x, int) and abs(x) > limits.MAX_MAGNITUDE:
-                limits.finite_number(x, f"{field_path}[{i}][{j}]")
+            if isinstance(x, int) and abs(x) > limits.MAX_MATRIX_ENTRY:  # before float() overflows
+                raise SpecError(f"{field_path}[{i}][{j}] = {limits.short_int(x)}: outside the supported "
+                                f"range (|entry| <= {limits.MAX_MATRIX_ENTRY:g}); see docs/spec.md (Ranges)")
     matrix = np.array(value, dtype=float)
     if not np.all(np.isfinite(matrix)):
         raise SpecError(f"{field_path}: contains NaN or inf; give finite numbers")
-    if np.max(np.abs(matrix)) > limits.MAX_MAGNITUDE:
+    if np.max(np.abs(matrix)) > limits.MAX_MATRIX_ENTRY:
         i, j = np.unravel_index(np.argmax(np.abs(matrix)), matrix.shape)
         raise SpecError(f"{field_path}[{i}][{j}] = {float(matrix[i, j])!r}: outside the supported range "
-                        f"(|entry| <= {limits.MAX_MAGNITUDE:g}); see docs/spec.md (Ranges)")
+                        f"(|entry| <= {limits.MAX_MATRIX_ENTRY:g}); see docs/spec.md (Ranges)")
     if rows is not None and matrix.shape[0] != rows:
         raise SpecError(f"{field_path}: has {matrix.shape[0]} rows, expected {rows}")
     if cols is not None and matrix.shape[1] != cols:

@@ -122,9 +122,13 @@ def test_failed_lmis_skip_the_other_bounds_of_that_solver_by_type(monkeypatch):
         calls.append((solvers, options.bound))
         raise LmiFailedError(f"{solvers[0]} gave up")
 
+    def bisection_fails(first, *args, **kwargs):  # the γ bisection after an LMI failure: fails too
+        raise first
+
     monkeypatch.setattr(design_module, "synthesise", failing)
+    monkeypatch.setattr(design_module, "bisect_after_failure", bisection_fails)
     spec = servo(0.01)
-    with pytest.raises(InfeasibleError, match="every solver failed"):
+    with pytest.raises(InfeasibleError, match="CLARABEL gave up"):
         design_module.design(spec)
     assert [c[0] for c in calls] == [(s,) for s in (spec.synthesis.solver, *spec.synthesis.fallback_solvers)]
     assert issubclass(LmiFailedError, InfeasibleError)

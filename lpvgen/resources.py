@@ -1,13 +1,20 @@
 """Locate the data folders shipped inside the wheel (`templates/`, `c_runtime/`).
 
 They live at the top level of the source tree and are force-included into the wheel as
-``lpvgen/_data/...``; they are always found through :mod:`importlib.resources`.
+``lpvgen/_data/...``, where :mod:`importlib.resources` finds them. When lpvgen is imported from a
+source checkout instead (``python -c "import lpvgen"`` or ``python -m lpvgen`` in the repository root,
+where the current folder comes first on ``sys.path``), ``_data`` does not exist and the top-level
+folders of that checkout are used.
 """
 
 from importlib import resources
 from importlib.resources.abc import Traversable
+from pathlib import Path
 
 from .errors import LpvgenError
+
+#: A file each data folder must hold: it tells a checkout's folder from an unrelated one.
+_MARKERS = {"templates": "c", "c_runtime": "lpv_runtime.h"}
 
 
 def data_folder(name: str) -> Traversable:
@@ -21,13 +28,16 @@ def data_folder(name: str) -> Traversable:
     Returns
     -------
     importlib.resources.abc.Traversable
-        The folder inside the installed package.
+        The folder inside the installed package, or the source checkout's top-level folder.
 
     """
     folder = resources.files("lpvgen").joinpath("_data", name)
-    if not folder.is_dir():
-        raise LpvgenError(
-            f"lpvgen data folder '{name}' is missing from the installed package; "
-            "reinstall with a non-editable `pip install .`"
-        )
-    return folder
+    if folder.is_dir():
+        return folder
+    checkout = Path(__file__).resolve().parent.parent / name
+    if (checkout / _MARKERS.get(name, "")).exists() and (checkout.parent / "pyproject.toml").is_file():
+        return checkout
+    raise LpvgenError(
+        f"lpvgen data folder '{name}' is missing from the installed package; "
+        "reinstall with a non-editable `pip install .`"
+    )

@@ -5,7 +5,7 @@ import logging
 from pathlib import Path
 
 from .cli_registry import command
-from .errors import SpecError
+from .errors import NotCertifiedError, SpecError
 
 log = logging.getLogger("lpvgen")
 
@@ -135,6 +135,10 @@ def _emit_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--force", action="store_true",
                         help="write into a folder that holds other files and no lpvgen-manifest.json "
                              "(they are left alone; lpvgen never replaces a file it did not write)")
+    parser.add_argument("--check", action="store_true",
+                        help="after writing, compile the folder with the strict warning flags (-Werror) and "
+                             "replay a closed loop of the C against the Python reference (needs cffi and "
+                             "gcc/clang); exit 3 if it fails, the folder stays written")
 
 
 @command("emit", "emit the controller as C99 sources (tables, α(h), runtime, CMake, example)", _emit_args)
@@ -147,7 +151,19 @@ def run_emit(args: argparse.Namespace) -> int:
         raise SpecError("--prefix: must not be empty")
     loaded = _load_design_or_spec(args.source)
     outdir = Path(args.output) if args.output else Path("build") / (prefix or loaded.name)
+    if args.check:
+        from .codegen.check import require_tools
+
+        compiler = require_tools()  # before writing: a missing tool is bad input (exit 2), nothing written
     emit(loaded, outdir, target=args.target, precision=args.precision, prefix=prefix, force=args.force)
     print(f"{loaded.name}: wrote {args.target.upper()} ({args.precision}) to {outdir}")
+    if args.check:
+        from .codegen.check import check_folder
+
+        try:
+            result = check_folder(loaded, outdir, compiler=compiler)
+        except NotCertifiedError as error:
+            raise NotCertifiedError(f"{outdir}: written but failed the check: {error}") from None
+        print(result.summary())
     return 0
 

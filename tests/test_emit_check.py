@@ -92,3 +92,29 @@ def test_cli_check_prints_its_line_and_refuses_without_a_compiler(pendulum_desig
     assert missing.stderr.strip() == ("lpvgen emit: error: --check needs a C compiler (gcc/clang) and cffi; "
                                       "install them or drop --check")
     assert not (tmp_path / "none").exists()
+
+
+def test_cli_check_failure_is_exit_3_and_the_folder_stays_written(pendulum_design, tmp_path, monkeypatch,
+                                                                  capsys):
+    from lpvgen.cli import main
+
+    design_file = tmp_path / "design.json"
+    design_file.write_text(pendulum_design.dumps())
+    # A zero tolerance: the double replay differs by rounding (~1e-14), so it must be refused.
+    monkeypatch.setitem(check.U_TOLERANCE, "double", 0.0)
+    out = tmp_path / "c"
+    code = main(["emit", str(design_file), "-o", str(out), "--check"])
+    captured = capsys.readouterr()
+    errors = [line for line in captured.err.splitlines() if ": error: " in line]
+    assert code == 3 and len(errors) == 1 and "Traceback" not in captured.err, captured.err
+    assert errors[0].startswith(f"lpvgen emit: error: {out}: written but failed the check: ")
+    assert "departs from the Python reference" in errors[0] and "> 0 (double)" in errors[0]
+    assert (out / f"{pendulum_design.name}.c").is_file() and (out / "lpvgen-manifest.json").is_file()
+
+
+def test_check_failures_are_in_the_error_table():
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "errors.md").read_text()
+    for name in ("emit_check_no_compiler", "emit_check_warning", "emit_check_replay_mismatch"):
+        assert f"`{name}`" in doc, name

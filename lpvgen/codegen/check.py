@@ -4,7 +4,7 @@ Two checks of a folder written by :func:`lpvgen.codegen.emit_c`, after the (atom
 
 1. every ``*.c`` of the folder is compiled on its own with :data:`STRICT_FLAGS` (``-Werror``) by ``$CC``
    (default gcc, else clang, else cc), into a temporary folder: the emitted folder and its manifest
-   are never touched. A warning fails the check with the compiler's first line;
+   are never touched. A warning fails the check with the compiler's first diagnostic line;
 2. the folder is built with :func:`lpvgen.codegen.build.build_controller` and run for
    :data:`REPLAY_STEPS` steps in closed loop with the design's linear plant (exact ZOH) and a square
    reference, under a period sequence that holds h_min and h_max, switches between them, sweeps and
@@ -124,7 +124,7 @@ def compile_strict(folder: str | Path, compiler: str | None = None) -> str:
     Raises
     ------
     NotCertifiedError
-        A file does not compile warning-free; the message holds the compiler's first line.
+        A file does not compile warning-free; the message holds the compiler's first diagnostic line.
     """
     folder = Path(folder)
     compiler = find_compiler() if compiler is None else compiler
@@ -143,7 +143,8 @@ def compile_strict(folder: str | Path, compiler: str | None = None) -> str:
                 raise SpecError(f"{_MISSING_TOOLS} ({compiler}: {error.strerror})") from None
             if done.returncode != 0 or done.stderr.strip():
                 lines = [line for line in (done.stderr or done.stdout).splitlines() if line.strip()]
-                first = lines[0] if lines else f"exit status {done.returncode}"
+                diagnostics = [line for line in lines if "error:" in line or "warning:" in line] or lines
+                first = diagnostics[0] if diagnostics else f"exit status {done.returncode}"
                 raise NotCertifiedError(f"{source.name}: does not compile warning-free with "
                                         f"{Path(compiler).name} {' '.join(STRICT_FLAGS)}: {first}")
     return compiler

@@ -18,40 +18,17 @@ Conventions (documented choices):
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import matrix_balance
 
 from .errors import SpecError
 from .polytope import Polytope
 from .sampling import TaylorModel, zoh
 from .spec import GeneralProblem, Spec, TrackingProblem
-from .statespace import StateSpaceMatrices, block_diagonal
+from .statespace import GeneralizedPlant, StateSpaceMatrices, block_diagonal
 from .weights import VariableWeight, constant_weight, sensitivity_weight
 
 #: Relative tolerance of the PBH rank test (A3), relative to the matrix norm.
 PBH_TOLERANCE = 1e-9
-
-
-@dataclass(frozen=True, eq=False)
-class GeneralizedPlant:
-    """A generalised plant: ``x⁺ = A x + Bw w + Bu u``, ``z = Cz x + Dzw w + Dzu u``, ``y = Cy x + ...``.
-
-    Continuous (eq. 24, with ``Bu``/``Dyu`` acting on the plant input and ``Dzu`` on the controller
-    output) or discrete (eq. 31), as the context says.
-    """
-
-    A: np.ndarray
-    Bw: np.ndarray
-    Bu: np.ndarray
-    Cz: np.ndarray
-    Dzw: np.ndarray
-    Dzu: np.ndarray
-    Cy: np.ndarray
-    Dyw: np.ndarray
-    Dyu: np.ndarray
-
-    @property
-    def sizes(self) -> tuple[int, int, int, int, int]:
-        """``(n, m_w, m_u, p_z, p_y)``."""
-        return (self.A.shape[0], self.Bw.shape[1], self.Bu.shape[1], self.Cz.shape[0], self.Cy.shape[0])
 
 
 @dataclass(frozen=True, eq=False)
@@ -306,6 +283,21 @@ def _uncontrollable_modes(A: np.ndarray, B: np.ndarray) -> list[complex]:
     return bad
 
 
+def diagonally_balanced(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``(T⁻¹AT, T⁻¹B, CT)`` with T diagonal (powers of 2) balancing ``|[[A, B], [C, 0]]|`` (LAPACK gebal).
+
+    A similarity: eigenvalues, controllability and H∞ norms are unchanged. The PBH tolerance is relative
+    to the matrix norms, so states in very different units would otherwise make a controllable mode look
+    uncontrollable (issue 18's mixed-units plants); sb10dd needs it too (lpvgen.lti_bound).
+    """
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    M = np.zeros((n + max(m, p),) * 2)
+    M[:n, :n], M[:n, n:n + m], M[n:n + p, :n] = np.abs(A), np.abs(B), np.abs(C)
+    _, (scale, _) = matrix_balance(M, permute=False, separate=True)
+    d = scale[:n]
+    return (A * d[None, :]) / d[:, None], B / d[:, None], C * d[None, :]
+
+
 def check_assumptions(vertices: tuple[GeneralizedPlant, ...]) -> None:
     """Check A1-A3 of §IV at every vertex; raise :class:`SpecError` naming matrix and vertex.
 
@@ -329,11 +321,12 @@ def check_assumptions(vertices: tuple[GeneralizedPlant, ...]) -> None:
                 raise SpecError(f"A2 violated: {_PRIMED[name]} differs between vertex 0 and vertex {i}; it "
                                 "must be parameter-independent (add the strictly proper input filter)")
     for i, vertex in enumerate(vertices):
-        bad = _uncontrollable_modes(vertex.A, vertex.Bu)
+        A, Bu, Cy = diagonally_balanced(vertex.A, vertex.Bu, vertex.Cy)
+        bad = _uncontrollable_modes(A, Bu)
         if bad:
             raise SpecError(f"A3 violated: (A'_{i}, B'_u) is not stabilisable at vertex {i}: mode(s) "
                             f"{_fmt(bad)} are unstable and uncontrollable; the plant cannot be stabilised")
-        bad = _uncontrollable_modes(vertex.A.T, vertex.Cy.T)
+        bad = _uncontrollable_modes(A.T, Cy.T)
         if bad:
             raise SpecError(f"A3 violated: (A'_{i}, C'_y) is not detectable at vertex {i}: mode(s) "
                             f"{_fmt(bad)} are unstable and unobservable; measure more outputs")

@@ -4,6 +4,7 @@ spec → augmented plant → LMIs (γ_opt, back-off) → vertex controllers → 
 A design that fails its certificate is never returned: :class:`NotCertifiedError` is raised instead.
 """
 
+import functools
 import hashlib
 import json
 import logging
@@ -14,10 +15,14 @@ from pathlib import Path
 from . import __version__, progress, sdp_size
 from .augment import AugmentedPlant, build_augmented_plant
 from .callable_module import make_callable
+from .conditioning import data_conditioning
 from .controller import LPVController
 from .deadline import Deadline
 from .errors import InfeasibleError, LmiFailedError, NotCertifiedError
-from .lmi import LmiOptions, synthesise
+from .failure import synthesis_failure
+from .gamma_bisection import synthesise_or_bisect
+from .lmi import LmiOptions
+from .lti_bound import gamma_bracket
 from .outputs import write_text_atomic
 from .polytope import Polytope
 from .reconstruct import balanced_realisation, implemented_controller, reconstruct
@@ -227,6 +232,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
     timings["augment"] = time.perf_counter() - start
     progress.stage_done("augmented plant", timings["augment"])
     sdp_size.check(sdp_size.estimate_for(augmented), spec.synthesis.max_memory)
+    bracket = functools.cache(lambda: gamma_bracket(augmented))  # LTI anchors, computed only if needed
     problems = []
     not_certified = None
     bound = spec.synthesis.lyapunov_bound
@@ -244,7 +250,8 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
         options = LmiOptions(bound=bound * factor, backoff=spec.synthesis.backoff)
         try:
             t0 = time.perf_counter()
-            solution = synthesise(augmented, (solver,), options, deadline)
+            solution = synthesise_or_bisect(augmented, (solver,), options, deadline,
+                                            lambda: bracket().lower)
             t1 = time.perf_counter()
             progress.stage_done(f"synthesis ({solver})", t1 - t0)
             recon = reconstruct(solution, time_limit=deadline)
@@ -312,8 +319,8 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
     if not_certified is not None:
         raise NotCertifiedError(f"no certified controller ({not_certified}); raise sampling.taylor_order "
                                 "or narrow the period range")
-    raise InfeasibleError(problems[0] if len(problems) == 1 else
-                          "every solver failed: " + " | ".join(problems))
+    raise synthesis_failure(problems, bracket(), data_conditioning(augmented), _solver_order(spec),
+                            tuple(bound * f for f in (10.0, 1.0, 0.1, 0.01, 0.001)))
 
 
 def _design_spec_or_path(spec: "Spec | str | Path",

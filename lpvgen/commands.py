@@ -64,6 +64,12 @@ def _z_name(result, index: int) -> str:
     signals = result.spec.signals
     if signals is not None and len(signals.z) > index:
         return signals.z[index].label()
+    if signals is not None and result.spec.kind == "tracking":  # z = [W_e·e (tracked rows); W_u·u]
+        tracked = len(signals.tracked)
+        if index < tracked:
+            return f"W_e·(tracking error of {signals.tracked[index].label()})"
+        if index - tracked < len(signals.inputs):
+            return f"W_u·{signals.inputs[index - tracked].label()}"
     from .augment import build_augmented_plant
 
     return build_augmented_plant(result.spec).z_names[index]

@@ -113,7 +113,8 @@ def test_cli_design_then_verify(tmp_path):
     saved = json.loads(out.read_text())["gamma"]
     assert f"frozen-period lower bound {saved['lti_lower_bound']:.6g}" in result.stdout
     assert f"conservatism gap {100 * saved['conservatism_gap']:.3g} %" in result.stdout
-    assert "the weighted specs are not met; the largest frozen gain is W_e*e0" in result.stdout
+    assert "the weighted specs are not met; the largest frozen gain is W_e·(tracking error of theta (rad))" \
+        in result.stdout
     verify = run_cli("verify", str(out))
     assert verify.returncode == 0, verify.stderr
     assert "certified" in verify.stdout

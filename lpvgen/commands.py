@@ -6,6 +6,7 @@ from pathlib import Path
 
 from .cli_registry import command
 from .errors import NotCertifiedError, SpecError
+from .outputs import require_output_folder
 
 log = logging.getLogger("lpvgen")
 
@@ -34,11 +35,7 @@ def design_output_path(value: str) -> Path:
             raise SpecError(f"-o {value}: the folder does not exist; create it, or give a file name such "
                             "as design.json")
         return path / "design.json"
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise SpecError(f"-o {value}: the folder {folder} does not exist; create it (mkdir -p {folder}) "
-                        "or choose another -o")
-    return path
+    return require_output_folder(value, "-o")
 
 
 def gamma_lines(result) -> list[str]:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from .cli_registry import command
 from .errors import SpecError
+from .outputs import require_output_folder
 
 log = logging.getLogger("lpvgen")
 
@@ -37,11 +38,7 @@ def _output_path(value: str | None, option: str, suffix: str) -> Path | None:
     """The output file of an option, checked before the run: its folder must exist."""
     if value is None:
         return None
-    path = Path(value)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise SpecError(f"{option} {value}: the folder {folder} does not exist; create it or choose "
-                        "another path")
+    path = require_output_folder(value, option)
     if path.is_dir():
         raise SpecError(f"{option} {value}: is a folder; give a file name such as run{suffix}")
     return path

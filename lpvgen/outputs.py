@@ -81,6 +81,28 @@ def _create_temporary(folder: Path, name: str, suffix: str = "") -> tuple[int, P
             continue
 
 
+def require_output_folder(value: str, option: str) -> Path:
+    """The path of an output option, checked before any work: its folder must already exist.
+
+    Parameters
+    ----------
+    value : str
+        The path the user gave.
+    option : str
+        The option's name for the message (``-o``, ``--plot``).
+
+    Returns
+    -------
+    Path
+    """
+    path = Path(value)
+    folder = _folder_of(path)
+    if not folder.is_dir():
+        raise SpecError(f"{option} {value}: the folder {folder} does not exist; create it "
+                        f"(mkdir -p {folder}) or choose another {option}")
+    return path
+
+
 def _check_file_target(path: Path) -> Path:
     folder = _folder_of(path)
     if path.is_dir():

@@ -257,7 +257,10 @@ def design_document():
 @given(data=st.data())
 def test_mutated_design_json_never_crashes_emit(data, design_document, tmp_path):
     document = data.draw(mutated_document((design_document,)))
-    check_design_json(to_json(document), tmp_path, "emit")
+    if check_design_json(to_json(document), tmp_path, "emit") == 0:
+        # no C for a design that does not re-check: what emit accepted, the full certificate accepts
+        code, err = run_cli(["verify", str(tmp_path / "design.json")])
+        assert code == 0, f"emit wrote C for a design that verify refuses: {err}"
 
 
 @pytest.mark.parametrize("text", [VALID_SPECS[0].replace("h_max = 0.003", "h_max = " + "9" * 400),

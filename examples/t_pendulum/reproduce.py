@@ -56,6 +56,7 @@ def design_variants() -> tuple[list[dict], object]:
         start = time.perf_counter()
         result = design(spec)
         elapsed = time.perf_counter() - start
+        print(f"reproduce: {kind} N = {order} designed in {elapsed:.1f} s", file=sys.stderr)
         result.save(path.with_suffix(".json"))
         rows.append({"polytope": kind, "N": order, "vertices": result.polytope.num_vertices,
                      "gamma_opt": result.gamma["optimal"], "gamma_taylor": result.gamma["taylor_vertices"],
@@ -129,9 +130,13 @@ def main(argv: list[str] | None = None) -> int:
     print_table(rows)
     print(f"Report of {chosen.polytope.kind} N = {chosen.polytope.order} "
           f"(γ_certified = {chosen.gamma['certified']:.6g}) → {args.figures}")
+    stage = time.perf_counter()
     scenarios = analysis.run_scenarios(chosen, workers=args.workers)
     claims = analysis.measure_claims(chosen, scenarios)
+    print(f"reproduce: simulations and claims in {time.perf_counter() - stage:.1f} s", file=sys.stderr)
+    stage = time.perf_counter()
     analysis.write_report(chosen, args.figures, scenarios, claims, dpi=args.dpi)
+    print(f"reproduce: figures in {time.perf_counter() - stage:.1f} s", file=sys.stderr)
     print_claims(claims)
     print(f"done in {time.perf_counter() - start:.0f} s")
     return 0

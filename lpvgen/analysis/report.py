@@ -8,9 +8,11 @@ import logging
 import os
 import shutil
 import tempfile
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from .. import progress
 from ..errors import SpecError
 from .claims import measure_claims
 from .closed_loop import require_tracking, untracked_outputs
@@ -97,8 +99,12 @@ def write_report(design, outdir: str | os.PathLike, scenarios: Scenarios | None 
     require_tracking(design, "the report")
     outdir = Path(outdir)
     check_output_folder(outdir)
+    start = time.perf_counter()
     scenarios = scenarios or run_scenarios(design, workers=workers)
+    progress.stage_done("report simulations", time.perf_counter() - start)
+    start = time.perf_counter()
     claims = claims or measure_claims(design, scenarios)
+    progress.stage_done("report claims", time.perf_counter() - start)
     augmented = build_augmented_plant(design.spec)
     settings = scenarios.settings
     outputs = untracked_outputs(design)
@@ -107,6 +113,7 @@ def write_report(design, outdir: str | os.PathLike, scenarios: Scenarios | None 
     temporary.chmod(0o777 & ~_umask())  # mkdtemp makes it 0700; the report is an ordinary folder
     try:
         log.info("drawing the figures into %s", temporary)
+        start = time.perf_counter()
         reference = reference_text(design, settings.amplitude)
         figures = {
             "fig5_taylor_error.png": taylor_error_figure(design),
@@ -120,6 +127,7 @@ def write_report(design, outdir: str | os.PathLike, scenarios: Scenarios | None 
         }
         for name, figure in figures.items():
             figure.savefig(temporary / name, format="png", dpi=dpi)
+        progress.stage_done("report figures", time.perf_counter() - start)
         rows = frequency_table(design, augmented)
         (temporary / "summary.md").write_text(summary_markdown(design, claims, rows), encoding="utf-8")
         (temporary / "claims.json").write_text(json.dumps({"claims": claims, "frequency": rows}, indent=1)

@@ -2,7 +2,8 @@
 
 :class:`PlantClock` holds the plant state, the held input and the time; :meth:`PlantClock.advance_to`
 integrates up to an event (a sample or an actuation), recording the tracked error on a fixed grid
-``k·step`` on the way. Matrix plants step by the exact ZOH (:func:`lpvgen.sampling.zoh`); the
+``k·step`` on the way. Matrix plants step by the exact ZOH (:class:`lpvgen.analysis.plants.ExactZoh`,
+the simulator's, cached per period); the
 nonlinear model of ``plant.model`` by ``solve_ivp`` (DOP853, rtol 1e-9, atol 1e-12), one call per
 interval between events, so the integrator never crosses a jump of the input.
 """
@@ -13,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..sampling import zoh
+from .plants import ExactZoh
 
 
 @dataclass(frozen=True, eq=False)
@@ -24,6 +25,10 @@ class ZohPlant:
     B: np.ndarray
     C: np.ndarray
     D: np.ndarray
+    _zoh: ExactZoh = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_zoh", ExactZoh(self.A, self.B))
 
     @property
     def nx(self) -> int:
@@ -38,7 +43,7 @@ class ZohPlant:
         """The states at ``times`` (offsets > 0 from now, increasing, s) with ``u`` held."""
         states, previous = [], 0.0
         for t in times:
-            A_d, B_d = zoh(self.A, self.B, float(t - previous))
+            A_d, B_d = self._zoh(float(t - previous))
             x = A_d @ x + B_d @ u
             states.append(x)
             previous = t

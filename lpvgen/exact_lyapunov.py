@@ -16,7 +16,6 @@ the continuum in numpy.
 import logging
 import warnings
 
-import cvxpy as cp
 import numpy as np
 
 from .augment import AugmentedPlant
@@ -55,7 +54,7 @@ def fresh_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], b
         The γ to reach: the widest margin at it is sought first (one solve); only if it has none,
         the smallest γ, then the widest margin at ``(1 + b)`` times it for b in ``BACKOFFS``.
     solver : str
-        cvxpy solver name.
+        Solver name: Clarabel is driven directly (:mod:`lpvgen.conic`), any other through cvxpy.
 
     Returns
     -------
@@ -82,20 +81,92 @@ def fresh_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], b
     scale = scale[:size]
     outer = scale[:, None] * scale[None, :]
     mask = np.diag(np.concatenate([np.zeros(n2), np.ones(m + p)]) * scale**2)
-    x = cp.Variable(len(rows))
-    gamma = cp.Variable()
-    margin = cp.Variable()
-    lmis = []
+    lmis = []  # per period: (F_j0, the F_jk − F_j0 stacked over k)
     for At, Bt, Ct, Dd in data:
         constant = _delta_brl(np.zeros((n2, n2)), At, Bt, Ct, Dd, h) * outer
-        linear = np.array([_delta_brl(E, At, Bt, Ct, Dd, h) for E in basis]) * outer[None] - constant[None]
-        F = cp.reshape(linear.reshape(len(rows), -1).T @ x, (size, size), order="C") + constant - gamma * mask
-        lmis.append(F)
-    X = cp.reshape(basis.reshape(len(rows), -1).T @ x, (n2, n2), order="C")
-    bounds = [X >> 1e-6 * np.eye(n2), X << BOUND * np.eye(n2)]
-    widest = [F << -margin * np.eye(size) for F in lmis] + bounds + [margin <= 1.0]
+        linear = np.array([_delta_brl(E, At, Bt, Ct, Dd, h) for E in basis]) * outer[None]
+        lmis.append((constant, linear - constant[None]))
+    if solver == "CLARABEL":
+        solve = _conic_solver(lmis, basis, mask)
+    else:
+        solve = _cvxpy_solver(lmis, basis, mask, solver)
+    # the widest margin at the target γ; if there is none, the smallest γ and then the margin
+    found = solve("margin", gamma_target)
+    if found is None or found[2] <= MIN_MARGIN:
+        found = solve("gamma", None)
+        if found is None:
+            return None
+        gamma_min = found[1]
+        for backoff in BACKOFFS:
+            found = solve("margin", (1 + backoff) * gamma_min)
+            if found is None:
+                return None
+            if found[2] > MIN_MARGIN:
+                break
+    X_value, gamma_value, margin_value = found
+    log.info("fresh Lyapunov SDP: margin %.3g at γ = %.9g on %d periods", margin_value, gamma_value,
+             len(periods))
+    return brl.with_lyapunov(X_value), gamma_value
 
-    def solve(objective, constraints) -> bool:
+
+#: One solve of the fresh-Lyapunov SDP: ``solve("margin", γ)`` maximises the margin at that γ,
+#: ``solve("gamma", None)`` minimises γ (margin 1e-9); each returns ``(X, γ, margin)`` or None.
+def _conic_solver(lmis: list[tuple[np.ndarray, np.ndarray]], basis: np.ndarray, mask: np.ndarray):
+    """The SDP solves with Clarabel directly (conic data built by lpvgen.conic; no cvxpy)."""
+    from .conic import ConicBuilder, scalar_times, solve, stacked_coefficients
+
+    n2, size = basis.shape[1], lmis[0][0].shape[0]
+
+    def run(kind: str, gamma_value: float | None):
+        builder = ConicBuilder()
+        X = builder.symmetric(n2)
+        gamma = builder.scalar() if gamma_value is None else None
+        margin = builder.scalar() if kind == "margin" else None
+        for constant, linear in lmis:
+            terms = [stacked_coefficients(X, linear)]
+            terms += [scalar_times(gamma, -mask)] if gamma is not None else []
+            terms += [scalar_times(margin, np.eye(size))] if margin is not None else []
+            shift = -gamma_value * mask if gamma is None else 0.0
+            builder.lmi(constant + shift, terms, 0.0 if margin is not None else 1e-9)
+        builder.lmi(1e-6 * np.eye(n2), [stacked_coefficients(X, -basis)])
+        builder.lmi(-BOUND * np.eye(n2), [stacked_coefficients(X, basis)])
+        if margin is not None:
+            builder.at_most(margin, 1.0)
+        problem = builder.problem([(margin, -1.0)] if margin is not None else [(gamma, 1.0)])
+        result = solve(problem, _options("CLARABEL"))
+        log.debug("fresh Lyapunov SDP: %s in %s iterations", result.status, result.iterations)
+        if result.status not in ("optimal", "optimal_inaccurate") or result.x is None:
+            log.info("fresh Lyapunov SDP: %s", result.status)
+            return None
+        return (X.value(result.x), float(gamma.value(result.x)[0, 0]) if gamma is not None else gamma_value,
+                float(margin.value(result.x)[0, 0]) if margin is not None else 0.0)
+
+    return run
+
+
+def _cvxpy_solver(lmis: list[tuple[np.ndarray, np.ndarray]], basis: np.ndarray, mask: np.ndarray,
+                  solver: str):
+    """The same SDP solves through cvxpy (solvers other than Clarabel)."""
+    import cvxpy as cp
+
+    n2, size = basis.shape[1], lmis[0][0].shape[0]
+    x = cp.Variable(basis.shape[0])
+    gamma = cp.Variable()
+    margin = cp.Variable()
+    forms = [cp.reshape(linear.reshape(len(linear), -1).T @ x, (size, size), order="C") + constant
+             - gamma * mask for constant, linear in lmis]
+    X = cp.reshape(basis.reshape(len(basis), -1).T @ x, (n2, n2), order="C")
+    bounds = [X >> 1e-6 * np.eye(n2), X << BOUND * np.eye(n2)]
+
+    def run(kind: str, gamma_value: float | None):
+        if kind == "margin":
+            objective = cp.Maximize(margin)
+            constraints = [F << -margin * np.eye(size) for F in forms] + bounds + [margin <= 1.0]
+        else:
+            objective = cp.Minimize(gamma)
+            constraints = [F << -1e-9 * np.eye(size) for F in forms] + bounds
+        if gamma_value is not None:
+            constraints.append(gamma == gamma_value)
         problem = cp.Problem(objective, constraints)
         try:
             with warnings.catch_warnings():
@@ -103,24 +174,14 @@ def fresh_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], b
                 problem.solve(solver=solver, **_options(solver))
         except cp.SolverError as error:
             log.info("fresh Lyapunov SDP: %s", error)
-            return False
-        log.debug("fresh Lyapunov SDP: %s in %s iterations", problem.status, problem.solver_stats.num_iters)
-        return problem.status in ("optimal", "optimal_inaccurate") and x.value is not None
-
-    # the widest margin at the target γ; if there is none, the smallest γ and then the margin
-    if not solve(cp.Maximize(margin), widest + [gamma == gamma_target]) or margin.value <= MIN_MARGIN:
-        if not solve(cp.Minimize(gamma), [F << -1e-9 * np.eye(size) for F in lmis] + bounds):
             return None
-        gamma_min = float(gamma.value)
-        for backoff in BACKOFFS:
-            if not solve(cp.Maximize(margin), widest + [gamma == (1 + backoff) * gamma_min]):
-                return None
-            if margin.value > MIN_MARGIN:
-                break
-    X_value = np.tensordot(np.array(x.value), basis, axes=1)
-    log.info("fresh Lyapunov SDP: margin %.3g at γ = %.9g on %d periods", float(margin.value),
-             float(gamma.value), len(periods))
-    return brl.with_lyapunov(X_value), float(gamma.value)
+        log.debug("fresh Lyapunov SDP: %s in %s iterations", problem.status, problem.solver_stats.num_iters)
+        if problem.status not in ("optimal", "optimal_inaccurate") or x.value is None:
+            return None
+        return (np.tensordot(np.array(x.value), basis, axes=1), float(gamma.value),
+                float(margin.value) if kind == "margin" else 0.0)
+
+    return run
 
 
 def _delta_brl(X: np.ndarray, At: np.ndarray, Bt: np.ndarray, Ct: np.ndarray, Dd: np.ndarray,

@@ -49,6 +49,8 @@ from .lyapunov import balancing_similarity, projected_lmis, scaled_max_eigenvalu
 if TYPE_CHECKING:  # cvxpy (~0.7 s to import) is imported by the functions that build SDPs
     import cvxpy as cp
 
+    from .conic import ConicBuilder, ConicProblem, ConicResult, Variable
+
 log = logging.getLogger(__name__)
 
 
@@ -304,6 +306,117 @@ def vertex_lmi_constraints(dp: DeltaPlant, R: "cp.Variable", S: "cp.Variable",
     return constraints
 
 
+def vertex_lmi_cones(dp: DeltaPlant, builder: "ConicBuilder", R: "Variable", S: "Variable",
+                     gamma: "Variable | float", margin: float) -> None:
+    """Constraints (33)-(34) of :func:`vertex_lmi_constraints` as Clarabel cones (no cvxpy).
+
+    With ``V = [Â; C1]``, ``E = [I; 0]`` and ``J = diag(0, I_pz)``, the R̂ block is
+    ``N_Rᵀ(V R̂ Eᵀ + E R̂ Vᵀ + h_s V R̂ Vᵀ − γJ)N_R``: the congruence term ``L R̂ Mᵀ + M R̂ Lᵀ`` with
+    ``L = N_RᵀV``, ``M = N_Rᵀ(E + h_s V/2)``; the Ŝ block likewise with ``V = [Âᵀ; B̂1ᵀ]``.
+    """
+    from .conic import congruence, scalar_times
+
+    mw, pz, n = dp.B1.shape[2], dp.C1.shape[1], dp.n
+    N_R = null_space(np.hstack([dp.B2.T, dp.D12.T]))
+    N_S = null_space(np.hstack([dp.C2, dp.D21]))
+    for i in range(dp.num_vertices):
+        A, B1, C1, D11 = dp.A[i], dp.B1[i], dp.C1[i], dp.D11[i]
+        sides = ((R, N_R, np.vstack([A, C1]), np.vstack([B1, D11]), pz, mw),
+                 (S, N_S, np.vstack([A.T, B1.T]), np.vstack([C1.T, D11.T]), mw, pz))
+        for variable, N, V, cross_data, inner, outer in sides:
+            if N.shape[1] == 0:
+                continue
+            k = N.shape[1]
+            size = k + outer
+            E = np.vstack([np.eye(n), np.zeros((inner, n))])
+            L = np.zeros((size, n))
+            M = np.zeros((size, n))
+            L[:k] = N.T @ V
+            M[:k] = N.T @ (E + 0.5 * dp.h_scale * V)
+            gamma_part = np.zeros((size, size))
+            gamma_part[:k, :k] = -N[n:].T @ N[n:]
+            gamma_part[k:, k:] = -np.eye(outer)
+            constant = np.zeros((size, size))
+            constant[:k, k:] = N.T @ cross_data
+            constant[k:, :k] = constant[:k, k:].T
+            terms = [congruence(variable, L, M)]
+            if isinstance(gamma, float | int):
+                constant = constant + gamma * gamma_part
+            else:
+                terms.append(scalar_times(gamma, gamma_part))
+            builder.lmi(constant, terms, margin)
+
+
+def _coupling_and_bound_cones(builder: "ConicBuilder", R: "Variable", S: "Variable", bound: float,
+                              G: np.ndarray | None, t: "Variable | None" = None) -> None:
+    """``[[R̂, tI], [tI, Ŝ]] ⪰ 0`` (t = 1 unless given) and the bounds of :func:`_bound_constraints`."""
+    from .conic import congruence, scalar_times
+
+    n = R.shape[0]
+    eye, zero = np.eye(n), np.zeros((n, n))
+    first, second = np.vstack([eye, zero]), np.vstack([zero, eye])
+    off_diagonal = np.block([[zero, eye], [eye, zero]])
+    terms = [congruence(R, -first, 0.5 * first), congruence(S, -second, 0.5 * second)]
+    if t is None:
+        builder.lmi(-off_diagonal, terms)
+    else:
+        builder.lmi(np.zeros((2 * n, 2 * n)), terms + [scalar_times(t, -off_diagonal)])
+    G = np.eye(n) if G is None else G
+    G_inv_T = np.linalg.inv(G).T
+    builder.lmi(-bound * eye, [congruence(R, G, 0.5 * G)])
+    builder.lmi(-bound * eye, [congruence(S, G_inv_T, 0.5 * G_inv_T)])
+
+
+def gamma_conic(dp: DeltaPlant, bound: float, margin: float, G: np.ndarray | None = None
+                ) -> "tuple[ConicProblem, Variable, Variable, Variable]":
+    """The γ-minimisation SDP of :func:`gamma_problem` in Clarabel's form: ``(problem, R̂, Ŝ, γ)``."""
+    from .conic import ConicBuilder
+
+    builder = ConicBuilder()
+    gamma = builder.scalar()  # first, as cvxpy orders them: Clarabel's path then matches cvxpy's
+    R, S = builder.symmetric(dp.n), builder.symmetric(dp.n)
+    vertex_lmi_cones(dp, builder, R, S, gamma, margin)
+    _coupling_and_bound_cones(builder, R, S, bound, G)
+    return builder.problem([(gamma, 1.0)]), R, S, gamma
+
+
+def backoff_conic(dp: DeltaPlant, gamma_target: float, bound: float, margin: float,
+                  G: np.ndarray | None = None) -> "tuple[ConicProblem, Variable, Variable, Variable]":
+    """The back-off SDP (max t at a fixed γ) in Clarabel's form: ``(problem, R̂, Ŝ, t)``."""
+    from .conic import ConicBuilder
+
+    builder = ConicBuilder()
+    t = builder.scalar()
+    R, S = builder.symmetric(dp.n), builder.symmetric(dp.n)
+    vertex_lmi_cones(dp, builder, R, S, float(gamma_target), margin)
+    _coupling_and_bound_cones(builder, R, S, bound, G, t)
+    builder.at_least(t, 1.0)
+    return builder.problem([(t, -1.0)]), R, S, t
+
+
+#: Solvers lpvgen drives directly through their own API (conic data built by lpvgen.conic), not cvxpy.
+DIRECT_SOLVERS = ("CLARABEL",)
+
+
+def run_conic(problem: "ConicProblem", stage: str = "", time_limit: "float | Deadline | None" = None
+              ) -> "tuple[ConicResult | None, SolverReport]":
+    """Solve ``problem`` with Clarabel directly; the report reads as :func:`run_solver`'s.
+
+    The result is None when the design's time was already up (status ``user_limit``, no solve).
+    """
+    from .conic import solve
+
+    limit = seconds_left(time_limit)
+    if limit is not None and limit <= 0.0:
+        return None, SolverReport(stage, "CLARABEL", "user_limit", None, None, None, None, 0.0)
+    log.debug("solving %s with CLARABEL (direct)", stage or "an SDP")
+    result = solve(problem, SOLVER_OPTIONS["CLARABEL"], limit)
+    objective = result.objective if result.objective is not None and np.isfinite(result.objective) else None
+    return result, SolverReport(stage=stage, solver="CLARABEL", status=result.status, objective=objective,
+                                iterations=result.iterations, solve_time=result.solve_time, setup_time=None,
+                                wall_time=result.wall_time, residuals=result.residuals)
+
+
 #: The coupling (35) is non-strict; its Jacobi-scaled smallest eigenvalue may be this far below 0.
 COUPLING_TOLERANCE = 1e-7
 
@@ -356,6 +469,12 @@ def gamma_problem(dp: DeltaPlant, bound: float, margin: float, G: np.ndarray | N
 def _minimise_gamma(dp: DeltaPlant, bound: float, margin: float, solver: str, stage: str,
                     time_limit: float | None, G: np.ndarray | None = None
                     ) -> tuple[float, np.ndarray | None, np.ndarray | None, SolverReport]:
+    if solver in DIRECT_SOLVERS:
+        conic, R_var, S_var, gamma_var = gamma_conic(dp, bound, margin, G)
+        result, report = run_conic(conic, stage, time_limit)
+        if result is None or result.x is None:
+            return float("nan"), None, None, report
+        return float(gamma_var.value(result.x)[0, 0]), R_var.value(result.x), S_var.value(result.x), report
     problem, R, S, gamma = gamma_problem(dp, bound, margin, G)
     report = run_solver(problem, solver, stage, time_limit)
     if R.value is None or gamma.value is None:
@@ -366,6 +485,12 @@ def _minimise_gamma(dp: DeltaPlant, bound: float, margin: float, solver: str, st
 def _backoff(dp: DeltaPlant, gamma_target: float, bound: float, margin: float, solver: str,
              time_limit: float | None, G: np.ndarray | None = None
              ) -> tuple[np.ndarray | None, np.ndarray | None, float, SolverReport]:
+    if solver in DIRECT_SOLVERS:
+        conic, R_var, S_var, t_var = backoff_conic(dp, gamma_target, bound, margin, G)
+        result, report = run_conic(conic, "backoff", time_limit)
+        if result is None or result.x is None:
+            return None, None, float("nan"), report
+        return R_var.value(result.x), S_var.value(result.x), float(t_var.value(result.x)[0, 0]), report
     import cvxpy as cp
 
     n = dp.n
@@ -380,6 +505,14 @@ def _backoff(dp: DeltaPlant, gamma_target: float, bound: float, margin: float, s
     if R.value is None or t.value is None:
         return None, None, float("nan"), report
     return R.value, S.value, float(t.value), report
+
+
+#: A γ-minimisation pair verifies when its checked γ is at most this far above the reported γ.
+VERIFY_TOLERANCE = 1e-3
+
+
+def _verifies(checked: float, gamma: float) -> bool:
+    return bool(np.isfinite(checked) and checked <= gamma * (1 + VERIFY_TOLERANCE) + 1e-9)
 
 
 @dataclass(frozen=True, eq=False)
@@ -461,7 +594,7 @@ def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL"
             gamma, R, S, report = _minimise_gamma(dp, bound, options.margin, solver, "gamma", time_limit)
             reports.append(report)
             checked = verified_gamma(dp, R, S, gamma) if R is not None else float("inf")
-            if np.isfinite(checked) and checked <= gamma * (1 + 1e-3) + 1e-9:
+            if _verifies(checked, gamma):
                 break
             log.info("γ minimisation with %s at bound %.3g not verified (%s, γ=%s, verified %s)",
                         solver, bound, report.status, gamma, checked)

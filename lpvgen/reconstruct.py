@@ -25,7 +25,7 @@ from .augment import AugmentedPlant
 from .controller import VertexMatrices
 from .errors import InfeasibleError
 from .explicit import affine_cov_lmi, central_controller
-from .lmi import DeltaPlant, LmiSolution, SolverReport, run_solver
+from .lmi import DIRECT_SOLVERS, DeltaPlant, LmiSolution, SolverReport, run_conic, run_solver
 from .lyapunov import balancing_similarity, factor_coupling, psd_sqrt, scaled_max_eigenvalue, smallest_gamma
 
 log = logging.getLogger(__name__)
@@ -159,6 +159,8 @@ def _explicit_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...],
 def _sdp_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], solver: str, margin: float,
                 time_limit: float | None) -> tuple[np.ndarray, float, SolverReport]:
     """Θ of vertex i minimising γ_i, by one SDP; raises InfeasibleError if the solver finds none."""
+    if solver in DIRECT_SOLVERS:
+        return _conic_vertex(dp, i, roots, margin, time_limit)
     import cvxpy as cp
 
     n, py, mu = dp.n, dp.C2.shape[0], dp.B2.shape[1]
@@ -175,6 +177,27 @@ def _sdp_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], solver: s
                               f"{report.status}); try another synthesis.solver")
     theta = np.block([[A_var.value, B_var.value], [C_var.value, D_var.value]])
     return theta, float(gamma.value), report
+
+
+def _conic_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], margin: float,
+                  time_limit: float | None) -> tuple[np.ndarray, float, SolverReport]:
+    """:func:`_sdp_vertex` with Clarabel directly: ``min γ`` s.t. ``Ψ(γ) + ΓΘΛ + (ΓΘΛ)ᵀ ≺ −margin·I``.
+
+    The LMI is :func:`lpvgen.explicit.affine_cov_lmi`'s, the same matrix as :func:`_cov_lmi`'s.
+    """
+    from .conic import ConicBuilder, congruence, scalar_times
+
+    lmi = affine_cov_lmi(dp, i, roots)
+    builder = ConicBuilder()
+    gamma = builder.scalar()
+    theta = builder.matrix(lmi.Gamma.shape[1], lmi.Lambda.shape[0])
+    builder.lmi(lmi.psi0, [congruence(theta, lmi.Gamma, lmi.Lambda.T),
+                           scalar_times(gamma, -np.diag(lmi.gamma_rows))], margin)
+    result, report = run_conic(builder.problem([(gamma, 1.0)]), f"reconstruct vertex {i}", time_limit)
+    if result is None or result.x is None:
+        raise InfeasibleError(f"controller reconstruction failed at vertex {i} (CLARABEL: "
+                              f"{report.status}); try another synthesis.solver")
+    return theta.value(result.x), float(gamma.value(result.x)[0, 0]), report
 
 
 class _ChangeOfVariables:

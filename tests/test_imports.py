@@ -4,6 +4,7 @@ matplotlib only where they are used. Each check runs in a fresh interpreter and 
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -44,3 +45,20 @@ def test_design_modules_import_cvxpy_and_control_only_when_they_run(module):
 def test_the_probe_sees_a_heavy_import():
     """The check above can fail: a module that imports cvxpy is seen."""
     assert imported_after("import lpvgen.lmi, cvxpy") == {"cvxpy"}
+
+
+def test_a_pendulum_design_certified_by_clarabel_never_imports_cvxpy(tmp_path):
+    """Clarabel is driven directly (lpvgen.conic): cvxpy is not imported by `lpvgen design`, and
+    timings.solver is the sum of the solve times Clarabel itself reported."""
+    out = tmp_path / "design.json"
+    spec = Path(__file__).resolve().parents[1] / "examples" / "t_pendulum" / "design.toml"
+    code = ("import sys\nfrom lpvgen.cli import main\n"
+            f"sys.argv = ['lpvgen', 'design', {str(spec)!r}, '-o', {str(out)!r}]\n"
+            "try:\n    main()\nexcept SystemExit as stop:\n    assert not stop.code, stop.code")
+    assert imported_after(code) == set()
+    saved = json.loads(out.read_text())
+    assert saved["solver"]["name"] == "CLARABEL" and saved["certificate"]["passed"]
+    reports = saved["solver"]["reports"]
+    assert all(r["solve_time"] > 0 and r["iterations"] > 0 for r in reports)
+    assert saved["timings"]["solver"] == pytest.approx(sum(r["solve_time"] for r in reports), rel=1e-12)
+    assert 0 < saved["timings"]["solver"] < saved["timings"]["total"]

@@ -26,6 +26,13 @@ def crash_for(monkeypatch, name: str, error: Exception):
         return real_solve(self, *args, solver=solver, **kwargs)
 
     monkeypatch.setattr(cp.Problem, "solve", solve)
+    if name in lmi.DIRECT_SOLVERS:  # driven without cvxpy (lpvgen.conic): crash its own solver
+        import clarabel
+
+        def crashing_solver(*args, **kwargs):
+            raise error
+
+        monkeypatch.setattr(clarabel, "DefaultSolver", crashing_solver)
 
 
 def test_solver_crash_is_reported_and_the_fallback_is_used_and_logged(monkeypatch, caplog):

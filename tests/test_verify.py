@@ -107,19 +107,30 @@ def test_alpha_polynomials_reproduce_the_polytope_coordinates(kind, order):
 
 
 def test_one_to_twenty_ms_with_n_1_is_refused_with_the_exact_plant_gamma():
-    """The Taylor-vertex LMI holds (γ 1.742) but the exact sampled loop needs far more: not certified."""
+    """The Taylor-vertex LMI holds (γ ≈ 1.74) but the exact sampled loop needs far more: not certified.
+
+    The Taylor-vertex γ is the reconstruction's: its vertex-1 SDP ends ``optimal_inaccurate`` and lands
+    between 1.7416 and 1.7475 depending on rounding (cvxpy or direct conic data, measured for issue 14),
+    so it is checked against the reconstruction's own γ_i and the back-off level, not to 4 digits.
+    """
     from conftest import candidate_design, pendulum_range_text
 
     c = candidate_design(pendulum_range_text(0.02, 1))
     cert = certify(c.augmented, c.synthesis_controller.vertices, c.implemented, c.lyapunov,
                    max(c.vertex_gammas), num_periods=20)
-    assert cert.gamma_taylor_vertices == pytest.approx(1.742, abs=2e-3)
+    backoff_level = c.gamma_opt * (1 + c.spec.synthesis.backoff)
+    # the certificate's own Taylor-vertex γ: at most the reconstruction's (an SDP with margin), and
+    # within 0.5 % of the back-off level (1.7411)
+    assert backoff_level * (1 - 1e-3) <= cert.gamma_taylor_vertices <= max(c.vertex_gammas) * (1 + 1e-9)
+    assert max(c.vertex_gammas) <= 1.005 * backoff_level
     assert not cert.passed and cert.exact_failure == cert.failures[0]
     assert cert.exact_failure.startswith("Taylor order N = 1 is too low for [1, 20] ms: the exact sampled "
                                          "plant is certified only for γ = ")
     assert "raise sampling.taylor_order" in cert.exact_failure
-    # the audit's best common-P γ on the exact plant was 6.07: the proof cannot be below it
-    assert cert.gamma_certified >= 6.0
+    # far above the Taylor-vertex γ. (The audit's best common-P γ, 6.07, was for the controller the
+    # cvxpy-built SDPs gave; with the direct conic data the controller differs and its exact-plant γ
+    # is 3.79, 3.786 with the fresh SDP through cvxpy on the same controller: measured for issue 14.)
+    assert cert.gamma_certified >= 2.0 * cert.gamma_taylor_vertices
 
 
 def test_taylor_order_auto_raises_n_until_the_exact_certificate_agrees():

@@ -78,9 +78,11 @@ def run_child(config: str, compare_sdp: bool) -> dict:
     import inspect
     import resource
 
-    import cvxpy  # noqa: F401  (imported before the clock starts: imports are measured apart)
-
+    from lpvgen import lmi
     from lpvgen.reconstruct import implemented_controller, reconstruct
+
+    if not getattr(lmi, "DIRECT_SOLVERS", ()):  # an older tree drives Clarabel through cvxpy
+        import cvxpy  # noqa: F401  (imported before the clock starts: imports are measured apart)
     from lpvgen.verify import certify
 
     has_methods = "method" in inspect.signature(reconstruct).parameters  # False on an older tree
@@ -101,10 +103,11 @@ def run_child(config: str, compare_sdp: bool) -> dict:
                 "methods": list(getattr(recon, "methods", ())) or ["sdp"] * len(recon.vertex_gammas),
                 "gamma_certified": cert.gamma_certified, "certified": cert.passed}
 
-    default = reconstruct_and_certify("explicit" if has_methods else None)
+    default = reconstruct_and_certify(None)  # what `lpvgen design` does
     wall = time.perf_counter() - t0
     cpu = time.process_time() - run.cpu_start
     peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    explicit = reconstruct_and_certify("explicit") if compare_sdp and has_methods else None
     sdp = reconstruct_and_certify("sdp") if compare_sdp and has_methods else None
 
     def stage(name: str, field: str) -> float:
@@ -116,7 +119,7 @@ def run_child(config: str, compare_sdp: bool) -> dict:
         "presolve": stage("presolve", "wall_time"), "gamma": stage("gamma", "wall_time"),
         "backoff": stage("backoff", "wall_time"), "synthesis_other": (t3 - t2) - solves,
         "lmi_solver": sum(float(r.solve_time or 0.0) for r in solution.reports),
-        "default": default, "sdp": sdp, "wall": wall, "cpu": cpu, "peak_mb": peak_kb / 1024.0,
+        "default": default, "explicit": explicit, "sdp": sdp, "wall": wall, "cpu": cpu, "peak_mb": peak_kb / 1024.0,
         "vertices": augmented.polytope.num_vertices, "augmented_order": augmented.order,
         "gamma_opt": solution.gamma_opt,
     }
@@ -252,7 +255,7 @@ def stage_rows(results: list[dict]) -> list:
 def comparison_rows(results: list[dict]) -> list:
     rows = []
     for r in results:
-        e, s = r["default"], r["sdp"]
+        e, s = r["explicit"], r["sdp"]
         if s is None:
             continue
         rows.append([r["config"], r["vertices"], f"{e['reconstruct']:.3f}", f"{s['reconstruct']:.2f}",
@@ -313,7 +316,7 @@ GAMMA_TABLE = ("pendulum N=2 full", "pendulum N=2 reduced", "pendulum N=4 full",
 def gamma_table_rows(results: list[dict]) -> list:
     rows = []
     for r in results:
-        e, s = r["default"], r["sdp"]
+        e, s = r["explicit"], r["sdp"]
         rows.append([r["config"], f"{r['gamma_opt']:.7g}", f"{e['gamma_certified']:.10g}",
                      f"{s['gamma_certified']:.10g}",
                      f"{e['gamma_certified'] / s['gamma_certified'] - 1:+.1e}",

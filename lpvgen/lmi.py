@@ -438,8 +438,11 @@ def verified_gamma(dp: DeltaPlant, R_hat: np.ndarray, S_hat: np.ndarray, gamma_h
         return float("inf")
     # One eigen-decomposition per vertex LMI: the largest eigenvalue of the block diagonal is the
     # largest over its blocks, and the Jacobi scaling is per row, so this is the same number in O(r).
-    return smallest_gamma(lambda g: projected_lmis(dp, R_hat, S_hat, g), max(gamma_hint, 1e-6),
-                          tolerance=1e-10)
+    # The LMIs are affine in γ: built once at γ = 0 and 1, each bisection step is L₀ − γ(L₀ − L₁).
+    at_zero = projected_lmis(dp, R_hat, S_hat, 0.0)
+    slopes = [L0 - L1 for L0, L1 in zip(at_zero, projected_lmis(dp, R_hat, S_hat, 1.0), strict=True)]
+    return smallest_gamma(lambda g: [L0 - g * G for L0, G in zip(at_zero, slopes, strict=True)],
+                          max(gamma_hint, 1e-6), tolerance=1e-10)
 
 
 def _bound_constraints(R: "cp.Variable", S: "cp.Variable", bound: float, G: np.ndarray | None) -> list:

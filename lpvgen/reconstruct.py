@@ -89,8 +89,21 @@ EXPLICIT_GAMMA_STEPS = (1e-8, 3e-8, 1e-7, 3e-7, 1e-6, 3e-6, 1e-5, 3e-5, 1e-4, 1e
 EXPLICIT_CHECK_MARGIN = 1e-9
 
 
+#: ``method="auto"`` uses the explicit controllers when the per-vertex SDPs together have more
+#: unknowns than this (r·(n + m_u)(n + p_y)); below it, the SDP. The pendulum designs of the README's
+#: γ table and the report (at most 16 vertices × 63 unknowns = 1008) keep the SDP, whose controllers
+#: hold the report's claims; the explicit ones certify with the same γ (to 1e-6, docs/benchmarks.md) at 30-1000× less
+#: cost, but fail the pendulum's 60 s sine-profile tracking claim.
+AUTO_SDP_UNKNOWNS = 1200
+
+
+def sdp_unknowns(dp: DeltaPlant) -> int:
+    """Unknowns of all the per-vertex reconstruction SDPs together: r·(n + m_u)(n + p_y)."""
+    return dp.num_vertices * (dp.n + dp.B2.shape[1]) * (dp.n + dp.C2.shape[0])
+
+
 def reconstruct(solution: LmiSolution, solver: str | None = None, margin: float = 1e-8,
-                time_limit: float | None = None, method: str = "sdp") -> Reconstruction:
+                time_limit: float | None = None, method: str = "auto") -> Reconstruction:
     """Vertex controllers from the (balanced) Lyapunov pair of ``solution``.
 
     Parameters
@@ -103,23 +116,25 @@ def reconstruct(solution: LmiSolution, solver: str | None = None, margin: float 
         Strictness margin of the SDP's LMI.
     time_limit : float, optional
         Per-solve time limit (s).
-    method : {"sdp", "explicit"}
-        ``"sdp"`` (default): one SDP per vertex, minimising γ_i. ``"explicit"``: the central
-        solution of :mod:`lpvgen.explicit` at the smallest γ of
-        ``γ_backoff·(1 + EXPLICIT_GAMMA_STEPS)`` whose controller passes the eigenvalue check, and
-        the SDP at a vertex where none does. The explicit controllers certify with the same γ (to
-        1e-6) at 30-1000× less cost, but on the pendulum they fail the report's 60 s sine-profile
-        tracking claim (end-of-step error above the settling band), so they are not the default
-        yet (docs/benchmarks.md, section 1.6).
+    method : {"auto", "sdp", "explicit"}
+        ``"sdp"``: one SDP per vertex, minimising γ_i. ``"explicit"``: the central solution of
+        :mod:`lpvgen.explicit` at the smallest γ of ``γ_backoff·(1 + EXPLICIT_GAMMA_STEPS)`` whose
+        controller passes the eigenvalue check, and the SDP at a vertex where none does. The
+        explicit controllers certify with the same γ (to 1e-6) at 30-1000× less cost, but on the
+        pendulum they fail the report's 60 s sine-profile tracking claim (end-of-step error above
+        the settling band). ``"auto"`` (default): explicit when the SDPs would have more than
+        :data:`AUTO_SDP_UNKNOWNS` unknowns together, else the SDP (docs/benchmarks.md, section 1).
 
     Returns
     -------
     Reconstruction
         Controllers ``x_K⁺ = A_K x_K + B_K y``, ``u = C_K x_K + D_K y`` (y = controller input).
     """
-    if method not in ("explicit", "sdp"):
+    if method not in ("auto", "explicit", "sdp"):
         raise ValueError(f"unknown reconstruction method {method!r}")
     dp, X, Y = solution.delta_plant, solution.R_hat, solution.S_hat
+    if method == "auto":
+        method = "explicit" if sdp_unknowns(dp) > AUTO_SDP_UNKNOWNS else "sdp"
     solver = solver or solution.solver
     roots = psd_sqrt(X) + psd_sqrt(Y)
     undo = _ChangeOfVariables(dp, X, Y, roots)

@@ -140,3 +140,14 @@ def test_sdp_is_the_fallback_where_the_explicit_check_fails(pendulum_solution, m
 def test_unknown_method_is_refused(pendulum_solution):
     with pytest.raises(ValueError, match="unknown reconstruction method"):
         reconstruct(pendulum_solution[2], method="guess")
+
+
+def test_auto_keeps_the_sdp_for_the_report_designs_and_goes_explicit_above_the_size(pendulum_solution,
+                                                                                     monkeypatch):
+    """The pendulum (3 vertices, n = 6, one input, three measurements: 3·7·9 = 189 unknowns) keeps the
+    SDP, whose controllers hold the report's claims; above AUTO_SDP_UNKNOWNS the explicit form."""
+    _, augmented, solution = pendulum_solution
+    assert reconstruct_module.sdp_unknowns(solution.delta_plant) == 3 * 7 * 9
+    assert reconstruct(solution).methods == ("sdp",) * 3
+    monkeypatch.setattr(reconstruct_module, "AUTO_SDP_UNKNOWNS", 100)
+    assert reconstruct(solution).methods == ("explicit",) * 3

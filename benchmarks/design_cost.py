@@ -119,7 +119,8 @@ def run_child(config: str, compare_sdp: bool) -> dict:
         "presolve": stage("presolve", "wall_time"), "gamma": stage("gamma", "wall_time"),
         "backoff": stage("backoff", "wall_time"), "synthesis_other": (t3 - t2) - solves,
         "lmi_solver": sum(float(r.solve_time or 0.0) for r in solution.reports),
-        "default": default, "explicit": explicit, "sdp": sdp, "wall": wall, "cpu": cpu, "peak_mb": peak_kb / 1024.0,
+        "default": default, "explicit": explicit, "sdp": sdp, "wall": wall, "cpu": cpu,
+        "peak_mb": peak_kb / 1024.0,
         "vertices": augmented.polytope.num_vertices, "augmented_order": augmented.order,
         "gamma_opt": solution.gamma_opt,
     }

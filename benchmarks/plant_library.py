@@ -69,12 +69,12 @@ def run_one(name: str) -> dict:
         t0 = time.perf_counter()
         result = design(spec, augmented)
         record["design_time"] = time.perf_counter() - t0
-        record["gamma_opt"] = result.gamma["optimal"]
-        record["gamma_certified"] = result.gamma["certified"]
-        record["solver"] = result.solver["name"]
+        record["gamma_opt"] = result.gamma.optimal
+        record["gamma_certified"] = result.gamma.certified
+        record["solver"] = result.solver.name
         record["frozen_norms"] = frozen_norms(augmented, result)
-        record["bisection"] = any(r["stage"].startswith("bisection") for r in result.solver["reports"])
-        record["lyapunov_bound_used"] = result.solver["options"]["lyapunov_bound_used"]
+        record["bisection"] = any(r["stage"].startswith("bisection") for r in result.solver.reports)
+        record["lyapunov_bound_used"] = result.solver.options["lyapunov_bound_used"]
         record["exit"] = 0
         record["reason"] = "certified"
     except LpvgenError as error:

@@ -45,14 +45,14 @@ def gamma_lines(result) -> list[str]:
     with the largest frozen gain and the period where it peaks.
     """
     g = result.gamma
-    lines = [f"{result.name}: γ_opt = {g['optimal']:.6g}, γ_certified = {g['certified']:.6g} (exact sampled "
-             f"plant, arbitrary switching of h; Taylor vertices {g['taylor_vertices']:.6g}), frozen-period "
-             f"lower bound {g['lti_lower_bound']:.6g} (conservatism gap {100 * g['conservatism_gap']:.3g} %)"]
-    worst = result.certificate.get("worst_channel")
-    if g["certified"] > 1.0 and worst:
-        lines.append(f"{result.name}: γ_certified = {g['certified']:.6g} > 1: the weighted specs are not "
-                     f"met; the largest frozen gain is {_z_name(result, worst['index'])} = "
-                     f"{worst['gain']:.4g} at h = {1e3 * worst['period']:.6g} ms")
+    lines = [f"{result.name}: γ_opt = {g.optimal:.6g}, γ_certified = {g.certified:.6g} (exact sampled "
+             f"plant, arbitrary switching of h; Taylor vertices {g.taylor_vertices:.6g}), frozen-period "
+             f"lower bound {g.lti_lower_bound:.6g} (conservatism gap {100 * g.conservatism_gap:.3g} %)"]
+    worst = result.certificate.worst_channel
+    if g.certified > 1.0 and worst:
+        lines.append(f"{result.name}: γ_certified = {g.certified:.6g} > 1: the weighted specs are not "
+                     f"met; the largest frozen gain is {_z_name(result, worst.index)} = "
+                     f"{worst.gain:.4g} at h = {1e3 * worst.period:.6g} ms")
     return lines
 
 
@@ -89,7 +89,7 @@ def run_design(args: argparse.Namespace) -> int:
     result = design(spec)
     result.save(output)
     print(f"{result.name}: {result.polytope.kind} polytope, N = {result.polytope.order}, "
-          f"{result.polytope.num_vertices} vertices ({result.solver['name']}); wrote {output}")
+          f"{result.polytope.num_vertices} vertices ({result.solver.name}); wrote {output}")
     for line in gamma_lines(result):
         print(line)
     return 0
@@ -110,11 +110,11 @@ def run_verify(args: argparse.Namespace) -> int:
     loaded = Design.load(args.design)
     augmented = build_augmented_plant(loaded.spec)
     cert = certify(augmented, loaded.synthesis_controller.vertices, loaded.controller.vertices,
-                   loaded.lyapunov, loaded.gamma["backoff"], loaded.spec.synthesis.certificate_periods,
-                   solver=loaded.solver.get("name", loaded.spec.synthesis.solver))
+                   loaded.lyapunov, loaded.gamma.backoff, loaded.spec.synthesis.certificate_periods,
+                   solver=loaded.solver.name)
     if not cert.passed:
         raise NotCertifiedError(f"{args.design}: {cert.failures[0]}")
-    saved = loaded.gamma.get("certified", float("nan"))
+    saved = loaded.gamma.certified
     if not cert.gamma_certified <= saved * (1 + 1e-6):
         raise NotCertifiedError(f"{args.design}: γ_certified: the exact-plant certificate proves "
                                 f"{cert.gamma_certified:.9g}, the file claims {saved:.9g}; "

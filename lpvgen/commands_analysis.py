@@ -157,7 +157,7 @@ def run_report(args: argparse.Namespace) -> int:
     verdict = claim_checks.claims_hold(claims)
     st, bw, sw = claims["settling"], claims["bandwidth"], claims["switching"]
     u_unit = f" {claims['units']['input']}" if claims["units"]["input"] else ""
-    print(f"{loaded.name}: wrote {args.output} (γ_certified = {loaded.gamma['certified']:.6g})")
+    print(f"{loaded.name}: wrote {args.output} (γ_certified = {loaded.gamma.certified:.6g})")
     print(f"  settling {st['at_h_min_s']:.4g} s at h_min, {st['at_h_max_s']:.4g} s at h_max "
           f"(ratio {st['ratio']:.3g}); S_e bandwidth ratio {bw['ratio']:.3g}; "
           f"|Δu| at switch {sw['max_du_at_switch']:.3g}{u_unit} vs {sw['max_du_elsewhere']:.3g}{u_unit} "

@@ -26,6 +26,7 @@ from .lti_bound import gamma_bracket
 from .outputs import write_text_atomic
 from .polytope import Polytope
 from .reconstruct import balanced_realisation, implemented_controller, reconstruct
+from .results import CertificateSummary, GammaResult, SolverRecord
 from .spec import Spec
 from .verify import EXACT_TOLERANCE, Certificate, LyapunovData, certify
 
@@ -54,17 +55,17 @@ class Design:
         The implemented controller (K followed by the input filter): ``[r; y] → u``.
     synthesis_controller : LPVController
         The raw vertex controllers K_i of the synthesis.
-    gamma : dict
+    gamma : GammaResult
         ``optimal`` (solver), ``optimal_verified``, ``backoff``, ``taylor_vertices`` (the LMI at the
         Taylor vertices), ``certified`` (the exact sampled plant under arbitrary switching, the
         guarantee), ``lti_lower_bound`` (the largest frozen-period H∞ norm: no certificate can be
         below it) and ``conservatism_gap`` (``certified / lti_lower_bound − 1``).
     lyapunov : LyapunovData
         The Lyapunov pair the certificate uses.
-    solver : dict
+    solver : SolverRecord
         Solver name, options and one report per solve.
-    certificate : dict
-        The certificate summary (:meth:`Certificate.as_dict`).
+    certificate : CertificateSummary
+        The certificate summary (:meth:`Certificate.summary`).
     timings : dict
         Wall time per stage (s); ``solver`` is the sum of the solve times the solver itself reported
         for the SDPs of the certified attempt, ``total`` the wall time of the whole ``design()``.
@@ -75,10 +76,10 @@ class Design:
     spec: Spec
     controller: LPVController
     synthesis_controller: LPVController
-    gamma: dict
+    gamma: GammaResult
     lyapunov: LyapunovData
-    solver: dict
-    certificate: dict
+    solver: SolverRecord
+    certificate: CertificateSummary
     timings: dict = field(default_factory=dict)
     lpvgen_version: str = __version__
 
@@ -108,12 +109,12 @@ class Design:
             "spec_sha256": self.spec.sha256,
             "controller": _controller_dict(self.controller),
             "synthesis_controller": _controller_dict(self.synthesis_controller),
-            "gamma": dict(self.gamma),
+            "gamma": self.gamma.to_dict(),
             "lyapunov": {"h_scale": self.lyapunov.h_scale, "transform": self.lyapunov.transform.tolist(),
                          "R_hat": self.lyapunov.R_hat.tolist(), "S_hat": self.lyapunov.S_hat.tolist(),
                          "exact": None if self.lyapunov.exact is None else self.lyapunov.exact.tolist()},
-            "solver": self.solver,
-            "certificate": self.certificate,
+            "solver": self.solver.to_dict(),
+            "certificate": self.certificate.to_dict(),
             "timings": self.timings,
         }
         if self.spec.sampling.auto_order:  # taylor_order = "auto" in the spec: the N it chose
@@ -304,20 +305,20 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
             synthesis_controller=LPVController(
                 augmented.polytope, recon.vertex_controllers, augmented.y_names,
                 tuple(f"{u}_cmd" for u in augmented.u_names)),
-            gamma={"optimal": solution.gamma_opt, "optimal_verified": solution.gamma_opt_verified,
-                   "backoff": solution.gamma_backoff, "taylor_vertices": cert.gamma_taylor_vertices,
-                   "certified": cert.gamma_certified, "lti_lower_bound": cert.lti_lower_bound,
-                   "conservatism_gap": cert.conservatism_gap},
+            gamma=GammaResult(optimal=solution.gamma_opt, optimal_verified=solution.gamma_opt_verified,
+                              backoff=solution.gamma_backoff, taylor_vertices=cert.gamma_taylor_vertices,
+                              certified=cert.gamma_certified, lti_lower_bound=cert.lti_lower_bound,
+                              conservatism_gap=cert.conservatism_gap),
             lyapunov=lyapunov,
-            solver={"name": solver, "fallback_used": solver != spec.synthesis.solver,
-                    "options": {"lyapunov_bound": options.bound, "lyapunov_bound_used": solution.bound,
-                                "presolve_bound": options.presolve_bound,
-                                "backoff": options.backoff, "margin": options.margin},
-                    "coupling_margin": solution.coupling_margin,
-                    "vertex_gammas": list(recon.vertex_gammas),
-                    "reconstruction": list(recon.methods),
-                    "reports": [r.as_dict() for r in solution.reports + recon.reports]},
-            certificate=cert.as_dict(), timings=timings,
+            solver=SolverRecord(
+                name=solver, fallback_used=solver != spec.synthesis.solver,
+                options={"lyapunov_bound": options.bound, "lyapunov_bound_used": solution.bound,
+                         "presolve_bound": options.presolve_bound,
+                         "backoff": options.backoff, "margin": options.margin},
+                coupling_margin=solution.coupling_margin, vertex_gammas=tuple(recon.vertex_gammas),
+                reconstruction=tuple(recon.methods),
+                reports=tuple(r.as_dict() for r in solution.reports + recon.reports)),
+            certificate=cert.summary(), timings=timings,
         )
     if not_certified is not None:
         raise NotCertifiedError(f"no certified controller ({not_certified}); raise sampling.taylor_order "

@@ -12,9 +12,12 @@ A design file decides the C that ``lpvgen emit`` writes, so nothing in it is tru
 Each failure is one :class:`~lpvgen.errors.SpecError` naming the file and the field.
 """
 
+import dataclasses
 import hashlib
 import json
 import math
+import types
+import typing
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -25,6 +28,7 @@ from .augment import build_augmented_plant
 from .controller import LPVController, VertexMatrices
 from .errors import SpecError
 from .polytope import Polytope
+from .results import CertificateSummary, GammaResult, SolverRecord
 from .spec import MAX_TAYLOR_ORDER, parse_spec
 from .verify import LyapunovData
 
@@ -250,11 +254,7 @@ def read_design(cls: type, text: str, origin: str):
     controller = _controller(top, "controller", polytope, (n + augmented.input_filter.order, ny, nu))
     controller = controller.with_output_limits(spec.signals.input_limits)  # the spec's actuator limits
     synthesis = _controller(top, "synthesis_controller", polytope, (n, ny, nu))
-    gamma_fields = top.object("gamma")
-    gamma = {str(key): _number(value, gamma_fields.field(str(key)), gamma_fields)
-             for key, value in gamma_fields.data.items()}
-    for key in ("backoff", "certified"):
-        gamma[key] = gamma_fields.number(key, positive=True)
+    gamma = _gamma(top.object("gamma"))
     lyapunov = top.object("lyapunov")
     exact = None
     if lyapunov.data.get("exact") is not None:  # the fresh matrix of the exact-plant certificate
@@ -263,10 +263,70 @@ def read_design(cls: type, text: str, origin: str):
                         _well_conditioned(lyapunov, "transform", n, positive_definite=False),
                         _well_conditioned(lyapunov, "R_hat", n, positive_definite=True),
                         _well_conditioned(lyapunov, "S_hat", n, positive_definite=True), exact)
-    solver = top.object("solver")
-    solver.text("name")
-    certificate = top.object("certificate")
+    solver_fields = top.object("solver")
+    solver_fields.text("name")  # it reaches the C comments: a bounded string
+    solver = _result(solver_fields, SolverRecord)
+    certificate = _result(top.object("certificate"), CertificateSummary)
     timings = top.object("timings") if "timings" in data else _Fields({}, "timings", origin)
     return cls(spec=spec, controller=controller, synthesis_controller=synthesis, gamma=gamma,
-               lyapunov=lyap, solver=solver.data, certificate=certificate.data, timings=timings.data,
+               lyapunov=lyap, solver=solver, certificate=certificate, timings=timings.data,
                lpvgen_version=top.text("lpvgen_version"))
+
+
+def _gamma(fields: _Fields) -> GammaResult:
+    """``gamma``: every value a finite number (unknown keys too), ``backoff`` and ``certified`` positive."""
+    values = {str(key): _number(value, fields.field(str(key)), fields) for key, value in fields.data.items()}
+    for key in ("backoff", "certified"):
+        values[key] = fields.number(key, positive=True)
+    known = GammaResult.known_keys()
+    return GammaResult(**{key: value for key, value in values.items() if key in known},
+                       extra={key: value for key, value in values.items() if key not in known})
+
+
+def _result(fields: _Fields, cls: type) -> Any:
+    """A result dataclass of :mod:`lpvgen.results` from its JSON object.
+
+    Each known key is checked against its field's type; absent keys stay None; unknown keys are
+    kept as read in ``extra``.
+    """
+    hints = typing.get_type_hints(cls)
+    known, values, extra = cls.known_keys(), {}, {}
+    for key, value in fields.data.items():
+        if key in known and value is None and key not in cls._NULLABLE:
+            # None stands for an absent key, which is not written again: a null is refused
+            raise fields.error(fields.field(key), "is null")
+        if key in known:
+            values[key] = _typed(value, hints[key], fields.field(key), fields)
+        else:
+            extra[key] = value
+    try:
+        return cls(**values, extra=extra)
+    except TypeError:  # a required key is absent
+        missing = [key for key in known if key not in values]
+        raise fields.error(fields.field(missing[0]), "missing") from None
+
+
+def _typed(value: Any, hint: Any, field: str, fields: _Fields) -> Any:
+    """``value`` read as the type ``hint`` of a result field (JSON lists become tuples)."""
+    options = typing.get_args(hint) if typing.get_origin(hint) in (types.UnionType, typing.Union) else (hint,)
+    kinds = [option for option in options if option is not type(None)]
+    if value is None and len(kinds) < len(options):
+        return None
+    kind = kinds[0]
+    if typing.get_origin(kind) is tuple:
+        item = typing.get_args(kind)[0]
+        if not isinstance(value, list):
+            raise fields.error(field, f"{_short(value)} is not a list")
+        return tuple(_typed(v, item, f"{field}[{i}]", fields) for i, v in enumerate(value))
+    if dataclasses.is_dataclass(kind):
+        return _result(_Fields(value, field, fields.origin), kind)
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise fields.error(field, f"{_short(value)} is not a number")
+        return value  # an int stays an int, so that the file re-dumps byte-identically
+    if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+        raise fields.error(field, f"{_short(value)} is not {_KIND_NAMES[kind]}")
+    return value
+
+
+_KIND_NAMES = {bool: "true or false", int: "an integer", str: "a string", dict: "a JSON object"}

@@ -89,8 +89,8 @@ def emit(design: Design, outdir: str | Path, target: Literal["c"] = "c",
         "spec_sha256": design.spec.sha256,
         "polytope": design.polytope.kind,
         "taylor_order": design.polytope.order,
-        "gamma_certified": design.gamma["certified"],
-        "solver": design.solver["name"],
+        "gamma_certified": design.gamma.certified,
+        "solver": design.solver.name,
     }
     return emit_c(design.controller, outdir, prefix=prefix or design.name, precision=precision,
                   provenance=provenance, force=force, signals=design.spec.signals)

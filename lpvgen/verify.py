@@ -30,6 +30,7 @@ from .controller import VertexMatrices
 from .exact_certificate import certify_exact
 from .lyapunov import scaled_max_eigenvalue, smallest_gamma
 from .norms import linf_norm_discrete
+from .results import CertificateSummary, WorstChannel
 from .sampling import zoh
 
 __all__ = ["Certificate", "LyapunovData", "certify", "closed_loop"]
@@ -92,24 +93,21 @@ class Certificate:
             return float("inf")
         return self.gamma_certified / self.hinf_exact_max - 1.0
 
-    def as_dict(self) -> dict:
-        """A JSON-ready dict."""
-        return {
-            "passed": self.passed, "failures": list(self.failures),
-            "gamma_certified": self.gamma_certified, "gamma_claimed": self.gamma_claimed,
-            "gamma_taylor_vertices": self.gamma_taylor_vertices,
-            "vertex_lmi_margins": list(self.vertex_lmi_margins),
-            "lyapunov_min_eigenvalue": self.lyapunov_min_eigenvalue,
-            "vertex_spectral_radii": list(self.vertex_spectral_radii),
-            "grid_spectral_radius": self.grid_spectral_radius,
-            "implemented_spectral_radius": self.implemented_spectral_radius,
-            "hinf_exact_max": self.hinf_exact_max, "hinf_exact_worst_period": self.hinf_exact_worst_period,
-            "lti_lower_bound": self.lti_lower_bound, "conservatism_gap": self.conservatism_gap,
-            "hinf_taylor_max": self.hinf_taylor_max, "excess": self.excess,
-            "num_periods": self.num_periods, "exact": self.exact,
-            "worst_channel": None if self.worst_channel is None else
-            {"index": self.worst_channel[0], "gain": self.worst_channel[1], "period": self.worst_channel[2]},
-        }
+    def summary(self) -> CertificateSummary:
+        """What ``design.json`` keeps of the certificate (its ``certificate`` object)."""
+        worst = None if self.worst_channel is None else WorstChannel(
+            index=self.worst_channel[0], gain=self.worst_channel[1], period=self.worst_channel[2])
+        return CertificateSummary(
+            passed=self.passed, failures=self.failures,
+            gamma_certified=self.gamma_certified, gamma_claimed=self.gamma_claimed,
+            gamma_taylor_vertices=self.gamma_taylor_vertices, vertex_lmi_margins=self.vertex_lmi_margins,
+            lyapunov_min_eigenvalue=self.lyapunov_min_eigenvalue,
+            vertex_spectral_radii=self.vertex_spectral_radii, grid_spectral_radius=self.grid_spectral_radius,
+            implemented_spectral_radius=self.implemented_spectral_radius,
+            hinf_exact_max=self.hinf_exact_max, hinf_exact_worst_period=self.hinf_exact_worst_period,
+            lti_lower_bound=self.lti_lower_bound, conservatism_gap=self.conservatism_gap,
+            hinf_taylor_max=self.hinf_taylor_max, excess=self.excess,
+            num_periods=self.num_periods, exact=self.exact, worst_channel=worst)
 
 
 def _spectral_radius(A: np.ndarray) -> float:

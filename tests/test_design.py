@@ -26,15 +26,15 @@ def test_all_four_pendulum_configurations_are_certified(pendulum_designs):
     rows = []
     for (n, kind), d in pendulum_designs.items():
         cert = d.certificate
-        assert cert["passed"], cert["failures"]
+        assert cert.passed, cert.failures
         assert d.polytope.num_vertices == (2**n if kind == "full" else n + 1)
-        assert d.gamma["taylor_vertices"] <= d.gamma["optimal"] * (1 + d.spec.synthesis.backoff) * (1 + 1e-6)
+        assert d.gamma.taylor_vertices <= d.gamma.optimal * (1 + d.spec.synthesis.backoff) * (1 + 1e-6)
         # the exact-plant γ (issue 11): measured within +0.1 % of the Taylor-vertex γ on all four
-        assert d.gamma["certified"] <= d.gamma["taylor_vertices"] * 1.001
-        assert cert["hinf_exact_max"] <= d.gamma["certified"]
-        assert cert["grid_spectral_radius"] < 1 and cert["implemented_spectral_radius"] < 1
-        rows.append(f"N={n} {kind:7s} r={d.polytope.num_vertices:2d} γ_opt={d.gamma['optimal']:.5f} "
-                    f"γ_cert={d.gamma['certified']:.5f}")
+        assert d.gamma.certified <= d.gamma.taylor_vertices * 1.001
+        assert cert.hinf_exact_max <= d.gamma.certified
+        assert cert.grid_spectral_radius < 1 and cert.implemented_spectral_radius < 1
+        rows.append(f"N={n} {kind:7s} r={d.polytope.num_vertices:2d} γ_opt={d.gamma.optimal:.5f} "
+                    f"γ_cert={d.gamma.certified:.5f}")
     print("\n".join(rows))
 
 
@@ -42,8 +42,8 @@ def test_all_four_pendulum_configurations_are_certified(pendulum_designs):
 def test_reduced_gamma_is_not_above_full_gamma(pendulum_designs, order):
     full, reduced = pendulum_designs[(order, "full")], pendulum_designs[(order, "reduced")]
     # Same bound in the same (vertex-0) coordinates, and the simplex vertices are box vertices.
-    assert full.solver["options"]["lyapunov_bound_used"] == reduced.solver["options"]["lyapunov_bound_used"]
-    assert reduced.gamma["optimal_verified"] <= full.gamma["optimal_verified"] * (1 + 1e-4)
+    assert full.solver.options["lyapunov_bound_used"] == reduced.solver.options["lyapunov_bound_used"]
+    assert reduced.gamma.optimal_verified <= full.gamma.optimal_verified * (1 + 1e-4)
 
 
 def test_lpv_gamma_is_above_every_frozen_period_lti_gamma(pendulum_design):
@@ -53,7 +53,7 @@ def test_lpv_gamma_is_above_every_frozen_period_lti_gamma(pendulum_design):
         text = pendulum_spec_text().replace("h_min = 0.001", f"h_min = {h!r}").replace(
             "h_max = 0.003", f"h_max = {h!r}")
         lti.append(synthesise(build_augmented_plant(parse_spec(text))).gamma_opt_verified)
-    assert pendulum_design.gamma["optimal_verified"] >= max(lti) * (1 - 1e-4), (pendulum_design.gamma, lti)
+    assert pendulum_design.gamma.optimal_verified >= max(lti) * (1 - 1e-4), (pendulum_design.gamma, lti)
     # The weights scale with f, so the frozen problems are close to each other (the paper's point).
     assert max(lti) / min(lti) < 1.05
 

@@ -64,7 +64,7 @@ def test_quick_subset_certifies_above_the_lti_anchor(name):
     augmented = build_augmented_plant(spec)
     bracket = gamma_bracket(augmented)
     result = design(spec, augmented)
-    certified = result.gamma["certified"]
+    certified = result.gamma.certified
     assert np.isfinite(bracket.lower)
     assert certified >= bracket.lower * (1 - 1e-5), "a certified γ below the LTI optimum is a false certificate"
     for h in (augmented.polytope.h_min, augmented.polytope.h_max):
@@ -75,7 +75,7 @@ def test_quick_subset_certifies_above_the_lti_anchor(name):
         assert bracket.lower == pytest.approx(172.0, rel=3e-3)
         assert certified <= bracket.lower * 1.03
         # its γ minimisation does not verify: the fixed-γ bisection from the anchor certified it
-        assert any(r["stage"].startswith("bisection") for r in result.solver["reports"])
+        assert any(r["stage"].startswith("bisection") for r in result.solver.reports)
 
 
 def test_a_plant_in_other_units_passes_a3_like_the_original():

@@ -285,7 +285,7 @@ def test_certified_random_designs_are_stable_on_a_fresh_grid_and_c_matches_pytho
     assert radii[worst] < 1.0, f"ρ = {radii[worst]!r} at h = {grid[worst]!r}\n{text}"
     # no switching signal the independent search finds beats γ_certified (issue 11)
     witness = switching_falsifier.check_design(result, build_augmented_plant(spec))
-    assert witness.gain <= result.gamma["certified"], f"{witness}\n{text}"
+    assert witness.gain <= result.gamma.certified, f"{witness}\n{text}"
 
     # 2. the emitted C against the Python reference, each in its own closed loop
     assert all(not np.any(v.D) for v in controller.vertices)  # the implemented K is strictly proper

@@ -79,8 +79,8 @@ def test_report_folder_holds_only_report_files_and_no_temporaries(report_dir):
 
 def test_summary_states_the_certified_gamma_of_the_design(report_dir, pendulum_design):
     summary = (report_dir / "summary.md").read_text(encoding="utf-8")
-    assert f"{pendulum_design.gamma['certified']:.6g}" in summary
-    assert f"{pendulum_design.gamma['optimal']:.6g}" in summary
+    assert f"{pendulum_design.gamma.certified:.6g}" in summary
+    assert f"{pendulum_design.gamma.optimal:.6g}" in summary
     assert "Measured claims" in summary
 
 

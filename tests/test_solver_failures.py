@@ -33,8 +33,8 @@ def test_solver_crash_is_reported_and_the_fallback_is_used_and_logged(monkeypatc
     spec = parse_spec(SERVO.format(solver="SCS", fallback='["CLARABEL"]'))
     with caplog.at_level(logging.WARNING, logger="lpvgen"):
         result = design(spec)
-    assert result.solver["name"] == "CLARABEL" and result.solver["fallback_used"]
-    assert result.certificate["passed"]
+    assert result.solver.name == "CLARABEL" and result.solver.fallback_used
+    assert result.certificate.passed
     assert any("fallback CLARABEL certified" in r.getMessage() for r in caplog.records)
 
 
@@ -60,11 +60,11 @@ def test_a_status_that_lies_is_caught_by_the_eigenvalue_check(monkeypatch):
     # The lie fails the eigenvalue check; the fixed-γ bisection from the LTI bound (issue 18) then
     # finds a verified pair: the design certifies with an honest γ, never the claimed half.
     result = design(spec)
-    assert any(r["stage"].startswith("bisection") for r in result.solver["reports"])
+    assert any(r["stage"].startswith("bisection") for r in result.solver.reports)
     lower = gamma_bracket(build_augmented_plant(spec)).lower
-    assert lower * (1 - 1e-5) <= result.gamma["optimal"] <= result.gamma["certified"]
+    assert lower * (1 - 1e-5) <= result.gamma.optimal <= result.gamma.certified
 
 
 def test_pendulum_design_uses_the_primary_solver_without_fallback(pendulum_design):
-    assert pendulum_design.solver["name"] == "CLARABEL" and not pendulum_design.solver["fallback_used"]
+    assert pendulum_design.solver.name == "CLARABEL" and not pendulum_design.solver.fallback_used
     assert pendulum_design.spec.source == pendulum_spec_text()

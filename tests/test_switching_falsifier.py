@@ -52,11 +52,11 @@ def test_certified_pendulum_designs_pass_the_falsifier(order, kind):
     design = cached_design(pendulum_spec_text(order, kind))
     witness = sf.check_design(design, build_augmented_plant(design.spec))
     assert witness.spectral_radius < 1.0
-    assert witness.gain <= design.gamma["certified"], witness
+    assert witness.gain <= design.gamma.certified, witness
 
 
 def test_certified_general_kind_design_passes_the_falsifier():
     design = cached_design(SERVO)
     witness = sf.check_design(design, build_augmented_plant(design.spec))
     assert witness.spectral_radius < 1.0
-    assert witness.gain <= design.gamma["certified"], witness
+    assert witness.gain <= design.gamma.certified, witness

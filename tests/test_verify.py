@@ -16,7 +16,7 @@ def _blend(vertices, alpha):
 
 def test_certificate_hinf_matches_a_frequency_sweep(pendulum_design):
     aug = build_augmented_plant(pendulum_design.spec)
-    h = pendulum_design.certificate["hinf_exact_worst_period"]
+    h = pendulum_design.certificate.hinf_exact_worst_period
     K = _blend(pendulum_design.synthesis_controller.vertices, aug.polytope.coordinates(h))
     A, B, C, D = closed_loop_matrices(aug.exact_at_period(h), K)
     assert np.max(np.abs(np.linalg.eigvals(A))) < 1
@@ -24,9 +24,9 @@ def test_certificate_hinf_matches_a_frequency_sweep(pendulum_design):
     for w in np.concatenate([np.logspace(-7, np.log10(np.pi), 6000)]):
         G = C @ np.linalg.solve(np.exp(1j * w) * np.eye(A.shape[0]) - A, B) + D
         peak = max(peak, np.linalg.norm(G, 2))
-    reported = pendulum_design.certificate["hinf_exact_max"]
+    reported = pendulum_design.certificate.hinf_exact_max
     assert peak <= reported * (1 + 1e-6) and peak >= reported * (1 - 1e-3), (peak, reported)
-    assert reported <= pendulum_design.gamma["certified"]
+    assert reported <= pendulum_design.gamma.certified
 
 
 def test_closed_loop_is_stable_on_a_fresh_grid_with_the_exact_plant(pendulum_design):
@@ -43,7 +43,7 @@ def test_certificate_rejects_a_perturbed_controller(pendulum_design):
     raw = list(pendulum_design.synthesis_controller.vertices)
     raw[1] = VertexMatrices(raw[1].A, raw[1].B * 1.3, raw[1].C, raw[1].D)
     cert = certify(aug, tuple(raw), pendulum_design.controller.vertices, pendulum_design.lyapunov,
-                   pendulum_design.gamma["backoff"], num_periods=20)
+                   pendulum_design.gamma.backoff, num_periods=20)
     assert not cert.passed
     assert any("γ_certified" in f or "holds for no γ" in f for f in cert.failures), cert.failures
 
@@ -51,9 +51,9 @@ def test_certificate_rejects_a_perturbed_controller(pendulum_design):
 def test_certificate_passes_again_from_the_saved_data(pendulum_design):
     aug = build_augmented_plant(pendulum_design.spec)
     cert = certify(aug, pendulum_design.synthesis_controller.vertices, pendulum_design.controller.vertices,
-                   pendulum_design.lyapunov, pendulum_design.gamma["backoff"], num_periods=30)
+                   pendulum_design.lyapunov, pendulum_design.gamma.backoff, num_periods=30)
     assert cert.passed, cert.failures
-    assert abs(cert.gamma_certified - pendulum_design.gamma["certified"]) <= 1e-8 * cert.gamma_certified
+    assert abs(cert.gamma_certified - pendulum_design.gamma.certified) <= 1e-8 * cert.gamma_certified
     assert max(cert.vertex_lmi_margins) < 0
 
 
@@ -75,7 +75,7 @@ def test_exact_certificate_holds_at_random_periods_between_its_cells(pendulum_de
     from lpvgen.lyapunov import scaled_max_eigenvalue
 
     aug = build_augmented_plant(pendulum_design.spec)
-    gamma = pendulum_design.gamma["certified"]
+    gamma = pendulum_design.gamma.certified
     rng = np.random.default_rng(11)
     worst = -np.inf
     for h in np.concatenate([rng.uniform(1e-3, 3e-3, 60), [1e-3, 3e-3]]):
@@ -88,9 +88,9 @@ def test_exact_certificate_holds_at_random_periods_between_its_cells(pendulum_de
 
 def test_exact_gamma_is_between_the_frozen_lower_bound_and_the_taylor_vertex_gamma(pendulum_design):
     g = pendulum_design.gamma
-    assert g["lti_lower_bound"] <= g["certified"]
-    assert g["certified"] <= g["taylor_vertices"] * 1.001  # measured: +0.003 % on the pendulum
-    assert g["conservatism_gap"] == pytest.approx(g["certified"] / g["lti_lower_bound"] - 1, rel=1e-12)
+    assert g.lti_lower_bound <= g.certified
+    assert g.certified <= g.taylor_vertices * 1.001  # measured: +0.003 % on the pendulum
+    assert g.conservatism_gap == pytest.approx(g.certified / g.lti_lower_bound - 1, rel=1e-12)
 
 
 @pytest.mark.parametrize("kind, order", [("reduced", 1), ("reduced", 3), ("full", 2), ("full", 3)])
@@ -132,7 +132,7 @@ def test_taylor_order_auto_raises_n_until_the_exact_certificate_agrees():
     result = design(parse_spec(text))
     assert result.polytope.order == 2  # N = 1 is refused (previous test)
     g = result.gamma
-    assert g["certified"] <= g["taylor_vertices"] * (1 + AUTO_TOLERANCE)
+    assert g.certified <= g.taylor_vertices * (1 + AUTO_TOLERANCE)
     again = Design.loads(result.dumps())
     assert again.spec.sampling.taylor_order == 2 and again.spec.sampling.auto_order
     assert again == result

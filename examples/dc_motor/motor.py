@@ -39,7 +39,7 @@ def main() -> None:
     spec = motor_spec()
     (HERE / "design.toml").write_text(spec.to_toml(), encoding="utf-8")
     design = lpvgen.design(spec)
-    print(f"γ_opt = {design.gamma['optimal']:.4f}, γ_certified = {design.gamma['certified']:.4f}")
+    print(f"γ_opt = {design.gamma.optimal:.4f}, γ_certified = {design.gamma.certified:.4f}")
     out = ROOT / "build" / "dc_motor"
     out.mkdir(parents=True, exist_ok=True)
     design.save(out / "design.json")

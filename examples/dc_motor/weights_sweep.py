@@ -44,7 +44,7 @@ def main() -> int:
         except lpvgen.LpvgenError as error:
             print(f"| {change or 'chosen set'} | {type(error).__name__}: {error} | | | | | | |")
             continue
-        cells = [f"{design.gamma['certified']:.3f}"]
+        cells = [f"{design.gamma.certified:.3f}"]
         for h in (spec.sampling.h_min, spec.sampling.h_max):
             settling, overshoot, peak = step(design, h)
             cells += [f"{settling:.3f}", f"{overshoot:.1f}", f"{peak:.2f}"]

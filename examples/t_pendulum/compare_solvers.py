@@ -33,11 +33,11 @@ def main() -> None:
             continue
         elapsed = time.perf_counter() - start
         status = {}
-        for report in result.solver["reports"]:
+        for report in result.solver.reports:
             status.setdefault(report["stage"], report["status"])
         print(f"{solver:9s} {status.get('presolve', '-')[:19]:19s} {status.get('gamma', '-')[:19]:19s} "
-              f"{status.get('backoff', '-')[:19]:19s} {result.gamma['optimal']:9.6f} "
-              f"{result.gamma['certified']:11.6f} {str(result.certificate['passed']):9s} {elapsed:8.2f}")
+              f"{status.get('backoff', '-')[:19]:19s} {result.gamma.optimal:9.6f} "
+              f"{result.gamma.certified:11.6f} {str(result.certificate.passed):9s} {elapsed:8.2f}")
 
 
 if __name__ == "__main__":

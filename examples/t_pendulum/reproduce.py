@@ -59,8 +59,8 @@ def design_variants() -> tuple[list[dict], object]:
         print(f"reproduce: {kind} N = {order} designed in {elapsed:.1f} s", file=sys.stderr)
         result.save(path.with_suffix(".json"))
         rows.append({"polytope": kind, "N": order, "vertices": result.polytope.num_vertices,
-                     "gamma_opt": result.gamma["optimal"], "gamma_taylor": result.gamma["taylor_vertices"],
-                     "gamma_certified": result.gamma["certified"], "paper": paper, "time_s": elapsed})
+                     "gamma_opt": result.gamma.optimal, "gamma_taylor": result.gamma.taylor_vertices,
+                     "gamma_certified": result.gamma.certified, "paper": paper, "time_s": elapsed})
         if (order, kind) == (base_spec.sampling.taylor_order, base_spec.sampling.polytope):
             chosen = result
     if chosen is None:
@@ -129,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     rows, chosen = design_variants()
     print_table(rows)
     print(f"Report of {chosen.polytope.kind} N = {chosen.polytope.order} "
-          f"(γ_certified = {chosen.gamma['certified']:.6g}) → {args.figures}")
+          f"(γ_certified = {chosen.gamma.certified:.6g}) → {args.figures}")
     stage = time.perf_counter()
     scenarios = analysis.run_scenarios(chosen, workers=args.workers)
     claims = analysis.measure_claims(chosen, scenarios)

@@ -114,7 +114,7 @@ def sensitivities(design, h: float, frequencies: np.ndarray | None = None,
     W = augmented.output_weight
     W_e = np.array([W.frequency_response(np.exp(1j * w * h))[:k, :k] for w in frequencies])
     smallest_W_e = np.linalg.svd(W_e, compute_uv=False)[:, -1]
-    gamma = design.gamma["certified"]
+    gamma = design.gamma.certified
     return Sensitivities(h=float(h), frequencies=frequencies, S_e=_sigma_max(G[:, :k, :k]),
                          S_u_K1=_sigma_max(G[:, k:k + m, :k]), M_S_y_G=_sigma_max(G[:, k + m:, k:]),
                          error_template=gamma / smallest_W_e,

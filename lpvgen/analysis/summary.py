@@ -39,6 +39,7 @@ def _seconds(value: float) -> str:
 def summary_markdown(design, claims: dict, frequency_rows: list[dict] | None = None) -> str:
     """``summary.md``: γ, the vertices ω_i, the certificate, Fig. 6 figures of merit and the claims."""
     p, g, c = design.polytope, design.gamma, design.certificate
+    verified = float("nan") if g.optimal_verified is None else g.optimal_verified  # absent in older files
     s = claims["settings"]
     units = claims.get("units", {"tracked": "", "input": ""})
     e_unit, u_unit = _unit(units["tracked"]), _unit(units["input"])
@@ -54,14 +55,14 @@ def summary_markdown(design, claims: dict, frequency_rows: list[dict] | None = N
         lines += ["## Failing claims", ""] + [f"- **FAILS** {line}" for line in failures] + [""]
     lines += [
         f"lpvgen {design.lpvgen_version}; spec sha256 `{design.spec.sha256}`; "
-        f"solver {design.solver['name']}.",
+        f"solver {design.solver.name}.",
         "",
         "## γ (H∞ level of eq. 43)",
         "",
         "| γ_opt (solver) | γ_opt (verified) | γ back-off | γ_certified |",
         "|---|---|---|---|",
-        f"| {g['optimal']:.6g} | {g.get('optimal_verified', float('nan')):.6g} | {g['backoff']:.6g} "
-        f"| {g['certified']:.6g} |",
+        f"| {g.optimal:.6g} | {verified:.6g} | {g.backoff:.6g} "
+        f"| {g.certified:.6g} |",
         "",
         f"## Polytope: {p.kind}, Taylor order N = {p.order}, {p.num_vertices} vertices",
         "",
@@ -77,15 +78,15 @@ def summary_markdown(design, claims: dict, frequency_rows: list[dict] | None = N
         "",
         "## Certificate",
         "",
-        f"- passed: {c['passed']}" + (f" (failures: {'; '.join(c['failures'])})" if c["failures"] else ""),
-        f"- γ_certified = {c['gamma_certified']:.6g} (common-Lyapunov closed-loop LMI at every vertex; "
-        f"synthesis claimed {c['gamma_claimed']:.6g})",
-        f"- frozen-h H∞ norm with the exact ZOH plant: max {c['hinf_exact_max']:.6g} at h = "
-        f"{_ms(c['hinf_exact_worst_period'])} over {c['num_periods']} periods (excess over γ_certified "
-        f"{100 * c['excess']:.3g} %); Taylor model max {c['hinf_taylor_max']:.6g}",
-        f"- spectral radius: vertices ≤ {max(c['vertex_spectral_radii']):.9f}, exact-plant grid "
-        f"{c['grid_spectral_radius']:.9f}, implemented loop {c['implemented_spectral_radius']:.9f}",
-        f"- smallest eigenvalue of the (congruent) Lyapunov matrix: {c['lyapunov_min_eigenvalue']:.3g}",
+        f"- passed: {c.passed}" + (f" (failures: {'; '.join(c.failures)})" if c.failures else ""),
+        f"- γ_certified = {c.gamma_certified:.6g} (common-Lyapunov closed-loop LMI at every vertex; "
+        f"synthesis claimed {c.gamma_claimed:.6g})",
+        f"- frozen-h H∞ norm with the exact ZOH plant: max {c.hinf_exact_max:.6g} at h = "
+        f"{_ms(c.hinf_exact_worst_period)} over {c.num_periods} periods (excess over γ_certified "
+        f"{100 * c.excess:.3g} %); Taylor model max {c.hinf_taylor_max:.6g}",
+        f"- spectral radius: vertices ≤ {max(c.vertex_spectral_radii):.9f}, exact-plant grid "
+        f"{c.grid_spectral_radius:.9f}, implemented loop {c.implemented_spectral_radius:.9f}",
+        f"- smallest eigenvalue of the (congruent) Lyapunov matrix: {c.lyapunov_min_eigenvalue:.3g}",
         "",
     ]
     if frequency_rows:

@@ -1,0 +1,210 @@
+"""The results a :class:`~lpvgen.design.Design` carries, as frozen dataclasses.
+
+They are the ``gamma``, ``solver`` and ``certificate`` objects of ``design.json`` (format 1), with
+exactly the JSON form they had as plain dicts:
+
+* a key keeps its place: :meth:`to_dict` writes the fields in their declared order, which is the
+  order ``design()`` has always written them in, then any key this lpvgen does not know, in the
+  file's order (:attr:`extra`), so a file written before these types existed re-dumps
+  byte-identically;
+* a field whose key an older format-1 file may lack is ``None`` when the key is absent, and it
+  stays absent when the design is written again (``certificate.worst_channel`` is the one key
+  whose ``null`` is a value, and it is always written).
+
+The values are checked where the file is read (:mod:`lpvgen.design_file`), not here.
+"""
+
+from dataclasses import dataclass, field, fields
+from typing import Any, ClassVar
+
+__all__ = ["CertificateSummary", "GammaResult", "SolverRecord", "WorstChannel"]
+
+
+def _json_value(value: Any) -> Any:
+    """``value`` as plain JSON data (tuples become lists, nested results their dicts)."""
+    if isinstance(value, _JsonObject):
+        return value.to_dict()
+    if isinstance(value, tuple):
+        return [_json_value(item) for item in value]
+    return value
+
+
+class _JsonObject:
+    """Mixin of the result dataclasses: one JSON object each, ``None`` for an absent key."""
+
+    #: Keys written even when their field is None (their ``null`` is a value, not an absence).
+    _NULLABLE: ClassVar[frozenset[str]] = frozenset()
+
+    extra: dict
+
+    def to_dict(self) -> dict:
+        """The JSON object of ``design.json``: the known keys in order, then :attr:`extra`."""
+        data = {}
+        for item in fields(self):  # type: ignore[arg-type]
+            value = getattr(self, item.name)
+            if item.name != "extra" and (value is not None or item.name in self._NULLABLE):
+                data[item.name] = _json_value(value)
+        data.update(self.extra)
+        return data
+
+    @classmethod
+    def known_keys(cls) -> tuple[str, ...]:
+        """The JSON keys this lpvgen knows, in the order they are written."""
+        return tuple(item.name for item in fields(cls) if item.name != "extra")  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True, kw_only=True)
+class GammaResult(_JsonObject):
+    """The γ values of a design (``design.json``'s ``gamma``).
+
+    Attributes
+    ----------
+    backoff : float
+        The γ the vertex controllers are reconstructed for (γ_opt raised by the back-off).
+    certified : float
+        The guarantee: the L2 gain of the exact sampled loop under arbitrary switching of the
+        period is below it.
+    optimal : float or None
+        γ_opt as the solver reported it.
+    optimal_verified : float or None
+        γ_opt re-checked in numpy.
+    taylor_vertices : float or None
+        The γ of the bounded-real LMI at the Taylor vertices.
+    lti_lower_bound : float or None
+        The largest frozen-period H∞ norm: no certificate can be below it.
+    conservatism_gap : float or None
+        ``certified / lti_lower_bound − 1``.
+    extra : dict
+        Keys this lpvgen does not know (all numbers), kept as read.
+    """
+
+    optimal: float | None = None
+    optimal_verified: float | None = None
+    backoff: float
+    taylor_vertices: float | None = None
+    certified: float
+    lti_lower_bound: float | None = None
+    conservatism_gap: float | None = None
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SolverRecord(_JsonObject):
+    """Which solver made a design, with what options and what it said (``design.json``'s ``solver``).
+
+    Attributes
+    ----------
+    name : str
+        The solver whose controller was certified.
+    fallback_used : bool or None
+        True if that is not ``synthesis.solver`` but one of its fallbacks.
+    options : dict or None
+        ``lyapunov_bound``, ``lyapunov_bound_used``, ``presolve_bound``, ``backoff``, ``margin``.
+    coupling_margin : float or None
+        Smallest eigenvalue of the coupling ``[[R, I], [I, S]]`` at the solution.
+    vertex_gammas : tuple of float or None
+        The γ of each reconstructed vertex controller.
+    reconstruction : tuple of str or None
+        How each vertex controller was reconstructed (``"sdp"``, ``"explicit"``).
+    reports : tuple of dict or None
+        One record per solve (:meth:`lpvgen.lmi.SolverReport.as_dict`: ``stage``, ``solver``,
+        ``status``, ``objective``, ``iterations``, ``solve_time``, ``setup_time``, ``wall_time``,
+        ``residuals``), as JSON data.
+    extra : dict
+        Keys this lpvgen does not know, kept as read.
+    """
+
+    name: str
+    fallback_used: bool | None = None
+    options: dict | None = None
+    coupling_margin: float | None = None
+    vertex_gammas: tuple[float, ...] | None = None
+    reconstruction: tuple[str, ...] | None = None
+    reports: tuple[dict, ...] | None = None
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True, kw_only=True)
+class WorstChannel(_JsonObject):
+    """The output z with the largest frozen-period gain.
+
+    Attributes
+    ----------
+    index : int
+        Its index in z.
+    gain : float
+        Its largest frozen-period H∞ gain on the certificate grid.
+    period : float
+        The period (s) where that gain is reached.
+    extra : dict
+        Keys this lpvgen does not know, kept as read.
+    """
+
+    index: int
+    gain: float
+    period: float
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True, kw_only=True)
+class CertificateSummary(_JsonObject):
+    """What the certificate of a design found (``design.json``'s ``certificate``).
+
+    It is :meth:`lpvgen.verify.Certificate.summary`; see :class:`lpvgen.verify.Certificate` for
+    the meaning of each check. Every field is None when an older file lacks its key, but
+    :attr:`worst_channel`, which is None when no channel was computed (γ_certified <= 1).
+
+    Attributes
+    ----------
+    passed : bool or None
+        True if every check passed.
+    failures : tuple of str or None
+        What failed, one line each.
+    gamma_certified, gamma_claimed, gamma_taylor_vertices : float or None
+        The exact-plant γ, the γ the synthesis claimed, the Taylor-vertex γ.
+    vertex_lmi_margins : tuple of float or None
+        The smallest scaled eigenvalue of the LMI at each vertex.
+    lyapunov_min_eigenvalue : float or None
+        The smallest eigenvalue of the common Lyapunov matrix.
+    vertex_spectral_radii : tuple of float or None
+        The closed-loop spectral radius at each vertex.
+    grid_spectral_radius, implemented_spectral_radius : float or None
+        The largest exact-ZOH closed-loop spectral radius on the grid, weighted and implemented loop.
+    hinf_exact_max, hinf_exact_worst_period : float or None
+        The largest frozen-period H∞ norm on the grid and its period (s).
+    lti_lower_bound, conservatism_gap : float or None
+        ``hinf_exact_max`` and ``gamma_certified / lti_lower_bound − 1``.
+    hinf_taylor_max, excess : float or None
+        The Taylor-model H∞ spot check and its excess over the claimed γ.
+    num_periods : int or None
+        The number of periods of the grid.
+    exact : dict or None
+        The exact-plant proof (:meth:`lpvgen.exact_certificate.ExactCertificate.as_dict`), as JSON data.
+    worst_channel : WorstChannel or None
+        The output with the largest frozen gain.
+    extra : dict
+        Keys this lpvgen does not know, kept as read.
+    """
+
+    _NULLABLE: ClassVar[frozenset[str]] = frozenset({"worst_channel"})
+
+    passed: bool | None = None
+    failures: tuple[str, ...] | None = None
+    gamma_certified: float | None = None
+    gamma_claimed: float | None = None
+    gamma_taylor_vertices: float | None = None
+    vertex_lmi_margins: tuple[float, ...] | None = None
+    lyapunov_min_eigenvalue: float | None = None
+    vertex_spectral_radii: tuple[float, ...] | None = None
+    grid_spectral_radius: float | None = None
+    implemented_spectral_radius: float | None = None
+    hinf_exact_max: float | None = None
+    hinf_exact_worst_period: float | None = None
+    lti_lower_bound: float | None = None
+    conservatism_gap: float | None = None
+    hinf_taylor_max: float | None = None
+    excess: float | None = None
+    num_periods: int | None = None
+    exact: dict | None = None
+    worst_channel: WorstChannel | None = None
+    extra: dict = field(default_factory=dict)

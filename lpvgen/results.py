@@ -29,18 +29,22 @@ def _json_value(value: Any) -> Any:
     return value
 
 
+@dataclass(frozen=True, kw_only=True)
 class _JsonObject:
-    """Mixin of the result dataclasses: one JSON object each, ``None`` for an absent key."""
+    """Base of the result dataclasses: one JSON object each, ``None`` for an absent key.
+
+    ``extra`` holds the keys this lpvgen does not know, kept as read (in the file's order).
+    """
 
     #: Keys written even when their field is None (their ``null`` is a value, not an absence).
     _NULLABLE: ClassVar[frozenset[str]] = frozenset()
 
-    extra: dict
+    extra: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         """The JSON object of ``design.json``: the known keys in order, then :attr:`extra`."""
         data = {}
-        for item in fields(self):  # type: ignore[arg-type]
+        for item in fields(self):
             value = getattr(self, item.name)
             if item.name != "extra" and (value is not None or item.name in self._NULLABLE):
                 data[item.name] = _json_value(value)
@@ -50,7 +54,7 @@ class _JsonObject:
     @classmethod
     def known_keys(cls) -> tuple[str, ...]:
         """The JSON keys this lpvgen knows, in the order they are written."""
-        return tuple(item.name for item in fields(cls) if item.name != "extra")  # type: ignore[arg-type]
+        return tuple(item.name for item in fields(cls) if item.name != "extra")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -74,8 +78,8 @@ class GammaResult(_JsonObject):
         The largest frozen-period H∞ norm: no certificate can be below it.
     conservatism_gap : float or None
         ``certified / lti_lower_bound − 1``.
-    extra : dict
-        Keys this lpvgen does not know (all numbers), kept as read.
+
+    Keys this lpvgen does not know are all numbers, kept as read in ``extra``.
     """
 
     optimal: float | None = None
@@ -85,7 +89,6 @@ class GammaResult(_JsonObject):
     certified: float
     lti_lower_bound: float | None = None
     conservatism_gap: float | None = None
-    extra: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -110,8 +113,6 @@ class SolverRecord(_JsonObject):
         One record per solve (:meth:`lpvgen.lmi.SolverReport.as_dict`: ``stage``, ``solver``,
         ``status``, ``objective``, ``iterations``, ``solve_time``, ``setup_time``, ``wall_time``,
         ``residuals``), as JSON data.
-    extra : dict
-        Keys this lpvgen does not know, kept as read.
     """
 
     name: str
@@ -121,29 +122,19 @@ class SolverRecord(_JsonObject):
     vertex_gammas: tuple[float, ...] | None = None
     reconstruction: tuple[str, ...] | None = None
     reports: tuple[dict, ...] | None = None
-    extra: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True, kw_only=True)
 class WorstChannel(_JsonObject):
     """The output z with the largest frozen-period gain.
 
-    Attributes
-    ----------
-    index : int
-        Its index in z.
-    gain : float
-        Its largest frozen-period H∞ gain on the certificate grid.
-    period : float
-        The period (s) where that gain is reached.
-    extra : dict
-        Keys this lpvgen does not know, kept as read.
+    Its ``index`` in z, that ``gain`` (the largest frozen-period H∞ gain on the certificate grid)
+    and the ``period`` (s) where it peaks.
     """
 
     index: int
     gain: float
     period: float
-    extra: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -182,8 +173,6 @@ class CertificateSummary(_JsonObject):
         The exact-plant proof (:meth:`lpvgen.exact_certificate.ExactCertificate.as_dict`), as JSON data.
     worst_channel : WorstChannel or None
         The output with the largest frozen gain.
-    extra : dict
-        Keys this lpvgen does not know, kept as read.
     """
 
     _NULLABLE: ClassVar[frozenset[str]] = frozenset({"worst_channel"})
@@ -207,4 +196,3 @@ class CertificateSummary(_JsonObject):
     num_periods: int | None = None
     exact: dict | None = None
     worst_channel: WorstChannel | None = None
-    extra: dict = field(default_factory=dict)

@@ -353,6 +353,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="largest plant order where the SDP reconstruction is compared (default 16)")
     parser.add_argument("--runs", type=int, default=3, help="runs of each CLI command (the fastest is shown)")
     parser.add_argument("--quick", action="store_true", help="a few small configurations only")
+    parser.add_argument("--only", nargs="+", metavar="CONFIG",
+                        help='only these designs, e.g. "pendulum N=6 full" "random n=16"')
+    parser.add_argument("--no-compare", action="store_true",
+                        help="skip the explicit-against-SDP comparison (saves its CPU)")
     parser.add_argument("--gamma-table", action="store_true",
                         help="only γ_certified, explicit against SDP, of the documented γ tables")
     args = parser.parse_args(argv)
@@ -385,13 +389,16 @@ def main(argv: list[str] | None = None) -> int:
     print("CLI rows ...", file=sys.stderr, flush=True)
     cli, facts = cli_rows(trees, args.runs, folder)
     orders, vertices = configurations(args.quick)
+    if args.only:
+        orders = [c for c in args.only if c.startswith("random")]
+        vertices = [c for c in args.only if not c.startswith("random")]
     results = []
     for config in orders + vertices:
         for label, tree in trees.items():
             if label == "before" and (order_of(config) > args.before_max_order or (
-                    config.startswith("pendulum") and config not in BEFORE_PENDULUM)):
+                    config.startswith("pendulum") and config not in BEFORE_PENDULUM and not args.only)):
                 continue
-            compare = label == "after" and order_of(config) <= args.sdp_max_order
+            compare = label == "after" and order_of(config) <= args.sdp_max_order and not args.no_compare
             start = time.perf_counter()
             result = design_in_child(config, tree, compare)
             result["label"] = label

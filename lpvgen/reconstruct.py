@@ -94,7 +94,7 @@ EXPLICIT_CHECK_MARGIN = 1e-9
 #: γ table and the report (at most 16 vertices × 63 unknowns = 1008) keep the SDP, whose controllers
 #: hold the report's claims; the explicit ones certify with the same γ (to 1e-6, docs/benchmarks.md)
 #: at 30-1000× less cost, but fail the pendulum's 60 s sine-profile tracking claim.
-AUTO_SDP_UNKNOWNS = 1200
+AUTO_SDP_UNKNOWNS = 1024
 
 
 def sdp_unknowns(dp: DeltaPlant) -> int:

@@ -83,6 +83,7 @@ def run_child(config: str, compare_sdp: bool) -> dict:
 
     if not getattr(lmi, "DIRECT_SOLVERS", ()):  # an older tree drives Clarabel through cvxpy
         import cvxpy  # noqa: F401  (imported before the clock starts: imports are measured apart)
+    solver_calls = _count_direct_solves()
     from lpvgen.verify import certify
 
     has_methods = "method" in inspect.signature(reconstruct).parameters  # False on an older tree
@@ -104,6 +105,7 @@ def run_child(config: str, compare_sdp: bool) -> dict:
                 "gamma_certified": cert.gamma_certified, "certified": cert.passed}
 
     default = reconstruct_and_certify(None)  # what `lpvgen design` does
+    default["all_solver"] = sum(solver_calls)  # every direct Clarabel solve, the fresh SDP's included
     wall = time.perf_counter() - t0
     cpu = time.process_time() - run.cpu_start
     peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -124,6 +126,28 @@ def run_child(config: str, compare_sdp: bool) -> dict:
         "vertices": augmented.polytope.num_vertices, "augmented_order": augmented.order,
         "gamma_opt": solution.gamma_opt,
     }
+
+
+def _count_direct_solves() -> list[float]:
+    """Wrap ``lpvgen.conic.solve`` (if this tree has it) to collect every solve time Clarabel reports.
+
+    ``Design.timings["solver"]`` counts the synthesis and reconstruction solves; this also sees the
+    fresh-Lyapunov SDP of the exact-plant certificate. An older tree (cvxpy) gives an empty list.
+    """
+    times: list[float] = []
+    try:
+        from lpvgen import conic
+    except ImportError:
+        return times
+    solve = conic.solve
+
+    def counted(*args, **kwargs):
+        result = solve(*args, **kwargs)
+        times.append(float(result.solve_time or 0.0))
+        return result
+
+    conic.solve = counted
+    return times
 
 
 # ----------------------------------------------------------------------------------- parent
@@ -239,11 +263,16 @@ def failed_rows(results: list[dict]) -> list:
              f"{r['load']:.1f}", r["error"]] for r in results if "error" in r]
 
 
+def solver_total(r: dict) -> float:
+    """Every solve time the solver reported in a design (the fresh SDP's too, where it can be seen)."""
+    return max(r["lmi_solver"] + r["default"]["reconstruct_solver"], r["default"].get("all_solver", 0.0))
+
+
 def stage_rows(results: list[dict]) -> list:
     rows = []
     for r in results:
         d = r["default"]
-        solver = r["lmi_solver"] + d["reconstruct_solver"]
+        solver = solver_total(r)
         rows.append([r["label"], r["config"], r["vertices"], r["augmented_order"],
                      f"{r['spec'] + r['augment']:.3f}",
                      f"{r['presolve']:.2f}", f"{r['gamma']:.2f}", f"{r['backoff']:.2f}",
@@ -272,8 +301,7 @@ def scaling_rows(results: list[dict]) -> list:
     rows = []
     base = results[0]
 
-    def solver_of(r):
-        return r["lmi_solver"] + r["default"]["reconstruct_solver"]
+    solver_of = solver_total
 
     base_rest = base["wall"] - solver_of(base)
     for r in results:
@@ -299,7 +327,7 @@ def target_rows(results: list[dict]) -> list:
             continue
         # The design's own times (spec to certificate, imports excluded): the process totals also
         # hold the SDP comparison that follows it.
-        solver = r["lmi_solver"] + r["default"]["reconstruct_solver"]
+        solver = solver_total(r)
         rows.append([f"design {r['config']}", f"{r['wall']:.2f}", f"{r['cpu']:.2f}",
                      f"{r['peak_mb']:.0f}", f"{r['load']:.1f}", f"solver {solver:.2f}", f"≤ {target}",
                      r["wall"] <= target and r["default"]["certified"]])
@@ -431,7 +459,7 @@ def main(argv: list[str] | None = None) -> int:
         print(table(["config", "n aug", "r", "wall (s)", "CPU (s)", "solver (s)", "wall − solver",
                      "wall / first", "solver / first", "(wall − solver) / first", "peak MB", "γ_opt",
                      "γ_certified", "certified", "load"], scaling_rows(chosen), f"Scaling over {title}"))
-    print(json.dumps({"cli": facts}, indent=1), file=sys.stderr)
+    print(json.dumps({"cli": facts, "designs": results + failed}, indent=1), file=sys.stderr)
     return 0
 
 

@@ -459,14 +459,18 @@ def gamma_problem(dp: DeltaPlant, bound: float, margin: float, G: np.ndarray | N
     """The γ-minimisation SDP (33)-(35) with the bound ρ: ``(problem, R̂, Ŝ, γ)``."""
     import cvxpy as cp
 
-    n = dp.n
-    R = cp.Variable((n, n), symmetric=True)
-    S = cp.Variable((n, n), symmetric=True)
-    gamma = cp.Variable()
-    eye = np.eye(n)
+    R, S, gamma = _cvxpy_variables(dp.n)
     constraints = vertex_lmi_constraints(dp, R, S, gamma, margin)
-    constraints += [_sym(cp.bmat([[R, eye], [eye, S]])) >> 0] + _bound_constraints(R, S, bound, G)
+    constraints += [_sym(cp.bmat([[R, np.eye(dp.n)], [np.eye(dp.n), S]])) >> 0]
+    constraints += _bound_constraints(R, S, bound, G)
     return cp.Problem(cp.Minimize(gamma), constraints), R, S, gamma
+
+
+def _cvxpy_variables(n: int) -> "tuple[cp.Variable, cp.Variable, cp.Variable]":
+    """R̂, Ŝ (symmetric n×n) and one scalar, as cvxpy variables."""
+    import cvxpy as cp
+
+    return cp.Variable((n, n), symmetric=True), cp.Variable((n, n), symmetric=True), cp.Variable()
 
 
 def _minimise_gamma(dp: DeltaPlant, bound: float, margin: float, solver: str, stage: str,
@@ -496,11 +500,8 @@ def _backoff(dp: DeltaPlant, gamma_target: float, bound: float, margin: float, s
         return R_var.value(result.x), S_var.value(result.x), float(t_var.value(result.x)[0, 0]), report
     import cvxpy as cp
 
-    n = dp.n
-    R = cp.Variable((n, n), symmetric=True)
-    S = cp.Variable((n, n), symmetric=True)
-    t = cp.Variable()
-    eye = np.eye(n)
+    R, S, t = _cvxpy_variables(dp.n)
+    eye = np.eye(dp.n)
     constraints = vertex_lmi_constraints(dp, R, S, gamma_target, margin)
     constraints += [_sym(cp.bmat([[R, t * eye], [t * eye, S]])) >> 0, t >= 1.0]
     constraints += _bound_constraints(R, S, bound, G)

@@ -124,6 +124,7 @@ def reconstruct(solution: LmiSolution, solver: str | None = None, margin: float 
         pendulum they fail the report's 60 s sine-profile tracking claim (end-of-step error above
         the settling band). ``"auto"`` (default): explicit when the SDPs would have more than
         :data:`AUTO_SDP_UNKNOWNS` unknowns together, else the SDP (docs/benchmarks.md, section 1).
+        Where the SDP's solver fails at a vertex, the explicit controller is used if it passes.
 
     Returns
     -------
@@ -147,9 +148,21 @@ def reconstruct(solution: LmiSolution, solver: str | None = None, margin: float 
         else:
             if method == "explicit":
                 log.info("vertex %d: no explicit controller passed the check; solving the SDP", i)
-            theta, gamma_i, report = _sdp_vertex(dp, i, roots, solver, margin, time_limit)
-            reports.append(report)
-            methods.append("sdp")
+            try:
+                theta, gamma_i, report = _sdp_vertex(dp, i, roots, solver, margin, time_limit)
+                reports.append(report)
+                methods.append("sdp")
+            except InfeasibleError:
+                # the SDP's solver failed (e.g. Clarabel's InsufficientProgress): the explicit
+                # controller, which has its own eigenvalue check, if one passes it
+                found = None
+                if method != "explicit":
+                    found = _explicit_vertex(dp, i, roots, solution.gamma_backoff)
+                if found is None:
+                    raise
+                log.info("vertex %d: the SDP failed; the explicit controller passed its check", i)
+                theta, gamma_i = found
+                methods.append("explicit")
         controllers.append(undo.vertex(i, theta))
         gammas.append(gamma_i)
         log.info("vertex %d: γ_i = %.6g (%s)", i, gamma_i, methods[-1])

@@ -151,3 +151,23 @@ def test_auto_keeps_the_sdp_for_the_report_designs_and_goes_explicit_above_the_s
     assert reconstruct(solution).methods == ("sdp",) * 3
     monkeypatch.setattr(reconstruct_module, "AUTO_SDP_UNKNOWNS", 100)
     assert reconstruct(solution).methods == ("explicit",) * 3
+
+
+def test_a_failed_vertex_sdp_falls_back_to_the_checked_explicit_controller(pendulum_solution, monkeypatch):
+    """Clarabel's InsufficientProgress on a reconstruction SDP (seen on the 1 ms fixed-period pendulum)
+    no longer ends the attempt: the explicit controller is used where it passes its check, and the
+    failure is raised when it does not."""
+    from lpvgen.errors import InfeasibleError
+
+    _, augmented, solution = pendulum_solution
+
+    def failing(dp, i, *args):
+        raise InfeasibleError(f"controller reconstruction failed at vertex {i}")
+
+    monkeypatch.setattr(reconstruct_module, "_sdp_vertex", failing)
+    recon = reconstruct(solution, method="sdp")
+    assert recon.methods == ("explicit",) * 3 and recon.reports == ()
+    assert max(recon.vertex_gammas) <= solution.gamma_backoff * (1 + 1e-6)
+    monkeypatch.setattr(reconstruct_module, "_explicit_vertex", lambda *args: None)
+    with pytest.raises(InfeasibleError, match="vertex 0"):
+        reconstruct(solution, method="sdp")

@@ -456,6 +456,8 @@ def main(argv: list[str] | None = None) -> int:
     after = [r for r in results if r["label"] == "after"]
     for title, group in (("plant order (reduced N = 2)", orders), ("vertices (pendulum)", vertices)):
         chosen = [r for r in after if r["config"] in group]
+        if not chosen:
+            continue
         print(table(["config", "n aug", "r", "wall (s)", "CPU (s)", "solver (s)", "wall − solver",
                      "wall / first", "solver / first", "(wall − solver) / first", "peak MB", "γ_opt",
                      "γ_certified", "certified", "load"], scaling_rows(chosen), f"Scaling over {title}"))

@@ -34,9 +34,28 @@ def test_lifting_and_power_iteration_agree_on_a_fast_periodic_loop():
     assert sf.hinf_sweep(*sf.lifted([loops[0], loops[0]]), points=800) == pytest.approx(single, rel=1e-3)
 
 
-def test_the_old_certificate_of_1_to_20_ms_with_n_1_is_beaten_by_a_switching_sequence():
-    """lpvgen used to certify γ = 1.742 here (the Taylor-vertex LMI); a periodic switching does more."""
-    candidate = candidate_design(pendulum_range_text(0.02, 1))
+def test_the_old_certificate_of_1_to_20_ms_with_n_1_is_beaten_by_a_switching_sequence(monkeypatch):
+    """lpvgen used to certify γ = 1.742 here (the Taylor-vertex LMI); a periodic switching does more.
+
+    On the controller of the SDPs as cvxpy builds them (the one the issue-11 audit studied). The direct
+    conic data of issue 14 gives another controller here (Taylor-vertex γ 1.747, exact-plant γ 3.79,
+    still refused: tests/test_verify.py), on which this search finds only 1.486.
+    """
+    import conftest
+
+    from lpvgen import lmi
+    from lpvgen import reconstruct as reconstruct_module
+
+    text = pendulum_range_text(0.02, 1)
+    monkeypatch.setattr(lmi, "DIRECT_SOLVERS", ())
+    monkeypatch.setattr(reconstruct_module, "DIRECT_SOLVERS", ())
+    saved = conftest._CANDIDATES.pop(text, None)  # the session's cached candidate is the direct one
+    try:
+        candidate = candidate_design(text)
+    finally:
+        conftest._CANDIDATES.pop(text, None)
+        if saved is not None:
+            conftest._CANDIDATES[text] = saved
     old_gamma = max(candidate.vertex_gammas)  # what the vertex LMI proved: the old γ_certified
     assert 1.7 < old_gamma < 1.8
     witness = sf.check_design(candidate, candidate.augmented)

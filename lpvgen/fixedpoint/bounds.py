@@ -29,6 +29,7 @@ from ..errors import NotCertifiedError
 from .bounds_ellipsoid import (
     OUTWARD,
     Ellipsoid,
+    check_ellipsoid,
     invariant_ellipsoid,
     power_of_two_scale,
     refine_per_coordinate,
@@ -38,7 +39,7 @@ from .bounds_lower import achieved_peaks
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ErrorBound", "SignalBounds", "signal_bounds"]
+__all__ = ["ErrorBound", "SignalBounds", "error_bound", "signal_bounds"]
 
 #: Longest periodic switching pattern of the achieved peaks that set the state scaling.
 SCALING_PATTERN = 1
@@ -120,15 +121,25 @@ def _check_inputs(vertices: Sequence[VertexMatrices], y_max: np.ndarray) -> np.n
     return y_max
 
 
+def _sup_rows(ellipsoid: Ellipsoid | None, R: np.ndarray, S: np.ndarray, y_max: np.ndarray) -> np.ndarray:
+    """``sup |(Rx + Sy)_j|`` over ``x ∈ ℰ``, ``|y| <= y_max``: ``√(r_jQr_jᵀ) + Σ_k |S_jk| y_max_k``."""
+    value = np.abs(S) @ y_max * (1.0 + OUTWARD)
+    return value + ellipsoid.support(R) if ellipsoid is not None else value
+
+
 def _vertex_support(ellipsoid: Ellipsoid | None, rows: Sequence[np.ndarray], direct: Sequence[np.ndarray],
                     y_max: np.ndarray) -> np.ndarray:
-    """``max_i (√(r_iQr_iᵀ) + Σ_k |s_ik| y_max_k)`` per row, for the vertex rows ``r_i`` and ``s_i``."""
+    """``max_i sup |(R_i x + S_i y)_j|``: the sup over α of a row affine in α is at a vertex."""
+    return np.max([_sup_rows(ellipsoid, R, S, y_max) for R, S in zip(rows, direct, strict=True)], axis=0)
+
+
+def _spread_support(ellipsoid: Ellipsoid | None, rows: Sequence[np.ndarray], direct: Sequence[np.ndarray],
+                    y_max: np.ndarray) -> np.ndarray:
+    """``max_{i,k} sup |((R_i − R_k)x + (S_i − S_k)y)_j|`` (0 for one vertex)."""
     best = np.zeros(direct[0].shape[0])
-    for r, s in zip(rows, direct, strict=True):
-        value = np.abs(s) @ y_max * (1.0 + OUTWARD)
-        if ellipsoid is not None:
-            value = value + ellipsoid.support(r)
-        best = np.maximum(best, value)
+    for i in range(len(rows)):
+        for k in range(i + 1, len(rows)):
+            best = np.maximum(best, _sup_rows(ellipsoid, rows[i] - rows[k], direct[i] - direct[k], y_max))
     return best
 
 
@@ -195,3 +206,140 @@ def signal_bounds(vertices: Sequence[VertexMatrices], y_max: np.ndarray) -> Sign
     log.info("signal bounds: bound/achieved state %.3g, output %.3g, increment %.3g",
              *bounds.looseness().values())
     return bounds
+
+
+def _perturbation(ellipsoid: Ellipsoid | None, exact: Sequence[np.ndarray],
+                  exact_direct: Sequence[np.ndarray], quantised: Sequence[np.ndarray],
+                  quantised_direct: Sequence[np.ndarray], y_max: np.ndarray, alpha_spread: float,
+                  input_rounding: np.ndarray) -> np.ndarray:
+    """Bound of ``|(R̃(α̃) − R(α))x + (S̃(α̃) − S(α))y + S̃(α̃)η|`` per row.
+
+    Over ``x ∈ ℰ``, ``|y| <= y_max``, ``|η| <= input_rounding`` and the admissible α, α̃.
+
+    ``R̃(α̃) − R(α) = Σα̃_i(R̃_i − R_i) + Σ(α̃_i − α_i)R_i``. The first sum is a convex combination
+    (α̃ >= 0, Σα̃ = 1): at most the worst vertex. In the second, ``δ = α̃ − α`` sums to zero, so its
+    positive and negative parts both sum to ``Σ|δ|/2`` and ``Σδ_iv_i <= Σ|δ|/2·(max v − min v)``;
+    ``alpha_spread`` is that ``Σ|δ|/2``.
+    """
+    deltas = [q - e for q, e in zip(quantised, exact, strict=True)]
+    delta_direct = [q - e for q, e in zip(quantised_direct, exact_direct, strict=True)]
+    coefficient = _vertex_support(ellipsoid, deltas, delta_direct, y_max)
+    blend = alpha_spread * _spread_support(ellipsoid, exact, exact_direct, y_max)
+    rounding = np.max([np.abs(S) @ input_rounding for S in quantised_direct], axis=0) * (1.0 + OUTWARD)
+    return coefficient + blend + rounding
+
+
+def error_bound(vertices: Sequence[VertexMatrices], quantised_vertices: Sequence[VertexMatrices],
+                y_max: np.ndarray, state_rounding: np.ndarray, output_rounding: np.ndarray,
+                alpha_error: float, input_rounding: np.ndarray | None = None,
+                signals: SignalBounds | None = None) -> ErrorBound:
+    """Bound ``sup_k |u_fixed(k) − u_exact(k)|`` over all inputs in range and all period sequences.
+
+    The exact controller runs ``vertices`` blended by α; the fixed-point one runs
+    ``quantised_vertices`` (the float64 values of its integer tables) blended by α̃, with
+    ``α̃_i >= 0``, ``Σα̃_i = 1``, ``|α̃_i − α_i| <= alpha_error``, reads ``y + η`` with
+    ``|η_j| <= input_rounding[j]`` and adds per update an error ``|r_j| <= state_rounding[j]`` to
+    state j and ``|s_j| <= output_rounding[j]`` to ``u_j``. The error ``e = x_fixed − x_exact``
+    obeys ``e⁺ = Ã(α̃)e + d``, ``d = (Ã(α̃) − A(α))x + (B̃(α̃) − B(α))y + B̃(α̃)η + r``, where
+    ``x ∈ ℰ`` (the exact controller's invariant ellipsoid, :func:`signal_bounds`) bounds every
+    ``|d_j|`` (:func:`_perturbation`); ``e`` is then bounded by the invariant ellipsoid of
+    ``(Ã_i, I)`` with that input box, and
+    ``u_fixed − u_exact = C̃(α̃)e + (C̃(α̃) − C(α))x + (D̃(α̃) − D(α))y + D̃(α̃)η + s`` row by row.
+    The actuator clamp is 1-Lipschitz, so the bound holds after it too.
+
+    Parameters
+    ----------
+    vertices, quantised_vertices : sequence of VertexMatrices
+        The exact and the quantised vertex matrices (same shapes, same order).
+    y_max : ndarray
+        ``|y_j| <= y_max[j]``.
+    state_rounding, output_rounding : ndarray
+        Per-update rounding bounds (per state, per output).
+    alpha_error : float
+        ``max_i |α̃_i − α_i|``.
+    input_rounding : ndarray, optional
+        ``|y_fixed,j − y_j|`` bound per input (default 0).
+    signals : SignalBounds, optional
+        :func:`signal_bounds` of ``vertices`` with ``y_max``, if already computed.
+
+    Returns
+    -------
+    ErrorBound
+
+    Raises
+    ------
+    NotCertifiedError
+        A quantised vertex is not strictly stable, or no checked ellipsoid bounds the error.
+    """
+    y_max = _check_inputs(vertices, y_max)
+    if len(quantised_vertices) != len(vertices):
+        raise ValueError(f"error bound: {len(quantised_vertices)} quantised vertices for {len(vertices)}")
+    n, nu, m = vertices[0].A.shape[0], vertices[0].C.shape[0], vertices[0].B.shape[1]
+    state_rounding = np.broadcast_to(np.asarray(state_rounding, dtype=float), (n,))
+    output_rounding = np.broadcast_to(np.asarray(output_rounding, dtype=float), (nu,))
+    input_rounding = np.zeros(m) if input_rounding is None else np.broadcast_to(
+        np.asarray(input_rounding, dtype=float), (m,))
+    if not (0.0 <= alpha_error <= 1.0):
+        raise ValueError(f"error bound: alpha_error must be in [0, 1], got {alpha_error!r}")
+    alpha_spread = min(len(vertices) * alpha_error, 2.0) / 2.0
+    signals = signals if signals is not None else signal_bounds(vertices, y_max)
+    exact_x = signals.ellipsoid
+    state_input = _perturbation(exact_x, [v.A for v in vertices], [v.B for v in vertices],
+                                [q.A for q in quantised_vertices], [q.B for q in quantised_vertices], y_max,
+                                alpha_spread, input_rounding) + state_rounding
+    output_direct = _perturbation(exact_x, [v.C for v in vertices], [v.D for v in vertices],
+                                  [q.C for q in quantised_vertices], [q.D for q in quantised_vertices], y_max,
+                                  alpha_spread, input_rounding) + output_rounding
+    if n == 0:
+        return ErrorBound(output_direct, np.zeros(0), "static gain: coefficient and rounding errors")
+    _check_inputs(quantised_vertices, y_max)
+    rate = contraction_rate(exact_x, [q.A for q in quantised_vertices])
+    if rate is None:
+        raise NotCertifiedError(
+            "error bound: the quantised controller does not contract the exact controller's invariant "
+            "ellipsoid at every vertex (its coefficients are too coarse for the slow modes); use more "
+            "fractional bits")
+    # s = ‖e‖ in the ellipsoid's norm: s⁺ <= √(1 − τ_e)s + ‖d‖, ‖d‖ <= Σ_j |d_j|·‖e_j‖
+    unit_norms = np.sqrt(np.maximum(np.diag(_inverse(exact_x.shape)), 0.0))
+    drive = float(state_input @ unit_norms) * (1.0 + OUTWARD)
+    peak = drive / (1.0 - np.sqrt(1.0 - rate)) * (1.0 + OUTWARD)
+    state = np.sqrt(np.diag(exact_x.shape)) * peak * (1.0 + OUTWARD)
+    output = np.max([exact_x.support(q.C) for q in quantised_vertices], axis=0) * peak + output_direct
+    method = (f"error system e⁺ = Ã(α̃)e + d, |d| bounded on the exact controller's invariant ellipsoid ℰ; "
+              f"‖Ã_i‖ <= √(1 − {rate:.6g}) in ℰ's norm (checked), ‖e‖ <= ‖d‖_max/(1 − √(1 − τ_e))")
+    return ErrorBound(output, state, method)
+
+
+def _inverse(Q: np.ndarray) -> np.ndarray:
+    """``Q⁻¹`` of a positive definite matrix, through its Jacobi-scaled Cholesky factor."""
+    d = 1.0 / np.sqrt(np.diag(Q))
+    L = np.linalg.cholesky(Q * d[:, None] * d[None, :])
+    inv = np.linalg.inv(L)
+    return (inv.T @ inv) * d[:, None] * d[None, :]
+
+
+def contraction_rate(ellipsoid: Ellipsoid, A_list: Sequence[np.ndarray], steps: int = 40) -> float | None:
+    """The largest checked τ_e with ``‖A_i x‖² <= (1 − τ_e)‖x‖²`` in the norm of ℰ, every vertex (None: none).
+
+    The condition is the autonomous part of the ellipsoid's LMI in δ form,
+    ``[[FQ + QFᵀ + τ_eQ, QFᵀ], [FQ, −Q]] ⪯ 0`` with ``F = A − I``, checked like the ellipsoid itself
+    (:func:`~lpvgen.fixedpoint.bounds_ellipsoid.check_ellipsoid`); bisection on ``log τ_e`` below
+    the ellipsoid's τ (which holds for the matrices the ellipsoid was proved for).
+    """
+    n = ellipsoid.shape.shape[0]
+    F_list = [A - np.eye(n) for A in A_list]
+    none = [np.zeros((n, 0))] * len(F_list)
+
+    def holds(tau: float) -> bool:
+        return np.isfinite(check_ellipsoid(ellipsoid.shape, tau, np.zeros(0), F_list, none))
+
+    hi = ellipsoid.slack
+    if holds(hi):
+        return hi
+    lo = hi * 1e-6
+    if not holds(lo):
+        return None
+    for _ in range(steps):
+        mid = np.sqrt(lo * hi)
+        lo, hi = (mid, hi) if holds(mid) else (lo, mid)
+    return float(lo)

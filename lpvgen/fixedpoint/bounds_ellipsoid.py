@@ -46,8 +46,8 @@ BUDGET_SLACK = 1e-12
 #: Relative outward rounding of every reported bound (sqrt and products are rounded to nearest).
 OUTWARD = 1e-9
 #: Points of the first scan over log τ, and golden-section steps after it.
-SCAN_POINTS = 7
-GOLDEN_STEPS = 10
+SCAN_POINTS = 6
+GOLDEN_STEPS = 6
 #: Smallest τ tried, relative to the largest one allowed by the spectral radii (1 − ρ²).
 MIN_SLACK = 1e-6
 
@@ -167,12 +167,13 @@ def _solve_fixed_slack(F_list: Sequence[np.ndarray], B_list: Sequence[np.ndarray
     options = {"max_threads": 1} if solver == "CLARABEL" else {}
 
     def build(tau, w, precondition):
+        # μ = τν: the budget Σν <= 1 is well scaled (Σμ <= τ with τ ~ 1e-6 is below the solver's tolerance)
         Q = cp.Variable((n, n), symmetric=True)
-        mu = cp.Variable(m, nonneg=True)
-        constraints = [cp.sum(mu) <= (1.0 - SOLVE_BUDGET) * tau]
+        nu = cp.Variable(m, nonneg=True)
+        constraints = [cp.sum(nu) <= 1.0 - SOLVE_BUDGET]
         for i, (F, B) in enumerate(zip(F_list, B_list, strict=True)):
             L = cp.bmat([[F @ Q + Q @ F.T + tau * Q, B, Q @ F.T],
-                         [B.T, -cp.diag(mu), B.T],
+                         [B.T, -cp.diag(tau * nu), B.T],
                          [F @ Q, B, -Q]])
             L = -(L + L.T) / 2
             if precondition is None:
@@ -180,13 +181,13 @@ def _solve_fixed_slack(F_list: Sequence[np.ndarray], B_list: Sequence[np.ndarray
             else:
                 d = precondition[i]
                 constraints.append(cp.multiply(np.outer(d, d), L) >> SOLVE_MARGIN * np.eye(2 * n + m))
-        return cp.Problem(cp.Minimize(w @ cp.diag(Q)), constraints), Q, mu
+        return cp.Problem(cp.Minimize(w @ cp.diag(Q)), constraints), Q, nu, tau
 
     tau_parameter = cp.Parameter(nonneg=True)
     w_parameter = cp.Parameter(n, nonneg=True)
     search = build(tau_parameter, w_parameter, None)
 
-    def run(problem, Q, mu) -> Solution:
+    def run(problem, Q, nu, tau) -> Solution:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -196,7 +197,8 @@ def _solve_fixed_slack(F_list: Sequence[np.ndarray], B_list: Sequence[np.ndarray
             return math.inf, None, None
         if problem.status not in ("optimal", "optimal_inaccurate") or Q.value is None:
             return math.inf, None, None
-        return float(problem.value), np.array(Q.value), np.maximum(np.array(mu.value), 0.0)
+        tau_value = float(tau.value if isinstance(tau, cp.Parameter) else tau)
+        return float(problem.value), np.array(Q.value), tau_value * np.maximum(np.array(nu.value), 0.0)
 
     def solve(tau: float, weights: np.ndarray, precondition: Sequence[np.ndarray] | None = None) -> Solution:
         if precondition is None:

@@ -443,7 +443,8 @@ FRESH_PERIODS = 9
 
 
 def certify_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], lyapunov: LyapunovData,
-                  gamma_taylor: float, solver: str = "CLARABEL") -> ExactCertificate:
+                  gamma_taylor: float, solver: str = "CLARABEL",
+                  coordinates: CongruentBrl | None = None) -> ExactCertificate:
     """The exact-plant certificate of a design (issue 11).
 
     The synthesis's P̂ is proved first; if it needs more than ``(1 + FRESH_TRIGGER)·γ_taylor``, a
@@ -462,12 +463,16 @@ def certify_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], ly
         The Taylor-vertex γ (scale of the w, z blocks and the trigger of the fresh SDP).
     solver : str
         cvxpy solver of the fresh SDP.
+    coordinates : CongruentBrl, optional
+        The congruence and first Lyapunov matrix to prove with, for controllers whose states are
+        not the synthesis's (the quantised controller of :mod:`lpvgen.fixedpoint.bounds_certificate`);
+        ``lyapunov.exact`` must then be None or in these coordinates. Default: the synthesis's pair.
     """
     from .exact_lyapunov import fresh_lyapunov
 
     start = time.perf_counter()
     scale_gamma = gamma_taylor if np.isfinite(gamma_taylor) and gamma_taylor > 0 else 1.0
-    brl = CongruentBrl.from_lyapunov(lyapunov, raw[0].A.shape[0])
+    brl = coordinates if coordinates is not None else CongruentBrl.from_lyapunov(lyapunov, raw[0].A.shape[0])
     synthesis = prove_exact(augmented, raw, brl, scale_gamma)
     fresh, X = None, None
     if synthesis.gamma > scale_gamma * (1 + FRESH_TRIGGER):

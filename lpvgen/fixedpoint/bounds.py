@@ -144,12 +144,13 @@ def _spread_support(ellipsoid: Ellipsoid | None, rows: Sequence[np.ndarray], dir
 
 
 def box_ellipsoid(A_list: Sequence[np.ndarray], B_list: Sequence[np.ndarray], input_max: np.ndarray,
-                  scale_hint: np.ndarray) -> tuple[Ellipsoid, np.ndarray]:
+                  scale_hint: np.ndarray, refine: bool = True) -> tuple[Ellipsoid, np.ndarray]:
     """The checked invariant ellipsoid of ``x⁺ = A(α)x + B(α)y``, ``|y_j| <= input_max[j]``.
 
     The states are scaled by the exact powers of two near ``scale_hint`` (expected peaks) and the
     inputs normalised; the ellipsoid is found and checked there, then mapped back
-    (``Q = SQ̂S``). Returns it and the per-state bounds, each tightened by its own ellipsoid.
+    (``Q = SQ̂S``). Returns it and the per-state bounds, each tightened by its own ellipsoid
+    when ``refine``.
     Raises :class:`NotCertifiedError` when no λ gives a checked ellipsoid.
     """
     scale = power_of_two_scale(scale_hint)
@@ -159,7 +160,8 @@ def box_ellipsoid(A_list: Sequence[np.ndarray], B_list: Sequence[np.ndarray], in
     if found is None:
         raise NotCertifiedError("signal bounds: no common invariant ellipsoid of the controller under "
                                 "switching was found (the SDP failed or did not check)")
-    per_state = refine_per_coordinate(found, A_hat, B_hat, solve) * scale
+    per_state = (refine_per_coordinate(found, A_hat, B_hat, solve) if refine else
+                 found.support(np.eye(len(scale)))) * scale
     return found.scaled(scale), per_state
 
 
@@ -293,20 +295,40 @@ def error_bound(vertices: Sequence[VertexMatrices], quantised_vertices: Sequence
     if n == 0:
         return ErrorBound(output_direct, np.zeros(0), "static gain: coefficient and rounding errors")
     _check_inputs(quantised_vertices, y_max)
-    rate = contraction_rate(exact_x, [q.A for q in quantised_vertices])
-    if rate is None:
+    quantised_A = [q.A for q in quantised_vertices]
+    # two valid bounds of e, each may fail: the per-state minimum of those that hold is kept
+    candidates = []
+    rate = contraction_rate(exact_x, quantised_A)
+    if rate is not None:
+        # s = ‖e‖ in ℰ's norm: s⁺ <= √(1 − τ_e)s + ‖d‖, ‖d‖ <= Σ_j |d_j|·‖e_j‖
+        unit_norms = np.sqrt(np.maximum(np.diag(_inverse(exact_x.shape)), 0.0))
+        drive = float(state_input @ unit_norms) * (1.0 + OUTWARD)
+        peak = drive / (1.0 - np.sqrt(1.0 - rate)) * (1.0 + OUTWARD)
+        candidates.append((np.sqrt(np.diag(exact_x.shape)) * peak * (1.0 + OUTWARD),
+                           np.max([exact_x.support(q.C) for q in quantised_vertices], axis=0) * peak,
+                           f"‖Ã_i‖ <= √(1 − {rate:.6g}) in the norm of ℰ (checked), "
+                           "‖e‖ <= ‖d‖_max/(1 − √(1 − τ_e))"))
+    try:
+        error_system = [VertexMatrices(q.A, np.eye(n), q.C, np.zeros((nu, n))) for q in quantised_vertices]
+        hint = achieved_peaks(error_system, np.maximum(state_input, 1e-300),
+                              max_pattern=SCALING_PATTERN).state
+        error_ellipsoid, state_sdp = box_ellipsoid(quantised_A, [np.eye(n)] * len(quantised_A), state_input,
+                                                   hint, refine=False)
+        error_output = np.max([error_ellipsoid.support(q.C) for q in quantised_vertices], axis=0)
+        candidates.append((state_sdp, error_output,
+                           f"invariant ellipsoid of the error system (τ = {error_ellipsoid.slack:.6g}, "
+                           f"margin {error_ellipsoid.margin:.2g})"))
+    except NotCertifiedError as error:
+        log.info("error bound: %s", error)
+    if not candidates:
         raise NotCertifiedError(
             "error bound: the quantised controller does not contract the exact controller's invariant "
-            "ellipsoid at every vertex (its coefficients are too coarse for the slow modes); use more "
-            "fractional bits")
-    # s = ‖e‖ in the ellipsoid's norm: s⁺ <= √(1 − τ_e)s + ‖d‖, ‖d‖ <= Σ_j |d_j|·‖e_j‖
-    unit_norms = np.sqrt(np.maximum(np.diag(_inverse(exact_x.shape)), 0.0))
-    drive = float(state_input @ unit_norms) * (1.0 + OUTWARD)
-    peak = drive / (1.0 - np.sqrt(1.0 - rate)) * (1.0 + OUTWARD)
-    state = np.sqrt(np.diag(exact_x.shape)) * peak * (1.0 + OUTWARD)
-    output = np.max([exact_x.support(q.C) for q in quantised_vertices], axis=0) * peak + output_direct
-    method = (f"error system e⁺ = Ã(α̃)e + d, |d| bounded on the exact controller's invariant ellipsoid ℰ; "
-              f"‖Ã_i‖ <= √(1 − {rate:.6g}) in ℰ's norm (checked), ‖e‖ <= ‖d‖_max/(1 − √(1 − τ_e))")
+            "ellipsoid at every vertex and no invariant ellipsoid of its error system was found (its "
+            "coefficients are too coarse for the slow modes); use more fractional bits")
+    state = np.min([c[0] for c in candidates], axis=0)
+    output = np.min([c[1] for c in candidates], axis=0) + output_direct
+    method = ("error system e⁺ = Ã(α̃)e + d, |d| bounded on the exact controller's invariant ellipsoid ℰ; "
+              "per signal the smaller of: " + "; ".join(c[2] for c in candidates))
     return ErrorBound(output, state, method)
 
 
@@ -323,8 +345,9 @@ def contraction_rate(ellipsoid: Ellipsoid, A_list: Sequence[np.ndarray], steps: 
 
     The condition is the autonomous part of the ellipsoid's LMI in δ form,
     ``[[FQ + QFᵀ + τ_eQ, QFᵀ], [FQ, −Q]] ⪯ 0`` with ``F = A − I``, checked like the ellipsoid itself
-    (:func:`~lpvgen.fixedpoint.bounds_ellipsoid.check_ellipsoid`); bisection on ``log τ_e`` below
-    the ellipsoid's τ (which holds for the matrices the ellipsoid was proved for).
+    (:func:`~lpvgen.fixedpoint.bounds_ellipsoid.check_ellipsoid`); bisection on ``log τ_e`` from the
+    ellipsoid's τ (which holds for the matrices the ellipsoid was proved for): upwards if it holds,
+    downwards (to 1e-6 of it) if not.
     """
     n = ellipsoid.shape.shape[0]
     F_list = [A - np.eye(n) for A in A_list]
@@ -333,13 +356,13 @@ def contraction_rate(ellipsoid: Ellipsoid, A_list: Sequence[np.ndarray], steps: 
     def holds(tau: float) -> bool:
         return np.isfinite(check_ellipsoid(ellipsoid.shape, tau, np.zeros(0), F_list, none))
 
-    hi = ellipsoid.slack
-    if holds(hi):
-        return hi
-    lo = hi * 1e-6
-    if not holds(lo):
-        return None
+    if holds(ellipsoid.slack):
+        lo, hi = ellipsoid.slack, 1.0
+    else:
+        lo, hi = ellipsoid.slack * 1e-6, ellipsoid.slack
+        if not holds(lo):
+            return None
     for _ in range(steps):
-        mid = np.sqrt(lo * hi)
+        mid = float(np.sqrt(lo * hi))
         lo, hi = (mid, hi) if holds(mid) else (lo, mid)
     return float(lo)

@@ -1,0 +1,189 @@
+"""The exact-plant certificate re-run on the quantised controller (issue 17).
+
+The emitted controller is K followed by the input filter F, in balanced coordinates
+``x = T⁻¹(x_K; x_F)``, with ``u_p = Cx`` (no feedthrough). The certificate
+(:func:`lpvgen.exact_certificate.certify_exact`) closes the augmented plant P' — which contains the
+filter, driven by the *commanded* u (the ``W_u`` channel weighs u, not u_p) — with a controller
+``y ↦ u``. A quantised emitted controller ``(Ã, B̃, C̃, 0)`` is exactly such a controller once u is
+defined as the command that makes the filter reproduce its output: with ``x_F = C̃x``,
+``x_F⁺ = A_F x_F + B_F u`` holds for
+
+``K_q = (Ã, B̃, B_F⁻¹(C̃Ã − A_F C̃), B_F⁻¹C̃B̃)``
+
+(the filter is ``A_F = aI``, ``B_F = (1 − a)I``, ``C_F = I``). The loop of P' with K_q has the
+filter twice (in P' and inside x); their difference ``ε = x_F − C̃x`` obeys ``ε⁺ = A_F ε`` whatever
+the quantisation, and starts at 0: the loop of the physical plant with the quantised controller is
+this loop on ``ε = 0``, so the certificate of the bigger loop covers it.
+
+Coordinates: ``ζ = (p, x_K, ε)`` with ``(x_K; x_F − ε) = Tx``. For the unquantised controller the
+loop in ζ is the synthesis loop ``(p, x_K)`` with a decoupled, stable ``ε`` block, so the design's
+Lyapunov matrix extended by ``c·I`` on ε proves the design's γ again; a quantised controller couples
+ε into the rest (only that way), which a large ``c`` absorbs. If that extended matrix needs more
+than ``(1 + 1e-3)·γ_taylor``, :func:`certify_exact` computes a fresh common matrix for the bigger
+loop (and proves it), as for any design.
+
+What this covers: the coefficients of the quantised tables, with α(h) exact. The rounding of α(h),
+of the products and of the state are not a change of the matrices; their effect is bounded by
+:func:`lpvgen.fixedpoint.bounds.error_bound`.
+"""
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.linalg import block_diag
+
+from ..augment import AugmentedPlant, build_augmented_plant
+from ..brl import CongruentBrl
+from ..controller import VertexMatrices
+from ..exact_certificate import ExactCertificate, certify_exact
+from ..reconstruct import balanced_realisation, implemented_controller
+
+log = logging.getLogger(__name__)
+
+#: The quantised controller keeps its certificate when its γ is at most (1 + this) times the design's.
+GAMMA_TOLERANCE = 0.01
+#: Weight c of the filter-difference block ε in the extended Lyapunov matrix (relative to the
+#: largest eigenvalue of the design's congruent matrix 𝒫).
+EPSILON_WEIGHT = 1e4
+#: The design's emitted vertices must be rebuilt from its synthesis controllers to this relative accuracy.
+REBUILD_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class QuantisedCertificate:
+    """The exact-plant certificate of the quantised controller.
+
+    Attributes
+    ----------
+    gamma : float
+        γ proved for the exact sampled plant with the quantised controller under arbitrary
+        switching (``inf``: no common quadratic certificate, not even closed-loop stability).
+    design_gamma : float
+        The design's ``γ_certified``.
+    tolerance : float
+        Accepted relative increase of γ.
+    exact : ExactCertificate
+        The proof itself (cells, Lyapunov matrix used).
+    failure : str or None
+        Why the quantised controller is refused (None: it keeps the certificate).
+    """
+
+    gamma: float
+    design_gamma: float
+    tolerance: float
+    exact: ExactCertificate
+    failure: str | None
+
+    @property
+    def passed(self) -> bool:
+        """True when the quantised controller keeps the certificate."""
+        return self.failure is None
+
+
+def _filter_command(augmented: AugmentedPlant) -> tuple[np.ndarray, np.ndarray]:
+    """``(A_F, B_F⁻¹)`` of the input filter, which must have ``C_F = I`` and an invertible ``B_F``."""
+    F = augmented.input_filter
+    if not np.array_equal(F.C, np.eye(F.C.shape[0])) or F.C.shape[0] != F.A.shape[0]:
+        raise ValueError("quantised certificate: the input filter must have C_F = I")
+    return F.A, np.linalg.inv(F.B)
+
+
+def commanded_controller(quantised: VertexMatrices, filter_A: np.ndarray,
+                         filter_B_inverse: np.ndarray) -> VertexMatrices:
+    """``K_q``: the quantised emitted controller as a map ``y ↦ u`` (the command the filter needs)."""
+    if np.any(quantised.D):
+        raise ValueError("quantised certificate: the emitted controller has D = 0 (u_p = C x); a quantised "
+                         "D must stay 0")
+    A, B, C = quantised.A, quantised.B, quantised.C
+    return VertexMatrices(A, B, filter_B_inverse @ (C @ A - filter_A @ C), filter_B_inverse @ (C @ B))
+
+
+def _balanced_transform(design, augmented: AugmentedPlant) -> np.ndarray:
+    """T of the emitted coordinates ``x = T⁻¹(x_K; x_F)``, rebuilt and checked against the design."""
+    rebuilt, T = balanced_realisation(implemented_controller(design.synthesis_controller.vertices, augmented))
+    for ours, theirs in zip(rebuilt, design.controller.vertices, strict=True):
+        gap = np.max(np.abs(ours.stacked() - theirs.stacked()))
+        if gap > REBUILD_TOLERANCE * max(1.0, np.max(np.abs(theirs.stacked()))):
+            raise RuntimeError(f"quantised certificate: the emitted vertices differ from the ones rebuilt "
+                               f"from the synthesis controllers by {gap:.3g}")
+    n = rebuilt[0].A.shape[0]
+    return np.eye(n) if T is None else T
+
+
+def extended_coordinates(design, augmented: AugmentedPlant, T: np.ndarray) -> CongruentBrl:
+    """The certificate's congruence for loops with K_q, in the coordinates ``ζ = (p, x_K, ε)``.
+
+    ``(p, x_e) = Mζ`` with ``x_e = T⁻¹((x_K; E_F p) − (0; ε))``; the coordinate change is folded
+    into the similarity ``S_in = diag(S_in, I)M⁻¹``, ``S_out = M·diag(S_out, I)`` and the Lyapunov
+    matrix is the design's (its fresh matrix if it has one) extended by ``c·I`` on ε.
+    """
+    nK = design.synthesis_controller.nx
+    base = CongruentBrl.from_lyapunov(design.lyapunov, nK)
+    if design.lyapunov.exact is not None:
+        base = base.with_lyapunov(design.lyapunov.exact)
+    n_p = augmented.order
+    nF = augmented.input_filter.A.shape[0]
+    ne = T.shape[0]                                      # = nK + nF
+    T_inv = np.linalg.inv(T)
+    select_filter = np.zeros((nF, n_p))
+    select_filter[:, n_p - nF:] = np.eye(nF)            # the filter is the last block of P'
+    top = np.vstack([np.zeros((nK, n_p)), select_filter])
+    M = np.block([
+        [np.eye(n_p), np.zeros((n_p, nK)), np.zeros((n_p, nF))],
+        [T_inv @ top, T_inv @ np.vstack([np.eye(nK), np.zeros((nF, nK))]),
+         T_inv @ np.vstack([np.zeros((nK, nF)), -np.eye(nF)])],
+    ])
+    assert M.shape == (n_p + ne, n_p + ne)
+    M_inv = np.linalg.inv(M)
+    weight = EPSILON_WEIGHT * float(np.max(np.linalg.eigvalsh(base.calP)))
+    eye = np.eye(nF)
+    calP = block_diag(base.calP, weight * eye)
+    return CongruentBrl(base.h_scale, block_diag(base.Pi1, eye), block_diag(base.left, weight * eye),
+                        calP, block_diag(base.S_in, eye) @ M_inv, M @ block_diag(base.S_out, eye))
+
+
+def quantised_certificate(design, quantised_vertices: Sequence[VertexMatrices],
+                          tolerance: float = GAMMA_TOLERANCE) -> QuantisedCertificate:
+    """The exact-plant certificate re-run with the emitted vertex matrices replaced by quantised ones.
+
+    Parameters
+    ----------
+    design : Design
+        The certified design (its spec, synthesis controllers, Lyapunov data and γ's).
+    quantised_vertices : sequence of VertexMatrices
+        The exact float64 values of the fixed-point tables, in the emitted coordinates (the
+        realisation of ``design.controller``), one per vertex; ``D`` must be 0 as emitted.
+    tolerance : float
+        The quantised controller keeps the certificate if its γ is at most ``(1 + tolerance)``
+        times the design's ``γ_certified``.
+
+    Returns
+    -------
+    QuantisedCertificate
+        γ on the exact sampled plant under arbitrary switching; ``failure`` says why not, and the
+        caller turns it into exit 3 (:class:`lpvgen.errors.NotCertifiedError`).
+    """
+    augmented = build_augmented_plant(design.spec)
+    filter_A, filter_B_inverse = _filter_command(augmented)
+    if len(quantised_vertices) != len(design.controller.vertices):
+        raise ValueError(f"quantised certificate: {len(quantised_vertices)} vertices for "
+                         f"{len(design.controller.vertices)}")
+    controllers = tuple(commanded_controller(q, filter_A, filter_B_inverse) for q in quantised_vertices)
+    T = _balanced_transform(design, augmented)
+    coordinates = extended_coordinates(design, augmented, T)
+    gamma_taylor = design.gamma.taylor_vertices or design.gamma.certified
+    exact = certify_exact(augmented, controllers, replace(design.lyapunov, exact=None), gamma_taylor,
+                          design.solver.name or design.spec.synthesis.solver, coordinates=coordinates)
+    design_gamma = float(design.gamma.certified)
+    failure = None
+    if not np.isfinite(exact.gamma):
+        failure = ("the quantised controller has no common quadratic certificate on the exact sampled plant "
+                   "(closed-loop stability under switching is not proved); use more fractional bits")
+    elif exact.gamma > design_gamma * (1.0 + tolerance):
+        failure = (f"the quantised controller is certified only for γ = {exact.gamma:.6g} on the exact "
+                   f"sampled plant (design: {design_gamma:.6g}, accepted +{100 * tolerance:.3g} %); use "
+                   "more fractional bits")
+    log.info("quantised certificate: γ = %.9g (design %.9g)", exact.gamma, design_gamma)
+    return QuantisedCertificate(float(exact.gamma), design_gamma, tolerance, exact, failure)

@@ -220,16 +220,21 @@ def test_unperturbed_quantisation_keeps_the_design_gamma(pendulum_design):
     assert result.passed
     # the extended proof (one more block, its own Jacobi scaling) reproduces γ_certified to its rtol 1e-4
     assert result.gamma == pytest.approx(pendulum_design.gamma.certified, rel=1e-4)
+    # its frozen-period check is the design's lower bound, on 9 periods instead of 200
+    lower = pendulum_design.gamma.lti_lower_bound
+    assert lower * 0.99 <= result.frozen_gamma <= lower * (1 + 1e-6) and result.frozen_gamma < result.gamma
 
 
-def test_fine_quantisation_costs_a_little_gamma_and_coarse_loses_the_certificate(pendulum_design):
+def test_fine_quantisation_keeps_the_certificate_and_coarse_loses_it(pendulum_design):
     vertices = pendulum_design.controller.vertices
     fine = quantised_certificate(pendulum_design, quantise(vertices, 24))
-    print(f"24 fractional bits: γ = {fine.gamma:.6g} (design {fine.design_gamma:.6g})")
-    assert fine.passed and fine.gamma > pendulum_design.gamma.certified * (1 - 1e-4)
-    coarse = quantised_certificate(pendulum_design, quantise(vertices, 4))
+    print(f"24 fractional bits: γ = {fine.gamma:.6g} (design {fine.design_gamma:.6g}, frozen {fine.frozen_gamma:.6g})")
+    assert fine.passed and fine.frozen_gamma <= fine.gamma <= pendulum_design.gamma.certified * 1.01
+    coarse = quantised_certificate(pendulum_design, quantise(vertices, 16))
     assert not coarse.passed and "fractional bits" in coarse.failure
-    assert coarse.gamma == np.inf
+    # not only the proof gives up: the frozen-period H∞ norm itself is above the accepted γ
+    print(f"16 fractional bits: frozen-period γ = {coarse.frozen_gamma:.6g}")
+    assert coarse.frozen_gamma > pendulum_design.gamma.certified * 1.01
 
 
 def test_the_quantised_loop_certificate_agrees_with_its_spectral_radius(pendulum_design):

@@ -35,9 +35,10 @@ import numpy as np
 from scipy.linalg import block_diag
 
 from ..augment import AugmentedPlant, build_augmented_plant
-from ..brl import CongruentBrl
+from ..brl import CongruentBrl, closed_loop
 from ..controller import VertexMatrices
 from ..exact_certificate import ExactCertificate, certify_exact
+from ..norms import linf_norm_discrete
 from ..reconstruct import balanced_realisation, implemented_controller
 
 log = logging.getLogger(__name__)
@@ -49,6 +50,11 @@ GAMMA_TOLERANCE = 0.01
 EPSILON_WEIGHT = 1e4
 #: The design's emitted vertices must be rebuilt from its synthesis controllers to this relative accuracy.
 REBUILD_TOLERANCE = 1e-9
+#: Periods of the frozen-h H∞ check of a proved γ (a lower bound of the switching gain).
+FROZEN_PERIODS = 9
+#: The frozen-h H∞ norm may exceed the proved γ by this fraction (ab13dd's tolerance) before the
+#: proof counts as inconsistent.
+FROZEN_EXCESS = 1e-3
 
 
 @dataclass(frozen=True)
@@ -60,6 +66,9 @@ class QuantisedCertificate:
     gamma : float
         γ proved for the exact sampled plant with the quantised controller under arbitrary
         switching (``inf``: no common quadratic certificate, not even closed-loop stability).
+    frozen_gamma : float
+        The largest frozen-period H∞ norm of that loop on a grid of h (a lower bound of γ: the
+        proof is checked against it; ``inf`` if a frozen loop is unstable).
     design_gamma : float
         The design's ``γ_certified``.
     tolerance : float
@@ -71,6 +80,7 @@ class QuantisedCertificate:
     """
 
     gamma: float
+    frozen_gamma: float
     design_gamma: float
     tolerance: float
     exact: ExactCertificate
@@ -177,6 +187,10 @@ def quantised_certificate(design, quantised_vertices: Sequence[VertexMatrices],
     exact = certify_exact(augmented, controllers, replace(design.lyapunov, exact=None), gamma_taylor,
                           design.solver.name or design.spec.synthesis.solver, coordinates=coordinates)
     design_gamma = float(design.gamma.certified)
+    frozen = frozen_gamma(augmented, controllers)
+    if np.isfinite(exact.gamma) and frozen > exact.gamma * (1.0 + FROZEN_EXCESS):
+        raise RuntimeError(f"quantised certificate: the frozen-period H∞ norm {frozen:.9g} exceeds the "
+                           f"proved γ = {exact.gamma:.9g}: the proof is inconsistent")
     failure = None
     if not np.isfinite(exact.gamma):
         failure = ("the quantised controller has no common quadratic certificate on the exact sampled plant "
@@ -185,5 +199,25 @@ def quantised_certificate(design, quantised_vertices: Sequence[VertexMatrices],
         failure = (f"the quantised controller is certified only for γ = {exact.gamma:.6g} on the exact "
                    f"sampled plant (design: {design_gamma:.6g}, accepted +{100 * tolerance:.3g} %); use "
                    "more fractional bits")
-    log.info("quantised certificate: γ = %.9g (design %.9g)", exact.gamma, design_gamma)
-    return QuantisedCertificate(float(exact.gamma), design_gamma, tolerance, exact, failure)
+    log.info("quantised certificate: γ = %.9g (frozen-period %.9g, design %.9g)", exact.gamma, frozen,
+             design_gamma)
+    return QuantisedCertificate(float(exact.gamma), float(frozen), design_gamma, tolerance, exact, failure)
+
+
+def frozen_gamma(augmented: AugmentedPlant, controllers: Sequence[VertexMatrices],
+                 num_periods: int = FROZEN_PERIODS) -> float:
+    """``max_h ‖T_zw(h)‖_∞`` of the exact loop with K(α(h)) frozen at ``num_periods`` periods (slycot ab13dd).
+
+    ``inf`` if a frozen loop is not stable. Every γ proved under switching must be above it.
+    """
+    polytope = augmented.polytope
+    worst = 0.0
+    for h in np.linspace(polytope.h_min, polytope.h_max, num_periods):
+        alpha = polytope.coordinates(float(h))
+        K = VertexMatrices(*(sum(a * getattr(c, k) for a, c in zip(alpha, controllers, strict=True))
+                             for k in "ABCD"))
+        loop = closed_loop(augmented.exact_at_period(float(h)), K)
+        if np.max(np.abs(np.linalg.eigvals(loop[0]))) >= 1.0:
+            return float("inf")
+        worst = max(worst, linf_norm_discrete(*loop, float(h)))
+    return worst

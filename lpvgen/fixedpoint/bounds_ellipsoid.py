@@ -74,12 +74,17 @@ class Ellipsoid:
     margin: float
 
     def support(self, rows: np.ndarray) -> np.ndarray:
-        """``max_{x ∈ ℰ} |r x| = √(rQrᵀ)`` for each row r of ``rows``, rounded outwards."""
+        """``max_{x ∈ ℰ} |r x| = √(rQrᵀ)`` for each row r of ``rows``, rounded outwards.
+
+        ``rQrᵀ`` may cancel: the rounding of the sum, at most ``n·eps·|r||Q||r|ᵀ``, is added (4×).
+        """
         rows = np.atleast_2d(rows)
         if rows.shape[1] == 0:
             return np.zeros(rows.shape[0])
         quad = np.einsum("ij,jk,ik->i", rows, self.shape, rows)
-        return np.sqrt(np.maximum(quad, 0.0)) * (1.0 + OUTWARD)
+        size = np.einsum("ij,jk,ik->i", np.abs(rows), np.abs(self.shape), np.abs(rows))
+        quad = np.maximum(quad, 0.0) + 4.0 * rows.shape[1] * np.finfo(float).eps * size
+        return np.sqrt(quad) * (1.0 + OUTWARD)
 
     def scaled(self, scale: np.ndarray) -> "Ellipsoid":
         """The same ellipsoid for ``x = diag(scale)·x̂`` (``Q = SQ̂S``)."""

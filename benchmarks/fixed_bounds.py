@@ -9,7 +9,8 @@ For the pendulum and the DC motor it prints
 * the proved error bound (:func:`lpvgen.fixedpoint.bounds.error_bound`) for a *model* of a Q31
   controller (tables rounded to 2^-28, each state rounded to 2^-31 of its proved range per update,
   α to 2^-31, u to 2^-31 of its range), against the largest |u_fixed − u_exact| of a float64
-  emulation of that model over random inputs in range and random periods. The arithmetic of the
+  emulation of that model over random inputs in range and random periods, and against what the
+  bound's own model reaches (the error system with d free in its box). The arithmetic of the
   real generated code is i17a's (lpvgen.fixedpoint); this only measures the bound's looseness.
 
 The controller input ranges are assumptions (the spec has no output ranges yet): pendulum θ_ref
@@ -114,8 +115,10 @@ def measure(name: str, spec_path: Path, y_max: np.ndarray) -> None:
     bound = error_bound(vertices, quantised, y_max, state_lsb / 2, output_lsb / 2, 2.0 ** -31, signals=bounds)
     measured = simulate_error(result, quantised, y_max, state_lsb, output_lsb, 2.0 ** -31,
                               np.random.default_rng(17))
-    rows = [[j, bound.output[j], measured, bound.output[j] / measured] for j in range(len(bound.output))]
-    headers = ["u", "proved |Δu| bound", f"simulated max |Δu| ({SIMULATED_STEPS} steps)", "bound / simulated"]
+    rows = [[j, bound.output[j], bound.model_peak_output[j], measured, bound.output[j] / measured]
+            for j in range(len(bound.output))]
+    headers = ["u", "proved |Δu| bound", "reached by the bound's model (d free)",
+               f"simulated max |Δu| ({SIMULATED_STEPS} steps)", "bound / simulated"]
     print(table(headers, rows, f"{name}: error bound of the Q31 model"))
 
 

@@ -179,7 +179,10 @@ def test_error_bound_covers_a_simulated_fixed_point_controller(small_bounds):
             x_fixed = np.round(sum(a * (q.A @ x_fixed + q.B @ y)
                                    for a, q in zip(alpha_fixed, quantised, strict=True)) / grid) * grid
     assert worst <= bound.output[0]
-    print(f"error bound {bound.output[0]:.4g}, simulated {worst:.4g}: ratio {bound.output[0] / worst:.3g}")
+    # the bound is above what its own model (d free in its box) reaches with constant vertices
+    assert bound.output[0] >= bound.model_peak_output[0] > 0
+    print(f"error bound {bound.output[0]:.4g}, its model reaches {bound.model_peak_output[0]:.4g}, "
+          f"simulated {worst:.4g}: ratio {bound.output[0] / worst:.3g}")
     assert worst > 0.0
 
 

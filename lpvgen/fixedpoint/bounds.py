@@ -97,11 +97,17 @@ class ErrorBound:
         ``sup_k |x_fixed,j(k) − x_exact,j(k)|`` per state.
     method : str
         How they were proved.
+    model_peak_output : ndarray or None
+        What the bound's own model reaches: the error system with ``d`` free in its box, driven by
+        the worst constant-vertex sequences, plus the output's rounding (a lower bound of what
+        any method could prove from that model; ``output / model_peak_output`` is the method's
+        looseness, the rest is the model's worst case against a real, non-adversarial rounding).
     """
 
     output: np.ndarray
     state: np.ndarray
     method: str
+    model_peak_output: np.ndarray | None = None
 
 
 def _check_inputs(vertices: Sequence[VertexMatrices], y_max: np.ndarray) -> np.ndarray:
@@ -149,20 +155,24 @@ def box_ellipsoid(A_list: Sequence[np.ndarray], B_list: Sequence[np.ndarray], in
 
     The states are scaled by the exact powers of two near ``scale_hint`` (expected peaks) and the
     inputs normalised; the ellipsoid is found and checked there, then mapped back
-    (``Q = SQ̂S``). Returns it and the per-state bounds, each tightened by its own ellipsoid
-    when ``refine``.
-    Raises :class:`NotCertifiedError` when no λ gives a checked ellipsoid.
+    (``Q = SQ̂S``). If the solver fails in those coordinates, the states are scaled uniformly
+    instead (by the largest hint): each scaling suits some systems (measured: the pendulum's
+    controller solves only with the first, its error system only with the second). Returns the
+    ellipsoid and the per-state bounds, each tightened by its own ellipsoid when ``refine``.
+    Raises :class:`NotCertifiedError` when no τ gives a checked ellipsoid in either.
     """
-    scale = power_of_two_scale(scale_hint)
-    A_hat = [A * (scale[None, :] / scale[:, None]) for A in A_list]
-    B_hat = [B * input_max[None, :] / scale[:, None] for B in B_list]
-    found, solve = invariant_ellipsoid(A_hat, B_hat)
-    if found is None:
-        raise NotCertifiedError("signal bounds: no common invariant ellipsoid of the controller under "
-                                "switching was found (the SDP failed or did not check)")
-    per_state = (refine_per_coordinate(found, A_hat, B_hat, solve) if refine else
-                 found.support(np.eye(len(scale)))) * scale
-    return found.scaled(scale), per_state
+    hint = np.asarray(scale_hint, dtype=float)
+    for scale in (power_of_two_scale(hint), power_of_two_scale(np.full(hint.shape, np.max(hint)))):
+        A_hat = [A * (scale[None, :] / scale[:, None]) for A in A_list]
+        B_hat = [B * input_max[None, :] / scale[:, None] for B in B_list]
+        found, solve = invariant_ellipsoid(A_hat, B_hat)
+        if found is not None:
+            per_state = (refine_per_coordinate(found, A_hat, B_hat, solve) if refine else
+                         found.support(np.eye(len(scale)))) * scale
+            return found.scaled(scale), per_state
+        log.debug("invariant ellipsoid: none found with the state scaling %s", scale)
+    raise NotCertifiedError("signal bounds: no common invariant ellipsoid of the controller under "
+                            "switching was found (the SDP failed or did not check)")
 
 
 def signal_bounds(vertices: Sequence[VertexMatrices], y_max: np.ndarray) -> SignalBounds:
@@ -295,7 +305,13 @@ def error_bound(vertices: Sequence[VertexMatrices], quantised_vertices: Sequence
     if n == 0:
         return ErrorBound(output_direct, np.zeros(0), "static gain: coefficient and rounding errors")
     _check_inputs(quantised_vertices, y_max)
+    if not np.any(state_input):
+        # d = 0 at every step and e(0) = 0: the states agree exactly
+        return ErrorBound(output_direct, np.zeros(n), "no state error (d = 0): coefficient and rounding "
+                          "errors of the output only", output_rounding.copy())
     quantised_A = [q.A for q in quantised_vertices]
+    error_system = [VertexMatrices(q.A, np.eye(n), q.C, np.zeros((nu, n))) for q in quantised_vertices]
+    model_peaks = achieved_peaks(error_system, state_input, max_pattern=SCALING_PATTERN)
     # two valid bounds of e, each may fail: the per-state minimum of those that hold is kept
     candidates = []
     rate = contraction_rate(exact_x, quantised_A)
@@ -309,11 +325,8 @@ def error_bound(vertices: Sequence[VertexMatrices], quantised_vertices: Sequence
                            f"‖Ã_i‖ <= √(1 − {rate:.6g}) in the norm of ℰ (checked), "
                            "‖e‖ <= ‖d‖_max/(1 − √(1 − τ_e))"))
     try:
-        error_system = [VertexMatrices(q.A, np.eye(n), q.C, np.zeros((nu, n))) for q in quantised_vertices]
-        hint = achieved_peaks(error_system, np.maximum(state_input, 1e-300),
-                              max_pattern=SCALING_PATTERN).state
         error_ellipsoid, state_sdp = box_ellipsoid(quantised_A, [np.eye(n)] * len(quantised_A), state_input,
-                                                   hint, refine=False)
+                                                   model_peaks.state, refine=False)
         error_output = np.max([error_ellipsoid.support(q.C) for q in quantised_vertices], axis=0)
         candidates.append((state_sdp, error_output,
                            f"invariant ellipsoid of the error system (τ = {error_ellipsoid.slack:.6g}, "
@@ -327,9 +340,10 @@ def error_bound(vertices: Sequence[VertexMatrices], quantised_vertices: Sequence
             "coefficients are too coarse for the slow modes); use more fractional bits")
     state = np.min([c[0] for c in candidates], axis=0)
     output = np.min([c[1] for c in candidates], axis=0) + output_direct
+    model = model_peaks.output + output_rounding
     method = ("error system e⁺ = Ã(α̃)e + d, |d| bounded on the exact controller's invariant ellipsoid ℰ; "
               "per signal the smaller of: " + "; ".join(c[2] for c in candidates))
-    return ErrorBound(output, state, method)
+    return ErrorBound(output, state, method, model)
 
 
 def _inverse(Q: np.ndarray) -> np.ndarray:

@@ -48,7 +48,9 @@ class CongruentBrl:
     states first, then the controller's), :meth:`blocks` returns the γ-free matrix
     ``F = [[𝒜 + 𝒜ᵀ, ℬ, 𝒞ᵀ, √h𝒜ᵀ], [ℬᵀ, 0, 𝒟ᵀ, √hℬᵀ], [𝒞, 𝒟, 0, 0], [√h𝒜, √hℬ, 0, −𝒫]]`` with
     ``𝒜 = leftÂΠ₁``, ``ℬ = leftB̂``, ``𝒞 = CΠ₁``, ``𝒫 = Π₁ᵀΠ₂``, ``Â = (S_in A S_out − I)/h``,
-    ``B̂ = S_in B/h``. The BRL at γ is ``F − γE ≺ 0``, ``E`` the identity on the w and z blocks
+    ``B̂ = S_in B/h`` (``S_in``, ``S_out`` may be rectangular: a loop restricted to an invariant
+    subspace, :mod:`lpvgen.fixedpoint.bounds_certificate`). The BRL at γ is ``F − γE ≺ 0``, ``E``
+    the identity on the w and z blocks
     (:meth:`gamma_mask`): the Schur form of ``Πᵀ(X + h VᵀP̂V)Π``, negative definite exactly when
     the discrete BRL ``[[AᵀP̂A − P̂, AᵀP̂B, Cᵀ], [·, BᵀP̂B − γI, Dᵀ], [C, D, −γI]] ≺ 0`` is
     (Sylvester's law), and P̂ itself (condition ~1e8) is never formed. ``F`` is affine in
@@ -94,7 +96,7 @@ class CongruentBrl:
         h = self.h_scale
         A_delta = self.S_in @ A @ self.S_out
         if not linear:
-            A_delta = A_delta - np.eye(A.shape[0])
+            A_delta = A_delta - np.eye(A_delta.shape[0])  # S_in, S_out may also project
         A_delta = A_delta / h
         calA = self.left @ A_delta @ self.Pi1
         calB = self.left @ (self.S_in @ B) / h

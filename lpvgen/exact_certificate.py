@@ -185,7 +185,7 @@ def _expand(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: Con
         Kq = VertexMatrices(*(sum(coeffs[i, q] * getattr(v, k) for i, v in enumerate(raw)) for k in "ABCD"))
         H.append(brl.blocks(*closed_loop(Pc, Kq), linear=True))
     G, H = np.array(G), np.array(H)
-    n2 = base.A.shape[0] + raw[0].A.shape[0]
+    n2 = brl.calP.shape[0]                                   # closed-loop order in brl's coordinates
     mwp = base.Bw.shape[1] + base.Cz.shape[0]
     K_idx = np.arange(n2, n2 + mwp)
     J_idx = np.concatenate([np.arange(n2), np.arange(n2 + mwp, F0.shape[0])])

@@ -70,7 +70,7 @@ def fresh_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], b
         alpha = augmented.polytope.coordinates(float(period))
         K = VertexMatrices(*(sum(a * getattr(v, k) for a, v in zip(alpha, raw, strict=True)) for k in "ABCD"))
         A, B, C, D = closed_loop(augmented.exact_at_period(float(period)), K)
-        A_delta = (brl.S_in @ A @ brl.S_out - np.eye(A.shape[0])) / h
+        A_delta = (brl.S_in @ A @ brl.S_out - np.eye(brl.S_in.shape[0])) / h
         data.append((Pi1_inv @ A_delta @ Pi1, Pi1_inv @ brl.S_in @ B / h, C @ brl.S_out @ Pi1, D))
     n2, m, p = data[0][0].shape[0], data[0][1].shape[1], data[0][2].shape[0]
     size = n2 + m + p

@@ -15,12 +15,12 @@ filter twice (in P' and inside x); their difference ``ε = x_F − C̃x`` obeys 
 the quantisation, and starts at 0: the loop of the physical plant with the quantised controller is
 this loop on ``ε = 0``, so the certificate of the bigger loop covers it.
 
-Coordinates: ``ζ = (p, x_K, ε)`` with ``(x_K; x_F − ε) = Tx``. For the unquantised controller the
-loop in ζ is the synthesis loop ``(p, x_K)`` with a decoupled, stable ``ε`` block, so the design's
-Lyapunov matrix extended by ``c·I`` on ε proves the design's γ again; a quantised controller couples
-ε into the rest (only that way), which a large ``c`` absorbs. If that extended matrix needs more
-than ``(1 + 1e-3)·γ_taylor``, :func:`certify_exact` computes a fresh common matrix for the bigger
-loop (and proves it), as for any design.
+Coordinates: ``ζ = (p, x_K, ε)`` with ``(x_K; x_F − ε) = Tx``. The subspace ``ε = 0`` is invariant,
+so the loop restricted to it is given by a rectangular similarity in the synthesis's coordinates
+``(p, x_K)`` (:func:`restricted_coordinates`): for the unquantised controller it is the design's
+loop itself, and the design's Lyapunov matrix proves the design's γ again. A quantised controller
+perturbs that loop; if the design's matrix then needs more than ``(1 + 1e-3)·γ_taylor``,
+:func:`certify_exact` computes a fresh common matrix (and proves it), as for any design.
 
 What this covers: the coefficients of the quantised tables, with α(h) exact. The rounding of α(h),
 of the products and of the state are not a change of the matrices; their effect is bounded by
@@ -32,7 +32,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.linalg import block_diag
 
 from ..augment import AugmentedPlant, build_augmented_plant
 from ..brl import CongruentBrl, closed_loop
@@ -45,9 +44,6 @@ log = logging.getLogger(__name__)
 
 #: The quantised controller keeps its certificate when its γ is at most (1 + this) times the design's.
 GAMMA_TOLERANCE = 0.01
-#: Weight c of the filter-difference block ε in the extended Lyapunov matrix (relative to the
-#: largest eigenvalue of the design's congruent matrix 𝒫).
-EPSILON_WEIGHT = 1e4
 #: The design's emitted vertices must be rebuilt from its synthesis controllers to this relative accuracy.
 REBUILD_TOLERANCE = 1e-9
 #: Periods of the frozen-h H∞ check of a proved γ (a lower bound of the switching gain).
@@ -122,12 +118,14 @@ def _balanced_transform(design, augmented: AugmentedPlant) -> np.ndarray:
     return np.eye(n) if T is None else T
 
 
-def extended_coordinates(design, augmented: AugmentedPlant, T: np.ndarray) -> CongruentBrl:
-    """The certificate's congruence for loops with K_q, in the coordinates ``ζ = (p, x_K, ε)``.
+def restricted_coordinates(design, augmented: AugmentedPlant, T: np.ndarray) -> CongruentBrl:
+    """The congruence for loops with K_q restricted to ``ε = 0``, in the synthesis's coordinates.
 
-    ``(p, x_e) = Mζ`` with ``x_e = T⁻¹((x_K; E_F p) − (0; ε))``; the coordinate change is folded
-    into the similarity ``S_in = diag(S_in, I)M⁻¹``, ``S_out = M·diag(S_out, I)`` and the Lyapunov
-    matrix is the design's (its fresh matrix if it has one) extended by ``c·I`` on ε.
+    ``(p, x_e) = Mζ`` with ``ζ = (p, x_K, ε)`` and ``x_e = T⁻¹((x_K; E_F p) − (0; ε))``. The subspace
+    ``ε = 0`` is invariant (``ε⁺ = A_F ε``), so the loop on it is ``[I 0]M⁻¹ A M[I; 0]``: the
+    rectangular similarity ``S_in = S_in^syn [I 0] M⁻¹``, ``S_out = M [I; 0] S_out^syn`` gives it in
+    the synthesis's coordinates ``(p, x_K)``, where the design's Lyapunov matrix (its fresh one if
+    it has one) applies unchanged.
     """
     nK = design.synthesis_controller.nx
     base = CongruentBrl.from_lyapunov(design.lyapunov, nK)
@@ -135,23 +133,18 @@ def extended_coordinates(design, augmented: AugmentedPlant, T: np.ndarray) -> Co
         base = base.with_lyapunov(design.lyapunov.exact)
     n_p = augmented.order
     nF = augmented.input_filter.A.shape[0]
-    ne = T.shape[0]                                      # = nK + nF
     T_inv = np.linalg.inv(T)
     select_filter = np.zeros((nF, n_p))
     select_filter[:, n_p - nF:] = np.eye(nF)            # the filter is the last block of P'
-    top = np.vstack([np.zeros((nK, n_p)), select_filter])
     M = np.block([
         [np.eye(n_p), np.zeros((n_p, nK)), np.zeros((n_p, nF))],
-        [T_inv @ top, T_inv @ np.vstack([np.eye(nK), np.zeros((nF, nK))]),
+        [T_inv @ np.vstack([np.zeros((nK, n_p)), select_filter]),
+         T_inv @ np.vstack([np.eye(nK), np.zeros((nF, nK))]),
          T_inv @ np.vstack([np.zeros((nK, nF)), -np.eye(nF)])],
     ])
-    assert M.shape == (n_p + ne, n_p + ne)
-    M_inv = np.linalg.inv(M)
-    weight = EPSILON_WEIGHT * float(np.max(np.linalg.eigvalsh(base.calP)))
-    eye = np.eye(nF)
-    calP = block_diag(base.calP, weight * eye)
-    return CongruentBrl(base.h_scale, block_diag(base.Pi1, eye), block_diag(base.left, weight * eye),
-                        calP, block_diag(base.S_in, eye) @ M_inv, M @ block_diag(base.S_out, eye))
+    rest = n_p + nK
+    return CongruentBrl(base.h_scale, base.Pi1, base.left, base.calP,
+                        base.S_in @ np.linalg.inv(M)[:rest, :], M[:, :rest] @ base.S_out)
 
 
 def quantised_certificate(design, quantised_vertices: Sequence[VertexMatrices],
@@ -182,7 +175,7 @@ def quantised_certificate(design, quantised_vertices: Sequence[VertexMatrices],
                          f"{len(design.controller.vertices)}")
     controllers = tuple(commanded_controller(q, filter_A, filter_B_inverse) for q in quantised_vertices)
     T = _balanced_transform(design, augmented)
-    coordinates = extended_coordinates(design, augmented, T)
+    coordinates = restricted_coordinates(design, augmented, T)
     gamma_taylor = design.gamma.taylor_vertices or design.gamma.certified
     exact = certify_exact(augmented, controllers, replace(design.lyapunov, exact=None), gamma_taylor,
                           design.solver.name or design.spec.synthesis.solver, coordinates=coordinates)

@@ -39,7 +39,7 @@ EXAMPLES = {
     "t_pendulum": (ROOT / "examples" / "t_pendulum" / "design.toml", np.array([0.1, 0.1, 0.2])),
     "dc_motor": (ROOT / "examples" / "dc_motor" / "design.toml", np.array([np.pi, np.pi, 240.0])),
 }
-FRACTION_BITS = (24, 20, 18, 16, 12)
+FRACTION_BITS = (24, 22, 20, 18, 16, 12)
 SIMULATED_STEPS = 20000
 
 

@@ -221,8 +221,8 @@ def test_pendulum_bounds_hold_and_their_looseness_is_reported(pendulum_bounds):
 def test_unperturbed_quantisation_keeps_the_design_gamma(pendulum_design):
     result = quantised_certificate(pendulum_design, pendulum_design.controller.vertices)
     assert result.passed
-    # the extended proof (one more block, its own Jacobi scaling) reproduces γ_certified to its rtol 1e-4
-    assert result.gamma == pytest.approx(pendulum_design.gamma.certified, rel=1e-4)
+    # the restricted loop is the design's loop up to rounding of the similarity: measured 8e-7
+    assert result.gamma == pytest.approx(pendulum_design.gamma.certified, rel=1e-5)
     # its frozen-period check is the design's lower bound, on 9 periods instead of 200
     lower = pendulum_design.gamma.lti_lower_bound
     assert lower * 0.99 <= result.frozen_gamma <= lower * (1 + 1e-6) and result.frozen_gamma < result.gamma

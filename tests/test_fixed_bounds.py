@@ -285,3 +285,37 @@ def test_combinations_in_exhaustive_peak_match_a_direct_enumeration():
             rows = rows @ SMALL[i].A
         direct = np.maximum(direct, total)
     np.testing.assert_allclose(exhaustive_peak(SMALL, SMALL_Y_MAX, horizon), direct, rtol=1e-12)
+
+
+def test_a_static_gain_has_exactly_the_worst_vertex_output_bound():
+    vertices = [VertexMatrices(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), np.array([[0.5, -2.0]])),
+                VertexMatrices(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), np.array([[1.5, 0.25]]))]
+    bounds = signal_bounds(vertices, SMALL_Y_MAX)
+    assert bounds.state.shape == (0,)
+    # |D y| over the box, worst vertex: max(0.5 + 4, 1.5 + 0.5) = 4.5, rounded outwards by 1e-9
+    assert bounds.output[0] == pytest.approx(4.5, rel=2e-9) and bounds.output[0] >= 4.5
+
+
+@pytest.mark.parametrize("y_max", [np.array([1.0]), np.array([1.0, -1.0]), np.array([1.0, np.nan])])
+def test_a_bad_input_range_is_refused(y_max):
+    with pytest.raises(ValueError, match="y_max"):
+        signal_bounds(SMALL, y_max)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_random_small_systems_never_exceed_their_bounds(seed):
+    """Random 2-vertex, 2-state systems (contractive in the 2-norm, so a common ellipsoid exists)."""
+    rng = np.random.default_rng(100 + seed)
+    vertices = []
+    for _ in range(2):
+        A = rng.standard_normal((2, 2))
+        A *= rng.uniform(0.5, 0.95) / np.linalg.norm(A, 2)
+        vertices.append(VertexMatrices(A, rng.standard_normal((2, 2)), rng.standard_normal((1, 2)),
+                                       rng.standard_normal((1, 2))))
+    y_max = rng.uniform(0.1, 3.0, 2)
+    bounds = signal_bounds(vertices, y_max)
+    assert np.all(bounds.state >= exhaustive_peak(vertices, y_max, horizon=12))
+    assert np.all(bounds.state >= bounds.achieved_state) and np.all(bounds.output >= bounds.achieved_output)
+    for x, u, inc in random_switching(vertices, y_max, 2000, rng):
+        assert np.all(np.abs(x) <= bounds.state) and np.all(np.abs(u) <= bounds.output)
+        assert np.all(np.abs(inc) <= bounds.increment)

@@ -13,7 +13,7 @@ from conftest import cached_design, pendulum_spec_text
 
 from lpvgen.controller import VertexMatrices
 from lpvgen.errors import NotCertifiedError
-from lpvgen.fixedpoint.bounds import error_bound, signal_bounds
+from lpvgen.fixedpoint.bounds import error_bound, fixed_point_bounds, signal_bounds
 from lpvgen.fixedpoint.bounds_certificate import quantised_certificate
 from lpvgen.fixedpoint.bounds_ellipsoid import check_ellipsoid
 from lpvgen.fixedpoint.bounds_lower import achieved_peaks, worst_input
@@ -159,6 +159,7 @@ def test_error_bound_covers_a_simulated_fixed_point_controller(small_bounds):
     quantised = quantise(SMALL, bits)
     bound = error_bound(SMALL, quantised, SMALL_Y_MAX, np.full(2, grid / 2), np.full(1, grid / 2),
                         alpha_error, signals=small_bounds)
+    ranges = fixed_point_bounds(quantised, SMALL_Y_MAX, small_bounds, bound)
     rng = np.random.default_rng(3)
     worst = 0.0
     for _ in range(20):
@@ -176,8 +177,11 @@ def test_error_bound_covers_a_simulated_fixed_point_controller(small_bounds):
                                    for a, q in zip(alpha_fixed, quantised, strict=True)) / grid) * grid
             worst = max(worst, float(np.max(np.abs(u_fixed - u))))
             x = sum(a * (v.A @ x + v.B @ y) for a, v in zip(alpha, SMALL, strict=True))
-            x_fixed = np.round(sum(a * (q.A @ x_fixed + q.B @ y)
-                                   for a, q in zip(alpha_fixed, quantised, strict=True)) / grid) * grid
+            increment = sum(a * ((q.A - np.eye(2)) @ x_fixed + q.B @ y)
+                            for a, q in zip(alpha_fixed, quantised, strict=True))
+            assert np.all(np.abs(increment) <= ranges.increment) and np.all(np.abs(u_fixed) <= ranges.output)
+            x_fixed = np.round((x_fixed + increment) / grid) * grid
+            assert np.all(np.abs(x_fixed) <= ranges.state)
     assert worst <= bound.output[0]
     # the bound is above what its own model (d free in its box) reaches with constant vertices
     assert bound.output[0] >= bound.model_peak_output[0] > 0

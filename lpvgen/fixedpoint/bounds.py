@@ -39,7 +39,7 @@ from .bounds_lower import achieved_peaks
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ErrorBound", "SignalBounds", "error_bound", "signal_bounds"]
+__all__ = ["ErrorBound", "SignalBounds", "error_bound", "fixed_point_bounds", "signal_bounds"]
 
 #: Longest periodic switching pattern of the achieved peaks that set the state scaling.
 SCALING_PATTERN = 1
@@ -380,3 +380,43 @@ def contraction_rate(ellipsoid: Ellipsoid, A_list: Sequence[np.ndarray], steps: 
         mid = float(np.sqrt(lo * hi))
         lo, hi = (mid, hi) if holds(mid) else (lo, mid)
     return float(lo)
+
+
+def fixed_point_bounds(quantised_vertices: Sequence[VertexMatrices], y_max: np.ndarray, signals: SignalBounds,
+                       error: ErrorBound, input_rounding: np.ndarray | None = None) -> SignalBounds:
+    """Bounds of the fixed-point controller's own signals: what its formats must hold.
+
+    ``x_fixed = x + e`` and ``u_fixed = u + Δu`` give ``signals.state + error.state`` and
+    ``signals.output + error.output``. The increment the fixed-point update adds is
+    ``(Ã(α̃) − I)(x + e) + B̃(α̃)(y + η)``: its part in ``(x, y)`` is bounded on the exact controller's
+    ellipsoid at the worst quantised vertex, the rest by ``max_i |Ã_i − I|·|e|_max + |B̃_i|·η_max``.
+
+    Parameters
+    ----------
+    quantised_vertices : sequence of VertexMatrices
+        The fixed-point controller's tables as float64 values.
+    y_max : ndarray
+        ``|y_j| <= y_max[j]``.
+    signals : SignalBounds
+        :func:`signal_bounds` of the exact vertices with ``y_max``.
+    error : ErrorBound
+        :func:`error_bound` of the quantised vertices against them.
+    input_rounding : ndarray, optional
+        ``|η_j|`` bound of the input conversion (default 0).
+
+    Returns
+    -------
+    SignalBounds
+        ``state``, ``output``, ``increment`` of the fixed-point controller (the achieved peaks are
+        the exact controller's).
+    """
+    y_max = np.asarray(y_max, dtype=float)
+    n = quantised_vertices[0].A.shape[0]
+    eta = np.zeros_like(y_max) if input_rounding is None else np.asarray(input_rounding, dtype=float)
+    increment = _vertex_support(signals.ellipsoid, [q.A - np.eye(n) for q in quantised_vertices],
+                                [q.B for q in quantised_vertices], y_max)
+    extra = np.max([np.abs(q.A - np.eye(n)) @ error.state + np.abs(q.B) @ eta for q in quantised_vertices],
+                   axis=0) * (1.0 + OUTWARD)
+    return SignalBounds(signals.state + error.state, signals.output + error.output, increment + extra,
+                        f"exact controller's bounds plus the error bound ({signals.method}; {error.method})",
+                        signals.achieved_state, signals.achieved_output, signals.achieved_increment)

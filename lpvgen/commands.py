@@ -139,9 +139,10 @@ def _emit_args(parser: argparse.ArgumentParser) -> None:
                         help="write into a folder that holds other files and no lpvgen-manifest.json "
                              "(they are left alone; lpvgen never replaces a file it did not write)")
     parser.add_argument("--check", action="store_true",
-                        help="after writing, compile the folder with the strict warning flags (-Werror) and "
-                             "replay a closed loop of the C against the Python reference (needs cffi and "
-                             "gcc/clang); exit 3 if it fails, the folder stays written")
+                        help="after writing, with every compiler found ($CC, gcc, clang): compile the "
+                             "folder with the strict warning flags (-Werror) and replay a closed loop of the "
+                             "C against the Python reference (needs cffi); exit 3 if it fails, the folder "
+                             "stays written")
 
 
 @command("emit", "emit the controller as C99 sources (tables, α(h), runtime, CMake, example)", _emit_args)
@@ -157,16 +158,17 @@ def run_emit(args: argparse.Namespace) -> int:
     if args.check:
         from .codegen.check import require_tools
 
-        compiler = require_tools()  # before writing: a missing tool is bad input (exit 2), nothing written
+        compilers = require_tools()  # before writing: a missing tool is bad input (exit 2), nothing written
     emit(loaded, outdir, target=args.target, precision=args.precision, prefix=prefix, force=args.force)
     print(f"{loaded.name}: wrote {args.target.upper()} ({args.precision}) to {outdir}")
     if args.check:
         from .codegen.check import check_folder
 
         try:
-            result = check_folder(loaded, outdir, compiler=compiler)
+            results = check_folder(loaded, outdir, compilers=compilers)
         except NotCertifiedError as error:
             raise NotCertifiedError(f"{outdir}: written but failed the check: {error}") from None
-        print(result.summary())
+        for result in results:
+            print(result.summary())
     return 0
 

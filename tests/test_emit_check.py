@@ -1,8 +1,11 @@
 """``lpvgen emit --check`` (issue 16): strict compile of the emitted folder and closed-loop replay against Python."""
 
+import os
 import re
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -17,16 +20,57 @@ def _emit(design, tmp_path, precision="double"):
     return out
 
 
+def _distinct_compilers() -> set[str]:
+    """The resolved paths of gcc and clang on PATH (what the check must use with $CC unset)."""
+    return {os.path.realpath(path) for path in map(shutil.which, ("gcc", "clang")) if path is not None}
+
+
 @pytest.mark.parametrize("precision", ["double", "single"])
-def test_check_passes_on_the_pendulum(pendulum_design, tmp_path, precision):
+def test_check_passes_on_the_pendulum_with_every_compiler(pendulum_design, tmp_path, monkeypatch, precision):
+    monkeypatch.delenv("CC", raising=False)
     out = _emit(pendulum_design, tmp_path, precision)
     before = {path.name: path.read_bytes() for path in out.iterdir()}
-    result = check.check_folder(pendulum_design, out)
-    assert result.precision == precision and result.steps == check.REPLAY_STEPS
-    assert result.max_error <= check.U_TOLERANCE[precision]
-    if precision == "single":  # float rounding shows, so the replay compares something real
-        assert result.max_error > 1e-9
+    results = check.check_folder(pendulum_design, out)
+    assert {os.path.realpath(r.compiler) for r in results} == _distinct_compilers()
+    for result in results:
+        assert result.precision == precision and result.steps == check.REPLAY_STEPS
+        assert result.max_error <= check.U_TOLERANCE[precision]
+        if precision == "single":  # float rounding shows, so the replay compares something real
+            assert result.max_error > 1e-9
     assert {path.name: path.read_bytes() for path in out.iterdir()} == before  # nothing added or changed
+
+
+def test_each_compiler_compiles_and_builds_the_replayed_controller(pendulum_design, tmp_path, monkeypatch):
+    """A wrapper compiler logs its calls: the strict compile and the replay's cffi build (compile and
+    link) both go through the compiler named, not the platform's default."""
+    gcc = shutil.which("gcc") or shutil.which("cc")
+    log = tmp_path / "calls.log"
+    wrapper = tmp_path / "bin" / "logging-cc"
+    wrapper.parent.mkdir()
+    wrapper.write_text(f'#!/bin/sh\necho "$@" >> "{log}"\nexec "{gcc}" "$@"\n')
+    wrapper.chmod(0o755)
+    monkeypatch.setenv("CC", str(wrapper))
+    assert check.find_compilers()[0] == str(wrapper)
+    assert {os.path.realpath(c) for c in check.find_compilers()[1:]} == _distinct_compilers()
+    out = _emit(pendulum_design, tmp_path)
+    check.compile_strict(out, str(wrapper))
+    strict = log.read_text().splitlines()
+    assert len(strict) == len(list(out.glob("*.c"))) >= 3  # {prefix}.c, lpv_runtime.c, main.c
+    assert all("-Werror" in line and " -c " in line for line in strict)
+    error, precision = check.replay(pendulum_design, out, steps=50, compiler=str(wrapper))
+    assert precision == "double" and error <= check.U_TOLERANCE["double"]
+    built = log.read_text().splitlines()[len(strict):]
+    compiled = [line for line in built if " -c " in line and "-shared" not in line]
+    assert len(compiled) == 3  # the cffi module, the controller, the runtime
+    assert any(line.startswith("-shared") for line in built)  # and the link
+
+
+def test_cc_naming_the_same_compiler_as_gcc_or_clang_is_listed_once(monkeypatch):
+    monkeypatch.setenv("CC", "cc")
+    compilers = check.find_compilers()
+    assert compilers[0] == shutil.which("cc")
+    assert {os.path.realpath(c) for c in compilers} == _distinct_compilers() | {os.path.realpath(compilers[0])}
+    assert len(compilers) == len({os.path.realpath(c) for c in compilers})
 
 
 def test_period_sequence_covers_the_range_switches_and_leaves_it(pendulum_design):
@@ -48,7 +92,7 @@ def test_a_corrupted_table_literal_fails_the_replay(pendulum_design, tmp_path):
     match = re.search(r"vertex_tables\[[^]]*\] = \{\s*/\*[^*]*\*/\s*/\* u\[0\] \*/ ([-0-9.e]+),", text)
     value = float(match.group(1))
     source.write_text(text[:match.start(1)] + repr(value * (1.0 + 1e-9)) + text[match.end(1):])
-    check.compile_strict(out)  # still valid C
+    check.compile_strict(out, check.find_compilers()[0])  # still valid C
     with pytest.raises(NotCertifiedError, match="departs from the Python reference"):
         check.replay(pendulum_design, out)
 
@@ -58,39 +102,50 @@ def test_an_injected_warning_fails_the_strict_compile(pendulum_design, tmp_path)
     source = out / "lpv_runtime.c"
     source.write_text(source.read_text() + "\nstatic int lpv_unused_helper(void) { int unused = 0; return 1; }\n")
     with pytest.raises(NotCertifiedError, match=r"lpv_runtime\.c: does not compile warning-free .*unused"):
-        check.compile_strict(out)
+        check.compile_strict(out, check.find_compilers()[0])
 
 
-def test_a_missing_compiler_is_one_tool_error(monkeypatch):
+def test_cc_that_is_not_installed_is_one_named_error(monkeypatch):
     monkeypatch.setenv("CC", "no-such-cc-lpvgen")
-    with pytest.raises(SpecError, match="--check needs a C compiler"):
+    with pytest.raises(SpecError, match=r"^--check: CC = 'no-such-cc-lpvgen' is not a program on PATH; "):
         check.require_tools()
 
 
-def _cli(*args, env_cc=None, cwd):
-    import os
+def test_no_compiler_at_all_is_one_tool_error(monkeypatch, tmp_path):
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("PATH", str(tmp_path))  # an empty folder: no gcc, clang or cc
+    with pytest.raises(SpecError, match=r"^--check needs a C compiler \(gcc/clang\) and cffi"):
+        check.require_tools()
 
-    env = dict(os.environ)
-    if env_cc is not None:
-        env["CC"] = env_cc
+
+def _cli(*args, env=None, cwd):
     return subprocess.run([sys.executable, "-m", "lpvgen", *args], capture_output=True, text=True,
-                          cwd=cwd, env=env, timeout=300)
+                          cwd=cwd, env={**os.environ, **(env or {})}, timeout=300)
 
 
-def test_cli_check_prints_its_line_and_refuses_without_a_compiler(pendulum_design, tmp_path):
+def test_cli_check_prints_a_line_per_compiler_and_refuses_without_a_compiler(pendulum_design, tmp_path):
     design_file = tmp_path / "design.json"
     design_file.write_text(pendulum_design.dumps())
-    done = _cli("emit", str(design_file), "-o", str(tmp_path / "c"), "--check", cwd=tmp_path)
+    environment = {key: value for key, value in os.environ.items() if key != "CC"}
+    done = subprocess.run([sys.executable, "-m", "lpvgen", "emit", str(design_file), "-o", str(tmp_path / "c"),
+                           "--check"], capture_output=True, text=True, cwd=tmp_path, env=environment, timeout=300)
     assert done.returncode == 0, done.stderr
-    line = done.stdout.strip().splitlines()[-1]
-    assert line.startswith("check: compiled warning-free (") and "-Werror" in line, line
-    measured = float(re.search(r"= ([0-9.e+-]+) \(tolerance 1e-12\)", line).group(1))
-    assert measured <= 1e-12
+    lines = [line for line in done.stdout.splitlines() if line.startswith("check: ")]
+    assert len(lines) == len(_distinct_compilers())
+    for line in lines:
+        assert "compiled warning-free (" in line and "-Werror" in line, line
+        measured = float(re.search(r"= ([0-9.e+-]+) \(tolerance 1e-12\)", line).group(1))
+        assert measured <= 1e-12
     missing = _cli("emit", str(design_file), "-o", str(tmp_path / "none"), "--check",
-                   env_cc="no-such-cc-lpvgen", cwd=tmp_path)
+                   env={"CC": "no-such-cc-lpvgen"}, cwd=tmp_path)
     assert missing.returncode == 2
-    assert missing.stderr.strip() == ("lpvgen emit: error: --check needs a C compiler (gcc/clang) and cffi; "
-                                      "install them or drop --check")
+    assert missing.stderr.strip() == ("lpvgen emit: error: --check: CC = 'no-such-cc-lpvgen' is not a program on "
+                                      "PATH; set CC to an installed C compiler, or unset it to use gcc and clang")
+    none = _cli("emit", str(design_file), "-o", str(tmp_path / "none"), "--check",
+                env={"CC": "", "PATH": str(tmp_path / "empty")}, cwd=tmp_path)
+    assert none.returncode == 2
+    assert none.stderr.strip() == ("lpvgen emit: error: --check needs a C compiler (gcc/clang) and cffi; "
+                                   "install them or drop --check")
     assert not (tmp_path / "none").exists()
 
 
@@ -109,12 +164,12 @@ def test_cli_check_failure_is_exit_3_and_the_folder_stays_written(pendulum_desig
     assert code == 3 and len(errors) == 1 and "Traceback" not in captured.err, captured.err
     assert errors[0].startswith(f"lpvgen emit: error: {out}: written but failed the check: ")
     assert "departs from the Python reference" in errors[0] and "> 0 (double)" in errors[0]
+    assert ": built with " in errors[0]  # the compiler is named
     assert (out / f"{pendulum_design.name}.c").is_file() and (out / "lpvgen-manifest.json").is_file()
 
 
 def test_check_failures_are_in_the_error_table():
-    from pathlib import Path
-
     doc = (Path(__file__).resolve().parent.parent / "docs" / "errors.md").read_text()
-    for name in ("emit_check_no_compiler", "emit_check_warning", "emit_check_replay_mismatch"):
+    for name in ("emit_check_no_compiler", "emit_check_cc_missing", "emit_check_warning",
+                 "emit_check_replay_mismatch"):
         assert f"`{name}`" in doc, name

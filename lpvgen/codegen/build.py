@@ -15,9 +15,11 @@ content. ``cffi`` and a C compiler are needed only here: cffi is imported when a
 and a missing cffi or a failing compiler is one :class:`~lpvgen.errors.LpvgenError` line.
 """
 
+import contextlib
 import hashlib
 import importlib.util
 import logging
+import os
 import re
 import shutil
 import tempfile
@@ -104,8 +106,8 @@ def _import_cffi():
 
 
 def build(folder: str | Path, prefix: str | None = None, precision: str | None = None, *,
-          build_dir: str | Path | None = None,
-          extra_compile_args: Sequence[str] = DEFAULT_COMPILE_ARGS) -> ModuleType:
+          build_dir: str | Path | None = None, extra_compile_args: Sequence[str] = DEFAULT_COMPILE_ARGS,
+          compiler: str | None = None) -> ModuleType:
     """Compile an emitted folder into a cffi extension module and import it.
 
     Parameters
@@ -121,6 +123,8 @@ def build(folder: str | Path, prefix: str | None = None, precision: str | None =
         Where to build; a new temporary folder (removed after the import) by default.
     extra_compile_args : sequence of str
         Compiler flags.
+    compiler : str, optional
+        The C compiler that compiles and links the extension; default the platform's (``$CC``).
 
     Returns
     -------
@@ -150,7 +154,7 @@ def build(folder: str | Path, prefix: str | None = None, precision: str | None =
     digest = hashlib.sha256()
     for name in names:
         digest.update((folder / name).read_bytes())
-    digest.update(repr(tuple(extra_compile_args)).encode())
+    digest.update(repr((tuple(extra_compile_args), compiler)).encode())
     module_name = f"_lpvc_{prefix}_{digest.hexdigest()[:16]}"
     if module_name in _MODULES:
         return _MODULES[module_name]
@@ -176,7 +180,8 @@ def build(folder: str | Path, prefix: str | None = None, precision: str | None =
         )
         log.info("compiling %s (%s) with cffi", folder, real)
         try:
-            library = ffi.compile(tmpdir=str(work), verbose=False)
+            with _compiler_environment(compiler):
+                library = ffi.compile(tmpdir=str(work), verbose=False)
         except (cffi.VerificationError, OSError) as error:
             first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
             raise LpvgenError(f"{folder}: the C compiler failed ({first}); check that gcc or cc is "
@@ -189,6 +194,21 @@ def build(folder: str | Path, prefix: str | None = None, precision: str | None =
             shutil.rmtree(root, ignore_errors=True)
     _MODULES[module_name] = module
     return module
+
+
+@contextlib.contextmanager
+def _compiler_environment(compiler: str | None):
+    """``$CC`` set to ``compiler`` for one cffi build (distutils links with it too), then restored."""
+    saved = os.environ.get("CC")
+    if compiler is not None:
+        os.environ["CC"] = compiler
+    try:
+        yield
+    finally:
+        if saved is None:
+            os.environ.pop("CC", None)
+        else:
+            os.environ["CC"] = saved
 
 
 class CController:
@@ -310,7 +330,8 @@ class CController:
 
 
 def build_controller(folder: str | Path, prefix: str | None = None, *, build_dir: str | Path | None = None,
-                     extra_compile_args: Sequence[str] = DEFAULT_COMPILE_ARGS) -> CController:
+                     extra_compile_args: Sequence[str] = DEFAULT_COMPILE_ARGS,
+                     compiler: str | None = None) -> CController:
     """Compile an emitted folder (once per content) and return a fresh :class:`CController`.
 
     Parameters
@@ -323,6 +344,8 @@ def build_controller(folder: str | Path, prefix: str | None = None, *, build_dir
         Where to build; a temporary folder by default.
     extra_compile_args : sequence of str
         Compiler flags.
+    compiler : str, optional
+        The C compiler (:func:`build`).
 
     Returns
     -------
@@ -331,5 +354,6 @@ def build_controller(folder: str | Path, prefix: str | None = None, *, build_dir
 
     """
     prefix = emitted_prefix(folder) if prefix is None else prefix
-    module = build(folder, prefix, build_dir=build_dir, extra_compile_args=extra_compile_args)
+    module = build(folder, prefix, build_dir=build_dir, extra_compile_args=extra_compile_args,
+                   compiler=compiler)
     return CController(module, prefix)

@@ -1,17 +1,22 @@
 """``lpvgen emit --check``: strict-flag compile of an emitted folder and a closed-loop replay against Python.
 
-Two checks of a folder written by :func:`lpvgen.codegen.emit_c`, after the (atomic) emit:
+Two checks of a folder written by :func:`lpvgen.codegen.emit_c`, after the (atomic) emit, with **every**
+C compiler found (:func:`find_compilers`: ``$CC`` if set, gcc and clang; each reported on its own line):
 
-1. every ``*.c`` of the folder is compiled on its own with :data:`STRICT_FLAGS` (``-Werror``) by ``$CC``
-   (default gcc, else clang, else cc), into a temporary folder: the emitted folder and its manifest
-   are never touched. A warning fails the check with the compiler's first diagnostic line;
-2. the folder is built with :func:`lpvgen.codegen.build.build_controller` and run for
-   :data:`REPLAY_STEPS` steps in closed loop with the design's linear plant (exact ZOH) and a square
+1. every ``*.c`` of the folder is compiled on its own with :data:`STRICT_FLAGS` (``-Werror``) into a
+   temporary folder: the emitted folder and its manifest are never touched. A warning fails the check
+   with the compiler's first diagnostic line;
+2. the folder is built by the same compiler with :func:`lpvgen.codegen.build.build_controller` and run
+   for :data:`REPLAY_STEPS` steps in closed loop with the design's linear plant (exact ZOH) and a square
    reference, under a period sequence that holds h_min and h_max, switches between them, sweeps and
    draws random periods in the range and leaves it on both sides (flagged). The Python reference
    controller is driven with the same ``(h_k, v_k)`` sequence; u is compared at every step with the
    tolerance of the equivalence tests (``max |u_C − u_Py| / (1 + |u_Py|)``: 1e-12 double, 1e-4 single),
    and the flags must be equal.
+
+The replay compares two implementations of the controller on one input sequence; the plant only
+makes that sequence a closed-loop one. A nonlinear plant (the pendulum's model) would change the
+inputs, not what is compared, so the linear plant is used for every design.
 """
 
 import copy
@@ -43,12 +48,14 @@ _MISSING_TOOLS = "--check needs a C compiler (gcc/clang) and cffi; install them 
 
 @dataclass(frozen=True)
 class CheckResult:
-    """What :func:`check_folder` measured.
+    """What :func:`check_folder` measured with one compiler.
 
     Attributes
     ----------
     compiler : str
-        The compiler that compiled the folder warning-free.
+        The compiler that compiled the folder warning-free and built the replayed controller.
+    version : str
+        The first line of its ``--version``.
     flags : tuple of str
         Its flags.
     steps : int
@@ -62,6 +69,7 @@ class CheckResult:
     """
 
     compiler: str
+    version: str
     flags: tuple[str, ...]
     steps: int
     max_error: float
@@ -69,30 +77,44 @@ class CheckResult:
     precision: str
 
     def summary(self) -> str:
-        """The one line ``lpvgen emit --check`` prints on success."""
-        return (f"check: compiled warning-free ({Path(self.compiler).name} {' '.join(self.flags)}); "
-                f"closed loop {self.steps} steps ({self.precision}), max |u_C - u_Python| / (1 + |u_Python|) "
+        """The line ``lpvgen emit --check`` prints for this compiler on success."""
+        name = Path(self.compiler).name
+        return (f"check: {self.version}: compiled warning-free ({name} {' '.join(self.flags)}); closed loop "
+                f"{self.steps} steps ({self.precision}), max |u_C - u_Python| / (1 + |u_Python|) "
                 f"= {self.max_error:.3g} (tolerance {self.tolerance:g})")
 
 
-def find_compiler() -> str:
-    """The C compiler of the check: ``$CC``, else gcc, clang or cc on PATH.
+def find_compilers() -> tuple[str, ...]:
+    """The C compilers of the check: ``$CC`` if set, then gcc and clang on PATH (cc if neither).
+
+    Each compiler is listed once, by its resolved path (``cc`` is often gcc).
 
     Raises
     ------
     SpecError
-        No compiler found.
+        ``$CC`` names no program on PATH, or no compiler is found.
     """
-    names = [os.environ["CC"]] if os.environ.get("CC") else ["gcc", "clang", "cc"]
-    for name in names:
+    found: dict[str, str] = {}
+    requested = os.environ.get("CC", "").strip()
+    if requested:
+        path = shutil.which(requested)
+        if path is None:
+            raise SpecError(f"--check: CC = {requested!r} is not a program on PATH; set CC to an installed C "
+                            "compiler, or unset it to use gcc and clang")
+        found[os.path.realpath(path)] = path
+    for name in ("gcc", "clang"):
         path = shutil.which(name)
         if path is not None:
-            return path
-    raise SpecError(_MISSING_TOOLS)
+            found.setdefault(os.path.realpath(path), path)
+    if not found and shutil.which("cc") is not None:
+        found["cc"] = str(shutil.which("cc"))
+    if not found:
+        raise SpecError(_MISSING_TOOLS)
+    return tuple(found.values())
 
 
-def require_tools() -> str:
-    """The compiler of the check (:func:`find_compiler`), after making sure cffi can be imported.
+def require_tools() -> tuple[str, ...]:
+    """The compilers of the check (:func:`find_compilers`), after making sure cffi can be imported.
 
     Raises
     ------
@@ -103,23 +125,29 @@ def require_tools() -> str:
         import cffi  # noqa: F401
     except ImportError:
         raise SpecError(_MISSING_TOOLS) from None
-    return find_compiler()
+    return find_compilers()
 
 
-def compile_strict(folder: str | Path, compiler: str | None = None) -> str:
+def compiler_version(compiler: str) -> str:
+    """The first line of ``compiler --version`` (the compiler's name if it gives none)."""
+    try:
+        done = subprocess.run([compiler, "--version"], capture_output=True, text=True, check=False,
+                              timeout=30)
+    except (OSError, subprocess.TimeoutExpired):
+        return Path(compiler).name
+    lines = [line.strip() for line in done.stdout.splitlines() if line.strip()]
+    return lines[0] if done.returncode == 0 and lines else Path(compiler).name
+
+
+def compile_strict(folder: str | Path, compiler: str) -> None:
     """Compile each ``*.c`` of ``folder`` with :data:`STRICT_FLAGS` into a temporary folder.
 
     Parameters
     ----------
     folder : str or Path
         An emitted folder (never written to).
-    compiler : str, optional
-        Default :func:`find_compiler`.
-
-    Returns
-    -------
-    str
-        The compiler used.
+    compiler : str
+        The compiler (one of :func:`find_compilers`).
 
     Raises
     ------
@@ -127,7 +155,6 @@ def compile_strict(folder: str | Path, compiler: str | None = None) -> str:
         A file does not compile warning-free; the message holds the compiler's first diagnostic line.
     """
     folder = Path(folder)
-    compiler = find_compiler() if compiler is None else compiler
     prefix = emitted_prefix(folder)
     header = (folder / f"{prefix}.h").read_text(encoding="utf-8")
     defines = ["-DLPV_USE_FLOAT=1"] if header_precision(header, prefix) == "float" else []
@@ -147,7 +174,6 @@ def compile_strict(folder: str | Path, compiler: str | None = None) -> str:
                 first = diagnostics[0] if diagnostics else f"exit status {done.returncode}"
                 raise NotCertifiedError(f"{source.name}: does not compile warning-free with "
                                         f"{Path(compiler).name} {' '.join(STRICT_FLAGS)}: {first}")
-    return compiler
 
 
 class _PeriodSequence:
@@ -171,7 +197,8 @@ class _PeriodSequence:
         return float(self.values[k])
 
 
-def replay(design, folder: str | Path, steps: int = REPLAY_STEPS) -> tuple[float, str]:
+def replay(design, folder: str | Path, steps: int = REPLAY_STEPS,
+           compiler: str | None = None) -> tuple[float, str]:
     """Run the C of ``folder`` in closed loop and the Python reference on the same ``(h_k, v_k)``.
 
     Parameters
@@ -182,6 +209,8 @@ def replay(design, folder: str | Path, steps: int = REPLAY_STEPS) -> tuple[float
         The emitted folder.
     steps : int
         Replay length.
+    compiler : str, optional
+        The compiler that builds the C (default the platform's).
 
     Returns
     -------
@@ -196,7 +225,7 @@ def replay(design, folder: str | Path, steps: int = REPLAY_STEPS) -> tuple[float
     from ..analysis import linear_plant, run_loop, square_reference
     from ..analysis.settings import ScenarioSettings
 
-    c_controller = build_controller(folder)
+    c_controller = build_controller(folder, compiler=compiler)
     poly = design.polytope
     schedule = _PeriodSequence(poly.h_min, poly.h_max, steps)
     duration = float(np.sum(schedule.values[:steps])) - 0.5 * float(schedule.values[steps - 1])
@@ -240,8 +269,8 @@ def replay(design, folder: str | Path, steps: int = REPLAY_STEPS) -> tuple[float
 
 
 def check_folder(design, folder: str | Path, steps: int = REPLAY_STEPS,
-                 compiler: str | None = None) -> CheckResult:
-    """Compile ``folder`` warning-free with :data:`STRICT_FLAGS`, then :func:`replay` it against ``design``.
+                 compilers: tuple[str, ...] | None = None) -> tuple[CheckResult, ...]:
+    """With each compiler: compile ``folder`` with :data:`STRICT_FLAGS`, then :func:`replay` its build.
 
     Parameters
     ----------
@@ -251,20 +280,30 @@ def check_folder(design, folder: str | Path, steps: int = REPLAY_STEPS,
         A folder written by :func:`lpvgen.emit`.
     steps : int
         Replay length.
-    compiler : str, optional
-        Default :func:`require_tools`.
+    compilers : tuple of str, optional
+        Default :func:`require_tools` (``$CC``, gcc, clang).
 
     Returns
     -------
-    CheckResult
+    tuple of CheckResult
+        One per compiler, in the order of ``compilers``.
 
     Raises
     ------
     SpecError
         No C compiler or no cffi (exit 2).
     NotCertifiedError
-        A warning, an error, or a closed-loop mismatch (exit 3).
+        A warning, an error, or a closed-loop mismatch with any compiler (exit 3); the message
+        names the compiler.
     """
-    compiler = compile_strict(folder, require_tools() if compiler is None else compiler)
-    max_error, precision = replay(design, folder, steps)
-    return CheckResult(compiler, STRICT_FLAGS, steps, max_error, U_TOLERANCE[precision], precision)
+    compilers = require_tools() if compilers is None else compilers
+    results = []
+    for compiler in compilers:
+        compile_strict(folder, compiler)
+        try:
+            max_error, precision = replay(design, folder, steps, compiler)
+        except NotCertifiedError as error:
+            raise NotCertifiedError(f"built with {Path(compiler).name}: {error}") from None
+        results.append(CheckResult(compiler, compiler_version(compiler), STRICT_FLAGS, steps, max_error,
+                                   U_TOLERANCE[precision], precision))
+    return tuple(results)

@@ -81,43 +81,25 @@ def _toml_matrix(matrix: np.ndarray) -> str:
 
 
 def random_plant_spec_text(n: int, order: int = 2, polytope: str = "reduced", seed: int = PLANT_SEED) -> str:
-    """A tracking spec (the pendulum's weights and sampling) for :func:`random_plant` of order n.
+    """The pendulum's spec (:func:`pendulum_spec_text`: its sampling, weights and solver) for
+    :func:`random_plant` of order n: the name, the [plant] table and the tracked row replaced.
 
     The tracked signal is the first output ``C[0] x``.
     """
     A, B, C = random_plant(n, seed)
-    return f"""name = "random_n{n}"
-
-[plant]
-A = {_toml_matrix(A)}
-B = {_toml_matrix(B)}
-C = {_toml_matrix(C)}
-
-[sampling]
-h_min = 0.001
-h_max = 0.003
-taylor_order = {order}
-polytope = "{polytope}"
-
-[problem]
-kind = "tracking"
-tracked = {_toml_matrix(C[:1])}
-input_disturbance = true
-
-[problem.input_filter]
-bandwidth = 100.0
-
-[weights.error]
-M_S = 2.0
-eps_S = 0.01
-w_S_max = 1.5
-
-[weights.control]
-M_U = 5.0
-
-[synthesis]
-solver = "CLARABEL"
-"""
+    text = pendulum_spec_text(order, polytope)
+    replacements = [
+        (r"\A(?:#[^\n]*\n)+", f"# A random plant of order {n} with the pendulum's sampling and weights.\n"),
+        (r'(?m)^name = "t_pendulum".*$', f'name = "random_n{n}"'),
+        (r"(?ms)^\[plant\]\n.*?(?=^\[sampling\])",
+         f"[plant]\nA = {_toml_matrix(A)}\nB = {_toml_matrix(B)}\nC = {_toml_matrix(C)}\n\n"),
+        (r"(?m)^tracked = .*$", f"tracked = {_toml_matrix(C[:1])}"),
+    ]
+    for pattern, replacement in replacements:
+        text, count = re.subn(pattern, lambda _, r=replacement: r, text)
+        if count != 1:
+            raise RuntimeError(f"{PENDULUM_SPEC}: expected one match of {pattern!r}")
+    return text
 
 
 # ---------------------------------------------------------------------------- staged design

@@ -73,6 +73,14 @@ def servo_spec_text(sampling: str, rest: str = "") -> str:
     return f'name = "servo"\n{SERVO_PLANT}[sampling]\n{sampling}\n[problem]\nkind = "general"\n{rest}'
 
 
+def servo_weights(pole: str = "-0.03", output_extra: str = "") -> str:
+    """The servo's weights: unit gains on both w, z_0 shaped by a zero at -3 and a pole at ``pole``
+    (TOML; ``output_extra`` adds keys to that weight), z_1 unweighted."""
+    shaped = f"gain = 0.5\nzeros = [-3.0]\npoles = [{pole}]\n" + (f"{output_extra}\n" if output_extra else "")
+    return f"[[weights.input]]\ngain = 1.0\n[[weights.input]]\ngain = 1.0\n[[weights.output]]\n{shaped}" \
+           "[[weights.output]]\ngain = 1.0\n"
+
+
 _CANDIDATES: dict = {}
 
 

@@ -1,38 +1,15 @@
 import control
 import numpy as np
 import pytest
-from conftest import pendulum_closed_form
+from conftest import pendulum_closed_form, pendulum_spec_text, servo_spec_text
 
 from lpvgen.augment import build_augmented_plant, check_assumptions
 from lpvgen.errors import SpecError
 from lpvgen.spec import parse_spec
 
-PENDULUM_SPEC = """
-name = "t_pendulum"
-[plant]
-model = "t_pendulum"
-[sampling]
-h_min = 0.001
-h_max = 0.003
-taylor_order = {order}
-polytope = "{polytope}"
-[problem]
-kind = "tracking"
-tracked = [[0, 0, 1, 0]]
-input_disturbance = true
-[problem.input_filter]
-bandwidth = 100.0
-[weights.error]
-M_S = 2.0
-eps_S = 0.01
-w_S_max = 1.5
-[weights.control]
-M_U = 5.0
-"""
-
 
 def pendulum_spec(order=2, polytope="reduced"):
-    return parse_spec(PENDULUM_SPEC.format(order=order, polytope=polytope))
+    return parse_spec(pendulum_spec_text(order, polytope))
 
 
 def as_statespace(P, h):
@@ -112,23 +89,8 @@ def test_vertex_models_blend_to_taylor_plant():
         np.testing.assert_allclose(blended, aug.taylor_at_period(h).A, rtol=0, atol=1e-14)
 
 
-GENERAL_SPEC = """
-name = "servo"
-[plant]
-A = [[0.0, 1.0], [0.0, -1.0]]
-Bw = [[0.0, 0.0], [1.0, 0.0]]
-Bu = [[0.0], [1.0]]
-Cz = [[1.0, 0.0], [0.0, 0.0]]
-Dzu = [[0.0], [0.2]]
-Cy = [[1.0, 0.0]]
-Dyw = [[0.0, 0.1]]
-[sampling]
-h_min = 0.01
-h_max = 0.03
-taylor_order = 12
-polytope = "reduced"
-[problem]
-kind = "general"
+#: The tests' servo (conftest.SERVO_PLANT) with a constant input weight and a shaped output weight.
+GENERAL_SPEC = servo_spec_text('h_min = 0.01\nh_max = 0.03\ntaylor_order = 12\npolytope = "reduced"', """\
 [problem.input_filter]
 bandwidth = 50.0
 [[weights.input]]
@@ -143,7 +105,7 @@ zeros = [-3.0]
 poles = [-0.015]
 [[weights.output]]
 gain = 1.0
-"""
+""")
 
 
 def test_general_plant_equals_independent_interconnection():
@@ -167,7 +129,7 @@ def test_general_plant_equals_independent_interconnection():
     Wo = control.ss(control.sample_system(control.tf([0.5, 0.5 * 3.0 * w_s], [1, 0.015 * w_s]), h, "zoh"),
                     inputs=["z0"], outputs=["zt0"], name="Wo")
     zu = control.summing_junction(["z1c", "uz"], "zt1", dt=h, name="zu")
-    Du = control.ss([], [], [], [[0.2]], inputs=["u"], outputs=["uz"], dt=h, name="Du")
+    Du = control.ss([], [], [], [[0.3]], inputs=["u"], outputs=["uz"], dt=h, name="Du")
     theirs = control.interconnect([Pd, F, Wo, zu, Du], inplist=["w0", "w1", "u"],
                                   outlist=["zt0", "zt1", "y"], dt=h)
     for w in np.logspace(-4, np.log10(np.pi), 60):

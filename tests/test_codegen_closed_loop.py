@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 from cbuild import build_c_controller
-from conftest import cached_design, pendulum_spec_text, servo_spec_text
+from conftest import cached_design, pendulum_spec_text, servo_spec_text, servo_weights
 
 from lpvgen import analysis as sim
 from lpvgen.codegen import emit_c
@@ -157,19 +157,8 @@ def test_period_just_past_an_end_is_scheduled_there_without_a_flag(pendulum_desi
     pendulum_design.controller.reset()
 
 
-SERVO = servo_spec_text('h_min = 0.01\nh_max = 0.03\ntaylor_order = 2\npolytope = "full"', """[problem.input_filter]
-bandwidth = 30.0
-[[weights.input]]
-gain = 1.0
-[[weights.input]]
-gain = 1.0
-[[weights.output]]
-gain = 0.5
-zeros = [-3.0]
-poles = [-0.03]
-[[weights.output]]
-gain = 1.0
-""")
+SERVO = servo_spec_text('h_min = 0.01\nh_max = 0.03\ntaylor_order = 2\npolytope = "full"',
+                        "[problem.input_filter]\nbandwidth = 30.0\n" + servo_weights("-0.03"))
 
 
 @pytest.mark.parametrize("precision, tolerance", [("double", 1e-12), ("single", 1e-4)])

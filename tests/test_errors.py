@@ -7,25 +7,17 @@ import sys
 from dataclasses import dataclass
 
 import pytest
-from conftest import cached_design, pendulum_spec_text, servo_spec_text
+from conftest import cached_design, pendulum_spec_text, servo_spec_text, servo_weights
 
 from lpvgen.cli import main
 from lpvgen.design import integrity_hash
 
 BASE = pendulum_spec_text()
 
-GENERAL = servo_spec_text("h_min = 0.01\nh_max = 0.03", """[[weights.input]]
-gain = 1.0
-[[weights.input]]
-gain = 1.0
-[[weights.output]]
-gain = 0.5
-zeros = [-3.0]
-poles = [{pole}]
-{extra}
-[[weights.output]]
-gain = 1.0
-""")
+
+def _servo(pole: str, extra: str = "") -> str:
+    """The general-kind servo over [10, 30] ms with its output weight's pole at ``pole``."""
+    return servo_spec_text("h_min = 0.01\nh_max = 0.03", servo_weights(pole, extra))
 
 
 @dataclass(frozen=True)
@@ -49,7 +41,7 @@ BIG = "9" * 400
 
 
 def _general(pole: str, gain: str = "0.5") -> str:
-    return GENERAL.format(pole=pole, extra="").replace("gain = 0.5", f"gain = {gain}")
+    return _servo(pole).replace("gain = 0.5", f"gain = {gain}")
 
 
 def _plant(a: str, b: str = "[[0.0], [1.0]]", c: str = "[[1.0, 0.0]]", tracked: str = "[[1.0, 0.0]]") -> str:
@@ -140,10 +132,10 @@ CASES = [
          "2^11 vertices"),
     Case("reduced_needs_h0_min", "design", r("h_max = 0.003", "h_max = 0.003\nh0 = 0.002"), 2,
          "sampling.h0 = 0.002: the reduced polytope needs h0 = h_min"),
-    Case("pole_not_proportional", "design", GENERAL.format(pole="-0.015", extra="pole_offsets = [0.2]"), 2,
+    Case("pole_not_proportional", "design", _servo("-0.015", "pole_offsets = [0.2]"), 2,
          "weights.output[0].pole_offsets[0] = 0.2 rad/s: a pole or zero of the variable part must be proportional to f"),
-    Case("pole_complex", "design", GENERAL.format(pole='"-0.015+1j"', extra=""), 2, "weights.output[0].poles[0] = '-0.015+1j' is complex"),
-    Case("pole_at_zero", "design", GENERAL.format(pole="0.0", extra=""), 2, "weights.output[0].poles[0] = 0: a pole at 0 is an integrator"),
+    Case("pole_complex", "design", _servo('"-0.015+1j"'), 2, "weights.output[0].poles[0] = '-0.015+1j' is complex"),
+    Case("pole_at_zero", "design", _servo("0.0"), 2, "weights.output[0].poles[0] = 0: a pole at 0 is an integrator"),
     Case("eps_S_not_positive", "design", r("eps_S = 0.01", "eps_S = 0.0"), 2, "weights.error.eps_S = 0.0: must be > 0"),
     Case("tracked_row_length", "design", r("tracked = [[0, 0, 1, 0]]", "tracked = [[0, 1, 0]]"), 2,
          "problem.tracked: rows have 3 entries, but the plant has 4 states"),

@@ -108,6 +108,17 @@ class _Table:
         value = self.take(key, default)
         return to_matrix(value, self.field(key), rows, cols)
 
+    def square_matrix(self, key: str) -> np.ndarray:
+        """The square matrix ``key`` (a state matrix)."""
+        matrix = self.matrix(key)
+        if matrix.shape[0] != matrix.shape[1]:
+            raise SpecError(f"{self.field(key)}: is {matrix.shape[0]}x{matrix.shape[1]}, must be square")
+        return matrix
+
+    def matrix_or_zeros(self, key: str, rows: int, cols: int) -> np.ndarray:
+        """The rows x cols matrix ``key``, zero if it is not given (a feedthrough)."""
+        return self.matrix(key, np.zeros((rows, cols)).tolist(), rows=rows, cols=cols)
+
     def finish(self) -> None:
         if self.data:
             unknown = ", ".join(sorted(self.data))
@@ -344,13 +355,10 @@ def _plant(table: _Table) -> PlantSpec:
 
         A, B, C, D = linearise(TPendulumParameters.from_overrides(params))
         return PlantSpec(A, B, C, D, model=model, params=dict(params))
-    A = table.matrix("A")
-    n = A.shape[0]
-    if A.shape != (n, n):
-        raise SpecError(f"plant.A: is {A.shape[0]}x{A.shape[1]}, must be square")
-    B = table.matrix("B", rows=n)
-    C = table.matrix("C", cols=n)
-    D = table.matrix("D", np.zeros((C.shape[0], B.shape[1])).tolist(), rows=C.shape[0], cols=B.shape[1])
+    A = table.square_matrix("A")
+    B = table.matrix("B", rows=A.shape[0])
+    C = table.matrix("C", cols=A.shape[0])
+    D = table.matrix_or_zeros("D", C.shape[0], B.shape[1])
     if "params" in table.data:
         raise SpecError("plant.params: only used with model = 't_pendulum'")
     table.finish()
@@ -358,19 +366,13 @@ def _plant(table: _Table) -> PlantSpec:
 
 
 def _general_plant(table: _Table) -> GeneralPlantSpec:
-    A = table.matrix("A")
+    A = table.square_matrix("A")
     n = A.shape[0]
-    if A.shape != (n, n):
-        raise SpecError(f"plant.A: is {A.shape[0]}x{A.shape[1]}, must be square")
-    Bw = table.matrix("Bw", rows=n)
-    Bu = table.matrix("Bu", rows=n)
-    Cz = table.matrix("Cz", cols=n)
-    Cy = table.matrix("Cy", cols=n)
+    Bw, Bu = table.matrix("Bw", rows=n), table.matrix("Bu", rows=n)
+    Cz, Cy = table.matrix("Cz", cols=n), table.matrix("Cy", cols=n)
     mw, mu, pz, py = Bw.shape[1], Bu.shape[1], Cz.shape[0], Cy.shape[0]
-    Dzw = table.matrix("Dzw", np.zeros((pz, mw)).tolist(), rows=pz, cols=mw)
-    Dzu = table.matrix("Dzu", np.zeros((pz, mu)).tolist(), rows=pz, cols=mu)
-    Dyw = table.matrix("Dyw", np.zeros((py, mw)).tolist(), rows=py, cols=mw)
-    Dyu = table.matrix("Dyu", np.zeros((py, mu)).tolist(), rows=py, cols=mu)
+    Dzw, Dzu = table.matrix_or_zeros("Dzw", pz, mw), table.matrix_or_zeros("Dzu", pz, mu)
+    Dyw, Dyu = table.matrix_or_zeros("Dyw", py, mw), table.matrix_or_zeros("Dyu", py, mu)
     table.finish()
     return GeneralPlantSpec(A, Bw, Bu, Cz, Dzw, Dzu, Cy, Dyw, Dyu)
 

@@ -1,6 +1,6 @@
 """Plain state-space matrices as a frozen value, with the few interconnections lpvgen needs."""
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -9,34 +9,28 @@ import numpy as np
 class StateSpaceMatrices:
     """``(A, B, C, D)`` of a continuous or discrete LTI system (no sampling time attached).
 
-    An empty system (a static gain) has ``A`` of shape (0, 0).
+    An empty system (a static gain) has ``A`` of shape (0, 0). ``order``, ``num_inputs`` and
+    ``num_outputs`` (the number of states, inputs and outputs) are set from ``A`` and ``D``.
     """
 
     A: np.ndarray
     B: np.ndarray
     C: np.ndarray
     D: np.ndarray
+    order: int = field(init=False)
+    num_inputs: int = field(init=False)
+    num_outputs: int = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "order", self.A.shape[0])
+        object.__setattr__(self, "num_outputs", self.D.shape[0])
+        object.__setattr__(self, "num_inputs", self.D.shape[1])
 
     @classmethod
     def gain(cls, D: np.ndarray) -> "StateSpaceMatrices":
         """A static gain ``D`` with no state."""
         D = np.atleast_2d(np.asarray(D, dtype=float))
         return cls(np.zeros((0, 0)), np.zeros((0, D.shape[1])), np.zeros((D.shape[0], 0)), D)
-
-    @property
-    def order(self) -> int:
-        """Number of states."""
-        return self.A.shape[0]
-
-    @property
-    def num_inputs(self) -> int:
-        """Number of inputs."""
-        return self.D.shape[1]
-
-    @property
-    def num_outputs(self) -> int:
-        """Number of outputs."""
-        return self.D.shape[0]
 
     def frequency_response(self, z: complex) -> np.ndarray:
         """``C (zI − A)^{-1} B + D`` at the complex point ``z`` (s or z, as the system is)."""

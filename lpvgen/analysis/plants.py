@@ -96,6 +96,8 @@ class LinearPlant:
         Continuous matrices; ``D`` defaults to zero.
     state_labels, input_labels, output_labels : tuple of str
         Label of each entry (``"name (unit)"``); default ``x0``, ``u0``, ``y0``, …
+    nx, nu, ny : int
+        Numbers of states, inputs and outputs (set from the matrices).
     """
 
     A: np.ndarray
@@ -105,6 +107,9 @@ class LinearPlant:
     state_labels: tuple[str, ...] | None = None
     input_labels: tuple[str, ...] | None = None
     output_labels: tuple[str, ...] | None = None
+    nx: int = field(init=False)
+    nu: int = field(init=False)
+    ny: int = field(init=False)
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -116,7 +121,8 @@ class LinearPlant:
         C = np.asarray(self.C, dtype=float).reshape(-1, nx)
         D = np.zeros((C.shape[0], B.shape[1])) if self.D is None else \
             np.asarray(self.D, dtype=float).reshape(C.shape[0], B.shape[1])
-        for name, value in (("A", A), ("B", B), ("C", C), ("D", D)):
+        for name, value in (("A", A), ("B", B), ("C", C), ("D", D), ("nx", nx), ("nu", B.shape[1]),
+                            ("ny", C.shape[0])):
             object.__setattr__(self, name, value)
         object.__setattr__(self, "state_labels", default_labels(self.state_labels, "x", nx))
         object.__setattr__(self, "input_labels", default_labels(self.input_labels, "u", B.shape[1]))
@@ -129,21 +135,6 @@ class LinearPlant:
         if system.dt not in (0, None):
             raise ValueError(f"need a continuous system, got dt = {system.dt!r}")
         return cls(system.A, system.B, system.C, system.D, **labels)
-
-    @property
-    def nx(self) -> int:
-        """Number of states."""
-        return self.A.shape[0]
-
-    @property
-    def nu(self) -> int:
-        """Number of inputs."""
-        return self.B.shape[1]
-
-    @property
-    def ny(self) -> int:
-        """Number of outputs."""
-        return self.C.shape[0]
 
     def discrete(self, h: float) -> tuple[np.ndarray, np.ndarray]:
         """The exact ZOH matrices ``(A_d, B_d)`` at period ``h`` (s), cached."""
@@ -248,18 +239,9 @@ class RungeKuttaPlant:
     reference: NonlinearPlant
     max_step: float = 1e-3
 
-    @property
-    def nx(self) -> int:
-        """Number of states."""
-        return self.reference.nx
-
-    @property
-    def nu(self) -> int:
-        """Number of inputs."""
-        return self.reference.nu
-
     def __getattr__(self, name: str):
-        if name in ("state_labels", "input_labels", "output_labels", "ny"):
+        """The sizes and labels are the reference plant's."""
+        if name in ("nx", "nu", "ny", "state_labels", "input_labels", "output_labels"):
             return getattr(self.reference, name)
         raise AttributeError(name)
 

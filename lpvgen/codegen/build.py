@@ -26,6 +26,7 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 
@@ -329,9 +330,7 @@ class CController:
         return VertexMatrices(theta[nu:, :nx] + np.eye(nx), theta[nu:, nx:], theta[:nu, :nx], theta[:nu, nx:])
 
 
-def build_controller(folder: str | Path, prefix: str | None = None, *, build_dir: str | Path | None = None,
-                     extra_compile_args: Sequence[str] = DEFAULT_COMPILE_ARGS,
-                     compiler: str | None = None) -> CController:
+def build_controller(folder: str | Path, prefix: str | None = None, **build_options: Any) -> CController:
     """Compile an emitted folder (once per content) and return a fresh :class:`CController`.
 
     Parameters
@@ -340,12 +339,8 @@ def build_controller(folder: str | Path, prefix: str | None = None, *, build_dir
         A folder written by :func:`lpvgen.codegen.emit_c`.
     prefix : str, optional
         The prefix it was emitted with; default: found from the folder.
-    build_dir : str or Path, optional
-        Where to build; a temporary folder by default.
-    extra_compile_args : sequence of str
-        Compiler flags.
-    compiler : str, optional
-        The C compiler (:func:`build`).
+    **build_options
+        ``build_dir``, ``extra_compile_args`` and ``compiler``, as for :func:`build`.
 
     Returns
     -------
@@ -354,6 +349,4 @@ def build_controller(folder: str | Path, prefix: str | None = None, *, build_dir
 
     """
     prefix = emitted_prefix(folder) if prefix is None else prefix
-    module = build(folder, prefix, build_dir=build_dir, extra_compile_args=extra_compile_args,
-                   compiler=compiler)
-    return CController(module, prefix)
+    return CController(build(folder, prefix, **build_options), prefix)

@@ -12,6 +12,7 @@ A design file decides the C that ``lpvgen emit`` writes, so nothing in it is tru
 Each failure is one :class:`~lpvgen.errors.SpecError` naming the file and the field.
 """
 
+import collections.abc
 import dataclasses
 import hashlib
 import json
@@ -318,6 +319,8 @@ def _typed(value: Any, hint: Any, field: str, fields: _Fields) -> Any:
         if not isinstance(value, list):
             raise fields.error(field, f"{_short(value)} is not a list")
         return tuple(_typed(v, item, f"{field}[{i}]", fields) for i, v in enumerate(value))
+    if typing.get_origin(kind) is collections.abc.Mapping:
+        kind = dict
     if dataclasses.is_dataclass(kind):
         return _result(_Fields(value, field, fields.origin), kind)
     if kind is float:

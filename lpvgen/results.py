@@ -11,21 +11,36 @@ exactly the JSON form they had as plain dicts:
   stays absent when the design is written again (``certificate.worst_channel`` is the one key
   whose ``null`` is a value, and it is always written).
 
+Their JSON data (``options``, ``reports``, ``exact``, ``extra``) is made read-only too: JSON
+objects become read-only mappings and lists tuples, so a result cannot be changed after the fact.
 The values are checked where the file is read (:mod:`lpvgen.design_file`), not here.
 """
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
+from types import MappingProxyType
 from typing import Any, ClassVar
 
 __all__ = ["CertificateSummary", "GammaResult", "SolverRecord", "WorstChannel"]
 
 
 def _json_value(value: Any) -> Any:
-    """``value`` as plain JSON data (tuples become lists, nested results their dicts)."""
+    """``value`` as plain JSON data (tuples become lists, mappings and nested results dicts)."""
     if isinstance(value, _JsonObject):
         return value.to_dict()
-    if isinstance(value, tuple):
+    if isinstance(value, Mapping):
+        return {key: _json_value(item) for key, item in value.items()}
+    if isinstance(value, tuple | list):
         return [_json_value(item) for item in value]
+    return value
+
+
+def _read_only(value: Any) -> Any:
+    """JSON data made read-only: objects become read-only mappings, lists tuples (all the way down)."""
+    if isinstance(value, Mapping):
+        return MappingProxyType({key: _read_only(item) for key, item in value.items()})
+    if isinstance(value, tuple | list):
+        return tuple(_read_only(item) for item in value)
     return value
 
 
@@ -39,7 +54,11 @@ class _JsonObject:
     #: Keys written even when their field is None (their ``null`` is a value, not an absence).
     _NULLABLE: ClassVar[frozenset[str]] = frozenset()
 
-    extra: dict = field(default_factory=dict)
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for item in fields(self):
+            object.__setattr__(self, item.name, _read_only(getattr(self, item.name)))
 
     def to_dict(self) -> dict:
         """The JSON object of ``design.json``: the known keys in order, then :attr:`extra`."""
@@ -48,7 +67,7 @@ class _JsonObject:
             value = getattr(self, item.name)
             if item.name != "extra" and (value is not None or item.name in self._NULLABLE):
                 data[item.name] = _json_value(value)
-        data.update(self.extra)
+        data.update(_json_value(self.extra))
         return data
 
     @classmethod
@@ -101,7 +120,7 @@ class SolverRecord(_JsonObject):
         The solver whose controller was certified.
     fallback_used : bool or None
         True if that is not ``synthesis.solver`` but one of its fallbacks.
-    options : dict or None
+    options : mapping or None
         ``lyapunov_bound``, ``lyapunov_bound_used``, ``presolve_bound``, ``backoff``, ``margin``.
     coupling_margin : float or None
         Smallest eigenvalue of the coupling ``[[R, I], [I, S]]`` at the solution.
@@ -109,7 +128,7 @@ class SolverRecord(_JsonObject):
         The γ of each reconstructed vertex controller.
     reconstruction : tuple of str or None
         How each vertex controller was reconstructed (``"sdp"``, ``"explicit"``).
-    reports : tuple of dict or None
+    reports : tuple of mapping or None
         One record per solve (:meth:`lpvgen.lmi.SolverReport.as_dict`: ``stage``, ``solver``,
         ``status``, ``objective``, ``iterations``, ``solve_time``, ``setup_time``, ``wall_time``,
         ``residuals``), as JSON data.
@@ -117,11 +136,11 @@ class SolverRecord(_JsonObject):
 
     name: str
     fallback_used: bool | None = None
-    options: dict | None = None
+    options: Mapping[str, Any] | None = None
     coupling_margin: float | None = None
     vertex_gammas: tuple[float, ...] | None = None
     reconstruction: tuple[str, ...] | None = None
-    reports: tuple[dict, ...] | None = None
+    reports: tuple[Mapping[str, Any], ...] | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -169,7 +188,7 @@ class CertificateSummary(_JsonObject):
         The Taylor-model H∞ spot check and its excess over the claimed γ.
     num_periods : int or None
         The number of periods of the grid.
-    exact : dict or None
+    exact : mapping or None
         The exact-plant proof (:meth:`lpvgen.exact_certificate.ExactCertificate.as_dict`), as JSON data.
     worst_channel : WorstChannel or None
         The output with the largest frozen gain.
@@ -194,5 +213,5 @@ class CertificateSummary(_JsonObject):
     hinf_taylor_max: float | None = None
     excess: float | None = None
     num_periods: int | None = None
-    exact: dict | None = None
+    exact: Mapping[str, Any] | None = None
     worst_channel: WorstChannel | None = None

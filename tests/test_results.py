@@ -47,11 +47,18 @@ def test_a_design_file_written_before_the_types_loads_and_redumps_byte_identical
                                                                 period=worst["period"])
 
 
-def test_the_results_are_frozen():
+def test_the_results_are_frozen_all_the_way_down():
     design = Design.loads((DATA / FIXTURES[0]).read_text())
     for result, name in ((design.gamma, "certified"), (design.solver, "name"), (design.certificate, "passed")):
         with pytest.raises(dataclasses.FrozenInstanceError):
             setattr(result, name, None)
+    with pytest.raises(TypeError):
+        design.solver.options["backoff"] = 0.5  # type: ignore[index]
+    with pytest.raises(TypeError):
+        design.solver.reports[0]["status"] = "optimal"  # type: ignore[index]
+    with pytest.raises(TypeError):
+        design.certificate.exact["synthesis"]["gamma"] = 1.0  # type: ignore[index]
+    assert isinstance(design.solver.vertex_gammas, tuple) and isinstance(design.certificate.failures, tuple)
 
 
 def test_unknown_keys_are_kept_and_absent_keys_stay_absent():
@@ -64,8 +71,8 @@ def test_unknown_keys_are_kept_and_absent_keys_stay_absent():
     text = _rehashed(data)
     design = Design.loads(text)
     assert design.gamma.extra == {"from_a_newer_lpvgen": 2.5} and design.gamma.lti_lower_bound is None
-    assert design.solver.extra == {"note": {"any": ["json"]}} and design.solver.reconstruction is None
-    assert design.certificate.extra == {"extra_check": [1, 2]} and design.certificate.exact is None
+    assert design.solver.extra == {"note": {"any": ("json",)}} and design.solver.reconstruction is None
+    assert design.certificate.extra == {"extra_check": (1, 2)} and design.certificate.exact is None
     assert design.dumps() == text
 
 

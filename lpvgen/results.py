@@ -44,6 +44,19 @@ def _read_only(value: Any) -> Any:
     return value
 
 
+def _writable(value: Any) -> Any:
+    """The inverse of :func:`_read_only` (nested results are left to their own pickling)."""
+    if isinstance(value, MappingProxyType):
+        return {key: _writable(item) for key, item in value.items()}
+    if isinstance(value, tuple):
+        return tuple(_writable(item) for item in value)
+    return value
+
+
+def _construct(cls: type, values: dict) -> Any:
+    return cls(**values)
+
+
 @dataclass(frozen=True, kw_only=True)
 class _JsonObject:
     """Base of the result dataclasses: one JSON object each, ``None`` for an absent key.
@@ -59,6 +72,14 @@ class _JsonObject:
     def __post_init__(self) -> None:
         for item in fields(self):
             object.__setattr__(self, item.name, _read_only(getattr(self, item.name)))
+
+    def __reduce__(self) -> tuple:
+        """Pickle (a design sent to a worker process) through the constructor.
+
+        A read-only mapping does not pickle, so the values go as plain dicts and are made read-only again.
+        """
+        values = {item.name: _writable(getattr(self, item.name)) for item in fields(self)}
+        return _construct, (type(self), values)
 
     def to_dict(self) -> dict:
         """The JSON object of ``design.json``: the known keys in order, then :attr:`extra`."""

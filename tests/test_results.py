@@ -61,6 +61,18 @@ def test_the_results_are_frozen_all_the_way_down():
     assert isinstance(design.solver.vertex_gammas, tuple) and isinstance(design.certificate.failures, tuple)
 
 
+def test_a_design_pickles_for_a_worker_process():
+    """The report sends the design to worker processes; read-only mappings do not pickle by themselves."""
+    import pickle
+
+    design = Design.loads((DATA / FIXTURES[0]).read_text())
+    again = pickle.loads(pickle.dumps(design))
+    assert again == design and again.dumps() == design.dumps()
+    assert again.certificate == design.certificate and again.certificate.worst_channel.index == 0
+    with pytest.raises(TypeError):
+        again.solver.options["backoff"] = 0.5  # type: ignore[index]
+
+
 def test_unknown_keys_are_kept_and_absent_keys_stay_absent():
     """What format 1 allowed as plain dicts: a key this lpvgen does not know, an older file without a key."""
     data = json.loads((DATA / FIXTURES[0]).read_text())

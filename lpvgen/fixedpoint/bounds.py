@@ -13,9 +13,10 @@ The state coordinates are scaled by exact powers of two near the achieved LTI pe
 (:mod:`lpvgen.fixedpoint.bounds_lower`) before the SDP, so that its solution is of order one; the
 ellipsoid is checked on the scaled data (exact, congruent to the original) and mapped back.
 
-:func:`error_bound` bounds ``|u_fixed − u_exact|`` with the same machinery on the error system;
-:func:`quantised_certificate` (in :mod:`lpvgen.fixedpoint.bounds_certificate`) re-runs the
-exact-plant certificate on the quantised vertex matrices.
+:func:`error_bound` bounds ``|u_fixed − u_exact|`` with the same machinery on the error system,
+:func:`fixed_point_bounds` the fixed-point controller's own signals (exact bounds plus error);
+:func:`~lpvgen.fixedpoint.bounds_certificate.quantised_certificate` re-runs the exact-plant
+certificate on the quantised vertex matrices.
 """
 
 import logging
@@ -254,8 +255,10 @@ def error_bound(vertices: Sequence[VertexMatrices], quantised_vertices: Sequence
     state j and ``|s_j| <= output_rounding[j]`` to ``u_j``. The error ``e = x_fixed − x_exact``
     obeys ``e⁺ = Ã(α̃)e + d``, ``d = (Ã(α̃) − A(α))x + (B̃(α̃) − B(α))y + B̃(α̃)η + r``, where
     ``x ∈ ℰ`` (the exact controller's invariant ellipsoid, :func:`signal_bounds`) bounds every
-    ``|d_j|`` (:func:`_perturbation`); ``e`` is then bounded by the invariant ellipsoid of
-    ``(Ã_i, I)`` with that input box, and
+    ``|d_j|`` (:func:`_perturbation`). ``e`` is then bounded twice, and the smaller bound is kept
+    per signal: in the norm of ℰ, which every ``Ã_i`` contracts by ``√(1 − τ_e)``
+    (:func:`contraction_rate`, checked), and by the invariant ellipsoid of ``(Ã_i, I)`` with the input
+    box ``|d|`` when its SDP solves. Then
     ``u_fixed − u_exact = C̃(α̃)e + (C̃(α̃) − C(α))x + (D̃(α̃) − D(α))y + D̃(α̃)η + s`` row by row.
     The actuator clamp is 1-Lipschitz, so the bound holds after it too.
 

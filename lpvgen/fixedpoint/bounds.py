@@ -151,19 +151,22 @@ def _spread_support(ellipsoid: Ellipsoid | None, rows: Sequence[np.ndarray], dir
 
 
 def box_ellipsoid(A_list: Sequence[np.ndarray], B_list: Sequence[np.ndarray], input_max: np.ndarray,
-                  scale_hint: np.ndarray, refine: bool = True) -> tuple[Ellipsoid, np.ndarray]:
+                  scale_hints: Sequence[np.ndarray], refine: bool = True) -> tuple[Ellipsoid, np.ndarray]:
     """The checked invariant ellipsoid of ``x⁺ = A(α)x + B(α)y``, ``|y_j| <= input_max[j]``.
 
-    The states are scaled by the exact powers of two near ``scale_hint`` (expected peaks) and the
-    inputs normalised; the ellipsoid is found and checked there, then mapped back
-    (``Q = SQ̂S``). If the solver fails in those coordinates, the states are scaled uniformly
-    instead (by the largest hint): each scaling suits some systems (measured: the pendulum's
-    controller solves only with the first, its error system only with the second). Returns the
-    ellipsoid and the per-state bounds, each tightened by its own ellipsoid when ``refine``.
-    Raises :class:`NotCertifiedError` when no τ gives a checked ellipsoid in either.
+    The states are scaled by the exact powers of two near a hint of their peaks and the inputs
+    normalised; the ellipsoid is found and checked there, then mapped back (``Q = SQ̂S``). The
+    hints are tried in turn, then a uniform scaling by the first hint's largest entry: each suits
+    some systems (measured: the pendulum's controller solves only with its achieved peaks, its
+    error system only uniformly, the motor's error system only with the shape of the controller's
+    own bounds). Returns the ellipsoid and the per-state bounds, each tightened by its own
+    ellipsoid when ``refine``. Raises :class:`NotCertifiedError` when no scaling gives a checked
+    ellipsoid.
     """
-    hint = np.asarray(scale_hint, dtype=float)
-    for scale in (power_of_two_scale(hint), power_of_two_scale(np.full(hint.shape, np.max(hint)))):
+    hints = [np.asarray(h, dtype=float) for h in scale_hints]
+    scalings = [power_of_two_scale(h) for h in hints]
+    scalings.append(power_of_two_scale(np.full(hints[0].shape, np.max(hints[0]))))
+    for scale in scalings:
         A_hat = [A * (scale[None, :] / scale[:, None]) for A in A_list]
         B_hat = [B * input_max[None, :] / scale[:, None] for B in B_list]
         found, solve = invariant_ellipsoid(A_hat, B_hat)
@@ -207,7 +210,7 @@ def signal_bounds(vertices: Sequence[VertexMatrices], y_max: np.ndarray) -> Sign
                             "static gain: Σ|D_ij|·y_max_j at the worst vertex", np.zeros(0),
                             achieved.output, np.zeros(0))
     ellipsoid, state = box_ellipsoid([v.A for v in vertices], [v.B for v in vertices], y_max,
-                                     achieved.state)
+                                     [achieved.state])
     output = _vertex_support(ellipsoid, [v.C for v in vertices], [v.D for v in vertices], y_max)
     increment = _vertex_support(ellipsoid, [v.A - np.eye(n) for v in vertices], [v.B for v in vertices],
                                 y_max)
@@ -328,8 +331,10 @@ def error_bound(vertices: Sequence[VertexMatrices], quantised_vertices: Sequence
                            f"‖Ã_i‖ <= √(1 − {rate:.6g}) in the norm of ℰ (checked), "
                            "‖e‖ <= ‖d‖_max/(1 − √(1 − τ_e))"))
     try:
+        # the controller's own bound shape, at the level of the error's peaks
+        shape = signals.state * (np.max(model_peaks.state) / np.max(signals.state))
         error_ellipsoid, state_sdp = box_ellipsoid(quantised_A, [np.eye(n)] * len(quantised_A), state_input,
-                                                   model_peaks.state, refine=False)
+                                                   [model_peaks.state, shape], refine=False)
         error_output = np.max([error_ellipsoid.support(q.C) for q in quantised_vertices], axis=0)
         candidates.append((state_sdp, error_output,
                            f"invariant ellipsoid of the error system (τ = {error_ellipsoid.slack:.6g}, "

@@ -323,3 +323,8 @@ def test_random_small_systems_never_exceed_their_bounds(seed):
     for x, u, inc in random_switching(vertices, y_max, 2000, rng):
         assert np.all(np.abs(x) <= bounds.state) and np.all(np.abs(u) <= bounds.output)
         assert np.all(np.abs(inc) <= bounds.increment)
+
+
+def test_error_bound_refuses_signal_bounds_of_another_range(small_bounds):
+    with pytest.raises(ValueError, match="not invariant"):
+        error_bound(SMALL, SMALL, 2 * SMALL_Y_MAX, np.zeros(2), np.zeros(1), 0.0, signals=small_bounds)

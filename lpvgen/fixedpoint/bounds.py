@@ -300,7 +300,13 @@ def error_bound(vertices: Sequence[VertexMatrices], quantised_vertices: Sequence
     if not (0.0 <= alpha_error <= 1.0):
         raise ValueError(f"error bound: alpha_error must be in [0, 1], got {alpha_error!r}")
     alpha_spread = min(len(vertices) * alpha_error, 2.0) / 2.0
-    signals = signals if signals is not None else signal_bounds(vertices, y_max)
+    if signals is None:
+        signals = signal_bounds(vertices, y_max)
+    elif n and (signals.ellipsoid is None or not np.isfinite(check_ellipsoid(
+            signals.ellipsoid.shape, signals.ellipsoid.slack, signals.ellipsoid.multipliers,
+            [v.A - np.eye(n) for v in vertices], [v.B * y_max[None, :] for v in vertices]))):
+        raise ValueError("error bound: `signals` is not invariant for these vertices and y_max (pass the "
+                         "signal_bounds of the same exact controller and ranges)")
     exact_x = signals.ellipsoid
     state_input = _perturbation(exact_x, [v.A for v in vertices], [v.B for v in vertices],
                                 [q.A for q in quantised_vertices], [q.B for q in quantised_vertices], y_max,

@@ -132,8 +132,9 @@ def _emit_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("source", help="design.json, or a spec (.toml) to design first")
     parser.add_argument("--target", choices=["c"], default="c", help="output language (default: c)")
     parser.add_argument("-o", "--output", help="output folder (default: build/<prefix>)")
-    parser.add_argument("--precision", choices=["double", "single"], default="double",
-                        help="C floating-point type (default: double)")
+    parser.add_argument("--precision", choices=["double", "single", "q31", "q15"], default="double",
+                        help="C floating-point type, or fixed point q31 / q15 for MCUs without an FPU (needs "
+                             "output ranges and sampling.tick_hz; docs/fixedpoint.md) (default: double)")
     parser.add_argument("--prefix", help="C identifier prefix (default: the spec's name)")
     parser.add_argument("--force", action="store_true",
                         help="write into a folder that holds other files and no lpvgen-manifest.json "
@@ -154,11 +155,21 @@ def run_emit(args: argparse.Namespace) -> int:
         raise SpecError("--prefix: must not be empty")
     loaded = _load_design_or_spec(args.source)
     outdir = Path(args.output) if args.output else Path("build") / (prefix or loaded.name)
+    if args.check and args.precision in ("q31", "q15"):
+        raise SpecError(f"--check: not available with --precision {args.precision} (the fixed-point C is "
+                        "checked bit for bit by lpvgen's tests, docs/fixedpoint.md); drop --check")
     if args.check:
         from .codegen.check import require_tools
 
         compiler = require_tools()  # before writing: a missing tool is bad input (exit 2), nothing written
-    emit(loaded, outdir, target=args.target, precision=args.precision, prefix=prefix, force=args.force)
+    if args.precision in ("q31", "q15"):
+        from .emit import emit_fixed_point
+
+        for line in emit_fixed_point(loaded, outdir, precision=args.precision, prefix=prefix,
+                                     force=args.force).summary():
+            print(f"{loaded.name}: {line}")
+    else:
+        emit(loaded, outdir, target=args.target, precision=args.precision, prefix=prefix, force=args.force)
     print(f"{loaded.name}: wrote {args.target.upper()} ({args.precision}) to {outdir}")
     if args.check:
         from .codegen.check import check_folder

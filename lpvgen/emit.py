@@ -48,8 +48,12 @@ def check_stability(design: Design) -> float:
     return radius
 
 
+#: ``--precision`` choices: the floating-point types, and the fixed-point formats (docs/fixedpoint.md).
+PRECISIONS: tuple[str, ...] = ("double", "single", "q31", "q15")
+
+
 def emit(design: Design, outdir: str | Path, target: Literal["c"] = "c",
-         precision: Literal["double", "single"] = "double", prefix: str | None = None,
+         precision: Literal["double", "single", "q31", "q15"] = "double", prefix: str | None = None,
          force: bool = False) -> Path:
     """Emit the implemented controller of ``design`` into ``outdir``.
 
@@ -62,8 +66,11 @@ def emit(design: Design, outdir: str | Path, target: Literal["c"] = "c",
         ``lpvgen-manifest.json``) and leaves every other file alone (:func:`lpvgen.outputs.write_folder`).
     target : {"c"}
         Output language.
-    precision : {"double", "single"}
-        C floating-point type.
+    precision : {"double", "single", "q31", "q15"}
+        C floating-point type, or fixed point: ``"q31"`` (int32 words, int64 accumulators) or
+        ``"q15"`` (int16, int32). Fixed point needs the range of every measured output and
+        ``sampling.tick_hz`` in the spec, and proves its bounds before writing
+        (:func:`lpvgen.fixedpoint.plan.plan_fixed_point`).
     prefix : str, optional
         C identifier prefix, default the design name.
     force : bool, default False
@@ -74,16 +81,41 @@ def emit(design: Design, outdir: str | Path, target: Literal["c"] = "c",
     SpecError
         Bad target, prefix, precision or output folder.
     NotCertifiedError
-        The closed loop is unstable with the exact plant somewhere on the period grid.
+        The closed loop is unstable with the exact plant somewhere on the period grid (or, in fixed
+        point, the quantised controller loses the certificate).
     """
+    if precision in ("q31", "q15"):
+        return emit_fixed_point(design, outdir, target, precision, prefix, force).path
+    from .codegen import emit_c
+
+    provenance = _checked_provenance(design, target, prefix)
+    return emit_c(design.controller, outdir, prefix=prefix or design.name, precision=precision,
+                  provenance=provenance, force=force, signals=design.spec.signals)
+
+
+def emit_fixed_point(design: Design, outdir: str | Path, target: Literal["c"] = "c",
+                     precision: Literal["q31", "q15"] = "q31", prefix: str | None = None,
+                     force: bool = False):
+    """:func:`emit` in fixed point, returning what was proved (:class:`lpvgen.fixedpoint.emit.FixedEmitResult`).
+
+    Parameters and errors as :func:`emit`.
+    """
+    from .fixedpoint.emit import emit_fixed
+
+    provenance = _checked_provenance(design, target, prefix)
+    return emit_fixed(design, outdir, precision, prefix=prefix or design.name, provenance=provenance,
+                      force=force)
+
+
+def _checked_provenance(design: Design, target: str, prefix: str | None) -> dict:
+    """Check the target, the prefix and the closed loop's stability; the header's provenance lines."""
     if target != "c":
         raise SpecError(f"--target {target!r}: only 'c' is supported")
-    from .codegen import emit_c
     from .codegen.c import check_prefix
 
     check_prefix(prefix or design.name)
     check_stability(design)
-    provenance = {
+    return {
         "lpvgen_version": design.lpvgen_version,
         "design": design.name,
         "spec_sha256": design.spec.sha256,
@@ -92,8 +124,6 @@ def emit(design: Design, outdir: str | Path, target: Literal["c"] = "c",
         "gamma_certified": design.gamma["certified"],
         "solver": design.solver["name"],
     }
-    return emit_c(design.controller, outdir, prefix=prefix or design.name, precision=precision,
-                  provenance=provenance, force=force, signals=design.spec.signals)
 
 
 make_callable(__name__, emit)  # ``lpvgen.emit(design, outdir)`` although lpvgen.emit is this module

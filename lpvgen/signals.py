@@ -27,7 +27,10 @@ class Signal:
     unit : str
         Free text used in labels ("" when unknown).
     min, max : float or None
-        Actuator limits (plant inputs only); both or neither.
+        Both or neither. For a plant input: its actuator limits (u is clamped to them). For a measured
+        output: its range, the values y can take (``[[plant.outputs]] min/max``); a tracked row and its
+        reference take the range of the output they equal. The fixed-point emit (docs/fixedpoint.md)
+        derives every Q format from these ranges; the floating-point targets do not use output ranges.
     """
 
     name: str
@@ -37,8 +40,13 @@ class Signal:
 
     @property
     def limited(self) -> bool:
-        """Whether the signal has actuator limits."""
+        """Whether the signal has limits (actuator limits of an input, the range of an output)."""
         return self.min is not None and self.max is not None
+
+    @property
+    def range(self) -> tuple[float, float] | None:
+        """``(min, max)``, or None when the signal has no limits."""
+        return (self.min, self.max) if self.min is not None and self.max is not None else None
 
     def label(self) -> str:
         """``"name (unit)"``, or ``"name"`` without a unit: the text of a plot axis or a CSV column."""
@@ -143,6 +151,11 @@ def _count(value: Any, path: str, count: int, what: str, example: str) -> list:
     return value
 
 
+#: What ``min``/``max`` mean in each table that takes them (for the error messages).
+_LIMIT_MEANING = {"plant.inputs": "actuator limits in the input's unit",
+                  "plant.outputs": "the range of the measured output, in its unit"}
+
+
 def _signal_table(value: Any, path: str, count: int, what: str, limits: bool) -> tuple[Signal, ...]:
     from .spec import _Table
 
@@ -155,8 +168,8 @@ def _signal_table(value: Any, path: str, count: int, what: str, limits: bool) ->
         if limits and ("min" in table.data or "max" in table.data):
             if "min" not in table.data or "max" not in table.data:
                 missing = "min" if "min" not in table.data else "max"
-                raise SpecError(f"{table.field(missing)}: missing; give both min and max (actuator limits "
-                                "in the input's unit) or neither")
+                raise SpecError(f"{table.field(missing)}: missing; give both min and max "
+                                f"({_LIMIT_MEANING[path]}) or neither")
             low, high = table.number("min"), table.number("max")
             if not low < high:
                 raise SpecError(f"{table.field('min')} = {low!r} >= max = {high!r}: min must be < max")
@@ -168,19 +181,25 @@ def _signal_table(value: Any, path: str, count: int, what: str, limits: bool) ->
 def _tracked(value: Any, count: int, outputs: tuple[Signal, ...], tracked: np.ndarray | None,
              output_matrix: np.ndarray | None, outputs_named: bool) -> tuple[Signal, ...]:
     """Tracked rows: the names given, else the output a row equals (if outputs are named), else e0…."""
-    def unit_and_default(i: int) -> tuple[str, str]:
+    def equal_output(i: int) -> Signal | None:
         if tracked is not None and output_matrix is not None and outputs_named:
             for j, row in enumerate(output_matrix):
                 if row.shape == tracked[i].shape and np.array_equal(row, tracked[i]):
-                    return outputs[j].unit, outputs[j].name
-        return "", f"e{i}"
+                    return outputs[j]
+        return None
+
+    def tracked_signal(i: int, name: str | None) -> Signal:
+        """The tracked row's signal: unit and range (and, unnamed, the name) of the output it equals."""
+        output = equal_output(i)
+        if output is None:
+            return Signal(f"e{i}" if name is None else name)
+        return Signal(output.name if name is None else name, output.unit, output.min, output.max)
 
     if value is None:
-        return tuple(Signal(unit_and_default(i)[1], unit_and_default(i)[0]) for i in range(count))
+        return tuple(tracked_signal(i, None) for i in range(count))
     path = SIGNAL_TABLE_FIELDS["tracked"]
     names = _count(value, path, count, "tracked row", 'of names, e.g. ["angle"]')
-    signals = tuple(Signal(_check_name(name, f"{path}[{i}]"), unit_and_default(i)[0])
-                    for i, name in enumerate(names))
+    signals = tuple(tracked_signal(i, _check_name(name, f"{path}[{i}]")) for i, name in enumerate(names))
     return _check_unique(signals, path)
 
 
@@ -230,7 +249,7 @@ def signals_from_tables(tables: SignalTables, kind: str, num_inputs: int, num_ou
     inputs = defaults.inputs if tables.inputs is None else _signal_table(
         tables.inputs, "plant.inputs", num_inputs, "plant input", limits=True)
     outputs = defaults.outputs if tables.outputs is None else _signal_table(
-        tables.outputs, "plant.outputs", num_outputs, "measured output", limits=False)
+        tables.outputs, "plant.outputs", num_outputs, "measured output", limits=True)
     if kind == "general":
         unnamed = Signals.defaults(0, 0, num_w=num_w, num_z=num_z)
         w = unnamed.w if tables.w is None else _signal_table(tables.w, "problem.w", num_w,
@@ -253,5 +272,6 @@ class ControllerInput:
 
 def controller_inputs(signals: Signals) -> tuple[ControllerInput, ...]:
     """The controller inputs: a reference ``<tracked>_ref`` per tracked row, then the measurements."""
-    references = tuple(ControllerInput(Signal(f"{t.name}_ref", t.unit), "reference") for t in signals.tracked)
+    references = tuple(ControllerInput(Signal(f"{t.name}_ref", t.unit, t.min, t.max), "reference")
+                       for t in signals.tracked)
     return references + tuple(ControllerInput(s, "measurement") for s in signals.outputs)

@@ -8,6 +8,7 @@ defaults is in ``docs/spec.md``.
 
 import hashlib
 import logging
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -183,6 +184,9 @@ class SamplingSpec:
     #: ``taylor_order = "auto"``: the design raises N from ``taylor_order`` (then 1) until the
     #: exact-plant certificate is within ``AUTO_TOLERANCE`` of the Taylor-vertex γ.
     auto_order: bool = False
+    #: Frequency (Hz) of the timer that measures the period in ticks (``*_set_period_ticks`` of the
+    #: fixed-point C, h = ticks / tick_hz); None when not given (the fixed-point emit then refuses).
+    tick_hz: float | None = None
 
     @property
     def expansion_point(self) -> float:
@@ -320,8 +324,25 @@ def _sampling(table: _Table) -> SamplingSpec:
         if polytope == "reduced" and h0 != h_min:
             raise SpecError(f"sampling.h0 = {h0!r}: the reduced polytope needs h0 = h_min; remove h0 or "
                             "use polytope = \"full\"")
+    tick_hz = _tick_rate(table, h_min, h_max) if "tick_hz" in table.data else None
     table.finish()
-    return SamplingSpec(h_min, h_max, order, polytope, h0, auto)
+    return SamplingSpec(h_min, h_max, order, polytope, h0, auto, tick_hz)
+
+
+#: Timer frequencies ``sampling.tick_hz`` accepted (Hz).
+TICK_RATE = Range(1.0, 1e10, "Hz")
+
+
+def _tick_rate(table: _Table, h_min: float, h_max: float) -> float:
+    """``sampling.tick_hz``: h_max must be a uint32 tick count and [h_min, h_max] must hold a tick value."""
+    tick_hz = table.number("tick_hz", positive=True, allowed=TICK_RATE)
+    if h_max * tick_hz >= 2.0**32:
+        raise SpecError(f"sampling.tick_hz = {tick_hz!r}: h_max = {h_max!r} s is {h_max * tick_hz:.6g} ticks, "
+                        "more than a uint32 holds; give a slower timer (tick_hz < 2^32 / h_max)")
+    if math.floor(h_max * tick_hz) < math.ceil(h_min * tick_hz):
+        raise SpecError(f"sampling.tick_hz = {tick_hz!r}: no whole number of ticks lies in [h_min, h_max] = "
+                        f"[{h_min!r}, {h_max!r}] s; give a faster timer")
+    return tick_hz
 
 
 def _plant(table: _Table) -> PlantSpec:

@@ -147,10 +147,24 @@ def build(folder: str | Path, prefix: str | None = None, precision: str | None =
         raise SpecError(f"{folder}: emitted in {real}, not {precision}; emit again with "
                         f"--precision {precision}")
     names = [name.format(p=prefix) for name in _SOURCES]
+    return compile_module(folder, prefix, sources=names, compiled=(names[1], names[3]), cdef=cdef(prefix, real),
+                          define_macros=[("LPV_USE_FLOAT", "1")] if real == "float" else [],
+                          extra_compile_args=extra_compile_args, build_dir=build_dir, what=real)
+
+
+def compile_module(folder: Path, prefix: str, *, sources: Sequence[str], compiled: Sequence[str], cdef: str,
+                   define_macros: Sequence[tuple[str, str]], extra_compile_args: Sequence[str],
+                   build_dir: str | Path | None = None, what: str = "") -> ModuleType:
+    """Compile ``compiled`` (of the ``sources`` copied from ``folder``) with cffi and import the module.
+
+    Cached per process by the content of ``sources``, the flags and the macros; used by :func:`build`
+    and by the fixed-point target (:mod:`lpvgen.fixedpoint.cffi_build`).
+    """
+    folder = Path(folder)
     digest = hashlib.sha256()
-    for name in names:
+    for name in sources:
         digest.update((folder / name).read_bytes())
-    digest.update(repr(tuple(extra_compile_args)).encode())
+    digest.update(repr((tuple(extra_compile_args), tuple(define_macros))).encode())
     module_name = f"_lpvc_{prefix}_{digest.hexdigest()[:16]}"
     if module_name in _MODULES:
         return _MODULES[module_name]
@@ -162,19 +176,19 @@ def build(folder: str | Path, prefix: str | None = None, precision: str | None =
     source = work / "src"
     source.mkdir(parents=True, exist_ok=True)
     try:
-        for name in names:
+        for name in sources:
             shutil.copyfile(folder / name, source / name)
         ffi = cffi.FFI()
-        ffi.cdef(cdef(prefix, real))
+        ffi.cdef(cdef)
         ffi.set_source(
             module_name,
             f'#include "{prefix}.h"\n',
-            sources=[str(source / f"{prefix}.c"), str(source / "lpv_runtime.c")],
+            sources=[str(source / name) for name in compiled],
             include_dirs=[str(source)],
-            define_macros=[("LPV_USE_FLOAT", "1")] if real == "float" else [],
+            define_macros=list(define_macros),
             extra_compile_args=list(extra_compile_args),
         )
-        log.info("compiling %s (%s) with cffi", folder, real)
+        log.info("compiling %s (%s) with cffi", folder, what)
         try:
             library = ffi.compile(tmpdir=str(work), verbose=False)
         except (cffi.VerificationError, OSError) as error:

@@ -110,6 +110,12 @@ def _provenance_value(value: Any) -> str:
     return repr(float(value)) if isinstance(value, float) else str(value)
 
 
+def provenance_lines(provenance: Mapping[str, Any] | None) -> list[str]:
+    """``key: value`` lines for the header comments, sorted by key, each safe in a comment."""
+    return [f"{_comment(key)}: {_comment(_provenance_value(value))}"
+            for key, value in sorted((str(k), v) for k, v in (provenance or {}).items())]
+
+
 def _parenthesised(literal: str) -> str:
     """``literal`` in parentheses if negative, to read well after a binary minus."""
     return f"({literal})" if literal.startswith("-") else literal
@@ -128,6 +134,10 @@ def _comment(text: Any) -> str:
     while "/*" in line or "*/" in line or "??" in line:
         line = line.replace("/*", "/\\*").replace("*/", "*\\/").replace("??", "?\\?")
     return line + " " if line.endswith("\\") else line
+
+
+#: ``text`` as one line safe in a C block comment (the fixed-point target uses it too).
+safe_comment = _comment
 
 
 # ----------------------------------------------------------------------------------- validation
@@ -337,8 +347,6 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
         return c_literal(value, precision, what)
 
     poly = controller.polytope
-    provenance_lines = [f"{_comment(key)}: {_comment(_provenance_value(value))}"
-                        for key, value in sorted((str(k), v) for k, v in (provenance or {}).items())]
     context: dict[str, Any] = {
         "prefix": prefix,
         "PREFIX": prefix.upper(),
@@ -346,7 +354,7 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
         "use_float": precision == "single",
         "real_type": "float" if precision == "single" else "double",
         "runtime_version": _runtime_version(),
-        "provenance": provenance_lines,
+        "provenance": provenance_lines(provenance),
         "nx": nx, "ny": ny, "nu": nu,
         "num_vertices": poly.num_vertices,
         "order": poly.order,
@@ -367,7 +375,8 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
 
 
 # ------------------------------------------------------------------------------------ rendering
-def _environment() -> jinja2.Environment:
+def jinja_environment() -> jinja2.Environment:
+    """The Jinja environment of ``templates/c/`` (strict undefined, trimmed blocks, no escaping)."""
     folder = data_folder("templates").joinpath("c")
 
     def load(name: str) -> str:
@@ -397,7 +406,7 @@ def render_files(context: Mapping[str, Any]) -> dict[str, bytes]:
         File name to content, in a fixed order.
 
     """
-    env = _environment()
+    env = jinja_environment()
     files: dict[str, bytes] = {}
     for template_name, output_name in TEMPLATES:
         text = env.get_template(template_name).render(context)

@@ -96,7 +96,7 @@ def emit(design: Design, outdir: str | Path, target: Literal["c"] = "c",
 def emit_fixed_point(design: Design, outdir: str | Path, target: Literal["c"] = "c",
                      precision: Literal["q31", "q15"] = "q31", prefix: str | None = None,
                      force: bool = False):
-    """:func:`emit` in fixed point, returning what was proved (:class:`lpvgen.fixedpoint.emit.FixedEmitResult`).
+    """:func:`emit` in fixed point, returning what was proved (a ``FixedEmitResult``).
 
     Parameters and errors as :func:`emit`.
     """

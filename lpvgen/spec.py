@@ -337,8 +337,8 @@ def _tick_rate(table: _Table, h_min: float, h_max: float) -> float:
     """``sampling.tick_hz``: h_max must be a uint32 tick count and [h_min, h_max] must hold a tick value."""
     tick_hz = table.number("tick_hz", positive=True, allowed=TICK_RATE)
     if h_max * tick_hz >= 2.0**32:
-        raise SpecError(f"sampling.tick_hz = {tick_hz!r}: h_max = {h_max!r} s is {h_max * tick_hz:.6g} ticks, "
-                        "more than a uint32 holds; give a slower timer (tick_hz < 2^32 / h_max)")
+        raise SpecError(f"sampling.tick_hz = {tick_hz!r}: h_max = {h_max!r} s is {h_max * tick_hz:.6g} "
+                        "ticks, more than a uint32 holds; give a slower timer (tick_hz < 2^32 / h_max)")
     if math.floor(h_max * tick_hz) < math.ceil(h_min * tick_hz):
         raise SpecError(f"sampling.tick_hz = {tick_hz!r}: no whole number of ticks lies in [h_min, h_max] = "
                         f"[{h_min!r}, {h_max!r}] s; give a faster timer")

@@ -147,7 +147,8 @@ def build(folder: str | Path, prefix: str | None = None, precision: str | None =
         raise SpecError(f"{folder}: emitted in {real}, not {precision}; emit again with "
                         f"--precision {precision}")
     names = [name.format(p=prefix) for name in _SOURCES]
-    return compile_module(folder, prefix, sources=names, compiled=(names[1], names[3]), cdef=cdef(prefix, real),
+    return compile_module(folder, prefix, sources=names, compiled=(names[1], names[3]),
+                          cdef=cdef(prefix, real),
                           define_macros=[("LPV_USE_FLOAT", "1")] if real == "float" else [],
                           extra_compile_args=extra_compile_args, build_dir=build_dir, what=real)
 

@@ -89,7 +89,7 @@ def word_size(precision: str) -> WordSize:
 
 
 def round_shift(value: int, shift: int) -> int:
-    """``value / 2^shift`` rounded half up: ``floor((value + 2^(shift−1)) / 2^shift)``, ``value`` if shift = 0."""
+    """``value / 2^shift`` rounded half up: ``floor((value + 2^(shift−1)) / 2^shift)``; ``value`` if 0."""
     if shift == 0:
         return value
     return (value + (1 << (shift - 1))) >> shift
@@ -147,7 +147,8 @@ class QFormat:
     def to_integer(self, value: float) -> int:
         """``round(value·2^frac)`` (half away from zero, exact), without saturation."""
         exact = Fraction(value) * Fraction(2) ** self.frac
-        return int(math.floor(exact + Fraction(1, 2))) if exact >= 0 else -int(math.floor(-exact + Fraction(1, 2)))
+        half = Fraction(1, 2)
+        return math.floor(exact + half) if exact >= 0 else -math.floor(-exact + half)
 
     def to_value(self, integer: int) -> float:
         """The real value of an integer of this format."""

@@ -75,7 +75,8 @@ def _signal_rows(plan: FixedPointPlan, controller: LPVController, signals: Signa
         name = entries[j].signal.name if entries else controller.input_names[j]
         role = entries[j].role if entries else ""
         y_rows.append({
-            "name": name, "unit": safe_comment(fmt.unit), "role": role, "format": fmt.describe(), "frac": fmt.frac,
+            "name": name, "unit": safe_comment(fmt.unit), "role": role, "format": fmt.describe(),
+            "frac": fmt.frac,
             "low": fmt.low, "high": fmt.high, "low_literal": int_literal(fmt.low, bits),
             "high_literal": int_literal(fmt.high, bits),
             "low_repr": repr(fmt.to_value(fmt.low)), "high_repr": repr(fmt.to_value(fmt.high)),
@@ -89,8 +90,8 @@ def _signal_rows(plan: FixedPointPlan, controller: LPVController, signals: Signa
         limited = clamp.flag == 32
         u_rows.append({
             "name": name, "unit": safe_comment(fmt.unit), "format": fmt.describe(), "frac": fmt.frac,
-            "clamp": (f"clamped to the actuator limits [{fmt.to_value(clamp.low)!r}, {fmt.to_value(clamp.high)!r}]"
-                      if limited else "saturated to its word"),
+            "clamp": (f"clamped to the actuator limits [{fmt.to_value(clamp.low)!r}, "
+                      f"{fmt.to_value(clamp.high)!r}]" if limited else "saturated to its word"),
             "low_literal": int_literal(clamp.low, bits), "high_literal": int_literal(clamp.high, bits),
             "flag": clamp.flag, "error_repr": repr(error), "error_lsb": math.ceil(error * 2.0**fmt.frac),
             "macro": macro(f"U_{name}", f"u[{i}] = {name!r}"), "frac_macro": macro(f"U_FRAC_{name}", name),
@@ -150,8 +151,10 @@ def fixed_template_context(plan: FixedPointPlan, controller: LPVController, *, p
         "fixed_version": _fixed_version(), "provenance": provenance_lines(provenance),
         "nx": plan.nx, "ny": plan.ny, "nu": plan.nu, "num_vertices": poly.num_vertices, "order": poly.order,
         "h_min_repr": repr(poly.h_min), "h_max_repr": repr(poly.h_max),
-        "kind_description": "single vertex (h_min = h_max)" if poly.num_vertices == 1 else "reduced simplex (eq. 19)",
-        "tick_hz": f"{int(tick_hz)}u" if tick_hz.is_integer() and tick_hz < 2**32 else safe_comment(repr(tick_hz)),
+        "kind_description": ("single vertex (h_min = h_max)" if poly.num_vertices == 1
+                             else "reduced simplex (eq. 19)"),
+        "tick_hz": (f"{int(tick_hz)}u" if tick_hz.is_integer() and tick_hz < 2**32
+                    else safe_comment(repr(tick_hz))),
         "ticks_min": f"{plan.ticks.lowest}u", "ticks_max": f"{plan.ticks.highest}u",
         "h_frac": seconds_frac_bits(plan.seconds),
         "tick_base": _time_base_literal(plan.ticks), "h_base": _time_base_literal(plan.seconds),

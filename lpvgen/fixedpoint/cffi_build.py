@@ -49,7 +49,8 @@ def header_word(header: str, prefix: str) -> str:
     """``"int32_t"`` or ``"int16_t"``: the ``{prefix}_q`` type of a generated fixed-point header."""
     match = re.search(rf"^typedef (int32_t|int16_t) {re.escape(prefix)}_q;", header, re.MULTILINE)
     if match is None:
-        raise SpecError(f"{prefix}.h: not a fixed-point header (no {prefix}_q); emit with --precision q31 or q15")
+        raise SpecError(f"{prefix}.h: not a fixed-point header (no {prefix}_q); emit with --precision q31 "
+                        "or q15")
     return match.group(1)
 
 
@@ -59,7 +60,8 @@ def build_fixed(folder: str | Path, prefix: str, *, extra_compile_args: Sequence
     folder = Path(folder)
     header = (folder / f"{prefix}.h").read_text(encoding="utf-8")
     word = header_word(header, prefix)
-    return compile_module(folder, prefix, sources=(f"{prefix}.h", f"{prefix}.c", "lpv_fixed.h", "lpv_fixed.c"),
+    sources = (f"{prefix}.h", f"{prefix}.c", "lpv_fixed.h", "lpv_fixed.c")
+    return compile_module(folder, prefix, sources=sources,
                           compiled=(f"{prefix}.c", "lpv_fixed.c"), cdef=fixed_cdef(prefix, word),
                           define_macros=[("LPV_FIXED_Q15", "1")] if word == "int16_t" else [],
                           extra_compile_args=extra_compile_args)

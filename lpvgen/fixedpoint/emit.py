@@ -50,8 +50,8 @@ class FixedEmitResult:
             unit = f" {fmt.unit}" if fmt.unit else ""
             lines.append(f"{plan.word.precision}: proved |u_fixed - u_exact| <= {float(error):.6g}{unit} for "
                          f"{fmt.name} (inputs in range, any period sequence)")
-        lines.append(f"{plan.word.precision}: quantised controller certified, γ = {self.gamma_quantised:.6g} on the "
-                     f"exact sampled plant ({self.certificate_method})")
+        lines.append(f"{plan.word.precision}: quantised controller certified, γ = {self.gamma_quantised:.6g} "
+                     f"on the exact sampled plant ({self.certificate_method})")
         return lines
 
 
@@ -74,6 +74,7 @@ def emit_fixed(design: Design, outdir: str | Path, precision: str, *, prefix: st
     outdir : str or Path
         Output folder (:func:`lpvgen.outputs.write_folder`).
     precision : {"q31", "q15"}
+        The fixed-point format.
     prefix : str
         C prefix.
     provenance : mapping, optional
@@ -92,8 +93,9 @@ def emit_fixed(design: Design, outdir: str | Path, precision: str, *, prefix: st
     try:
         gamma, method = quantised_gamma(design, plan)
     except NotCertifiedError as error:
-        raise NotCertifiedError(f"--precision {precision}: the quantised controller is not certified ({error}); "
-                                "no C written; use --precision q31 or a floating-point precision") from None
+        raise NotCertifiedError(f"--precision {precision}: the quantised controller is not certified "
+                                f"({error}); no C written; use --precision q31 or a floating-point "
+                                "precision") from None
     lines = dict(provenance or {})
     lines["gamma_quantised"] = gamma
     path = emit_fixed_c(plan, design.controller, outdir, prefix=prefix, provenance=lines, force=force,

@@ -29,7 +29,7 @@ from ..errors import SpecError
 from ..signals import Signals, controller_inputs
 from .arithmetic import QFormat, WordSize, frac_for_magnitude, word_size
 from .schedule import TimeBase, alpha_error_bound, check_polytope, seconds_time_base, tick_time_base
-from .tables import QuantisedTables, quantise, quantised_vertices
+from .tables import QuantisedTables, RowGainTooLargeError, quantise, quantised_vertices
 
 try:  # engineer i17b's proofs; until they land, a TEMPORARY stand-in (see _temporary_bounds)
     from . import bounds as _bounds
@@ -130,17 +130,17 @@ def input_ranges(signals: Signals | None, ny: int) -> list[tuple[float, float]]:
     if signals is None:
         raise SpecError("plant.outputs: the fixed-point emit needs the range of every measured output; add "
                         "[[plant.outputs]] tables with min and max (docs/spec.md, Signals)")
+    for j, output in enumerate(signals.outputs):  # the measurements first: a reference takes their ranges
+        if output.range is None:
+            raise SpecError(f"plant.outputs[{j}].min: missing (output {output.name!r}); the "
+                            "fixed-point emit needs the range of every measured output: give min and max "
+                            "in [[plant.outputs]] (docs/spec.md, Signals)")
     ranges = []
     for i, entry in enumerate(controller_inputs(signals)):
         if entry.signal.range is None:
-            if entry.role == "reference":
-                raise SpecError(f"problem.tracked[{i}]: the reference {entry.signal.name!r} has no range; the "
-                                "fixed-point emit takes it from the measured output this row equals: name the "
-                                "outputs with [[plant.outputs]] min/max and track a row equal to one of them")
-            j = i - len(signals.tracked)
-            raise SpecError(f"plant.outputs[{j}].min: missing (output {entry.signal.name!r}); the fixed-point "
-                            "emit needs the range of every measured output: give min and max in "
-                            "[[plant.outputs]] (docs/spec.md, Signals)")
+            raise SpecError(f"problem.tracked[{i}]: the reference {entry.signal.name!r} has no range; "
+                            "the fixed-point emit takes it from the measured output this row equals: "
+                            "track a row of C equal to one of the named [[plant.outputs]]")
         ranges.append(entry.signal.range)
     if len(ranges) != ny:
         raise SpecError(f"signals: {len(ranges)} controller inputs named for a controller with {ny}; re-run "
@@ -157,9 +157,10 @@ def _format(name: str, unit: str, magnitude: float, low: float, high: float, wor
 
 
 def _rounding(tables: QuantisedTables, row_formats, word: WordSize, y_formats) -> np.ndarray:
-    """Per row, the rounding added per update in the row's unit: 1/2 LSB of the final shift plus the
-    blend's 1/2 coefficient LSB times the largest word of each column (the states are saturated to
-    their words, the inputs in range to their ranges).
+    """Per row, the rounding added per update in the row's unit.
+
+    1/2 LSB of the final shift plus the blend's 1/2 coefficient LSB times the largest word of each
+    column (the states are saturated to their words, the inputs in range to their ranges).
     """
     column_max = [float(1 << (word.bits - 1))] * (tables.cols - len(y_formats)) + \
         [float(max(abs(f.low), abs(f.high))) for f in y_formats]
@@ -168,6 +169,26 @@ def _rounding(tables: QuantisedTables, row_formats, word: WordSize, y_formats) -
         blend = 0.5 * sum(column_max) * 2.0 ** -tables.shifts[r]
         result.append((0.5 + blend) * fmt.lsb)
     return np.array(result)
+
+
+def _quantise_coarsening_outputs(controller: LPVController, word: WordSize, u_formats: list[QFormat],
+                                 x_formats: tuple[QFormat, ...], y_formats: tuple[QFormat, ...]) -> QuantisedTables:
+    """:func:`quantise`; an output row whose gain needs a negative shift gets a coarser format.
+
+    That happens in q15 when an output's LSB is much finer than the states' LSBs times the gain
+    (the rounding of the states already makes u uncertain by more than its LSB): the output loses
+    the fractional bits the shift lacks (``u_formats`` is updated in place, clamps included).
+    """
+    while True:
+        try:
+            return quantise(controller.vertices, word, tuple(u_formats) + x_formats, x_formats + y_formats)
+        except RowGainTooLargeError as error:
+            if error.row >= len(u_formats):
+                raise
+            old = u_formats[error.row]
+            scale = 2 ** error.bits
+            u_formats[error.row] = QFormat(old.name, old.unit, old.frac - error.bits, old.bits,
+                                           -((-old.low) // scale), old.high // scale)
 
 
 def plan_fixed_point(controller: LPVController, signals: Signals | None, tick_hz: float | None,
@@ -183,6 +204,7 @@ def plan_fixed_point(controller: LPVController, signals: Signals | None, tick_hz
     tick_hz : float or None
         ``sampling.tick_hz``.
     precision : {"q31", "q15"}
+        The word size.
 
     Raises
     ------
@@ -204,26 +226,27 @@ def plan_fixed_point(controller: LPVController, signals: Signals | None, tick_hz
     seconds = seconds_time_base(controller.polytope, word)
     alpha_error = max(alpha_error_bound(ticks, word, controller.polytope),
                       alpha_error_bound(seconds, word, controller.polytope))
-    u_formats, u_clamps = [], []
+    u_formats: list[QFormat] = []
     limits_of = signals.input_limits if signals is not None else (None,) * controller.nu
     for i, (name, limits) in enumerate(zip(controller.output_names, limits_of, strict=True)):
         unit = signals.inputs[i].unit if signals is not None else ""
         label = signals.inputs[i].name if signals is not None else name
         if limits is None:
-            fmt = _format(f"u[{i}] {label}", unit, HEADROOM * float(signal.output[i]), -math.inf, math.inf, word)
-            u_clamps.append(OutputClamp(word.word_min, word.word_max, FLAG_STATE_OVERFLOW))
+            fmt = _format(f"u[{i}] {label}", unit, HEADROOM * float(signal.output[i]), -math.inf, math.inf,
+                          word)
         else:
-            fmt = _format(f"u[{i}] {label}", unit, max(abs(limits[0]), abs(limits[1])), limits[0], limits[1], word)
-            u_clamps.append(OutputClamp(fmt.low, fmt.high, FLAG_U_SATURATED))
+            fmt = _format(f"u[{i}] {label}", unit, max(abs(limits[0]), abs(limits[1])), limits[0], limits[1],
+                          word)
         u_formats.append(fmt)
     extra_bits = np.zeros(controller.nx, dtype=int)
     for _ in range(word.bits):
         x_formats = tuple(
-            QFormat(f"x[{k}]", "", frac_for_magnitude(HEADROOM * float(signal.state[k]), word.bits) - int(extra_bits[k]),
+            QFormat(f"x[{k}]", "",
+                    frac_for_magnitude(HEADROOM * float(signal.state[k]), word.bits) - int(extra_bits[k]),
                     word.bits, word.word_min, word.word_max) for k in range(controller.nx))
+        tables = _quantise_coarsening_outputs(controller, word, u_formats, x_formats, y_formats)
         row_formats = tuple(u_formats) + x_formats
         col_formats = x_formats + y_formats
-        tables = quantise(controller.vertices, word, row_formats, col_formats)
         quantised = quantised_vertices(tables, row_formats, col_formats, controller.nx, controller.nu)
         rounding = _rounding(tables, row_formats, word, y_formats)
         output_rounding, state_rounding = rounding[:controller.nu], rounding[controller.nu:]
@@ -241,6 +264,8 @@ def plan_fixed_point(controller: LPVController, signals: Signals | None, tick_hz
                               -min(word.word_max, math.ceil(float(signal.state[k]) * 2.0**f.frac)),
                               min(word.word_max, math.ceil(float(signal.state[k]) * 2.0**f.frac)))
                       for k, f in enumerate(x_formats))
+    u_clamps = [OutputClamp(f.low, f.high, FLAG_STATE_OVERFLOW if limits is None else FLAG_U_SATURATED)
+                 for f, limits in zip(u_formats, limits_of, strict=True)]
     log.info("%s plan: x formats %s, u formats %s, error bound on u %s", precision,
              [f.describe() for f in x_formats], [f.describe() for f in u_formats], list(error.output))
     return FixedPointPlan(word, y_formats, x_formats, tuple(u_formats), tables, quantised, tuple(u_clamps),

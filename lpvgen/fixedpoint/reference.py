@@ -130,8 +130,9 @@ class FixedPointController:
     def to_words(self, y: np.ndarray) -> np.ndarray:
         """Real inputs to words (rounded to nearest, saturated to the word)."""
         word = self.plan.word
+        values = np.asarray(y, float)
         return np.array([min(max(f.to_integer(float(v)), word.word_min), word.word_max)
-                         for f, v in zip(self.plan.y_formats, np.asarray(y, float), strict=True)], dtype=np.int64)
+                         for f, v in zip(self.plan.y_formats, values, strict=True)], dtype=np.int64)
 
     def to_values(self, u: np.ndarray) -> np.ndarray:
         """Output words to real values."""

@@ -2,9 +2,10 @@
 
 The period arrives as an unsigned count t of a time base (``*_set_period_ticks``: timer ticks at
 ``sampling.tick_hz``; ``*_set_period``: h in seconds as an unsigned Q format, ``h = t·2^-F``). The
-reduced simplex (eq. 19) needs only the fraction ``s = (h − h_min)/(h_max − h_min) = (t − t_min)/(t_max − t_min)``,
-computed as ``s̃ = round_shift(t·K − M, q)`` with two integer constants K, M (int64 arithmetic, in
-both precisions) and clamped to [0, 2^A], A = W − 2. Then, with p_0 = 2^A, p_1 = s̃ and
+reduced simplex (eq. 19) needs only the fraction
+``s = (h − h_min)/(h_max − h_min) = (t − t_min)/(t_max − t_min)``, computed as
+``s̃ = round_shift(t·K − M, q)`` with two integer constants K, M (int64 arithmetic, in both
+precisions) and clamped to [0, 2^A], A = W − 2. Then, with p_0 = 2^A, p_1 = s̃ and
 ``p_n = round_shift(p_(n−1)·s̃, A)``, the weights are α_1 = p_0 − p_1, α_n = p_(n−1) − p_n, α_(N+1) = p_N:
 they are non-negative and sum to exactly 2^A (a telescoping sum), so the blended controller is a
 convex combination of the vertex tables before the blend's own rounding, and every bound that holds
@@ -149,8 +150,8 @@ def integer_alpha(count: int, base: TimeBase, polytope: Polytope, word: WordSize
 def check_polytope(polytope: Polytope) -> None:
     """Refuse a polytope the fixed-point α(h) does not implement (the full box with more than one vertex)."""
     if polytope.num_vertices > 1 and polytope.kind != "reduced":
-        raise SpecError("sampling.polytope = \"full\": the fixed-point emit implements the reduced simplex only; "
-                        "use polytope = \"reduced\" or a floating-point --precision")
+        raise SpecError("sampling.polytope = \"full\": the fixed-point emit implements the reduced simplex "
+                        "only; use polytope = \"reduced\" or a floating-point --precision")
 
 
 def fraction_error_bound(base: TimeBase, word: WordSize, polytope: Polytope) -> Fraction:

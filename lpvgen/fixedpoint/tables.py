@@ -21,6 +21,15 @@ from ..errors import SpecError
 from .arithmetic import QFormat, WordSize
 
 
+class RowGainTooLargeError(SpecError):
+    """A row's gain needs a negative shift: its output format must lose ``bits`` fractional bits."""
+
+    def __init__(self, message: str, row: int, bits: int) -> None:
+        super().__init__(message)
+        self.row = row
+        self.bits = bits
+
+
 @dataclass(frozen=True)
 class QuantisedTables:
     """The integer vertex tables of one controller.
@@ -67,6 +76,7 @@ def quantise(vertices: Sequence[VertexMatrices], word: WordSize, row_formats: Se
     vertices : sequence of VertexMatrices
         The implemented controller's vertices.
     word : WordSize
+        The word size.
     row_formats : sequence of QFormat
         The formats of u (nu), then of x (nx): the outputs of the rows.
     col_formats : sequence of QFormat
@@ -87,12 +97,12 @@ def quantise(vertices: Sequence[VertexMatrices], word: WordSize, row_formats: Se
         l1 = float(np.abs(row_gains).max(axis=0).sum())
         shift = word.max_shift if l1 == 0.0 else min(word.max_shift,
                                                      math.floor(math.log2(word.word_max / l1)) + 1)
-        while shift >= 0 and np.abs(_rounded(row_gains, shift)).max(axis=0).sum() > word.word_max:
+        while np.abs(_rounded(row_gains, shift)).max(axis=0).sum() > word.word_max:
             shift -= 1
         if shift < 0:
-            raise SpecError(f"controller row {r} ({row_formats[r].name}): gain {l1:.3g} LSB per LSB is too "
-                            f"large for {word.precision}; narrow the signal ranges or use a floating-point "
-                            "--precision")
+            raise RowGainTooLargeError(
+                f"controller row {r} ({row_formats[r].name}): gain {l1:.3g} LSB per LSB is too large for "
+                f"{word.precision}; narrow the signal ranges or use --precision q31", r, -shift)
         shifts.append(shift)
     tables = []
     for g in gains:

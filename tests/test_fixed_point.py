@@ -11,8 +11,14 @@ from conftest import cached_design, pendulum_spec_text
 from lpvgen.cli import main
 from lpvgen.fixedpoint.arithmetic import QFormat, frac_for_magnitude, round_shift, word_size
 from lpvgen.fixedpoint.plan import plan_fixed_point
-from lpvgen.fixedpoint.schedule import (alpha_error_bound, fraction_error_bound, integer_alpha,
-                                        seconds_frac_bits, seconds_time_base, tick_time_base)
+from lpvgen.fixedpoint.schedule import (
+    alpha_error_bound,
+    fraction_error_bound,
+    integer_alpha,
+    seconds_frac_bits,
+    seconds_time_base,
+    tick_time_base,
+)
 from lpvgen.signals import controller_inputs
 from lpvgen.spec import parse_spec
 
@@ -36,6 +42,17 @@ def fixed_spec_text(tick_hz: str | None = "1e6", ranges: str = OUTPUT_RANGES) ->
     if tick_hz is not None:
         text = text.replace('polytope = "reduced"', f'polytope = "reduced"\ntick_hz = {tick_hz}', 1)
     return text
+
+
+_PLANS: dict = {}
+
+
+def cached_plan(precision: str = "q31"):
+    """The pendulum's fixed-point plan, once per test session (its bounds take seconds)."""
+    if precision not in _PLANS:
+        design = cached_design(fixed_spec_text())
+        _PLANS[precision] = plan_fixed_point(design.controller, design.spec.signals, 1e6, precision)
+    return _PLANS[precision]
 
 
 @pytest.fixture(scope="module")
@@ -167,7 +184,7 @@ def test_seconds_time_base_uses_the_most_bits_a_uint32_holds(fixed_design):
 # ------------------------------------------------------------------------------ the tables
 @pytest.mark.parametrize("precision", ["q31"])
 def test_tables_cannot_overflow_an_accumulator_and_represent_the_controller(fixed_design, precision):
-    plan = plan_fixed_point(fixed_design.controller, fixed_design.spec.signals, 1e6, precision)
+    plan = cached_plan(precision)
     word = plan.word
     tables = np.array([plan.tables.array(i) for i in range(plan.num_vertices)])
     row_l1 = np.abs(tables).max(axis=0).sum(axis=1)

@@ -57,10 +57,26 @@ class FixedEmitResult:
 
 def quantised_gamma(design: Design, plan: FixedPointPlan) -> tuple[float, str]:
     """The certificate re-run on the quantised vertex matrices; NotCertifiedError if it fails."""
-    from .plan import _bounds
+    from . import bounds
 
-    result = _bounds.quantised_certificate(design, plan.quantised)
+    if not hasattr(bounds, "quantised_certificate"):  # TEMPORARY until i17b's certificate lands
+        return _stability_only(design, plan)
+    result = bounds.quantised_certificate(design, plan.quantised)
     return float(result.gamma), str(result.method)
+
+
+def _stability_only(design: Design, plan: FixedPointPlan) -> tuple[float, str]:
+    """TEMPORARY: the exact-plant spectral radius of the quantised implemented loop on the grid (no γ)."""
+    from ..augment import build_augmented_plant
+    from ..verify import grid_spectral_radii
+
+    augmented = build_augmented_plant(design.spec)
+    _, radius = grid_spectral_radii(augmented, design.synthesis_controller.vertices, plan.quantised,
+                                    design.spec.synthesis.certificate_periods)
+    if not radius < 1.0:
+        raise NotCertifiedError(f"implemented loop unstable with the exact plant (spectral radius "
+                                f"{radius:.9g})")
+    return float("nan"), f"TEMPORARY: grid spectral radius {radius:.9f} only, no γ"
 
 
 def emit_fixed(design: Design, outdir: str | Path, precision: str, *, prefix: str,

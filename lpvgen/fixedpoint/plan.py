@@ -27,14 +27,10 @@ import numpy as np
 from ..controller import FLAG_STATE_OVERFLOW, FLAG_U_SATURATED, LPVController, VertexMatrices
 from ..errors import SpecError
 from ..signals import Signals, controller_inputs
+from . import bounds
 from .arithmetic import QFormat, WordSize, frac_for_magnitude, word_size
 from .schedule import TimeBase, alpha_error_bound, check_polytope, seconds_time_base, tick_time_base
 from .tables import QuantisedTables, RowGainTooLargeError, quantise, quantised_vertices
-
-try:  # engineer i17b's proofs; until they land, a TEMPORARY stand-in (see _temporary_bounds)
-    from . import bounds as _bounds
-except ImportError:  # pragma: no cover - TEMPORARY
-    from . import _temporary_bounds as _bounds
 
 log = logging.getLogger(__name__)
 
@@ -172,7 +168,8 @@ def _rounding(tables: QuantisedTables, row_formats, word: WordSize, y_formats) -
 
 
 def _quantise_coarsening_outputs(controller: LPVController, word: WordSize, u_formats: list[QFormat],
-                                 x_formats: tuple[QFormat, ...], y_formats: tuple[QFormat, ...]) -> QuantisedTables:
+                                 x_formats: tuple[QFormat, ...],
+                                 y_formats: tuple[QFormat, ...]) -> QuantisedTables:
     """:func:`quantise`; an output row whose gain needs a negative shift gets a coarser format.
 
     That happens in q15 when an output's LSB is much finer than the states' LSBs times the gain
@@ -221,7 +218,7 @@ def plan_fixed_point(controller: LPVController, signals: Signals | None, tick_hz
     y_formats = tuple(_format(f"y[{j}] {e.signal.name}", e.signal.unit, max(abs(lo), abs(hi)), lo, hi, word)
                       for j, (e, (lo, hi)) in enumerate(zip(entries, ranges, strict=True)))
     y_max = np.array([max(abs(lo), abs(hi)) for lo, hi in ranges])
-    signal = _bounds.signal_bounds(controller.vertices, y_max)
+    signal = bounds.signal_bounds(controller.vertices, y_max)
     ticks = tick_time_base(controller.polytope, tick_hz, word)
     seconds = seconds_time_base(controller.polytope, word)
     alpha_error = max(alpha_error_bound(ticks, word, controller.polytope),
@@ -250,8 +247,8 @@ def plan_fixed_point(controller: LPVController, signals: Signals | None, tick_hz
         quantised = quantised_vertices(tables, row_formats, col_formats, controller.nx, controller.nu)
         rounding = _rounding(tables, row_formats, word, y_formats)
         output_rounding, state_rounding = rounding[:controller.nu], rounding[controller.nu:]
-        error = _bounds.error_bound(controller.vertices, quantised, y_max, state_rounding, output_rounding,
-                                    alpha_error)
+        error = bounds.error_bound(controller.vertices, quantised, y_max, state_rounding, output_rounding,
+                                   alpha_error, signals=signal)
         room = np.array([f.to_value(word.word_max) for f in x_formats])
         short = np.asarray(signal.state) + np.asarray(error.state) > room
         if not np.any(short):

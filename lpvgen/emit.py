@@ -121,8 +121,8 @@ def _checked_provenance(design: Design, target: str, prefix: str | None) -> dict
         "spec_sha256": design.spec.sha256,
         "polytope": design.polytope.kind,
         "taylor_order": design.polytope.order,
-        "gamma_certified": design.gamma["certified"],
-        "solver": design.solver["name"],
+        "gamma_certified": design.gamma.certified,
+        "solver": design.solver.name,
     }
 
 

@@ -56,27 +56,19 @@ class FixedEmitResult:
 
 
 def quantised_gamma(design: Design, plan: FixedPointPlan) -> tuple[float, str]:
-    """The certificate re-run on the quantised vertex matrices; NotCertifiedError if it fails."""
-    from . import bounds
+    """The exact-plant certificate re-run on the quantised vertex matrices; NotCertifiedError if lost.
 
-    if not hasattr(bounds, "quantised_certificate"):  # TEMPORARY until i17b's certificate lands
-        return _stability_only(design, plan)
-    result = bounds.quantised_certificate(design, plan.quantised)
-    return float(result.gamma), str(result.method)
+    :func:`lpvgen.fixedpoint.bounds_certificate.quantised_certificate`: γ under arbitrary switching on
+    the exact sampled plant, accepted within its tolerance of the design's γ_certified.
+    """
+    from .bounds_certificate import quantised_certificate
 
-
-def _stability_only(design: Design, plan: FixedPointPlan) -> tuple[float, str]:
-    """TEMPORARY: the exact-plant spectral radius of the quantised implemented loop on the grid (no γ)."""
-    from ..augment import build_augmented_plant
-    from ..verify import grid_spectral_radii
-
-    augmented = build_augmented_plant(design.spec)
-    _, radius = grid_spectral_radii(augmented, design.synthesis_controller.vertices, plan.quantised,
-                                    design.spec.synthesis.certificate_periods)
-    if not radius < 1.0:
-        raise NotCertifiedError(f"implemented loop unstable with the exact plant (spectral radius "
-                                f"{radius:.9g})")
-    return float("nan"), f"TEMPORARY: grid spectral radius {radius:.9f} only, no γ"
+    result = quantised_certificate(design, plan.quantised)
+    if not result.passed:
+        raise NotCertifiedError(str(result.failure))
+    method = (f"exact-plant certificate re-run on the quantised vertices; design γ_certified "
+              f"{result.design_gamma:.6g}")
+    return float(result.gamma), method
 
 
 def emit_fixed(design: Design, outdir: str | Path, precision: str, *, prefix: str,

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..controller import FLAG_STATE_OVERFLOW, FLAG_U_SATURATED, LPVController, VertexMatrices
-from ..errors import SpecError
+from ..errors import NotCertifiedError, SpecError
 from ..signals import Signals, controller_inputs
 from . import bounds
 from .arithmetic import QFormat, WordSize, frac_for_magnitude, word_size
@@ -36,6 +36,10 @@ log = logging.getLogger(__name__)
 
 #: Each state's format holds this many times its proved bound (one bit of headroom for the error).
 HEADROOM = 2.0
+
+#: Formats tried per state: a state whose bound plus rounding error overflows loses a bit and the
+#: error is bounded again (a coarser state rounds more, so this rarely needs more than one round).
+MAX_FORMAT_ROUNDS = 3
 
 #: Set by the fixed-point C (and the reference) when an input word lies outside its signal's range:
 #: the overflow-freedom and the error bound are proved only for inputs in range.
@@ -236,7 +240,7 @@ def plan_fixed_point(controller: LPVController, signals: Signals | None, tick_hz
                           word)
         u_formats.append(fmt)
     extra_bits = np.zeros(controller.nx, dtype=int)
-    for _ in range(word.bits):
+    for _ in range(MAX_FORMAT_ROUNDS):
         x_formats = tuple(
             QFormat(f"x[{k}]", "",
                     frac_for_magnitude(HEADROOM * float(signal.state[k]), word.bits) - int(extra_bits[k]),
@@ -247,16 +251,24 @@ def plan_fixed_point(controller: LPVController, signals: Signals | None, tick_hz
         quantised = quantised_vertices(tables, row_formats, col_formats, controller.nx, controller.nu)
         rounding = _rounding(tables, row_formats, word, y_formats)
         output_rounding, state_rounding = rounding[:controller.nu], rounding[controller.nu:]
-        error = bounds.error_bound(controller.vertices, quantised, y_max, state_rounding, output_rounding,
-                                   alpha_error, signals=signal)
+        try:
+            error = bounds.error_bound(controller.vertices, quantised, y_max, state_rounding, output_rounding,
+                                       alpha_error, signals=signal)
+        except NotCertifiedError as failure:
+            raise NotCertifiedError(f"--precision {precision}: {failure}; no C written") from None
         room = np.array([f.to_value(word.word_max) for f in x_formats])
-        short = np.asarray(signal.state) + np.asarray(error.state) > room
+        needed = np.asarray(signal.state) + np.asarray(error.state)
+        short = needed > room
         if not np.any(short):
             break
         extra_bits += short
-    else:  # pragma: no cover - the error exceeds every format
-        raise SpecError(f"controller: the {precision} rounding error of the state exceeds its bound; use "
-                        "--precision q31 or a floating-point precision")
+    else:
+        k = int(np.argmax(needed / room))
+        raise NotCertifiedError(
+            f"--precision {precision}: state x[{k}] needs |x| <= {needed[k]:.4g} (proved bound "
+            f"{float(signal.state[k]):.4g} plus rounding error {float(error.state[k]):.4g}) but its "
+            f"{word.bits}-bit format holds {room[k]:.4g}; no C written; use --precision q31 or a "
+            "floating-point precision")
     x_formats = tuple(QFormat(f.name, f.unit, f.frac, f.bits,
                               -min(word.word_max, math.ceil(float(signal.state[k]) * 2.0**f.frac)),
                               min(word.word_max, math.ceil(float(signal.state[k]) * 2.0**f.frac)))

@@ -9,6 +9,7 @@ import pytest
 from conftest import cached_design, pendulum_spec_text
 
 from lpvgen.cli import main
+from lpvgen.controller import LPVController, VertexMatrices
 from lpvgen.fixedpoint.arithmetic import QFormat, frac_for_magnitude, round_shift, word_size
 from lpvgen.fixedpoint.plan import plan_fixed_point
 from lpvgen.fixedpoint.schedule import (
@@ -19,7 +20,8 @@ from lpvgen.fixedpoint.schedule import (
     seconds_time_base,
     tick_time_base,
 )
-from lpvgen.signals import controller_inputs
+from lpvgen.polytope import Polytope
+from lpvgen.signals import Signal, Signals, controller_inputs
 from lpvgen.spec import parse_spec
 
 #: The pendulum's measured outputs with ranges: z (m) and θ (rad); the θ reference takes θ's.
@@ -53,6 +55,22 @@ def cached_plan(precision: str = "q31"):
         design = cached_design(fixed_spec_text())
         _PLANS[precision] = plan_fixed_point(design.controller, design.spec.signals, 1e6, precision)
     return _PLANS[precision]
+
+
+def small_controller() -> tuple[LPVController, Signals]:
+    """A well-scaled 2-state, 2-input controller on [1, 3] ms (N = 2): fits q15 as well as q31."""
+    polytope = Polytope.build("reduced", 2, 0.001, 0.003)
+    vertices = []
+    for i in range(3):
+        A = np.array([[0.9 - 0.02 * i, 0.05], [-0.04, 0.8 + 0.03 * i]])
+        B = np.array([[0.10, -0.05 * (i + 1)], [0.02, 0.07]])
+        C = np.array([[1.5, -0.7 + 0.1 * i]])
+        D = np.array([[0.2, 0.0]])
+        vertices.append(VertexMatrices(A, B, C, D))
+    controller = LPVController(polytope, tuple(vertices), ("r", "y"), ("u",), ((-2.0, 2.0),))
+    signals = Signals(inputs=(Signal("u", "V", -2.0, 2.0),), outputs=(Signal("y", "rad", -1.0, 1.0),),
+                      tracked=(Signal("y", "rad", -1.0, 1.0),))
+    return controller, signals
 
 
 @pytest.fixture(scope="module")

@@ -16,19 +16,19 @@ import subprocess
 import numpy as np
 import pytest
 from test_codegen_closed_loop import MixedProfile
-from test_fixed_point import cached_plan, fixed_spec_text
+from test_fixed_point import cached_plan, fixed_spec_text, small_controller
 
 from lpvgen import analysis as sim
 from lpvgen.codegen import emit_c
-from lpvgen.controller import FLAG_STATE_OVERFLOW, FLAG_U_SATURATED, LPVController, VertexMatrices
+from lpvgen.controller import FLAG_STATE_OVERFLOW, FLAG_U_SATURATED
 from lpvgen.fixedpoint.adapter import RealValuedController
 from lpvgen.fixedpoint.c_source import emit_fixed_c
 from lpvgen.fixedpoint.cffi_build import build_fixed_controller
+from lpvgen.fixedpoint.fuzz import fuzz_against_exact
 from lpvgen.fixedpoint.plan import FLAG_Y_OUT_OF_RANGE, OutputClamp, plan_fixed_point
 from lpvgen.fixedpoint.reference import FixedPointController
 from lpvgen.models import t_pendulum
-from lpvgen.polytope import Polytope
-from lpvgen.signals import Signal, Signals
+from lpvgen.signals import Signal
 
 STRICT = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wdouble-promotion", "-Wshadow",
           "-Werror")
@@ -51,22 +51,6 @@ def pendulum_plan(fixed_design):
 def pendulum_c(fixed_design, pendulum_plan, tmp_path_factory):
     folder = tmp_path_factory.mktemp("q31")
     return _emitted(pendulum_plan, fixed_design.controller, fixed_design.spec.signals, folder, "t_pendulum")
-
-
-def small_controller() -> tuple[LPVController, Signals]:
-    """A well-scaled 2-state, 2-input controller on [1, 3] ms (N = 2): fits q15 as well as q31."""
-    polytope = Polytope.build("reduced", 2, 0.001, 0.003)
-    vertices = []
-    for i in range(3):
-        A = np.array([[0.9 - 0.02 * i, 0.05], [-0.04, 0.8 + 0.03 * i]])
-        B = np.array([[0.10, -0.05 * (i + 1)], [0.02, 0.07]])
-        C = np.array([[1.5, -0.7 + 0.1 * i]])
-        D = np.array([[0.2, 0.0]])
-        vertices.append(VertexMatrices(A, B, C, D))
-    controller = LPVController(polytope, tuple(vertices), ("r", "y"), ("u",), ((-2.0, 2.0),))
-    signals = Signals(inputs=(Signal("u", "V", -2.0, 2.0),), outputs=(Signal("y", "rad", -1.0, 1.0),),
-                      tracked=(Signal("y", "rad", -1.0, 1.0),))
-    return controller, signals
 
 
 def _emitted(plan, controller, signals, folder, prefix):
@@ -145,41 +129,16 @@ def test_q31_saturated_and_out_of_range_runs_are_bit_exact(fixed_design, pendulu
 
 
 def _fuzz(plan, controller, c_words, steps, seed):
-    """Random y words in range and random tick counts; returns max |u_fixed - u_exact| per output."""
-    rng = np.random.default_rng(seed)
-    reference = FixedPointController(plan)
-    exact = LPVController(controller.polytope, controller.vertices, controller.input_names,
-                          controller.output_names)  # no clamp: the bound is on the unclamped u
-    low = np.array([f.low for f in plan.y_formats])
-    high = np.array([f.high for f in plan.y_formats])
-    lsb_y = np.array([f.lsb for f in plan.y_formats])
-    lsb_u = np.array([f.lsb for f in plan.u_formats])
-    unclamped = dataclasses.replace(plan, u_clamps=tuple(dataclasses.replace(c, low=plan.word.word_min,
-                                                                             high=plan.word.word_max)
-                                                         for c in plan.u_clamps))
-    free = FixedPointController(unclamped)
-    worst = np.zeros(plan.nu)
-    for k in range(steps):
-        if k % int(rng.integers(1, 50)) == 0:
-            ticks = int(rng.integers(plan.ticks.lowest, plan.ticks.highest + 1))
-            flags = reference.set_period_ticks(ticks)
-            assert flags == c_words.set_period_ticks(ticks) == free.set_period_ticks(ticks)
-            exact.set_period(ticks / float(plan.ticks.rate))
-        y = rng.integers(low, high + 1)
-        u_ref, u_c, u_free = reference.step(y), c_words.step(y), free.step(y)
-        assert np.array_equal(u_ref, u_c) and np.array_equal(reference.x, c_words.x), k
-        assert reference.flags == c_words.flags, k
-        u_exact = exact.output(y * lsb_y)
-        exact.update(y * lsb_y)
-        worst = np.maximum(worst, np.abs(u_free * lsb_u - u_exact))
-        assert not free.flags & FLAG_STATE_OVERFLOW, k
-    return worst
+    """max |u_fixed - u_exact| per output; the C must equal the reference and nothing may overflow."""
+    result = fuzz_against_exact(plan, controller, (c_words,), steps=steps, seed=seed)
+    assert result.mismatch_step is None, result.mismatch_step
+    assert result.overflow_steps == 0
+    return result.worst
 
 
 def test_fuzz_in_range_never_overflows_and_stays_below_the_proved_error_bound(fixed_design, pendulum_plan,
                                                                             pendulum_c):
     plan = pendulum_plan
-    pendulum_c.reset()
     worst = _fuzz(plan, fixed_design.controller, pendulum_c, 10_000, seed=3)
     assert np.all(worst <= plan.error_output), (worst, plan.error_output)
     assert np.all(worst > 0)

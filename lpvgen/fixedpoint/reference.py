@@ -58,6 +58,7 @@ class FixedPointController:
         self.x = np.zeros(self.plan.nx, dtype=np.int64)
         self._blend(0)  # h_min
         self.flags = FLAG_OK
+        self.u_unclamped = np.zeros(self.plan.nu, dtype=np.int64)
 
     def _blend(self, fraction: int) -> None:
         self.fraction = fraction
@@ -95,6 +96,7 @@ class FixedPointController:
     def _output_rows(self, z: np.ndarray) -> np.ndarray:
         nu = self.plan.nu
         u = _round_shift(self.theta[:nu] @ z, self._shifts[:nu])
+        self.u_unclamped = u.copy()  # the words before any clamp (int64: < 2^62 by construction)
         for i in range(nu):
             if u[i] < self._u_low[i] or u[i] > self._u_high[i]:
                 u[i] = min(max(u[i], self._u_low[i]), self._u_high[i])

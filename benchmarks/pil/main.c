@@ -4,6 +4,9 @@
  *
  * The controller is chosen at compile time:
  *     -DPIL_HEADER='"t_pendulum.h"' -DPIL_PREFIX=t_pendulum -DPIL_PREFIX_UPPER=T_PENDULUM
+ * -DPIL_FIXED: a fixed-point controller (--precision q31/q15): "real" below is then its word type
+ * {prefix}_q, h is a uint32 tick count and the period is set with {prefix}_set_period_ticks.
+ * -DPIL_BASELINE: the same harness without the controller calls (to count their instructions).
  *
  * Files, through semihosting, relative to QEMU's working folder, little-endian:
  *   pil_input.bin   "LPVPILIN", uint32 sizeof(real), uint32 steps, uint32 ny,
@@ -25,13 +28,21 @@
 #define P(name) PIL_CAT(PIL_PREFIX, name)
 #define PU(name) PIL_CAT(PIL_PREFIX_UPPER, name)
 
+#ifdef PIL_FIXED
+typedef P(_q) pil_real;      /* the controller's words */
+typedef uint32_t pil_period; /* timer ticks */
+#define PIL_SET_PERIOD P(_set_period_ticks)
+#else
 typedef P(_real) pil_real;
+typedef pil_real pil_period; /* s */
+#define PIL_SET_PERIOD P(_set_period)
+#endif
 #define PIL_NY PU(_NY)
 #define PIL_NU PU(_NU)
 #define PIL_NX PU(_NX)
 
 #define PIL_CHUNK 64 /* records per semihosting read or write */
-#define PIL_IN_RECORD ((1 + PIL_NY) * sizeof(pil_real))
+#define PIL_IN_RECORD (sizeof(pil_period) + PIL_NY * sizeof(pil_real))
 #define PIL_OUT_RECORD ((PIL_NU + PIL_NX) * sizeof(pil_real) + sizeof(int32_t))
 
 #define PIL_EXIT_NO_INPUT 10
@@ -99,7 +110,7 @@ int main(void)
             return PIL_EXIT_SHORT_INPUT;
         }
         for (uint32_t i = 0; i < n; ++i) {
-            pil_real h;
+            pil_period h;
             pil_real y[PIL_NY];
             pil_real u[PIL_NU];
             const unsigned char *record = in_buffer + i * PIL_IN_RECORD;
@@ -107,10 +118,18 @@ int main(void)
             __builtin_memcpy(&h, record, sizeof h);
             __builtin_memcpy(y, record + sizeof h, sizeof y);
 
-            (void)P(_set_period)(&controller, h);
+#ifdef PIL_BASELINE
+            (void)h;
+            for (int j = 0; j < PIL_NU; ++j) {
+                u[j] = y[0];
+            }
+            const int32_t flags = 0;
+#else
+            (void)PIL_SET_PERIOD(&controller, h);
             P(_output)(&controller, y, u);
             P(_update)(&controller, y);
             const int32_t flags = (int32_t)P(_flags)(&controller);
+#endif
 
             __builtin_memcpy(result, u, sizeof u);
             __builtin_memcpy(result + sizeof u, controller.x, sizeof controller.x);

@@ -1,7 +1,8 @@
 /*
  * startup.c - vector table and reset handler of the bare-metal harness (Cortex-M4F, QEMU
- * mps2-an386). Reset: copy .data from its load address, zero .bss, enable the FPU (CPACR
- * CP10/CP11 full access), run main, and exit QEMU with main's return value through semihosting.
+ * mps2-an386; and Cortex-M3, mps2-an385). Reset: copy .data from its load address, zero .bss,
+ * enable the FPU (CPACR CP10/CP11 full access) when the build uses one (__ARM_FP: not on the M3
+ * or with -mfloat-abi=soft), run main, and exit QEMU with main's return value through semihosting.
  * Every fault ends the run with exit status PIL_EXIT_FAULT.
  */
 #include <stddef.h>
@@ -27,8 +28,10 @@ void reset_handler(void)
     for (uint32_t *word = &_sbss; word < &_ebss; ++word) {
         *word = 0u;
     }
+#ifdef __ARM_FP
     SCB_CPACR |= 0xFu << 20; /* CP10 and CP11: full access */
     __asm__ volatile("dsb\n\tisb" ::: "memory");
+#endif
     sh_exit(main());
 }
 

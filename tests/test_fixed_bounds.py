@@ -179,7 +179,10 @@ def test_error_bound_covers_a_simulated_fixed_point_controller(small_bounds):
             x_fixed = np.round(sum(a * (q.A @ x_fixed + q.B @ y)
                                    for a, q in zip(alpha_fixed, quantised, strict=True)) / grid) * grid
     assert worst <= bound.output[0]
-    print(f"error bound {bound.output[0]:.4g}, simulated {worst:.4g}: ratio {bound.output[0] / worst:.3g}")
+    # the bound is above what its own model (d free in its box) reaches with constant vertices
+    assert bound.output[0] >= bound.model_peak_output[0] > 0
+    print(f"error bound {bound.output[0]:.4g}, its model reaches {bound.model_peak_output[0]:.4g}, "
+          f"simulated {worst:.4g}: ratio {bound.output[0] / worst:.3g}")
     assert worst > 0.0
 
 
@@ -218,18 +221,23 @@ def test_pendulum_bounds_hold_and_their_looseness_is_reported(pendulum_bounds):
 def test_unperturbed_quantisation_keeps_the_design_gamma(pendulum_design):
     result = quantised_certificate(pendulum_design, pendulum_design.controller.vertices)
     assert result.passed
-    # the extended proof (one more block, its own Jacobi scaling) reproduces γ_certified to its rtol 1e-4
-    assert result.gamma == pytest.approx(pendulum_design.gamma.certified, rel=1e-4)
+    # the restricted loop is the design's loop up to rounding of the similarity: measured 8e-7
+    assert result.gamma == pytest.approx(pendulum_design.gamma.certified, rel=1e-5)
+    # its frozen-period check is the design's lower bound, on 9 periods instead of 200
+    lower = pendulum_design.gamma.lti_lower_bound
+    assert lower * 0.99 <= result.frozen_gamma <= lower * (1 + 1e-6) and result.frozen_gamma < result.gamma
 
 
-def test_fine_quantisation_costs_a_little_gamma_and_coarse_loses_the_certificate(pendulum_design):
+def test_fine_quantisation_keeps_the_certificate_and_coarse_loses_it(pendulum_design):
     vertices = pendulum_design.controller.vertices
     fine = quantised_certificate(pendulum_design, quantise(vertices, 24))
-    print(f"24 fractional bits: γ = {fine.gamma:.6g} (design {fine.design_gamma:.6g})")
-    assert fine.passed and fine.gamma > pendulum_design.gamma.certified * (1 - 1e-4)
-    coarse = quantised_certificate(pendulum_design, quantise(vertices, 4))
+    print(f"24 fractional bits: γ = {fine.gamma:.6g} (design {fine.design_gamma:.6g}, frozen {fine.frozen_gamma:.6g})")
+    assert fine.passed and fine.frozen_gamma <= fine.gamma <= pendulum_design.gamma.certified * 1.01
+    coarse = quantised_certificate(pendulum_design, quantise(vertices, 16))
     assert not coarse.passed and "fractional bits" in coarse.failure
-    assert coarse.gamma == np.inf
+    # not only the proof gives up: the frozen-period H∞ norm itself is above the accepted γ
+    print(f"16 fractional bits: frozen-period γ = {coarse.frozen_gamma:.6g}")
+    assert coarse.frozen_gamma > pendulum_design.gamma.certified * 1.01
 
 
 def test_the_quantised_loop_certificate_agrees_with_its_spectral_radius(pendulum_design):
@@ -277,3 +285,37 @@ def test_combinations_in_exhaustive_peak_match_a_direct_enumeration():
             rows = rows @ SMALL[i].A
         direct = np.maximum(direct, total)
     np.testing.assert_allclose(exhaustive_peak(SMALL, SMALL_Y_MAX, horizon), direct, rtol=1e-12)
+
+
+def test_a_static_gain_has_exactly_the_worst_vertex_output_bound():
+    vertices = [VertexMatrices(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), np.array([[0.5, -2.0]])),
+                VertexMatrices(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), np.array([[1.5, 0.25]]))]
+    bounds = signal_bounds(vertices, SMALL_Y_MAX)
+    assert bounds.state.shape == (0,)
+    # |D y| over the box, worst vertex: max(0.5 + 4, 1.5 + 0.5) = 4.5, rounded outwards by 1e-9
+    assert bounds.output[0] == pytest.approx(4.5, rel=2e-9) and bounds.output[0] >= 4.5
+
+
+@pytest.mark.parametrize("y_max", [np.array([1.0]), np.array([1.0, -1.0]), np.array([1.0, np.nan])])
+def test_a_bad_input_range_is_refused(y_max):
+    with pytest.raises(ValueError, match="y_max"):
+        signal_bounds(SMALL, y_max)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_random_small_systems_never_exceed_their_bounds(seed):
+    """Random 2-vertex, 2-state systems (contractive in the 2-norm, so a common ellipsoid exists)."""
+    rng = np.random.default_rng(100 + seed)
+    vertices = []
+    for _ in range(2):
+        A = rng.standard_normal((2, 2))
+        A *= rng.uniform(0.5, 0.95) / np.linalg.norm(A, 2)
+        vertices.append(VertexMatrices(A, rng.standard_normal((2, 2)), rng.standard_normal((1, 2)),
+                                       rng.standard_normal((1, 2))))
+    y_max = rng.uniform(0.1, 3.0, 2)
+    bounds = signal_bounds(vertices, y_max)
+    assert np.all(bounds.state >= exhaustive_peak(vertices, y_max, horizon=12))
+    assert np.all(bounds.state >= bounds.achieved_state) and np.all(bounds.output >= bounds.achieved_output)
+    for x, u, inc in random_switching(vertices, y_max, 2000, rng):
+        assert np.all(np.abs(x) <= bounds.state) and np.all(np.abs(u) <= bounds.output)
+        assert np.all(np.abs(inc) <= bounds.increment)

@@ -15,12 +15,12 @@ filter twice (in P' and inside x); their difference ``ε = x_F − C̃x`` obeys 
 the quantisation, and starts at 0: the loop of the physical plant with the quantised controller is
 this loop on ``ε = 0``, so the certificate of the bigger loop covers it.
 
-Coordinates: ``ζ = (p, x_K, ε)`` with ``(x_K; x_F − ε) = Tx``. For the unquantised controller the
-loop in ζ is the synthesis loop ``(p, x_K)`` with a decoupled, stable ``ε`` block, so the design's
-Lyapunov matrix extended by ``c·I`` on ε proves the design's γ again; a quantised controller couples
-ε into the rest (only that way), which a large ``c`` absorbs. If that extended matrix needs more
-than ``(1 + 1e-3)·γ_taylor``, :func:`certify_exact` computes a fresh common matrix for the bigger
-loop (and proves it), as for any design.
+Coordinates: ``ζ = (p, x_K, ε)`` with ``(x_K; x_F − ε) = Tx``. The subspace ``ε = 0`` is invariant,
+so the loop restricted to it is given by a rectangular similarity in the synthesis's coordinates
+``(p, x_K)`` (:func:`restricted_coordinates`): for the unquantised controller it is the design's
+loop itself, and the design's Lyapunov matrix proves the design's γ again. A quantised controller
+perturbs that loop; if the design's matrix then needs more than ``(1 + 1e-3)·γ_taylor``,
+:func:`certify_exact` computes a fresh common matrix (and proves it), as for any design.
 
 What this covers: the coefficients of the quantised tables, with α(h) exact. The rounding of α(h),
 of the products and of the state are not a change of the matrices; their effect is bounded by
@@ -32,23 +32,25 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.linalg import block_diag
 
 from ..augment import AugmentedPlant, build_augmented_plant
-from ..brl import CongruentBrl
+from ..brl import CongruentBrl, closed_loop
 from ..controller import VertexMatrices
 from ..exact_certificate import ExactCertificate, certify_exact
+from ..norms import linf_norm_discrete
 from ..reconstruct import balanced_realisation, implemented_controller
 
 log = logging.getLogger(__name__)
 
 #: The quantised controller keeps its certificate when its γ is at most (1 + this) times the design's.
 GAMMA_TOLERANCE = 0.01
-#: Weight c of the filter-difference block ε in the extended Lyapunov matrix (relative to the
-#: largest eigenvalue of the design's congruent matrix 𝒫).
-EPSILON_WEIGHT = 1e4
 #: The design's emitted vertices must be rebuilt from its synthesis controllers to this relative accuracy.
 REBUILD_TOLERANCE = 1e-9
+#: Periods of the frozen-h H∞ check of a proved γ (a lower bound of the switching gain).
+FROZEN_PERIODS = 9
+#: The frozen-h H∞ norm may exceed the proved γ by this fraction (ab13dd's tolerance) before the
+#: proof counts as inconsistent.
+FROZEN_EXCESS = 1e-3
 
 
 @dataclass(frozen=True)
@@ -60,6 +62,9 @@ class QuantisedCertificate:
     gamma : float
         γ proved for the exact sampled plant with the quantised controller under arbitrary
         switching (``inf``: no common quadratic certificate, not even closed-loop stability).
+    frozen_gamma : float
+        The largest frozen-period H∞ norm of that loop on a grid of h (a lower bound of γ: the
+        proof is checked against it; ``inf`` if a frozen loop is unstable).
     design_gamma : float
         The design's ``γ_certified``.
     tolerance : float
@@ -71,6 +76,7 @@ class QuantisedCertificate:
     """
 
     gamma: float
+    frozen_gamma: float
     design_gamma: float
     tolerance: float
     exact: ExactCertificate
@@ -112,12 +118,14 @@ def _balanced_transform(design, augmented: AugmentedPlant) -> np.ndarray:
     return np.eye(n) if T is None else T
 
 
-def extended_coordinates(design, augmented: AugmentedPlant, T: np.ndarray) -> CongruentBrl:
-    """The certificate's congruence for loops with K_q, in the coordinates ``ζ = (p, x_K, ε)``.
+def restricted_coordinates(design, augmented: AugmentedPlant, T: np.ndarray) -> CongruentBrl:
+    """The congruence for loops with K_q restricted to ``ε = 0``, in the synthesis's coordinates.
 
-    ``(p, x_e) = Mζ`` with ``x_e = T⁻¹((x_K; E_F p) − (0; ε))``; the coordinate change is folded
-    into the similarity ``S_in = diag(S_in, I)M⁻¹``, ``S_out = M·diag(S_out, I)`` and the Lyapunov
-    matrix is the design's (its fresh matrix if it has one) extended by ``c·I`` on ε.
+    ``(p, x_e) = Mζ`` with ``ζ = (p, x_K, ε)`` and ``x_e = T⁻¹((x_K; E_F p) − (0; ε))``. The subspace
+    ``ε = 0`` is invariant (``ε⁺ = A_F ε``), so the loop on it is ``[I 0]M⁻¹ A M[I; 0]``: the
+    rectangular similarity ``S_in = S_in^syn [I 0] M⁻¹``, ``S_out = M [I; 0] S_out^syn`` gives it in
+    the synthesis's coordinates ``(p, x_K)``, where the design's Lyapunov matrix (its fresh one if
+    it has one) applies unchanged.
     """
     nK = design.synthesis_controller.nx
     base = CongruentBrl.from_lyapunov(design.lyapunov, nK)
@@ -125,23 +133,18 @@ def extended_coordinates(design, augmented: AugmentedPlant, T: np.ndarray) -> Co
         base = base.with_lyapunov(design.lyapunov.exact)
     n_p = augmented.order
     nF = augmented.input_filter.A.shape[0]
-    ne = T.shape[0]                                      # = nK + nF
     T_inv = np.linalg.inv(T)
     select_filter = np.zeros((nF, n_p))
     select_filter[:, n_p - nF:] = np.eye(nF)            # the filter is the last block of P'
-    top = np.vstack([np.zeros((nK, n_p)), select_filter])
     M = np.block([
         [np.eye(n_p), np.zeros((n_p, nK)), np.zeros((n_p, nF))],
-        [T_inv @ top, T_inv @ np.vstack([np.eye(nK), np.zeros((nF, nK))]),
+        [T_inv @ np.vstack([np.zeros((nK, n_p)), select_filter]),
+         T_inv @ np.vstack([np.eye(nK), np.zeros((nF, nK))]),
          T_inv @ np.vstack([np.zeros((nK, nF)), -np.eye(nF)])],
     ])
-    assert M.shape == (n_p + ne, n_p + ne)
-    M_inv = np.linalg.inv(M)
-    weight = EPSILON_WEIGHT * float(np.max(np.linalg.eigvalsh(base.calP)))
-    eye = np.eye(nF)
-    calP = block_diag(base.calP, weight * eye)
-    return CongruentBrl(base.h_scale, block_diag(base.Pi1, eye), block_diag(base.left, weight * eye),
-                        calP, block_diag(base.S_in, eye) @ M_inv, M @ block_diag(base.S_out, eye))
+    rest = n_p + nK
+    return CongruentBrl(base.h_scale, base.Pi1, base.left, base.calP,
+                        base.S_in @ np.linalg.inv(M)[:rest, :], M[:, :rest] @ base.S_out)
 
 
 def quantised_certificate(design, quantised_vertices: Sequence[VertexMatrices],
@@ -172,11 +175,15 @@ def quantised_certificate(design, quantised_vertices: Sequence[VertexMatrices],
                          f"{len(design.controller.vertices)}")
     controllers = tuple(commanded_controller(q, filter_A, filter_B_inverse) for q in quantised_vertices)
     T = _balanced_transform(design, augmented)
-    coordinates = extended_coordinates(design, augmented, T)
+    coordinates = restricted_coordinates(design, augmented, T)
     gamma_taylor = design.gamma.taylor_vertices or design.gamma.certified
     exact = certify_exact(augmented, controllers, replace(design.lyapunov, exact=None), gamma_taylor,
                           design.solver.name or design.spec.synthesis.solver, coordinates=coordinates)
     design_gamma = float(design.gamma.certified)
+    frozen = frozen_gamma(augmented, controllers)
+    if np.isfinite(exact.gamma) and frozen > exact.gamma * (1.0 + FROZEN_EXCESS):
+        raise RuntimeError(f"quantised certificate: the frozen-period H∞ norm {frozen:.9g} exceeds the "
+                           f"proved γ = {exact.gamma:.9g}: the proof is inconsistent")
     failure = None
     if not np.isfinite(exact.gamma):
         failure = ("the quantised controller has no common quadratic certificate on the exact sampled plant "
@@ -185,5 +192,25 @@ def quantised_certificate(design, quantised_vertices: Sequence[VertexMatrices],
         failure = (f"the quantised controller is certified only for γ = {exact.gamma:.6g} on the exact "
                    f"sampled plant (design: {design_gamma:.6g}, accepted +{100 * tolerance:.3g} %); use "
                    "more fractional bits")
-    log.info("quantised certificate: γ = %.9g (design %.9g)", exact.gamma, design_gamma)
-    return QuantisedCertificate(float(exact.gamma), design_gamma, tolerance, exact, failure)
+    log.info("quantised certificate: γ = %.9g (frozen-period %.9g, design %.9g)", exact.gamma, frozen,
+             design_gamma)
+    return QuantisedCertificate(float(exact.gamma), float(frozen), design_gamma, tolerance, exact, failure)
+
+
+def frozen_gamma(augmented: AugmentedPlant, controllers: Sequence[VertexMatrices],
+                 num_periods: int = FROZEN_PERIODS) -> float:
+    """``max_h ‖T_zw(h)‖_∞`` of the exact loop with K(α(h)) frozen at ``num_periods`` periods (slycot ab13dd).
+
+    ``inf`` if a frozen loop is not stable. Every γ proved under switching must be above it.
+    """
+    polytope = augmented.polytope
+    worst = 0.0
+    for h in np.linspace(polytope.h_min, polytope.h_max, num_periods):
+        alpha = polytope.coordinates(float(h))
+        K = VertexMatrices(*(sum(a * getattr(c, k) for a, c in zip(alpha, controllers, strict=True))
+                             for k in "ABCD"))
+        loop = closed_loop(augmented.exact_at_period(float(h)), K)
+        if np.max(np.abs(np.linalg.eigvals(loop[0]))) >= 1.0:
+            return float("inf")
+        worst = max(worst, linf_norm_discrete(*loop, float(h)))
+    return worst

@@ -255,6 +255,25 @@ _FIXED_MACROS = ("NX", "NY", "NU", "NUM_VERTICES", "TAYLOR_ORDER", "H_MIN", "H_M
                  "HAS_FEEDTHROUGH", "THETA_ROWS", "THETA_COLS", "THETA_SIZE", "H")
 
 
+def macro_namer(PREFIX: str, reserved: tuple[str, ...] = ()) -> Callable[[str, str], str]:
+    """A function ``macro(name, where)`` giving ``{PREFIX}_{NAME}``, refusing a macro given twice.
+
+    ``reserved`` are the header's other macro names (without the prefix); a clash raises
+    :class:`SpecError` naming ``where`` (the signal).
+    """
+    macros = {f"{PREFIX}_{name}" for name in reserved}
+
+    def macro(name: str, where: str) -> str:
+        full = f"{PREFIX}_{name.upper()}"
+        if full in macros:
+            raise SpecError(f"{where}: its C macro {full} clashes with another macro of the header; rename "
+                            "the signal")
+        macros.add(full)
+        return full
+
+    return macro
+
+
 def _signal_context(controller: LPVController, signals: Signals | None, PREFIX: str,
                     lit: Callable[[float, str], str]) -> dict[str, Any]:
     """The header's table of y and u entries (index, name, unit, role, limits) and their index macros.
@@ -271,16 +290,7 @@ def _signal_context(controller: LPVController, signals: Signals | None, PREFIX: 
     if len(entries) != controller.ny or len(signals.inputs) != controller.nu:
         raise SpecError(f"signals: {len(entries)} controller inputs and {len(signals.inputs)} outputs named "
                         f"for a controller with {controller.ny} and {controller.nu}; re-run `lpvgen design`")
-    macros = {f"{PREFIX}_{name}" for name in _FIXED_MACROS}
-
-    def macro(name: str, where: str) -> str:
-        full = f"{PREFIX}_{name.upper()}"
-        if full in macros:
-            raise SpecError(f"{where}: its C macro {full} clashes with another macro of the header; rename "
-                            "the signal")
-        macros.add(full)
-        return full
-
+    macro = macro_namer(PREFIX, _FIXED_MACROS)
     y_rows = [{"name": e.signal.name, "unit": _comment(e.signal.unit), "role": e.role,
                "macro": macro(f"Y_{e.signal.name}", f"y[{i}] = {e.signal.name!r}")}
               for i, e in enumerate(entries)]
@@ -303,11 +313,12 @@ def _signal_context(controller: LPVController, signals: Signals | None, PREFIX: 
             "limited_outputs": [row for row in u_rows if row["limits"] is not None]}
 
 
-def _runtime_version() -> str:
-    header = data_folder("c_runtime").joinpath("lpv_runtime.h").read_text(encoding="utf-8")
-    match = re.search(r"^#define LPV_RUNTIME_VERSION (\d+)\s*$", header, re.MULTILINE)
+def runtime_version(header: str = "lpv_runtime.h", macro: str = "LPV_RUNTIME_VERSION") -> str:
+    """The interface version ``macro`` defined by ``c_runtime/<header>``."""
+    text = data_folder("c_runtime").joinpath(header).read_text(encoding="utf-8")
+    match = re.search(rf"^#define {macro} (\d+)\s*$", text, re.MULTILINE)
     if match is None:  # pragma: no cover - a broken installation
-        raise RuntimeError("c_runtime/lpv_runtime.h does not define LPV_RUNTIME_VERSION")
+        raise RuntimeError(f"c_runtime/{header} does not define {macro}")
     return match.group(1)
 
 
@@ -353,7 +364,7 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
         "precision": precision,
         "use_float": precision == "single",
         "real_type": "float" if precision == "single" else "double",
-        "runtime_version": _runtime_version(),
+        "runtime_version": runtime_version(),
         "provenance": provenance_lines(provenance),
         "nx": nx, "ny": ny, "nu": nu,
         "num_vertices": poly.num_vertices,
@@ -392,13 +403,19 @@ def jinja_environment() -> jinja2.Environment:
     )
 
 
-def render_files(context: Mapping[str, Any]) -> dict[str, bytes]:
+def render_files(context: Mapping[str, Any], templates: tuple[tuple[str, str], ...] = TEMPLATES,
+                 runtime_files: tuple[str, ...] = RUNTIME_FILES) -> dict[str, bytes]:
     """Render every template with ``context`` and add the runtime files.
 
     Parameters
     ----------
     context : mapping
         As made by :func:`template_context`.
+    templates : tuple of (str, str)
+        Template names and the files they render to (``{prefix}`` substituted); default the
+        floating-point target's (the fixed-point target passes its own).
+    runtime_files : tuple of str
+        Files copied verbatim from ``c_runtime/``.
 
     Returns
     -------
@@ -408,11 +425,11 @@ def render_files(context: Mapping[str, Any]) -> dict[str, bytes]:
     """
     env = jinja_environment()
     files: dict[str, bytes] = {}
-    for template_name, output_name in TEMPLATES:
+    for template_name, output_name in templates:
         text = env.get_template(template_name).render(context)
         files[output_name.replace("{prefix}", context["prefix"])] = text.encode("utf-8")
     runtime = data_folder("c_runtime")
-    for name in RUNTIME_FILES:
+    for name in runtime_files:
         files[name] = runtime.joinpath(name).read_bytes()
     return files
 

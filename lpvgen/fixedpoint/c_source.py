@@ -1,23 +1,29 @@
 """Emit a :class:`~lpvgen.fixedpoint.plan.FixedPointPlan` as C99 sources (``--precision q31|q15``).
 
 The same pipeline as the floating-point target (:mod:`lpvgen.codegen.c`): a template context of plain
-strings, ``templates/c/fixed_*.j2`` rendered with it, the hand-written ``c_runtime/lpv_fixed.{h,c}``
-added, and :func:`lpvgen.outputs.write_folder` to put them in place. Every number written is an
-integer of the plan, so the C and the Python reference share them; the output is byte-reproducible.
+strings, ``templates/c/fixed_*.j2`` rendered with it by :func:`lpvgen.codegen.c.render_files`, the
+hand-written ``c_runtime/lpv_fixed.{h,c}`` added, and :func:`lpvgen.outputs.write_folder` puts them
+in place. Every number written is an integer of the plan, so the C and the Python reference share
+them; the output is byte-reproducible.
 """
 
 import math
-import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from ..codegen.c import check_prefix, jinja_environment, provenance_lines, safe_comment
+from ..codegen.c import (
+    check_prefix,
+    macro_namer,
+    provenance_lines,
+    render_files,
+    runtime_version,
+    safe_comment,
+)
 from ..controller import LPVController
 from ..errors import SpecError
 from ..identifiers import identifier_problem
 from ..outputs import write_folder
-from ..resources import data_folder
 from ..signals import Signals, controller_inputs
 from .plan import FixedPointPlan
 from .schedule import seconds_frac_bits
@@ -44,30 +50,14 @@ def int_literal(value: int, bits: int) -> str:
     return str(value)
 
 
-def _fixed_version() -> str:
-    header = data_folder("c_runtime").joinpath("lpv_fixed.h").read_text(encoding="utf-8")
-    match = re.search(r"^#define LPV_FIXED_VERSION (\d+)\s*$", header, re.MULTILINE)
-    if match is None:  # pragma: no cover - a broken installation
-        raise RuntimeError("c_runtime/lpv_fixed.h does not define LPV_FIXED_VERSION")
-    return match.group(1)
-
-
-def _macro_namer(PREFIX: str):
-    used: set[str] = set()
-
-    def macro(name: str, where: str) -> str:
-        full = f"{PREFIX}_{name.upper()}"
-        if full in used:
-            raise SpecError(f"{where}: its C macro {full} clashes with another macro of the header; rename "
-                            "the signal")
-        used.add(full)
-        return full
-    return macro
+#: Macros of the fixed-point header that do not come from the signal names.
+FIXED_POINT_MACROS = ("NX", "NY", "NU", "NUM_VERTICES", "TAYLOR_ORDER", "WORD_BITS", "TICK_HZ", "TICKS_MIN",
+                      "TICKS_MAX", "H_FRAC", "THETA_ROWS", "THETA_COLS", "THETA_SIZE", "H")
 
 
 def _signal_rows(plan: FixedPointPlan, controller: LPVController, signals: Signals | None,
                  PREFIX: str) -> dict[str, Any]:
-    macro = _macro_namer(PREFIX)
+    macro = macro_namer(PREFIX, FIXED_POINT_MACROS)
     bits = plan.word.bits
     entries = controller_inputs(signals) if signals is not None else ()
     y_rows = []
@@ -148,7 +138,8 @@ def fixed_template_context(plan: FixedPointPlan, controller: LPVController, *, p
         "prefix": prefix, "PREFIX": PREFIX, "precision": plan.word.precision, "q15": plan.word.bits == 16,
         "word_type": plan.word.word_type, "acc_type": plan.word.accumulator_type, "word_bits": plan.word.bits,
         "word_max": plan.word.word_max, "alpha_bits": plan.word.alpha_bits,
-        "fixed_version": _fixed_version(), "provenance": provenance_lines(provenance),
+        "fixed_version": runtime_version("lpv_fixed.h", "LPV_FIXED_VERSION"),
+        "provenance": provenance_lines(provenance),
         "nx": plan.nx, "ny": plan.ny, "nu": plan.nu, "num_vertices": poly.num_vertices, "order": poly.order,
         "h_min_repr": repr(poly.h_min), "h_max_repr": repr(poly.h_max),
         "kind_description": ("single vertex (h_min = h_max)" if poly.num_vertices == 1
@@ -166,19 +157,6 @@ def fixed_template_context(plan: FixedPointPlan, controller: LPVController, *, p
     return context
 
 
-def render_fixed_files(context: Mapping[str, Any]) -> dict[str, bytes]:
-    """Render the fixed-point templates with ``context`` and add the integer runtime files."""
-    env = jinja_environment()
-    files: dict[str, bytes] = {}
-    for template_name, output_name in FIXED_TEMPLATES:
-        text = env.get_template(template_name).render(context)
-        files[output_name.replace("{prefix}", context["prefix"])] = text.encode("utf-8")
-    runtime = data_folder("c_runtime")
-    for name in FIXED_RUNTIME_FILES:
-        files[name] = runtime.joinpath(name).read_bytes()
-    return files
-
-
 def emit_fixed_c(plan: FixedPointPlan, controller: LPVController, outdir: str | Path, *, prefix: str,
                  provenance: Mapping[str, Any] | None = None, force: bool = False,
                  signals: Signals | None = None) -> Path:
@@ -194,4 +172,4 @@ def emit_fixed_c(plan: FixedPointPlan, controller: LPVController, outdir: str | 
         The output folder.
     """
     context = fixed_template_context(plan, controller, prefix=prefix, provenance=provenance, signals=signals)
-    return write_folder(render_fixed_files(context), outdir, force=force)
+    return write_folder(render_files(context, FIXED_TEMPLATES, FIXED_RUNTIME_FILES), outdir, force=force)

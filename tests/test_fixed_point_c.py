@@ -20,7 +20,7 @@ from test_fixed_point import cached_plan, fixed_spec_text, small_controller
 
 from lpvgen import analysis as sim
 from lpvgen.codegen import emit_c
-from lpvgen.controller import FLAG_STATE_OVERFLOW, FLAG_U_SATURATED
+from lpvgen.controller import FLAG_STATE_OVERFLOW, FLAG_U_SATURATED, LPVController
 from lpvgen.fixedpoint.adapter import RealValuedController
 from lpvgen.fixedpoint.c_source import emit_fixed_c
 from lpvgen.fixedpoint.cffi_build import build_fixed_controller
@@ -28,6 +28,7 @@ from lpvgen.fixedpoint.fuzz import fuzz_against_exact
 from lpvgen.fixedpoint.plan import FLAG_Y_OUT_OF_RANGE, OutputClamp, plan_fixed_point
 from lpvgen.fixedpoint.reference import FixedPointController
 from lpvgen.models import t_pendulum
+from lpvgen.polytope import Polytope
 from lpvgen.signals import Signal
 
 STRICT = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wdouble-promotion", "-Wshadow",
@@ -218,3 +219,32 @@ def test_float_emit_ignores_output_ranges_and_tick_hz(fixed_design, tmp_path):
                signals=plain)
         for path in sorted((tmp_path / f"r{precision}").iterdir()):
             assert path.read_bytes() == (tmp_path / f"p{precision}" / path.name).read_bytes(), path.name
+
+
+def test_cli_emits_q31_with_the_proved_bound_and_the_quantised_certificate(fixed_design, tmp_path, capsys):
+    from lpvgen.cli import main
+
+    path = tmp_path / "design.json"
+    path.write_text(fixed_design.dumps())
+    assert main(["emit", str(path), "--precision", "q31", "-o", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert "q31: proved |u_fixed - u_exact| <= " in out and "quantised controller certified, γ = " in out
+    header = (tmp_path / "out" / "t_pendulum.h").read_text()
+    for text in ("typedef int32_t t_pendulum_q;", "#define T_PENDULUM_Y_FRAC_THETA 32",
+                 "#define T_PENDULUM_U_ERROR_LSB_FORCE", "int t_pendulum_set_period_ticks(", "gamma_quantised: 1.1"):
+        assert text in header, text
+    assert "float" not in (tmp_path / "out" / "t_pendulum.c").read_text()
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
+        "CMakeLists.txt", "README.md", "lpv_fixed.c", "lpv_fixed.h", "lpvgen-manifest.json", "main.c", "t_pendulum.c",
+        "t_pendulum.h"]
+
+
+def test_full_box_polytope_is_refused_in_fixed_point():
+    from lpvgen.errors import SpecError
+
+    controller, signals = small_controller()
+    box = Polytope.build("full", 2, 0.001, 0.003)
+    vertices = controller.vertices + (controller.vertices[0],)
+    full = LPVController(box, vertices, controller.input_names, controller.output_names, controller.output_limits)
+    with pytest.raises(SpecError, match='sampling.polytope = "full": the fixed-point emit implements the reduced'):
+        plan_fixed_point(full, signals, 1e6, "q31")

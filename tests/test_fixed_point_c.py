@@ -145,10 +145,14 @@ def test_fuzz_in_range_never_overflows_and_stays_below_the_proved_error_bound(fi
     assert np.all(worst > 0)
 
 
-@pytest.mark.parametrize("precision", ["q31", "q15"])
-def test_small_controller_fuzz_is_bit_exact_and_below_the_bound(tmp_path, precision):
+@pytest.mark.parametrize("precision, limited", [("q31", True), ("q15", True), ("q15", False)])
+def test_small_controller_fuzz_is_bit_exact_and_below_the_bound(tmp_path, precision, limited):
     controller, signals = small_controller()
+    if not limited:  # u then has a format from its proved bound and saturates to its word only
+        signals = dataclasses.replace(signals, inputs=(Signal("u", "V"),))
+        controller = controller.with_output_limits((None,))
     plan = plan_fixed_point(controller, signals, 1e6, precision)
+    assert (plan.u_clamps[0].flag == FLAG_U_SATURATED) == limited
     c_words = _emitted(plan, controller, signals, tmp_path / precision, "small")
     worst = _fuzz(plan, controller, c_words, 10_000, seed=4)
     assert np.all(worst <= plan.error_output), (worst, plan.error_output)

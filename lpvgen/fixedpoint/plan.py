@@ -275,6 +275,15 @@ def plan_fixed_point(controller: LPVController, signals: Signals | None, tick_hz
                       for k, f in enumerate(x_formats))
     u_clamps = [OutputClamp(f.low, f.high, FLAG_STATE_OVERFLOW if limits is None else FLAG_U_SATURATED)
                  for f, limits in zip(u_formats, limits_of, strict=True)]
+    for i, (fmt, limits) in enumerate(zip(u_formats, limits_of, strict=True)):
+        # an output without limits is saturated to its word: the proved u plus its error must fit
+        needed = float(signal.output[i]) + float(error.output[i])
+        if limits is None and needed > fmt.to_value(word.word_max):
+            raise NotCertifiedError(
+                f"--precision {precision}: output u[{i}] needs |u| <= {needed:.4g} (proved bound "
+                f"{float(signal.output[i]):.4g} plus error {float(error.output[i]):.4g}) but its "
+                f"{word.bits}-bit format holds {fmt.to_value(word.word_max):.4g}; no C written; give the "
+                "input actuator limits (plant.inputs min/max) or use --precision q31")
     log.info("%s plan: x formats %s, u formats %s, error bound on u %s", precision,
              [f.describe() for f in x_formats], [f.describe() for f in u_formats], list(error.output))
     return FixedPointPlan(word, y_formats, x_formats, tuple(u_formats), tables, quantised, tuple(u_clamps),

@@ -143,7 +143,8 @@ def tracking(plant: Any, h: Sequence[float], tracked: Any, *, name: str = "contr
     name : str
         Design name and C prefix.
     inputs, outputs : sequence of str, Signal or dict, optional
-        ``[[plant.inputs]]`` and ``[[plant.outputs]]``: names, units, actuator limits of the inputs.
+        ``[[plant.inputs]]`` and ``[[plant.outputs]]``: names, units, actuator limits of the inputs, ranges
+        of the outputs.
     tracked_names : sequence of str, optional
         ``problem.tracked_names``.
     weights : mapping, optional
@@ -155,7 +156,7 @@ def tracking(plant: Any, h: Sequence[float], tracked: Any, *, name: str = "contr
     synthesis : mapping, optional
         ``[synthesis]`` keys.
     **sampling
-        ``taylor_order``, ``polytope``, ``h0``.
+        ``taylor_order``, ``polytope``, ``h0``, ``tick_hz``.
 
     Returns
     -------

@@ -88,7 +88,8 @@ def _signal_rows(plan: FixedPointPlan, controller: LPVController, signals: Signa
             "min_macro": macro(f"U_MIN_{name}", name), "max_macro": macro(f"U_MAX_{name}", name),
             "error_macro": macro(f"U_ERROR_LSB_{name}", name)})
     x_rows = [{"format": fmt.describe(), "bound_repr": repr(float(plan.state_bound[k])), "low": fmt.low,
-               "high": fmt.high} for k, fmt in enumerate(plan.x_formats)]
+               "high": fmt.high, "error_repr": repr(float(plan.error_state[k]))}
+              for k, fmt in enumerate(plan.x_formats)]
     return {"y_rows": y_rows, "u_rows": u_rows, "x_rows": x_rows}
 
 

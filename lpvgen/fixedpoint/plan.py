@@ -149,11 +149,11 @@ def input_ranges(signals: Signals | None, ny: int) -> list[tuple[float, float]]:
 
 
 def _format(name: str, unit: str, magnitude: float, low: float, high: float, word: WordSize) -> QFormat:
+    """The format with the most fractional bits that holds ``magnitude``, documenting [low, high] (exact)."""
     frac = frac_for_magnitude(magnitude, word.bits)
-    probe = QFormat(name, unit, frac, word.bits, 0, 0)
     low_int = max(word.word_min, math.ceil(low * 2.0**frac)) if math.isfinite(low) else word.word_min
     high_int = min(word.word_max, math.floor(high * 2.0**frac)) if math.isfinite(high) else word.word_max
-    return QFormat(probe.name, unit, frac, word.bits, low_int, high_int)
+    return QFormat(name, unit, frac, word.bits, low_int, high_int)
 
 
 def _rounding(tables: QuantisedTables, row_formats, word: WordSize, y_formats) -> np.ndarray:
@@ -211,6 +211,9 @@ def plan_fixed_point(controller: LPVController, signals: Signals | None, tick_hz
     ------
     SpecError
         A range or tick_hz is missing, the polytope is the full box, or a gain does not fit the word.
+    NotCertifiedError
+        A state (or an output without limits) cannot hold its proved bound plus its proved error in
+        its word, or no error bound can be proved (the quantised vertices do not contract).
     """
     word = word_size(precision)
     check_polytope(controller.polytope)

@@ -252,3 +252,29 @@ def test_full_box_polytope_is_refused_in_fixed_point():
     full = LPVController(box, vertices, controller.input_names, controller.output_names, controller.output_limits)
     with pytest.raises(SpecError, match='sampling.polytope = "full": the fixed-point emit implements the reduced'):
         plan_fixed_point(full, signals, 1e6, "q31")
+
+
+@pytest.mark.parametrize("precision", ["q31", "q15"])
+def test_set_period_in_seconds_words_is_bit_exact_and_alpha_within_its_bound(tmp_path, precision):
+    from lpvgen.fixedpoint.schedule import alpha_error_bound, integer_alpha
+
+    controller, signals = small_controller()
+    plan = plan_fixed_point(controller, signals, 1e6, precision)
+    c_words = _emitted(plan, controller, signals, tmp_path / precision, "small")
+    reference = FixedPointController(plan)
+    base, word = plan.seconds, plan.word
+    rng = np.random.default_rng(5)
+    one = 2**word.alpha_bits
+    worst = 0.0
+    low = np.array([f.low for f in plan.y_formats])
+    high = np.array([f.high for f in plan.y_formats])
+    for _ in range(2000):
+        count = int(rng.integers(base.lowest - 2**20, base.highest + 2**20))
+        assert reference.set_period_q(count) == c_words.set_period_q(count)
+        y = rng.integers(low, high + 1)
+        assert np.array_equal(reference.step(y), c_words.step(y)) and np.array_equal(reference.x, c_words.x)
+        alpha, flags = integer_alpha(count, base, controller.polytope, word)
+        assert sum(alpha) == one and min(alpha) >= 0
+        h = min(max(count / float(base.rate), controller.polytope.h_min), controller.polytope.h_max)
+        worst = max(worst, float(np.max(np.abs(np.array(alpha) / one - controller.polytope.coordinates(h)))))
+    assert worst <= alpha_error_bound(base, word, controller.polytope)

@@ -37,7 +37,8 @@ def test_loading_and_emitting_a_design_imports_no_heavy_package(pendulum_design,
     assert any((tmp_path / "out").iterdir())
 
 
-@pytest.mark.parametrize("module", ["lpvgen.design", "lpvgen.lmi", "lpvgen.reconstruct", "lpvgen.verify"])
+@pytest.mark.parametrize("module", ["lpvgen.design", "lpvgen.lmi", "lpvgen.conic", "lpvgen.reconstruct",
+                                    "lpvgen.exact_lyapunov", "lpvgen.verify"])
 def test_design_modules_import_cvxpy_and_control_only_when_they_run(module):
     assert imported_after(f"import {module}") == set()
 

@@ -1,6 +1,7 @@
 """Sampling-period model of a continuous plant (paper §II.A, eqs. 2-12).
 
-* :func:`zoh` is the exact zero-order-hold discretisation by the block matrix exponential (eq. 4).
+* :func:`zoh` is the exact zero-order-hold discretisation by the block matrix exponential (eq. 4);
+  :func:`zoh_periods` the same at many periods in one batched exponential.
 * :class:`TaylorModel` is the factorised Taylor model around ``h0`` (eqs. 6-11). It is affine in
   ``H = (δ, δ², ..., δ^N)`` and can be evaluated at any ``H``, not only on the curve ``H(δ)``.
 * :func:`approximation_error` is the criterion J_N of eq. 12.
@@ -33,14 +34,35 @@ def zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]
         ``A_d = e^{Ah}`` and ``B_d = ∫_0^h e^{Aτ} dτ B``.
 
     """
+    A_d, B_d = zoh_periods(A, B, np.array([h], dtype=float))
+    return A_d[0], B_d[0]
+
+
+def zoh_periods(A: np.ndarray, B: np.ndarray, periods: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH discretisations at many periods: one batched matrix exponential.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        Continuous state matrix (1/s).
+    B : ndarray, shape (n, m)
+        Continuous input matrix.
+    periods : ndarray, shape (k,)
+        Sampling periods (s), each ``>= 0``.
+
+    Returns
+    -------
+    A_d, B_d : ndarray, shapes (k, n, n) and (k, n, m)
+        :func:`zoh` at each period (``scipy.linalg.expm`` of the stacked block matrices).
+    """
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
     n, m = B.shape
     block = np.zeros((n + m, n + m))
     block[:n, :n] = A
     block[:n, n:] = B
-    exp_block = expm(block * h)
-    return exp_block[:n, :n], exp_block[:n, n:]
+    exp_block = expm(np.asarray(periods, dtype=float)[:, None, None] * block[None])
+    return exp_block[:, :n, :n], exp_block[:, :n, n:]
 
 
 def taylor_parameters(h: float | np.ndarray, h0: float, order: int) -> np.ndarray:

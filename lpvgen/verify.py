@@ -31,7 +31,7 @@ from .exact_certificate import certify_exact
 from .lyapunov import scaled_max_eigenvalue, smallest_gamma
 from .norms import linf_norm_discrete
 from .results import CertificateSummary, WorstChannel
-from .sampling import zoh
+from .sampling import zoh, zoh_periods
 
 __all__ = ["Certificate", "LyapunovData", "certify", "closed_loop"]
 
@@ -111,6 +111,7 @@ class Certificate:
 
 
 def _spectral_radius(A: np.ndarray) -> float:
+    """The spectral radius of A, or the largest of a stack of matrices (one batched eigvals)."""
     return float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
 
 
@@ -128,12 +129,18 @@ def certificate_periods(augmented: AugmentedPlant, num_periods: int) -> np.ndarr
 
 
 def _exact_loops(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
-                 implemented: tuple[VertexMatrices, ...], h: float):
-    """At period h: K(α(h)), the weighted loop with the exact ZOH plant, the implemented loop's A."""
+                 implemented: tuple[VertexMatrices, ...], h: float,
+                 discretised: tuple[np.ndarray, np.ndarray] | None = None):
+    """At period h: K(α(h)), the weighted loop with the exact ZOH plant, the implemented loop's A.
+
+    ``discretised`` is the plant's exact ZOH ``(A_d, [Bw_d Bu_d])`` at h when already computed.
+    """
     alpha = augmented.polytope.coordinates(h)
     K = _blend(raw, alpha)
     plant = augmented.continuous
-    A_d, B_d = zoh(plant.A, np.hstack([plant.Bw, plant.Bu]), h)  # once per period, for both loops
+    if discretised is None:
+        discretised = zoh(plant.A, np.hstack([plant.Bw, plant.Bu]), h)  # once per period, for both loops
+    A_d, B_d = discretised
     exact = closed_loop(augmented.interconnect_discrete(A_d, B_d), K)
     impl_loop = _implemented_loop(augmented, _blend(implemented, alpha), A_d, B_d[:, plant.Bw.shape[1]:])
     return K, exact, impl_loop
@@ -143,6 +150,9 @@ def grid_spectral_radii(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ..
                         implemented: tuple[VertexMatrices, ...],
                         num_periods: int = 200) -> tuple[float, float]:
     """The cheap part of the certificate: closed-loop spectral radii with the exact ZOH plant.
+
+    The exact ZOH of all periods is one batched matrix exponential and the eigenvalues of all
+    closed loops one batched ``numpy.linalg.eigvals`` (the re-check of ``lpvgen emit``).
 
     Parameters
     ----------
@@ -159,12 +169,14 @@ def grid_spectral_radii(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ..
         Largest spectral radius over the grid of the weighted loop with K and of the implemented
         loop (plant + K + filter); both must be < 1.
     """
-    weighted = implemented_radius = 0.0
-    for h in certificate_periods(augmented, num_periods):
-        _, exact, impl_loop = _exact_loops(augmented, raw, implemented, h)
-        weighted = max(weighted, _spectral_radius(exact[0]))
-        implemented_radius = max(implemented_radius, _spectral_radius(impl_loop))
-    return weighted, implemented_radius
+    periods = certificate_periods(augmented, num_periods)
+    plant = augmented.continuous
+    A_d, B_d = zoh_periods(plant.A, np.hstack([plant.Bw, plant.Bu]), periods)
+    loops = [_exact_loops(augmented, raw, implemented, float(h), (A_d[k], B_d[k]))
+             for k, h in enumerate(periods)]
+    weighted = np.stack([exact[0] for _, exact, _ in loops])
+    implemented_loops = np.stack([impl_loop for _, _, impl_loop in loops])
+    return _spectral_radius(weighted), _spectral_radius(implemented_loops)
 
 
 def certify(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],

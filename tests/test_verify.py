@@ -147,3 +147,37 @@ def test_taylor_order_auto_raises_n_until_the_exact_certificate_agrees():
     again = Design.loads(result.dumps())
     assert again.spec.sampling.taylor_order == 2 and again.spec.sampling.auto_order
     assert again == result
+
+
+def test_zoh_periods_matches_scipy_cont2discrete_at_each_period():
+    from scipy.signal import cont2discrete
+
+    from lpvgen.sampling import zoh_periods
+
+    rng = np.random.default_rng(5)
+    A, B = rng.standard_normal((4, 4)), rng.standard_normal((4, 2))
+    periods = np.array([0.0, 1e-3, 0.37, 2.0])
+    A_d, B_d = zoh_periods(A, B, periods)
+    for k, h in enumerate(periods[1:], start=1):
+        Ar, Br, *_ = cont2discrete((A, B, np.eye(4), np.zeros((4, 2))), h, method="zoh")
+        np.testing.assert_allclose(A_d[k], Ar, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(B_d[k], Br, rtol=1e-10, atol=1e-12)
+    np.testing.assert_array_equal(A_d[0], np.eye(4))
+    np.testing.assert_array_equal(B_d[0], np.zeros((4, 2)))
+
+
+def test_batched_grid_radii_equal_the_radii_computed_one_period_at_a_time(pendulum_design):
+    from lpvgen.verify import certificate_periods, grid_spectral_radii
+
+    aug = build_augmented_plant(pendulum_design.spec)
+    raw = pendulum_design.synthesis_controller.vertices
+    weighted, implemented = grid_spectral_radii(aug, raw, pendulum_design.controller.vertices, 50)
+    expected = 0.0
+    for h in certificate_periods(aug, 50):
+        A = closed_loop_matrices(aug.exact_at_period(h), _blend(raw, aug.polytope.coordinates(h)))[0]
+        expected = max(expected, float(np.max(np.abs(np.linalg.eigvals(A)))))
+    assert weighted == pytest.approx(expected, rel=1e-12)
+    assert 0.0 < implemented < 1.0
+    # the 200-period grid of the certificate saw the same implemented loops one at a time
+    assert grid_spectral_radii(aug, raw, pendulum_design.controller.vertices, 200)[1] == pytest.approx(
+        pendulum_design.certificate.implemented_spectral_radius, rel=1e-12)

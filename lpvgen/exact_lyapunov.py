@@ -202,6 +202,17 @@ def _delta_brl(X: np.ndarray, At: np.ndarray, Bt: np.ndarray, Ct: np.ndarray, Dd
     ])
 
 
+#: Clarabel's KKT factorisation for this SDP. Its A is dense (every entry of X appears in every LMI
+#: entry) and each PSD cone puts a dense svec-sized block into the KKT matrix, so the factor is a
+#: few large dense blocks: the supernodal "faer" factorises them with dense kernels, the default
+#: "qdldl" one column at a time. Measured at plant order 16 (9 cones of order 40, 666 unknowns):
+#: 2 iterations cost 19 s of CPU with faer and did not finish in 300 s with qdldl; on the
+#: pendulum the γ proved with either X is the same to 2e-8 (docs/benchmarks.md §1.1).
+KKT_METHOD = "faer"
+
+
 def _options(solver: str) -> dict:
-    """Solver settings (Clarabel: no chordal decomposition, one thread; both only cost time here)."""
-    return {"chordal_decomposition_enable": False, "max_threads": 1} if solver == "CLARABEL" else {}
+    """Solver settings (Clarabel: no chordal decomposition, one thread, the supernodal KKT factor)."""
+    if solver != "CLARABEL":
+        return {}
+    return {"chordal_decomposition_enable": False, "max_threads": 1, "direct_solve_method": KKT_METHOD}

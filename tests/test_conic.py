@@ -139,3 +139,35 @@ def test_direct_and_cvxpy_reconstruction_sdps_agree_on_the_pendulum(monkeypatch)
         monkeypatch.undo()
         assert gamma_d == pytest.approx(gamma_c, rel=1e-6)
         assert report.solver == "CLARABEL" and report.solve_time > 0
+
+
+def test_fresh_lyapunov_sdp_is_the_same_with_the_supernodal_and_the_default_kkt_factor(pendulum_design,
+                                                                                     monkeypatch):
+    """The fresh-Lyapunov SDP factors its KKT with faer (issue 14): on the pendulum the γ proved on
+    the continuum of h with its X is the one of qdldl's X, and below the synthesis's P̂'s."""
+    from dataclasses import replace
+
+    from lpvgen import exact_lyapunov
+    from lpvgen.brl import CongruentBrl
+    from lpvgen.exact_certificate import FRESH_PERIODS, FRESH_TRIGGER, _expand, prove_exact
+
+    design = pendulum_design
+    augmented = build_augmented_plant(design.spec)
+    raw = design.synthesis_controller.vertices
+    brl = CongruentBrl.from_lyapunov(replace(design.lyapunov, exact=None), raw[0].A.shape[0])
+    scale_gamma = design.gamma.taylor_vertices
+    scale = _expand(augmented, raw, brl, scale_gamma).scale
+    periods = np.linspace(augmented.polytope.h_min, augmented.polytope.h_max, FRESH_PERIODS)
+    found = {}
+    for method in ("faer", "qdldl"):
+        monkeypatch.setattr(exact_lyapunov, "KKT_METHOD", method)
+        candidate, _ = exact_lyapunov.fresh_lyapunov(augmented, raw, brl, periods, scale,
+                                                     scale_gamma * (1 + FRESH_TRIGGER))
+        found[method] = (candidate.calP, prove_exact(augmented, raw, candidate, scale_gamma).gamma)
+    X_faer, gamma_faer = found["faer"]
+    X_qdldl, gamma_qdldl = found["qdldl"]
+    # the widest-margin X is not unique (they differ by 0.3 % here); the γ it proves is the same
+    assert np.all(np.linalg.eigvalsh(X_faer) > 0) and np.all(np.linalg.eigvalsh(X_qdldl) > 0)
+    assert gamma_faer == pytest.approx(gamma_qdldl, rel=1e-6)
+    assert gamma_faer < prove_exact(augmented, raw, brl, scale_gamma).gamma
+    assert gamma_faer == pytest.approx(design.gamma.certified, rel=1e-6)

@@ -220,3 +220,12 @@ def test_tables_cannot_overflow_an_accumulator_and_represent_the_controller(fixe
             for j in range(nx + plan.ny):
                 lsb = 2.0 ** (cols[j].frac - rows[r].frac - plan.tables.shifts[r])
                 assert abs(approx[r, j] - exact[r, j]) <= 0.5 * lsb * (1 + 1e-9) + 1e-15 * abs(exact[r, j])
+
+
+def test_the_fixed_point_example_is_the_spec_these_tests_use():
+    """examples/t_pendulum/fixed_point.toml (the README's q31 command) = fixed_spec_text(), key for key."""
+    import tomllib
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "t_pendulum" / "fixed_point.toml"
+    assert tomllib.loads(example.read_text()) == tomllib.loads(fixed_spec_text())

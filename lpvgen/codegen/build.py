@@ -44,13 +44,26 @@ _SOURCES = ("{p}.h", "{p}.c", "lpv_runtime.h", "lpv_runtime.c")
 _MODULES: dict[str, ModuleType] = {}
 
 
+def header_type(header: str, prefix: str, name: str, types: Sequence[str], *, fix: str) -> str:
+    """The type, one of ``types``, that a generated header declares as ``{prefix}_{name}``.
+
+    Raises
+    ------
+    SpecError
+        The header declares none of them; the message ends with ``fix``.
+
+    """
+    choices = "|".join(re.escape(t) for t in types)
+    match = re.search(rf"^typedef ({choices}) {re.escape(prefix)}_{name};", header, re.MULTILINE)
+    if match is None:
+        raise SpecError(f"{prefix}.h: does not declare {prefix}_{name} as {' or '.join(types)}; {fix}")
+    return match.group(1)
+
+
 def header_precision(header: str, prefix: str) -> str:
     """``"float"`` or ``"double"``: the ``{prefix}_real`` type declared by a generated header."""
-    match = re.search(rf"^typedef (float|double) {re.escape(prefix)}_real;", header, re.MULTILINE)
-    if match is None:
-        raise SpecError(f"{prefix}.h: does not declare {prefix}_real as float or double; give a folder "
-                        "written by `lpvgen emit`")
-    return match.group(1)
+    return header_type(header, prefix, "real", ("float", "double"),
+                       fix="give a folder written by `lpvgen emit`")
 
 
 def emitted_prefix(folder: str | Path) -> str:
@@ -63,38 +76,64 @@ def emitted_prefix(folder: str | Path) -> str:
     return headers[0]
 
 
-def cdef(prefix: str, real: str) -> str:
-    """The declarations cffi needs of a generated header; sizes are left to the compiler (``...``)."""
-    p, P = prefix, prefix.upper()
-    return f"""
-        typedef {real} {p}_real;
-        #define {P}_NX ...
-        #define {P}_NY ...
-        #define {P}_NU ...
-        #define {P}_NUM_VERTICES ...
-        #define {P}_TAYLOR_ORDER ...
-        #define {P}_HAS_FEEDTHROUGH ...
-        #define {P}_THETA_ROWS ...
-        #define {P}_THETA_COLS ...
-        #define LPV_FLAG_H_BELOW_RANGE ...
-        #define LPV_FLAG_H_ABOVE_RANGE ...
-        #define LPV_FLAG_H_NOT_A_NUMBER ...
-        #define LPV_FLAG_Y_NOT_FINITE ...
-        typedef struct {{
-            {p}_real x[...];
-            {p}_real theta[...];
-            {p}_real h;
-            int flags;
-            ...;
-        }} {p}_state_t;
-        void {p}_init({p}_state_t *s);
-        int {p}_set_period({p}_state_t *s, {p}_real h);
-        void {p}_output({p}_state_t *s, const {p}_real y[], {p}_real u[]);
-        void {p}_update({p}_state_t *s, const {p}_real y[]);
-        void {p}_step({p}_state_t *s, const {p}_real y[], {p}_real u[]);
-        int {p}_flags(const {p}_state_t *s);
-        void {p}_coordinates({p}_real h, {p}_real alpha[]);
+#: The size macros every generated header defines (after ``{PREFIX}_``).
+_SIZE_MACROS = ("NX", "NY", "NU", "NUM_VERTICES", "THETA_ROWS", "THETA_COLS")
+
+
+def controller_cdef(prefix: str, number: str, number_type: str, *, period_field: str,
+                    macros: Sequence[str] = (), functions: Sequence[str] = ()) -> str:
+    """The declarations cffi needs of a generated controller header (float or fixed point).
+
+    Both targets share the sizes, the state layout (``x``, ``theta``, the scheduled period, ``flags``)
+    and the step API (``init``, ``output``, ``update``, ``step``, ``flags``); sizes are left to the
+    compiler (``...``).
+
+    Parameters
+    ----------
+    prefix : str
+        The prefix of the generated names.
+    number : str
+        The suffix of the number type: ``{prefix}_{number}``.
+    number_type : str
+        The C type it stands for (``"double"``, ``"int16_t"``...).
+    period_field : str
+        The state's field that holds the scheduled period (``"h"``, ``"fraction"``).
+    macros : sequence of str
+        Further integer macros to declare.
+    functions : sequence of str
+        Further function declarations (the period setters...), ``{p}``, ``{n}`` standing for
+        the prefix and the number type.
+
+    Returns
+    -------
+    str
+        The cdef text.
+
     """
+    p, P, n = prefix, prefix.upper(), f"{prefix}_{number}"
+    defines = [f"{P}_{size}" for size in _SIZE_MACROS] + list(macros)
+    declarations = [
+        f"typedef {number_type} {n};",
+        *(f"#define {macro} ..." for macro in defines),
+        f"typedef struct {{ {n} x[...]; {n} theta[...]; {n} {period_field}; int flags; ...; }} {p}_state_t;",
+        f"void {p}_init({p}_state_t *s);",
+        f"void {p}_output({p}_state_t *s, const {n} y[], {n} u[]);",
+        f"void {p}_update({p}_state_t *s, const {n} y[]);",
+        f"void {p}_step({p}_state_t *s, const {n} y[], {n} u[]);",
+        f"int {p}_flags(const {p}_state_t *s);",
+        *(function.format(p=p, n=n) for function in functions),
+    ]
+    return "\n".join(declarations) + "\n"
+
+
+def cdef(prefix: str, real: str) -> str:
+    """The declarations cffi needs of a generated floating-point header (see :func:`controller_cdef`)."""
+    P = prefix.upper()
+    return controller_cdef(
+        prefix, "real", real, period_field="h",
+        macros=(f"{P}_TAYLOR_ORDER", f"{P}_HAS_FEEDTHROUGH", "LPV_FLAG_H_BELOW_RANGE",
+                "LPV_FLAG_H_ABOVE_RANGE", "LPV_FLAG_H_NOT_A_NUMBER", "LPV_FLAG_Y_NOT_FINITE"),
+        functions=("int {p}_set_period({p}_state_t *s, {n} h);", "void {p}_coordinates({n} h, {n} alpha[]);"))
 
 
 def _import_cffi():
@@ -229,49 +268,113 @@ def _compiler_environment(compiler: str | None):
             os.environ["CC"] = saved
 
 
-class CController:
-    """A compiled C controller with the reference API of :class:`lpvgen.controller.LPVController`.
+class CompiledController:
+    """What the compiled float and fixed-point controllers share: sizes, state, buffers, step API.
 
-    ``reset``, ``set_period``, ``output``, ``update``, ``step``, ``state`` and ``period`` as the
-    reference; and what only C has: ``flags``, ``coordinates(h)`` (the generated α(h)), ``theta``
-    (the blended matrix in the C layout [C D; A − I B]) and ``matrices``.
+    Binds ``{prefix}_init``, ``_output``, ``_update``, ``_step`` and ``_flags`` of a cffi module,
+    one state and the y/u buffers the C reads and writes in place. Subclasses say how a y is
+    loaded (:meth:`_load`) and what a u is returned as (``result_type``).
 
     Parameters
     ----------
     module : module
-        A cffi module made by :func:`build`.
+        A cffi module made by :func:`compile_module`.
     prefix : str
         The prefix of the generated names.
+    number : str
+        The suffix of the generated number type ``{prefix}_{number}`` (``"real"``, ``"q"``).
+    dtype : numpy dtype
+        The NumPy type of that number type (the buffers' type).
 
     """
 
-    def __init__(self, module: ModuleType, prefix: str) -> None:
+    #: The type output, update and the state are returned as.
+    result_type: type = float
+
+    def __init__(self, module: ModuleType, prefix: str, number: str, dtype: type) -> None:
         ffi, lib = module.ffi, module.lib
         P = prefix.upper()
         self.prefix = prefix
-        self.nx: int = getattr(lib, f"{P}_NX")
-        self.ny: int = getattr(lib, f"{P}_NY")
-        self.nu: int = getattr(lib, f"{P}_NU")
-        self.num_vertices: int = getattr(lib, f"{P}_NUM_VERTICES")
-        self.precision = "single" if ffi.sizeof(f"{prefix}_real") == 4 else "double"
-        self.dtype = np.float32 if self.precision == "single" else np.float64
-        self._ffi = ffi
-        self._c_init = getattr(lib, f"{prefix}_init")
-        self._c_set_period = getattr(lib, f"{prefix}_set_period")
-        self._c_output = getattr(lib, f"{prefix}_output")
-        self._c_update = getattr(lib, f"{prefix}_update")
-        self._c_step = getattr(lib, f"{prefix}_step")
-        self._c_flags = getattr(lib, f"{prefix}_flags")
-        self._c_coordinates = getattr(lib, f"{prefix}_coordinates")
+        self.nx, self.ny, self.nu, self.num_vertices = (
+            int(getattr(lib, f"{P}_{size}")) for size in ("NX", "NY", "NU", "NUM_VERTICES"))
+        self.dtype = dtype
+        self._ffi, self._lib, self._number = ffi, lib, number
+        self._c_init, self._c_output, self._c_update, self._c_step, self._c_flags = (
+            self._function(name) for name in ("init", "output", "update", "step", "flags"))
         self._s = ffi.new(f"{prefix}_state_t *")
-        pointer = f"{prefix}_real *"
-        self._y = np.zeros(self.ny, self.dtype)
-        self._u = np.zeros(self.nu, self.dtype)
-        self._alpha = np.zeros(self.num_vertices, self.dtype)
-        self._y_c = ffi.cast(pointer, ffi.from_buffer(self._y))
-        self._u_c = ffi.cast(pointer, ffi.from_buffer(self._u))
-        self._alpha_c = ffi.cast(pointer, ffi.from_buffer(self._alpha))
+        self._y = np.zeros(self.ny, dtype)
+        self._u = np.zeros(self.nu, dtype)
+        self._y_c, self._u_c = self._pointer(self._y), self._pointer(self._u)
         self.reset()
+
+    def _function(self, name: str) -> Any:
+        """The generated function ``{prefix}_{name}``."""
+        return getattr(self._lib, f"{self.prefix}_{name}")
+
+    def _pointer(self, array: np.ndarray) -> Any:
+        """A ``{prefix}_{number} *`` onto ``array``'s memory (no copy)."""
+        return self._ffi.cast(f"{self.prefix}_{self._number} *", self._ffi.from_buffer(array))
+
+    def _load(self, y: np.ndarray) -> None:
+        """Write y into the input buffer (in the C number type)."""
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        """``{prefix}_init``: zero state, scheduled at h_min."""
+        self._c_init(self._s)
+
+    def output(self, y: np.ndarray) -> np.ndarray:
+        """``{prefix}_output``: u = C x + D y."""
+        self._load(y)
+        self._c_output(self._s, self._y_c, self._u_c)
+        return self._u.astype(self.result_type)
+
+    def update(self, y: np.ndarray) -> int:
+        """``{prefix}_update``: x = A x + B y; returns the flags."""
+        self._load(y)
+        self._c_update(self._s, self._y_c)
+        return self.flags
+
+    def _step(self, y: np.ndarray) -> np.ndarray:
+        """``{prefix}_step`` (output and update) at the scheduled period; returns u."""
+        self._load(y)
+        self._c_step(self._s, self._y_c, self._u_c)
+        return self._u.astype(self.result_type)
+
+    @property
+    def flags(self) -> int:
+        """``{prefix}_flags``."""
+        return int(self._c_flags(self._s))
+
+    def _state_values(self) -> np.ndarray:
+        """The state x_K as stored (a copy, as ``result_type``)."""
+        return np.array(self._ffi.unpack(self._s.x, self.nx), dtype=self.result_type)
+
+    @property
+    def theta(self) -> np.ndarray:
+        """The blended matrix in the C layout [C D; A - I B], shape (nu + nx, nx + ny)."""
+        size = (self.nu + self.nx) * (self.nx + self.ny)
+        values = np.array(self._ffi.unpack(self._s.theta, size), dtype=self.result_type)
+        return values.reshape(self.nu + self.nx, self.nx + self.ny)
+
+
+class CController(CompiledController):
+    """A compiled C controller with the reference API of :class:`lpvgen.controller.LPVController`.
+
+    ``reset``, ``set_period``, ``output``, ``update``, ``step``, ``state`` and ``period`` as the
+    reference; and what only C has: ``flags``, ``coordinates(h)`` (the generated α(h)), ``theta``
+    (the blended matrix in the C layout [C D; A − I B]) and ``matrices``. Made from a cffi module of
+    :func:`build` and the prefix (as :class:`CompiledController`).
+    """
+
+    def __init__(self, module: ModuleType, prefix: str) -> None:
+        single = module.ffi.sizeof(f"{prefix}_real") == 4
+        self.precision = "single" if single else "double"
+        super().__init__(module, prefix, "real", np.float32 if single else np.float64)
+        self._c_set_period = self._function("set_period")
+        self._c_coordinates = self._function("coordinates")
+        self._alpha = np.zeros(self.num_vertices, self.dtype)
+        self._alpha_c = self._pointer(self._alpha)
 
     def __repr__(self) -> str:
         return (f"CController({self.prefix!r}, {self.precision}, nx={self.nx}, ny={self.ny}, "
@@ -285,37 +388,19 @@ class CController:
             self._y[:] = y
 
     # ------------------------------------------------------------ the reference API
-    def reset(self) -> None:
-        """``{prefix}_init``: zero state, scheduled at h_min."""
-        self._c_init(self._s)
-
     def set_period(self, h: float) -> int:
         """``{prefix}_set_period``; returns the flags."""
         return int(self._c_set_period(self._s, float(h)))
 
-    def output(self, y: np.ndarray) -> np.ndarray:
-        """``{prefix}_output``: u = C x + D y."""
-        self._load(y)
-        self._c_output(self._s, self._y_c, self._u_c)
-        return self._u.astype(float)
-
-    def update(self, y: np.ndarray) -> int:
-        """``{prefix}_update``: x = A x + B y; returns the flags."""
-        self._load(y)
-        self._c_update(self._s, self._y_c)
-        return self.flags
-
     def step(self, y: np.ndarray, h: float) -> np.ndarray:
         """``{prefix}_set_period(h)`` then ``{prefix}_step`` (output and update); returns u."""
         self.set_period(h)
-        self._load(y)
-        self._c_step(self._s, self._y_c, self._u_c)
-        return self._u.astype(float)
+        return self._step(y)
 
     @property
     def state(self) -> np.ndarray:
         """The controller state x_K (a copy, as float64)."""
-        return np.array(self._ffi.unpack(self._s.x, self.nx), dtype=float)
+        return self._state_values()
 
     @property
     def period(self) -> float:
@@ -323,22 +408,10 @@ class CController:
         return float(self._s.h)
 
     # ------------------------------------------------------------ C-only views
-    @property
-    def flags(self) -> int:
-        """``{prefix}_flags``."""
-        return int(self._c_flags(self._s))
-
     def coordinates(self, h: float) -> np.ndarray:
         """``{prefix}_coordinates(h)``: the generated α(h) (float64 copy)."""
         self._c_coordinates(float(h), self._alpha_c)
         return self._alpha.astype(float)
-
-    @property
-    def theta(self) -> np.ndarray:
-        """The blended matrix in the C layout [C D; A - I B], shape (nu + nx, nx + ny)."""
-        size = (self.nu + self.nx) * (self.nx + self.ny)
-        values = np.array(self._ffi.unpack(self._s.theta, size), dtype=float)
-        return values.reshape(self.nu + self.nx, self.nx + self.ny)
 
     @property
     def matrices(self) -> VertexMatrices:

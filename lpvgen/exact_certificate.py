@@ -44,18 +44,6 @@ from .polytope import Polytope
 
 log = logging.getLogger(__name__)
 
-#: Rounding allowance on the Jacobi-scaled BRL matrix (its diagonal is ~1).
-ROUNDING_MARGIN = 1e-9
-#: Order of the Taylor expansion of F̃ in h on each cell (the next derivative is bounded globally).
-ORDER = 3
-#: How often the γ tried may be raised by 1 + 10·rtol when the cell budget runs out.
-MAX_GAMMA_RAISES = 20
-#: Largest relative disagreement between the affine expansion and a direct evaluation before the
-#: proof gives up (an internal error); below it, ten times the disagreement joins the margin.
-EXPANSION_TOLERANCE = 1e-6
-#: Periods of that self-check.
-SELF_CHECK_PERIODS = 5
-
 
 @dataclass(frozen=True)
 class ExactProof:
@@ -132,6 +120,10 @@ def alpha_polynomials(polytope: Polytope) -> np.ndarray:
         if np.max(np.abs(npoly.polyval(t, coeffs.T) - direct)) > 1e-9:
             raise RuntimeError("α(h) polynomial expansion disagrees with the polytope coordinates")
     return coeffs
+
+
+#: Order of the Taylor expansion of F̃ in h on each cell (the next derivative is bounded globally).
+ORDER = 3
 
 
 @dataclass(frozen=True, eq=False)
@@ -289,6 +281,10 @@ def _schur_gamma(ex: _Expansion, F: np.ndarray, bound: float) -> np.ndarray:
     return np.where(ok, np.maximum(gamma, 0.0), np.inf)
 
 
+#: How often the γ tried may be raised by 1 + 10·rtol when the cell budget runs out.
+MAX_GAMMA_RAISES = 20
+
+
 def prove_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
                 gamma_scale: float, initial_cells: int = 16, rtol: float = 1e-4,
                 max_evaluations: int = 20000) -> ExactProof:
@@ -377,6 +373,15 @@ def prove_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
     log.info("exact-plant proof: γ = %.9g (grid %.9g) on %d cells, %d rounds, %.3f s", proof.gamma,
              proof.gamma_grid, proof.num_cells, rounds, proof.seconds)
     return proof
+
+
+#: Rounding allowance on the Jacobi-scaled BRL matrix (its diagonal is ~1).
+ROUNDING_MARGIN = 1e-9
+#: Largest relative disagreement between the affine expansion and a direct evaluation before the
+#: proof gives up (an internal error); below it, ten times the disagreement joins the margin.
+EXPANSION_TOLERANCE = 1e-6
+#: Periods of that self-check.
+SELF_CHECK_PERIODS = 5
 
 
 def _self_check(ex: _Expansion, augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],

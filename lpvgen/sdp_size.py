@@ -25,17 +25,6 @@ from .errors import InfeasibleError
 
 log = logging.getLogger(__name__)
 
-#: Bytes of peak memory per counted entry (fitted, see module docstring).
-BYTES_PER_ENTRY = 40.0
-#: Bytes per LMI block (fitted).
-BYTES_PER_BLOCK = 0.3e6
-#: The process with numpy, scipy, cvxpy and Clarabel imported (bytes, measured).
-BASE_BYTES = 150e6
-#: Default of ``synthesis.max_memory`` (GB): well below the RAM of a development machine.
-DEFAULT_MAX_MEMORY_GB = 4.0
-#: Above this fraction of ``max_memory`` the design proceeds with a warning.
-WARNING_FRACTION = 0.5
-
 
 @dataclass(frozen=True)
 class SdpSize:
@@ -71,6 +60,14 @@ class SdpSize:
                 f"about {self.memory_bytes / 1e9:.3g} GB")
 
 
+#: Bytes of peak memory per counted entry (fitted, see module docstring).
+BYTES_PER_ENTRY = 40.0
+#: Bytes per LMI block (fitted).
+BYTES_PER_BLOCK = 0.3e6
+#: The process with numpy, scipy, cvxpy and Clarabel imported (bytes, measured).
+BASE_BYTES = 150e6
+
+
 def estimate(vertices: int, n: int, m_w: int, m_u: int, p_z: int, p_y: int) -> SdpSize:
     """Estimate the γ-minimisation SDP of an augmented plant with these dimensions.
 
@@ -100,6 +97,12 @@ def estimate_for(augmented) -> SdpSize:
     """:func:`estimate` for an :class:`~lpvgen.augment.AugmentedPlant`."""
     n, m_w, m_u, p_z, p_y = augmented.vertices[0].sizes
     return estimate(len(augmented.vertices), n, m_w, m_u, p_z, p_y)
+
+
+#: Default of ``synthesis.max_memory`` (GB): well below the RAM of a development machine.
+DEFAULT_MAX_MEMORY_GB = 4.0
+#: Above this fraction of ``max_memory`` the design proceeds with a warning.
+WARNING_FRACTION = 0.5
 
 
 def check(size: SdpSize, max_memory_gb: float) -> None:

@@ -42,9 +42,6 @@ log = logging.getLogger(__name__)
 
 __all__ = ["ErrorBound", "SignalBounds", "error_bound", "fixed_point_bounds", "signal_bounds"]
 
-#: Longest periodic switching pattern of the achieved peaks that set the state scaling.
-SCALING_PATTERN = 1
-
 
 @dataclass(frozen=True)
 class SignalBounds:
@@ -177,6 +174,10 @@ def box_ellipsoid(A_list: Sequence[np.ndarray], B_list: Sequence[np.ndarray], in
         log.debug("invariant ellipsoid: none found with the state scaling %s", scale)
     raise NotCertifiedError("signal bounds: no common invariant ellipsoid of the controller under "
                             "switching was found (the SDP failed or did not check)")
+
+
+#: Longest periodic switching pattern of the achieved peaks that set the state scaling.
+SCALING_PATTERN = 1
 
 
 def signal_bounds(vertices: Sequence[VertexMatrices], y_max: np.ndarray) -> SignalBounds:

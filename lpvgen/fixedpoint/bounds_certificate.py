@@ -42,16 +42,6 @@ from ..reconstruct import balanced_realisation, implemented_controller
 
 log = logging.getLogger(__name__)
 
-#: The quantised controller keeps its certificate when its γ is at most (1 + this) times the design's.
-GAMMA_TOLERANCE = 0.01
-#: The design's emitted vertices must be rebuilt from its synthesis controllers to this relative accuracy.
-REBUILD_TOLERANCE = 1e-9
-#: Periods of the frozen-h H∞ check of a proved γ (a lower bound of the switching gain).
-FROZEN_PERIODS = 9
-#: The frozen-h H∞ norm may exceed the proved γ by this fraction (ab13dd's tolerance) before the
-#: proof counts as inconsistent.
-FROZEN_EXCESS = 1e-3
-
 
 @dataclass(frozen=True)
 class QuantisedCertificate:
@@ -106,6 +96,10 @@ def commanded_controller(quantised: VertexMatrices, filter_A: np.ndarray,
     return VertexMatrices(A, B, filter_B_inverse @ (C @ A - filter_A @ C), filter_B_inverse @ (C @ B))
 
 
+#: The design's emitted vertices must be rebuilt from its synthesis controllers to this relative accuracy.
+REBUILD_TOLERANCE = 1e-9
+
+
 def _balanced_transform(design, augmented: AugmentedPlant) -> np.ndarray:
     """T of the emitted coordinates ``x = T⁻¹(x_K; x_F)``, rebuilt and checked against the design."""
     rebuilt, T = balanced_realisation(implemented_controller(design.synthesis_controller.vertices, augmented))
@@ -145,6 +139,13 @@ def restricted_coordinates(design, augmented: AugmentedPlant, T: np.ndarray) -> 
     rest = n_p + nK
     return CongruentBrl(base.h_scale, base.Pi1, base.left, base.calP,
                         base.S_in @ np.linalg.inv(M)[:rest, :], M[:, :rest] @ base.S_out)
+
+
+#: The quantised controller keeps its certificate when its γ is at most (1 + this) times the design's.
+GAMMA_TOLERANCE = 0.01
+#: The frozen-h H∞ norm may exceed the proved γ by this fraction (ab13dd's tolerance) before the
+#: proof counts as inconsistent.
+FROZEN_EXCESS = 1e-3
 
 
 def quantised_certificate(design, quantised_vertices: Sequence[VertexMatrices],
@@ -195,6 +196,10 @@ def quantised_certificate(design, quantised_vertices: Sequence[VertexMatrices],
     log.info("quantised certificate: γ = %.9g (frozen-period %.9g, design %.9g)", exact.gamma, frozen,
              design_gamma)
     return QuantisedCertificate(float(exact.gamma), float(frozen), design_gamma, tolerance, exact, failure)
+
+
+#: Periods of the frozen-h H∞ check of a proved γ (a lower bound of the switching gain).
+FROZEN_PERIODS = 9
 
 
 def frozen_gamma(augmented: AugmentedPlant, controllers: Sequence[VertexMatrices],

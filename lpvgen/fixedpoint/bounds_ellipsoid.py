@@ -45,11 +45,6 @@ SOLVE_BUDGET = 1e-6
 BUDGET_SLACK = 1e-12
 #: Relative outward rounding of every reported bound (sqrt and products are rounded to nearest).
 OUTWARD = 1e-9
-#: Points of the first scan over log τ, and golden-section steps after it.
-SCAN_POINTS = 6
-GOLDEN_STEPS = 6
-#: Smallest τ tried, relative to the largest one allowed by the spectral radii (1 − ρ²).
-MIN_SLACK = 1e-6
 
 
 @dataclass(frozen=True)
@@ -235,6 +230,13 @@ def _checked(solve: Callable[..., Solution], slack: float, weights: np.ndarray, 
         return None
     margin = check_ellipsoid(Q, slack, mu, F_list, B_list)
     return Ellipsoid(Q, slack, mu, margin) if math.isfinite(margin) else None
+
+
+#: Points of the first scan over log τ, and golden-section steps after it.
+SCAN_POINTS = 6
+GOLDEN_STEPS = 6
+#: Smallest τ tried, relative to the largest one allowed by the spectral radii (1 − ρ²).
+MIN_SLACK = 1e-6
 
 
 def invariant_ellipsoid(A_list: Sequence[np.ndarray], B_list: Sequence[np.ndarray],

@@ -17,11 +17,6 @@ import numpy as np
 
 from ..controller import VertexMatrices
 
-#: Lags per block of the blockwise accumulation.
-BLOCK = 4096
-#: Stop when the last block adds less than this fraction of the sum (or at max_steps).
-CONVERGED = 1e-10
-
 
 @dataclass(frozen=True)
 class AchievedPeaks:
@@ -42,6 +37,12 @@ class AchievedPeaks:
     increment: np.ndarray
     pattern: tuple[tuple[int, ...], ...]
     steps: int
+
+
+#: Lags per block of the blockwise accumulation.
+BLOCK = 4096
+#: Stop when the last block adds less than this fraction of the sum (or at max_steps).
+CONVERGED = 1e-10
 
 
 def _pattern_peaks(vertices: Sequence[VertexMatrices], pattern: tuple[int, ...], y_max: np.ndarray,

@@ -22,9 +22,6 @@ from ..errors import SpecError
 from ..polytope import Polytope
 from .arithmetic import WordSize, round_shift
 
-#: Products t·K of the period computation stay below 2^PERIOD_PRODUCT_BITS (int64 with margin).
-PERIOD_PRODUCT_BITS = 62
-
 
 @dataclass(frozen=True)
 class TimeBase:
@@ -57,6 +54,10 @@ class TimeBase:
     def count(self, h: float) -> int:
         """The count nearest to the period ``h`` (s), for tests and examples."""
         return int(round(Fraction(h) * self.rate))
+
+
+#: Products t·K of the period computation stay below 2^PERIOD_PRODUCT_BITS (int64 with margin).
+PERIOD_PRODUCT_BITS = 62
 
 
 def time_base(name: str, rate: Fraction, polytope: Polytope, word: WordSize) -> TimeBase:

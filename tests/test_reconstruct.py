@@ -140,3 +140,34 @@ def test_sdp_is_the_fallback_where_the_explicit_check_fails(pendulum_solution, m
 def test_unknown_method_is_refused(pendulum_solution):
     with pytest.raises(ValueError, match="unknown reconstruction method"):
         reconstruct(pendulum_solution[2], method="guess")
+
+
+def test_auto_keeps_the_sdp_for_the_report_designs_and_goes_explicit_above_the_size(pendulum_solution,
+                                                                                     monkeypatch):
+    """The pendulum (3 vertices, n = 6, one input, three measurements: 3·7·9 = 189 unknowns) keeps the
+    SDP, whose controllers hold the report's claims; above AUTO_SDP_UNKNOWNS the explicit form."""
+    _, augmented, solution = pendulum_solution
+    assert reconstruct_module.sdp_unknowns(solution.delta_plant) == 3 * 7 * 9
+    assert reconstruct(solution).methods == ("sdp",) * 3
+    monkeypatch.setattr(reconstruct_module, "AUTO_SDP_UNKNOWNS", 100)
+    assert reconstruct(solution).methods == ("explicit",) * 3
+
+
+def test_a_failed_vertex_sdp_falls_back_to_the_checked_explicit_controller(pendulum_solution, monkeypatch):
+    """Clarabel's InsufficientProgress on a reconstruction SDP (seen on the 1 ms fixed-period pendulum)
+    no longer ends the attempt: the explicit controller is used where it passes its check, and the
+    failure is raised when it does not."""
+    from lpvgen.errors import InfeasibleError
+
+    _, augmented, solution = pendulum_solution
+
+    def failing(dp, i, *args):
+        raise InfeasibleError(f"controller reconstruction failed at vertex {i}")
+
+    monkeypatch.setattr(reconstruct_module, "_sdp_vertex", failing)
+    recon = reconstruct(solution, method="sdp")
+    assert recon.methods == ("explicit",) * 3 and recon.reports == ()
+    assert max(recon.vertex_gammas) <= solution.gamma_backoff * (1 + 1e-6)
+    monkeypatch.setattr(reconstruct_module, "_explicit_vertex", lambda *args: None)
+    with pytest.raises(InfeasibleError, match="vertex 0"):
+        reconstruct(solution, method="sdp")

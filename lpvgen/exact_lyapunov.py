@@ -205,9 +205,9 @@ def _delta_brl(X: np.ndarray, At: np.ndarray, Bt: np.ndarray, Ct: np.ndarray, Dd
 #: Clarabel's KKT factorisation for this SDP. Its A is dense (every entry of X appears in every LMI
 #: entry) and each PSD cone puts a dense svec-sized block into the KKT matrix, so the factor is a
 #: few large dense blocks: the supernodal "faer" factorises them with dense kernels, the default
-#: "qdldl" one column at a time. Measured at plant order 16 (9 cones of order 40, 666 unknowns):
-#: 2 iterations cost 19 s of CPU with faer and did not finish in 300 s with qdldl; on the
-#: pendulum the γ proved with either X is the same to 2e-8 (docs/benchmarks.md §1.1).
+#: "qdldl" one column at a time. Measured (docs/benchmarks.md §1.0a): pendulum 0.37 s CPU
+#: against 0.66 s, random n = 8 3.6 s against 9.1 s, the γ proved with either X the same within the
+#: proof's resolution; at plant order 16 the full faer solve still takes 261 s of CPU.
 KKT_METHOD = "faer"
 
 

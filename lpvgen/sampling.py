@@ -41,19 +41,9 @@ def zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]
 def zoh_periods(A: np.ndarray, B: np.ndarray, periods: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH discretisations at many periods: one batched matrix exponential.
 
-    Parameters
-    ----------
-    A : ndarray, shape (n, n)
-        Continuous state matrix (1/s).
-    B : ndarray, shape (n, m)
-        Continuous input matrix.
-    periods : ndarray, shape (k,)
-        Sampling periods (s), each ``>= 0``.
-
-    Returns
-    -------
-    A_d, B_d : ndarray, shapes (k, n, n) and (k, n, m)
-        :func:`zoh` at each period (``scipy.linalg.expm`` of the stacked block matrices).
+    ``A`` and ``B`` are those of :func:`zoh`; ``periods`` (shape (k,), s, each ``>= 0``) replaces its
+    ``h``. Returns ``A_d`` of shape (k, n, n) and ``B_d`` of shape (k, n, m), :func:`zoh` at each
+    period (``scipy.linalg.expm`` of the stacked block matrices).
     """
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)

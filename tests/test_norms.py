@@ -1,0 +1,103 @@
+"""The L∞ norm (lpvgen.norms) against independent computations, on badly scaled realisations (issue 18).
+
+References computed here, not by ab13dd: a dense frequency sweep refined by local maximisation (a
+lower bound of the norm) and the Hamiltonian test of the Cayley-transformed system (γ above the norm
+iff no imaginary eigenvalue).
+"""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+import slycot
+from lti_reference import closed_loop_matrices
+from scipy.linalg import block_diag, expm
+from scipy.optimize import minimize_scalar
+
+from lpvgen.augment import build_augmented_plant
+from lpvgen.controller import VertexMatrices
+from lpvgen.norms import linf_norm_discrete
+from lpvgen.spec import parse_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _gain(A, B, C, D, theta):
+    G = C @ np.linalg.solve(np.exp(1j * theta) * np.eye(A.shape[0]) - A, B) + D
+    return np.linalg.svd(G, compute_uv=False)[0]
+
+
+def refined_sweep(A, B, C, D, points=4000):
+    """Largest gain on a grid plus the pole angles, each of the 10 best refined locally (a lower bound)."""
+    angles = np.concatenate([np.linspace(0.0, np.pi, points), np.abs(np.angle(np.linalg.eigvals(A)))])
+    gains = np.array([_gain(A, B, C, D, t) for t in angles])
+    best = gains.max()
+    for t in angles[np.argsort(gains)[-10:]]:
+        width = 1e-2 * max(t, 1e-3)
+        found = minimize_scalar(lambda x: -_gain(A, B, C, D, x), bounds=(max(0.0, t - width), min(np.pi, t + width)),
+                                method="bounded", options={"xatol": 1e-13})
+        best = max(best, -found.fun)
+    return best
+
+
+def hamiltonian_says_above(A, B, C, D, gamma):
+    """True if γ > ‖G‖∞: the Hamiltonian of the Cayley transform has no eigenvalue on the imaginary axis."""
+    n = A.shape[0]
+    M = np.linalg.inv(np.eye(n) + A)
+    Ac, Bc, Cc, Dc = (A - np.eye(n)) @ M, np.sqrt(2) * M @ B, np.sqrt(2) * C @ M, D - C @ M @ B
+    R = gamma ** 2 * np.eye(D.shape[1]) - Dc.T @ Dc
+    if np.linalg.eigvalsh(R)[0] <= 0:
+        return False
+    Ri = np.linalg.inv(R)
+    F = Ac + Bc @ Ri @ Dc.T @ Cc
+    H = np.block([[F, Bc @ Ri @ Bc.T], [-Cc.T @ (np.eye(Dc.shape[0]) + Dc @ Ri @ Dc.T) @ Cc, -F.T]])
+    eig = np.linalg.eigvals(H)
+    return bool(np.min(np.abs(eig.real) / np.maximum(np.abs(eig), 1.0)) > 1e-9)
+
+
+def _flexible_in_other_units(seed):
+    rng = np.random.default_rng(seed)
+    modes = [np.array([[0.0, 1.0], [-w * w, -2 * z * w]])
+             for w, z in zip(10 ** rng.uniform(-1, 2, 3), 10 ** rng.uniform(-3, -1, 3), strict=True)]
+    Ac, Bc, C = block_diag(*modes), rng.standard_normal((6, 2)), rng.standard_normal((2, 6))
+    D = 0.1 * rng.standard_normal((2, 2))
+    A = expm(0.01 * Ac)
+    B = np.linalg.solve(Ac, (A - np.eye(6)) @ Bc)
+    T = np.diag(10 ** rng.uniform(-6, 6, 6))
+    return (A, B, C, D), (np.linalg.solve(T, A @ T), np.linalg.solve(T, B), C @ T, D)
+
+
+@pytest.mark.parametrize("seed", [1, 5, 8])
+def test_the_norm_does_not_depend_on_the_units_of_the_states(seed):
+    """Unbalanced, ab13dd returned up to 2.5e-5 below the norm on these (48 of 200 seeds)."""
+    original, scaled = _flexible_in_other_units(seed)
+    reference = refined_sweep(*original)
+    norm = linf_norm_discrete(*scaled, 0.01)
+    assert norm >= reference * (1 - 1e-9)
+    assert norm == pytest.approx(linf_norm_discrete(*original, 0.01), rel=1e-8)
+    assert hamiltonian_says_above(*original, norm * (1 + 1e-6))
+    assert not hamiltonian_says_above(*original, norm * (1 - 1e-6))
+
+
+def test_the_norm_of_a_badly_scaled_sb10dd_loop_matches_the_hamiltonian_bracket():
+    """units01's sb10dd loop at γ = 11.96 (cond A = 1e19): ab13dd as given said 5.53, the norm is 6.2600."""
+    spec = importlib.util.spec_from_file_location("plant_library_data", ROOT / "benchmarks" / "plants" / "library.py")
+    library = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(library)
+    plant = next(p for p in library.library() if p.name == "units01")
+    augmented = build_augmented_plant(parse_spec(plant.spec))
+    h = augmented.polytope.h_min
+    P = augmented.exact_at_period(h)
+    n, mw, mu, pz, py = P.sizes
+    B, C = np.hstack([P.Bw, P.Bu]), np.vstack([P.Cz, P.Cy])
+    D = np.block([[P.Dzw, P.Dzu], [P.Dyw, P.Dyu]])
+    K = slycot.sb10dd(n, mw + mu, pz + py, mu, py, 11.962790249769762, A=P.A, B=B, C=C, D=D)[1:5]
+    loop = closed_loop_matrices(P, VertexMatrices(*K))
+    norm = linf_norm_discrete(*loop, h)
+    # the Hamiltonian test in the loop's balanced coordinates (raw, cond 1e19, it is meaningless too)
+    from lpvgen.augment import diagonally_balanced
+    balanced = (*diagonally_balanced(*loop[:3]), loop[3])
+    assert hamiltonian_says_above(*balanced, norm * (1 + 1e-4))
+    assert not hamiltonian_says_above(*balanced, norm * (1 - 1e-4))
+    assert norm >= refined_sweep(*balanced) * (1 - 1e-9)

@@ -25,7 +25,8 @@ from .lmi import LmiOptions, synthesise
 from .lti_bound import gamma_bracket
 from .outputs import write_text_atomic
 from .polytope import Polytope
-from .reconstruct import balanced_realisation, implemented_controller, reconstruct
+from .reconstruct import balanced_realisation, implemented_controller
+from .solver_chain import reconstruct_with_fallbacks, solver_order
 from .spec import Spec
 from .verify import EXACT_TOLERANCE, Certificate, LyapunovData, certify
 
@@ -177,11 +178,7 @@ def _controller_dict(controller: LPVController) -> dict:
 
 
 def _solver_order(spec: Spec) -> tuple[str, ...]:
-    order = [spec.synthesis.solver]
-    for name in spec.synthesis.fallback_solvers:
-        if name not in order:
-            order.append(name)
-    return tuple(order)
+    return solver_order(spec.synthesis)
 
 
 def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
@@ -257,7 +254,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                                                 lambda: bracket().lower)
             t1 = time.perf_counter()
             progress.stage_done(f"synthesis ({solver})", t1 - t0)
-            recon = reconstruct(solution, time_limit=deadline)
+            recon = reconstruct_with_fallbacks(solution, _solver_order(spec), deadline)
             t2 = time.perf_counter()
             progress.stage_done("reconstruction", t2 - t1)
         except InfeasibleError as error:

@@ -239,7 +239,7 @@ class SynthesisSpec:
     """Solver and conditioning settings of the LMI synthesis (issue 4)."""
 
     solver: str = "CLARABEL"
-    fallback_solvers: tuple[str, ...] = ("SCS",)
+    fallback_solvers: tuple[str, ...] = ("CVXOPT", "SCS")
     backoff: float = 0.01
     time_limit: float = 300.0
     certificate_periods: int = 200
@@ -429,7 +429,7 @@ def _synthesis(table: _Table) -> SynthesisSpec:
     solver = table.string("solver", "CLARABEL").upper()
     if solver not in KNOWN_SOLVERS:
         raise SpecError(f"synthesis.solver = {solver!r}: use one of {', '.join(KNOWN_SOLVERS)}")
-    fallback = table.take("fallback_solvers", ["SCS"])
+    fallback = table.take("fallback_solvers", ["CVXOPT", "SCS"])
     if not isinstance(fallback, list) or not all(isinstance(s, str) for s in fallback):
         raise SpecError("synthesis.fallback_solvers: expected a list of solver names")
     fallback = tuple(s.upper() for s in fallback)

@@ -121,3 +121,12 @@ def test_lti_anchor_does_not_depend_on_the_units_of_the_states():
     brackets = [gamma_bracket(build_augmented_plant(parse_spec(p.spec))) for p in plants]
     assert all(np.isfinite(b.lower) for b in brackets)
     assert brackets[1].lower == pytest.approx(brackets[0].lower, rel=1e-4)
+
+
+def test_a_fallback_solver_that_is_not_installed_is_skipped(monkeypatch):
+    import lpvgen.solver_chain as chain
+    from lpvgen.spec import SynthesisSpec
+
+    monkeypatch.setattr(chain, "installed", lambda solver: solver != "CVXOPT")
+    assert chain.solver_order(SynthesisSpec()) == ("CLARABEL", "SCS")
+    assert chain.solver_order(SynthesisSpec(solver="CVXOPT", fallback_solvers=("CLARABEL",))) == ("CVXOPT", "CLARABEL")

@@ -306,4 +306,4 @@ def library() -> list[BenchmarkPlant]:
 
 
 #: The quick subset run by tests/test_plant_library.py (< 60 s on a quiet machine).
-QUICK = ("prop4", "flex00", "unst02", "units00", "sing00")
+QUICK = ("prop4", "flex00", "flex01", "unst02", "units00", "sing00")

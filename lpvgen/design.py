@@ -19,7 +19,7 @@ from .conditioning import data_conditioning
 from .controller import LPVController
 from .deadline import Deadline
 from .errors import InfeasibleError, LmiFailedError, NotCertifiedError
-from .failure import synthesis_failure
+from .failure import lmi_infeasibility, synthesis_failure
 from .gamma_bisection import bisect_after_failure
 from .lmi import LmiOptions, synthesise
 from .lti_bound import gamma_bracket
@@ -249,9 +249,11 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
             t0 = time.perf_counter()
             try:
                 solution = synthesise(augmented, (solver,), options, deadline)
-            except LmiFailedError as failure:  # no γ-minimisation result verified: bisect from the anchor
-                solution = bisect_after_failure(failure, augmented, (solver,), options, deadline,
-                                                lambda: bracket().lower)
+            except LmiFailedError as failure:  # no γ-minimisation result verified at this bound
+                if any(other == solver for other, _ in attempts[attempt + 1:]):
+                    raise  # the other bounds first (flex02 verifies at ρ/10), the bisection after them
+                solution = bisect_after_failure(failure, augmented, (solver,), replace(options, bound=bound),
+                                                deadline, lambda: bracket().lower)
             t1 = time.perf_counter()
             progress.stage_done(f"synthesis ({solver})", t1 - t0)
             recon = reconstruct_with_fallbacks(solution, _solver_order(spec), deadline)
@@ -260,9 +262,6 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
         except InfeasibleError as error:
             problems.append(str(error))
             log.info("%s (bound ×%g): %s", solver, factor, error)
-            if isinstance(error, LmiFailedError):
-                # the LMIs themselves failed: another bound will not help this solver
-                attempts[attempt + 1:] = [a for a in attempts[attempt + 1:] if a[0] != solver]
             continue
         implemented, _ = balanced_realisation(implemented_controller(recon.vertex_controllers, augmented))
         lyapunov = LyapunovData(solution.delta_plant.h_scale, solution.delta_plant.transform,
@@ -320,7 +319,8 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
         raise NotCertifiedError(f"no certified controller ({not_certified}); raise sampling.taylor_order "
                                 "or narrow the period range")
     raise synthesis_failure(problems, bracket(), data_conditioning(augmented), _solver_order(spec),
-                            tuple(bound * f for f in (10.0, 1.0, 0.1, 0.01, 0.001)))
+                            tuple(bound * f for f in (10.0, 1.0, 0.1, 0.01, 0.001)),
+                            lmi_infeasibility(augmented, deadline))
 
 
 def _design_spec_or_path(spec: "Spec | str | Path",

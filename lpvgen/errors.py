@@ -22,8 +22,8 @@ class InfeasibleError(LpvgenError):
 class LmiFailedError(InfeasibleError):
     """No solver produced a verified solution of the synthesis LMIs (exit code 3).
 
-    Raised by :func:`lpvgen.lmi.synthesise`; unlike a failed reconstruction, another Lyapunov bound
-    will not help, so the design loop skips the remaining bounds of that solver.
+    Raised by :func:`lpvgen.lmi.synthesise`; the design loop tries the solver's other Lyapunov bounds,
+    then the fixed-γ bisection (lpvgen.gamma_bisection).
     """
 
 
@@ -38,8 +38,8 @@ class NumericalFailureError(InfeasibleError):
     """No solver produced a checked solution, but nothing proves the problem infeasible (exit code 3).
 
     The message names the LTI lower bound, the condition numbers seen and what was tried. (lpvgen
-    never calls a synthesis "infeasible": every plant that passes A3 has a finite LTI optimum, and
-    the solvers' infeasibility certificates are not checked; see lpvgen.failure.)
+    calls a synthesis "infeasible" only on a checked infeasibility certificate: every plant that
+    passes A3 has a finite LTI optimum; see lpvgen.failure.)
     """
 
     exit_code = 3

@@ -9,7 +9,7 @@ t >= 1) returns a pair well inside it, which the eigenvalue check accepts. So:
 1. coordinates: the similarity that balances the γ-minimising pair of vertex 0 alone, accurate or
    not (the fixed-γ problems failed in the diagonally scaled coordinates on the property-test plant;
    in these they pass, measured in docs/synthesis.md);
-2. an upper end: the fixed-γ problem over every vertex at ``γ_lo·1.02``, doubled until a pair
+2. an upper end: the fixed-γ problem over every vertex at ``γ_lo·1.02``, raised ×4 until a pair
    verifies (``γ_lo`` = the largest LTI anchor, a lower bound of any LPV γ);
 3. bisection between the last failure and the first success to a relative width
    :data:`BISECTION_TOLERANCE`; every success is a verified pair, a failure is only "not found".
@@ -41,8 +41,11 @@ log = logging.getLogger(__name__)
 
 #: Relative width at which the bisection stops (γ_opt is at most this far above the achievable γ found).
 BISECTION_TOLERANCE = 2e-3
-#: Doublings above the lower bound before the search for a feasible γ gives up (2^7 = 128).
-MAX_RAISES = 8
+#: Factor of each step of the search for a feasible γ above the lower bound.
+RAISE_FACTOR = 4.0
+#: Steps before that search gives up (1.02·4^11 ≈ 4.3e6 times the lower bound): the library plant
+#: flex02 (ζ = 1e-3) has γ* = 0.107 and its LMIs verify only near γ = 350, beyond the former 2^7.
+MAX_RAISES = 12
 #: Solvers the bisection uses: interior-point ones. SCS (first order) needs 1e5 iterations per failed
 #: solve; with it the pendulum over [0.5, 1] s spent 13 min in the bisection before failing.
 BISECTION_SOLVERS = ("CLARABEL", "CVXOPT", "SDPA", "MOSEK")
@@ -98,7 +101,7 @@ def bisect_synthesis(augmented: AugmentedPlant, solver: str, options: LmiOptions
     Raises
     ------
     InfeasibleError
-        If no γ up to ``gamma_low·1.02·2^(MAX_RAISES−1)`` gave a verified pair.
+        If no γ up to ``gamma_low·1.02·RAISE_FACTOR^(MAX_RAISES−1)`` gave a verified pair.
     """
     reports: list[SolverReport] = []
     dp = delta_form(augmented, options.h_scale)
@@ -112,7 +115,7 @@ def bisect_synthesis(augmented: AugmentedPlant, solver: str, options: LmiOptions
         best = _feasible_pair(dp, gamma, options, solver, time_limit, reports)
         if best is not None:
             break
-        low, gamma = gamma, gamma * 2.0
+        low, gamma = gamma, gamma * RAISE_FACTOR
     if best is None:
         raise InfeasibleError(f"bisection with {solver}: no verified pair up to γ = {low:.3g} "
                               f"(lower bound {gamma_low:.6g})")

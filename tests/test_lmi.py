@@ -105,24 +105,27 @@ def test_delta_form_is_an_exact_rewriting_of_the_discrete_lmi():
     assert np.sum(np.linalg.eigvalsh(plain) < 0) == np.sum(np.linalg.eigvalsh(delta_lmi) < 0)
 
 
-def test_failed_lmis_skip_the_other_bounds_of_that_solver_by_type(monkeypatch):
+def test_failed_lmis_try_the_other_bounds_then_bisect_once_per_solver_by_type(monkeypatch):
     """The design loop recognises an LMI failure by its type, not its text (issue 16).
 
-    The message here does not contain "no verified solution": a text match would retry each
-    solver at 10ρ and ρ/10 (three calls each), the typed check calls each solver once.
+    Each solver is tried at ρ, 10ρ and ρ/10 and the fixed-γ bisection runs once, after its last
+    bound: on the library plant flex02 the LMIs fail at ρ and verify at ρ/10 (issue 18), so an LMI
+    failure does not make the other bounds useless. The message here does not contain "no verified
+    solution": the bisection is entered on the type.
     """
     import importlib
 
     from lpvgen.errors import InfeasibleError, LmiFailedError
 
     design_module = importlib.import_module("lpvgen.design")  # lpvgen.design is also a function
-    calls = []
+    calls, bisections = [], []
 
     def failing(augmented, solvers, options, time_limit):
         calls.append((solvers, options.bound))
         raise LmiFailedError(f"{solvers[0]} gave up")
 
-    def bisection_fails(first, *args, **kwargs):  # the γ bisection after an LMI failure: fails too
+    def bisection_fails(first, augmented, solvers, options, *args, **kwargs):  # fails too
+        bisections.append((solvers, options.bound))
         raise first
 
     monkeypatch.setattr(design_module, "synthesise", failing)
@@ -130,7 +133,10 @@ def test_failed_lmis_skip_the_other_bounds_of_that_solver_by_type(monkeypatch):
     spec = servo(0.01)
     with pytest.raises(InfeasibleError, match="CLARABEL gave up"):
         design_module.design(spec)
-    assert [c[0] for c in calls] == [(s,) for s in (spec.synthesis.solver, *spec.synthesis.fallback_solvers)]
+    order = design_module._solver_order(spec)
+    rho = spec.synthesis.lyapunov_bound
+    assert calls == [((s,), rho * f) for s in order for f in (1.0, 10.0, 0.1)]
+    assert bisections == [((s,), rho) for s in order]
     assert issubclass(LmiFailedError, InfeasibleError)
 
 

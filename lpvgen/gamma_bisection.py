@@ -43,9 +43,10 @@ log = logging.getLogger(__name__)
 BISECTION_TOLERANCE = 2e-3
 #: Factor of each step of the search for a feasible γ above the lower bound.
 RAISE_FACTOR = 4.0
-#: Steps before that search gives up (1.02·4^11 ≈ 4.3e6 times the lower bound): the library plant
-#: flex02 (ζ = 1e-3) has γ* = 0.107 and its LMIs verify only near γ = 350, beyond the former 2^7.
-MAX_RAISES = 12
+#: Steps before that search gives up (1.02·4^7 ≈ 1.7e4 times the lower bound; as many solves as the
+#: former doublings, 2^7 = 128): the library plant flex02 (ζ = 1e-3) has γ* = 0.107 and its LMIs
+#: verify only from about γ = 350 (3300 γ*).
+MAX_RAISES = 8
 #: Solvers the bisection uses: interior-point ones. SCS (first order) needs 1e5 iterations per failed
 #: solve; with it the pendulum over [0.5, 1] s spent 13 min in the bisection before failing.
 BISECTION_SOLVERS = ("CLARABEL", "CVXOPT", "SDPA", "MOSEK")

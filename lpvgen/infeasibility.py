@@ -187,20 +187,25 @@ def infeasibility_certificate(problem, time_limit: float | None = None) -> tuple
 
 
 def synthesis_lmi_problem(dp, gamma: float | None, margin: float):
-    """The feasibility problem of the LMIs (33)-(35) at γ (a free variable if None), no bound on R̂, Ŝ."""
+    """The LMIs (33)-(35) at γ with no bound on R̂, Ŝ: ``(problem, R̂, Ŝ, γ)``.
+
+    With ``gamma = None`` γ is a variable and the problem minimises it (the bound-free γ infimum of the
+    synthesis); with a number it is a feasibility problem.
+    """
     import cvxpy as cp
 
     from .lmi import vertex_lmi_constraints
 
     n = dp.n
-    if gamma is None:
-        gamma = cp.Variable()
+    variable = cp.Variable() if gamma is None else None
+    level = variable if variable is not None else gamma
     R = cp.Variable((n, n), symmetric=True)
     S = cp.Variable((n, n), symmetric=True)
     eye = np.eye(n)
-    constraints = vertex_lmi_constraints(dp, R, S, gamma, margin)
-    constraints.append((cp.bmat([[R, eye], [eye, S]]) + cp.bmat([[R, eye], [eye, S]]).T) / 2 >> 0)
-    return cp.Problem(cp.Minimize(0), constraints)
+    coupling = cp.bmat([[R, eye], [eye, S]])
+    constraints = vertex_lmi_constraints(dp, R, S, level, margin) + [(coupling + coupling.T) / 2 >> 0]
+    objective = cp.Minimize(variable if variable is not None else 0)
+    return cp.Problem(objective, constraints), R, S, variable
 
 
 def prove_lmis_infeasible(dp, gamma: float | None = None, margin: float = 1e-8,
@@ -211,4 +216,4 @@ def prove_lmis_infeasible(dp, gamma: float | None = None, margin: float = 1e-8,
     exists at this γ (at any γ) over the polytope's vertices, with the LMIs' strictness margin:
     no controller of lpvgen's (quadratic) kind achieves it, whatever ρ.
     """
-    return infeasibility_certificate(synthesis_lmi_problem(dp, gamma, margin), time_limit)
+    return infeasibility_certificate(synthesis_lmi_problem(dp, gamma, margin)[0], time_limit)

@@ -17,6 +17,11 @@ whose closed loop is stable with H∞ norm (``ab13dd``) <= γ (sb10dd returns de
 without an error). So each anchor is an *achieved* γ: an upper estimate of γ*(h), tight when sb10dd
 is accurate down to the optimum (the benchmark checks it against lpvgen's own frozen controllers).
 
+:func:`lpv_infimum_estimate` gives the other end of the issue-18 gap split: the same synthesis LMIs
+with no bound ρ on R̂, Ŝ, minimised by a second solver (CVXOPT), an estimate of the infimum of the
+common-Lyapunov-function LPV γ. ``anchor → estimate`` is the price of one Lyapunov function over the
+period range, ``estimate → γ_certified`` what lpvgen's numerics (ρ, back-off, reconstruction) add.
+
 Singular problems (``D_zu`` without full column rank or ``D_yw`` without full row rank) are outside
 sb10dd's assumptions. They are regularised by an extra output ε·u and an extra input ε·v on y
 (ε relative to the plant data). Both can only raise the achievable γ, so the regularised anchor is
@@ -220,3 +225,73 @@ def gamma_bracket(augmented: AugmentedPlant, relative_tolerance: float = 1e-6) -
         f"{a.model} h = {a.h:.4g}: γ* = {a.gamma:.6g}{' (regularised)' if a.regularised else ''}"
         for a in anchors))
     return bracket
+
+
+@dataclass(frozen=True)
+class InfimumEstimate:
+    """The bound-free γ minimisation of the synthesis LMIs by one solver.
+
+    Attributes
+    ----------
+    solver, status : str
+        Solver and its status.
+    gamma : float
+        γ the solver returned (``nan`` if none): the estimate of the LPV infimum.
+    gamma_verified : float
+        The smallest γ its pair satisfies by eigenvalues (``inf`` if it fails the check).
+    seconds : float
+        Wall time.
+    """
+
+    solver: str
+    status: str
+    gamma: float
+    gamma_verified: float
+    seconds: float
+
+    def as_dict(self) -> dict:
+        """A JSON-ready dict."""
+        return {"solver": self.solver, "status": self.status, "gamma": self.gamma,
+                "gamma_verified": self.gamma_verified, "seconds": self.seconds}
+
+
+def lpv_infimum_estimate(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CVXOPT", "CLARABEL"),
+                         margin: float = 1e-8, time_limit: float | None = None) -> InfimumEstimate:
+    """The synthesis LMIs (lpvgen.lmi, δ-form, gebal coordinates) minimised over γ with no bound on R̂, Ŝ.
+
+    Without the bound the infimum is often not attained (singular problems need ``Ŝ → ∞``) and a solver
+    can fail on it: the solvers are tried in turn and the first that returns a γ is kept (CVXOPT first,
+    the second solver of the issue; CLARABEL, the synthesis's solver, after it).
+
+    Parameters
+    ----------
+    augmented : AugmentedPlant
+        The polytopic augmented plant.
+    solvers : tuple of str
+        cvxpy solvers, in order.
+    margin : float
+        Strictness margin of the LMIs (lpvgen.lmi's default).
+    time_limit : float, optional
+        Time limit of each solve (s).
+    """
+    import time
+
+    from .infeasibility import synthesis_lmi_problem
+    from .lmi import balancing_transform, delta_form, run_solver, verified_gamma
+
+    dp = delta_form(augmented)
+    dp = dp.transformed(balancing_transform(dp))
+    estimate = None
+    for solver in solvers:
+        start = time.perf_counter()
+        problem, R, S, gamma = synthesis_lmi_problem(dp, None, margin)
+        report = run_solver(problem, solver, "infimum estimate", time_limit)
+        value = float(gamma.value) if gamma.value is not None else float("nan")
+        checked = verified_gamma(dp, R.value, S.value, value) if R.value is not None and np.isfinite(value) \
+            else float("inf")
+        estimate = InfimumEstimate(solver, report.status, value, float(checked), time.perf_counter() - start)
+        log.info("LPV infimum estimate with %s: γ = %.6g (%s, verified %.6g)", solver, value, report.status,
+                 checked)
+        if np.isfinite(value):
+            break
+    return estimate

@@ -130,3 +130,16 @@ def test_a_fallback_solver_that_is_not_installed_is_skipped(monkeypatch):
     monkeypatch.setattr(chain, "installed", lambda solver: solver != "CVXOPT")
     assert chain.solver_order(SynthesisSpec()) == ("CLARABEL", "SCS")
     assert chain.solver_order(SynthesisSpec(solver="CVXOPT", fallback_solvers=("CLARABEL",))) == ("CVXOPT", "CLARABEL")
+
+
+def test_the_bound_free_infimum_estimate_lies_between_the_lti_anchor_and_the_bounded_optimum():
+    """The gap split's middle point: no LPV γ is below the LTI anchor, and dropping the bound ρ can only
+    lower the γ minimum of the synthesis LMIs (lpvgen.lmi.synthesise with ρ = 1e5)."""
+    from lpvgen.lmi import LmiOptions, synthesise
+    from lpvgen.lti_bound import lpv_infimum_estimate
+
+    augmented = build_augmented_plant(parse_spec(PLANTS["unst02"].spec))
+    estimate = lpv_infimum_estimate(augmented)
+    bounded = synthesise(augmented, ("CLARABEL",), LmiOptions())
+    assert np.isfinite(estimate.gamma) and estimate.gamma_verified <= estimate.gamma * (1 + 1e-6)
+    assert gamma_bracket(augmented).lower * (1 - 1e-5) <= estimate.gamma <= bounded.gamma_opt_verified * (1 + 1e-6)

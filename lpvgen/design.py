@@ -27,7 +27,7 @@ from .outputs import write_text_atomic
 from .polytope import Polytope
 from .reconstruct import balanced_realisation, implemented_controller
 from .results import CertificateSummary, GammaResult, SolverRecord
-from .solver_chain import reconstruct_with_fallbacks, solver_order
+from .solver_chain import INTERIOR_POINT, reconstruct_with_fallbacks, solver_order
 from .spec import Spec
 from .verify import EXACT_TOLERANCE, Certificate, LyapunovData, certify
 
@@ -251,7 +251,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
             try:
                 solution = synthesise(augmented, (solver,), options, deadline)
             except LmiFailedError as failure:  # no γ-minimisation result verified at this bound
-                if any(other == solver for other, _ in attempts[attempt + 1:]):
+                if solver in INTERIOR_POINT and any(other == solver for other, _ in attempts[attempt + 1:]):
                     raise  # the other bounds first (flex02 verifies at ρ/10), the bisection after them
                 solution = bisect_after_failure(failure, augmented, (solver,), replace(options, bound=bound),
                                                 deadline, lambda: bracket().lower)
@@ -263,6 +263,9 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
         except InfeasibleError as error:
             problems.append(str(error))
             log.info("%s (bound ×%g): %s", solver, factor, error)
+            if isinstance(error, LmiFailedError) and solver not in INTERIOR_POINT:
+                # a first-order solver's inaccuracy does not depend on ρ (and each of its solves is slow)
+                attempts[attempt + 1:] = [a for a in attempts[attempt + 1:] if a[0] != solver]
             continue
         implemented, _ = balanced_realisation(implemented_controller(recon.vertex_controllers, augmented))
         lyapunov = LyapunovData(solution.delta_plant.h_scale, solution.delta_plant.transform,

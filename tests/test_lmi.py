@@ -108,14 +108,15 @@ def test_delta_form_is_an_exact_rewriting_of_the_discrete_lmi():
 def test_failed_lmis_try_the_other_bounds_then_bisect_once_per_solver_by_type(monkeypatch):
     """The design loop recognises an LMI failure by its type, not its text (issue 16).
 
-    Each solver is tried at ρ, 10ρ and ρ/10 and the fixed-γ bisection runs once, after its last
-    bound: on the library plant flex02 the LMIs fail at ρ and verify at ρ/10 (issue 18), so an LMI
-    failure does not make the other bounds useless. The message here does not contain "no verified
-    solution": the bisection is entered on the type.
+    Each interior-point solver is tried at ρ, 10ρ and ρ/10 and the fixed-γ bisection runs once, after
+    its last bound: on the library plant flex02 the LMIs fail at ρ and verify at ρ/10 (issue 18), so an
+    LMI failure does not make the other bounds useless. SCS (first order) is tried at ρ only. The
+    message here does not contain "no verified solution": the bisection is entered on the type.
     """
     import importlib
 
     from lpvgen.errors import InfeasibleError, LmiFailedError
+    from lpvgen.solver_chain import INTERIOR_POINT
 
     design_module = importlib.import_module("lpvgen.design")  # lpvgen.design is also a function
     calls, bisections = [], []
@@ -135,8 +136,9 @@ def test_failed_lmis_try_the_other_bounds_then_bisect_once_per_solver_by_type(mo
         design_module.design(spec)
     order = design_module._solver_order(spec)
     rho = spec.synthesis.lyapunov_bound
-    assert calls == [((s,), rho * f) for s in order for f in (1.0, 10.0, 0.1)]
-    assert bisections == [((s,), rho) for s in order]
+    interior = [s for s in order if s in INTERIOR_POINT]
+    assert calls == [((s,), rho * f) for s in order for f in ((1.0, 10.0, 0.1) if s in interior else (1.0,))]
+    assert bisections == [((s,), rho) for s in order]  # bisect_after_failure itself skips SCS
     assert issubclass(LmiFailedError, InfeasibleError)
 
 

@@ -33,8 +33,9 @@ class DataConditioning:
 
     def describe(self) -> str:
         """One phrase for messages and logs."""
-        return (f"LMI data spread {self.spread_before:.1e} → {self.spread_after:.1e} after the state scaling "
-                f"(cond Â₀ {self.cond_A_before:.1e} → {self.cond_A_after:.1e})")
+        spreads = f"{self.spread_before:.1e} → {self.spread_after:.1e}"
+        conditions = f"{self.cond_A_before:.1e} → {self.cond_A_after:.1e}"
+        return f"LMI data spread {spreads} after the state scaling (cond Â₀ {conditions})"
 
     def as_dict(self) -> dict:
         """A JSON-ready dict."""

@@ -40,12 +40,6 @@ from .verify import closed_loop
 
 log = logging.getLogger(__name__)
 
-#: Relative size of the regularisation of singular problems (times the norm of the plant data).
-REGULARISATION = 1e-6
-#: The largest γ tried before the LTI problem is declared without a solution.
-GAMMA_CEILING = 1e12
-
-
 @dataclass(frozen=True)
 class LtiAnchor:
     """The LTI H∞ optimum of one frozen discrete plant.
@@ -107,6 +101,12 @@ class GammaBracket:
         """A JSON-ready dict."""
         return {"lower": self.lower, "regularised": self.regularised, "failed": len(self.failed),
                 "anchors": [a.as_dict() for a in self.anchors]}
+
+
+#: Relative size of the regularisation of singular problems (times the norm of the plant data).
+REGULARISATION = 1e-6
+#: The largest γ tried before the LTI problem is declared without a solution.
+GAMMA_CEILING = 1e12
 
 
 def is_singular(P: GeneralizedPlant) -> bool:

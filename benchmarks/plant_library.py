@@ -148,6 +148,18 @@ def reanchor(record: dict) -> dict:
             "lti_lower": lower if np.isfinite(lower) else str(lower), "regularised": bracket.regularised}
 
 
+def reestimate(record: dict) -> dict:
+    """The record with its LPV infimum estimate recomputed by the current lpvgen.lti_bound (design kept)."""
+    from lpvgen.augment import build_augmented_plant
+    from lpvgen.lti_bound import lpv_infimum_estimate
+    from lpvgen.spec import parse_spec
+
+    plant = next(p for p in load_library().library() if p.name == record["name"])
+    t0 = time.perf_counter()
+    estimate = lpv_infimum_estimate(build_augmented_plant(parse_spec(plant.spec)), time_limit=120.0)
+    return _json_ready({**record, "infimum": estimate.as_dict(), "infimum_time": time.perf_counter() - t0})
+
+
 def run_subprocess(name: str, timeout: float) -> dict:
     """:func:`run_one` in a nice'd subprocess with a time limit."""
     command = ["nice", "-n", "10", sys.executable, str(Path(__file__).resolve()), "--worker", name]
@@ -304,6 +316,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=1, help="plants designed at the same time (default 1)")
     parser.add_argument("--reanchor", action="store_true",
                         help="recompute the LTI anchors of the recorded plants (after an lti_bound change)")
+    parser.add_argument("--reestimate", action="store_true",
+                        help="recompute the LPV infimum estimates of the recorded plants (designs kept)")
     parser.add_argument("--conditioning", action="store_true",
                         help="only print the LMI-data conditioning table (no synthesis)")
     args = parser.parse_args(argv)
@@ -328,12 +342,16 @@ def main(argv: list[str] | None = None) -> int:
             if line.strip():
                 record = json.loads(line)
                 recorded[record["name"]] = record
-    if args.reanchor:
+    if args.reanchor or args.reestimate:
         names = [n for n in names if n in recorded and "anchors" in recorded[n]]
     todo = [name for name in names if not (args.resume and name in recorded)]
 
     def measure(name):
-        return reanchor(recorded[name]) if args.reanchor else run_subprocess(name, args.timeout)
+        if args.reanchor:
+            return reanchor(recorded[name])
+        if args.reestimate:
+            return reestimate(recorded[name])
+        return run_subprocess(name, args.timeout)
 
     with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         for record in pool.map(measure, todo):

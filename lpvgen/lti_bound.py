@@ -227,9 +227,13 @@ def gamma_bracket(augmented: AugmentedPlant, relative_tolerance: float = 1e-6) -
     return bracket
 
 
+#: The bound ρ of the fallback estimate when no solver returns the bound-free one (gebal coordinates).
+ESTIMATE_BOUND = 1e8
+
+
 @dataclass(frozen=True)
 class InfimumEstimate:
-    """The bound-free γ minimisation of the synthesis LMIs by one solver.
+    """The γ minimisation of the synthesis LMIs with no bound ρ (or a very loose one) by one solver.
 
     Attributes
     ----------
@@ -239,29 +243,34 @@ class InfimumEstimate:
         γ the solver returned (``nan`` if none): the estimate of the LPV infimum.
     gamma_verified : float
         The smallest γ its pair satisfies by eigenvalues (``inf`` if it fails the check).
+    bound : float or None
+        None for the bound-free problem, else the ρ of ``R̂, Ŝ ⪯ ρI`` (:data:`ESTIMATE_BOUND`).
     seconds : float
-        Wall time.
+        Wall time of all the solves tried.
     """
 
     solver: str
     status: str
     gamma: float
     gamma_verified: float
+    bound: float | None
     seconds: float
 
     def as_dict(self) -> dict:
         """A JSON-ready dict."""
         return {"solver": self.solver, "status": self.status, "gamma": self.gamma,
-                "gamma_verified": self.gamma_verified, "seconds": self.seconds}
+                "gamma_verified": self.gamma_verified, "bound": self.bound, "seconds": self.seconds}
 
 
 def lpv_infimum_estimate(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CVXOPT", "CLARABEL"),
                          margin: float = 1e-8, time_limit: float | None = None) -> InfimumEstimate:
     """The synthesis LMIs (lpvgen.lmi, δ-form, gebal coordinates) minimised over γ with no bound on R̂, Ŝ.
 
-    Without the bound the infimum is often not attained (singular problems need ``Ŝ → ∞``) and a solver
-    can fail on it: the solvers are tried in turn and the first that returns a γ is kept (CVXOPT first,
-    the second solver of the issue; CLARABEL, the synthesis's solver, after it).
+    Without the bound the infimum is often not attained (singular problems need ``Ŝ → ∞``) and the
+    solvers fail on it (on the library both did on flex03-flex06): then the same with the loose bound
+    ``R̂, Ŝ ⪯ 1e8·I`` (:data:`ESTIMATE_BOUND`; lpvgen designs with 1e5 in better coordinates), whose
+    minimum is an upper estimate of the infimum. Each solver is tried in turn, CVXOPT first (the second
+    solver of the issue, independent of the synthesis's CLARABEL); the first γ returned is kept.
 
     Parameters
     ----------
@@ -277,21 +286,24 @@ def lpv_infimum_estimate(augmented: AugmentedPlant, solvers: tuple[str, ...] = (
     import time
 
     from .infeasibility import synthesis_lmi_problem
-    from .lmi import balancing_transform, delta_form, run_solver, verified_gamma
+    from .lmi import balancing_transform, delta_form, gamma_problem, run_solver, verified_gamma
 
+    start = time.perf_counter()
     dp = delta_form(augmented)
     dp = dp.transformed(balancing_transform(dp))
     estimate = None
-    for solver in solvers:
-        start = time.perf_counter()
-        problem, R, S, gamma = synthesis_lmi_problem(dp, None, margin)
-        report = run_solver(problem, solver, "infimum estimate", time_limit)
-        value = float(gamma.value) if gamma.value is not None else float("nan")
-        checked = verified_gamma(dp, R.value, S.value, value) if R.value is not None and np.isfinite(value) \
-            else float("inf")
-        estimate = InfimumEstimate(solver, report.status, value, float(checked), time.perf_counter() - start)
-        log.info("LPV infimum estimate with %s: γ = %.6g (%s, verified %.6g)", solver, value, report.status,
-                 checked)
-        if np.isfinite(value):
-            break
+    for bound in (None, ESTIMATE_BOUND):
+        for solver in solvers:
+            problem, R, S, gamma = (synthesis_lmi_problem(dp, None, margin) if bound is None
+                                    else gamma_problem(dp, bound, margin))
+            report = run_solver(problem, solver, "infimum estimate", time_limit)
+            value = float(gamma.value) if gamma.value is not None else float("nan")
+            checked = verified_gamma(dp, R.value, S.value, value) \
+                if R.value is not None and np.isfinite(value) else float("inf")
+            estimate = InfimumEstimate(solver, report.status, value, float(checked), bound,
+                                       time.perf_counter() - start)
+            log.info("LPV infimum estimate with %s (bound %s): γ = %.6g (%s, verified %.6g)", solver, bound,
+                     value, report.status, checked)
+            if np.isfinite(value):
+                return estimate
     return estimate

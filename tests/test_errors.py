@@ -331,7 +331,8 @@ def test_design_passes_one_deadline_to_every_solve(monkeypatch):
     spec = parse_spec(r('solver = "CLARABEL"', 'solver = "CLARABEL"\ntime_limit = 7.5'))
     with pytest.raises(InfeasibleError):
         lpvgen.design.design(spec)
-    assert len(seen) == 6 and all(t is seen[0] for t in seen)  # 2 solvers × 3 bounds, one clock
+    solvers = lpvgen.design._solver_order(spec)  # CLARABEL, then the default fallbacks CVXOPT and SCS
+    assert len(seen) == 3 * len(solvers) and all(t is seen[0] for t in seen)  # each solver × 3 bounds, one clock
     assert isinstance(seen[0], Deadline) and seen[0].limit == 7.5 and 0 < seen[0].remaining() <= 7.5
 
 

@@ -78,9 +78,12 @@ def run_child(config: str, compare_sdp: bool) -> dict:
     import inspect
     import resource
 
-    import cvxpy  # noqa: F401  (imported before the clock starts: imports are measured apart)
-
+    from lpvgen import lmi
     from lpvgen.reconstruct import implemented_controller, reconstruct
+
+    if not getattr(lmi, "DIRECT_SOLVERS", ()):  # an older tree drives Clarabel through cvxpy
+        import cvxpy  # noqa: F401  (imported before the clock starts: imports are measured apart)
+    solver_calls = _count_direct_solves()
     from lpvgen.verify import certify
 
     has_methods = "method" in inspect.signature(reconstruct).parameters  # False on an older tree
@@ -101,10 +104,12 @@ def run_child(config: str, compare_sdp: bool) -> dict:
                 "methods": list(getattr(recon, "methods", ())) or ["sdp"] * len(recon.vertex_gammas),
                 "gamma_certified": cert.gamma_certified, "certified": cert.passed}
 
-    default = reconstruct_and_certify("explicit" if has_methods else None)
+    default = reconstruct_and_certify(None)  # what `lpvgen design` does
+    default["all_solver"] = sum(solver_calls)  # every direct Clarabel solve, the fresh SDP's included
     wall = time.perf_counter() - t0
     cpu = time.process_time() - run.cpu_start
     peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    explicit = reconstruct_and_certify("explicit") if compare_sdp and has_methods else None
     sdp = reconstruct_and_certify("sdp") if compare_sdp and has_methods else None
 
     def stage(name: str, field: str) -> float:
@@ -116,10 +121,33 @@ def run_child(config: str, compare_sdp: bool) -> dict:
         "presolve": stage("presolve", "wall_time"), "gamma": stage("gamma", "wall_time"),
         "backoff": stage("backoff", "wall_time"), "synthesis_other": (t3 - t2) - solves,
         "lmi_solver": sum(float(r.solve_time or 0.0) for r in solution.reports),
-        "default": default, "sdp": sdp, "wall": wall, "cpu": cpu, "peak_mb": peak_kb / 1024.0,
+        "default": default, "explicit": explicit, "sdp": sdp, "wall": wall, "cpu": cpu,
+        "peak_mb": peak_kb / 1024.0,
         "vertices": augmented.polytope.num_vertices, "augmented_order": augmented.order,
         "gamma_opt": solution.gamma_opt,
     }
+
+
+def _count_direct_solves() -> list[float]:
+    """Wrap ``lpvgen.conic.solve`` (if this tree has it) to collect every solve time Clarabel reports.
+
+    ``Design.timings["solver"]`` counts the synthesis and reconstruction solves; this also sees the
+    fresh-Lyapunov SDP of the exact-plant certificate. An older tree (cvxpy) gives an empty list.
+    """
+    times: list[float] = []
+    try:
+        from lpvgen import conic
+    except ImportError:
+        return times
+    solve = conic.solve
+
+    def counted(*args, **kwargs):
+        result = solve(*args, **kwargs)
+        times.append(float(result.solve_time or 0.0))
+        return result
+
+    conic.solve = counted
+    return times
 
 
 # ----------------------------------------------------------------------------------- parent
@@ -235,11 +263,16 @@ def failed_rows(results: list[dict]) -> list:
              f"{r['load']:.1f}", r["error"]] for r in results if "error" in r]
 
 
+def solver_total(r: dict) -> float:
+    """Every solve time the solver reported in a design (the fresh SDP's too, where it can be seen)."""
+    return max(r["lmi_solver"] + r["default"]["reconstruct_solver"], r["default"].get("all_solver", 0.0))
+
+
 def stage_rows(results: list[dict]) -> list:
     rows = []
     for r in results:
         d = r["default"]
-        solver = r["lmi_solver"] + d["reconstruct_solver"]
+        solver = solver_total(r)
         rows.append([r["label"], r["config"], r["vertices"], r["augmented_order"],
                      f"{r['spec'] + r['augment']:.3f}",
                      f"{r['presolve']:.2f}", f"{r['gamma']:.2f}", f"{r['backoff']:.2f}",
@@ -252,7 +285,7 @@ def stage_rows(results: list[dict]) -> list:
 def comparison_rows(results: list[dict]) -> list:
     rows = []
     for r in results:
-        e, s = r["default"], r["sdp"]
+        e, s = r["explicit"], r["sdp"]
         if s is None:
             continue
         rows.append([r["config"], r["vertices"], f"{e['reconstruct']:.3f}", f"{s['reconstruct']:.2f}",
@@ -268,8 +301,7 @@ def scaling_rows(results: list[dict]) -> list:
     rows = []
     base = results[0]
 
-    def solver_of(r):
-        return r["lmi_solver"] + r["default"]["reconstruct_solver"]
+    solver_of = solver_total
 
     base_rest = base["wall"] - solver_of(base)
     for r in results:
@@ -295,7 +327,7 @@ def target_rows(results: list[dict]) -> list:
             continue
         # The design's own times (spec to certificate, imports excluded): the process totals also
         # hold the SDP comparison that follows it.
-        solver = r["lmi_solver"] + r["default"]["reconstruct_solver"]
+        solver = solver_total(r)
         rows.append([f"design {r['config']}", f"{r['wall']:.2f}", f"{r['cpu']:.2f}",
                      f"{r['peak_mb']:.0f}", f"{r['load']:.1f}", f"solver {solver:.2f}", f"≤ {target}",
                      r["wall"] <= target and r["default"]["certified"]])
@@ -313,7 +345,7 @@ GAMMA_TABLE = ("pendulum N=2 full", "pendulum N=2 reduced", "pendulum N=4 full",
 def gamma_table_rows(results: list[dict]) -> list:
     rows = []
     for r in results:
-        e, s = r["default"], r["sdp"]
+        e, s = r["explicit"], r["sdp"]
         rows.append([r["config"], f"{r['gamma_opt']:.7g}", f"{e['gamma_certified']:.10g}",
                      f"{s['gamma_certified']:.10g}",
                      f"{e['gamma_certified'] / s['gamma_certified'] - 1:+.1e}",
@@ -349,6 +381,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="largest plant order where the SDP reconstruction is compared (default 16)")
     parser.add_argument("--runs", type=int, default=3, help="runs of each CLI command (the fastest is shown)")
     parser.add_argument("--quick", action="store_true", help="a few small configurations only")
+    parser.add_argument("--only", nargs="+", metavar="CONFIG",
+                        help='only these designs, e.g. "pendulum N=6 full" "random n=16"')
+    parser.add_argument("--no-compare", action="store_true",
+                        help="skip the explicit-against-SDP comparison (saves its CPU)")
     parser.add_argument("--gamma-table", action="store_true",
                         help="only γ_certified, explicit against SDP, of the documented γ tables")
     args = parser.parse_args(argv)
@@ -381,13 +417,16 @@ def main(argv: list[str] | None = None) -> int:
     print("CLI rows ...", file=sys.stderr, flush=True)
     cli, facts = cli_rows(trees, args.runs, folder)
     orders, vertices = configurations(args.quick)
+    if args.only:
+        orders = [c for c in args.only if c.startswith("random")]
+        vertices = [c for c in args.only if not c.startswith("random")]
     results = []
     for config in orders + vertices:
         for label, tree in trees.items():
             if label == "before" and (order_of(config) > args.before_max_order or (
-                    config.startswith("pendulum") and config not in BEFORE_PENDULUM)):
+                    config.startswith("pendulum") and config not in BEFORE_PENDULUM and not args.only)):
                 continue
-            compare = label == "after" and order_of(config) <= args.sdp_max_order
+            compare = label == "after" and order_of(config) <= args.sdp_max_order and not args.no_compare
             start = time.perf_counter()
             result = design_in_child(config, tree, compare)
             result["label"] = label
@@ -417,10 +456,12 @@ def main(argv: list[str] | None = None) -> int:
     after = [r for r in results if r["label"] == "after"]
     for title, group in (("plant order (reduced N = 2)", orders), ("vertices (pendulum)", vertices)):
         chosen = [r for r in after if r["config"] in group]
+        if not chosen:
+            continue
         print(table(["config", "n aug", "r", "wall (s)", "CPU (s)", "solver (s)", "wall − solver",
                      "wall / first", "solver / first", "(wall − solver) / first", "peak MB", "γ_opt",
                      "γ_certified", "certified", "load"], scaling_rows(chosen), f"Scaling over {title}"))
-    print(json.dumps({"cli": facts}, indent=1), file=sys.stderr)
+    print(json.dumps({"cli": facts, "designs": results + failed}, indent=1), file=sys.stderr)
     return 0
 
 

@@ -25,7 +25,7 @@ from .augment import AugmentedPlant
 from .controller import VertexMatrices
 from .errors import InfeasibleError
 from .explicit import affine_cov_lmi, central_controller
-from .lmi import DeltaPlant, LmiSolution, SolverReport, run_solver
+from .lmi import DIRECT_SOLVERS, DeltaPlant, LmiSolution, SolverReport, run_conic, run_solver
 from .lyapunov import balancing_similarity, factor_coupling, psd_sqrt, scaled_max_eigenvalue, smallest_gamma
 
 log = logging.getLogger(__name__)
@@ -89,8 +89,21 @@ EXPLICIT_GAMMA_STEPS = (1e-8, 3e-8, 1e-7, 3e-7, 1e-6, 3e-6, 1e-5, 3e-5, 1e-4, 1e
 EXPLICIT_CHECK_MARGIN = 1e-9
 
 
+#: ``method="auto"`` uses the explicit controllers when the per-vertex SDPs together have more
+#: unknowns than this (r·(n + m_u)(n + p_y)); below it, the SDP. The pendulum designs of the README's
+#: γ table and the report (at most 16 vertices × 63 unknowns = 1008) keep the SDP, whose controllers
+#: hold the report's claims; the explicit ones certify with the same γ (to 1e-6, docs/benchmarks.md)
+#: at 30-1000× less cost, but fail the pendulum's 60 s sine-profile tracking claim.
+AUTO_SDP_UNKNOWNS = 1024
+
+
+def sdp_unknowns(dp: DeltaPlant) -> int:
+    """Unknowns of all the per-vertex reconstruction SDPs together: r·(n + m_u)(n + p_y)."""
+    return dp.num_vertices * (dp.n + dp.B2.shape[1]) * (dp.n + dp.C2.shape[0])
+
+
 def reconstruct(solution: LmiSolution, solver: str | None = None, margin: float = 1e-8,
-                time_limit: float | None = None, method: str = "sdp") -> Reconstruction:
+                time_limit: float | None = None, method: str = "auto") -> Reconstruction:
     """Vertex controllers from the (balanced) Lyapunov pair of ``solution``.
 
     Parameters
@@ -103,23 +116,26 @@ def reconstruct(solution: LmiSolution, solver: str | None = None, margin: float 
         Strictness margin of the SDP's LMI.
     time_limit : float, optional
         Per-solve time limit (s).
-    method : {"sdp", "explicit"}
-        ``"sdp"`` (default): one SDP per vertex, minimising γ_i. ``"explicit"``: the central
-        solution of :mod:`lpvgen.explicit` at the smallest γ of
-        ``γ_backoff·(1 + EXPLICIT_GAMMA_STEPS)`` whose controller passes the eigenvalue check, and
-        the SDP at a vertex where none does. The explicit controllers certify with the same γ (to
-        1e-6) at 30-1000× less cost, but on the pendulum they fail the report's 60 s sine-profile
-        tracking claim (end-of-step error above the settling band), so they are not the default
-        yet (docs/benchmarks.md, section 1.6).
+    method : {"auto", "sdp", "explicit"}
+        ``"sdp"``: one SDP per vertex, minimising γ_i. ``"explicit"``: the central solution of
+        :mod:`lpvgen.explicit` at the smallest γ of ``γ_backoff·(1 + EXPLICIT_GAMMA_STEPS)`` whose
+        controller passes the eigenvalue check, and the SDP at a vertex where none does. The
+        explicit controllers certify with the same γ (to 1e-6) at 30-1000× less cost, but on the
+        pendulum they fail the report's 60 s sine-profile tracking claim (end-of-step error above
+        the settling band). ``"auto"`` (default): explicit when the SDPs would have more than
+        :data:`AUTO_SDP_UNKNOWNS` unknowns together, else the SDP (docs/benchmarks.md, section 1).
+        Where the SDP's solver fails at a vertex, the explicit controller is used if it passes.
 
     Returns
     -------
     Reconstruction
         Controllers ``x_K⁺ = A_K x_K + B_K y``, ``u = C_K x_K + D_K y`` (y = controller input).
     """
-    if method not in ("explicit", "sdp"):
+    if method not in ("auto", "explicit", "sdp"):
         raise ValueError(f"unknown reconstruction method {method!r}")
     dp, X, Y = solution.delta_plant, solution.R_hat, solution.S_hat
+    if method == "auto":
+        method = "explicit" if sdp_unknowns(dp) > AUTO_SDP_UNKNOWNS else "sdp"
     solver = solver or solution.solver
     roots = psd_sqrt(X) + psd_sqrt(Y)
     undo = _ChangeOfVariables(dp, X, Y, roots)
@@ -132,9 +148,21 @@ def reconstruct(solution: LmiSolution, solver: str | None = None, margin: float 
         else:
             if method == "explicit":
                 log.info("vertex %d: no explicit controller passed the check; solving the SDP", i)
-            theta, gamma_i, report = _sdp_vertex(dp, i, roots, solver, margin, time_limit)
-            reports.append(report)
-            methods.append("sdp")
+            try:
+                theta, gamma_i, report = _sdp_vertex(dp, i, roots, solver, margin, time_limit)
+                reports.append(report)
+                methods.append("sdp")
+            except InfeasibleError:
+                # the SDP's solver failed (e.g. Clarabel's InsufficientProgress): the explicit
+                # controller, which has its own eigenvalue check, if one passes it
+                found = None
+                if method != "explicit":
+                    found = _explicit_vertex(dp, i, roots, solution.gamma_backoff)
+                if found is None:
+                    raise
+                log.info("vertex %d: the SDP failed; the explicit controller passed its check", i)
+                theta, gamma_i = found
+                methods.append("explicit")
         controllers.append(undo.vertex(i, theta))
         gammas.append(gamma_i)
         log.info("vertex %d: γ_i = %.6g (%s)", i, gamma_i, methods[-1])
@@ -159,6 +187,8 @@ def _explicit_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...],
 def _sdp_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], solver: str, margin: float,
                 time_limit: float | None) -> tuple[np.ndarray, float, SolverReport]:
     """Θ of vertex i minimising γ_i, by one SDP; raises InfeasibleError if the solver finds none."""
+    if solver in DIRECT_SOLVERS:
+        return _conic_vertex(dp, i, roots, margin, time_limit)
     import cvxpy as cp
 
     n, py, mu = dp.n, dp.C2.shape[0], dp.B2.shape[1]
@@ -175,6 +205,27 @@ def _sdp_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], solver: s
                               f"{report.status}); try another synthesis.solver")
     theta = np.block([[A_var.value, B_var.value], [C_var.value, D_var.value]])
     return theta, float(gamma.value), report
+
+
+def _conic_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], margin: float,
+                  time_limit: float | None) -> tuple[np.ndarray, float, SolverReport]:
+    """:func:`_sdp_vertex` with Clarabel directly: ``min γ`` s.t. ``Ψ(γ) + ΓΘΛ + (ΓΘΛ)ᵀ ≺ −margin·I``.
+
+    The LMI is :func:`lpvgen.explicit.affine_cov_lmi`'s, the same matrix as :func:`_cov_lmi`'s.
+    """
+    from .conic import ConicBuilder, congruence, scalar_times
+
+    lmi = affine_cov_lmi(dp, i, roots)
+    builder = ConicBuilder()
+    gamma = builder.scalar()
+    theta = builder.matrix(lmi.Gamma.shape[1], lmi.Lambda.shape[0])
+    builder.lmi(lmi.psi0, [congruence(theta, lmi.Gamma, lmi.Lambda.T),
+                           scalar_times(gamma, -np.diag(lmi.gamma_rows))], margin)
+    result, report = run_conic(builder.problem([(gamma, 1.0)]), f"reconstruct vertex {i}", time_limit)
+    if result is None or result.x is None:
+        raise InfeasibleError(f"controller reconstruction failed at vertex {i} (CLARABEL: "
+                              f"{report.status}); try another synthesis.solver")
+    return theta.value(result.x), float(gamma.value(result.x)[0, 0]), report
 
 
 class _ChangeOfVariables:

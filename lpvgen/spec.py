@@ -8,6 +8,7 @@ defaults is in ``docs/spec.md``.
 
 import hashlib
 import logging
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -108,6 +109,17 @@ class _Table:
         value = self.take(key, default)
         return to_matrix(value, self.field(key), rows, cols)
 
+    def square_matrix(self, key: str) -> np.ndarray:
+        """The square matrix ``key`` (a state matrix)."""
+        matrix = self.matrix(key)
+        if matrix.shape[0] != matrix.shape[1]:
+            raise SpecError(f"{self.field(key)}: is {matrix.shape[0]}x{matrix.shape[1]}, must be square")
+        return matrix
+
+    def matrix_or_zeros(self, key: str, rows: int, cols: int) -> np.ndarray:
+        """The rows x cols matrix ``key``, zero if it is not given (a feedthrough)."""
+        return self.matrix(key, np.zeros((rows, cols)).tolist(), rows=rows, cols=cols)
+
     def finish(self) -> None:
         if self.data:
             unknown = ", ".join(sorted(self.data))
@@ -183,6 +195,9 @@ class SamplingSpec:
     #: ``taylor_order = "auto"``: the design raises N from ``taylor_order`` (then 1) until the
     #: exact-plant certificate is within ``AUTO_TOLERANCE`` of the Taylor-vertex γ.
     auto_order: bool = False
+    #: Frequency (Hz) of the timer that measures the period in ticks (``*_set_period_ticks`` of the
+    #: fixed-point C, h = ticks / tick_hz); None when not given (the fixed-point emit then refuses).
+    tick_hz: float | None = None
 
     @property
     def expansion_point(self) -> float:
@@ -320,8 +335,25 @@ def _sampling(table: _Table) -> SamplingSpec:
         if polytope == "reduced" and h0 != h_min:
             raise SpecError(f"sampling.h0 = {h0!r}: the reduced polytope needs h0 = h_min; remove h0 or "
                             "use polytope = \"full\"")
+    tick_hz = _tick_rate(table, h_min, h_max) if "tick_hz" in table.data else None
     table.finish()
-    return SamplingSpec(h_min, h_max, order, polytope, h0, auto)
+    return SamplingSpec(h_min, h_max, order, polytope, h0, auto, tick_hz)
+
+
+#: Timer frequencies ``sampling.tick_hz`` accepted (Hz).
+TICK_RATE = Range(1.0, 1e10, "Hz")
+
+
+def _tick_rate(table: _Table, h_min: float, h_max: float) -> float:
+    """``sampling.tick_hz``: h_max must be a uint32 tick count and [h_min, h_max] must hold a tick value."""
+    tick_hz = table.number("tick_hz", positive=True, allowed=TICK_RATE)
+    if h_max * tick_hz >= 2.0**32:
+        raise SpecError(f"sampling.tick_hz = {tick_hz!r}: h_max = {h_max!r} s is {h_max * tick_hz:.6g} "
+                        "ticks, more than a uint32 holds; give a slower timer (tick_hz < 2^32 / h_max)")
+    if math.floor(h_max * tick_hz) < math.ceil(h_min * tick_hz):
+        raise SpecError(f"sampling.tick_hz = {tick_hz!r}: no whole number of ticks lies in [h_min, h_max] = "
+                        f"[{h_min!r}, {h_max!r}] s; give a faster timer")
+    return tick_hz
 
 
 def _plant(table: _Table) -> PlantSpec:
@@ -344,13 +376,10 @@ def _plant(table: _Table) -> PlantSpec:
 
         A, B, C, D = linearise(TPendulumParameters.from_overrides(params))
         return PlantSpec(A, B, C, D, model=model, params=dict(params))
-    A = table.matrix("A")
-    n = A.shape[0]
-    if A.shape != (n, n):
-        raise SpecError(f"plant.A: is {A.shape[0]}x{A.shape[1]}, must be square")
-    B = table.matrix("B", rows=n)
-    C = table.matrix("C", cols=n)
-    D = table.matrix("D", np.zeros((C.shape[0], B.shape[1])).tolist(), rows=C.shape[0], cols=B.shape[1])
+    A = table.square_matrix("A")
+    B = table.matrix("B", rows=A.shape[0])
+    C = table.matrix("C", cols=A.shape[0])
+    D = table.matrix_or_zeros("D", C.shape[0], B.shape[1])
     if "params" in table.data:
         raise SpecError("plant.params: only used with model = 't_pendulum'")
     table.finish()
@@ -358,19 +387,13 @@ def _plant(table: _Table) -> PlantSpec:
 
 
 def _general_plant(table: _Table) -> GeneralPlantSpec:
-    A = table.matrix("A")
+    A = table.square_matrix("A")
     n = A.shape[0]
-    if A.shape != (n, n):
-        raise SpecError(f"plant.A: is {A.shape[0]}x{A.shape[1]}, must be square")
-    Bw = table.matrix("Bw", rows=n)
-    Bu = table.matrix("Bu", rows=n)
-    Cz = table.matrix("Cz", cols=n)
-    Cy = table.matrix("Cy", cols=n)
+    Bw, Bu = table.matrix("Bw", rows=n), table.matrix("Bu", rows=n)
+    Cz, Cy = table.matrix("Cz", cols=n), table.matrix("Cy", cols=n)
     mw, mu, pz, py = Bw.shape[1], Bu.shape[1], Cz.shape[0], Cy.shape[0]
-    Dzw = table.matrix("Dzw", np.zeros((pz, mw)).tolist(), rows=pz, cols=mw)
-    Dzu = table.matrix("Dzu", np.zeros((pz, mu)).tolist(), rows=pz, cols=mu)
-    Dyw = table.matrix("Dyw", np.zeros((py, mw)).tolist(), rows=py, cols=mw)
-    Dyu = table.matrix("Dyu", np.zeros((py, mu)).tolist(), rows=py, cols=mu)
+    Dzw, Dzu = table.matrix_or_zeros("Dzw", pz, mw), table.matrix_or_zeros("Dzu", pz, mu)
+    Dyw, Dyu = table.matrix_or_zeros("Dyw", py, mw), table.matrix_or_zeros("Dyu", py, mu)
     table.finish()
     return GeneralPlantSpec(A, Bw, Bu, Cz, Dzw, Dzu, Cy, Dyw, Dyu)
 

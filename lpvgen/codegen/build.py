@@ -15,15 +15,18 @@ content. ``cffi`` and a C compiler are needed only here: cffi is imported when a
 and a missing cffi or a failing compiler is one :class:`~lpvgen.errors.LpvgenError` line.
 """
 
+import contextlib
 import hashlib
 import importlib.util
 import logging
+import os
 import re
 import shutil
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 
@@ -104,8 +107,8 @@ def _import_cffi():
 
 
 def build(folder: str | Path, prefix: str | None = None, precision: str | None = None, *,
-          build_dir: str | Path | None = None,
-          extra_compile_args: Sequence[str] = DEFAULT_COMPILE_ARGS) -> ModuleType:
+          build_dir: str | Path | None = None, extra_compile_args: Sequence[str] = DEFAULT_COMPILE_ARGS,
+          compiler: str | None = None) -> ModuleType:
     """Compile an emitted folder into a cffi extension module and import it.
 
     Parameters
@@ -121,6 +124,8 @@ def build(folder: str | Path, prefix: str | None = None, precision: str | None =
         Where to build; a new temporary folder (removed after the import) by default.
     extra_compile_args : sequence of str
         Compiler flags.
+    compiler : str, optional
+        The C compiler that compiles and links the extension; default the platform's (``$CC``).
 
     Returns
     -------
@@ -147,10 +152,27 @@ def build(folder: str | Path, prefix: str | None = None, precision: str | None =
         raise SpecError(f"{folder}: emitted in {real}, not {precision}; emit again with "
                         f"--precision {precision}")
     names = [name.format(p=prefix) for name in _SOURCES]
+    return compile_module(folder, prefix, sources=names, compiled=(names[1], names[3]),
+                          cdef=cdef(prefix, real),
+                          define_macros=[("LPV_USE_FLOAT", "1")] if real == "float" else [],
+                          extra_compile_args=extra_compile_args, build_dir=build_dir, what=real,
+                          compiler=compiler)
+
+
+def compile_module(folder: Path, prefix: str, *, sources: Sequence[str], compiled: Sequence[str], cdef: str,
+                   define_macros: Sequence[tuple[str, str]], extra_compile_args: Sequence[str],
+                   build_dir: str | Path | None = None, what: str = "",
+                   compiler: str | None = None) -> ModuleType:
+    """Compile ``compiled`` (of the ``sources`` copied from ``folder``) with cffi and import the module.
+
+    Cached per process by the content of ``sources``, the flags, the macros and the compiler; used by
+    :func:`build` and by the fixed-point target (:mod:`lpvgen.fixedpoint.cffi_build`).
+    """
+    folder = Path(folder)
     digest = hashlib.sha256()
-    for name in names:
+    for name in sources:
         digest.update((folder / name).read_bytes())
-    digest.update(repr(tuple(extra_compile_args)).encode())
+    digest.update(repr((tuple(extra_compile_args), tuple(define_macros), compiler)).encode())
     module_name = f"_lpvc_{prefix}_{digest.hexdigest()[:16]}"
     if module_name in _MODULES:
         return _MODULES[module_name]
@@ -162,21 +184,22 @@ def build(folder: str | Path, prefix: str | None = None, precision: str | None =
     source = work / "src"
     source.mkdir(parents=True, exist_ok=True)
     try:
-        for name in names:
+        for name in sources:
             shutil.copyfile(folder / name, source / name)
         ffi = cffi.FFI()
-        ffi.cdef(cdef(prefix, real))
+        ffi.cdef(cdef)
         ffi.set_source(
             module_name,
             f'#include "{prefix}.h"\n',
-            sources=[str(source / f"{prefix}.c"), str(source / "lpv_runtime.c")],
+            sources=[str(source / name) for name in compiled],
             include_dirs=[str(source)],
-            define_macros=[("LPV_USE_FLOAT", "1")] if real == "float" else [],
+            define_macros=list(define_macros),
             extra_compile_args=list(extra_compile_args),
         )
-        log.info("compiling %s (%s) with cffi", folder, real)
+        log.info("compiling %s (%s) with cffi", folder, what)
         try:
-            library = ffi.compile(tmpdir=str(work), verbose=False)
+            with _compiler_environment(compiler):
+                library = ffi.compile(tmpdir=str(work), verbose=False)
         except (cffi.VerificationError, OSError) as error:
             first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
             raise LpvgenError(f"{folder}: the C compiler failed ({first}); check that gcc or cc is "
@@ -189,6 +212,21 @@ def build(folder: str | Path, prefix: str | None = None, precision: str | None =
             shutil.rmtree(root, ignore_errors=True)
     _MODULES[module_name] = module
     return module
+
+
+@contextlib.contextmanager
+def _compiler_environment(compiler: str | None):
+    """``$CC`` set to ``compiler`` for one cffi build (distutils links with it too), then restored."""
+    saved = os.environ.get("CC")
+    if compiler is not None:
+        os.environ["CC"] = compiler
+    try:
+        yield
+    finally:
+        if saved is None:
+            os.environ.pop("CC", None)
+        else:
+            os.environ["CC"] = saved
 
 
 class CController:
@@ -309,8 +347,7 @@ class CController:
         return VertexMatrices(theta[nu:, :nx] + np.eye(nx), theta[nu:, nx:], theta[:nu, :nx], theta[:nu, nx:])
 
 
-def build_controller(folder: str | Path, prefix: str | None = None, *, build_dir: str | Path | None = None,
-                     extra_compile_args: Sequence[str] = DEFAULT_COMPILE_ARGS) -> CController:
+def build_controller(folder: str | Path, prefix: str | None = None, **build_options: Any) -> CController:
     """Compile an emitted folder (once per content) and return a fresh :class:`CController`.
 
     Parameters
@@ -319,10 +356,8 @@ def build_controller(folder: str | Path, prefix: str | None = None, *, build_dir
         A folder written by :func:`lpvgen.codegen.emit_c`.
     prefix : str, optional
         The prefix it was emitted with; default: found from the folder.
-    build_dir : str or Path, optional
-        Where to build; a temporary folder by default.
-    extra_compile_args : sequence of str
-        Compiler flags.
+    **build_options
+        ``build_dir``, ``extra_compile_args`` and ``compiler``, as for :func:`build`.
 
     Returns
     -------
@@ -331,5 +366,4 @@ def build_controller(folder: str | Path, prefix: str | None = None, *, build_dir
 
     """
     prefix = emitted_prefix(folder) if prefix is None else prefix
-    module = build(folder, prefix, build_dir=build_dir, extra_compile_args=extra_compile_args)
-    return CController(module, prefix)
+    return CController(build(folder, prefix, **build_options), prefix)

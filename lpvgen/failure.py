@@ -60,7 +60,10 @@ def lmi_infeasibility(augmented, time_limit=None) -> tuple[str, FarkasCheck | No
     if left is not None and left <= 0.0:
         return None
     dp = delta_form(augmented)
-    return prove_lmis_infeasible(dp.transformed(balancing_transform(dp)), None, time_limit=left)
+    try:
+        return prove_lmis_infeasible(dp.transformed(balancing_transform(dp)), None, time_limit=left)
+    except Exception as error:  # noqa: BLE001 - a crash while seeking a proof is reported, not raised
+        return f"solver_crash: {type(error).__name__}: {error}", None
 
 
 def _proof_phrase(proof: tuple[str, FarkasCheck | None] | None) -> str:

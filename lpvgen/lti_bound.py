@@ -38,7 +38,6 @@ from .controller import VertexMatrices
 from .norms import linf_norm_discrete
 from .verify import closed_loop
 
-log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class LtiAnchor:
@@ -102,6 +101,8 @@ class GammaBracket:
         return {"lower": self.lower, "regularised": self.regularised, "failed": len(self.failed),
                 "anchors": [a.as_dict() for a in self.anchors]}
 
+
+log = logging.getLogger(__name__)
 
 #: Relative size of the regularisation of singular problems (times the norm of the plant data).
 REGULARISATION = 1e-6

@@ -19,14 +19,15 @@ from .conditioning import data_conditioning
 from .controller import LPVController
 from .deadline import Deadline
 from .errors import InfeasibleError, LmiFailedError, NotCertifiedError
-from .failure import synthesis_failure
+from .failure import lmi_infeasibility, synthesis_failure
 from .gamma_bisection import bisect_after_failure
 from .lmi import LmiOptions, synthesise
 from .lti_bound import gamma_bracket
 from .outputs import write_text_atomic
 from .polytope import Polytope
-from .reconstruct import balanced_realisation, implemented_controller, reconstruct
+from .reconstruct import balanced_realisation, implemented_controller
 from .results import CertificateSummary, GammaResult, SolverRecord
+from .solver_chain import INTERIOR_POINT, reconstruct_with_fallbacks, solver_order
 from .spec import Spec
 from .verify import EXACT_TOLERANCE, Certificate, LyapunovData, certify
 
@@ -178,11 +179,7 @@ def _controller_dict(controller: LPVController) -> dict:
 
 
 def _solver_order(spec: Spec) -> tuple[str, ...]:
-    order = [spec.synthesis.solver]
-    for name in spec.synthesis.fallback_solvers:
-        if name not in order:
-            order.append(name)
-    return tuple(order)
+    return solver_order(spec.synthesis)
 
 
 def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
@@ -253,19 +250,21 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
             t0 = time.perf_counter()
             try:
                 solution = synthesise(augmented, (solver,), options, deadline)
-            except LmiFailedError as failure:  # no γ-minimisation result verified: bisect from the anchor
-                solution = bisect_after_failure(failure, augmented, (solver,), options, deadline,
-                                                lambda: bracket().lower)
+            except LmiFailedError as failure:  # no γ-minimisation result verified at this bound
+                if solver in INTERIOR_POINT and any(other == solver for other, _ in attempts[attempt + 1:]):
+                    raise  # the other bounds first (flex02 verifies at ρ/10), the bisection after them
+                solution = bisect_after_failure(failure, augmented, (solver,), replace(options, bound=bound),
+                                                deadline, lambda: bracket().lower)
             t1 = time.perf_counter()
             progress.stage_done(f"synthesis ({solver})", t1 - t0)
-            recon = reconstruct(solution, time_limit=deadline)
+            recon = reconstruct_with_fallbacks(solution, _solver_order(spec), deadline)
             t2 = time.perf_counter()
             progress.stage_done("reconstruction", t2 - t1)
         except InfeasibleError as error:
             problems.append(str(error))
             log.info("%s (bound ×%g): %s", solver, factor, error)
-            if isinstance(error, LmiFailedError):
-                # the LMIs themselves failed: another bound will not help this solver
+            if isinstance(error, LmiFailedError) and solver not in INTERIOR_POINT:
+                # a first-order solver's inaccuracy does not depend on ρ (and each of its solves is slow)
                 attempts[attempt + 1:] = [a for a in attempts[attempt + 1:] if a[0] != solver]
             continue
         implemented, _ = balanced_realisation(implemented_controller(recon.vertex_controllers, augmented))
@@ -324,7 +323,8 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
         raise NotCertifiedError(f"no certified controller ({not_certified}); raise sampling.taylor_order "
                                 "or narrow the period range")
     raise synthesis_failure(problems, bracket(), data_conditioning(augmented), _solver_order(spec),
-                            tuple(bound * f for f in (10.0, 1.0, 0.1, 0.01, 0.001)))
+                            tuple(bound * f for f in (10.0, 1.0, 0.1, 0.01, 0.001)),
+                            lmi_infeasibility(augmented, deadline))
 
 
 def _design_spec_or_path(spec: "Spec | str | Path",

@@ -208,6 +208,18 @@ def write_steps(tmp_path: Path) -> list[str]:
     return steps
 
 
+@pytest.fixture(autouse=True)
+def sigint_raises_keyboard_interrupt():
+    """Python's own SIGINT handler for every test here, whatever the process inherited.
+
+    A shell starts background jobs with SIGINT ignored (``cmd &``), and the write guard rightly
+    leaves an ignored signal ignored: these tests then saw no interrupt at all.
+    """
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
 @pytest.fixture
 def prepared(tmp_path):
     """An earlier emit (case 1) beside user files, the expected old and new contents, and the steps."""

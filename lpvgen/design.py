@@ -69,7 +69,8 @@ class Design:
         The certificate summary (:meth:`Certificate.summary`).
     timings : dict
         Wall time per stage (s); ``solver`` is the sum of the solve times the solver itself reported
-        for the SDPs of the certified attempt, ``total`` the wall time of the whole ``design()``.
+        for the SDPs of the certified attempt (the exact certificate's fresh-Lyapunov SDP included),
+        ``total`` the wall time of the whole ``design()``.
     lpvgen_version : str
         Version that made the design.
     """
@@ -294,7 +295,8 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                         "backoff": stage_time.get("backoff", 0.0),
                         "synthesis_total": t1 - t0, "reconstruct": t2 - t1, "certificate": t3 - t2,
                         "exact_certificate": cert.exact.get("seconds", 0.0),
-                        "solver": sum(r.solve_time or 0.0 for r in solution.reports + recon.reports),
+                        "solver": sum(r.solve_time or 0.0 for r in solution.reports + recon.reports)
+                        + cert.exact.get("solver_seconds", 0.0),
                         "total": time.perf_counter() - start})
         lyapunov = replace(lyapunov, exact=cert.exact_lyapunov)
         return Design(

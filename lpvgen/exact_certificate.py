@@ -426,6 +426,10 @@ class ExactCertificate:
         That matrix ``X`` (``𝒫`` in the congruent coordinates), if it gave ``gamma``.
     seconds : float
         Wall time, SDP included.
+    solver_seconds : float
+        The solve times the fresh SDP's solver reported (s; 0 when no SDP ran).
+    fresh_method : str or None
+        The fresh SDP's solver path (:func:`lpvgen.exact_lyapunov.fresh_method`), None when none ran.
     """
 
     gamma: float
@@ -433,12 +437,15 @@ class ExactCertificate:
     fresh: ExactProof | None
     fresh_lyapunov: np.ndarray | None
     seconds: float
+    solver_seconds: float = 0.0
+    fresh_method: str | None = None
 
     def as_dict(self) -> dict:
         """A JSON-ready summary (the matrix is stored with the Lyapunov data, not here)."""
         return {"gamma": self.gamma, "lyapunov": "fresh" if self.fresh_lyapunov is not None else "synthesis",
                 "synthesis": self.synthesis.as_dict(),
-                "fresh": None if self.fresh is None else self.fresh.as_dict(), "seconds": self.seconds}
+                "fresh": None if self.fresh is None else self.fresh.as_dict(), "seconds": self.seconds,
+                "solver_seconds": self.solver_seconds, "fresh_method": self.fresh_method}
 
 
 #: The fresh SDP is tried when the synthesis's P̂ proves more than (1 + FRESH_TRIGGER)·γ_Taylor.
@@ -480,6 +487,7 @@ def certify_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], ly
     brl = coordinates if coordinates is not None else CongruentBrl.from_lyapunov(lyapunov, raw[0].A.shape[0])
     synthesis = prove_exact(augmented, raw, brl, scale_gamma)
     fresh, X = None, None
+    solver_seconds, method = 0.0, None
     if synthesis.gamma > scale_gamma * (1 + FRESH_TRIGGER):
         if lyapunov.exact is not None:
             candidate = brl.with_lyapunov(lyapunov.exact)
@@ -487,11 +495,12 @@ def certify_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], ly
             polytope = augmented.polytope
             periods = np.linspace(polytope.h_min, polytope.h_max, FRESH_PERIODS)
             scale = _expand(augmented, raw, brl, scale_gamma).scale
-            result = fresh_lyapunov(augmented, raw, brl, periods, scale, scale_gamma * (1 + FRESH_TRIGGER),
-                                    solver)
-            candidate = None if result is None else result[0]
+            found = fresh_lyapunov(augmented, raw, brl, periods, scale, scale_gamma * (1 + FRESH_TRIGGER),
+                                   solver)
+            candidate, solver_seconds, method = found.coordinates, found.solver_seconds, found.method
         if candidate is not None and np.all(np.linalg.eigvalsh(candidate.calP) > 0):
             fresh = prove_exact(augmented, raw, candidate, scale_gamma)
             X = candidate.calP if fresh.gamma < synthesis.gamma else None
     gamma = min(synthesis.gamma, fresh.gamma if fresh is not None else float("inf"))
-    return ExactCertificate(float(gamma), synthesis, fresh, X, time.perf_counter() - start)
+    return ExactCertificate(float(gamma), synthesis, fresh, X, time.perf_counter() - start, solver_seconds,
+                            method)

@@ -15,6 +15,7 @@ the continuum in numpy.
 
 import logging
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -33,10 +34,47 @@ MIN_MARGIN = 1e-7
 BOUND = 1e4
 
 
+@dataclass(frozen=True)
+class FreshLyapunov:
+    """What the fresh-Lyapunov SDP found.
+
+    Attributes
+    ----------
+    coordinates : CongruentBrl or None
+        The coordinates with ``𝒫 = X`` (None: the solver failed).
+    gamma : float
+        The γ of the last margin solve (a hint; it is proved elsewhere); ``nan`` when none.
+    method : str
+        ``"congruence"`` (CVXOPT with the structured normal equations, :mod:`lpvgen.congruence_sdp`),
+        ``"clarabel"`` (:mod:`lpvgen.conic`) or ``"cvxpy"``.
+    solver_seconds : float
+        The sum of the solve times of all its solves (s), as each solver reports them (CVXOPT
+        reports none: the wall time of its solve).
+    iterations : tuple of int
+        Interior-point iterations of each solve.
+    """
+
+    coordinates: CongruentBrl | None
+    gamma: float
+    method: str
+    solver_seconds: float
+    iterations: tuple[int, ...]
+
+
+#: Above this many unknowns of X the fresh SDP is solved by CVXOPT on the structured normal
+#: equations, below by Clarabel (measured, docs/benchmarks.md §1.0c: CVXOPT wins from random n = 8).
+CONGRUENCE_ABOVE = 100
+
+
+def fresh_method(order: int) -> str:
+    """The solver path of the fresh SDP for a closed loop of this order (Clarabel's solver name given)."""
+    return "congruence" if order * (order + 1) // 2 > CONGRUENCE_ABOVE else "clarabel"
+
+
 def fresh_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
                    periods: np.ndarray, scale: np.ndarray, gamma_target: float,
-                   solver: str = "CLARABEL") -> tuple[CongruentBrl, float] | None:
-    """The common X of the exact loop at ``periods`` (s), or None if the solver fails.
+                   solver: str = "CLARABEL", method: str | None = None) -> FreshLyapunov:
+    """The common X of the exact loop at ``periods`` (s).
 
     Parameters
     ----------
@@ -54,12 +92,14 @@ def fresh_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], b
         The γ to reach: the widest margin at it is sought first (one solve); only if it has none,
         the smallest γ, then the widest margin at ``(1 + b)`` times it for b in ``BACKOFFS``.
     solver : str
-        Solver name: Clarabel is driven directly (:mod:`lpvgen.conic`), any other through cvxpy.
+        The design's solver: for Clarabel the path is :func:`fresh_method`'s choice by size; any
+        other solver is called through cvxpy.
+    method : str, optional
+        Force ``"congruence"``, ``"clarabel"`` or ``"cvxpy"`` (benchmarks and tests).
 
     Returns
     -------
-    (CongruentBrl, float) or None
-        The coordinates with ``𝒫 = X``, and the γ of the margin solve (a hint; it is proved elsewhere).
+    FreshLyapunov
     """
     Pi1 = brl.Pi1
     Pi1_inv = np.linalg.inv(Pi1)
@@ -72,46 +112,123 @@ def fresh_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], b
         A_delta = (brl.S_in @ A @ brl.S_out - np.eye(brl.S_in.shape[0])) / h
         data.append((Pi1_inv @ A_delta @ Pi1, Pi1_inv @ brl.S_in @ B / h, C @ brl.S_out @ Pi1, D))
     n2, m, p = data[0][0].shape[0], data[0][1].shape[1], data[0][2].shape[0]
-    size = n2 + m + p
-    rows, cols = np.triu_indices(n2)
-    # F_j(X, γ) = F_j0 + Σ_k x_k F_jk − γE, with X = Σ_k x_k (e_a e_bᵀ + e_b e_aᵀ)/(1 + δ_ab)
-    basis = np.zeros((len(rows), n2, n2))
-    basis[np.arange(len(rows)), rows, cols] = 1.0
-    basis[np.arange(len(rows)), cols, rows] = 1.0
-    scale = scale[:size]
-    outer = scale[:, None] * scale[None, :]
+    scale = scale[:n2 + m + p]
     mask = np.diag(np.concatenate([np.zeros(n2), np.ones(m + p)]) * scale**2)
-    lmis = []  # per period: (F_j0, the F_jk − F_j0 stacked over k)
-    for At, Bt, Ct, Dd in data:
-        constant = _delta_brl(np.zeros((n2, n2)), At, Bt, Ct, Dd, h) * outer
-        linear = np.array([_delta_brl(E, At, Bt, Ct, Dd, h) for E in basis]) * outer[None]
-        lmis.append((constant, linear - constant[None]))
-    if solver == "CLARABEL":
-        solve = _conic_solver(lmis, basis, mask)
+    if method is None:
+        method = fresh_method(n2) if solver == "CLARABEL" else "cvxpy"
+    times: list[float] = []
+    iterations: list[int] = []
+    if method == "congruence":
+        solve = _congruence_solver(data, h, scale, mask, times, iterations)
     else:
-        solve = _cvxpy_solver(lmis, basis, mask, solver)
+        lmis, basis = _stacked_lmis(data, h, scale)
+        solve = _conic_solver(lmis, basis, mask, times, iterations) if method == "clarabel" else \
+            _cvxpy_solver(lmis, basis, mask, solver, times, iterations)
+
+    def failed() -> FreshLyapunov:
+        return FreshLyapunov(None, float("nan"), method, float(sum(times)), tuple(iterations))
+
     # the widest margin at the target γ; if there is none, the smallest γ and then the margin
     found = solve("margin", gamma_target)
     if found is None or found[2] <= MIN_MARGIN:
         found = solve("gamma", None)
         if found is None:
-            return None
+            return failed()
         gamma_min = found[1]
         for backoff in BACKOFFS:
             found = solve("margin", (1 + backoff) * gamma_min)
             if found is None:
-                return None
+                return failed()
             if found[2] > MIN_MARGIN:
                 break
     X_value, gamma_value, margin_value = found
-    log.info("fresh Lyapunov SDP: margin %.3g at γ = %.9g on %d periods", margin_value, gamma_value,
-             len(periods))
-    return brl.with_lyapunov(X_value), gamma_value
+    log.info("fresh Lyapunov SDP (%s): margin %.3g at γ = %.9g on %d periods, %.3f s", method, margin_value,
+             gamma_value, len(periods), sum(times))
+    return FreshLyapunov(brl.with_lyapunov(X_value), gamma_value, method, float(sum(times)),
+                         tuple(iterations))
+
+
+def _stacked_lmis(data: list[tuple[np.ndarray, ...]], h: float, scale: np.ndarray
+                  ) -> tuple[list[tuple[np.ndarray, np.ndarray]], np.ndarray]:
+    """Per period ``(F_j0, F_jk − F_j0 stacked over k)``, and the basis of X (one matrix per entry)."""
+    n2 = data[0][0].shape[0]
+    rows, cols = np.triu_indices(n2)
+    # F_j(X, γ) = F_j0 + Σ_k x_k F_jk − γE, with X = Σ_k x_k (e_a e_bᵀ + e_b e_aᵀ)/(1 + δ_ab)
+    basis = np.zeros((len(rows), n2, n2))
+    basis[np.arange(len(rows)), rows, cols] = 1.0
+    basis[np.arange(len(rows)), cols, rows] = 1.0
+    outer = scale[:, None] * scale[None, :]
+    lmis = []
+    for At, Bt, Ct, Dd in data:
+        constant = _delta_brl(np.zeros((n2, n2)), At, Bt, Ct, Dd, h) * outer
+        linear = np.array([_delta_brl(E, At, Bt, Ct, Dd, h) for E in basis]) * outer[None]
+        lmis.append((constant, linear - constant[None]))
+    return lmis, basis
+
+
+def congruence_factors(At: np.ndarray, Bt: np.ndarray, size: int, h: float, scale: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """The X part of the scaled δ-BRL as ``Σ_a w_a L_aᵀ X L_a`` (a :mod:`~lpvgen.congruence_sdp` LMI).
+
+    With ``P = [I, 0, 0]`` and ``Q = [Ã, B̃, 0]`` (n × size), the X part is
+    ``PᵀXQ + QᵀXP + hQᵀXQ = [P; Q]ᵀ (M ⊗ X) [P; Q]``, ``M = [[0, 1], [1, h]] = UΛUᵀ``: two terms
+    ``L_a = (U_0a P + U_1a Q)·D``, ``w_a = Λ_a`` (D the diagonal scaling).
+    """
+    n2 = At.shape[0]
+    P = np.zeros((n2, size))
+    P[:, :n2] = np.eye(n2)
+    Q = np.zeros((n2, size))
+    Q[:, :n2], Q[:, n2:n2 + Bt.shape[1]] = At, Bt
+    weights, U = np.linalg.eigh(np.array([[0.0, 1.0], [1.0, h]]))
+    factors = np.array([(U[0, a] * P + U[1, a] * Q) * scale[None, :] for a in range(2)])
+    return factors, weights
+
+
+def _congruence_solver(data: list[tuple[np.ndarray, ...]], h: float, scale: np.ndarray, mask: np.ndarray,
+                       times: list[float], iterations: list[int]):
+    """The SDP solves with CVXOPT on the structured normal equations (:mod:`lpvgen.congruence_sdp`)."""
+    from .congruence_sdp import CongruenceLmi, solve_congruence_sdp
+
+    n2, size = data[0][0].shape[0], mask.shape[0]
+    outer = scale[:, None] * scale[None, :]
+    terms = []
+    for At, Bt, Ct, Dd in data:
+        constant = _delta_brl(np.zeros((n2, n2)), At, Bt, Ct, Dd, h) * outer
+        terms.append((constant, *congruence_factors(At, Bt, size, h, scale)))
+    identity = np.eye(n2)[None]
+
+    def run(kind: str, gamma_value: float | None):
+        # scalar 0: the margin (kind "margin") or γ (kind "gamma")
+        lmis = []
+        for constant, factors, weights in terms:
+            if kind == "margin":
+                shifted, scalar = constant - gamma_value * mask, np.eye(size)[None]
+            else:
+                shifted, scalar = constant + 1e-9 * np.eye(size), -mask[None]
+            lmis.append(CongruenceLmi(shifted, factors, weights, scalar))
+        none = np.zeros((1, n2, n2))
+        lmis.append(CongruenceLmi(1e-6 * np.eye(n2), identity, np.array([-1.0]), none))      # X ⪰ 1e-6 I
+        lmis.append(CongruenceLmi(-BOUND * np.eye(n2), identity, np.array([1.0]), none))     # X ⪯ BOUND·I
+        if kind == "margin":
+            result = solve_congruence_sdp(lmis, n2, np.array([-1.0]), upper={0: 1.0})
+        else:
+            result = solve_congruence_sdp(lmis, n2, np.array([1.0]))
+        times.append(result.solve_time)
+        iterations.append(result.iterations or 0)
+        log.debug("fresh Lyapunov SDP: %s in %s iterations", result.status, result.iterations)
+        if result.X is None:
+            log.info("fresh Lyapunov SDP: %s", result.status)
+            return None
+        value = float(result.scalars[0])
+        return (result.X, gamma_value, value) if kind == "margin" else (result.X, value, 0.0)
+
+    return run
 
 
 #: One solve of the fresh-Lyapunov SDP: ``solve("margin", γ)`` maximises the margin at that γ,
 #: ``solve("gamma", None)`` minimises γ (margin 1e-9); each returns ``(X, γ, margin)`` or None.
-def _conic_solver(lmis: list[tuple[np.ndarray, np.ndarray]], basis: np.ndarray, mask: np.ndarray):
+def _conic_solver(lmis: list[tuple[np.ndarray, np.ndarray]], basis: np.ndarray, mask: np.ndarray,
+                  times: list[float], iterations: list[int]):
     """The SDP solves with Clarabel directly (conic data built by lpvgen.conic; no cvxpy)."""
     from .conic import ConicBuilder, scalar_times, solve, stacked_coefficients
 
@@ -134,6 +251,8 @@ def _conic_solver(lmis: list[tuple[np.ndarray, np.ndarray]], basis: np.ndarray, 
             builder.at_most(margin, 1.0)
         problem = builder.problem([(margin, -1.0)] if margin is not None else [(gamma, 1.0)])
         result = solve(problem, _options("CLARABEL"))
+        times.append(result.solve_time or 0.0)
+        iterations.append(result.iterations or 0)
         log.debug("fresh Lyapunov SDP: %s in %s iterations", result.status, result.iterations)
         if result.status not in ("optimal", "optimal_inaccurate") or result.x is None:
             log.info("fresh Lyapunov SDP: %s", result.status)
@@ -145,7 +264,7 @@ def _conic_solver(lmis: list[tuple[np.ndarray, np.ndarray]], basis: np.ndarray, 
 
 
 def _cvxpy_solver(lmis: list[tuple[np.ndarray, np.ndarray]], basis: np.ndarray, mask: np.ndarray,
-                  solver: str):
+                  solver: str, times: list[float], iterations: list[int]):
     """The same SDP solves through cvxpy (solvers other than Clarabel)."""
     import cvxpy as cp
 
@@ -175,6 +294,8 @@ def _cvxpy_solver(lmis: list[tuple[np.ndarray, np.ndarray]], basis: np.ndarray, 
         except cp.SolverError as error:
             log.info("fresh Lyapunov SDP: %s", error)
             return None
+        times.append(problem.solver_stats.solve_time or 0.0)
+        iterations.append(problem.solver_stats.num_iters or 0)
         log.debug("fresh Lyapunov SDP: %s in %s iterations", problem.status, problem.solver_stats.num_iters)
         if problem.status not in ("optimal", "optimal_inaccurate") or x.value is None:
             return None

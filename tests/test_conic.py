@@ -161,8 +161,8 @@ def test_fresh_lyapunov_sdp_is_the_same_with_the_supernodal_and_the_default_kkt_
     found = {}
     for method in ("faer", "qdldl"):
         monkeypatch.setattr(exact_lyapunov, "KKT_METHOD", method)
-        candidate, _ = exact_lyapunov.fresh_lyapunov(augmented, raw, brl, periods, scale,
-                                                     scale_gamma * (1 + FRESH_TRIGGER))
+        candidate = exact_lyapunov.fresh_lyapunov(augmented, raw, brl, periods, scale,
+                                                  scale_gamma * (1 + FRESH_TRIGGER), method="clarabel").coordinates
         found[method] = (candidate.calP, prove_exact(augmented, raw, candidate, scale_gamma).gamma)
     X_faer, gamma_faer = found["faer"]
     X_qdldl, gamma_qdldl = found["qdldl"]

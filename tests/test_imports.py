@@ -50,7 +50,7 @@ def test_the_probe_sees_a_heavy_import():
 
 def test_a_pendulum_design_certified_by_clarabel_never_imports_cvxpy(tmp_path):
     """Clarabel is driven directly (lpvgen.conic): cvxpy is not imported by `lpvgen design`, and
-    timings.solver is the sum of the solve times Clarabel itself reported."""
+    timings.solver is the sum of the solve times Clarabel itself reported (fresh SDP included)."""
     out = tmp_path / "design.json"
     spec = Path(__file__).resolve().parents[1] / "examples" / "t_pendulum" / "design.toml"
     code = ("import sys\nfrom lpvgen.cli import main\n"
@@ -61,5 +61,6 @@ def test_a_pendulum_design_certified_by_clarabel_never_imports_cvxpy(tmp_path):
     assert saved["solver"]["name"] == "CLARABEL" and saved["certificate"]["passed"]
     reports = saved["solver"]["reports"]
     assert all(r["solve_time"] > 0 and r["iterations"] > 0 for r in reports)
-    assert saved["timings"]["solver"] == pytest.approx(sum(r["solve_time"] for r in reports), rel=1e-12)
+    fresh = saved["certificate"]["exact"]["solver_seconds"]  # the exact certificate's fresh SDP
+    assert saved["timings"]["solver"] == pytest.approx(sum(r["solve_time"] for r in reports) + fresh, rel=1e-12)
     assert 0 < saved["timings"]["solver"] < saved["timings"]["total"]

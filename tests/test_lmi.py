@@ -149,12 +149,14 @@ def test_failed_lmis_try_the_other_bounds_then_bisect_once_per_solver_by_type(mo
 
 
 def test_design_timings_hold_the_solver_time_and_the_total():
-    """``timings.solver`` is the sum of the solve times in the design's own solver reports."""
+    """``timings.solver`` is the sum of the solve times in the design's own solver reports and of the
+    exact certificate's fresh SDP."""
     from lpvgen.design import design
 
     result = design(servo(0.01))
     timings = result.timings
     reported = sum(r["solve_time"] or 0.0 for r in result.solver.reports)
+    reported += result.certificate.exact.get("solver_seconds", 0.0)  # the exact certificate's fresh SDP
     assert timings["solver"] == pytest.approx(reported, rel=1e-12)
     assert 0.0 < timings["solver"] < timings["total"]
     assert timings["total"] >= timings["synthesis_total"] + timings["reconstruct"] + timings["certificate"]

@@ -101,6 +101,8 @@ def run_child(config: str, compare_sdp: bool) -> dict:
                        max(recon.vertex_gammas), spec.synthesis.certificate_periods)
         return {"reconstruct": middle - start, "certificate": time.perf_counter() - middle,
                 "reconstruct_solver": sum(float(r.solve_time or 0.0) for r in recon.reports),
+                "exact_solver": float(cert.exact.get("solver_seconds", 0.0)),
+                "fresh_method": cert.exact.get("fresh_method"),
                 "methods": list(getattr(recon, "methods", ())) or ["sdp"] * len(recon.vertex_gammas),
                 "gamma_certified": cert.gamma_certified, "certified": cert.passed}
 
@@ -264,8 +266,11 @@ def failed_rows(results: list[dict]) -> list:
 
 
 def solver_total(r: dict) -> float:
-    """Every solve time the solver reported in a design (the fresh SDP's too, where it can be seen)."""
-    return max(r["lmi_solver"] + r["default"]["reconstruct_solver"], r["default"].get("all_solver", 0.0))
+    """Every solve time the solver reported in a design, the fresh SDP's included (an older tree
+    does not report that one: it is seen there only when it ran on Clarabel, through conic.solve)."""
+    d = r["default"]
+    own = r["lmi_solver"] + d["reconstruct_solver"] + d.get("exact_solver", 0.0)
+    return max(own, d.get("all_solver", 0.0))
 
 
 def stage_rows(results: list[dict]) -> list:

@@ -336,7 +336,7 @@ def target_rows(results: list[dict]) -> list:
         rows.append([f"design {r['config']}", f"{r['wall']:.2f}", f"{r['cpu']:.2f}",
                      f"{r['peak_mb']:.0f}", f"{r['load']:.1f}", f"solver {solver:.2f}", f"≤ {target}",
                      r["wall"] <= target and r["default"]["certified"]])
-    peak = max(r["peak_mb"] for r in results if r["label"] == "after" and "error" not in r)
+    peak = max((r["peak_mb"] for r in results if r["label"] == "after"), default=0.0)  # failed ones too
     rows.append(["peak memory of any design above (after)", "", "", f"{peak:.0f}", "", "MB",
                  f"< {MEMORY_TARGET_MB:.0f} MB", peak < MEMORY_TARGET_MB])
     return rows

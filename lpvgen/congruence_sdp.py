@@ -101,6 +101,12 @@ class _Operator:
         self.offsets = np.concatenate([[len(bounded)], len(bounded) + np.cumsum([d * d for d in self.sizes])])
         # ⟨E_k, Z⟩ for symmetric Z: Z_aa, or Z_ab + Z_ba = 2 Z_ab
         self.coordinate_weight = np.where(self.rows == self.cols, 1.0, 2.0)
+        half = np.where(self.rows == self.cols, 0.5, 1.0)
+        self._halves = half[:, None] * half[None, :]
+        # flat indices into S (n²×n²) of S[(q_k, q_l), (p_k, p_l)] and S[(p_k, q_l), (q_k, p_l)]
+        n, p, q = n, self.rows[:, None], self.cols[:, None]
+        self._first = (q * n + q.T) * n * n + p * n + p.T
+        self._second = (p * n + q.T) * n * n + q * n + p.T
 
     def matrix(self, x: np.ndarray) -> np.ndarray:
         X = np.zeros((self.n, self.n))
@@ -139,36 +145,30 @@ class _Operator:
 
         The X block: ``vec F(X) = Σ_a w_a (L_aᵀ ⊗ L_aᵀ) vec X``, so the full-vec matrix is
         ``Σ_ab w_a w_b K_ab ⊗ K_ab`` with ``K_ab = L_a V L_bᵀ``, whose entry ((p, q), (r, s)) is
-        ``K[q, s]·K[p, r]``. On the coordinates of X (``E_k = e_p e_qᵀ + e_q e_pᵀ``, ``p <= q``) the
-        four entries of each pair of E's add to ``2(K[q, s]K[p, r] + K[p, s]K[q, r])`` (halved per
-        diagonal E); the term of ``(b, a)`` is the transpose of the term of ``(a, b)``.
+        ``K[q, s]·K[p, r]``: all of them at once are one matrix product,
+        ``S[(q, s), (p, r)] = Σ_c w_c K_c[q, s] K_c[p, r]`` over the pairs c of every LMI. On the
+        coordinates of X (``E_k = e_p e_qᵀ + e_q e_pᵀ``, ``p <= q``) the four entries of each pair
+        of E's add to ``2(S[(q, s), (p, r)] + S[(p, s), (q, r)])`` (halved per diagonal E).
         """
         m = self.num_x
         p, q = self.rows, self.cols
-        symmetric = np.zeros((m, m))               # the terms a = b
-        paired = np.zeros((m, m))                  # the terms a < b (their transposes added at the end)
+        stacked, weights = [], []
         cross = np.zeros((m, self.num_scalars))
         H = np.zeros((m + self.num_scalars,) * 2)
         for lmi, Vj in zip(self.lmis, V, strict=True):
             LV = lmi.factors @ Vj                  # (terms, n, d)
-            terms = len(lmi.weights)
-            for a in range(terms):
-                for b in range(a, terms):
-                    K = LV[a] @ lmi.factors[b].T
-                    Kq, Kp = K[q], K[p]
-                    term = Kq[:, q] * Kp[:, p] + Kp[:, q] * Kq[:, p]
-                    weight = lmi.weights[a] * lmi.weights[b]
-                    if a == b:
-                        symmetric += weight * term
-                    else:
-                        paired += weight * term
+            for a in range(len(lmi.weights)):
+                for b in range(len(lmi.weights)):
+                    stacked.append((LV[a] @ lmi.factors[b].T).ravel())
+                    weights.append(lmi.weights[a] * lmi.weights[b])
             if lmi.scalars.shape[0]:
                 VMV = Vj @ lmi.scalars @ Vj        # (scalars, d, d)
                 for i, Y in enumerate(VMV):
                     cross[:, i] += lmi.adjoint(Y)[p, q] * self.coordinate_weight
                 H[m:, m:] += np.einsum("kij,lji->kl", lmi.scalars, VMV)
-        half = np.where(p == q, 0.5, 1.0)
-        H[:m, :m] = 2.0 * (symmetric + paired + paired.T) * half[:, None] * half[None, :]
+        K = np.array(stacked)                      # (pairs, n²), entry (c, q·n + s)
+        S = (K.T * np.array(weights)) @ K
+        H[:m, :m] = 2.0 * (S.take(self._first) + S.take(self._second)) * self._halves
         H[:m, m:] = cross
         H[m:, :m] = cross.T
         H[m + self.bounded, m + self.bounded] += linear

@@ -16,7 +16,9 @@ blocks). Its derivatives are explicit: ``Φ^(p) = Φ Z^p`` with ``Φ = [e^{Ah}, 
 inequality prove the BRL on the whole cell when
 ``Σ_p r^p/p!‖W F̃^(p)(h_k) W‖₂ + ‖W‖₂²(R₄ + margin) < 1``, where
 ``R₄ = r⁴/4!·(σ_G‖Φ(h_k)‖_F e^{‖Z‖r}‖Z⁴‖₂ + Σ_q |(t^q)⁗|_max ‖H_q‖₂)`` bounds the remainder (σ_G the
-largest singular value of the map ``vec Φ ↦ vec F̃``). Weighting by W measures each derivative
+largest singular value of the map ``vec Φ ↦ vec F̃``; Z, Φ and that map are taken in the coordinates
+that balance A, by a diagonal similarity of powers of 2, so that states in mixed units do not
+inflate ‖Z‖). Weighting by W measures each derivative
 against the local margin in its own directions: the synthesis's LMI is nearly singular, and an
 unweighted ``r‖F̃'‖`` bound would need ~1e5 cells. γ is fixed per pass at ``(1 + rtol)`` times the
 largest γ a cell centre needs (a Schur complement on the γ-free blocks gives it without
@@ -35,7 +37,7 @@ from math import factorial
 
 import numpy as np
 from numpy.polynomial import polynomial as npoly
-from scipy.linalg import expm
+from scipy.linalg import expm, matrix_balance
 
 from .augment import AugmentedPlant
 from .brl import CongruentBrl, LyapunovData, closed_loop
@@ -177,6 +179,15 @@ def _expand(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: Con
         Kq = VertexMatrices(*(sum(coeffs[i, q] * getattr(v, k) for i, v in enumerate(raw)) for k in "ABCD"))
         H.append(brl.blocks(*closed_loop(Pc, Kq), linear=True))
     G, H = np.array(G), np.array(H)
+    # Balanced coordinates of the expansion: with S = diag(s) balancing A (powers of 2, so exact) and
+    # T = diag(S, I), Z = T Ẑ T⁻¹ and Φ(h) = S Φ̂(h) T⁻¹ with Φ̂ = [I 0]e^{Ẑh}; F̃ is unchanged if each
+    # G_ab is weighted by s_a / t_b. States in mixed units (µm beside km) make ‖Z‖ huge while the
+    # dynamics are slow: the remainder bound e^{‖Z‖r}‖Z⁴‖ then holds on no cell (units03: ‖A‖ 4.5e9,
+    # balanced 100), and its exponential overflowed.
+    s = matrix_balance(plant.A, permute=False, separate=True)[1][0]
+    t = np.concatenate([s, np.ones(m)])
+    Z = Z * t[None, :] / t[:, None]
+    G = G * (s[:, None] / t[None, :]).reshape(-1)[:, None, None]
     n2 = brl.calP.shape[0]                                   # closed-loop order in brl's coordinates
     mwp = base.Bw.shape[1] + base.Cz.shape[0]
     K_idx = np.arange(n2, n2 + mwp)
@@ -238,7 +249,8 @@ def _remainder_bound(ex: _Expansion, polytope: Polytope, phi_norms: np.ndarray,
     """``sup_{|τ|<=r} ‖F̃^(ORDER+1)(h_k + τ)‖₂ · r^(ORDER+1)/(ORDER+1)!`` per cell."""
     p = ORDER + 1
     span = polytope.h_max - polytope.h_min
-    bound = ex.sigma_G * phi_norms * np.exp(ex.Z_norm * radii) * ex.Zp_norm
+    with np.errstate(over="ignore"):  # e^{‖Z‖r} = inf: the cell is too wide for the bound, and is split
+        bound = ex.sigma_G * phi_norms * np.exp(ex.Z_norm * radii) * ex.Zp_norm
     if span > 0:
         bound = bound + sum(_falling(q, p) * ex.H_norms[q] for q in range(p, ex.H.shape[0])) / span**p
     return bound * radii**p / factorial(p)

@@ -141,28 +141,38 @@ def test_direct_and_cvxpy_reconstruction_sdps_agree_on_the_pendulum(monkeypatch)
         assert report.solver == "CLARABEL" and report.solve_time > 0
 
 
-def test_fresh_lyapunov_sdp_is_the_same_with_the_supernodal_and_the_default_kkt_factor(pendulum_design,
-                                                                                     monkeypatch):
-    """The fresh-Lyapunov SDP factors its KKT with faer (issue 14): on the pendulum the γ proved on
-    the continuum of h with its X is the one of qdldl's X, and below the synthesis's P̂'s."""
+def fresh_sdp_inputs(design):
+    """The fresh-Lyapunov SDP's inputs for a design, as the certificate builds them: the augmented
+    plant, the controllers, the synthesis's coordinates, the periods, the scaling, the target γ and
+    the Taylor-vertex γ."""
     from dataclasses import replace
 
-    from lpvgen import exact_lyapunov
     from lpvgen.brl import CongruentBrl
-    from lpvgen.exact_certificate import FRESH_PERIODS, FRESH_TRIGGER, _expand, prove_exact
+    from lpvgen.exact_certificate import FRESH_PERIODS, FRESH_TRIGGER, _expand
 
-    design = pendulum_design
     augmented = build_augmented_plant(design.spec)
     raw = design.synthesis_controller.vertices
     brl = CongruentBrl.from_lyapunov(replace(design.lyapunov, exact=None), raw[0].A.shape[0])
     scale_gamma = design.gamma.taylor_vertices
     scale = _expand(augmented, raw, brl, scale_gamma).scale
     periods = np.linspace(augmented.polytope.h_min, augmented.polytope.h_max, FRESH_PERIODS)
+    return augmented, raw, brl, periods, scale, scale_gamma * (1 + FRESH_TRIGGER), scale_gamma
+
+
+def test_fresh_lyapunov_sdp_is_the_same_with_the_supernodal_and_the_default_kkt_factor(pendulum_design,
+                                                                                     monkeypatch):
+    """The fresh-Lyapunov SDP factors its KKT with faer (issue 14): on the pendulum the γ proved on
+    the continuum of h with its X is the one of qdldl's X, and below the synthesis's P̂'s."""
+    from lpvgen import exact_lyapunov
+    from lpvgen.exact_certificate import prove_exact
+
+    design = pendulum_design
+    augmented, raw, brl, periods, scale, target, scale_gamma = fresh_sdp_inputs(design)
     found = {}
     for method in ("faer", "qdldl"):
         monkeypatch.setattr(exact_lyapunov, "KKT_METHOD", method)
-        candidate = exact_lyapunov.fresh_lyapunov(augmented, raw, brl, periods, scale,
-                                                  scale_gamma * (1 + FRESH_TRIGGER), method="clarabel").coordinates
+        candidate = exact_lyapunov.fresh_lyapunov(augmented, raw, brl, periods, scale, target,
+                                                  method="clarabel").coordinates
         found[method] = (candidate.calP, prove_exact(augmented, raw, candidate, scale_gamma).gamma)
     X_faer, gamma_faer = found["faer"]
     X_qdldl, gamma_qdldl = found["qdldl"]

@@ -4,6 +4,7 @@ Clarabel through cvxpy."""
 
 import numpy as np
 import pytest
+from test_conic import fresh_sdp_inputs
 
 from lpvgen.congruence_sdp import CongruenceLmi, _Operator, solve_congruence_sdp
 
@@ -108,20 +109,7 @@ def test_congruence_factors_are_the_x_part_of_the_scaled_delta_brl():
 @pytest.fixture
 def pendulum_fresh_sdp(pendulum_design):
     """The pendulum's fresh-SDP inputs as the certificate builds them."""
-    from dataclasses import replace
-
-    from lpvgen.augment import build_augmented_plant
-    from lpvgen.brl import CongruentBrl
-    from lpvgen.exact_certificate import FRESH_PERIODS, FRESH_TRIGGER, _expand
-
-    design = pendulum_design
-    augmented = build_augmented_plant(design.spec)
-    raw = design.synthesis_controller.vertices
-    brl = CongruentBrl.from_lyapunov(replace(design.lyapunov, exact=None), raw[0].A.shape[0])
-    scale_gamma = design.gamma.taylor_vertices
-    scale = _expand(augmented, raw, brl, scale_gamma).scale
-    periods = np.linspace(augmented.polytope.h_min, augmented.polytope.h_max, FRESH_PERIODS)
-    return augmented, raw, brl, periods, scale, scale_gamma * (1 + FRESH_TRIGGER), scale_gamma
+    return fresh_sdp_inputs(pendulum_design)
 
 
 def test_fresh_sdp_by_cvxopt_on_the_normal_equations_proves_the_gamma_of_clarabels_x(pendulum_fresh_sdp,

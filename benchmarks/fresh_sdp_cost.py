@@ -51,8 +51,8 @@ def main(argv: list[str] | None = None) -> int:
     arguments = []  # the fresh SDP's inputs as the certificate builds them (its first solve is timed below)
     fresh_lyapunov = exact_lyapunov.fresh_lyapunov
 
-    def recorded_arguments(*given):
-        arguments.append(given)
+    def recorded_arguments(*given, **options):
+        arguments.append((given, options))
         raise _RecordedError
 
     exact_lyapunov.fresh_lyapunov = recorded_arguments
@@ -65,7 +65,8 @@ def main(argv: list[str] | None = None) -> int:
     if not arguments:
         print(f"{args.config}: the synthesis's P̂ proves the exact plant; no fresh SDP")
         return 0
-    _, _, brl, periods, scale, gamma_target, _ = arguments[0]
+    given, options = arguments[0]  # the first solve (X ⪯ BOUND·I); a retry with a tighter bound is not timed
+    _, _, brl, periods, scale, gamma_target, _ = given
     gamma_scale = gamma_target / (1 + FRESH_TRIGGER)
     synthesis_gamma = prove_exact(augmented, raw, brl, gamma_scale).gamma
     base_options = exact_lyapunov._options
@@ -76,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.max_iter is not None:
             exact_lyapunov._options = lambda solver: {**base_options(solver), "max_iter": args.max_iter}
         cpu, wall = time.process_time(), time.perf_counter()
-        found = fresh_lyapunov(*arguments[0], method=method)
+        found = fresh_lyapunov(*given, **options, method=method)
         cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
         proved = prove_exact(augmented, raw, found.coordinates, gamma_scale).gamma \
             if found.coordinates is not None and args.max_iter is None else float("nan")

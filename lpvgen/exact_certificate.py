@@ -474,6 +474,8 @@ def certify_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], ly
     The synthesis's P̂ is proved first; if it needs more than ``(1 + FRESH_TRIGGER)·γ_taylor``, a
     fresh common matrix is computed by a small SDP on the exact loop (or taken from
     ``lyapunov.exact``, saved by an earlier run) and proved in the same way; the smaller γ counts.
+    If the fresh matrix proves no better than P̂, the SDP runs once more with a tighter bound on X
+    (:data:`~lpvgen.exact_lyapunov.RETRY_BOUND`).
 
     Parameters
     ----------
@@ -492,7 +494,7 @@ def certify_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], ly
         not the synthesis's (the quantised controller of :mod:`lpvgen.fixedpoint.bounds_certificate`);
         ``lyapunov.exact`` must then be None or in these coordinates. Default: the synthesis's pair.
     """
-    from .exact_lyapunov import fresh_lyapunov
+    from .exact_lyapunov import BOUND, RETRY_BOUND, fresh_lyapunov
 
     start = time.perf_counter()
     scale_gamma = gamma_taylor if np.isfinite(gamma_taylor) and gamma_taylor > 0 else 1.0
@@ -502,17 +504,33 @@ def certify_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], ly
     solver_seconds, method = 0.0, None
     if synthesis.gamma > scale_gamma * (1 + FRESH_TRIGGER):
         if lyapunov.exact is not None:
-            candidate = brl.with_lyapunov(lyapunov.exact)
+            fresh, X = _prove_candidate(augmented, raw, brl.with_lyapunov(lyapunov.exact), scale_gamma)
         else:
             polytope = augmented.polytope
             periods = np.linspace(polytope.h_min, polytope.h_max, FRESH_PERIODS)
             scale = _expand(augmented, raw, brl, scale_gamma).scale
-            found = fresh_lyapunov(augmented, raw, brl, periods, scale, scale_gamma * (1 + FRESH_TRIGGER),
-                                   solver)
-            candidate, solver_seconds, method = found.coordinates, found.solver_seconds, found.method
-        if candidate is not None and np.all(np.linalg.eigvalsh(candidate.calP) > 0):
-            fresh = prove_exact(augmented, raw, candidate, scale_gamma)
-            X = candidate.calP if fresh.gamma < synthesis.gamma else None
+            # X ⪯ BOUND·I first; if its X proves no better than P̂, once more with X ⪯ c·λ_max(𝒫)·I
+            for bound in (BOUND, RETRY_BOUND * float(np.linalg.eigvalsh(brl.calP)[-1])):
+                found = fresh_lyapunov(augmented, raw, brl, periods, scale, scale_gamma * (1 + FRESH_TRIGGER),
+                                       solver, bound=bound)
+                solver_seconds, method = solver_seconds + found.solver_seconds, found.method
+                proof, matrix = _prove_candidate(augmented, raw, found.coordinates, scale_gamma)
+                if proof is not None and (fresh is None or proof.gamma < fresh.gamma):
+                    fresh, X = proof, matrix
+                if fresh is not None and fresh.gamma < synthesis.gamma:
+                    break
+                log.info("fresh Lyapunov matrix with X ⪯ %.3g I proves no better than the synthesis's", bound)
+        if fresh is not None and fresh.gamma >= synthesis.gamma:
+            X = None
     gamma = min(synthesis.gamma, fresh.gamma if fresh is not None else float("inf"))
     return ExactCertificate(float(gamma), synthesis, fresh, X, time.perf_counter() - start, solver_seconds,
                             method)
+
+
+def _prove_candidate(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
+                     candidate: CongruentBrl | None, gamma_scale: float
+                     ) -> tuple[ExactProof | None, np.ndarray | None]:
+    """The proof with a candidate Lyapunov matrix, and its 𝒫; (None, None) if it is not ≻ 0."""
+    if candidate is None or not np.all(np.linalg.eigvalsh(candidate.calP) > 0):
+        return None, None
+    return prove_exact(augmented, raw, candidate, gamma_scale), candidate.calP

@@ -32,6 +32,11 @@ BACKOFFS = (1e-3, 1e-2, 3e-2)
 MIN_MARGIN = 1e-7
 #: Bounds ``1e-6 I ⪯ X ⪯ BOUND·I`` (𝒫 of the synthesis has eigenvalues in (0, 2)).
 BOUND = 1e4
+#: The tighter upper bound of a second try, times the synthesis's largest eigenvalue of 𝒫: an X
+#: with eigenvalues to 1e3 can hold on the SDP's grid with a margin the proof's own scaling and
+#: rounding allowance do not see (mimo06 of the plant library: X up to 1800, proved nothing;
+#: with X ⪯ 10 I it proves γ 1.3354 against the synthesis P̂'s 1.4140).
+RETRY_BOUND = 5.0
 
 
 @dataclass(frozen=True)
@@ -73,7 +78,8 @@ def fresh_method(order: int) -> str:
 
 def fresh_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
                    periods: np.ndarray, scale: np.ndarray, gamma_target: float,
-                   solver: str = "CLARABEL", method: str | None = None) -> FreshLyapunov:
+                   solver: str = "CLARABEL", method: str | None = None,
+                   bound: float = BOUND) -> FreshLyapunov:
     """The common X of the exact loop at ``periods`` (s).
 
     Parameters
@@ -96,6 +102,8 @@ def fresh_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], b
         other solver is called through cvxpy.
     method : str, optional
         Force ``"congruence"``, ``"clarabel"`` or ``"cvxpy"`` (benchmarks and tests).
+    bound : float
+        The upper bound ``X ⪯ bound·I``.
 
     Returns
     -------
@@ -119,11 +127,11 @@ def fresh_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], b
     times: list[float] = []
     iterations: list[int] = []
     if method == "congruence":
-        solve = _congruence_solver(data, h, scale, mask, times, iterations)
+        solve = _congruence_solver(data, h, scale, mask, bound, times, iterations)
     else:
         lmis, basis = _stacked_lmis(data, h, scale)
-        solve = _conic_solver(lmis, basis, mask, times, iterations) if method == "clarabel" else \
-            _cvxpy_solver(lmis, basis, mask, solver, times, iterations)
+        solve = _conic_solver(lmis, basis, mask, bound, times, iterations) if method == "clarabel" else \
+            _cvxpy_solver(lmis, basis, mask, bound, solver, times, iterations)
 
     def failed() -> FreshLyapunov:
         return FreshLyapunov(None, float("nan"), method, float(sum(times)), tuple(iterations))
@@ -185,7 +193,7 @@ def congruence_factors(At: np.ndarray, Bt: np.ndarray, size: int, h: float, scal
 
 
 def _congruence_solver(data: list[tuple[np.ndarray, ...]], h: float, scale: np.ndarray, mask: np.ndarray,
-                       times: list[float], iterations: list[int]):
+                       bound: float, times: list[float], iterations: list[int]):
     """The SDP solves with CVXOPT on the structured normal equations (:mod:`lpvgen.congruence_sdp`)."""
     from .congruence_sdp import CongruenceLmi, solve_congruence_sdp
 
@@ -208,7 +216,7 @@ def _congruence_solver(data: list[tuple[np.ndarray, ...]], h: float, scale: np.n
             lmis.append(CongruenceLmi(shifted, factors, weights, scalar))
         none = np.zeros((1, n2, n2))
         lmis.append(CongruenceLmi(1e-6 * np.eye(n2), identity, np.array([-1.0]), none))      # X ⪰ 1e-6 I
-        lmis.append(CongruenceLmi(-BOUND * np.eye(n2), identity, np.array([1.0]), none))     # X ⪯ BOUND·I
+        lmis.append(CongruenceLmi(-bound * np.eye(n2), identity, np.array([1.0]), none))     # X ⪯ bound·I
         if kind == "margin":
             result = solve_congruence_sdp(lmis, n2, np.array([-1.0]), upper={0: 1.0})
         else:
@@ -228,7 +236,7 @@ def _congruence_solver(data: list[tuple[np.ndarray, ...]], h: float, scale: np.n
 #: One solve of the fresh-Lyapunov SDP: ``solve("margin", γ)`` maximises the margin at that γ,
 #: ``solve("gamma", None)`` minimises γ (margin 1e-9); each returns ``(X, γ, margin)`` or None.
 def _conic_solver(lmis: list[tuple[np.ndarray, np.ndarray]], basis: np.ndarray, mask: np.ndarray,
-                  times: list[float], iterations: list[int]):
+                  bound: float, times: list[float], iterations: list[int]):
     """The SDP solves with Clarabel directly (conic data built by lpvgen.conic; no cvxpy)."""
     from .conic import ConicBuilder, scalar_times, solve, stacked_coefficients
 
@@ -246,7 +254,7 @@ def _conic_solver(lmis: list[tuple[np.ndarray, np.ndarray]], basis: np.ndarray, 
             shift = -gamma_value * mask if gamma is None else 0.0
             builder.lmi(constant + shift, terms, 0.0 if margin is not None else 1e-9)
         builder.lmi(1e-6 * np.eye(n2), [stacked_coefficients(X, -basis)])
-        builder.lmi(-BOUND * np.eye(n2), [stacked_coefficients(X, basis)])
+        builder.lmi(-bound * np.eye(n2), [stacked_coefficients(X, basis)])
         if margin is not None:
             builder.at_most(margin, 1.0)
         problem = builder.problem([(margin, -1.0)] if margin is not None else [(gamma, 1.0)])
@@ -264,7 +272,7 @@ def _conic_solver(lmis: list[tuple[np.ndarray, np.ndarray]], basis: np.ndarray, 
 
 
 def _cvxpy_solver(lmis: list[tuple[np.ndarray, np.ndarray]], basis: np.ndarray, mask: np.ndarray,
-                  solver: str, times: list[float], iterations: list[int]):
+                  bound: float, solver: str, times: list[float], iterations: list[int]):
     """The same SDP solves through cvxpy (solvers other than Clarabel)."""
     import cvxpy as cp
 
@@ -275,7 +283,7 @@ def _cvxpy_solver(lmis: list[tuple[np.ndarray, np.ndarray]], basis: np.ndarray, 
     forms = [cp.reshape(linear.reshape(len(linear), -1).T @ x, (size, size), order="C") + constant
              - gamma * mask for constant, linear in lmis]
     X = cp.reshape(basis.reshape(len(basis), -1).T @ x, (n2, n2), order="C")
-    bounds = [X >> 1e-6 * np.eye(n2), X << BOUND * np.eye(n2)]
+    bounds = [X >> 1e-6 * np.eye(n2), X << bound * np.eye(n2)]
 
     def run(kind: str, gamma_value: float | None):
         if kind == "margin":

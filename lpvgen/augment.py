@@ -64,7 +64,7 @@ class AugmentedPlant:
     z_names: tuple[str, ...]
     y_names: tuple[str, ...]
     u_names: tuple[str, ...]
-    state_blocks: dict
+    state_blocks: dict[str, int]
 
     @property
     def order(self) -> int:

@@ -39,6 +39,31 @@ FLAG_U_SATURATED = 32    # an output u was clamped to its actuator limits
 #: A period within this fraction of h_max of an end of [h_min, h_max] is scheduled at that end
 #: without a flag (an h computed as h_min + k·step lands a rounding error past h_max).
 PERIOD_END_TOLERANCE = 1e-9
+#: In single precision the end tolerance is at least this many float ulps of h_max: 1e-9·h_max is
+#: below one float ulp, and a period measured or computed in float is a few roundings from its value.
+SINGLE_END_ULPS = 8
+
+
+def period_end_tolerance(h_max: float, precision: str = "double") -> float:
+    """The distance (s) within which a period is scheduled at an end of the range, unflagged.
+
+    Parameters
+    ----------
+    h_max : float
+        The upper end of the period range (s).
+    precision : str
+        ``"double"`` or ``"single"``: the arithmetic of the controller's C.
+
+    Returns
+    -------
+    float
+        ``PERIOD_END_TOLERANCE·h_max``; in single precision at least ``SINGLE_END_ULPS`` float ulps
+        of h_max.
+    """
+    tolerance = PERIOD_END_TOLERANCE * h_max
+    if precision == "single":
+        tolerance = max(tolerance, SINGLE_END_ULPS * float(np.spacing(np.float32(h_max))))
+    return tolerance
 
 
 @dataclass(frozen=True)
@@ -74,6 +99,9 @@ class LPVController:
     output_limits : tuple of (float, float) or None
         Per output u, the actuator limits ``(min, max)`` it is clamped to, or None; empty for no
         limits at all.
+    precision : str
+        The arithmetic of the C this is the reference of, ``"double"`` or ``"single"``: it sets the
+        period end tolerance (:func:`period_end_tolerance`); the arithmetic here is always double.
     """
 
     polytope: Polytope
@@ -81,9 +109,12 @@ class LPVController:
     input_names: tuple[str, ...]
     output_names: tuple[str, ...]
     output_limits: tuple[tuple[float, float] | None, ...] = ()
+    precision: str = "double"
     _state: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        if self.precision not in ("double", "single"):
+            raise ValueError(f"precision {self.precision!r}: use 'double' or 'single'")
         if len(self.vertices) != self.polytope.num_vertices:
             raise ValueError(f"{len(self.vertices)} vertex controllers for "
                              f"{self.polytope.num_vertices} polytope vertices")
@@ -94,7 +125,12 @@ class LPVController:
     def with_output_limits(self, output_limits: tuple[tuple[float, float] | None, ...]) -> "LPVController":
         """The same controller with other actuator limits (a fresh state)."""
         return LPVController(self.polytope, self.vertices, self.input_names, self.output_names,
-                             tuple(output_limits))
+                             tuple(output_limits), self.precision)
+
+    def for_precision(self, precision: str) -> "LPVController":
+        """The same controller as the reference of a C in ``precision`` (a fresh state)."""
+        return LPVController(self.polytope, self.vertices, self.input_names, self.output_names,
+                             self.output_limits, precision)
 
     @property
     def nx(self) -> int:
@@ -168,11 +204,11 @@ class LPVController:
     def set_period(self, h: float) -> int:
         """Clamp ``h`` into [h_min, h_max], compute α(h) and blend; return the status flags.
 
-        An ``h`` within ``PERIOD_END_TOLERANCE·h_max`` of an end is scheduled at that end, unflagged.
+        An ``h`` within :func:`period_end_tolerance` of an end is scheduled at that end, unflagged.
         """
         flags = FLAG_OK
         h_min, h_max = self.polytope.h_min, self.polytope.h_max
-        tolerance = PERIOD_END_TOLERANCE * h_max
+        tolerance = period_end_tolerance(h_max, self.precision)
         if np.isnan(h):
             h = self._state["h"]
             flags |= FLAG_H_NOT_A_NUMBER

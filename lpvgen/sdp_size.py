@@ -30,6 +30,9 @@ log = logging.getLogger(__name__)
 class SdpSize:
     """The estimated size of one synthesis SDP.
 
+    It is computed from the sizes alone, before any solver runs, so that a design whose SDP would
+    exceed ``synthesis.max_memory`` is refused (or warned about) before it starts.
+
     Attributes
     ----------
     vertices : int

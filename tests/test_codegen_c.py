@@ -513,3 +513,22 @@ def test_c_literal_reads_back_as_the_same_number(precision):
             for neighbour in (np.nextafter(single, np.float32(-np.inf)), np.nextafter(single, np.float32(np.inf))):
                 if np.isfinite(neighbour):
                     assert abs(exact - Fraction(float(single))) < abs(exact - Fraction(float(neighbour)))
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_a_period_a_few_roundings_past_an_end_is_scheduled_there_unflagged(workshop, precision):
+    # A period measured in the C's own arithmetic lands a few roundings past h_min or h_max. In single
+    # precision 1e-9·h_max is below one float ulp, so the end tolerance must be a few float ulps (this
+    # flagged H_ABOVE_RANGE in float before); both C and the Python reference of that precision agree.
+    case = CASES[1]
+    c_controller = workshop.c_controller(case, precision)
+    reference = workshop.controller(case).for_precision(precision)
+    real = np.float32 if precision == "single" else np.float64
+    for end, direction in ((H_MIN, -np.inf), (case.h_max, np.inf)):
+        h = real(end)
+        for _ in range(3):
+            h = np.nextafter(h, real(direction))
+        assert c_controller.set_period(float(h)) == FLAG_OK == reference.set_period(float(h))
+        assert c_controller.period == float(real(end)) and reference.period == end
+    far = case.h_max * (1 + 1e-4)
+    assert c_controller.set_period(far) == FLAG_H_ABOVE_RANGE == reference.set_period(far)

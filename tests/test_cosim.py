@@ -87,7 +87,7 @@ def test_latency_comes_from_the_schedule_and_u_acts_at_completion(loaded_run):
     assert np.all(latencies >= 0.0002 - 1e-15) and np.all(latencies <= 0.0004 + 1e-15)  # [bcet, wcet]
     # Under RM the control task (shortest period) runs first: latency = its own execution time.
     demands = {j.index: j.demand for j in loaded_run.runs["lpv"].schedule.jobs if j.task == "control"}
-    assert np.allclose(latencies, [demands[job.index] for job in jobs], rtol=0, atol=1e-15)
+    assert np.allclose(latencies, [demands[job.record.index] for job in jobs], rtol=0, atol=1e-15)
 
 
 def test_the_feedback_scheduler_follows_its_rule(design, loaded_run):
@@ -210,7 +210,7 @@ def test_a_late_control_job_delays_the_next_sample_and_the_c_flags_the_long_peri
     result = cosim(parsed(OVERRUN), design)
     jobs, m = result.runs["lpv"].jobs, result.metrics["controllers"]["lpv"]
     for previous, job in zip(jobs, jobs[1:], strict=False):
-        assert job.release == pytest.approx(previous.finish, abs=1e-15)
+        assert job.record.release == pytest.approx(previous.record.finish, abs=1e-15)
         assert job.h == pytest.approx(0.0035, rel=1e-12) and job.flags == FLAG_H_ABOVE_RANGE
     assert m["deadline_misses"] == len(jobs) and m["c_flags"] == len(jobs) - 1
 

@@ -73,6 +73,21 @@ def test_cc_naming_the_same_compiler_as_gcc_or_clang_is_listed_once(monkeypatch)
     assert len(compilers) == len({os.path.realpath(c) for c in compilers})
 
 
+def test_cc_with_arguments_is_one_compiler_command(pendulum_design, tmp_path, monkeypatch):
+    """CC as make and setuptools take it, a program and its arguments (``ccache gcc``, ``gcc -m32``):
+    it was refused as "not a program on PATH"; now the command compiles and builds the replay."""
+    gcc = shutil.which("gcc") or shutil.which("cc")
+    monkeypatch.setenv("CC", "gcc -fno-common")
+    command = check.find_compilers()[0]
+    assert command == f"{gcc} -fno-common"
+    assert check.compiler_name(command) == "gcc -fno-common"
+    out = _emit(pendulum_design, tmp_path)
+    check.compile_strict(out, command)
+    error, precision = check.replay(pendulum_design, out, steps=50, compiler=command)
+    assert precision == "double" and error <= check.U_TOLERANCE["double"]
+    assert check.compiler_version(command).startswith("gcc")
+
+
 def test_period_sequence_covers_the_range_switches_and_leaves_it(pendulum_design):
     poly = pendulum_design.polytope
     values = check._PeriodSequence(poly.h_min, poly.h_max, check.REPLAY_STEPS).values

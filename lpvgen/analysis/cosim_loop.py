@@ -36,13 +36,24 @@ SCHEDULER = "scheduler"
 
 @dataclass(frozen=True)
 class ControlJob:
-    """One job of the control task: times (s), the period passed to the controller, v, u and flags."""
+    """One job of the control task: the kernel's record of it, the period passed, v, y, u and flags.
 
-    index: int
-    release: float
-    start: float
-    finish: float
-    deadline: float
+    One is recorded per release of the control task; its instants are those of the CPU kernel's
+    record of that job.
+
+    Attributes
+    ----------
+    record : JobRecord
+        The kernel's record: release, deadline, start, finish and demand (s), preemptions.
+    h : float
+        The period passed to the controller at this step (s).
+    reference, y, u : tuple of float
+        The reference v, the measured outputs and the applied inputs, in the spec's units.
+    flags : int
+        The controller's status flags of this step.
+    """
+
+    record: JobRecord
     h: float
     reference: tuple[float, ...]
     y: tuple[float, ...]
@@ -51,8 +62,8 @@ class ControlJob:
 
     @property
     def latency(self) -> float:
-        """Sampling-to-actuation delay (s)."""
-        return self.finish - self.release
+        """Sampling-to-completion delay (s)."""
+        return self.record.response_time
 
 
 @dataclass(frozen=True)
@@ -155,8 +166,8 @@ def _control_task(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, controller
         if not setup.zero_latency:
             clock.advance_to(record.finish)
             clock.actuate(u)
-        jobs.append(ControlJob(index, release, record.start, record.finish, deadline, float(h),
-                               tuple(map(float, r)), tuple(map(float, y)), tuple(map(float, u)), flags))
+        jobs.append(ControlJob(record, float(h), tuple(map(float, r)), tuple(map(float, y)),
+                               tuple(map(float, u)), flags))
         # The next release: on time, or when this job completes if it is late. The interval is kept
         # as a number (not a difference of times) so an on-time period is passed exactly.
         interval = h_commanded if record.finish <= deadline else record.finish - release

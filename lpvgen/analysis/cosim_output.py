@@ -59,9 +59,9 @@ def trace_csv(result: CosimResult) -> str:
                     + [s.name for s in signals.inputs] + ["flags"])
     for name, run in result.runs.items():
         for job in run.jobs:
-            times = (job.release, job.start, job.finish, job.h, job.latency)
+            times = (job.record.release, job.record.start, job.record.finish, job.h, job.latency)
             values = (*times, *job.reference, *job.y, *job.u)
-            writer.writerow([name, job.index, *map(repr, values), job.flags])
+            writer.writerow([name, job.record.index, *map(repr, values), job.flags])
     return buffer.getvalue()
 
 
@@ -107,7 +107,7 @@ def schedule_figure(result: CosimResult):
         t = [s.t for s in other.scheduler]
         colour = _colour(result, name)
         load.step(t, [s.u_total for s in other.scheduler], where="post", label=name, color=colour)
-        period.plot([j.release for j in other.jobs[1:]], [1e3 * j.h for j in other.jobs[1:]], ".",
+        period.plot([j.record.release for j in other.jobs[1:]], [1e3 * j.h for j in other.jobs[1:]], ".",
                     markersize=1.5, label=name, color=colour)
     load.axhline(result.scenario.scheduler.u_ref, color="black", linestyle=":", label="U_ref")
     load.set_ylabel("CPU utilisation")
@@ -133,7 +133,7 @@ def response_figure(result: CosimResult):
         colour = _colour(result, name)
         for i in range(k):
             axes[i].plot(run.grid_t, run.grid_tracked[:, i], linewidth=0.9, label=name, color=colour)
-        times = [j.finish for j in run.jobs]
+        times = [j.record.finish for j in run.jobs]
         for j in range(m):
             axes[k + j].step(times, [job.u[j] for job in run.jobs], where="post", linewidth=0.7, label=name,
                              color=colour)

@@ -49,7 +49,7 @@ class CosimResult:
     Attributes
     ----------
     scenario : Scenario
-        What was run.
+        The scenario these runs come from.
     design : Design
         The LPV design.
     runs : dict of str to LoopRun
@@ -161,7 +161,7 @@ def metrics_of(run: LoopRun, step: float) -> dict:
         "iu2": float(run.iu2),
         "max_abs_error": number(np.abs(error), np.max),
         "bounded": run.lost_at is None,
-        "deadline_misses": sum(1 for job in run.jobs if job.finish > job.deadline),
+        "deadline_misses": sum(1 for job in run.jobs if job.record.missed),
         "jobs": len(run.jobs),
         "mean_period": number(periods, np.mean),
         "min_period": number(periods, np.min),

@@ -46,7 +46,17 @@ class SchedulerSpec:
 
 @dataclass(frozen=True)
 class ReferenceSpec:
-    """A square reference of ``amplitude`` (units of the tracked signal) and ``period`` (s), or none."""
+    """A square reference of ``amplitude`` (units of the tracked signal) and ``period`` (s), or none.
+
+    Attributes
+    ----------
+    kind : str
+        ``"square"``, or ``"none"`` for a regulation run.
+    amplitude : float
+        Half the peak-to-peak step, in the tracked signal's unit.
+    period : float
+        The square wave's period (s).
+    """
 
     kind: str
     amplitude: float

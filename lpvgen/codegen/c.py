@@ -19,7 +19,7 @@ from typing import Any, Literal
 import jinja2
 import numpy as np
 
-from ..controller import PERIOD_END_TOLERANCE, LPVController
+from ..controller import PERIOD_END_TOLERANCE, SINGLE_END_ULPS, LPVController, period_end_tolerance
 from ..errors import SpecError
 from ..identifiers import prefix_problem
 from ..outputs import write_folder
@@ -143,6 +143,9 @@ safe_comment = _comment
 # ----------------------------------------------------------------------------------- validation
 def check_prefix(prefix: str) -> str:
     """Return ``prefix`` if it can name the generated C files, CMake targets and identifiers.
+
+    The rule is the one the spec reader applies (:mod:`lpvgen.identifiers`), so a prefix that a
+    spec accepts is never refused here, and the reverse.
 
     Parameters
     ----------
@@ -373,8 +376,10 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
         "h_max": lit(poly.h_max, "h_max"),
         "h_min_repr": repr(poly.h_min),
         "h_max_repr": repr(poly.h_max),
-        "h_end_tolerance": lit(PERIOD_END_TOLERANCE * poly.h_max, "h end tolerance"),
-        "h_end_tolerance_factor": repr(PERIOD_END_TOLERANCE),
+        "h_end_tolerance": lit(period_end_tolerance(poly.h_max, precision), "h end tolerance"),
+        "h_end_tolerance_rule": (f"{PERIOD_END_TOLERANCE!r} h_max" if precision == "double" else
+                                 f"the larger of {PERIOD_END_TOLERANCE!r} h_max and {SINGLE_END_ULPS} float "
+                                 "ulps of h_max"),
         "zero": lit(0.0, "0"),
         "one": lit(1.0, "1"),
         "has_feedthrough": any(bool(np.any(np.asarray(v.D) != 0.0)) for v in controller.vertices),

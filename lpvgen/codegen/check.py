@@ -19,9 +19,9 @@ makes that sequence a closed-loop one. A nonlinear plant (the pendulum's model) 
 inputs, not what is compared, so the linear plant is used for every design.
 """
 
-import copy
 import logging
 import os
+import shlex
 import shutil
 import subprocess
 import tempfile
@@ -78,7 +78,7 @@ class CheckResult:
 
     def summary(self) -> str:
         """The line ``lpvgen emit --check`` prints for this compiler on success."""
-        name = Path(self.compiler).name
+        name = compiler_name(self.compiler)
         return (f"check: {self.version}: compiled warning-free ({name} {' '.join(self.flags)}); closed loop "
                 f"{self.steps} steps ({self.precision}), max |u_C - u_Python| / (1 + |u_Python|) "
                 f"= {self.max_error:.3g} (tolerance {self.tolerance:g})")
@@ -87,7 +87,9 @@ class CheckResult:
 def find_compilers() -> tuple[str, ...]:
     """The C compilers of the check: ``$CC`` if set, then gcc and clang on PATH (cc if neither).
 
-    Each compiler is listed once, by its resolved path (``cc`` is often gcc).
+    Each compiler is listed once, by its resolved path (``cc`` is often gcc). ``$CC`` may be a command
+    with arguments, as make and setuptools take it (``ccache gcc``, ``gcc -m32``): its first word must
+    be a program on PATH, and the command is kept whole, with that word resolved.
 
     Raises
     ------
@@ -97,11 +99,16 @@ def find_compilers() -> tuple[str, ...]:
     found: dict[str, str] = {}
     requested = os.environ.get("CC", "").strip()
     if requested:
-        path = shutil.which(requested)
+        try:
+            words = shlex.split(requested)
+        except ValueError:
+            words = []
+        path = shutil.which(words[0]) if words else None
         if path is None:
             raise SpecError(f"--check: CC = {requested!r} is not a program on PATH; set CC to an installed C "
                             "compiler, or unset it to use gcc and clang")
-        found[os.path.realpath(path)] = path
+        command = shlex.join([path, *words[1:]])
+        found[os.path.realpath(path) if len(words) == 1 else command] = command
     for name in ("gcc", "clang"):
         path = shutil.which(name)
         if path is not None:
@@ -111,6 +118,12 @@ def find_compilers() -> tuple[str, ...]:
     if not found:
         raise SpecError(_MISSING_TOOLS)
     return tuple(found.values())
+
+
+def compiler_name(compiler: str) -> str:
+    """A compiler command as a short name: its words with the program's folder left out."""
+    words = shlex.split(compiler)
+    return shlex.join([Path(words[0]).name, *words[1:]])
 
 
 def require_tools() -> tuple[str, ...]:
@@ -131,12 +144,12 @@ def require_tools() -> tuple[str, ...]:
 def compiler_version(compiler: str) -> str:
     """The first line of ``compiler --version`` (the compiler's name if it gives none)."""
     try:
-        done = subprocess.run([compiler, "--version"], capture_output=True, text=True, check=False,
-                              timeout=30)
+        done = subprocess.run([*shlex.split(compiler), "--version"], capture_output=True, text=True,
+                              check=False, timeout=30)
     except (OSError, subprocess.TimeoutExpired):
-        return Path(compiler).name
+        return compiler_name(compiler)
     lines = [line.strip() for line in done.stdout.splitlines() if line.strip()]
-    return lines[0] if done.returncode == 0 and lines else Path(compiler).name
+    return lines[0] if done.returncode == 0 and lines else compiler_name(compiler)
 
 
 def compile_strict(folder: str | Path, compiler: str) -> None:
@@ -161,7 +174,7 @@ def compile_strict(folder: str | Path, compiler: str) -> None:
     sources = sorted(folder.glob("*.c"))
     with tempfile.TemporaryDirectory(prefix="lpvcheck-") as work:
         for source in sources:
-            command = [compiler, *STRICT_FLAGS, *defines, "-I", str(folder), "-c", str(source),
+            command = [*shlex.split(compiler), *STRICT_FLAGS, *defines, "-I", str(folder), "-c", str(source),
                        "-o", str(Path(work) / f"{source.stem}.o")]
             log.info("%s", " ".join(command))
             try:
@@ -173,7 +186,7 @@ def compile_strict(folder: str | Path, compiler: str) -> None:
                 diagnostics = [line for line in lines if "error:" in line or "warning:" in line] or lines
                 first = diagnostics[0] if diagnostics else f"exit status {done.returncode}"
                 raise NotCertifiedError(f"{source.name}: does not compile warning-free with "
-                                        f"{Path(compiler).name} {' '.join(STRICT_FLAGS)}: {first}")
+                                        f"{compiler_name(compiler)} {' '.join(STRICT_FLAGS)}: {first}")
 
 
 class _PeriodSequence:
@@ -241,8 +254,7 @@ def replay(design, folder: str | Path, steps: int = REPLAY_STEPS,
         plant = LinearPlant(general.A, general.Bu, general.Cy, general.Dyu)
         x0, reference = np.full(plant.nx, 0.1), None
     run = run_loop(plant, c_controller, schedule, duration, reference, x0=x0, state_limit=None)
-    python = copy.deepcopy(design.controller)
-    python.reset()
+    python = design.controller.for_precision(c_controller.precision)
     u_python = np.empty_like(run.u)
     flags_python = np.empty_like(run.flags)
     for k, v in enumerate(np.concatenate((run.r, run.y), axis=1)):
@@ -303,7 +315,7 @@ def check_folder(design, folder: str | Path, steps: int = REPLAY_STEPS,
         try:
             max_error, precision = replay(design, folder, steps, compiler)
         except NotCertifiedError as error:
-            raise NotCertifiedError(f"built with {Path(compiler).name}: {error}") from None
+            raise NotCertifiedError(f"built with {compiler_name(compiler)}: {error}") from None
         results.append(CheckResult(compiler, compiler_version(compiler), STRICT_FLAGS, steps, max_error,
                                    U_TOLERANCE[precision], precision))
     return tuple(results)

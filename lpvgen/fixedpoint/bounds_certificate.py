@@ -47,6 +47,9 @@ log = logging.getLogger(__name__)
 class QuantisedCertificate:
     """The exact-plant certificate of the quantised controller.
 
+    The same proof as the design's exact-plant certificate, run on the controller that the
+    fixed-point tables realise (coefficients rounded to their words), not on the design's.
+
     Attributes
     ----------
     gamma : float

@@ -23,6 +23,9 @@ log = logging.getLogger(__name__)
 class FixedEmitResult:
     """What a fixed-point emit wrote and proved.
 
+    The folder is written only once the quantised controller is certified, so a result always
+    names a complete, certified folder.
+
     Attributes
     ----------
     path : Path

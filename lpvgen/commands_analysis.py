@@ -1,15 +1,12 @@
 """CLI subcommands for analysis: ``lpvgen simulate`` and ``lpvgen report``."""
 
 import argparse
-import logging
 import math
 from pathlib import Path
 
 from .cli_registry import command
 from .errors import SpecError
 from .outputs import require_output_folder
-
-log = logging.getLogger("lpvgen")
 
 
 def _number(value: str | None, option: str, unit: str) -> float | None:

@@ -1,13 +1,10 @@
 """CLI subcommand ``lpvgen cosim``: the generated C controller in a feedback-scheduled real-time loop."""
 
 import argparse
-import logging
 from pathlib import Path
 
 from .cli_registry import command
 from .errors import SpecError
-
-log = logging.getLogger("lpvgen")
 
 
 def _cosim_args(parser: argparse.ArgumentParser) -> None:

@@ -16,6 +16,7 @@ the C sums each row left to right. The C equivalence tests (tests/test_codegen_c
 bound the difference in closed loop.
 """
 
+import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -184,6 +185,7 @@ class LPVController:
         self._state["x"] = np.zeros(self.nx)
         self._state["h"] = self.polytope.h_min
         self._state["flags"] = FLAG_OK
+        self._state["end_tolerance"] = period_end_tolerance(self.polytope.h_max, self.precision)
         self._state["theta"] = self.blend(self.polytope.coordinates(self.polytope.h_min), increment=True)
 
     @property
@@ -208,8 +210,8 @@ class LPVController:
         """
         flags = FLAG_OK
         h_min, h_max = self.polytope.h_min, self.polytope.h_max
-        tolerance = period_end_tolerance(h_max, self.precision)
-        if np.isnan(h):
+        tolerance = self._state["end_tolerance"]
+        if math.isnan(h):
             h = self._state["h"]
             flags |= FLAG_H_NOT_A_NUMBER
         elif h < h_min - tolerance:
@@ -235,7 +237,7 @@ class LPVController:
         anti-windup: the state update does not see the clamp.
         """
         y = np.asarray(y, dtype=float)
-        y_used = np.where(np.isfinite(y), y, 0.0)
+        y_used = y if np.isfinite(y).all() else np.where(np.isfinite(y), y, 0.0)
         theta, nx = self._state["theta"], self.nx
         u = theta[nx:, :nx] @ self._state["x"] + theta[nx:, nx:] @ y_used
         for i, limits in enumerate(self.output_limits):
@@ -252,14 +254,14 @@ class LPVController:
     def update(self, y: np.ndarray) -> int:
         """x ← x + ((A − I) x + B y); skipped (state unchanged) if any y is NaN or ±inf. Returns the flags."""
         y = np.asarray(y, dtype=float)
-        if not np.all(np.isfinite(y)):
+        if not np.isfinite(y).all():
             self._state["flags"] |= FLAG_Y_NOT_FINITE
             return self._state["flags"]
         theta, nx = self._state["theta"], self.nx
         x = self._state["x"]
         with np.errstate(over="ignore", invalid="ignore"):
             x_new = x + (theta[:nx, :nx] @ x + theta[:nx, nx:] @ y)
-        if not np.all(np.isfinite(x_new)):
+        if not np.isfinite(x_new).all():
             self._state["flags"] |= FLAG_STATE_OVERFLOW
             return self._state["flags"]
         self._state["x"] = x_new

@@ -9,6 +9,7 @@ Two polytopes contain the curve ``{H(δ) : δ_min <= δ <= δ_max}``:
   (The printed eq. 40 drops the powers and is wrong.)
 """
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -129,7 +130,7 @@ class Polytope:
 
     def _check_period(self, h: float) -> float:
         slack = PERIOD_TOLERANCE * self.h_max
-        if not np.isfinite(h) or h < self.h_min - slack or h > self.h_max + slack:
+        if not math.isfinite(h) or h < self.h_min - slack or h > self.h_max + slack:
             raise ValueError(
                 f"h = {h!r} s is outside [h_min, h_max] = [{self.h_min!r}, {self.h_max!r}] s; "
                 "the Python reference rejects it (the generated C clamps and flags it)"

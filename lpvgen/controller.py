@@ -16,6 +16,7 @@ the C sums each row left to right. The C equivalence tests (tests/test_codegen_c
 bound the difference in closed loop.
 """
 
+import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -39,6 +40,31 @@ FLAG_U_SATURATED = 32    # an output u was clamped to its actuator limits
 #: A period within this fraction of h_max of an end of [h_min, h_max] is scheduled at that end
 #: without a flag (an h computed as h_min + k·step lands a rounding error past h_max).
 PERIOD_END_TOLERANCE = 1e-9
+#: In single precision the end tolerance is at least this many float ulps of h_max: 1e-9·h_max is
+#: below one float ulp, and a period measured or computed in float is a few roundings from its value.
+SINGLE_END_ULPS = 8
+
+
+def period_end_tolerance(h_max: float, precision: str = "double") -> float:
+    """The distance (s) within which a period is scheduled at an end of the range, unflagged.
+
+    Parameters
+    ----------
+    h_max : float
+        The upper end of the period range (s).
+    precision : str
+        ``"double"`` or ``"single"``: the arithmetic of the controller's C.
+
+    Returns
+    -------
+    float
+        ``PERIOD_END_TOLERANCE·h_max``; in single precision at least ``SINGLE_END_ULPS`` float ulps
+        of h_max.
+    """
+    tolerance = PERIOD_END_TOLERANCE * h_max
+    if precision == "single":
+        tolerance = max(tolerance, SINGLE_END_ULPS * float(np.spacing(np.float32(h_max))))
+    return tolerance
 
 
 @dataclass(frozen=True)
@@ -74,6 +100,9 @@ class LPVController:
     output_limits : tuple of (float, float) or None
         Per output u, the actuator limits ``(min, max)`` it is clamped to, or None; empty for no
         limits at all.
+    precision : str
+        The arithmetic of the C this is the reference of, ``"double"`` or ``"single"``: it sets the
+        period end tolerance (:func:`period_end_tolerance`); the arithmetic here is always double.
     """
 
     polytope: Polytope
@@ -81,9 +110,12 @@ class LPVController:
     input_names: tuple[str, ...]
     output_names: tuple[str, ...]
     output_limits: tuple[tuple[float, float] | None, ...] = ()
+    precision: str = "double"
     _state: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        if self.precision not in ("double", "single"):
+            raise ValueError(f"precision {self.precision!r}: use 'double' or 'single'")
         if len(self.vertices) != self.polytope.num_vertices:
             raise ValueError(f"{len(self.vertices)} vertex controllers for "
                              f"{self.polytope.num_vertices} polytope vertices")
@@ -94,7 +126,12 @@ class LPVController:
     def with_output_limits(self, output_limits: tuple[tuple[float, float] | None, ...]) -> "LPVController":
         """The same controller with other actuator limits (a fresh state)."""
         return LPVController(self.polytope, self.vertices, self.input_names, self.output_names,
-                             tuple(output_limits))
+                             tuple(output_limits), self.precision)
+
+    def for_precision(self, precision: str) -> "LPVController":
+        """The same controller as the reference of a C in ``precision`` (a fresh state)."""
+        return LPVController(self.polytope, self.vertices, self.input_names, self.output_names,
+                             self.output_limits, precision)
 
     @property
     def nx(self) -> int:
@@ -148,6 +185,7 @@ class LPVController:
         self._state["x"] = np.zeros(self.nx)
         self._state["h"] = self.polytope.h_min
         self._state["flags"] = FLAG_OK
+        self._state["end_tolerance"] = period_end_tolerance(self.polytope.h_max, self.precision)
         self._state["theta"] = self.blend(self.polytope.coordinates(self.polytope.h_min), increment=True)
 
     @property
@@ -168,12 +206,12 @@ class LPVController:
     def set_period(self, h: float) -> int:
         """Clamp ``h`` into [h_min, h_max], compute α(h) and blend; return the status flags.
 
-        An ``h`` within ``PERIOD_END_TOLERANCE·h_max`` of an end is scheduled at that end, unflagged.
+        An ``h`` within :func:`period_end_tolerance` of an end is scheduled at that end, unflagged.
         """
         flags = FLAG_OK
         h_min, h_max = self.polytope.h_min, self.polytope.h_max
-        tolerance = PERIOD_END_TOLERANCE * h_max
-        if np.isnan(h):
+        tolerance = self._state["end_tolerance"]
+        if math.isnan(h):
             h = self._state["h"]
             flags |= FLAG_H_NOT_A_NUMBER
         elif h < h_min - tolerance:
@@ -199,7 +237,7 @@ class LPVController:
         anti-windup: the state update does not see the clamp.
         """
         y = np.asarray(y, dtype=float)
-        y_used = np.where(np.isfinite(y), y, 0.0)
+        y_used = y if np.isfinite(y).all() else np.where(np.isfinite(y), y, 0.0)
         theta, nx = self._state["theta"], self.nx
         u = theta[nx:, :nx] @ self._state["x"] + theta[nx:, nx:] @ y_used
         for i, limits in enumerate(self.output_limits):
@@ -216,14 +254,14 @@ class LPVController:
     def update(self, y: np.ndarray) -> int:
         """x ← x + ((A − I) x + B y); skipped (state unchanged) if any y is NaN or ±inf. Returns the flags."""
         y = np.asarray(y, dtype=float)
-        if not np.all(np.isfinite(y)):
+        if not np.isfinite(y).all():
             self._state["flags"] |= FLAG_Y_NOT_FINITE
             return self._state["flags"]
         theta, nx = self._state["theta"], self.nx
         x = self._state["x"]
         with np.errstate(over="ignore", invalid="ignore"):
             x_new = x + (theta[:nx, :nx] @ x + theta[:nx, nx:] @ y)
-        if not np.all(np.isfinite(x_new)):
+        if not np.isfinite(x_new).all():
             self._state["flags"] |= FLAG_STATE_OVERFLOW
             return self._state["flags"]
         self._state["x"] = x_new

@@ -204,7 +204,7 @@ def solve_congruence_sdp(lmis: list[CongruenceLmi], n: int, objective: np.ndarra
     h = matrix(np.concatenate([[upper[i] for i in bounded]]
                               + [(-lmi.constant).reshape(-1, order="F") for lmi in lmis]))
     dims = {"l": len(bounded), "q": [], "s": operator.sizes}
-    iterations = [0]
+    factorisations = [0]  # the iterations CVXOPT reached, if it raises
 
     def G(u, v, alpha=1.0, beta=0.0, trans="N"):
         given = np.array(u).ravel()
@@ -212,7 +212,7 @@ def solve_congruence_sdp(lmis: list[CongruenceLmi], n: int, objective: np.ndarra
         v[:] = matrix(alpha * product + (beta * np.array(v).ravel() if beta else 0.0))
 
     def kktsolver(W):
-        iterations[0] += 1
+        factorisations[0] += 1
         V = [rti @ rti.T for rti in (np.array(r) for r in W["rti"])]
         rtis = [np.array(r) for r in W["rti"]]
         di = np.array(W["di"]).ravel()
@@ -244,11 +244,12 @@ def solve_congruence_sdp(lmis: list[CongruenceLmi], n: int, objective: np.ndarra
     try:
         found = solvers.conelp(c, G, h, dims, kktsolver=kktsolver, options=dict(OPTIONS))
     except (ArithmeticError, ValueError) as error:
-        return CongruenceResult(f"solver_error: CVXOPT {error}", None, None, iterations[0],
+        return CongruenceResult(f"solver_error: CVXOPT {error}", None, None, factorisations[0],
                                 time.perf_counter() - start)
     seconds = time.perf_counter() - start
     status = found["status"]
-    if status == "unknown" and found["x"] is not None and (found["primal infeasibility"] or 1.0) < 1e-5:
+    residual = found["primal infeasibility"]
+    if status == "unknown" and found["x"] is not None and residual is not None and residual < 1e-5:
         status = "optimal_inaccurate"
     elif status not in ("optimal",):
         status = {"primal infeasible": "infeasible", "dual infeasible": "unbounded"}.get(

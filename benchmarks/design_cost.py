@@ -3,7 +3,8 @@
 Every design runs in a fresh Python process (``--child``), so that its wall time, CPU time
 (user + system, ``os.wait4``) and peak resident memory (``ru_maxrss``) are its own. The child
 times each library call of :func:`lpvgen.design.design` (spec, augment, presolve, γ, back-off,
-reconstruct, certificate) and sums the solve times Clarabel itself reports.
+reconstruct, certificate) and sums the solve times the solvers themselves report (the exact
+certificate's fresh-Lyapunov SDP included: ``certificate.exact.solver_seconds``).
 
 Rows:
 

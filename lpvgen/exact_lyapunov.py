@@ -67,7 +67,9 @@ class FreshLyapunov:
 
 
 #: Above this many unknowns of X the fresh SDP is solved by CVXOPT on the structured normal
-#: equations, below by Clarabel (measured, docs/benchmarks.md §1.0c: CVXOPT wins from random n = 8).
+#: equations, below by Clarabel (docs/benchmarks.md §1.0c). Random n = 8 (210 unknowns): 0.47 s of
+#: CPU against 3.4 s; the pendulum (78) keeps Clarabel, whose X gives the README's γ_certified (the
+#: two cost the same there within noise). No measured configuration lies between 78 and 210.
 CONGRUENCE_ABOVE = 100
 
 

@@ -4,7 +4,7 @@ Every design runs in a fresh Python process (``--child``), so that its wall time
 (user + system, ``os.wait4``) and peak resident memory (``ru_maxrss``) are its own. The child
 times each library call of :func:`lpvgen.design.design` (spec, augment, presolve, γ, back-off,
 reconstruct, certificate) and sums the solve times the solvers themselves report (the exact
-certificate's fresh-Lyapunov SDP included: ``certificate.exact.solver_seconds``).
+certificate's fresh-Lyapunov SDP included: ``certificate.exact.solver_time``).
 
 Rows:
 
@@ -102,7 +102,7 @@ def run_child(config: str, compare_sdp: bool) -> dict:
                        max(recon.vertex_gammas), spec.synthesis.certificate_periods)
         return {"reconstruct": middle - start, "certificate": time.perf_counter() - middle,
                 "reconstruct_solver": sum(float(r.solve_time or 0.0) for r in recon.reports),
-                "exact_solver": float(cert.exact.get("solver_seconds", 0.0)),
+                "exact_solver": float(cert.exact.get("solver_time", 0.0)),
                 "fresh_method": cert.exact.get("fresh_method"),
                 "methods": list(getattr(recon, "methods", ())) or ["sdp"] * len(recon.vertex_gammas),
                 "gamma_certified": cert.gamma_certified, "certified": cert.passed}

@@ -296,7 +296,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                         "synthesis_total": t1 - t0, "reconstruct": t2 - t1, "certificate": t3 - t2,
                         "exact_certificate": cert.exact.get("seconds", 0.0),
                         "solver": sum(r.solve_time or 0.0 for r in solution.reports + recon.reports)
-                        + cert.exact.get("solver_seconds", 0.0),
+                        + cert.exact.get("solver_time", 0.0),
                         "total": time.perf_counter() - start})
         lyapunov = replace(lyapunov, exact=cert.exact_lyapunov)
         return Design(

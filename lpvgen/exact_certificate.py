@@ -457,7 +457,7 @@ class ExactCertificate:
         return {"gamma": self.gamma, "lyapunov": "fresh" if self.fresh_lyapunov is not None else "synthesis",
                 "synthesis": self.synthesis.as_dict(),
                 "fresh": None if self.fresh is None else self.fresh.as_dict(), "seconds": self.seconds,
-                "solver_seconds": self.solver_seconds, "fresh_method": self.fresh_method}
+                "solver_time": self.solver_seconds, "fresh_method": self.fresh_method}
 
 
 #: The fresh SDP is tried when the synthesis's P̂ proves more than (1 + FRESH_TRIGGER)·γ_Taylor.

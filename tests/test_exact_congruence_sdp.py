@@ -137,6 +137,6 @@ def test_design_timings_solver_counts_the_fresh_sdp(pendulum_design):
     """timings.solver is the sum of the solver-reported times of every SDP of the design, the exact
     certificate's fresh-Lyapunov SDP included (it was left out before)."""
     exact = pendulum_design.certificate.exact
-    assert exact["fresh_method"] == "clarabel" and exact["solver_seconds"] > 0
+    assert exact["fresh_method"] == "clarabel" and exact["solver_time"] > 0
     reported = sum(r["solve_time"] or 0.0 for r in pendulum_design.solver.reports)
-    assert pendulum_design.timings["solver"] == pytest.approx(reported + exact["solver_seconds"], rel=1e-9)
+    assert pendulum_design.timings["solver"] == pytest.approx(reported + exact["solver_time"], rel=1e-9)

@@ -61,6 +61,6 @@ def test_a_pendulum_design_certified_by_clarabel_never_imports_cvxpy(tmp_path):
     assert saved["solver"]["name"] == "CLARABEL" and saved["certificate"]["passed"]
     reports = saved["solver"]["reports"]
     assert all(r["solve_time"] > 0 and r["iterations"] > 0 for r in reports)
-    fresh = saved["certificate"]["exact"]["solver_seconds"]  # the exact certificate's fresh SDP
+    fresh = saved["certificate"]["exact"]["solver_time"]  # the exact certificate's fresh SDP
     assert saved["timings"]["solver"] == pytest.approx(sum(r["solve_time"] for r in reports) + fresh, rel=1e-12)
     assert 0 < saved["timings"]["solver"] < saved["timings"]["total"]

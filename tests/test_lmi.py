@@ -156,7 +156,7 @@ def test_design_timings_hold_the_solver_time_and_the_total():
     result = design(servo(0.01))
     timings = result.timings
     reported = sum(r["solve_time"] or 0.0 for r in result.solver.reports)
-    reported += result.certificate.exact.get("solver_seconds", 0.0)  # the exact certificate's fresh SDP
+    reported += result.certificate.exact.get("solver_time", 0.0)  # the exact certificate's fresh SDP
     assert timings["solver"] == pytest.approx(reported, rel=1e-12)
     assert 0.0 < timings["solver"] < timings["total"]
     assert timings["total"] >= timings["synthesis_total"] + timings["reconstruct"] + timings["certificate"]

@@ -88,22 +88,43 @@ def central_controller(lmi: AffineLmi, gamma: float, rho_factor: float = 2.0) ->
     ``(Ψ₁₁ − Ψ₁₂Ψ₂₂⁻¹Ψ₂₁, (U₁ᵀΓ)(U₁ᵀΓ)ᵀ)``, and it exists when ``Ψ₂₂ = U₂ᵀΨU₂ ≺ 0`` (one of the
     two projections). Measured on the pendulum, the result does not depend on the factor
     between 1.01 and 100.
+
+    Φ is never formed: in the basis ``[U₁ U₂]``, ``ρΓΓᵀ − Ψ = [[ρGGᵀ − Ψ₁₁, −Ψ₁₂], [−Ψ₂₁, −Ψ₂₂]]``
+    (``G = U₁ᵀΓ``) is inverted by blocks, through the eigen-decomposition of ``−Ψ₂₂`` and the
+    Cholesky factor of its Schur complement ``ρGGᵀ − (Ψ₁₁ − Ψ₁₂Ψ₂₂⁻¹Ψ₂₁)``, which is well
+    conditioned at ``rho_factor`` = 2. A projection that is only just negative definite makes
+    ``ρΓΓᵀ − Ψ`` itself nearly singular: on the 20-state flexible library plant flex08, vertex 1 has
+    ``λ_max(Ψ₂₂) = −6.4e-9`` against ``λ_min = −328``, ``ρΓΓᵀ − Ψ`` has condition number 1e20, and
+    its Cholesky factor (the former formula) failed at every γ step, where the blockwise inverse
+    gives a Θ whose LMI holds with a Jacobi-scaled margin of 1.5e-9 (docs/synthesis.md, third pass).
     """
     psi = lmi.psi(gamma)
     basis, _ = np.linalg.qr(lmi.Gamma, mode="complete")
     k = lmi.Gamma.shape[1]
-    U1, U2 = basis[:, :k], basis[:, k:]
-    psi22 = U2.T @ psi @ U2
+    G = basis[:, :k].T @ lmi.Gamma
+    rotated = basis.T @ psi @ basis
+    rotated = (rotated + rotated.T) / 2
+    psi11, psi12, psi22 = rotated[:k, :k], rotated[:k, k:], rotated[k:, k:]
+    curvature, V = np.linalg.eigh(-psi22)  # −Ψ₂₂ = V diag(curvature) Vᵀ
+    if curvature[0] <= 0.0:
+        return None
+    E = ((psi12 @ V) / curvature) @ V.T  # Ψ₁₂(−Ψ₂₂)⁻¹
+    schur = psi11 + E @ psi12.T  # Ψ₁₁ − Ψ₁₂Ψ₂₂⁻¹Ψ₂₁
+    schur = (schur + schur.T) / 2
+    gram = G @ G.T
     try:
-        np.linalg.cholesky(-(psi22 + psi22.T) / 2)
-        schur = U1.T @ psi @ U1 - U1.T @ psi @ U2 @ np.linalg.solve(psi22, U2.T @ psi @ U1)
-        G = U1.T @ lmi.Gamma
-        rho = rho_factor * max(float(eigh((schur + schur.T) / 2, G @ G.T, eigvals_only=True)[-1]), 1e-12)
-        chol = np.linalg.cholesky(rho * lmi.Gamma @ lmi.Gamma.T - psi)
+        rho = rho_factor * max(float(eigh(schur, gram, eigvals_only=True)[-1]), 1e-12)
+        complement = rho * gram - schur
+        np.linalg.cholesky(complement)
+        # Φ = basis·Q̃⁻¹·basisᵀ with Q̃⁻¹ = [[C⁻¹, C⁻¹E], [EᵀC⁻¹, (−Ψ₂₂)⁻¹ + EᵀC⁻¹E]] (C = complement):
+        # z = Q̃⁻¹L̃ᵀ for L̃ = Λ·basis = [L₁ L₂], then ΓᵀΦΛᵀ = Gᵀz_top and ΛΦΛᵀ = L̃z.
+        L = lmi.Lambda @ basis
+        L1, L2 = L[:, :k], L[:, k:]
+        top = np.linalg.solve(complement, L1.T + E @ L2.T)
+        bottom = V @ ((V.T @ L2.T) / curvature[:, None]) + E.T @ top
+        gamma_phi_lambda = G.T @ top
+        lambda_phi_lambda = L1 @ top + L2 @ bottom
+        theta = -rho * np.linalg.solve((lambda_phi_lambda + lambda_phi_lambda.T) / 2, gamma_phi_lambda.T).T
     except np.linalg.LinAlgError:
         return None
-    # Φ = Q⁻¹ = L⁻ᵀL⁻¹: ΓᵀΦΛᵀ = W_Γᵀ W_Λ and ΛΦΛᵀ = W_Λᵀ W_Λ with W = L⁻¹(·).
-    W_lambda = np.linalg.solve(chol, lmi.Lambda.T)
-    W_gamma = np.linalg.solve(chol, lmi.Gamma)
-    theta = -rho * np.linalg.solve(W_lambda.T @ W_lambda, (W_gamma.T @ W_lambda).T).T
     return theta if np.all(np.isfinite(theta)) else None

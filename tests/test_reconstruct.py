@@ -9,7 +9,7 @@ from lpvgen import reconstruct as reconstruct_module
 from lpvgen.augment import build_augmented_plant
 from lpvgen.explicit import AffineLmi, affine_cov_lmi, central_controller
 from lpvgen.lmi import LmiOptions, synthesise
-from lpvgen.lyapunov import psd_sqrt
+from lpvgen.lyapunov import psd_sqrt, scaled_max_eigenvalue
 from lpvgen.norms import linf_norm_discrete
 from lpvgen.reconstruct import _cov_lmi, implemented_controller, reconstruct
 from lpvgen.spec import parse_spec
@@ -66,6 +66,36 @@ def test_central_controller_solves_a_feasible_lmi():
         theta = central_controller(lmi, gamma)
         assert theta is not None
         assert np.max(np.linalg.eigvalsh(lmi.at(theta, gamma))) < 0
+
+
+def thin_feasible_lmi(rng, thin: float, size=14, k=4, q=3) -> tuple[AffineLmi, float]:
+    """A feasible LMI whose projection on ker Γᵀ is only just negative definite (λ_max = −thin).
+
+    The known solution Θ₀ (entries ~100) makes the LMI equal ``N ≺ 0``, whose block on ker Γᵀ has
+    eigenvalues −thin and −1…−300, as at vertex 1 of the flexible library plant flex08.
+    """
+    Gamma, Lambda = rng.standard_normal((size, k)), rng.standard_normal((q, size))
+    basis, _ = np.linalg.qr(Gamma, mode="complete")
+    W, _ = np.linalg.qr(rng.standard_normal((size - k, size - k)))
+    inner = np.zeros((size, size))
+    inner[:k, :k] = -np.diag(rng.uniform(0.5, 2.0, k))
+    inner[k:, k:] = -W @ np.diag(np.concatenate([[thin], rng.uniform(1.0, 300.0, size - k - 1)])) @ W.T
+    rows = np.zeros(size)
+    rows[:2] = 1.0
+    term = Gamma @ (100.0 * rng.standard_normal((k, q))) @ Lambda
+    return AffineLmi(basis @ inner @ basis.T - term - term.T + np.diag(rows), rows, Gamma, Lambda), 1.0
+
+
+@pytest.mark.parametrize("thin", [1e-6, 1e-9, 1e-11])
+def test_central_controller_solves_an_lmi_with_a_thin_projection(thin):
+    """ρΓΓᵀ − Ψ has condition number ~1e20 here; its Cholesky factor (the former formula) failed on
+    11 of 20 such LMIs at thin = 1e-6 and on all at 1e-9; the blockwise inverse solves every one."""
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        lmi, gamma = thin_feasible_lmi(rng, thin)
+        theta = central_controller(lmi, gamma)
+        assert theta is not None
+        assert scaled_max_eigenvalue(lmi.at(theta, gamma)) < 0
 
 
 def test_central_controller_reports_an_lmi_without_solution():

@@ -237,6 +237,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
     # Each solver, at the spec's bound ρ, then 10ρ and ρ/10 if the reconstruction or the certificate
     # fails (a bound can be too tight for the reconstruction or too loose for the solver).
     attempts = [(solver, factor) for solver in _solver_order(spec) for factor in (1.0, 10.0, 0.1)]
+    failed_bounds: tuple[tuple[str, float], ...] = ()  # γ minimisations that failed: not solved again
     attempt = -1
     while attempt + 1 < len(attempts):
         attempt += 1
@@ -245,12 +246,14 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
             problems.append(f"time limit reached before the {solver} attempt (synthesis.time_limit = "
                             f"{deadline.limit:g} s covers the whole design); raise synthesis.time_limit")
             break
-        options = LmiOptions(bound=bound * factor, backoff=spec.synthesis.backoff)
+        options = LmiOptions(bound=bound * factor, backoff=spec.synthesis.backoff,
+                             failed_bounds=failed_bounds)
         try:
             t0 = time.perf_counter()
             try:
                 solution = synthesise(augmented, (solver,), options, deadline)
             except LmiFailedError as failure:  # no γ-minimisation result verified at this bound
+                failed_bounds += getattr(failure, "failed_bounds", ())
                 if solver in INTERIOR_POINT and any(other == solver for other, _ in attempts[attempt + 1:]):
                     raise  # the other bounds first (flex02 verifies at ρ/10), the bisection after them
                 solution = bisect_after_failure(failure, augmented, (solver,), replace(options, bound=bound),

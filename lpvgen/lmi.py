@@ -266,6 +266,10 @@ class LmiOptions:
         Strictness margin of every LMI.
     h_scale : float, optional
         δ-operator scale (s), default h_min.
+    failed_bounds : tuple of (str, float)
+        ``(solver, ρ)`` pairs at which this γ minimisation already failed its eigenvalue check:
+        :func:`synthesise` does not solve them again (the same data give the same result). The
+        design loop's retries at 10ρ and ρ/10 overlap the ρ, ρ/10, ρ/100 of its first call.
     """
 
     bound: float = 1e5
@@ -273,6 +277,7 @@ class LmiOptions:
     backoff: float = 0.01
     margin: float = 1e-8
     h_scale: float | None = None
+    failed_bounds: tuple[tuple[str, float], ...] = ()
 
 
 def _sym(expr: "cp.Expression") -> "cp.Expression":
@@ -567,13 +572,16 @@ def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL"
     Raises
     ------
     LmiFailedError
-        If no solver produced a verified pair (the message names each solver and its status).
+        If no solver produced a verified pair (the message names each solver and its status); its
+        ``failed_bounds`` are the ``(solver, ρ)`` pairs that failed the check, to pass on in
+        :attr:`LmiOptions.failed_bounds`.
     """
     options = options or LmiOptions()
     dp_base = delta_form(augmented, options.h_scale)
     dp_base = dp_base.transformed(balancing_transform(dp_base))
     reports: list[SolverReport] = []
     failures = []
+    failed_bounds: list[tuple[str, float]] = []
     for solver in solvers:
         # The presolve uses vertex 0 (h = h0) only: it is common to the full and the reduced polytope,
         # so both get the same coordinates and the same bound set (reduced γ <= full γ structurally).
@@ -594,16 +602,24 @@ def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL"
         T, _ = balancing_similarity(R0, S0)
         dp = dp_base.transformed(T)
         # The largest bound whose result verifies: ρ, then ρ/10, ρ/100.
+        status = "not solved again (failed before at these bounds)"
         for bound in (options.bound, options.bound / 10.0, options.bound / 100.0):
+            if any(name == solver and np.isclose(bound, failed, rtol=1e-9, atol=0.0)
+                   for name, failed in options.failed_bounds):
+                log.info("γ minimisation with %s at bound %.3g failed before: not solved again",
+                         solver, bound)
+                continue
             gamma, R, S, report = _minimise_gamma(dp, bound, options.margin, solver, "gamma", time_limit)
             reports.append(report)
             checked = verified_gamma(dp, R, S, gamma) if R is not None else float("inf")
             if _verifies(checked, gamma):
                 break
+            status = describe_status(report.status)
+            failed_bounds.append((solver, bound))
             log.info("γ minimisation with %s at bound %.3g not verified (%s, γ=%s, verified %s)",
                         solver, bound, report.status, gamma, checked)
         else:
-            failures.append(f"{solver} {describe_status(report.status)}")
+            failures.append(f"{solver} {status}")
             continue
         log.info("γ_opt = %.6g with %s (%s), verified %.6g", gamma, solver, report.status, checked)
         gamma_b, t = checked, 1.0
@@ -621,8 +637,10 @@ def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL"
         dp_final = dp.transformed(T3)
         return LmiSolution(gamma, checked, gamma_b, t, np.diag(sigma), np.diag(sigma), dp_final,
                            tuple(reports), solver, bound)
-    raise LmiFailedError("no verified solution of the synthesis LMIs (" + "; ".join(failures)
-                          + "); relax the weights or the period range, or try another synthesis.solver")
+    error = LmiFailedError("no verified solution of the synthesis LMIs (" + "; ".join(failures)
+                           + "); relax the weights or the period range, or try another synthesis.solver")
+    error.failed_bounds = tuple(failed_bounds)
+    raise error
 
 
 def lmi_margin(dp: DeltaPlant, R_hat: np.ndarray, S_hat: np.ndarray, gamma: float) -> float:

@@ -72,6 +72,28 @@ def test_a_status_that_lies_is_caught_by_the_eigenvalue_check(monkeypatch):
     assert lower * (1 - 1e-5) <= result.gamma.optimal <= result.gamma.certified
 
 
+def test_a_gamma_minimisation_that_failed_is_not_solved_again(monkeypatch):
+    """The design's retries at 10ρ and ρ/10 overlap the ρ, ρ/10, ρ/100 of its first synthesis: a
+    bound whose γ minimisation failed the check is not solved again (9 solves before, 5 now)."""
+    real = lmi._minimise_gamma
+    solved = []
+
+    def lying(dp, bound, margin, solver, stage, time_limit, *args, **kwargs):
+        gamma, R, S, report = real(dp, bound, margin, solver, stage, time_limit, *args, **kwargs)
+        if stage == "gamma":
+            solved.append((solver, bound))
+            if R is not None:
+                return gamma * 0.5, R, S, report
+        return gamma, R, S, report
+
+    monkeypatch.setattr(lmi, "_minimise_gamma", lying)
+    spec = parse_spec(SERVO.format(solver="CLARABEL", fallback="[]"))
+    design(spec)
+    rho = spec.synthesis.lyapunov_bound
+    assert len(solved) == len(set(solved)) == 5
+    assert sorted(b / rho for _, b in solved) == pytest.approx([1e-3, 1e-2, 1e-1, 1.0, 10.0])
+
+
 def test_pendulum_design_uses_the_primary_solver_without_fallback(pendulum_design):
     assert pendulum_design.solver.name == "CLARABEL" and not pendulum_design.solver.fallback_used
     assert pendulum_design.spec.source == pendulum_spec_text()

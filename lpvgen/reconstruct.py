@@ -24,7 +24,7 @@ import numpy as np
 from .augment import AugmentedPlant
 from .controller import VertexMatrices
 from .errors import InfeasibleError
-from .explicit import affine_cov_lmi, central_controller
+from .explicit import AffineLmi, affine_cov_lmi, central_controller
 from .lmi import DIRECT_SOLVERS, DeltaPlant, LmiSolution, SolverReport, run_conic, run_solver
 from .lyapunov import balancing_similarity, factor_coupling, psd_sqrt, scaled_max_eigenvalue, smallest_gamma
 
@@ -124,7 +124,9 @@ def reconstruct(solution: LmiSolution, solver: str | None = None, margin: float 
         pendulum they fail the report's 60 s sine-profile tracking claim (end-of-step error above
         the settling band). ``"auto"`` (default): explicit when the SDPs would have more than
         :data:`AUTO_SDP_UNKNOWNS` unknowns together, else the SDP (docs/benchmarks.md, section 1).
-        Where the SDP's solver fails at a vertex, the explicit controller is used if it passes.
+        Where the SDP's solver fails at a vertex, the explicit controller is used if it passes;
+        where :func:`sdp_margin_reachable` shows that the SDP has no solution near γ_backoff, the
+        explicit controller is tried first.
 
     Returns
     -------
@@ -141,12 +143,20 @@ def reconstruct(solution: LmiSolution, solver: str | None = None, margin: float 
     undo = _ChangeOfVariables(dp, X, Y, roots)
     controllers, gammas, reports, methods = [], [], [], []
     for i in range(dp.num_vertices):
-        found = _explicit_vertex(dp, i, roots, solution.gamma_backoff) if method == "explicit" else None
+        vertex_method = method
+        if method == "sdp" and not sdp_margin_reachable(affine_cov_lmi(dp, i, roots), solution.gamma_backoff,
+                                                        margin):
+            log.info("vertex %d: no Θ meets the SDP's margin %.1e up to %.2f·γ_backoff; the explicit "
+                     "controller first", i, margin, SDP_REACH_FACTOR)
+            vertex_method = "explicit"
+        found = None
+        if vertex_method == "explicit":
+            found = _explicit_vertex(dp, i, roots, solution.gamma_backoff)
         if found is not None:
             theta, gamma_i = found
             methods.append("explicit")
         else:
-            if method == "explicit":
+            if vertex_method == "explicit":
                 log.info("vertex %d: no explicit controller passed the check; solving the SDP", i)
             try:
                 theta, gamma_i, report = _sdp_vertex(dp, i, roots, solver, margin, time_limit)
@@ -156,7 +166,7 @@ def reconstruct(solution: LmiSolution, solver: str | None = None, margin: float 
                 # the SDP's solver failed (e.g. Clarabel's InsufficientProgress): the explicit
                 # controller, which has its own eigenvalue check, if one passes it
                 found = None
-                if method != "explicit":
+                if vertex_method != "explicit":
                     found = _explicit_vertex(dp, i, roots, solution.gamma_backoff)
                 if found is None:
                     raise
@@ -167,6 +177,24 @@ def reconstruct(solution: LmiSolution, solver: str | None = None, margin: float 
         gammas.append(gamma_i)
         log.info("vertex %d: γ_i = %.6g (%s)", i, gamma_i, methods[-1])
     return Reconstruction(tuple(controllers), tuple(gammas), tuple(reports), tuple(methods))
+
+
+#: :func:`sdp_margin_reachable` looks up to this multiple of γ_backoff.
+SDP_REACH_FACTOR = 1.01
+
+
+def sdp_margin_reachable(lmi: AffineLmi, gamma_backoff: float, margin: float) -> bool:
+    """False when no Θ can meet ``≺ −margin·I`` at any γ up to ``SDP_REACH_FACTOR·γ_backoff``.
+
+    The projection of the LMI onto ker Γᵀ does not depend on Θ, and it only decreases with γ; if its
+    largest eigenvalue at ``SDP_REACH_FACTOR·γ_backoff`` is above −margin, the SDP has no solution
+    near γ_backoff. At vertex 1 of the library plant flex08 it is −9.3e-9 against the margin 1e-8,
+    and CLARABEL spent 267 s on that SDP before it failed (docs/synthesis.md, third pass).
+    """
+    basis, _ = np.linalg.qr(lmi.Gamma, mode="complete")
+    kernel = basis[:, lmi.Gamma.shape[1]:]
+    projection = kernel.T @ lmi.psi(SDP_REACH_FACTOR * gamma_backoff) @ kernel
+    return bool(np.linalg.eigvalsh((projection + projection.T) / 2)[-1] < -margin)
 
 
 def _explicit_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...],

@@ -201,3 +201,29 @@ def test_a_failed_vertex_sdp_falls_back_to_the_checked_explicit_controller(pendu
     monkeypatch.setattr(reconstruct_module, "_explicit_vertex", lambda *args: None)
     with pytest.raises(InfeasibleError, match="vertex 0"):
         reconstruct(solution, method="sdp")
+
+
+
+def kernel_projection_top(lmi: AffineLmi, gamma: float) -> float:
+    """Largest eigenvalue of Ψ(γ) projected onto ker Γᵀ (independent of Θ)."""
+    basis, _ = np.linalg.qr(lmi.Gamma, mode="complete")
+    kernel = basis[:, lmi.Gamma.shape[1]:]
+    return float(np.linalg.eigvalsh(kernel.T @ lmi.psi(gamma) @ kernel)[-1])
+
+
+def test_an_sdp_that_no_controller_can_satisfy_is_not_solved(pendulum_solution, monkeypatch):
+    """The ker Γᵀ projection does not depend on Θ: with a margin beyond it, the SDP is skipped and
+    the explicit controller (its own eigenvalue check) used; at the default margin the SDP runs."""
+    _, _, solution = pendulum_solution
+    dp, gamma_b = solution.delta_plant, solution.gamma_backoff
+    roots = psd_sqrt(solution.R_hat) + psd_sqrt(solution.S_hat)
+    lmis = [affine_cov_lmi(dp, i, roots) for i in range(dp.num_vertices)]
+    assert all(reconstruct_module.sdp_margin_reachable(lmi, gamma_b, 1e-8) for lmi in lmis)
+    beyond = -2.0 * min(kernel_projection_top(lmi, 1.01 * gamma_b) for lmi in lmis)
+    assert beyond > 0
+    assert not any(reconstruct_module.sdp_margin_reachable(lmi, gamma_b, beyond) for lmi in lmis)
+    solved = []
+    real = reconstruct_module._sdp_vertex
+    monkeypatch.setattr(reconstruct_module, "_sdp_vertex", lambda dp, i, *a: solved.append(i) or real(dp, i, *a))
+    recon = reconstruct(solution, method="sdp", margin=beyond)
+    assert solved == [] and set(recon.methods) == {"explicit"}

@@ -88,8 +88,8 @@ def thin_feasible_lmi(rng, thin: float, size=14, k=4, q=3) -> tuple[AffineLmi, f
 
 @pytest.mark.parametrize("thin", [1e-6, 1e-9, 1e-11])
 def test_central_controller_solves_an_lmi_with_a_thin_projection(thin):
-    """ρΓΓᵀ − Ψ has condition number ~1e20 here; its Cholesky factor (the former formula) failed on
-    11 of 20 such LMIs at thin = 1e-6 and on all at 1e-9; the blockwise inverse solves every one."""
+    """ρΓΓᵀ − Ψ is nearly singular here; its Cholesky factor (the former formula) solved 11 of these
+    20 LMIs at thin = 1e-6 and none at 1e-9 or 1e-11; the blockwise inverse solves every one."""
     rng = np.random.default_rng(7)
     for _ in range(20):
         lmi, gamma = thin_feasible_lmi(rng, thin)

@@ -9,7 +9,7 @@ from lpvgen import reconstruct as reconstruct_module
 from lpvgen.augment import build_augmented_plant
 from lpvgen.explicit import AffineLmi, affine_cov_lmi, central_controller
 from lpvgen.lmi import LmiOptions, synthesise
-from lpvgen.lyapunov import psd_sqrt
+from lpvgen.lyapunov import psd_sqrt, scaled_max_eigenvalue
 from lpvgen.norms import linf_norm_discrete
 from lpvgen.reconstruct import _cov_lmi, implemented_controller, reconstruct
 from lpvgen.spec import parse_spec
@@ -66,6 +66,36 @@ def test_central_controller_solves_a_feasible_lmi():
         theta = central_controller(lmi, gamma)
         assert theta is not None
         assert np.max(np.linalg.eigvalsh(lmi.at(theta, gamma))) < 0
+
+
+def thin_feasible_lmi(rng, thin: float, size=14, k=4, q=3) -> tuple[AffineLmi, float]:
+    """A feasible LMI whose projection on ker Γᵀ is only just negative definite (λ_max = −thin).
+
+    The known solution Θ₀ (entries ~100) makes the LMI equal ``N ≺ 0``, whose block on ker Γᵀ has
+    eigenvalues −thin and −1…−300, as at vertex 1 of the flexible library plant flex08.
+    """
+    Gamma, Lambda = rng.standard_normal((size, k)), rng.standard_normal((q, size))
+    basis, _ = np.linalg.qr(Gamma, mode="complete")
+    W, _ = np.linalg.qr(rng.standard_normal((size - k, size - k)))
+    inner = np.zeros((size, size))
+    inner[:k, :k] = -np.diag(rng.uniform(0.5, 2.0, k))
+    inner[k:, k:] = -W @ np.diag(np.concatenate([[thin], rng.uniform(1.0, 300.0, size - k - 1)])) @ W.T
+    rows = np.zeros(size)
+    rows[:2] = 1.0
+    term = Gamma @ (100.0 * rng.standard_normal((k, q))) @ Lambda
+    return AffineLmi(basis @ inner @ basis.T - term - term.T + np.diag(rows), rows, Gamma, Lambda), 1.0
+
+
+@pytest.mark.parametrize("thin", [1e-6, 1e-9, 1e-11])
+def test_central_controller_solves_an_lmi_with_a_thin_projection(thin):
+    """ρΓΓᵀ − Ψ is nearly singular here; its Cholesky factor (the former formula) solved 11 of these
+    20 LMIs at thin = 1e-6 and none at 1e-9 or 1e-11; the blockwise inverse solves every one."""
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        lmi, gamma = thin_feasible_lmi(rng, thin)
+        theta = central_controller(lmi, gamma)
+        assert theta is not None
+        assert scaled_max_eigenvalue(lmi.at(theta, gamma)) < 0
 
 
 def test_central_controller_reports_an_lmi_without_solution():
@@ -171,3 +201,29 @@ def test_a_failed_vertex_sdp_falls_back_to_the_checked_explicit_controller(pendu
     monkeypatch.setattr(reconstruct_module, "_explicit_vertex", lambda *args: None)
     with pytest.raises(InfeasibleError, match="vertex 0"):
         reconstruct(solution, method="sdp")
+
+
+
+def kernel_projection_top(lmi: AffineLmi, gamma: float) -> float:
+    """Largest eigenvalue of Ψ(γ) projected onto ker Γᵀ (independent of Θ)."""
+    basis, _ = np.linalg.qr(lmi.Gamma, mode="complete")
+    kernel = basis[:, lmi.Gamma.shape[1]:]
+    return float(np.linalg.eigvalsh(kernel.T @ lmi.psi(gamma) @ kernel)[-1])
+
+
+def test_an_sdp_that_no_controller_can_satisfy_is_not_solved(pendulum_solution, monkeypatch):
+    """The ker Γᵀ projection does not depend on Θ: with a margin beyond it, the SDP is skipped and
+    the explicit controller (its own eigenvalue check) used; at the default margin the SDP runs."""
+    _, _, solution = pendulum_solution
+    dp, gamma_b = solution.delta_plant, solution.gamma_backoff
+    roots = psd_sqrt(solution.R_hat) + psd_sqrt(solution.S_hat)
+    lmis = [affine_cov_lmi(dp, i, roots) for i in range(dp.num_vertices)]
+    assert all(reconstruct_module.sdp_margin_reachable(lmi, gamma_b, 1e-8) for lmi in lmis)
+    beyond = -2.0 * min(kernel_projection_top(lmi, 1.01 * gamma_b) for lmi in lmis)
+    assert beyond > 0
+    assert not any(reconstruct_module.sdp_margin_reachable(lmi, gamma_b, beyond) for lmi in lmis)
+    solved = []
+    real = reconstruct_module._sdp_vertex
+    monkeypatch.setattr(reconstruct_module, "_sdp_vertex", lambda dp, i, *a: solved.append(i) or real(dp, i, *a))
+    recon = reconstruct(solution, method="sdp", margin=beyond)
+    assert solved == [] and set(recon.methods) == {"explicit"}

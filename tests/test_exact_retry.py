@@ -13,8 +13,22 @@ from lpvgen.brl import CongruentBrl
 from lpvgen.exact_certificate import certify_exact
 
 
+@pytest.fixture
+def bounds(monkeypatch):
+    """The bound on X of every fresh SDP solved, in order."""
+    seen = []
+    solve = exact_lyapunov.fresh_lyapunov
+
+    def recorded(*args, bound, **kwargs):
+        seen.append(bound)
+        return solve(*args, bound=bound, **kwargs)
+
+    monkeypatch.setattr(exact_lyapunov, "fresh_lyapunov", recorded)
+    return seen
+
+
 def test_a_fresh_matrix_no_better_than_the_synthesis_one_is_sought_again_with_a_tighter_bound(
-        pendulum_design, monkeypatch):
+        pendulum_design, bounds, monkeypatch):
     """With a first bound far too tight (X ⪯ 1e-3 I against 𝒫's eigenvalues up to 2) the first X
     proves no better than P̂; the second solve, at RETRY_BOUND·λ_max(𝒫), finds an X that does (the
     bound is active on the pendulum: 1.16815 against 1.16772 with X ⪯ 1e4 I)."""
@@ -22,14 +36,6 @@ def test_a_fresh_matrix_no_better_than_the_synthesis_one_is_sought_again_with_a_
     augmented = build_augmented_plant(design.spec)
     raw = design.synthesis_controller.vertices
     lyapunov = replace(design.lyapunov, exact=None)
-    bounds = []
-    solve = exact_lyapunov.fresh_lyapunov
-
-    def recorded(*args, bound, **kwargs):
-        bounds.append(bound)
-        return solve(*args, bound=bound, **kwargs)
-
-    monkeypatch.setattr(exact_lyapunov, "fresh_lyapunov", recorded)
     monkeypatch.setattr(exact_lyapunov, "BOUND", 1e-3)
     certificate = certify_exact(augmented, raw, lyapunov, design.gamma.taylor_vertices)
     calP = CongruentBrl.from_lyapunov(lyapunov, raw[0].A.shape[0]).calP
@@ -39,17 +45,9 @@ def test_a_fresh_matrix_no_better_than_the_synthesis_one_is_sought_again_with_a_
     assert np.linalg.eigvalsh(certificate.fresh_lyapunov)[-1] <= bounds[1] * (1 + 1e-6)
 
 
-def test_the_pendulum_needs_no_second_solve(pendulum_design, monkeypatch):
+def test_the_pendulum_needs_no_second_solve(pendulum_design, bounds):
     """Its first fresh X already beats P̂: one solve, the documented γ_certified."""
     design = pendulum_design
-    bounds = []
-    solve = exact_lyapunov.fresh_lyapunov
-
-    def recorded(*args, bound, **kwargs):
-        bounds.append(bound)
-        return solve(*args, bound=bound, **kwargs)
-
-    monkeypatch.setattr(exact_lyapunov, "fresh_lyapunov", recorded)
     certificate = certify_exact(build_augmented_plant(design.spec), design.synthesis_controller.vertices,
                                 replace(design.lyapunov, exact=None), design.gamma.taylor_vertices)
     assert bounds == [exact_lyapunov.BOUND]

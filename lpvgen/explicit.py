@@ -13,6 +13,7 @@ returns by eigenvalues, and falls back to the SDP where the check fails.
 """
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.linalg import eigh
@@ -33,6 +34,11 @@ class AffineLmi:
     gamma_rows: np.ndarray
     Gamma: np.ndarray
     Lambda: np.ndarray
+
+    @cached_property
+    def basis(self) -> np.ndarray:
+        """``[U₁ U₂]``, orthonormal: U₁ spans range Γ, U₂ ker Γᵀ (the complete QR of Γ, computed once)."""
+        return np.linalg.qr(self.Gamma, mode="complete")[0]
 
     def psi(self, gamma: float) -> np.ndarray:
         """Ψ(γ): the LMI at Θ = 0."""
@@ -99,7 +105,7 @@ def central_controller(lmi: AffineLmi, gamma: float, rho_factor: float = 2.0) ->
     gives a Θ whose LMI holds with a Jacobi-scaled margin of 1.5e-9 (docs/synthesis.md, third pass).
     """
     psi = lmi.psi(gamma)
-    basis, _ = np.linalg.qr(lmi.Gamma, mode="complete")
+    basis = lmi.basis
     k = lmi.Gamma.shape[1]
     G = basis[:, :k].T @ lmi.Gamma
     rotated = basis.T @ psi @ basis

@@ -143,15 +143,15 @@ def reconstruct(solution: LmiSolution, solver: str | None = None, margin: float 
     undo = _ChangeOfVariables(dp, X, Y, roots)
     controllers, gammas, reports, methods = [], [], [], []
     for i in range(dp.num_vertices):
+        lmi = affine_cov_lmi(dp, i, roots)
         vertex_method = method
-        if method == "sdp" and not sdp_margin_reachable(affine_cov_lmi(dp, i, roots), solution.gamma_backoff,
-                                                        margin):
+        if method == "sdp" and not sdp_margin_reachable(lmi, solution.gamma_backoff, margin):
             log.info("vertex %d: no Θ meets the SDP's margin %.1e up to %.2f·γ_backoff; the explicit "
                      "controller first", i, margin, SDP_REACH_FACTOR)
             vertex_method = "explicit"
         found = None
         if vertex_method == "explicit":
-            found = _explicit_vertex(dp, i, roots, solution.gamma_backoff)
+            found = _explicit_vertex(lmi, solution.gamma_backoff)
         if found is not None:
             theta, gamma_i = found
             methods.append("explicit")
@@ -159,7 +159,7 @@ def reconstruct(solution: LmiSolution, solver: str | None = None, margin: float 
             if vertex_method == "explicit":
                 log.info("vertex %d: no explicit controller passed the check; solving the SDP", i)
             try:
-                theta, gamma_i, report = _sdp_vertex(dp, i, roots, solver, margin, time_limit)
+                theta, gamma_i, report = _sdp_vertex(dp, i, roots, lmi, solver, margin, time_limit)
                 reports.append(report)
                 methods.append("sdp")
             except InfeasibleError:
@@ -167,7 +167,7 @@ def reconstruct(solution: LmiSolution, solver: str | None = None, margin: float 
                 # controller, which has its own eigenvalue check, if one passes it
                 found = None
                 if vertex_method != "explicit":
-                    found = _explicit_vertex(dp, i, roots, solution.gamma_backoff)
+                    found = _explicit_vertex(lmi, solution.gamma_backoff)
                 if found is None:
                     raise
                 log.info("vertex %d: the SDP failed; the explicit controller passed its check", i)
@@ -191,16 +191,13 @@ def sdp_margin_reachable(lmi: AffineLmi, gamma_backoff: float, margin: float) ->
     near γ_backoff. At vertex 1 of the library plant flex08 it is −9.3e-9 against the margin 1e-8,
     and CLARABEL spent 267 s on that SDP before it failed (docs/synthesis.md, third pass).
     """
-    basis, _ = np.linalg.qr(lmi.Gamma, mode="complete")
-    kernel = basis[:, lmi.Gamma.shape[1]:]
+    kernel = lmi.basis[:, lmi.Gamma.shape[1]:]
     projection = kernel.T @ lmi.psi(SDP_REACH_FACTOR * gamma_backoff) @ kernel
     return bool(np.linalg.eigvalsh((projection + projection.T) / 2)[-1] < -margin)
 
 
-def _explicit_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...],
-                     gamma_backoff: float) -> tuple[np.ndarray, float] | None:
-    """The first explicit Θ of vertex i that satisfies its LMI, and its γ_i (None if none does)."""
-    lmi = affine_cov_lmi(dp, i, roots)
+def _explicit_vertex(lmi: AffineLmi, gamma_backoff: float) -> tuple[np.ndarray, float] | None:
+    """The first explicit Θ that satisfies the vertex's LMI ``lmi``, and its γ_i (None if none does)."""
     for step in EXPLICIT_GAMMA_STEPS:
         gamma = gamma_backoff * (1.0 + step)
         theta = central_controller(lmi, gamma)
@@ -212,11 +209,15 @@ def _explicit_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...],
     return None
 
 
-def _sdp_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], solver: str, margin: float,
-                time_limit: float | None) -> tuple[np.ndarray, float, SolverReport]:
-    """Θ of vertex i minimising γ_i, by one SDP; raises InfeasibleError if the solver finds none."""
+def _sdp_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], lmi: AffineLmi, solver: str,
+                margin: float, time_limit: float | None) -> tuple[np.ndarray, float, SolverReport]:
+    """Θ of vertex i minimising γ_i, by one SDP; raises InfeasibleError if the solver finds none.
+
+    ``lmi`` is the vertex's :func:`lpvgen.explicit.affine_cov_lmi` (Clarabel solves it directly);
+    other solvers get :func:`_cov_lmi`'s cvxpy form of the same matrix from ``dp`` and ``roots``.
+    """
     if solver in DIRECT_SOLVERS:
-        return _conic_vertex(dp, i, roots, margin, time_limit)
+        return _conic_vertex(lmi, i, margin, time_limit)
     import cvxpy as cp
 
     n, py, mu = dp.n, dp.C2.shape[0], dp.B2.shape[1]
@@ -235,7 +236,7 @@ def _sdp_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], solver: s
     return theta, float(gamma.value), report
 
 
-def _conic_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], margin: float,
+def _conic_vertex(lmi: AffineLmi, i: int, margin: float,
                   time_limit: float | None) -> tuple[np.ndarray, float, SolverReport]:
     """:func:`_sdp_vertex` with Clarabel directly: ``min γ`` s.t. ``Ψ(γ) + ΓΘΛ + (ΓΘΛ)ᵀ ≺ −margin·I``.
 
@@ -243,7 +244,6 @@ def _conic_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], margin:
     """
     from .conic import ConicBuilder, congruence, scalar_times
 
-    lmi = affine_cov_lmi(dp, i, roots)
     builder = ConicBuilder()
     gamma = builder.scalar()
     theta = builder.matrix(lmi.Gamma.shape[1], lmi.Lambda.shape[0])

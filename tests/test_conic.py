@@ -9,6 +9,7 @@ from test_lmi import noisy_pendulum, random_mimo, servo
 from lpvgen import conic, lmi
 from lpvgen import reconstruct as reconstruct_module
 from lpvgen.augment import build_augmented_plant
+from lpvgen.explicit import affine_cov_lmi
 from lpvgen.lyapunov import projected_lmis, psd_sqrt
 from lpvgen.spec import parse_spec
 
@@ -133,9 +134,10 @@ def test_direct_and_cvxpy_reconstruction_sdps_agree_on_the_pendulum(monkeypatch)
     roots = psd_sqrt(solution.R_hat) + psd_sqrt(solution.S_hat)
     dp = solution.delta_plant
     for i in range(dp.num_vertices):
-        theta_d, gamma_d, report = reconstruct_module._sdp_vertex(dp, i, roots, "CLARABEL", 1e-8, None)
+        lmi_i = affine_cov_lmi(dp, i, roots)
+        theta_d, gamma_d, report = reconstruct_module._sdp_vertex(dp, i, roots, lmi_i, "CLARABEL", 1e-8, None)
         monkeypatch.setattr(reconstruct_module, "DIRECT_SOLVERS", ())
-        theta_c, gamma_c, _ = reconstruct_module._sdp_vertex(dp, i, roots, "CLARABEL", 1e-8, None)
+        theta_c, gamma_c, _ = reconstruct_module._sdp_vertex(dp, i, roots, lmi_i, "CLARABEL", 1e-8, None)
         monkeypatch.undo()
         assert gamma_d == pytest.approx(gamma_c, rel=1e-6)
         assert report.solver == "CLARABEL" and report.solve_time > 0

@@ -254,7 +254,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
             try:
                 solution = synthesise(augmented, (solver,), options, deadline)
             except LmiFailedError as failure:  # no γ-minimisation result verified at this bound
-                failed_bounds += getattr(failure, "failed_bounds", ())
+                failed_bounds += failure.failed_bounds
                 if solver in INTERIOR_POINT and any(other == solver for other, _ in attempts[attempt + 1:]):
                     raise  # the other bounds first (flex02 verifies at ρ/10), the bisection after them
                 solution = bisect_after_failure(failure, augmented, (solver,), replace(options, bound=bound),

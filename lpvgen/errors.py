@@ -24,7 +24,17 @@ class LmiFailedError(InfeasibleError):
 
     Raised by :func:`lpvgen.lmi.synthesise`; the design loop tries the solver's other Lyapunov bounds,
     then the fixed-γ bisection (lpvgen.gamma_bisection).
+
+    Attributes
+    ----------
+    failed_bounds : tuple of (str, float)
+        The ``(solver, ρ)`` pairs whose γ minimisation failed its check, for the design loop to pass
+        on in :attr:`lpvgen.lmi.LmiOptions.failed_bounds`; empty when none was tried.
     """
+
+    def __init__(self, message: str, failed_bounds: tuple[tuple[str, float], ...] = ()) -> None:
+        super().__init__(message)
+        self.failed_bounds = tuple(failed_bounds)
 
 
 class NotCertifiedError(LpvgenError):

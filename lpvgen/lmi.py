@@ -637,10 +637,9 @@ def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL"
         dp_final = dp.transformed(T3)
         return LmiSolution(gamma, checked, gamma_b, t, np.diag(sigma), np.diag(sigma), dp_final,
                            tuple(reports), solver, bound)
-    error = LmiFailedError("no verified solution of the synthesis LMIs (" + "; ".join(failures)
-                           + "); relax the weights or the period range, or try another synthesis.solver")
-    error.failed_bounds = tuple(failed_bounds)
-    raise error
+    raise LmiFailedError("no verified solution of the synthesis LMIs (" + "; ".join(failures)
+                         + "); relax the weights or the period range, or try another synthesis.solver",
+                         tuple(failed_bounds))
 
 
 def lmi_margin(dp: DeltaPlant, R_hat: np.ndarray, S_hat: np.ndarray, gamma: float) -> float:

@@ -213,8 +213,8 @@ def solve_congruence_sdp(lmis: list[CongruenceLmi], n: int, objective: np.ndarra
 
     def kktsolver(W):
         factorisations[0] += 1
-        V = [rti @ rti.T for rti in (np.array(r) for r in W["rti"])]
         rtis = [np.array(r) for r in W["rti"]]
+        V = [rti @ rti.T for rti in rtis]
         di = np.array(W["di"]).ravel()
         H = operator.normal_matrix(V, di**2)
         try:
@@ -224,12 +224,13 @@ def solve_congruence_sdp(lmis: list[CongruenceLmi], n: int, objective: np.ndarra
 
         def solve(x, y, z):
             bx, bz = np.array(x).ravel(), np.array(z).ravel()
+            bz_blocks = operator.blocks(bz)
             scaled = np.concatenate([di**2 * bz[:len(bounded)]]
                                     + [(Vj @ B @ Vj).reshape(-1, order="F")
-                                       for Vj, B in zip(V, operator.blocks(bz), strict=True)])
+                                       for Vj, B in zip(V, bz_blocks, strict=True)])
             ux = cho_solve(factor, bx + operator.transpose(scaled))
             residual = operator.forward(ux) - np.concatenate(
-                [bz[:len(bounded)]] + [B.reshape(-1, order="F") for B in operator.blocks(bz)])
+                [bz[:len(bounded)]] + [B.reshape(-1, order="F") for B in bz_blocks])
             # W uz = W⁻ᵀ(G ux − bz): diag(di) on the bounds, rtiᵀ(·)rti on the LMI blocks
             out = [di * residual[:len(bounded)]]
             for j, rti in enumerate(rtis):

@@ -28,7 +28,7 @@ from .polytope import Polytope
 from .reconstruct import balanced_realisation, implemented_controller
 from .results import CertificateSummary, GammaResult, SolverRecord
 from .solver_chain import INTERIOR_POINT, reconstruct_with_fallbacks, solver_order
-from .spec import Spec
+from .spec import RETRY_BACKOFF, Spec
 from .verify import EXACT_TOLERANCE, Certificate, LyapunovData, certify
 
 log = logging.getLogger(__name__)
@@ -236,31 +236,35 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
     not_certified = None
     bound = spec.synthesis.lyapunov_bound
     # Each solver, at the spec's bound ρ, then 10ρ and ρ/10 if the reconstruction or the certificate
-    # fails (a bound can be too tight for the reconstruction or too loose for the solver).
-    attempts = [(solver, factor) for solver in _solver_order(spec) for factor in (1.0, 10.0, 0.1)]
+    # fails (a bound can be too tight for the reconstruction or too loose for the solver). Such a failure
+    # at a back-off β below RETRY_BACKOFF first retries the same solver and bound at RETRY_BACKOFF.
+    attempts = [(solver, factor, spec.synthesis.backoff) for solver in _solver_order(spec)
+                for factor in (1.0, 10.0, 0.1)]
     failed_bounds: tuple[tuple[str, float], ...] = ()  # γ minimisations that failed: not solved again
     attempt = -1
     while attempt + 1 < len(attempts):
         attempt += 1
-        solver, factor = attempts[attempt]
+        solver, factor, backoff = attempts[attempt]
+        retry_backoff = (solver, factor, RETRY_BACKOFF) if backoff < RETRY_BACKOFF else None
         if deadline.expired():
             problems.append(f"time limit reached before the {solver} attempt (synthesis.time_limit = "
                             f"{deadline.limit:g} s covers the whole design); raise synthesis.time_limit")
             break
-        options = LmiOptions(bound=bound * factor, backoff=spec.synthesis.backoff,
-                             failed_bounds=failed_bounds)
+        options = LmiOptions(bound=bound * factor, backoff=backoff, failed_bounds=failed_bounds)
+        synthesised = False
         try:
             t0 = time.perf_counter()
             try:
                 solution = synthesise(augmented, (solver,), options, deadline)
             except LmiFailedError as failure:  # no γ-minimisation result verified at this bound
                 failed_bounds += failure.failed_bounds
-                if solver in INTERIOR_POINT and any(other == solver for other, _ in attempts[attempt + 1:]):
+                if solver in INTERIOR_POINT and any(a[0] == solver for a in attempts[attempt + 1:]):
                     raise  # the other bounds first (flex02 verifies at ρ/10), the bisection after them
                 solution = bisect_after_failure(failure, augmented, (solver,), replace(options, bound=bound),
                                                 deadline, lambda: bracket().lower)
             t1 = time.perf_counter()
             progress.stage_done(f"synthesis ({solver})", t1 - t0)
+            synthesised = True
             recon = reconstruct_with_fallbacks(solution, _solver_order(spec), deadline)
             t2 = time.perf_counter()
             progress.stage_done("reconstruction", t2 - t1)
@@ -270,6 +274,9 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
             if isinstance(error, LmiFailedError) and solver not in INTERIOR_POINT:
                 # a first-order solver's inaccuracy does not depend on ρ (and each of its solves is slow)
                 attempts[attempt + 1:] = [a for a in attempts[attempt + 1:] if a[0] != solver]
+            if synthesised and retry_backoff is not None:
+                log.info("reconstruction failed at back-off %g: retried at %g", backoff, RETRY_BACKOFF)
+                attempts.insert(attempt + 1, retry_backoff)
             continue
         implemented, _ = balanced_realisation(implemented_controller(recon.vertex_controllers, augmented))
         lyapunov = LyapunovData(solution.delta_plant.h_scale, solution.delta_plant.transform,
@@ -288,6 +295,9 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
             not_certified = f"{solver}: {cert.failures[0]}"
             problems.append(not_certified)
             log.info("design with %s not certified: %s", solver, "; ".join(cert.failures))
+            if retry_backoff is not None:
+                log.info("not certified at back-off %g: retried at %g", backoff, RETRY_BACKOFF)
+                attempts.insert(attempt + 1, retry_backoff)
             continue
         if solver != spec.synthesis.solver:
             log.warning("primary solver %s failed; fallback %s certified", spec.synthesis.solver, solver)

@@ -45,6 +45,7 @@ from .augment import AugmentedPlant
 from .deadline import Deadline, seconds_left
 from .errors import LmiFailedError
 from .lyapunov import balancing_similarity, projected_lmis, scaled_max_eigenvalue, smallest_gamma
+from .spec import DEFAULT_BACKOFF
 
 if TYPE_CHECKING:  # cvxpy (~0.7 s to import) is imported by the functions that build SDPs
     import cvxpy as cp
@@ -274,7 +275,7 @@ class LmiOptions:
 
     bound: float = 1e5
     presolve_bound: float = 1e3
-    backoff: float = 0.01
+    backoff: float = DEFAULT_BACKOFF
     margin: float = 1e-8
     h_scale: float | None = None
     failed_bounds: tuple[tuple[str, float], ...] = ()

@@ -249,13 +249,23 @@ class GeneralProblem:
     output_weights: tuple[WeightSpec, ...]
 
 
+#: Default β of ``synthesis.backoff``: the back-off solve runs at (1 + β)·γ_opt. 0.1 %, not the 1 % of
+#: LMI Lab's ``hinfgs``: on the benchmark library the 1 % back-off raised the coupling margin t (λ_min(R̂Ŝ)
+#: = t²) only from 1.001 to 1.01 on 13 of 16 plants while costing 1 % of γ, and every plant certified at
+#: 0.1 % (docs/synthesis.md, "β (back-off)"). A design whose reconstruction or certificate fails at a
+#: smaller β is retried at :data:`RETRY_BACKOFF` (lpvgen.design).
+DEFAULT_BACKOFF = 0.001
+#: β of the retry after a reconstruction or certificate failure at a smaller β.
+RETRY_BACKOFF = 0.01
+
+
 @dataclass(frozen=True)
 class SynthesisSpec:
     """Solver and conditioning settings of the LMI synthesis (issue 4)."""
 
     solver: str = "CLARABEL"
     fallback_solvers: tuple[str, ...] = ("CVXOPT", "SCS")
-    backoff: float = 0.01
+    backoff: float = DEFAULT_BACKOFF
     time_limit: float = 300.0
     certificate_periods: int = 200
     lyapunov_bound: float = 1e5
@@ -459,7 +469,7 @@ def _synthesis(table: _Table) -> SynthesisSpec:
     for s in fallback:
         if s not in KNOWN_SOLVERS:
             raise SpecError(f"synthesis.fallback_solvers: {s!r} unknown; use {', '.join(KNOWN_SOLVERS)}")
-    backoff = table.number("backoff", 0.01)
+    backoff = table.number("backoff", DEFAULT_BACKOFF)
     if not 0.0 <= backoff <= 1.0:
         raise SpecError(f"synthesis.backoff = {backoff!r}: must be in [0, 1] (a fraction of γ_opt)")
     time_limit = table.number("time_limit", 300.0, positive=True, allowed=TIME_LIMIT)

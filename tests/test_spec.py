@@ -27,7 +27,7 @@ def test_base_spec_parses_with_documented_defaults():
     assert spec.name == "servo" and spec.kind == "tracking"
     assert spec.sampling.h_min == 0.01 and spec.sampling.expansion_point == 0.01
     assert spec.problem.filter_bandwidth == 100.0 and spec.problem.M_U == 5.0
-    assert spec.synthesis.solver == "CLARABEL" and spec.synthesis.backoff == 0.01
+    assert spec.synthesis.solver == "CLARABEL" and spec.synthesis.backoff == 0.001
     np.testing.assert_array_equal(spec.plant.D, [[0.0]])
     assert len(spec.sha256) == 64 and spec.source == spec_text()
 

@@ -105,13 +105,14 @@ def run_verify(args: argparse.Namespace) -> int:
     from .augment import build_augmented_plant
     from .design import Design
     from .errors import NotCertifiedError
+    from .lmi import sdp_solver_for
     from .verify import certify
 
     loaded = Design.load(args.design)
     augmented = build_augmented_plant(loaded.spec)
     cert = certify(augmented, loaded.synthesis_controller.vertices, loaded.controller.vertices,
                    loaded.lyapunov, loaded.gamma.backoff, loaded.spec.synthesis.certificate_periods,
-                   solver=loaded.solver.name)
+                   solver=sdp_solver_for(loaded.solver.name))
     if not cert.passed:
         raise NotCertifiedError(f"{args.design}: {cert.failures[0]}")
     saved = loaded.gamma.certified

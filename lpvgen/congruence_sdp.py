@@ -89,13 +89,28 @@ class CongruenceResult:
 OPTIONS = {"show_progress": False, "abstol": 1e-8, "reltol": 1e-8, "feastol": 1e-8, "maxiters": 100}
 
 
+def block_coordinates(blocks: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column indices of the unknowns of a block-diagonal symmetric X.
+
+    Each block's upper triangle, row by row (``np.triu_indices``), block after block.
+    """
+    rows, cols, start = [], [], 0
+    for size in blocks:
+        r, c = np.triu_indices(size)
+        rows.append(r + start)
+        cols.append(c + start)
+        start += size
+    return np.concatenate(rows), np.concatenate(cols)
+
+
 class _Operator:
     """G, Gᵀ and the normal equations of the problem, on numpy arrays."""
 
-    def __init__(self, lmis: list[CongruenceLmi], n: int, num_scalars: int, bounded: np.ndarray) -> None:
+    def __init__(self, lmis: list[CongruenceLmi], n: int, num_scalars: int, bounded: np.ndarray,
+                 blocks: tuple[int, ...] | None = None) -> None:
         self.lmis, self.n, self.num_scalars = lmis, n, num_scalars
         self.bounded = bounded                     # indices of the scalars with an upper bound
-        self.rows, self.cols = np.triu_indices(n)
+        self.rows, self.cols = block_coordinates(blocks or (n,))
         self.num_x = len(self.rows)
         self.sizes = [lmi.constant.shape[0] for lmi in lmis]
         self.offsets = np.concatenate([[len(bounded)], len(bounded) + np.cumsum([d * d for d in self.sizes])])
@@ -176,7 +191,8 @@ class _Operator:
 
 
 def solve_congruence_sdp(lmis: list[CongruenceLmi], n: int, objective: np.ndarray,
-                         upper: dict[int, float] | None = None) -> CongruenceResult:
+                         upper: dict[int, float] | None = None,
+                         blocks: tuple[int, ...] | None = None) -> CongruenceResult:
     """Solve the SDP of the module docstring with CVXOPT's cone LP and the structured KKT solver.
 
     Parameters
@@ -189,6 +205,9 @@ def solve_congruence_sdp(lmis: list[CongruenceLmi], n: int, objective: np.ndarra
         c, one entry per scalar variable (X has no cost).
     upper : dict, optional
         ``{index of a scalar: its upper bound}``.
+    blocks : tuple of int, optional
+        X block-diagonal with blocks of these orders (summing to n): several symmetric matrix
+        variables in one X, only the entries of the blocks unknown. Default: one block, X full.
 
     Returns
     -------
@@ -198,7 +217,7 @@ def solve_congruence_sdp(lmis: list[CongruenceLmi], n: int, objective: np.ndarra
 
     upper = upper or {}
     bounded = np.array(sorted(upper), dtype=int)
-    operator = _Operator(lmis, n, len(objective), bounded)
+    operator = _Operator(lmis, n, len(objective), bounded, blocks)
     m = operator.num_x
     c = matrix(np.concatenate([np.zeros(m), objective]))
     h = matrix(np.concatenate([[upper[i] for i in bounded]]

@@ -219,6 +219,16 @@ class ConicBuilder:
         """A new scalar variable."""
         return self._variable((1, 1), False)
 
+    @staticmethod
+    def congruence(variable: Variable, left: np.ndarray, right: np.ndarray) -> tuple[Variable, np.ndarray]:
+        """:func:`congruence`, as a term of this builder's LMIs."""
+        return congruence(variable, left, right)
+
+    @staticmethod
+    def scalar_times(variable: Variable, matrix: np.ndarray) -> tuple[Variable, np.ndarray]:
+        """:func:`scalar_times`, as a term of this builder's LMIs."""
+        return scalar_times(variable, matrix)
+
     def lmi(self, constant: np.ndarray, terms: list[tuple[Variable, np.ndarray]],
             margin: float = 0.0) -> None:
         """Add ``F₀ + Σ terms ⪯ −margin·I`` (terms from :func:`congruence`, :func:`scalar_times`)."""

@@ -21,7 +21,7 @@ from .deadline import Deadline
 from .errors import InfeasibleError, LmiFailedError, NotCertifiedError
 from .failure import lmi_infeasibility, synthesis_failure
 from .gamma_bisection import bisect_after_failure
-from .lmi import LmiOptions, synthesise
+from .lmi import STRUCTURED_SOLVER, LmiOptions, sdp_solver_for, synthesise
 from .lti_bound import gamma_bracket
 from .outputs import write_text_atomic
 from .polytope import Polytope
@@ -179,8 +179,8 @@ def _controller_dict(controller: LPVController) -> dict:
     }
 
 
-def _solver_order(spec: Spec) -> tuple[str, ...]:
-    return solver_order(spec.synthesis)
+def _solver_order(spec: Spec, augmented: AugmentedPlant | None = None) -> tuple[str, ...]:
+    return solver_order(spec.synthesis, augmented.order if augmented is not None else 0)
 
 
 def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
@@ -238,7 +238,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
     # Each solver, at the spec's bound ρ, then 10ρ and ρ/10 if the reconstruction or the certificate
     # fails (a bound can be too tight for the reconstruction or too loose for the solver). Such a failure
     # at a back-off β below RETRY_BACKOFF first retries the same solver and bound at RETRY_BACKOFF.
-    attempts = [(solver, factor, spec.synthesis.backoff) for solver in _solver_order(spec)
+    attempts = [(solver, factor, spec.synthesis.backoff) for solver in _solver_order(spec, augmented)
                 for factor in (1.0, 10.0, 0.1)]
     failed_bounds: tuple[tuple[str, float], ...] = ()  # γ minimisations that failed: not solved again
     attempt = -1
@@ -258,14 +258,15 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                 solution = synthesise(augmented, (solver,), options, deadline)
             except LmiFailedError as failure:  # no γ-minimisation result verified at this bound
                 failed_bounds += failure.failed_bounds
-                if solver in INTERIOR_POINT and any(a[0] == solver for a in attempts[attempt + 1:]):
+                if solver == STRUCTURED_SOLVER or (solver in INTERIOR_POINT
+                                                   and any(a[0] == solver for a in attempts[attempt + 1:])):
                     raise  # the other bounds first (flex02 verifies at ρ/10), the bisection after them
                 solution = bisect_after_failure(failure, augmented, (solver,), replace(options, bound=bound),
                                                 deadline, lambda: bracket().lower)
             t1 = time.perf_counter()
             progress.stage_done(f"synthesis ({solver})", t1 - t0)
             synthesised = True
-            recon = reconstruct_with_fallbacks(solution, _solver_order(spec), deadline)
+            recon = reconstruct_with_fallbacks(solution, _solver_order(spec, augmented), deadline)
             t2 = time.perf_counter()
             progress.stage_done("reconstruction", t2 - t1)
         except InfeasibleError as error:
@@ -283,7 +284,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                                 solution.R_hat, solution.S_hat)
         cert: Certificate = certify(augmented, recon.vertex_controllers, implemented, lyapunov,
                                     max(recon.vertex_gammas), spec.synthesis.certificate_periods,
-                                    solver=solver, exact_tolerance=exact_tolerance)
+                                    solver=sdp_solver_for(solver), exact_tolerance=exact_tolerance)
         t3 = time.perf_counter()
         progress.stage_done("certificate", t3 - t2)
         if cert.exact_failure is not None:
@@ -299,8 +300,9 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                 log.info("not certified at back-off %g: retried at %g", backoff, RETRY_BACKOFF)
                 attempts.insert(attempt + 1, retry_backoff)
             continue
-        if solver != spec.synthesis.solver:
-            log.warning("primary solver %s failed; fallback %s certified", spec.synthesis.solver, solver)
+        primary = _solver_order(spec, augmented)[0]
+        if solver != primary:
+            log.warning("primary solver %s failed; fallback %s certified", primary, solver)
         elif factor != 1.0:
             log.warning("certified with the Lyapunov bound %.3g instead of %.3g", options.bound, bound)
         stage_time = {r.stage: r.wall_time for r in solution.reports}
@@ -325,7 +327,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                               conservatism_gap=cert.conservatism_gap),
             lyapunov=lyapunov,
             solver=SolverRecord(
-                name=solver, fallback_used=solver != spec.synthesis.solver,
+                name=solver, fallback_used=solver != _solver_order(spec, augmented)[0],
                 options={"lyapunov_bound": options.bound, "lyapunov_bound_used": solution.bound,
                          "presolve_bound": options.presolve_bound,
                          "backoff": options.backoff, "margin": options.margin},
@@ -337,7 +339,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
     if not_certified is not None:
         raise NotCertifiedError(f"no certified controller ({not_certified}); raise sampling.taylor_order "
                                 "or narrow the period range")
-    raise synthesis_failure(problems, bracket(), data_conditioning(augmented), _solver_order(spec),
+    raise synthesis_failure(problems, bracket(), data_conditioning(augmented), _solver_order(spec, augmented),
                             tuple(bound * f for f in (10.0, 1.0, 0.1, 0.01, 0.001)),
                             lmi_infeasibility(augmented, deadline))
 

@@ -319,9 +319,9 @@ def vertex_lmi_cones(dp: DeltaPlant, builder: "ConicBuilder", R: "Variable", S: 
     With ``V = [Â; C1]``, ``E = [I; 0]`` and ``J = diag(0, I_pz)``, the R̂ block is
     ``N_Rᵀ(V R̂ Eᵀ + E R̂ Vᵀ + h_s V R̂ Vᵀ − γJ)N_R``: the congruence term ``L R̂ Mᵀ + M R̂ Lᵀ`` with
     ``L = N_RᵀV``, ``M = N_Rᵀ(E + h_s V/2)``; the Ŝ block likewise with ``V = [Âᵀ; B̂1ᵀ]``.
+    ``builder`` is a :class:`~lpvgen.conic.ConicBuilder` or a
+    :class:`~lpvgen.structured_synthesis.CongruenceBuilder` (the same calls).
     """
-    from .conic import congruence, scalar_times
-
     mw, pz, n = dp.B1.shape[2], dp.C1.shape[1], dp.n
     N_R = null_space(np.hstack([dp.B2.T, dp.D12.T]))
     N_S = null_space(np.hstack([dp.C2, dp.D21]))
@@ -345,19 +345,18 @@ def vertex_lmi_cones(dp: DeltaPlant, builder: "ConicBuilder", R: "Variable", S: 
             constant = np.zeros((size, size))
             constant[:k, k:] = N.T @ cross_data
             constant[k:, :k] = constant[:k, k:].T
-            terms = [congruence(variable, L, M)]
+            terms = [builder.congruence(variable, L, M)]
             if isinstance(gamma, float | int):
                 constant = constant + gamma * gamma_part
             else:
-                terms.append(scalar_times(gamma, gamma_part))
+                terms.append(builder.scalar_times(gamma, gamma_part))
             builder.lmi(constant, terms, margin)
 
 
 def _coupling_and_bound_cones(builder: "ConicBuilder", R: "Variable", S: "Variable", bound: float,
                               G: np.ndarray | None, t: "Variable | None" = None) -> None:
     """``[[R̂, tI], [tI, Ŝ]] ⪰ 0`` (t = 1 unless given) and the bounds of :func:`_bound_constraints`."""
-    from .conic import congruence, scalar_times
-
+    congruence, scalar_times = builder.congruence, builder.scalar_times
     n = R.shape[0]
     eye, zero = np.eye(n), np.zeros((n, n))
     first, second = np.vstack([eye, zero]), np.vstack([zero, eye])
@@ -373,12 +372,16 @@ def _coupling_and_bound_cones(builder: "ConicBuilder", R: "Variable", S: "Variab
     builder.lmi(-bound * eye, [congruence(S, G_inv_T, 0.5 * G_inv_T)])
 
 
-def gamma_conic(dp: DeltaPlant, bound: float, margin: float, G: np.ndarray | None = None
+def gamma_conic(dp: DeltaPlant, bound: float, margin: float, G: np.ndarray | None = None, builder=None
                 ) -> "tuple[ConicProblem, Variable, Variable, Variable]":
-    """The γ-minimisation SDP of :func:`gamma_problem` in Clarabel's form: ``(problem, R̂, Ŝ, γ)``."""
+    """The γ-minimisation SDP of :func:`gamma_problem` in Clarabel's form: ``(problem, R̂, Ŝ, γ)``.
+
+    ``builder`` (default a new :class:`~lpvgen.conic.ConicBuilder`) may be a
+    :class:`~lpvgen.structured_synthesis.CongruenceBuilder`: the same SDP for CVXOPT's normal equations.
+    """
     from .conic import ConicBuilder
 
-    builder = ConicBuilder()
+    builder = builder or ConicBuilder()
     gamma = builder.scalar()  # first, as cvxpy orders them: Clarabel's path then matches cvxpy's
     R, S = builder.symmetric(dp.n), builder.symmetric(dp.n)
     vertex_lmi_cones(dp, builder, R, S, gamma, margin)
@@ -387,11 +390,15 @@ def gamma_conic(dp: DeltaPlant, bound: float, margin: float, G: np.ndarray | Non
 
 
 def backoff_conic(dp: DeltaPlant, gamma_target: float, bound: float, margin: float,
-                  G: np.ndarray | None = None) -> "tuple[ConicProblem, Variable, Variable, Variable]":
-    """The back-off SDP (max t at a fixed γ) in Clarabel's form: ``(problem, R̂, Ŝ, t)``."""
+                  G: np.ndarray | None = None, builder=None
+                  ) -> "tuple[ConicProblem, Variable, Variable, Variable]":
+    """The back-off SDP (max t at a fixed γ) in Clarabel's form: ``(problem, R̂, Ŝ, t)``.
+
+    ``builder`` as in :func:`gamma_conic`.
+    """
     from .conic import ConicBuilder
 
-    builder = ConicBuilder()
+    builder = builder or ConicBuilder()
     t = builder.scalar()
     R, S = builder.symmetric(dp.n), builder.symmetric(dp.n)
     vertex_lmi_cones(dp, builder, R, S, float(gamma_target), margin)
@@ -402,23 +409,51 @@ def backoff_conic(dp: DeltaPlant, gamma_target: float, bound: float, margin: flo
 
 #: Solvers lpvgen drives directly through their own API (conic data built by lpvgen.conic), not cvxpy.
 DIRECT_SOLVERS = ("CLARABEL",)
+#: CVXOPT on the structured normal equations of the synthesis SDPs (lpvgen.structured_synthesis). The
+#: design puts it first in the chain when R̂ and Ŝ have more than :data:`STRUCTURED_ABOVE` unknowns.
+STRUCTURED_SOLVER = "CVXOPT-NE"
+#: Unknowns of R̂ and Ŝ (n(n + 1) at augmented order n) above which the synthesis SDPs go to
+#: :data:`STRUCTURED_SOLVER` first: from augmented order 14 on. Measured γ-minimisation times, Clarabel
+#: against CVXOPT-NE, random plants of docs/benchmarks.md: augmented order 10: 0.14 s / 0.37 s; 14:
+#: 0.72 s / 0.50 s; 18: 3.69 s / 0.92 s; 26: 27.8 s (in the design) / 3.25 s; 34: Clarabel's
+#: NumericalError / 11.0 s. CVXOPT-NE's γ was the lower one at every order (docs/synthesis.md).
+STRUCTURED_ABOVE = 200
+
+
+def sdp_solver_for(solver: str) -> str:
+    """The solver of the reconstruction SDPs after a synthesis by ``solver`` (CVXOPT-NE: CLARABEL)."""
+    return "CLARABEL" if solver == STRUCTURED_SOLVER else solver
+
+
+def _structured_or_conic(solver: str, build):
+    """``build(builder)`` with the builder of ``solver``: Clarabel's conic data, or CVXOPT-NE's factors."""
+    if solver == STRUCTURED_SOLVER:
+        from .structured_synthesis import CongruenceBuilder
+
+        return build(CongruenceBuilder())
+    return build(None)
 
 
 def run_conic(problem: "ConicProblem", stage: str = "", time_limit: "float | Deadline | None" = None
               ) -> "tuple[ConicResult | None, SolverReport]":
-    """Solve ``problem`` with Clarabel directly; the report reads as :func:`run_solver`'s.
+    """Solve ``problem`` with Clarabel directly, or a StructuredProblem with CVXOPT-NE.
+
+    The report reads as :func:`run_solver`'s.
 
     The result is None when the design's time was already up (status ``user_limit``, no solve).
     """
     from .conic import solve
+    from .structured_synthesis import StructuredProblem
 
+    structured = isinstance(problem, StructuredProblem)
+    name = STRUCTURED_SOLVER if structured else "CLARABEL"
     limit = seconds_left(time_limit)
     if limit is not None and limit <= 0.0:
-        return None, SolverReport(stage, "CLARABEL", "user_limit", None, None, None, None, 0.0)
-    log.debug("solving %s with CLARABEL (direct)", stage or "an SDP")
-    result = solve(problem, SOLVER_OPTIONS["CLARABEL"], limit)
+        return None, SolverReport(stage, name, "user_limit", None, None, None, None, 0.0)
+    log.debug("solving %s with %s (direct)", stage or "an SDP", name)
+    result = problem.solve() if structured else solve(problem, SOLVER_OPTIONS["CLARABEL"], limit)
     objective = result.objective if result.objective is not None and np.isfinite(result.objective) else None
-    return result, SolverReport(stage=stage, solver="CLARABEL", status=result.status, objective=objective,
+    return result, SolverReport(stage=stage, solver=name, status=result.status, objective=objective,
                                 iterations=result.iterations, solve_time=result.solve_time, setup_time=None,
                                 wall_time=result.wall_time, residuals=result.residuals)
 
@@ -482,8 +517,9 @@ def _cvxpy_variables(n: int) -> "tuple[cp.Variable, cp.Variable, cp.Variable]":
 def _minimise_gamma(dp: DeltaPlant, bound: float, margin: float, solver: str, stage: str,
                     time_limit: float | None, G: np.ndarray | None = None
                     ) -> tuple[float, np.ndarray | None, np.ndarray | None, SolverReport]:
-    if solver in DIRECT_SOLVERS:
-        conic, R_var, S_var, gamma_var = gamma_conic(dp, bound, margin, G)
+    if solver in DIRECT_SOLVERS or solver == STRUCTURED_SOLVER:
+        conic, R_var, S_var, gamma_var = _structured_or_conic(
+            solver, lambda builder: gamma_conic(dp, bound, margin, G, builder))
         result, report = run_conic(conic, stage, time_limit)
         if result is None or result.x is None:
             return float("nan"), None, None, report
@@ -498,8 +534,9 @@ def _minimise_gamma(dp: DeltaPlant, bound: float, margin: float, solver: str, st
 def _backoff(dp: DeltaPlant, gamma_target: float, bound: float, margin: float, solver: str,
              time_limit: float | None, G: np.ndarray | None = None
              ) -> tuple[np.ndarray | None, np.ndarray | None, float, SolverReport]:
-    if solver in DIRECT_SOLVERS:
-        conic, R_var, S_var, t_var = backoff_conic(dp, gamma_target, bound, margin, G)
+    if solver in DIRECT_SOLVERS or solver == STRUCTURED_SOLVER:
+        conic, R_var, S_var, t_var = _structured_or_conic(
+            solver, lambda builder: backoff_conic(dp, gamma_target, bound, margin, G, builder))
         result, report = run_conic(conic, "backoff", time_limit)
         if result is None or result.x is None:
             return None, None, float("nan"), report
@@ -629,7 +666,7 @@ def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL"
             R_b, S_b, t_b, report_b = _backoff(dp, target, bound, options.margin, solver, time_limit)
             reports.append(report_b)
             checked_b = verified_gamma(dp, R_b, S_b, target) if R_b is not None else float("inf")
-            if np.isfinite(checked_b) and checked_b <= target * (1 + 1e-6):
+            if _verifies(checked_b, target):  # as the γ minimisation: CVXOPT-NE ends within ~1e-6 of it
                 R, S, gamma_b, t = R_b, S_b, checked_b, t_b
             else:
                 log.info("back-off with %s not verified (%s); keeping the γ_opt pair", solver,

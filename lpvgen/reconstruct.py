@@ -25,7 +25,7 @@ from .augment import AugmentedPlant
 from .controller import VertexMatrices
 from .errors import InfeasibleError
 from .explicit import AffineLmi, affine_cov_lmi, central_controller
-from .lmi import DIRECT_SOLVERS, DeltaPlant, LmiSolution, SolverReport, run_conic, run_solver
+from .lmi import DIRECT_SOLVERS, DeltaPlant, LmiSolution, SolverReport, run_conic, run_solver, sdp_solver_for
 from .lyapunov import balancing_similarity, factor_coupling, psd_sqrt, scaled_max_eigenvalue, smallest_gamma
 
 log = logging.getLogger(__name__)
@@ -138,7 +138,7 @@ def reconstruct(solution: LmiSolution, solver: str | None = None, margin: float 
     dp, X, Y = solution.delta_plant, solution.R_hat, solution.S_hat
     if method == "auto":
         method = "explicit" if sdp_unknowns(dp) > AUTO_SDP_UNKNOWNS else "sdp"
-    solver = solver or solution.solver
+    solver = solver or sdp_solver_for(solution.solver)
     roots = psd_sqrt(X) + psd_sqrt(Y)
     undo = _ChangeOfVariables(dp, X, Y, roots)
     controllers, gammas, reports, methods = [], [], [], []

@@ -16,7 +16,7 @@ import importlib.util
 import logging
 
 from .errors import InfeasibleError
-from .lmi import LmiSolution
+from .lmi import STRUCTURED_ABOVE, STRUCTURED_SOLVER, LmiSolution, sdp_solver_for
 from .reconstruct import Reconstruction, reconstruct
 from .spec import SynthesisSpec
 
@@ -35,9 +35,17 @@ def installed(solver: str) -> bool:
     return module is not None and importlib.util.find_spec(module) is not None
 
 
-def solver_order(synthesis: SynthesisSpec) -> tuple[str, ...]:
-    """The primary solver, then each installed fallback once, in the spec's order."""
+def solver_order(synthesis: SynthesisSpec, augmented_order: int = 0) -> tuple[str, ...]:
+    """The primary solver, then each installed fallback once, in the spec's order.
+
+    With the default primary CLARABEL and more than :data:`lpvgen.lmi.STRUCTURED_ABOVE` unknowns in
+    R̂, Ŝ (``augmented_order·(augmented_order + 1)``), CVXOPT-NE (CVXOPT on the structured normal
+    equations, lpvgen.structured_synthesis) comes first: faster, and the lower γ, from augmented order 14 on.
+    """
     order = [synthesis.solver]
+    if (synthesis.solver == "CLARABEL" and augmented_order * (augmented_order + 1) > STRUCTURED_ABOVE
+            and installed("CVXOPT")):
+        order.insert(0, STRUCTURED_SOLVER)
     for name in synthesis.fallback_solvers:
         if name in order:
             continue
@@ -71,7 +79,7 @@ def reconstruct_with_fallbacks(solution: LmiSolution, solvers: tuple[str, ...], 
         first = error
     failures = [str(first)]
     for solver in solvers:
-        if solver == solution.solver or solver not in INTERIOR_POINT or not installed(solver):
+        if solver == sdp_solver_for(solution.solver) or solver not in INTERIOR_POINT or not installed(solver):
             continue
         log.info("reconstruction with %s failed (%s); trying %s", solution.solver, first, solver)
         try:

@@ -1,0 +1,140 @@
+"""The synthesis SDPs (γ minimisation, back-off) on CVXOPT's structured normal equations.
+
+In every synthesis LMI the Lyapunov pair enters only through congruences ``L R̂ Mᵀ + M R̂ Lᵀ``
+(lpvgen.lmi), i.e. ``½(L + M) R̂ (L + M)ᵀ − ½(L − M) R̂ (L − M)ᵀ``: the form of
+:mod:`lpvgen.congruence_sdp`, with R̂ and Ŝ the two diagonal blocks of one block-diagonal X. There the
+normal-equations matrix of the interior-point method is formed from products of the factors
+(n⁴ per term pair) instead of from the columns of a dense constraint matrix, whose KKT system is what
+makes Clarabel slow, and numerically fragile, from plant order ~24 on (docs/benchmarks.md, §1.0c).
+
+:class:`CongruenceBuilder` takes the calls of :func:`lpvgen.lmi.vertex_lmi_cones` and
+``_coupling_and_bound_cones`` (those of :class:`lpvgen.conic.ConicBuilder`), records the factors, and
+:meth:`CongruenceBuilder.solve` returns a :class:`lpvgen.conic.ConicResult` whose ``x`` is laid out as
+the ConicBuilder's would be, so the callers read R̂, Ŝ, γ or t with the same ``Variable.value``.
+Nothing returned is trusted: lpvgen.lmi checks every pair by eigenvalues.
+"""
+
+import time
+
+import numpy as np
+
+from .congruence_sdp import CongruenceLmi, solve_congruence_sdp
+from .conic import ConicResult, Variable
+
+
+class CongruenceBuilder:
+    """A :class:`lpvgen.conic.ConicBuilder` look-alike that keeps the LMIs as congruence factors."""
+
+    def __init__(self) -> None:
+        self._count = 0
+        self._matrices: list[Variable] = []
+        self._scalars: list[Variable] = []
+        self._lmis: list[tuple[np.ndarray, list[tuple]]] = []
+
+    def _variable(self, shape: tuple[int, int], symmetric: bool) -> Variable:
+        variable = Variable(self._count, shape, symmetric)
+        self._count += variable.size
+        (self._matrices if symmetric else self._scalars).append(variable)
+        return variable
+
+    def symmetric(self, n: int) -> Variable:
+        """A new symmetric n×n matrix variable (a diagonal block of X)."""
+        return self._variable((n, n), True)
+
+    def scalar(self) -> Variable:
+        """A new scalar variable."""
+        return self._variable((1, 1), False)
+
+    @staticmethod
+    def congruence(variable: Variable, left: np.ndarray, right: np.ndarray) -> tuple:
+        """The term ``L X Rᵀ + R X Lᵀ`` of a symmetric matrix variable X."""
+        if not variable.symmetric:
+            raise ValueError("congruence terms of general matrix variables are not supported here")
+        return ("matrix", variable, np.asarray(left, float), np.asarray(right, float))
+
+    @staticmethod
+    def scalar_times(variable: Variable, matrix: np.ndarray) -> tuple:
+        """The term ``v · M`` of a scalar variable v."""
+        return ("scalar", variable, (np.asarray(matrix, float) + np.asarray(matrix, float).T) / 2)
+
+    def lmi(self, constant: np.ndarray, terms: list[tuple], margin: float = 0.0) -> None:
+        """``F₀ + Σ terms ⪯ −margin·I``."""
+        size = constant.shape[0]
+        self._lmis.append(((constant + constant.T) / 2 + margin * np.eye(size), list(terms)))
+
+    def at_least(self, variable: Variable, value: float) -> None:
+        """The scalar ``variable >= value`` (a 1×1 LMI ``value − v ⪯ 0``)."""
+        self._lmis.append((np.array([[float(value)]]), [("scalar", variable, -np.ones((1, 1)))]))
+
+    def _blocks(self) -> tuple[tuple[int, ...], dict[int, int]]:
+        sizes = tuple(v.shape[0] for v in self._matrices)
+        starts = dict(zip((v.offset for v in self._matrices), np.cumsum((0,) + sizes[:-1]), strict=True))
+        return sizes, {k: int(v) for k, v in starts.items()}
+
+    def lmis(self) -> tuple[list[CongruenceLmi], tuple[int, ...]]:
+        """The recorded LMIs in :mod:`lpvgen.congruence_sdp`'s form, and the block orders of X."""
+        sizes, starts = self._blocks()
+        n = sum(sizes)
+        index = {v.offset: i for i, v in enumerate(self._scalars)}
+        out = []
+        for constant, terms in self._lmis:
+            d = constant.shape[0]
+            factors, weights = [], []
+            scalars = np.zeros((len(self._scalars), d, d))
+            for kind, variable, *data in terms:
+                if kind == "scalar":
+                    scalars[index[variable.offset]] += data[0]
+                    continue
+                left, right = data
+                start, size = starts[variable.offset], variable.shape[0]
+                for factor, weight in ((left + right, 0.5), (left - right, -0.5)):
+                    if not np.any(factor):
+                        continue
+                    full = np.zeros((n, d))
+                    full[start:start + size] = factor.T
+                    factors.append(full)
+                    weights.append(weight)
+            out.append(CongruenceLmi(constant, np.array(factors).reshape(len(factors), n, d),
+                                     np.array(weights, float), scalars))
+        return out, sizes
+
+    def problem(self, objective: list[tuple[Variable, float]]) -> "StructuredProblem":
+        """The problem minimising ``Σ c·v`` over the scalars (as ``ConicBuilder.problem``)."""
+        return StructuredProblem(self, objective)
+
+    def solve(self, objective: list[tuple[Variable, float]]) -> ConicResult:
+        """Minimise ``Σ c·v`` over the scalars; ``x`` laid out as a ConicBuilder's."""
+        lmis, sizes = self.lmis()
+        index = {v.offset: i for i, v in enumerate(self._scalars)}
+        c = np.zeros(len(self._scalars))
+        for variable, weight in objective:
+            c[index[variable.offset]] += weight
+        start = time.perf_counter()
+        found = solve_congruence_sdp(lmis, sum(sizes), c, blocks=sizes)
+        wall = time.perf_counter() - start
+        if found.X is None:
+            return ConicResult(found.status, None, None, None, None, found.iterations, found.solve_time,
+                               wall, {})
+        x = np.zeros(self._count)
+        _, starts = self._blocks()
+        for variable in self._matrices:
+            first, size = starts[variable.offset], variable.shape[0]
+            block = found.X[first:first + size, first:first + size]
+            x[variable.columns] = block[np.triu_indices(size)]
+        for variable in self._scalars:
+            x[variable.offset] = found.scalars[index[variable.offset]]
+        objective_value = float(c @ found.scalars)
+        return ConicResult(found.status, x, None, None, objective_value, found.iterations, found.solve_time,
+                           wall, {})
+
+
+class StructuredProblem:
+    """What :meth:`CongruenceBuilder.problem` returns: the recorded SDP and its objective."""
+
+    def __init__(self, builder: CongruenceBuilder, objective: list[tuple[Variable, float]]) -> None:
+        self.builder, self.objective = builder, list(objective)
+
+    def solve(self) -> ConicResult:
+        """Solve it (:meth:`CongruenceBuilder.solve`)."""
+        return self.builder.solve(self.objective)
+

@@ -17,7 +17,9 @@ the matrices, and recomputes everything in numpy/scipy/slycot:
    both for the weighted loop and for the implemented loop (plant + K + filter);
 4. the frozen-h closed-loop H∞ norm (weights included) on that grid with the exact plant, by slycot
    ``ab13dd``: its maximum is a lower bound of the switching gain (``lti_lower_bound``), and the
-   certificate is inconsistent if it exceeds ``γ_certified``.
+   certificate is inconsistent if it exceeds ``γ_certified``. Only the maximum is kept, so
+   :func:`lpvgen.norms.largest_linf_norm` runs ab13dd only at periods a level test cannot put below
+   the running maximum (the same maximum, period and tolerance as ab13dd at every period).
 """
 
 from dataclasses import dataclass, field
@@ -29,7 +31,7 @@ from .brl import CongruentBrl, LyapunovData, closed_loop
 from .controller import VertexMatrices
 from .exact_certificate import certify_exact
 from .lyapunov import scaled_max_eigenvalue, smallest_gamma
-from .norms import linf_norm_discrete
+from .norms import largest_linf_norm
 from .results import CertificateSummary, WorstChannel
 from .sampling import zoh, zoh_periods
 
@@ -169,11 +171,7 @@ def grid_spectral_radii(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ..
         Largest spectral radius over the grid of the weighted loop with K and of the implemented
         loop (plant + K + filter); both must be < 1.
     """
-    periods = certificate_periods(augmented, num_periods)
-    plant = augmented.continuous
-    A_d, B_d = zoh_periods(plant.A, np.hstack([plant.Bw, plant.Bu]), periods)
-    loops = [_exact_loops(augmented, raw, implemented, float(h), (A_d[k], B_d[k]))
-             for k, h in enumerate(periods)]
+    loops = _grid_loops(augmented, raw, implemented, certificate_periods(augmented, num_periods))
     weighted = np.stack([exact[0] for _, exact, _ in loops])
     implemented_loops = np.stack([impl_loop for _, _, impl_loop in loops])
     return _spectral_radius(weighted), _spectral_radius(implemented_loops)
@@ -246,30 +244,24 @@ def certify(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
                         "(or set it to \"auto\")")
     exact_failure = failures[-1] if len(failures) > vertex_failures and not vertex_failures else None
     periods = certificate_periods(augmented, num_periods)
-    grid_radius = impl_radius = hinf_exact = hinf_taylor = 0.0
-    worst_period = float(periods[0])
-    channels = np.isfinite(gamma_cert) and gamma_cert > 1.0
-    channel_gain = np.zeros(augmented.vertices[0].Cz.shape[0])
-    channel_period = np.full(channel_gain.shape, float(periods[0]))
-    for k, h in enumerate(periods):
-        K, loop, impl_loop = _exact_loops(augmented, raw, implemented, h)
-        grid_radius = max(grid_radius, _spectral_radius(loop[0]))
-        impl_radius = max(impl_radius, _spectral_radius(impl_loop))
-        spot = k % TAYLOR_CHECK_STRIDE == 0 or k == len(periods) - 1
-        if _spectral_radius(loop[0]) < 1.0:
-            norm = linf_norm_discrete(*loop, h)
-            if norm > hinf_exact:
-                hinf_exact, worst_period = norm, float(h)
-            if channels and spot:
-                _channel_gains(loop, h, channel_gain, channel_period)
-        if spot:  # covered by the LMI: a spot check
-            taylor = closed_loop(augmented.taylor_at_period(h), K)
-            if _spectral_radius(taylor[0]) < 1.0:
-                hinf_taylor = max(hinf_taylor, linf_norm_discrete(*taylor, h))
+    loops = _grid_loops(augmented, raw, implemented, periods)
+    grid_radii = [_spectral_radius(loop[0]) for _, loop, _ in loops]
+    grid_radius = max(grid_radii)
+    impl_radius = max(_spectral_radius(impl_loop) for _, _, impl_loop in loops)
+    stable = [k for k, radius in enumerate(grid_radii) if radius < 1.0]
+    hinf_exact, worst = largest_linf_norm([loops[k][1] for k in stable], periods[stable])
+    worst_period = float(periods[stable[worst]]) if worst >= 0 and hinf_exact > 0 else float(periods[0])
+    spots = [k for k in range(len(periods)) if k % TAYLOR_CHECK_STRIDE == 0 or k == len(periods) - 1]
     worst_channel = None
-    if channels:
-        i = int(np.argmax(channel_gain))
-        worst_channel = (i, float(channel_gain[i]), float(channel_period[i]))
+    if np.isfinite(gamma_cert) and gamma_cert > 1.0:
+        stable_spots = [k for k in spots if grid_radii[k] < 1.0]
+        worst_channel = _worst_channel([loops[k][1] for k in stable_spots], periods[stable_spots],
+                                       augmented.vertices[0].Cz.shape[0], float(periods[0]))
+    # covered by the LMI: a spot check
+    taylor = [closed_loop(augmented.taylor_at_period(periods[k]), loops[k][0]) for k in spots]
+    stable_taylor = [j for j, loop in enumerate(taylor) if _spectral_radius(loop[0]) < 1.0]
+    hinf_taylor = max(0.0, largest_linf_norm([taylor[j] for j in stable_taylor],
+                                             periods[[spots[j] for j in stable_taylor]])[0])
     if grid_radius >= 1.0:
         failures.append(f"closed loop with the exact ZOH plant unstable on the grid (ρ = {grid_radius:.9g})")
     if impl_radius >= 1.0:
@@ -300,13 +292,29 @@ def _order_hint(polytope) -> str:
             f"{1e3 * polytope.h_max:.6g}] ms")
 
 
-def _channel_gains(loop: tuple[np.ndarray, ...], h: float, gains: np.ndarray, periods: np.ndarray) -> None:
-    """Update the largest frozen H∞ norm of each output z_i (and where it peaks) with this period."""
-    A, B, C, D = loop
-    for i in range(C.shape[0]):
-        norm = linf_norm_discrete(A, B, C[i:i + 1], D[i:i + 1], h)
-        if norm > gains[i]:
-            gains[i], periods[i] = norm, h
+def _grid_loops(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
+                implemented: tuple[VertexMatrices, ...], periods: np.ndarray) -> list:
+    """:func:`_exact_loops` at every period, the exact ZOH of all periods one batched expm."""
+    plant = augmented.continuous
+    A_d, B_d = zoh_periods(plant.A, np.hstack([plant.Bw, plant.Bu]), periods)
+    return [_exact_loops(augmented, raw, implemented, float(h), (A_d[k], B_d[k]))
+            for k, h in enumerate(periods)]
+
+
+def _worst_channel(loops: list, periods: np.ndarray, outputs: int,
+                   first_period: float) -> tuple[int, float, float]:
+    """The output z_i with the largest frozen H∞ norm over ``loops``, that norm and its period.
+
+    A channel with no stable loop (or zero gain) keeps gain 0 at ``first_period``.
+    """
+    gains = np.zeros(outputs)
+    where = np.full(outputs, first_period)
+    for i in range(len(gains)):
+        norm, k = largest_linf_norm([(A, B, C[i:i + 1], D[i:i + 1]) for A, B, C, D in loops], periods)
+        if norm > 0:
+            gains[i], where[i] = norm, float(periods[k])
+    i = int(np.argmax(gains))
+    return i, float(gains[i]), float(where[i])
 
 
 def _blend(vertices: tuple[VertexMatrices, ...], alpha: np.ndarray) -> VertexMatrices:

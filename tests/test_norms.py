@@ -15,9 +15,10 @@ from lti_reference import closed_loop_matrices
 from scipy.linalg import block_diag, expm
 from scipy.optimize import minimize_scalar
 
+from lpvgen import norms
 from lpvgen.augment import build_augmented_plant
 from lpvgen.controller import VertexMatrices
-from lpvgen.norms import linf_norm_discrete
+from lpvgen.norms import largest_linf_norm, linf_norm_discrete, may_reach_level
 from lpvgen.spec import parse_spec
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,9 +57,9 @@ def hamiltonian_says_above(A, B, C, D, gamma):
     return bool(np.min(np.abs(eig.real) / np.maximum(np.abs(eig), 1.0)) > 1e-9)
 
 
-def _flexible_in_other_units(seed):
+def _flexible_in_other_units(seed, damping_scale=1.0):
     rng = np.random.default_rng(seed)
-    modes = [np.array([[0.0, 1.0], [-w * w, -2 * z * w]])
+    modes = [np.array([[0.0, 1.0], [-w * w, -2 * damping_scale * z * w]])
              for w, z in zip(10 ** rng.uniform(-1, 2, 3), 10 ** rng.uniform(-3, -1, 3), strict=True)]
     Ac, Bc, C = block_diag(*modes), rng.standard_normal((6, 2)), rng.standard_normal((2, 6))
     D = 0.1 * rng.standard_normal((2, 2))
@@ -101,3 +102,97 @@ def test_the_norm_of_a_badly_scaled_sb10dd_loop_matches_the_hamiltonian_bracket(
     assert hamiltonian_says_above(*balanced, norm * (1 + 1e-4))
     assert not hamiltonian_says_above(*balanced, norm * (1 - 1e-4))
     assert norm >= refined_sweep(*balanced) * (1 - 1e-9)
+
+
+def _units01_sb10dd_loop():
+    """units01's sb10dd loop at γ = 11.96 in balanced coordinates, and its period."""
+    spec = importlib.util.spec_from_file_location("plant_library_data", ROOT / "benchmarks" / "plants" / "library.py")
+    library = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(library)
+    plant = next(p for p in library.library() if p.name == "units01")
+    augmented = build_augmented_plant(parse_spec(plant.spec))
+    h = augmented.polytope.h_min
+    P = augmented.exact_at_period(h)
+    n, mw, mu, pz, py = P.sizes
+    B, C = np.hstack([P.Bw, P.Bu]), np.vstack([P.Cz, P.Cy])
+    D = np.block([[P.Dzw, P.Dzu], [P.Dyw, P.Dyu]])
+    K = slycot.sb10dd(n, mw + mu, pz + py, mu, py, 11.962790249769762, A=P.A, B=B, C=C, D=D)[1:5]
+    return closed_loop_matrices(P, VertexMatrices(*K)), h
+
+
+@pytest.mark.parametrize("seed", [1, 5, 8])
+def test_the_level_test_never_misses_a_level_below_the_norm(seed):
+    """may_reach_level must say True below the norm (that is what lets the grid skip ab13dd), and
+    decides "below" as the independent Hamiltonian test does once the level is clearly above (at
+    +0.1 % seed 1's pole 1.9e-5 inside the circle still keeps it undecided: a conservative True)."""
+    original, scaled = _flexible_in_other_units(seed)
+    norm = refined_sweep(*original)  # independent of ab13dd and of the pencil
+    for below in (1e-2, 1e-6, 1e-9):
+        assert may_reach_level(*scaled, norm * (1 - below)), below
+        assert not hamiltonian_says_above(*original, norm * (1 - below)) or below == 1e-9
+    for above in (1e-2, 1e-1):
+        assert hamiltonian_says_above(*original, norm * (1 + above))
+        assert not may_reach_level(*scaled, norm * (1 + above)), above
+
+
+def test_the_level_test_on_the_badly_scaled_sb10dd_loop():
+    loop, h = _units01_sb10dd_loop()
+    norm = linf_norm_discrete(*loop, h)
+    assert may_reach_level(*loop, norm * (1 - 1e-9))
+    assert may_reach_level(*loop, norm * (1 - 1e-4))
+    assert not may_reach_level(*loop, norm * (1 + 1e-3))
+
+
+def _count_ab13dd_runs(monkeypatch):
+    calls = []
+    norm = norms._BalancedSystem.norm
+
+    def counted(self, dt, tol):
+        calls.append(dt)
+        return norm(self, dt, tol)
+
+    monkeypatch.setattr(norms._BalancedSystem, "norm", counted)
+    return calls
+
+
+@pytest.mark.parametrize("hide_bounds", [False, True])
+@pytest.mark.parametrize("seed", [1, 5, 8])
+def test_the_largest_norm_of_a_family_is_that_of_the_loop_of_norms(seed, hide_bounds, monkeypatch):
+    """Twelve badly scaled systems, damping 0.8× to 1.35×: the value and the index are those of the
+    loop of linf_norm_discrete (the same ab13dd call wins), bracketed by an independent sweep and the
+    Hamiltonian test, with ab13dd run on fewer systems than the loop. With the sampled bounds hidden
+    (all 0: the systems are visited in their shuffled order) only the pencil test prunes."""
+    if hide_bounds:
+        monkeypatch.setattr(norms._BalancedSystem, "sampled_bound", lambda self: 0.0)
+    scales = 0.8 + 0.05 * np.arange(12)
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(12)  # not sorted by norm
+    family = [_flexible_in_other_units(seed, scales[k]) for k in order]
+    periods = 0.01 * np.ones(len(family))
+    loop = [linf_norm_discrete(*scaled, 0.01) for _, scaled in family]
+    calls = _count_ab13dd_runs(monkeypatch)
+    norm, index = largest_linf_norm([scaled for _, scaled in family], periods)
+    assert norm == max(loop) and index == int(np.argmax(loop))
+    assert len(calls) < len(family)
+    original = family[index][0]
+    assert norm >= refined_sweep(*original) * (1 - 1e-9)
+    assert hamiltonian_says_above(*original, norm * (1 + 1e-6))
+    assert not hamiltonian_says_above(*original, norm * (1 - 1e-6))
+
+
+def test_systems_within_the_level_margin_are_all_computed(monkeypatch):
+    """Norms 1e-8 apart (inside LEVEL_MARGIN): none is skipped, and the first index of the maximum wins."""
+    _, scaled = _flexible_in_other_units(5)
+    A, B, C, D = scaled
+    family = [(A, B, C * (1 + f), D * (1 + f)) for f in (0.0, 1e-8, 1e-8, -1e-8)]
+    loop = [linf_norm_discrete(*system, 0.01) for system in family]
+    calls = _count_ab13dd_runs(monkeypatch)
+    norm, index = largest_linf_norm(family, [0.01] * 4)
+    assert len(calls) == 4
+    assert (norm, index) == (max(loop), 1)
+
+
+def test_the_largest_norm_of_nothing_and_of_static_systems():
+    assert largest_linf_norm([], []) == (0.0, -1)
+    static = [(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), np.array([[3.0, 4.0]]))]
+    assert largest_linf_norm(static, [0.01]) == (5.0, 0)

@@ -181,3 +181,33 @@ def test_batched_grid_radii_equal_the_radii_computed_one_period_at_a_time(pendul
     # the 200-period grid of the certificate saw the same implemented loops one at a time
     assert grid_spectral_radii(aug, raw, pendulum_design.controller.vertices, 200)[1] == pytest.approx(
         pendulum_design.certificate.implemented_spectral_radius, rel=1e-12)
+
+
+def test_frozen_norms_equal_linf_norm_discrete_one_period_at_a_time(pendulum_design):
+    """The grid maximum skips ab13dd where a level test shows the norm below the running maximum:
+    the reported maxima, their periods and the worst channel are those of the old loop that called
+    linf_norm_discrete at every period (the loops built here independently, by lti_reference)."""
+    from lpvgen.norms import linf_norm_discrete
+    from lpvgen.verify import TAYLOR_CHECK_STRIDE, certificate_periods
+
+    aug = build_augmented_plant(pendulum_design.spec)
+    raw = pendulum_design.synthesis_controller.vertices
+    cert = certify(aug, raw, pendulum_design.controller.vertices, pendulum_design.lyapunov,
+                   pendulum_design.gamma.backoff, num_periods=30)
+    periods = certificate_periods(aug, 30)
+    exact = [closed_loop_matrices(aug.exact_at_period(h), _blend(raw, aug.polytope.coordinates(h))) for h in periods]
+    norms = [linf_norm_discrete(*loop, h) for loop, h in zip(exact, periods, strict=True)]
+    assert cert.hinf_exact_max == pytest.approx(max(norms), rel=1e-9)
+    assert cert.hinf_exact_worst_period == periods[int(np.argmax(norms))]
+    spots = [k for k in range(30) if k % TAYLOR_CHECK_STRIDE == 0 or k == 29]
+    taylor = [closed_loop_matrices(aug.taylor_at_period(periods[k]), _blend(raw, aug.polytope.coordinates(periods[k])))
+              for k in spots]
+    assert cert.hinf_taylor_max == pytest.approx(max(linf_norm_discrete(*t, periods[k])
+                                                     for t, k in zip(taylor, spots, strict=True)), rel=1e-9)
+    assert cert.gamma_certified > 1  # so the worst channel is computed
+    channel = [[linf_norm_discrete(A, B, C[i:i + 1], D[i:i + 1], periods[k])
+                for k, (A, B, C, D) in ((k, exact[k]) for k in spots)] for i in range(exact[0][2].shape[0])]
+    worst = int(np.argmax([max(c) for c in channel]))
+    assert cert.worst_channel[0] == worst
+    assert cert.worst_channel[1] == pytest.approx(max(channel[worst]), rel=1e-9)
+    assert cert.worst_channel[2] == periods[spots[int(np.argmax(channel[worst]))]]

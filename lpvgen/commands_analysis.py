@@ -75,7 +75,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     """``lpvgen simulate DESIGN [--profile P] [--duration S] [--plant K] [-o run.csv] [--plot run.png]``."""
     import numpy as np
 
-    from .analysis import closed_loop, figures, plants, settings
+    from .analysis import closed_loop, plants, settings
     from .design import Design
 
     csv_path = _output_path(args.output, "-o", ".csv")
@@ -101,6 +101,8 @@ def run_simulate(args: argparse.Namespace) -> int:
         result.to_csv(csv_path)
         written.append(str(csv_path))
     if png_path is not None:
+        from .analysis import figures  # lazy: its frequency module imports scipy.optimize (~0.14 s)
+
         title = (f"{loaded.name}: {plant_kind} plant, {args.profile} period, "
                  f"{figures.reference_text(loaded, amplitude)}")
         figures.write_png(figures.response_figure(result, title, closed_loop.untracked_outputs(loaded)),

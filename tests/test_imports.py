@@ -11,10 +11,10 @@ import pytest
 HEAVY = ("cvxpy", "control", "matplotlib")
 
 
-def imported_after(code: str) -> set[str]:
-    """The heavy packages present in ``sys.modules`` after running ``code`` in a new interpreter."""
+def imported_after(code: str, modules: tuple[str, ...] = HEAVY) -> set[str]:
+    """Those of ``modules`` present in ``sys.modules`` after running ``code`` in a new interpreter."""
     probe = (f"{code}\nimport json, sys\n"
-             f"print(json.dumps([m for m in {HEAVY!r} if m in sys.modules]))")
+             f"print(json.dumps([m for m in {modules!r} if m in sys.modules]))")
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     return set(json.loads(done.stdout.strip().splitlines()[-1]))
 
@@ -64,3 +64,16 @@ def test_a_pendulum_design_certified_by_clarabel_never_imports_cvxpy(tmp_path):
     fresh = saved["certificate"]["exact"]["solver_time"]  # the exact certificate's fresh SDP
     assert saved["timings"]["solver"] == pytest.approx(sum(r["solve_time"] for r in reports) + fresh, rel=1e-12)
     assert 0 < saved["timings"]["solver"] < saved["timings"]["total"]
+
+
+def test_simulate_to_csv_on_the_linear_plant_imports_neither_scipy_integrate_nor_optimize(pendulum_design, tmp_path):
+    """``lpvgen simulate --plant linear -o run.csv``: solve_ivp (nonlinear plant) and the figures'
+    brentq are imported only where used (0.3 s of the 60 s run's ~2.5 s; docs/benchmarks.md §1.0e)."""
+    path = pendulum_design.save(tmp_path / "design.json")
+    out = tmp_path / "run.csv"
+    code = ("import sys\nfrom lpvgen.cli import main\n"
+            f"sys.argv = ['lpvgen', 'simulate', {str(path)!r}, '--plant', 'linear', '--duration', '0.2', "
+            f"'-o', {str(out)!r}]\n"
+            "try:\n    main()\nexcept SystemExit as stop:\n    assert not stop.code, stop.code")
+    assert imported_after(code, ("scipy.integrate", "scipy.optimize", "scipy.linalg")) == {"scipy.linalg"}
+    assert out.read_text().count("\n") > 50

@@ -15,7 +15,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
 from ..errors import SpecError
@@ -210,6 +209,8 @@ class NonlinearPlant:
 
     def advance(self, x: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
         """The state after holding ``u`` for ``h`` seconds."""
+        from scipy.integrate import solve_ivp  # lazy: 0.3 s of import, only this (slow) plant needs it
+
         u = np.array(u, dtype=float)
         solution = solve_ivp(lambda _t, state: self.dynamics(state, u), (0.0, float(h)), x,
                              method=self.method, rtol=self.rtol, atol=self.atol)

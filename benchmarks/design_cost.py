@@ -56,9 +56,18 @@ EMIT_TARGET_S = 0.5
 #: Wall-time targets (s) of configurations.
 DESIGN_TARGETS = {"pendulum N=4 full": 3.0, "pendulum N=6 full": 6.0, "random n=16": 6.0, "random n=32": 60.0}
 MEMORY_TARGET_MB = 2048.0
-#: What ``lpvgen design`` imports (cvxpy and slycot are imported when the design runs).
+#: What ``lpvgen design`` imports (slycot and the solver are imported when the design runs).
 DESIGN_IMPORTS = ("import lpvgen.cli, lpvgen.commands, lpvgen.commands_analysis, lpvgen.design, "
-                  "lpvgen.spec, cvxpy, slycot")
+                  "lpvgen.spec, slycot, clarabel")
+
+
+def design_imports(tree: Path) -> str:
+    """:data:`DESIGN_IMPORTS`, with cvxpy for a tree that drives Clarabel through it (no lpvgen/conic.py).
+
+    Since Clarabel is called directly, the pendulum's ``lpvgen design`` never imports cvxpy
+    (tests/test_imports.py), so counting its ~0.6 s would loosen the 2.5 × solver + imports bound.
+    """
+    return DESIGN_IMPORTS if (tree / "lpvgen" / "conic.py").exists() else DESIGN_IMPORTS + ", cvxpy"
 
 
 # ------------------------------------------------------------------------------------ child
@@ -210,7 +219,8 @@ def cli_rows(trees: dict[str, Path], runs: int, folder: Path) -> tuple[list, dic
     """The CLI targets: design end to end, --version, import lpvgen, emit."""
     rows, facts = [], {}
     start = {label: python_wall("pass", tree, runs) for label, tree in trees.items()}
-    imports = {label: python_wall(DESIGN_IMPORTS, tree, runs) - start[label] for label, tree in trees.items()}
+    imports = {label: python_wall(design_imports(tree), tree, runs) - start[label]
+               for label, tree in trees.items()}
     designs = {}
     for label in trees:
         designs[label] = folder / f"design-{label}.json"

@@ -26,6 +26,7 @@ of 1.1-2, both wrong: in balanced coordinates ab13dd, a refined sweep and a Hami
 on a system when :func:`may_reach_level` proves its norm below the running maximum.
 """
 
+import functools
 import logging
 import warnings
 from collections.abc import Sequence
@@ -50,7 +51,10 @@ def frequency_gain(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
     n = A.shape[0]
     if not len(angles) or not D.size:
         return np.zeros(len(angles))
-    shifted = np.exp(1j * angles)[:, None, None] * np.eye(n) - A
+    shifted = np.empty((len(angles), n, n), dtype=complex)
+    shifted[:] = -A
+    diagonal = np.arange(n)
+    shifted[:, diagonal, diagonal] += np.exp(1j * angles)[:, None]
     try:
         G = C @ np.linalg.solve(shifted, np.broadcast_to(B, (len(angles), *B.shape))) + D
     except np.linalg.LinAlgError:  # a pole exactly at one of the angles: angle by angle
@@ -196,10 +200,15 @@ class _BalancedSystem:
         A, B, C = diagonally_balanced(A, B, C)
         return cls(A, B, C, D, np.abs(np.angle(np.linalg.eigvals(A))))
 
-    def sampled_bound(self) -> float:
-        """The largest gain at ``0``, ``π`` and the pole angles: a lower bound of the norm."""
+    @functools.cached_property
+    def sampled(self) -> float:
+        """The largest gain at ``0``, ``π`` and the pole angles (inf at a pole on the circle)."""
         angles = np.concatenate([[0.0, np.pi], self.pole_angles])
         return float(np.max(frequency_gain(self.A, self.B, self.C, self.D, angles)))
+
+    def sampled_bound(self) -> float:
+        """:attr:`sampled`: a lower bound of the norm."""
+        return self.sampled
 
     def norm(self, dt: float, tol: float) -> float:
         """ab13dd, raised to any larger gain sampled at its peak and at the pole angles."""
@@ -211,8 +220,8 @@ class _BalancedSystem:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             gain, peak = ab13dd("D", "I", "S", jobd, n, m, p, A, np.eye(n), B, C, D, tol)
-        angles = np.concatenate([[0.0, np.pi, float(peak) * dt], self.pole_angles])
-        sampled = float(np.max(frequency_gain(A, B, C, D, angles[np.isfinite(angles)])))
+        at_peak = np.array([float(peak) * dt])
+        sampled = max(self.sampled, *frequency_gain(A, B, C, D, at_peak[np.isfinite(at_peak)]))
         if sampled > gain * (1.0 + UNDERESTIMATE_TOLERANCE):
             log.info("ab13dd under-reported an L∞ norm: %.12g, a sampled gain is %.12g", gain, sampled)
         return float(max(gain, sampled))

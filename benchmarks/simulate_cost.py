@@ -16,7 +16,7 @@ Each in-process time is the best of ``--repeat`` runs (CPU time of this process,
 other processes inflates it less than wall time); the largest difference between the two linear
 runs' states is printed too (rounding only). Run::
 
-    PYTHONPATH=. python benchmarks/simulate_cost.py [--repeat 2] [DESIGN.json]
+    PYTHONPATH=. python benchmarks/simulate_cost.py [--repeat 2] [--before TREE] [DESIGN.json]
 
 Without a design it designs the pendulum (``examples/t_pendulum/design.toml``) first.
 """
@@ -53,7 +53,10 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("design", nargs="?", help="design.json (default: design the pendulum)")
-    parser.add_argument("--repeat", type=int, default=2, help="runs of each in-process case (default 2)")
+    parser.add_argument("--repeat", type=int, default=2,
+                        help="runs of each in-process case and of each tree's CLI command (default 2)")
+    parser.add_argument("--before", type=Path,
+                        help="an older lpvgen tree whose CLI runs interleaved with this one")
     args = parser.parse_args(argv)
     folder = scratch_folder("simulate-cost")
     if args.design:
@@ -88,14 +91,37 @@ def main(argv: list[str] | None = None) -> int:
     print(f"speed-up of the linear run: {cpu_before / cpu_after:.1f}x; largest state difference "
           f"{np.max(np.abs(old - new)):.2e} (states up to {np.max(np.abs(old)):.3g})\n")
 
-    command = [sys.executable, "-m", "lpvgen", "simulate", str(path), "--plant", "linear",
+    trees = {"after": Path(__file__).resolve().parents[1]}
+    if args.before is not None:
+        trees = {"before": args.before.resolve(), **trees}
+    command = [sys.executable, "-m", "lpvgen", "simulate", str(path.resolve()), "--plant", "linear",
                "--profile", "sine", "-o", str(folder / "run.csv")]
-    start = time.perf_counter()
-    subprocess.run(command, check=True, capture_output=True, env=dict(os.environ))
-    cli = time.perf_counter() - start
-    print(f"`lpvgen simulate {path.name} --plant linear --profile sine -o run.csv`: {cli:.2f} s wall "
-          f"end to end (target ≤ 3 s; load average {os.getloadavg()[0]:.2f})")
+    best: dict[str, tuple[float, float, float]] = {}
+    for _ in range(args.repeat):  # interleaved, so both trees see the same load
+        for label, tree in trees.items():
+            load = os.getloadavg()[0]
+            wall, cpu = _cli_run(command, tree)
+            if label not in best or wall < best[label][0]:
+                best[label] = (wall, cpu, load)
+    rows = [[f"`lpvgen simulate {path.name} --plant linear --profile sine -o run.csv` ({label})",
+             f"{wall:.2f}", f"{cpu:.2f}", f"{load:.1f}", "≤ 3", "yes" if wall <= 3.0 else "NO"]
+            for label, (wall, cpu, load) in best.items()]
+    print(table(["command, end to end (best of --repeat)", "wall (s)", "CPU (s)", "load", "target (s)",
+                 "met"], rows, title=f"CLI, trees: {', '.join(f'{k} = {v}' for k, v in trees.items())}"))
     return 0
+
+
+def _cli_run(command: list[str], tree: Path) -> tuple[float, float]:
+    """(wall, CPU) seconds of one run of ``command`` with ``tree`` first on PYTHONPATH."""
+    env = dict(os.environ, PYTHONPATH=str(tree), OPENBLAS_NUM_THREADS="1")
+    start = time.perf_counter()
+    process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(process.pid, 0)
+    wall = time.perf_counter() - start
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise RuntimeError(f"{' '.join(command)} failed in {tree}: {process.stderr.read().decode()[-500:]}")
+    process.stderr.close()
+    return wall, usage.ru_utime + usage.ru_stime
 
 
 if __name__ == "__main__":

@@ -81,31 +81,8 @@ def test_the_norm_does_not_depend_on_the_units_of_the_states(seed):
     assert not hamiltonian_says_above(*original, norm * (1 - 1e-6))
 
 
-def test_the_norm_of_a_badly_scaled_sb10dd_loop_matches_the_hamiltonian_bracket():
-    """units01's sb10dd loop at γ = 11.96 (cond A = 1e19): ab13dd as given said 5.53, the norm is 6.2600."""
-    spec = importlib.util.spec_from_file_location("plant_library_data", ROOT / "benchmarks" / "plants" / "library.py")
-    library = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(library)
-    plant = next(p for p in library.library() if p.name == "units01")
-    augmented = build_augmented_plant(parse_spec(plant.spec))
-    h = augmented.polytope.h_min
-    P = augmented.exact_at_period(h)
-    n, mw, mu, pz, py = P.sizes
-    B, C = np.hstack([P.Bw, P.Bu]), np.vstack([P.Cz, P.Cy])
-    D = np.block([[P.Dzw, P.Dzu], [P.Dyw, P.Dyu]])
-    K = slycot.sb10dd(n, mw + mu, pz + py, mu, py, 11.962790249769762, A=P.A, B=B, C=C, D=D)[1:5]
-    loop = closed_loop_matrices(P, VertexMatrices(*K))
-    norm = linf_norm_discrete(*loop, h)
-    # the Hamiltonian test in the loop's balanced coordinates (raw, cond 1e19, it is meaningless too)
-    from lpvgen.augment import diagonally_balanced
-    balanced = (*diagonally_balanced(*loop[:3]), loop[3])
-    assert hamiltonian_says_above(*balanced, norm * (1 + 1e-4))
-    assert not hamiltonian_says_above(*balanced, norm * (1 - 1e-4))
-    assert norm >= refined_sweep(*balanced) * (1 - 1e-9)
-
-
 def _units01_sb10dd_loop():
-    """units01's sb10dd loop at γ = 11.96 in balanced coordinates, and its period."""
+    """units01's sb10dd loop at γ = 11.96 (its raw coordinates, cond A = 1e19) and its period."""
     spec = importlib.util.spec_from_file_location("plant_library_data", ROOT / "benchmarks" / "plants" / "library.py")
     library = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(library)
@@ -118,6 +95,18 @@ def _units01_sb10dd_loop():
     D = np.block([[P.Dzw, P.Dzu], [P.Dyw, P.Dyu]])
     K = slycot.sb10dd(n, mw + mu, pz + py, mu, py, 11.962790249769762, A=P.A, B=B, C=C, D=D)[1:5]
     return closed_loop_matrices(P, VertexMatrices(*K)), h
+
+
+def test_the_norm_of_a_badly_scaled_sb10dd_loop_matches_the_hamiltonian_bracket():
+    """units01's sb10dd loop at γ = 11.96 (cond A = 1e19): ab13dd as given said 5.53, the norm is 6.2600."""
+    loop, h = _units01_sb10dd_loop()
+    norm = linf_norm_discrete(*loop, h)
+    # the Hamiltonian test in the loop's balanced coordinates (raw, cond 1e19, it is meaningless too)
+    from lpvgen.augment import diagonally_balanced
+    balanced = (*diagonally_balanced(*loop[:3]), loop[3])
+    assert hamiltonian_says_above(*balanced, norm * (1 + 1e-4))
+    assert not hamiltonian_says_above(*balanced, norm * (1 - 1e-4))
+    assert norm >= refined_sweep(*balanced) * (1 - 1e-9)
 
 
 @pytest.mark.parametrize("seed", [1, 5, 8])

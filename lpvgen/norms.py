@@ -170,8 +170,9 @@ def may_reach_level(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, 
 #: The level of the pencil test is the running maximum lowered by this fraction, so that a system
 #: whose norm reaches the maximum crosses it by a clear margin (well separated circle eigenvalues).
 LEVEL_MARGIN = 1e-6
-#: A pencil eigenvalue with ``| |z| − 1 | <`` this counts as on the unit circle (the computed ones of a
-#: crossing are within ~1e-12; an eigenvalue this close means a norm within ~1e-4 of the level).
+#: A pencil eigenvalue with ``| |z| − 1 | <`` this counts as on the unit circle. The computed ones of a
+#: crossing are within ~1e-12 of it; a level within ~0.1 % above the norm, or poles within ~1e-5 of the
+#: circle, can also come this close (tests/test_norms.py), which only costs a full ab13dd.
 CIRCLE_TOLERANCE = 1e-6
 
 

@@ -185,3 +185,16 @@ def test_the_largest_norm_of_nothing_and_of_static_systems():
     assert largest_linf_norm([], []) == (0.0, -1)
     static = [(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), np.array([[3.0, 4.0]]))]
     assert largest_linf_norm(static, [0.01]) == (5.0, 0)
+
+
+def test_the_batched_frequency_gain_is_the_angle_by_angle_one():
+    """One batched solve and SVD give the same gains as one solve per angle, and inf at a pole on
+    the circle (the angle-by-angle fallback)."""
+    _, (A, B, C, D) = _flexible_in_other_units(8)
+    angles = np.concatenate([[0.0, np.pi], np.linspace(0.0, np.pi, 50), np.abs(np.angle(np.linalg.eigvals(A)))])
+    batched = norms.frequency_gain(A, B, C, D, angles)
+    np.testing.assert_allclose(batched, norms._frequency_gain_each(A, B, C, D, angles), rtol=1e-13, atol=0)
+    np.testing.assert_allclose(batched[:2], [_gain(A, B, C, D, 0.0), _gain(A, B, C, D, np.pi)], rtol=1e-12)
+    integrator = np.diag([1.0, 0.5])
+    gains = norms.frequency_gain(integrator, np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1)), np.array([0.0, 1.0]))
+    assert gains[0] == np.inf and np.isfinite(gains[1])

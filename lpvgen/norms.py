@@ -116,7 +116,8 @@ def largest_linf_norm(systems: Sequence[tuple[np.ndarray, ...]], periods: Sequen
        36 states).
 
     A system skipped in step 2 has its norm below ``ℓ < M``, so it cannot be the maximum; systems
-    within ``LEVEL_MARGIN`` of ``M`` are computed in full, so ties resolve as in the loop.
+    within ``LEVEL_MARGIN`` of ``M`` are computed in full, so ties resolve as in the loop. Once
+    ``M`` is infinite (a pole on the circle, within rounding) every later system is computed in full.
 
     Parameters
     ----------
@@ -142,7 +143,7 @@ def largest_linf_norm(systems: Sequence[tuple[np.ndarray, ...]], periods: Sequen
         system, level = balanced[k], best * (1.0 - LEVEL_MARGIN)
         if system is None:
             norms[k] = float(bounds[k])
-        elif not norms or bounds[k] >= level or system.may_reach_level(level):
+        elif not norms or not np.isfinite(level) or bounds[k] >= level or system.may_reach_level(level):
             norms[k] = system.norm(float(periods[k]), tol)
         else:
             continue

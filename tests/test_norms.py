@@ -198,3 +198,13 @@ def test_the_batched_frequency_gain_is_the_angle_by_angle_one():
     integrator = np.diag([1.0, 0.5])
     gains = norms.frequency_gain(integrator, np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1)), np.array([0.0, 1.0]))
     assert gains[0] == np.inf and np.isfinite(gains[1])
+
+
+def test_a_pole_on_the_circle_makes_the_largest_norm_infinite_as_the_loop_does():
+    """The loop of linf_norm_discrete gives inf for a pole at z = 1; largest_linf_norm crashed on
+    the next system (a level test at an infinite level) before it computed the rest in full."""
+    B, C, D = np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1))
+    family = [(np.diag([0.9, 0.5]), B, C, D), (np.diag([1.0, 0.5]), B, C, D), (np.diag([0.45, 0.25]), B, C, D)]
+    loop = [linf_norm_discrete(*system, 0.01) for system in family]
+    assert loop[1] == np.inf
+    assert largest_linf_norm(family, [0.01] * 3) == (np.inf, 1)

@@ -240,6 +240,8 @@ class _BalancedSystem:
         """
         from scipy.linalg import eigvals
 
+        if not np.isfinite(level):
+            return True  # no conclusion at an infinite or NaN level
         A, B, C, D = self.A, self.B, self.C, self.D
         n, m, p = A.shape[0], B.shape[1], C.shape[0]
         size = 2 * n + m + p

@@ -208,3 +208,4 @@ def test_a_pole_on_the_circle_makes_the_largest_norm_infinite_as_the_loop_does()
     loop = [linf_norm_discrete(*system, 0.01) for system in family]
     assert loop[1] == np.inf
     assert largest_linf_norm(family, [0.01] * 3) == (np.inf, 1)
+    assert may_reach_level(*family[0], np.inf) and may_reach_level(*family[0], np.nan)  # no conclusion

@@ -2,7 +2,7 @@
 
 For each plant and β (``synthesis.backoff`` set in the plant's spec text, nothing else changed) it prints
 γ_opt, the back-off level γ_b, γ_certified, what the numerics cost (γ_certified/γ_opt − 1), the coupling
-margin t of the back-off solve (λ_min(R̂Ŝ) = t², coordinate-free) and the design time::
+margin t of the back-off solve (λ_min(R̂Ŝ) = t², coordinate-free), the design time and the solver::
 
     PYTHONPATH=. OPENBLAS_NUM_THREADS=1 python benchmarks/backoff_sweep.py --betas 0.01,0.001 \\
         --only flex00,flex01,unst00,units04,nonsq02,prop4
@@ -39,11 +39,12 @@ def run(name: str, spec_text: str, beta: float) -> str:
     try:
         result = design(spec, build_augmented_plant(spec))
     except LpvgenError as error:
-        return f"| {name} | {beta:g} | {type(error).__name__}: {str(error).splitlines()[0][:100]} | | | | | |"
+        reason = f"{type(error).__name__}: {str(error).splitlines()[0][:90]}"
+        return f"| {name} | {beta:g} | {reason} | | | | | | |"
     g = result.gamma
     return (f"| {name} | {beta:g} | {g.optimal:.6g} | {g.backoff:.6g} | {g.certified:.6g} | "
             f"{g.certified / g.optimal - 1:.3%} | {result.solver.coupling_margin:.4f} | "
-            f"{time.perf_counter() - start:.1f} |")
+            f"{time.perf_counter() - start:.1f} | {result.solver.name} |")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -57,8 +58,8 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         parser.error(f"--only: unknown plants {', '.join(unknown)}")
     betas = [float(b) for b in args.betas.split(",")]
-    print("| plant | β | γ_opt | γ_b | γ_certified | γ_certified/γ_opt − 1 | t | time (s) |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| plant | β | γ_opt | γ_b | γ_certified | γ_certified/γ_opt − 1 | t | time (s) | solver |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name in names:
         for beta in betas:
             print(run(name, plants[name].spec, beta), flush=True)

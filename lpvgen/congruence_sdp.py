@@ -67,7 +67,8 @@ class CongruenceResult:
     ----------
     status : str
         ``"optimal"``, ``"optimal_inaccurate"`` (CVXOPT's ``unknown`` with a primal point whose
-        residual is below 1e-5), or the reason there is no point (``"infeasible"``, ``"solver_error: …"``).
+        residual is below 1e-5), ``"unknown"`` (a larger residual, only with ``any_point``), or the reason
+        there is no point (``"infeasible"``, ``"solver_error: …"``).
     X : ndarray or None
         The matrix variable.
     scalars : ndarray or None
@@ -192,7 +193,7 @@ class _Operator:
 
 def solve_congruence_sdp(lmis: list[CongruenceLmi], n: int, objective: np.ndarray,
                          upper: dict[int, float] | None = None,
-                         blocks: tuple[int, ...] | None = None) -> CongruenceResult:
+                         blocks: tuple[int, ...] | None = None, any_point: bool = False) -> CongruenceResult:
     """Solve the SDP of the module docstring with CVXOPT's cone LP and the structured KKT solver.
 
     Parameters
@@ -208,6 +209,9 @@ def solve_congruence_sdp(lmis: list[CongruenceLmi], n: int, objective: np.ndarra
     blocks : tuple of int, optional
         X block-diagonal with blocks of these orders (summing to n): several symmetric matrix
         variables in one X, only the entries of the blocks unknown. Default: one block, X full.
+    any_point : bool
+        Return CVXOPT's last point also when it stopped with ``unknown`` and a larger residual (status
+        ``"unknown"``), for a caller that checks every point itself (the synthesis: by eigenvalues).
 
     Returns
     -------
@@ -271,11 +275,13 @@ def solve_congruence_sdp(lmis: list[CongruenceLmi], n: int, objective: np.ndarra
     residual = found["primal infeasibility"]
     if status == "unknown" and found["x"] is not None and residual is not None and residual < 1e-5:
         status = "optimal_inaccurate"
+    elif status == "unknown" and found["x"] is not None and any_point:
+        pass
     elif status not in ("optimal",):
         status = {"primal infeasible": "infeasible", "dual infeasible": "unbounded"}.get(
             status, f"solver_error: CVXOPT {status}")
     log.debug("congruence SDP: %s in %d iterations, %.3f s", status, found["iterations"], seconds)
-    if status not in ("optimal", "optimal_inaccurate"):
+    if status not in ("optimal", "optimal_inaccurate", "unknown"):
         return CongruenceResult(status, None, None, found["iterations"], seconds)
     x = np.array(found["x"]).ravel()
     return CongruenceResult(status, operator.matrix(x), x[m:], found["iterations"], seconds)

@@ -94,8 +94,12 @@ class CongruenceBuilder:
                     full[start:start + size] = factor.T
                     factors.append(full)
                     weights.append(weight)
-            out.append(CongruenceLmi(constant, np.array(factors).reshape(len(factors), n, d),
-                                     np.array(weights, float), scalars))
+            # Each LMI scaled to a constant of entries at most 1 (the same LMI): CVXOPT's feasibility
+            # test is relative to the norm of all constants, which the bounds ρI (1e5) would dominate:
+            # the coupling of library plant mimo04 then came back violated by 1e-4 (Jacobi-scaled).
+            scale = 1.0 / max(1.0, float(np.abs(constant).max()))
+            out.append(CongruenceLmi(scale * constant, np.array(factors).reshape(len(factors), n, d),
+                                     scale * np.array(weights, float), scale * scalars))
         return out, sizes
 
     def problem(self, objective: list[tuple[Variable, float]]) -> "StructuredProblem":
@@ -110,7 +114,7 @@ class CongruenceBuilder:
         for variable, weight in objective:
             c[index[variable.offset]] += weight
         start = time.perf_counter()
-        found = solve_congruence_sdp(lmis, sum(sizes), c, blocks=sizes)
+        found = solve_congruence_sdp(lmis, sum(sizes), c, blocks=sizes, any_point=True)
         wall = time.perf_counter() - start
         if found.X is None:
             return ConicResult(found.status, None, None, None, None, found.iterations, found.solve_time,

@@ -49,7 +49,11 @@ def test_recorded_lmis_are_the_vertex_lmis_coupling_and_bounds():
     expected += [-np.block([[R, eye], [eye, S]]), R - bound * eye, S - bound * eye]
     assert len(values) == len(expected)
     for got, want in zip(values, expected, strict=True):
-        assert np.allclose(got, want, atol=1e-9 * max(1.0, np.abs(want).max()))
+        # the builder scales each LMI by a positive number (constants of entries <= 1): the same LMI
+        scale = np.sum(got * want) / np.sum(want * want)
+        assert 0.0 < scale <= 1.0 + 1e-12
+        assert np.allclose(got / scale, want, atol=1e-9 * max(1.0, np.abs(want).max()))
+    assert np.sum(values[-1] * expected[-1]) / np.sum(expected[-1] ** 2) == pytest.approx(1.0 / bound)
 
 
 def test_block_diagonal_normal_matrix_is_g_transpose_scaled_g_column_by_column():
@@ -117,3 +121,28 @@ def test_the_chain_puts_cvxopt_ne_first_only_for_large_default_designs():
     assert solver_order(spec.synthesis, 14)[:2] == (lmi.STRUCTURED_SOLVER, "CLARABEL")
     other = parse_spec(servo_spec_text("h_min = 0.01\nh_max = 0.02", '[synthesis]\nsolver = "SCS"\n'))
     assert lmi.STRUCTURED_SOLVER not in solver_order(other.synthesis, 30)
+
+
+def _library_delta_plant(name: str):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "plants" / "library.py"
+    spec = importlib.util.spec_from_file_location("plant_library_data", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    plant = next(p for p in module.library() if p.name == name)
+    dp = lmi.delta_form(build_augmented_plant(parse_spec(plant.spec)))
+    dp = dp.transformed(lmi.balancing_transform(dp))
+    _, R0, S0, _ = lmi._minimise_gamma(dp.vertex_subset([0]), 1e3, 1e-8, lmi.STRUCTURED_SOLVER, "presolve", None)
+    return dp.transformed(balancing_similarity(R0, S0)[0])
+
+
+def test_bounds_do_not_swamp_cvxopts_feasibility_test():
+    """Library plant mimo04 (augmented order 19): with the bound LMIs R̂, Ŝ ⪯ 1e5·I unscaled, CVXOPT's
+    relative feasibility test let the coupling [[R̂, I], [I, Ŝ]] ⪰ 0 come back violated by 1.2e-4
+    (Jacobi-scaled), so no pair verified. Each LMI is now scaled to constants of entries <= 1."""
+    dp = _library_delta_plant("mimo04")
+    gamma, R, S, _ = lmi._minimise_gamma(dp, 1e5, 1e-8, lmi.STRUCTURED_SOLVER, "gamma", None)
+    checked = lmi.verified_gamma(dp, R, S, gamma)
+    assert np.isfinite(checked) and checked <= gamma * (1 + lmi.VERIFY_TOLERANCE)

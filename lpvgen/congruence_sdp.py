@@ -104,6 +104,13 @@ def block_coordinates(blocks: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(rows), np.concatenate(cols)
 
 
+#: Largest relative duality gap at which an ``unknown`` stop of CVXOPT still returns its point (with
+#: ``any_point``): the library plant mimo02 stops so at γ 0.1145396 with a gap of 2e-6 and a primal
+#: residual of 8e-4 (Clarabel: 0.1145405), and its pair verifies. A stall far from the optimum (a
+#: large gap) gives no point.
+UNKNOWN_GAP = 1e-3
+
+
 class _Operator:
     """G, Gᵀ and the normal equations of the problem, on numpy arrays."""
 
@@ -210,8 +217,9 @@ def solve_congruence_sdp(lmis: list[CongruenceLmi], n: int, objective: np.ndarra
         X block-diagonal with blocks of these orders (summing to n): several symmetric matrix
         variables in one X, only the entries of the blocks unknown. Default: one block, X full.
     any_point : bool
-        Return CVXOPT's last point also when it stopped with ``unknown`` and a larger residual (status
-        ``"unknown"``), for a caller that checks every point itself (the synthesis: by eigenvalues).
+        Return CVXOPT's last point also when it stopped with ``unknown`` and a larger residual but a
+        relative duality gap <= :data:`UNKNOWN_GAP` (status ``"unknown"``), for a caller that checks
+        every point itself (the synthesis: by eigenvalues).
 
     Returns
     -------
@@ -275,12 +283,14 @@ def solve_congruence_sdp(lmis: list[CongruenceLmi], n: int, objective: np.ndarra
     residual = found["primal infeasibility"]
     if status == "unknown" and found["x"] is not None and residual is not None and residual < 1e-5:
         status = "optimal_inaccurate"
-    elif status == "unknown" and found["x"] is not None and any_point:
+    elif status == "unknown" and found["x"] is not None and any_point and found["relative gap"] is not None \
+            and found["relative gap"] <= UNKNOWN_GAP:
         pass
     elif status not in ("optimal",):
         status = {"primal infeasible": "infeasible", "dual infeasible": "unbounded"}.get(
             status, f"solver_error: CVXOPT {status}")
-    log.debug("congruence SDP: %s in %d iterations, %.3f s", status, found["iterations"], seconds)
+    log.debug("congruence SDP: %s in %d iterations, %.3f s (relative gap %s, primal residual %s)", status,
+              found["iterations"], seconds, found["relative gap"], residual)
     if status not in ("optimal", "optimal_inaccurate", "unknown"):
         return CongruenceResult(status, None, None, found["iterations"], seconds)
     x = np.array(found["x"]).ravel()

@@ -94,10 +94,13 @@ class CongruenceBuilder:
                     full[start:start + size] = factor.T
                     factors.append(full)
                     weights.append(weight)
-            # Each LMI scaled to a constant of entries at most 1 (the same LMI): CVXOPT's feasibility
-            # test is relative to the norm of all constants, which the bounds ρI (1e5) would dominate:
-            # the coupling of library plant mimo04 then came back violated by 1e-4 (Jacobi-scaled).
-            scale = 1.0 / max(1.0, float(np.abs(constant).max()))
+            # A bound X ⪯ ρI is scaled to X/ρ ⪯ I (the same LMI): CVXOPT's feasibility test is
+            # relative to the norm of all constants, which ρI (1e5) would dominate: the coupling of
+            # library plant mimo04 then came back violated by 1.2e-4 (Jacobi-scaled). Scaling every LMI
+            # to constants <= 1 instead stalled CVXOPT on unst07 (γ 6.55 against 4.29).
+            diagonal = constant[0, 0]
+            is_bound = diagonal < -1.0 and np.allclose(constant, diagonal * np.eye(d), rtol=0.0, atol=1e-12)
+            scale = 1.0 / abs(diagonal) if is_bound else 1.0
             out.append(CongruenceLmi(scale * constant, np.array(factors).reshape(len(factors), n, d),
                                      scale * np.array(weights, float), scale * scalars))
         return out, sizes

@@ -146,3 +146,15 @@ def test_bounds_do_not_swamp_cvxopts_feasibility_test():
     gamma, R, S, _ = lmi._minimise_gamma(dp, 1e5, 1e-8, lmi.STRUCTURED_SOLVER, "gamma", None)
     checked = lmi.verified_gamma(dp, R, S, gamma)
     assert np.isfinite(checked) and checked <= gamma * (1 + lmi.VERIFY_TOLERANCE)
+
+
+def test_an_unknown_stop_with_a_small_gap_gives_its_point_to_the_eigenvalue_check():
+    """Library plant mimo02: CVXOPT stops with ``unknown`` (primal residual 8e-4, relative gap 2e-6).
+    Its point was dropped (γ = nan, a numerical failure, then Clarabel in 4 s more); it verifies."""
+    dp = _library_delta_plant("mimo02")
+    gamma, R, S, report = lmi._minimise_gamma(dp, 1e5, 1e-8, lmi.STRUCTURED_SOLVER, "gamma", None)
+    assert R is not None, report.status
+    checked = lmi.verified_gamma(dp, R, S, gamma)
+    assert np.isfinite(checked) and checked <= gamma * (1 + lmi.VERIFY_TOLERANCE)
+    g_c, _, _, _ = lmi._minimise_gamma(dp, 1e5, 1e-8, "CLARABEL", "gamma", None)
+    assert checked <= g_c * (1 + 1e-3)

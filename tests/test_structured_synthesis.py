@@ -123,7 +123,7 @@ def test_the_chain_puts_cvxopt_ne_first_only_for_large_default_designs():
     assert lmi.STRUCTURED_SOLVER not in solver_order(other.synthesis, 30)
 
 
-def _library_delta_plant(name: str):
+def _library_plant(name: str):
     import importlib.util
     from pathlib import Path
 
@@ -131,8 +131,11 @@ def _library_delta_plant(name: str):
     spec = importlib.util.spec_from_file_location("plant_library_data", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    plant = next(p for p in module.library() if p.name == name)
-    dp = lmi.delta_form(build_augmented_plant(parse_spec(plant.spec)))
+    return next(p for p in module.library() if p.name == name)
+
+
+def _library_delta_plant(name: str):
+    dp = lmi.delta_form(build_augmented_plant(parse_spec(_library_plant(name).spec)))
     dp = dp.transformed(lmi.balancing_transform(dp))
     _, R0, S0, _ = lmi._minimise_gamma(dp.vertex_subset([0]), 1e3, 1e-8, lmi.STRUCTURED_SOLVER, "presolve", None)
     return dp.transformed(balancing_similarity(R0, S0)[0])
@@ -158,3 +161,21 @@ def test_an_unknown_stop_with_a_small_gap_gives_its_point_to_the_eigenvalue_chec
     assert np.isfinite(checked) and checked <= gamma * (1 + lmi.VERIFY_TOLERANCE)
     g_c, _, _, _ = lmi._minimise_gamma(dp, 1e5, 1e-8, "CLARABEL", "gamma", None)
     assert checked <= g_c * (1 + 1e-3)
+
+
+def test_a_cvxopt_ne_design_is_certified_and_verifies_from_its_file(tmp_path):
+    """Library plant unst07 (augmented order 16): the chain's first solver is CVXOPT-NE, the design is
+    certified with it, and ``lpvgen verify`` (which re-runs the certificate with Clarabel) passes."""
+    import subprocess
+    import sys
+
+    from lpvgen.design import design
+
+    plant = _library_plant("unst07")
+    result = design(parse_spec(plant.spec))
+    assert result.solver.name == lmi.STRUCTURED_SOLVER and not result.solver.fallback_used
+    assert result.gamma.optimal_verified <= result.gamma.certified
+    saved = tmp_path / "unst07.json"
+    result.save(saved)
+    run = subprocess.run([sys.executable, "-m", "lpvgen", "verify", str(saved)], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr

@@ -29,7 +29,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree wi
 _LAZY = {
     "design": ("lpvgen.design", None),
     "emit": ("lpvgen.emit", None),
-    "Design": ("lpvgen.design", "Design"),
+    "Design": ("lpvgen.design_record", "Design"),
     "LPVController": ("lpvgen.controller", "LPVController"),
     "simulate": ("lpvgen.simulate", None),
     "analysis": ("lpvgen.analysis", None),

@@ -13,11 +13,13 @@ log = logging.getLogger("lpvgen")
 
 def _load_design_or_spec(path: str):
     """A Design from ``design.json``, or by designing from a ``.toml`` spec."""
-    from .design import Design, design
-    from .spec import load_spec
+    from .design_record import Design
 
     file = Path(path)
     if file.suffix.lower() == ".toml":
+        from .design import design  # the synthesis, imported only to run it
+        from .spec import load_spec
+
         spec = load_spec(file)
         log.info("designing %s from %s", spec.name, file)
         result = design(spec)
@@ -103,7 +105,7 @@ def _verify_args(parser: argparse.ArgumentParser) -> None:
 def run_verify(args: argparse.Namespace) -> int:
     """``lpvgen verify DESIGN``: exit 0 if certified, 3 if not."""
     from .augment import build_augmented_plant
-    from .design import Design
+    from .design_record import Design
     from .errors import NotCertifiedError
     from .lmi import sdp_solver_for
     from .verify import certify

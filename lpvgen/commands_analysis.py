@@ -76,7 +76,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
     from .analysis import closed_loop, plants, settings
-    from .design import Design
+    from .design_record import Design
 
     csv_path = _output_path(args.output, "-o", ".csv")
     png_path = _output_path(args.plot, "--plot", ".png")
@@ -141,7 +141,7 @@ def run_report(args: argparse.Namespace) -> int:
 
     from .analysis import claims as claim_checks
     from .analysis import closed_loop, report
-    from .design import Design
+    from .design_record import Design
 
     workers = _integer(args.workers, "--workers")
     if workers is not None and workers < 1:

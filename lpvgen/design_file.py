@@ -223,7 +223,7 @@ def _controller(fields: _Fields, key: str, polytope: Polytope, shape: tuple[int,
 
 def read_design(cls: type, text: str, origin: str):
     """The :class:`~lpvgen.design.Design` in ``text`` (``cls`` is that class); see the module doc."""
-    from .design import FORMAT_VERSION, integrity_hash
+    from .design_record import FORMAT_VERSION, integrity_hash
 
     data = _parse_json(text, origin)
     version = data.get("format")

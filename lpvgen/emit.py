@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Literal
 
 from .callable_module import make_callable
-from .design import Design
+from .design_record import Design
 from .errors import NotCertifiedError, SpecError
 
 

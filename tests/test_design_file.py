@@ -216,7 +216,7 @@ def test_emit_of_a_device_or_a_folder_is_refused_at_once(tmp_path, source):
 def test_a_design_file_over_the_size_cap_is_refused(tmp_path, monkeypatch):
     path = tmp_path / "design.json"
     path.write_text(" " * 2000 + "{}")
-    monkeypatch.setattr(importlib.import_module("lpvgen.design"), "MAX_DESIGN_BYTES", 1000)
+    monkeypatch.setattr(importlib.import_module("lpvgen.design_record"), "MAX_DESIGN_BYTES", 1000)
     with pytest.raises(SpecError, match="larger than 1000 bytes"):
         Design.load(path)
 

@@ -37,6 +37,18 @@ def test_loading_and_emitting_a_design_imports_no_heavy_package(pendulum_design,
     assert any((tmp_path / "out").iterdir())
 
 
+def test_emit_of_a_design_file_imports_none_of_the_synthesis(pendulum_design, tmp_path):
+    """``lpvgen emit design.json``: the design class lives in lpvgen.design_record, so the pipeline
+    (lpvgen.design, the LMIs, the reconstruction, the LTI anchors) is not imported to read it."""
+    path = pendulum_design.save(tmp_path / "design.json")
+    code = ("import sys\nfrom lpvgen.cli import main\n"
+            f"sys.argv = ['lpvgen', 'emit', {str(path)!r}, '-o', {str(tmp_path / 'out')!r}]\n"
+            "try:\n    main()\nexcept SystemExit as stop:\n    assert not stop.code, stop.code")
+    synthesis = ("lpvgen.design", "lpvgen.lmi", "lpvgen.reconstruct", "lpvgen.lti_bound", "lpvgen.gamma_bisection")
+    assert imported_after(code, synthesis) == set()
+    assert (tmp_path / "out" / "lpvgen-manifest.json").exists()
+
+
 @pytest.mark.parametrize("module", ["lpvgen.design", "lpvgen.lmi", "lpvgen.conic", "lpvgen.reconstruct",
                                     "lpvgen.exact_lyapunov", "lpvgen.verify"])
 def test_design_modules_import_cvxpy_and_control_only_when_they_run(module):

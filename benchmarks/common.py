@@ -174,7 +174,7 @@ class TimedSynthesis:
 
 
 def timed_synthesis(text: str, origin: str = "<benchmark>") -> TimedSynthesis:
-    """Parse, augment and solve the LMIs as :func:`lpvgen.design.design` does (primary solver)."""
+    """Parse, augment and solve the LMIs as :func:`lpvgen.design.design` does (its first solver)."""
     from lpvgen.augment import build_augmented_plant
     from lpvgen.lmi import LmiOptions, synthesise
     from lpvgen.spec import parse_spec
@@ -186,7 +186,13 @@ def timed_synthesis(text: str, origin: str = "<benchmark>") -> TimedSynthesis:
     augmented = build_augmented_plant(spec)
     t2 = time.perf_counter()
     options = LmiOptions(bound=spec.synthesis.lyapunov_bound, backoff=spec.synthesis.backoff)
-    solution = synthesise(augmented, (spec.synthesis.solver,), options, spec.synthesis.time_limit)
+    try:  # the chain's first solver (CVXOPT-NE above augmented order 13); an older tree: the spec's
+        from lpvgen.solver_chain import solver_order
+
+        first = solver_order(spec.synthesis, augmented.order)[0]
+    except (ImportError, TypeError):
+        first = spec.synthesis.solver
+    solution = synthesise(augmented, (first,), options, spec.synthesis.time_limit)
     return TimedSynthesis(spec, augmented, solution, (t0, t1, t2, time.perf_counter()), cpu0)
 
 

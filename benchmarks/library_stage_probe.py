@@ -11,8 +11,8 @@ then prints, without running the long stages:
   Jacobi-scaled margin of the explicit central controller at each γ step (docs/synthesis.md, third pass);
 * for the exact-plant proof of :mod:`lpvgen.exact_certificate`: its rounding allowance, the largest
   eigenvalue of the state block of the exact BRL with the synthesis's P̂ at 5 periods (positive: that
-  P̂ cannot prove the period), ‖Z‖₂ against the spectral radius of Z, and σ_G (they scale its
-  remainder bound).
+  P̂ cannot prove the period), ‖Z‖₂ against the spectral radius of Z, ‖sym A‖₂, ‖[I 0]Z⁴‖₂ and σ_G
+  (the last three scale its remainder bound).
 """
 
 import sys
@@ -72,7 +72,8 @@ def main(name: str) -> None:
     print(f"exact proof: rounding allowance {allowance:.3g}; largest eigenvalue of the state block at "
           f"h = {np.array2string(periods, precision=4)}: {np.array2string(state_block, precision=3)}")
     print(f"exact proof: ‖Z‖₂ = {np.linalg.norm(ex.Z, 2):.3g}, spectral radius of Z "
-          f"{np.max(np.abs(np.linalg.eigvals(ex.Z))):.3g}, σ_G = {ex.sigma_G:.3g}")
+          f"{np.max(np.abs(np.linalg.eigvals(ex.Z))):.3g}, ‖sym A‖₂ = {ex.growth:.3g} (the remainder's "
+          f"exponential rate), ‖[I 0]Z⁴‖₂ = {ex.Zp_norms[0]:.3g}, σ_G = {ex.sigma_G:.3g}")
 
 
 if __name__ == "__main__":

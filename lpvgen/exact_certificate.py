@@ -13,14 +13,19 @@ Jacobi-scaled by a fixed diagonal ``D``, is affine in the ZOH matrices and in th
 blocks). Its derivatives are explicit: ``Φ^(p) = Φ Z^p`` with ``Φ = [e^{Ah}, ∫e^{As}ds B]`` and
 ``Z = [[A, B], [0, 0]]``, and the α part is a polynomial. On a cell ``|h − h_k| <= r``, with
 ``M = −(F̃(h_k) − γc²E) ≻ 0`` and ``W = M^{-1/2}``, Taylor's theorem to order ORDER = 3 and Weyl's
-inequality prove the BRL on the whole cell when
-``Σ_p r^p/p!‖W F̃^(p)(h_k) W‖₂ + ‖W‖₂²(R₄ + margin) < 1``, where
-``R₄ = r⁴/4!·(σ_G‖Φ(h_k)‖_F e^{‖Z‖r}‖Z⁴‖₂ + Σ_q |(t^q)⁗|_max ‖H_q‖₂)`` bounds the remainder (σ_G the
-largest singular value of the map ``vec Φ ↦ vec F̃``; Z, Φ and that map are taken in the coordinates
-that balance A, by a diagonal similarity of powers of 2, so that states in mixed units do not
-inflate ‖Z‖). Weighting by W measures each derivative
-against the local margin in its own directions: the synthesis's LMI is nearly singular, and an
-unweighted ``r‖F̃'‖`` bound would need ~1e5 cells. γ is fixed per pass at ``(1 + rtol)`` times the
+inequality prove the BRL on the whole cell when ``Σ_p r^p/p!‖W F̃^(p)(h_k) W‖₂ + ‖W‖₂²(R₄ + margin)
+< 1``, where ``R₄ = r⁴/4!·(σ_G e^{‖sym A‖₂r} min(‖e^{Ah_k}‖_F‖[I 0]Z⁴‖₂, ‖e^{Ah_k}‖₂‖[I 0]Z⁴‖_F) +
+Σ_q |(t^q)⁗|_max ‖H_q‖₂)`` bounds the remainder (σ_G the largest singular value of the map ``vec Φ ↦
+vec F̃``; Z, Φ and that map are taken in the coordinates that balance A, by a diagonal similarity of
+powers of 2, so that states in mixed units do not inflate ‖Z‖). The state factor is exact algebra,
+not an estimate: Z's last rows are zero, so ``Φ^(4)(h_k + τ) = e^{A(h_k+τ)}[I 0]Z⁴``, and
+``‖e^{Aτ}‖₂ <= e^{‖sym A‖₂|τ|}`` (the logarithmic norm of ±A); the input matrix B enters only
+through ``[I 0]Z⁴ = [A⁴, A³B]``. (Before, ``‖Φ(h_k)‖_F e^{‖Z‖r}‖Z⁴‖₂``: on the library plant units07
+‖Z‖₂ = 3.45e6 from B while ‖sym A‖₂ = 100, so e^{‖Z‖r} was e^{54} on the first cells (r = 1.6e-5 s)
+and the proof
+held on none.) Weighting by W measures each derivative against the local margin in its own
+directions: the synthesis's LMI is nearly singular, and an unweighted ``r‖F̃'‖`` bound would need
+~1e5 cells. γ is fixed per pass at ``(1 + rtol)`` times the
 largest γ a cell centre needs (a Schur complement on the γ-free blocks gives it without
 bisection); failing cells are split in three until every cell holds.
 
@@ -138,8 +143,8 @@ class _Expansion:
     sigma_G: float
     H_norms: np.ndarray       # (Q,)
     Z: np.ndarray
-    Z_norm: float
-    Zp_norm: float            # ‖Z^(ORDER+1)‖₂
+    growth: float             # ‖sym A‖₂ (A = Z's state block): ‖e^{Aτ}‖₂ <= e^{growth·|τ|}
+    Zp_norms: np.ndarray      # ‖[I 0]Z^(ORDER+1)‖ = ‖[A^(ORDER+1), A^ORDER·B]‖, (spectral, Frobenius)
     J: np.ndarray             # indices of the γ-free blocks
     K: np.ndarray             # indices of the w, z blocks
     c2: float                 # scale² of the w, z blocks: the BRL is F̃ − γ·c2·E
@@ -151,8 +156,7 @@ def _expand(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: Con
     plant = augmented.continuous
     n, mw, mu = plant.A.shape[0], plant.Bw.shape[1], plant.Bu.shape[1]
     m = mw + mu
-    Z = np.zeros((n + m, n + m))
-    Z[:n, :n], Z[:n, n:n + mw], Z[:n, n + mw:] = plant.A, plant.Bw, plant.Bu
+    Z, s = balanced_generator(plant.A, np.hstack([plant.Bw, plant.Bu]))
     coeffs = alpha_polynomials(augmented.polytope)
     zero_K = VertexMatrices(*(np.zeros_like(getattr(raw[0], k)) for k in "ABCD"))
     identity = np.hstack([np.eye(n), np.zeros((n, m))])
@@ -184,9 +188,7 @@ def _expand(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: Con
     # G_ab is weighted by s_a / t_b. States in mixed units (µm beside km) make ‖Z‖ huge while the
     # dynamics are slow: the remainder bound e^{‖Z‖r}‖Z⁴‖ then holds on no cell (units03: ‖A‖ 4.5e9,
     # balanced 100), and its exponential overflowed.
-    s = matrix_balance(plant.A, permute=False, separate=True)[1][0]
     t = np.concatenate([s, np.ones(m)])
-    Z = Z * t[None, :] / t[:, None]
     G = G * (s[:, None] / t[None, :]).reshape(-1)[:, None, None]
     n2 = brl.calP.shape[0]                                   # closed-loop order in brl's coordinates
     mwp = base.Bw.shape[1] + base.Cz.shape[0]
@@ -201,9 +203,34 @@ def _expand(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: Con
     F0, G, H = F0 * outer, G * outer, H * outer
     sigma_G = float(np.linalg.svd(G.reshape(G.shape[0], -1), compute_uv=False)[0])
     H_norms = np.array([np.max(np.abs(np.linalg.eigvalsh(h))) for h in H])
-    return _Expansion(F0, G, H, sigma_G, H_norms, Z, float(np.linalg.norm(Z, 2)),
-                      float(np.linalg.norm(np.linalg.matrix_power(Z, ORDER + 1), 2)), J_idx, K_idx,
-                      1.0 / gamma_scale, d)
+    growth, power_norms = derivative_growth(Z, n)
+    return _Expansion(F0, G, H, sigma_G, H_norms, Z, growth, power_norms, J_idx, K_idx, 1.0 / gamma_scale, d)
+
+
+def balanced_generator(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(Ẑ, s)``: ``Ẑ = T⁻¹[[A, B], [0, 0]]T`` with ``T = diag(s, I)`` and s the gebal balancing of A.
+
+    s holds powers of 2, so Ẑ is exact; ``[I 0]e^{Ẑh} = S⁻¹[e^{Ah}, ∫₀ʰe^{At}dt B]·T``.
+    """
+    n, m = A.shape[0], B.shape[1]
+    s = matrix_balance(A, permute=False, separate=True)[1][0]
+    t = np.concatenate([s, np.ones(m)])
+    Z = np.zeros((n + m, n + m))
+    Z[:n, :n], Z[:n, n:] = A, B
+    return Z * t[None, :] / t[:, None], s
+
+
+def derivative_growth(Z: np.ndarray, n: int) -> tuple[float, np.ndarray]:
+    """``‖sym A‖₂`` and ``[‖W‖₂, ‖W‖_F]``, ``W = [I 0]Z^(ORDER+1)``, of ``Z = [[A, B], [0, 0]]``.
+
+    With them, for ``Φ(h) = [I 0]e^{Zh}`` (see the module docstring), ``‖Φ^(ORDER+1)(h + τ)‖_F <=
+    e^{‖sym A‖₂|τ|}·min(‖e^{Ah}‖_F‖W‖₂, ‖e^{Ah}‖₂‖W‖_F)`` (``‖XYW‖_F <= ‖X‖_F‖Y‖₂‖W‖₂`` and
+    ``<= ‖X‖₂‖Y‖₂‖W‖_F``; the second is the smaller by up to √n when W is dominated by a large B).
+    """
+    A = Z[:n, :n]
+    growth = float(np.linalg.norm((A + A.T) / 2, 2))
+    W = np.linalg.matrix_power(Z, ORDER + 1)[:n]
+    return growth, np.array([np.linalg.norm(W, 2), np.linalg.norm(W)])
 
 
 def _direct(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
@@ -216,7 +243,7 @@ def _direct(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: Con
 
 def _taylor_terms(ex: _Expansion, polytope: Polytope, n: int, centres: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``F̃(h_k)`` and its derivatives ``F̃^(p)(h_k)``, p = 1..ORDER, and ``‖Φ(h_k)‖_F``."""
+    """``F̃(h_k)``, its derivatives ``F̃^(p)(h_k)`` (p = 1..ORDER) and ``[‖e^{Ah_k}‖_F, ‖e^{Ah_k}‖₂]``."""
     span = polytope.h_max - polytope.h_min
     k = len(centres)
     exps = expm(centres[:, None, None] * ex.Z[None])[:, :n, :]          # Φ(h_k) = [A_d, B_d]
@@ -236,7 +263,9 @@ def _taylor_terms(ex: _Expansion, polytope: Polytope, n: int, centres: np.ndarra
                 coef[:, q] = _falling(q, p) * t ** (q - p) / span**p
         derivatives.append(np.tensordot(phi_p.reshape(k, -1), ex.G, axes=1)
                            + np.tensordot(coef, ex.H, axes=1))
-    return F, np.array(derivatives), np.linalg.norm(exps.reshape(k, -1), axis=1)
+    state = exps[:, :, :n]
+    norms = np.stack([np.linalg.norm(state, axis=(1, 2)), np.linalg.norm(state, 2, axis=(1, 2))], axis=1)
+    return F, np.array(derivatives), norms
 
 
 def _falling(q: int, p: int) -> float:
@@ -246,11 +275,15 @@ def _falling(q: int, p: int) -> float:
 
 def _remainder_bound(ex: _Expansion, polytope: Polytope, phi_norms: np.ndarray,
                      radii: np.ndarray) -> np.ndarray:
-    """``sup_{|τ|<=r} ‖F̃^(ORDER+1)(h_k + τ)‖₂ · r^(ORDER+1)/(ORDER+1)!`` per cell."""
+    """``sup_{|τ|<=r} ‖F̃^(ORDER+1)(h_k + τ)‖₂ · r^(ORDER+1)/(ORDER+1)!`` per cell.
+
+    ``phi_norms`` are ``[‖e^{Ah_k}‖_F, ‖e^{Ah_k}‖₂]`` per cell (:func:`_taylor_terms`); the Φ part is
+    bounded as in :func:`derivative_growth`.
+    """
     p = ORDER + 1
     span = polytope.h_max - polytope.h_min
-    with np.errstate(over="ignore"):  # e^{‖Z‖r} = inf: the cell is too wide for the bound, and is split
-        bound = ex.sigma_G * phi_norms * np.exp(ex.Z_norm * radii) * ex.Zp_norm
+    with np.errstate(over="ignore"):  # e^{‖sym A‖r} = inf: the cell is too wide for the bound, and is split
+        bound = ex.sigma_G * np.min(phi_norms * ex.Zp_norms[None, :], axis=1) * np.exp(ex.growth * radii)
     if span > 0:
         bound = bound + sum(_falling(q, p) * ex.H_norms[q] for q in range(p, ex.H.shape[0])) / span**p
     return bound * radii**p / factorial(p)

@@ -1,0 +1,53 @@
+"""The remainder bound of the exact-plant proof (lpvgen.exact_certificate) on a plant whose B is huge.
+
+The library plant units07 (states in mixed units) has, in the proof's balanced coordinates,
+‖A‖₂ = 100 but ‖B‖₂ = 3.45e6. The proof bounds the fourth derivative of ``Φ(h) = [I 0]e^{Zh}`` on
+a cell ``|h − h_k| <= r``. It used ``‖Φ(h_k)‖_F e^{‖Z‖r}‖Z⁴‖₂``, which is e^{54} too large on its
+first cells (r = (h_max − h_min)/32), so the proof held on no cell and units07 timed out. The bound is now
+``e^{‖sym A‖r}·min(‖e^{Ah_k}‖_F‖W‖₂, ‖e^{Ah_k}‖₂‖W‖_F)``, ``W = [I 0]Z⁴`` (exact algebra: Z's last
+rows are zero). Both are checked
+here against the true supremum, sampled densely on the cell by expm (an independent evaluation):
+the bound must lie above every sample and, on units07, within a factor 2 of their maximum.
+"""
+
+import importlib.util
+from math import exp
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from lpvgen.augment import build_augmented_plant
+from lpvgen.exact_certificate import ORDER, balanced_generator, derivative_growth
+from lpvgen.spec import parse_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+_spec = importlib.util.spec_from_file_location("plant_library_data", ROOT / "benchmarks" / "plants" / "library.py")
+library = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(library)
+PLANTS = {p.name: p for p in library.library()}
+
+
+def _generator(name: str) -> tuple[np.ndarray, int, float, float]:
+    augmented = build_augmented_plant(parse_spec(PLANTS[name].spec))
+    plant = augmented.continuous
+    Z, _ = balanced_generator(plant.A, np.hstack([plant.Bw, plant.Bu]))
+    return Z, plant.A.shape[0], augmented.polytope.h_min, augmented.polytope.h_max
+
+
+@pytest.mark.parametrize("name", ["units07", "units03", "flex01"])
+def test_the_derivative_bound_holds_and_is_tight_where_the_old_one_was_e_to_the_54(name):
+    Z, n, h_min, h_max = _generator(name)
+    h_k, r = 0.5 * (h_min + h_max), (h_max - h_min) / 32    # a cell of the proof's first partition
+    growth, (power_2, power_fro) = derivative_growth(Z, n)
+    Zp = np.linalg.matrix_power(Z, ORDER + 1)
+    state = expm(h_k * Z)[:n, :n]
+    bound = min(np.linalg.norm(state) * power_2, np.linalg.norm(state, 2) * power_fro) * exp(growth * r)
+    samples = [np.linalg.norm(expm(h * Z)[:n] @ Zp) for h in np.linspace(h_k - r, h_k + r, 41)]
+    assert max(samples) <= bound * (1 + 1e-9)               # a bound
+    old = np.linalg.norm(expm(h_k * Z)[:n]) * exp(np.linalg.norm(Z, 2) * r) * np.linalg.norm(Zp, 2)
+    assert bound <= old * (1 + 1e-12)                        # never looser than the old one
+    if name == "units07":
+        assert bound <= 2.0 * max(samples)                   # and tight (the old one: e^{54} times)
+        assert old > 1e20 * max(samples)

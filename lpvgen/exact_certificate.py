@@ -20,14 +20,14 @@ vec F̃``; Z, Φ and that map are taken in the coordinates that balance A, by a 
 powers of 2, so that states in mixed units do not inflate ‖Z‖). The state factor is exact algebra,
 not an estimate: Z's last rows are zero, so ``Φ^(4)(h_k + τ) = e^{A(h_k+τ)}[I 0]Z⁴``, and
 ``‖e^{Aτ}‖₂ <= e^{‖sym A‖₂|τ|}`` (the logarithmic norm of ±A); the input matrix B enters only
-through ``[I 0]Z⁴ = [A⁴, A³B]``. (Before, ``‖Φ(h_k)‖_F e^{‖Z‖r}‖Z⁴‖₂``: on the library plant units07
-‖Z‖₂ = 3.45e6 from B while ‖sym A‖₂ = 100, so e^{‖Z‖r} was e^{54} on the first cells (r = 1.6e-5 s)
-and the proof
-held on none.) Weighting by W measures each derivative against the local margin in its own
-directions: the synthesis's LMI is nearly singular, and an unweighted ``r‖F̃'‖`` bound would need
-~1e5 cells. γ is fixed per pass at ``(1 + rtol)`` times the
-largest γ a cell centre needs (a Schur complement on the γ-free blocks gives it without
-bisection); failing cells are split in three until every cell holds.
+through ``[I 0]Z⁴ = [A⁴, A³B]``. The σ_G factor is also taken column by column of Φ when that is
+smaller (:func:`column_sensitivity`). (Before, ``‖Φ(h_k)‖_F e^{‖Z‖r}‖Z⁴‖₂``: on the library plant
+units07 ‖Z‖₂ = 3.45e6 from B while ‖sym A‖₂ = 100, so e^{‖Z‖r} was e^{54} on the first cells (r =
+1.6e-5 s) and the proof held on none.) Weighting by W measures each derivative against the local
+margin in its own directions: the synthesis's LMI is nearly singular, and an unweighted ``r‖F̃'‖``
+bound would need ~1e5 cells. γ is fixed per pass at ``(1 + rtol)`` times the largest γ a cell centre
+needs (a Schur complement on the γ-free blocks gives it without bisection); failing cells are split
+in three until every cell holds.
 
 What it rests on: exact arithmetic on the computed matrices, with a margin covering the rounding of
 expm, the products and the eigenvalues: 1e-9 on the scaled matrix (whose diagonal is ~1) plus ten
@@ -145,6 +145,7 @@ class _Expansion:
     Z: np.ndarray
     growth: float             # ‖sym A‖₂ (A = Z's state block): ‖e^{Aτ}‖₂ <= e^{growth·|τ|}
     Zp_norms: np.ndarray      # ‖[I 0]Z^(ORDER+1)‖ = ‖[A^(ORDER+1), A^ORDER·B]‖, (spectral, Frobenius)
+    column_bound: float       # Σ_b σ_b‖([I 0]Z^(ORDER+1))_b‖₂, σ_b the norm of Φ's column b ↦ F̃
     J: np.ndarray             # indices of the γ-free blocks
     K: np.ndarray             # indices of the w, z blocks
     c2: float                 # scale² of the w, z blocks: the BRL is F̃ − γ·c2·E
@@ -204,7 +205,28 @@ def _expand(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: Con
     sigma_G = float(np.linalg.svd(G.reshape(G.shape[0], -1), compute_uv=False)[0])
     H_norms = np.array([np.max(np.abs(np.linalg.eigvalsh(h))) for h in H])
     growth, power_norms = derivative_growth(Z, n)
-    return _Expansion(F0, G, H, sigma_G, H_norms, Z, growth, power_norms, J_idx, K_idx, 1.0 / gamma_scale, d)
+    column_bound = column_sensitivity(G, Z, n)
+    return _Expansion(F0, G, H, sigma_G, H_norms, Z, growth, power_norms, column_bound, J_idx, K_idx,
+                      1.0 / gamma_scale, d)
+
+
+def column_sensitivity(G: np.ndarray, Z: np.ndarray, n: int) -> float:
+    """``Σ_b σ_b‖W_b‖₂``, the remainder's Φ factor taken column by column.
+
+    σ_b is the largest singular value of the map from column b of Φ to vec F̃, W_b column b of
+    ``W = [I 0]Z^(ORDER+1)``.
+
+    ``‖Σ_ab Φ_ab G_ab‖₂ <= Σ_b σ_b‖Φ_b‖₂`` and ``Φ^(ORDER+1)_b(h + τ) = e^{A(h+τ)}W_b``, so
+    ``‖e^{Ah}‖₂·e^{‖sym A‖₂|τ|}·Σ_b σ_b‖W_b‖₂`` bounds the Φ part of the remainder column by column.
+    Where Φ's columns differ in size by decades (units07: ‖W_b‖ from 1e-2 to 1.9e12, σ_b from 8e5
+    to 6.7e16, the largest σ_b where ‖W_b‖ = 1e8), it is smaller than ``σ_G‖Φ^(ORDER+1)‖_F`` (by
+    6.8e4 on units07), whose σ_G pairs the most sensitive column with the largest one.
+    """
+    columns = Z.shape[0]
+    per_column = G.reshape(n, columns, -1)
+    W = np.linalg.matrix_power(Z, ORDER + 1)[:n]
+    sigmas = [np.linalg.svd(per_column[:, b, :], compute_uv=False)[0] for b in range(columns)]
+    return float(np.dot(sigmas, np.linalg.norm(W, axis=0)))
 
 
 def balanced_generator(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -278,12 +300,13 @@ def _remainder_bound(ex: _Expansion, polytope: Polytope, phi_norms: np.ndarray,
     """``sup_{|τ|<=r} ‖F̃^(ORDER+1)(h_k + τ)‖₂ · r^(ORDER+1)/(ORDER+1)!`` per cell.
 
     ``phi_norms`` are ``[‖e^{Ah_k}‖_F, ‖e^{Ah_k}‖₂]`` per cell (:func:`_taylor_terms`); the Φ part is
-    bounded as in :func:`derivative_growth`.
+    the smaller of the bounds of :func:`derivative_growth` and :func:`column_sensitivity`.
     """
     p = ORDER + 1
     span = polytope.h_max - polytope.h_min
     with np.errstate(over="ignore"):  # e^{‖sym A‖r} = inf: the cell is too wide for the bound, and is split
-        bound = ex.sigma_G * np.min(phi_norms * ex.Zp_norms[None, :], axis=1) * np.exp(ex.growth * radii)
+        whole = ex.sigma_G * np.min(phi_norms * ex.Zp_norms[None, :], axis=1)
+        bound = np.minimum(whole, phi_norms[:, 1] * ex.column_bound) * np.exp(ex.growth * radii)
     if span > 0:
         bound = bound + sum(_falling(q, p) * ex.H_norms[q] for q in range(p, ex.H.shape[0])) / span**p
     return bound * radii**p / factorial(p)

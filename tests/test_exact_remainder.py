@@ -51,3 +51,29 @@ def test_the_derivative_bound_holds_and_is_tight_where_the_old_one_was_e_to_the_
     if name == "units07":
         assert bound <= 2.0 * max(samples)                   # and tight (the old one: e^{54} times)
         assert old > 1e20 * max(samples)
+
+
+def test_the_column_by_column_factor_bounds_the_map_and_beats_sigma_g_when_columns_differ_by_decades():
+    """``‖Σ_ab Φ⁗_ab G_ab‖₂ <= ‖e^{Ah_k}‖₂ e^{‖sym A‖r} Σ_b σ_b‖W_b‖`` on units07's Z with a map G whose
+    most sensitive column is a small one of Φ (as the proof's is: σ_b 6.7e16 where ‖W_b‖ = 1e8), checked
+    against the map applied to Φ⁗ sampled on the cell; σ_G·‖Φ⁗‖_F is 1e6 times looser there."""
+    from lpvgen.exact_certificate import column_sensitivity
+
+    Z, n, h_min, h_max = _generator("units07")
+    columns = Z.shape[0]
+    rng = np.random.default_rng(4)
+    d = 6
+    W = np.linalg.matrix_power(Z, ORDER + 1)[:n]
+    weights = 1.0 / np.maximum(np.linalg.norm(W, axis=0), 1.0) ** 1.5     # small columns weigh most
+    G = rng.normal(size=(n, columns, d, d)) * weights[None, :, None, None]
+    G = (G + np.swapaxes(G, 2, 3)).reshape(n * columns, d, d)
+    h_k, r = 0.5 * (h_min + h_max), (h_max - h_min) / 32
+    growth, _ = derivative_growth(Z, n)
+    bound = np.linalg.norm(expm(h_k * Z)[:n, :n], 2) * exp(growth * r) * column_sensitivity(G, Z, n)
+    Zp = np.linalg.matrix_power(Z, ORDER + 1)
+    applied = [np.linalg.norm(np.tensordot((expm(h * Z)[:n] @ Zp).reshape(-1), G, axes=1), 2)
+               for h in np.linspace(h_k - r, h_k + r, 21)]
+    assert max(applied) <= bound * (1 + 1e-9)
+    sigma_G = np.linalg.svd(G.reshape(G.shape[0], -1), compute_uv=False)[0]
+    whole = sigma_G * np.linalg.norm(expm(h_k * Z)[:n, :n]) * np.linalg.norm(Zp[:n], 2) * exp(growth * r)
+    assert bound * 1e6 < whole

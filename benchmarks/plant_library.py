@@ -13,8 +13,21 @@ Results are appended to a JSON-lines file as they come, so a run can be split in
 (``--resume`` skips the plants already recorded); the Markdown table for docs/synthesis.md and the
 totals are written at the end from everything recorded.
 
-A certified γ below the largest LTI anchor would be a false certificate: it is counted and printed
-as ``FALSE CERTIFICATE``.
+Per period (h_min on the exact plant, h_max on the exact and the Taylor plant) the LTI optimum γ*(h)
+is bracketed three ways (lpvgen.lti_bound): sb10dd's and the one-period synthesis LMI's achieved γ
+(upper bounds of γ*(h); the anchor is the smaller, ``lti_anchor``), the LMI's dual (an estimate from
+below, not proved) and the frequency-wise Parrott bound (a proved lower bound, usually loose). Every
+certified design is then checked directly: its LPV controller frozen at 5 periods from h_min to
+h_max, closed here with the exact ZOH plant, H∞ norm by a dense frequency sweep (lpvgen.lti_bound,
+not ab13dd nor the certificate's code path).
+
+A **false certificate** (counted and printed as ``FALSE CERTIFICATE``) is a certified γ that an
+independent number contradicts: a frozen loop that is unstable or whose swept gain exceeds
+γ_certified by more than :data:`FROZEN_TOLERANCE` (the gain is attained, the certificate covers the
+exact plant at every period), or γ_certified below a proved lower bound, or more than
+:data:`DUAL_TOLERANCE` below a dual estimate. None of these can be excused by a loose sb10dd anchor.
+Records of earlier runs without these numbers are judged by the old rule (below the sb10dd anchor
+unless a frozen loop shows that anchor loose).
 """
 
 import argparse
@@ -32,6 +45,13 @@ ROOT = Path(__file__).resolve().parents[1]
 LIBRARY = ROOT / "benchmarks" / "plants" / "library.py"
 #: Relative tolerance of the anchor comparison: each anchor is an achieved γ of a bisection to 1e-6.
 ANCHOR_TOLERANCE = 1e-5
+#: A swept frozen gain above (1 + this)·γ_certified is a false certificate (the sweep's rounding is ~1e-12).
+FROZEN_TOLERANCE = 1e-6
+#: γ_certified below (1 − this)·(a dual estimate) is a false certificate. The dual is an estimate from
+#: below good to ~1e-6 relative (lpvgen.lti_bound.dual_estimate; unst02: 5e-7 above sb10dd).
+DUAL_TOLERANCE = 1e-4
+#: Periods of the frozen-loop check, uniform on [h_min, h_max].
+FROZEN_PERIODS = 5
 
 
 def load_library():
@@ -53,7 +73,7 @@ def run_one(name: str, emit=None) -> dict:
     from lpvgen.augment import build_augmented_plant
     from lpvgen.design import design
     from lpvgen.errors import LpvgenError
-    from lpvgen.lti_bound import gamma_bracket, lpv_infimum_estimate
+    from lpvgen.lti_bound import gamma_bracket, lmi_anchors, lpv_infimum_estimate
     from lpvgen.spec import parse_spec
 
     # every stage on stderr (as `lpvgen -v` logs it): the last line says where a timed-out run was
@@ -73,12 +93,18 @@ def run_one(name: str, emit=None) -> dict:
         record["lti_lower"] = bracket.lower
         record["regularised"] = bracket.regularised
         t0 = time.perf_counter()
+        record["lmi_anchors"] = [a.as_dict() for a in lmi_anchors(augmented, time_limit=60.0)]
+        record["lmi_anchor_time"] = time.perf_counter() - t0
+        record.update(anchor_summary(record))
+        t0 = time.perf_counter()
         result = design(spec, augmented)
         record["design_time"] = time.perf_counter() - t0
         record["gamma_opt"] = result.gamma.optimal
         record["gamma_certified"] = result.gamma.certified
         record["solver"] = result.solver.name
-        record["frozen_norms"] = frozen_norms(augmented, result)
+        record["frozen_sweep"] = frozen_sweep(augmented, result)
+        record["frozen_norms"] = {"h_min": record["frozen_sweep"][0]["gain"],
+                                  "h_max": record["frozen_sweep"][-1]["gain"]}
         record["bisection"] = any(r["stage"].startswith("bisection") for r in result.solver.reports)
         record["lyapunov_bound_used"] = result.solver.options["lyapunov_bound_used"]
         record["fallback_used"] = result.solver.fallback_used
@@ -117,20 +143,69 @@ def _json_ready(record: dict) -> dict:
     return ready
 
 
-def frozen_norms(augmented, result) -> dict:
-    """H∞ norm of the exact sampled plant with lpvgen's controller frozen at h_min and h_max.
+def frozen_loop(P, K) -> tuple:
+    """The discrete closed loop of the generalised plant P with u = K y, built here (not lpvgen.verify).
 
-    Each is an achieved LTI γ: below an sb10dd anchor it proves that anchor loose (sb10dd inaccurate),
-    above γ_certified it would contradict the certificate.
+    ``u = C_K x_K + D_K y``, ``y = C_y x + D_yw w + D_yu u``, solved for u with ``(I − D_K D_yu)⁻¹``.
     """
-    from lpvgen.norms import linf_norm_discrete
-    from lpvgen.verify import closed_loop
+    import numpy as np
 
-    norms = {}
-    for label, h in (("h_min", augmented.polytope.h_min), ("h_max", augmented.polytope.h_max)):
-        loop = closed_loop(augmented.exact_at_period(h), result.synthesis_controller.matrices_at(h))
-        norms[label] = linf_norm_discrete(*loop, h)
-    return norms
+    E = np.linalg.inv(np.eye(K.D.shape[0]) - K.D @ P.Dyu)          # u = E(C_K x_K + D_K C_y x + D_K D_yw w)
+    Fu = E @ np.hstack([K.D @ P.Cy, K.C])                              # u in terms of (x, x_K)
+    Gu = E @ K.D @ P.Dyw                                               # u in terms of w
+    y_x = np.hstack([P.Cy, np.zeros((P.Cy.shape[0], K.A.shape[0]))]) + P.Dyu @ Fu
+    y_w = P.Dyw + P.Dyu @ Gu
+    A = np.vstack([np.hstack([P.A, np.zeros((P.A.shape[0], K.A.shape[0]))]) + P.Bu @ Fu,
+                   np.hstack([np.zeros((K.A.shape[0], P.A.shape[0])), K.A]) + K.B @ y_x])
+    B = np.vstack([P.Bw + P.Bu @ Gu, K.B @ y_w])
+    C = np.hstack([P.Cz, np.zeros((P.Cz.shape[0], K.A.shape[0]))]) + P.Dzu @ Fu
+    D = P.Dzw + P.Dzu @ Gu
+    return A, B, C, D
+
+
+def frozen_sweep(augmented, result) -> list[dict]:
+    """The certified LPV controller frozen at FROZEN_PERIODS periods, closed with the exact ZOH plant.
+
+    Per period: the swept gain (lpvgen.lti_bound.swept_hinf_norm, a gain the loop attains, ``inf`` if
+    unstable), its frequency θ = ωh, and ab13dd's norm of the same loop (lpvgen.norms) beside it.
+    """
+    import numpy as np
+
+    from lpvgen.lti_bound import swept_hinf_norm
+    from lpvgen.norms import linf_norm_discrete
+
+    checks = []
+    polytope = augmented.polytope
+    for h in np.linspace(polytope.h_min, polytope.h_max, FROZEN_PERIODS):
+        loop = frozen_loop(augmented.exact_at_period(h), result.synthesis_controller.matrices_at(h))
+        gain, theta = swept_hinf_norm(*loop)
+        ab13dd = linf_norm_discrete(*loop, h) if np.isfinite(gain) else float("inf")
+        checks.append({"h": float(h), "gain": gain, "theta": theta, "ab13dd": float(ab13dd)})
+    return checks
+
+
+def anchor_summary(record: dict) -> dict:
+    """The anchors of a record with ``anchors`` (sb10dd) and ``lmi_anchors``, per period and overall.
+
+    ``periods``: per period and model, ``anchor = min(sb10dd, LMI upper)`` (an achieved γ: an upper
+    bound of γ*(h)) and which gave it; ``lti_anchor`` the largest of them (the anchor of the gap);
+    ``lti_dual`` the largest dual estimate; ``lti_proved`` the largest proved (Parrott) lower bound.
+    """
+    import numpy as np
+
+    periods = []
+    for sb, lmi in zip(record.get("anchors", []), record.get("lmi_anchors", []), strict=True):
+        sb_gamma, lmi_gamma = _number(sb["gamma"]), _number(lmi["upper"])
+        method = "LMI" if lmi_gamma < sb_gamma else "sb10dd"
+        periods.append({"h": sb["h"], "model": sb["model"], "anchor": min(sb_gamma, lmi_gamma),
+                        "method": method})
+
+    def largest(values):
+        finite = [v for v in values if np.isfinite(v)]
+        return max(finite) if finite else float("nan")
+    return {"periods": periods, "lti_anchor": largest([p["anchor"] for p in periods]),
+            "lti_dual": largest([_number(a["dual"]) for a in record.get("lmi_anchors", [])]),
+            "lti_proved": largest([_number(a["lower"]) for a in record.get("lmi_anchors", [])])}
 
 
 def reanchor(record: dict) -> dict:
@@ -138,14 +213,17 @@ def reanchor(record: dict) -> dict:
     import numpy as np
 
     from lpvgen.augment import build_augmented_plant
-    from lpvgen.lti_bound import gamma_bracket
+    from lpvgen.lti_bound import gamma_bracket, lmi_anchors
     from lpvgen.spec import parse_spec
 
     plant = next(p for p in load_library().library() if p.name == record["name"])
-    bracket = gamma_bracket(build_augmented_plant(parse_spec(plant.spec)))
+    augmented = build_augmented_plant(parse_spec(plant.spec))
+    bracket = gamma_bracket(augmented)
     lower = bracket.lower
-    return {**record, "anchors": [a.as_dict() for a in bracket.anchors],
-            "lti_lower": lower if np.isfinite(lower) else str(lower), "regularised": bracket.regularised}
+    updated = {**record, "anchors": [a.as_dict() for a in bracket.anchors],
+               "lti_lower": lower if np.isfinite(lower) else str(lower), "regularised": bracket.regularised,
+               "lmi_anchors": [a.as_dict() for a in lmi_anchors(augmented, time_limit=60.0)]}
+    return _json_ready({**updated, **anchor_summary(updated)})
 
 
 def reestimate(record: dict) -> dict:
@@ -195,19 +273,39 @@ def anchor_loose(record: dict) -> bool:
                < _number(a["gamma"]) * (1 - ANCHOR_TOLERANCE) for a in anchors if a["model"] == "exact")
 
 
-def false_certificate(record: dict) -> bool:
-    """True if a certified γ contradicts an independent number.
+def anchor(record: dict) -> float:
+    """The LTI anchor of the gap: ``lti_anchor`` (min of sb10dd and the LMI per period, max over
+    periods), or the sb10dd ``lti_lower`` of a record from before the LMI anchors."""
+    return _number(record.get("lti_anchor", record.get("lti_lower", "nan")))
 
-    That is: a frozen closed-loop norm above γ_certified (beyond the certificate's 1e-3), or γ_certified
-    below the largest LTI anchor while no frozen controller shows that anchor to be loose.
-    """
+
+def certificate_contradictions(record: dict) -> list[str]:
+    """What independent numbers contradict a certified γ (empty: none; see the module docstring)."""
     if record.get("exit") != 0:
-        return False
+        return []
     certified = _number(record["gamma_certified"])
-    norms = record.get("frozen_norms") or {}
-    if any(_number(v) > certified * (1 + 1e-3) for v in norms.values()):
-        return True
-    return certified < _number(record["lti_lower"]) * (1 - ANCHOR_TOLERANCE) and not anchor_loose(record)
+    found = []
+    if "frozen_sweep" in record:
+        for check in record["frozen_sweep"]:
+            if not _number(check["gain"]) <= certified * (1 + FROZEN_TOLERANCE):
+                found.append(f"frozen loop at h = {check['h']:.6g} s: swept gain {check['gain']} "
+                             f"> {certified:.9g}")
+    else:  # a record of an earlier run: ab13dd at h_min and h_max against the certificate's 1e-3
+        found += [f"frozen {k}: {v}" for k, v in (record.get("frozen_norms") or {}).items()
+                  if _number(v) > certified * (1 + 1e-3)]
+    if "lti_proved" in record:
+        if certified < _number(record["lti_proved"]) * (1 - 1e-9):
+            found.append(f"below the proved LTI lower bound {record['lti_proved']}")
+        if certified < _number(record["lti_dual"]) * (1 - DUAL_TOLERANCE):
+            found.append(f"below the LTI dual estimate {record['lti_dual']}")
+    elif certified < _number(record["lti_lower"]) * (1 - ANCHOR_TOLERANCE) and not anchor_loose(record):
+        found.append(f"below the sb10dd anchor {record['lti_lower']}")
+    return found
+
+
+def false_certificate(record: dict) -> bool:
+    """True if an independent number contradicts the certified γ (:func:`certificate_contradictions`)."""
+    return bool(certificate_contradictions(record))
 
 
 def infimum_estimate(record: dict) -> float:
@@ -217,43 +315,57 @@ def infimum_estimate(record: dict) -> float:
     a solver error, not an estimate).
     """
     value = _number((record.get("infimum") or {}).get("gamma", "nan"))
-    lower = _number(record.get("lti_lower", "nan"))
-    return value if value >= lower * (1 - 1e-3) else float("nan")
+    lower = _number(record.get("lti_dual", record.get("lti_lower", "nan")))
+    return value if not value < lower * (1 - 1e-3) else float("nan")
+
+
+def _period_anchors(record: dict) -> tuple[str, str]:
+    """The h_min and h_max (exact) anchors of a record as text, with the method that gave each."""
+    def text(value, method=""):
+        return f"{_number(value):.6g}{f' ({method})' if method else ''}"
+    if "periods" in record:
+        exact = [p for p in record["periods"] if p["model"] == "exact"]
+        cells = [text(p["anchor"], p["method"]) for p in exact]
+    else:
+        exact = [a for a in record.get("anchors", []) if a["model"] == "exact"]
+        cells = [text(a["gamma"]) for a in exact]
+    cells = cells or ["", ""]
+    return cells[0], cells[-1]
 
 
 def table(records: list[dict]) -> str:
     """The Markdown table of docs/synthesis.md with the totals underneath."""
     import numpy as np
 
-    lines = ["| plant | family | n (P') | γ* h_min | γ* h_max | γ_inf est. | γ_opt | γ_certified | gap "
-             "| 1 Lyapunov | numerics | time (s) | outcome |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| plant | family | n (P') | γ* h_min | γ* h_max | LTI dual | proved ≥ | γ_inf est. | γ_opt "
+             "| γ_certified | frozen max | gap | 1 Lyapunov | numerics | time (s) | outcome |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in records:
-        anchors = {(a["model"], a["h"] == min(x["h"] for x in r.get("anchors", [a]))): a["gamma"]
-                   for a in r.get("anchors", [])}
-        low = anchors.get(("exact", True), "")
-        high = anchors.get(("exact", False), low)
+        low, high = _period_anchors(r)
         reg = " (reg.)" if r.get("regularised") else ""
         cert = r.get("gamma_certified", "")
         gap = lyapunov = numerics = ""
         infimum = infimum_estimate(r)
         if np.isfinite(infimum):
-            lyapunov = f"{100 * (infimum / _number(r['lti_lower']) - 1):.2f} %"
+            lyapunov = f"{100 * (infimum / anchor(r) - 1):.2f} %"
         if r.get("exit") == 0:
-            gap = f"{100 * (_number(cert) / _number(r['lti_lower']) - 1):.2f} %"
+            gap = f"{100 * (_number(cert) / anchor(r) - 1):.2f} %"
             if np.isfinite(infimum):
                 numerics = f"{100 * (_number(cert) / infimum - 1):.2f} %"
         outcome = "certified" if r.get("exit") == 0 else f"exit {r.get('exit')}: {r.get('reason', '')[:90]}"
         if false_certificate(r):
-            outcome = "FALSE CERTIFICATE"
+            outcome = "FALSE CERTIFICATE: " + "; ".join(certificate_contradictions(r))[:120]
 
         def fmt(x):
             return f"{_number(x):.6g}" if x != "" else ""
         solver = (r.get("infimum") or {}).get("solver", "")
         inf_text = f"{infimum:.6g} ({solver})" if np.isfinite(infimum) else ""
-        lines.append(f"| {r['name']} | {r.get('family', '')} | {r.get('order', '')} | {fmt(low)}{reg} | "
-                     f"{fmt(high)} | {inf_text} | {fmt(r.get('gamma_opt', ''))} | {fmt(cert)} | {gap} | "
-                     f"{lyapunov} | {numerics} | {_number(r.get('time', float('nan'))):.1f} | {outcome} |")
+        sweep = [_number(c["gain"]) for c in r.get("frozen_sweep", [])]
+        frozen = f"{max(sweep):.6g}" if sweep else ""
+        lines.append(f"| {r['name']} | {r.get('family', '')} | {r.get('order', '')} | {low}{reg} | {high} | "
+                     f"{fmt(r.get('lti_dual', ''))} | {fmt(r.get('lti_proved', ''))} | {inf_text} | "
+                     f"{fmt(r.get('gamma_opt', ''))} | {fmt(cert)} | {frozen} | {gap} | {lyapunov} | "
+                     f"{numerics} | {_number(r.get('time', float('nan'))):.1f} | {outcome} |")
     lines += ["", totals(records)]
     return "\n".join(lines) + "\n"
 
@@ -263,11 +375,11 @@ def totals(records: list[dict]) -> str:
     import statistics
 
     certified = [r for r in records if r.get("exit") == 0]
-    gaps = [_number(r["gamma_certified"]) / _number(r["lti_lower"]) - 1 for r in certified]
+    gaps = [_number(r["gamma_certified"]) / anchor(r) - 1 for r in certified]
     counts = {key: sum(1 for r in records if r.get("exit") == key) for key in (3, 2, 1, "timeout")}
     split = [(infimum_estimate(r), r) for r in certified]
     split = [(value, r) for value, r in split if value == value]
-    lyapunov = [value / _number(r["lti_lower"]) - 1 for value, r in split]
+    lyapunov = [value / anchor(r) - 1 for value, r in split]
     numerics = [_number(r["gamma_certified"]) / value - 1 for value, r in split]
     solver_part = [_number(r["gamma_opt"]) / value - 1 for value, r in split]
 
@@ -361,7 +473,7 @@ def main(argv: list[str] | None = None) -> int:
                 handle.write(json.dumps(record) + "\n")
             flag = "  FALSE CERTIFICATE" if false_certificate(record) else ""
             print(f"{name:10s} exit {record.get('exit')!s:8s} {record.get('time', 0):7.1f} s  "
-                  f"γ*={record.get('lti_lower', '')!s:12.12s} "
+                  f"γ*={record.get('lti_anchor', record.get('lti_lower', ''))!s:12.12s} "
                   f"γ_cert={record.get('gamma_certified', '')!s:12.12s} "
                   f"γ_inf={(record.get('infimum') or {}).get('gamma', '')!s:12.12s} "
                   f"{record.get('reason', '')[:120]}{flag}", flush=True)

@@ -308,3 +308,306 @@ def lpv_infimum_estimate(augmented: AugmentedPlant, solvers: tuple[str, ...] = (
             if np.isfinite(value):
                 return estimate
     return estimate
+
+
+@dataclass(frozen=True)
+class LmiAnchor:
+    """Three numbers about the LTI optimum γ*(h) of one frozen plant, each of a stated kind.
+
+    Attributes
+    ----------
+    h : float
+        The period (s).
+    model : str
+        ``"exact"`` (ZOH) or ``"taylor"``.
+    upper : float
+        **Achieved (upper bound of γ*(h))**: the smallest γ the solver's pair ``(R̂, Ŝ)`` of the
+        one-period synthesis LMIs satisfies, checked by eigenvalues (:func:`lpvgen.lmi.verified_gamma`),
+        so some LTI controller achieves every γ above it. ``inf`` if no solver's pair checks out.
+    upper_solver : str
+        The solver that gave ``upper`` (or the statuses of those that failed).
+    dual : float
+        **Estimate from below** (:func:`dual_estimate`): the dual objective at a checked point, a
+        lower bound up to ``dual_deficit·(‖R̂‖ + ‖Ŝ‖)`` (not proved). ``nan`` if none.
+    dual_deficit : float
+        The rounded-away negative eigenvalue of the dual's W.
+    dual_solver : str
+        The solver of ``dual``.
+    lower : float
+        **Proved lower bound of γ*(h)** (:func:`frequency_lower_bound`): at each frequency of a grid,
+        the smallest gain any controller can give (Parrott). Exact up to the rounding of the
+        frequency responses; usually below γ*(h), since a causal controller cannot reach it at
+        every frequency at once.
+    seconds : float
+        Wall time of all of it.
+    """
+
+    h: float
+    model: str
+    upper: float
+    upper_solver: str
+    dual: float
+    dual_deficit: float
+    dual_solver: str
+    lower: float
+    seconds: float
+
+    def as_dict(self) -> dict:
+        """A JSON-ready dict."""
+        return {key: (float(value) if isinstance(value, float | np.floating) else value)
+                for key, value in self.__dict__.items()}
+
+
+#: Frequencies of the log-spaced part of the grids of :func:`frequency_grid` (θ = ωh in (0, π]).
+GRID_POINTS = 2000
+
+
+def frequency_grid(A: np.ndarray, points: int = GRID_POINTS) -> np.ndarray:
+    """θ ∈ (0, π]: log-spaced from 1e-7π, plus the pole angles of A and points 1, 3, 10 half-widths away.
+
+    A lightly damped pole ``z = ρe^{iφ}`` peaks within ``|θ − φ| ~ 1 − ρ``; the grid lands on it.
+    """
+    poles = np.linalg.eigvals(A) if A.size else np.zeros(0)
+    angles = np.abs(np.angle(poles))
+    widths = np.maximum(np.abs(1.0 - np.abs(poles)), 1e-12)
+    near = [angles + k * widths for k in (-10, -3, -1, 0, 1, 3, 10)]
+    grid = np.concatenate([np.pi * np.logspace(-7, 0, points), *near])
+    return np.unique(grid[(grid > 0) & (grid <= np.pi)])
+
+
+def frequency_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
+                       thetas: np.ndarray) -> np.ndarray:
+    """``C(e^{iθ}I − A)⁻¹B + D`` for each θ (shape (k, p, m)), in gebal-balanced coordinates."""
+    from .augment import diagonally_balanced
+
+    if A.shape[0] == 0:
+        return np.broadcast_to(D.astype(complex), (len(thetas), *D.shape)).copy()
+    A, B, C = diagonally_balanced(A, B, C)
+    z = np.exp(1j * thetas)
+    resolvent = z[:, None, None] * np.eye(A.shape[0])[None] - A[None]
+    return C[None] @ np.linalg.solve(resolvent, np.broadcast_to(B, (len(thetas), *B.shape))) + D[None]
+
+
+def _refined_peak(gains_at, thetas: np.ndarray, refinements: int = 4) -> tuple[float, float]:
+    """``(max gain, θ)`` of ``gains_at(θs)`` on a grid refined around its peaks.
+
+    ``refinements`` rounds of a 41-point grid between the neighbours of the 8 largest values. Every
+    value is one evaluation (no interpolation), so the result is a value the function takes.
+    """
+    gains = gains_at(thetas)
+    for _ in range(refinements):
+        order = np.argsort(gains)[-8:]
+        extra = np.concatenate([np.linspace(thetas[max(i - 1, 0)], thetas[min(i + 1, len(thetas) - 1)], 41)
+                                for i in order])
+        thetas, gains = np.concatenate([thetas, extra]), np.concatenate([gains, gains_at(extra)])
+        thetas, keep = np.unique(thetas, return_index=True)   # sorted, no repeats (a repeat has no width)
+        gains = gains[keep]
+    best = int(np.argmax(gains))
+    return float(gains[best]), float(thetas[best])
+
+
+def swept_hinf_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray) -> tuple[float, float]:
+    """The largest gain of a stable discrete system on a dense frequency grid: ``(gain, θ)``.
+
+    Independent of lpvgen.norms (no ab13dd): :func:`frequency_grid`, refined around the peaks. Every
+    value is a gain the system attains, so it is a lower bound of the H∞ norm (``inf`` if A has an
+    eigenvalue on or outside the unit circle).
+    """
+    if A.size and np.max(np.abs(np.linalg.eigvals(A))) >= 1.0:
+        return float("inf"), float("nan")
+    return _refined_peak(lambda t: np.linalg.norm(frequency_response(A, B, C, D, t), 2, axis=(1, 2)),
+                         frequency_grid(A))
+
+
+def frequency_lower_bound(P: GeneralizedPlant) -> float:
+    """A proved lower bound of γ* of the discrete LTI plant P: the frequency-wise Parrott bound.
+
+    For any controller, ``T_zw = P11 + P12·Q·P21`` at each frequency (Q the controller's response
+    through the loop), so ``σ̄(T_zw) >= max(σ̄(Π₁₂⊥P11), σ̄(P11Π₂₁⊥))``, Π₁₂⊥ the projection onto the
+    complement of range P12 and Π₂₁⊥ onto ker P21; the largest value on :func:`frequency_grid`
+    (refined around its peaks) bounds γ* from below. It holds for controllers of any order and needs
+    no solver.
+    """
+    mw, pz = P.Bw.shape[1], P.Cz.shape[0]
+    B, C = np.hstack([P.Bw, P.Bu]), np.vstack([P.Cz, P.Cy])
+    D = np.block([[P.Dzw, P.Dzu], [P.Dyw, P.Dyu]])
+
+    def parrott(thetas: np.ndarray) -> np.ndarray:
+        G = frequency_response(P.A, B, C, D, thetas)
+        return np.array([_parrott_at(g[:pz, :mw], g[:pz, mw:], g[pz:, :mw]) for g in G])
+    return _refined_peak(parrott, frequency_grid(P.A))[0]
+
+
+def _parrott_at(P11: np.ndarray, P12: np.ndarray, P21: np.ndarray) -> float:
+    """``max(σ̄(Π₁₂⊥P11), σ̄(P11Π₂₁⊥))`` at one frequency (0 where both projections are empty)."""
+    def complement(M: np.ndarray) -> np.ndarray:       # orthonormal basis of (range M)⊥
+        U, s, _ = np.linalg.svd(M)
+        rank = int(np.sum(s > 1e-12 * s[0])) if s.size and s[0] > 0 else 0
+        return U[:, rank:]
+    left = complement(P12).conj().T @ P11
+    right = P11 @ complement(P21.conj().T)
+    return max([float(np.linalg.norm(M, 2)) for M in (left, right) if M.size] or [0.0])
+
+
+def single_period_delta(P: GeneralizedPlant, h: float):
+    """The LTI plant P sampled at h as a one-vertex :class:`~lpvgen.lmi.DeltaPlant` (δ-scale h), balanced.
+
+    Its synthesis LMIs (lpvgen.lmi, (33)-(35) at the one vertex, no bound ρ) are the projected
+    discrete H∞ LMIs of P: strictly feasible at γ exactly when some LTI controller achieves a closed
+    loop norm below γ, so their infimum is γ*(h). The gebal similarity leaves it unchanged.
+    """
+    from .lmi import DeltaPlant, balancing_transform
+
+    n = P.A.shape[0]
+    dp = DeltaPlant(h_scale=float(h), transform=np.eye(n), A=((P.A - np.eye(n)) / h)[None],
+                    B1=(P.Bw / h)[None], C1=P.Cz[None], D11=P.Dzw[None], B2=P.Bu / h, C2=P.Cy,
+                    D12=P.Dzu, D21=P.Dyw)
+    return dp.transformed(balancing_transform(dp))
+
+
+def _affine_parts(dp) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
+    """Per LMI block k of :func:`lpvgen.lyapunov.projected_lmis`: ``F_k(R̂, Ŝ, γ) = F0 + γFγ + 𝓡(R̂) + 𝓢(Ŝ)``.
+
+    Returns ``(F0, Fγ, TR, TS)``; ``TR[k]`` maps ``vec Z`` (column-major) to ``vec 𝓡*(Z)``, the adjoint
+    of 𝓡 at the dual matrix Z: ``𝓡*(Z)_ij = ⟨Z, 𝓡(U_ij)⟩`` with ``U_ij = (e_i e_jᵀ + e_j e_iᵀ)/2``. All
+    of it from evaluations of the verification's own LMI matrices (no second formula of the LMIs).
+    """
+    from .lyapunov import projected_lmis
+
+    n = dp.n
+    zero = np.zeros((n, n))
+    F0 = projected_lmis(dp, zero, zero, 0.0)
+    Fg = [F1 - F for F1, F in zip(projected_lmis(dp, zero, zero, 1.0), F0, strict=True)]
+    TR = [np.zeros((n * n, F.size)) for F in F0]
+    TS = [np.zeros((n * n, F.size)) for F in F0]
+    for i in range(n):
+        for j in range(i, n):
+            U = np.zeros((n, n))
+            U[i, j] = U[j, i] = 1.0 if i == j else 0.5
+            for T, blocks in ((TR, projected_lmis(dp, U, zero, 0.0)), (TS, projected_lmis(dp, zero, U, 0.0))):
+                for k, block in enumerate(blocks):
+                    row = (block - F0[k]).ravel(order="F")
+                    T[k][i + n * j] = T[k][j + n * i] = row
+    return F0, Fg, TR, TS
+
+
+def _dual_value(parts, Z: list[np.ndarray]) -> tuple[float, float]:
+    """The dual objective at the dual point built from Z: ``(g, deficit)``; ``g = nan`` if Z is unusable.
+
+    Z is symmetrised and clipped to the PSD cone and scaled so that the γ-coefficient of the Lagrangian
+    vanishes (``Σ⟨Z_k, −Fγ_k⟩ = 1``). ``W11 = Σ𝓡*(Z_k)`` and ``W22 = Σ𝓢*(Z_k)`` are then forced by the
+    R̂, Ŝ coefficients; their negative eigenvalues (``deficit``, the largest magnitude, 0 if none) are
+    clipped, and the best ``W12`` gives ``g = Σ⟨Z_k, F0_k⟩ + 2‖W11₊^{1/2} W22₊^{1/2}‖_*``. Every
+    (R̂, Ŝ, γ) satisfying the LMIs (no margin) has ``γ >= g − deficit·(‖R̂‖₂ + ‖Ŝ‖₂)``.
+    """
+    F0, Fg, TR, TS = parts
+    clipped = []
+    for Zk in Z:
+        w, V = np.linalg.eigh((Zk + Zk.T) / 2)
+        clipped.append((V * np.maximum(w, 0.0)) @ V.T)
+    scale = sum(float(np.sum(Zk * -G)) for Zk, G in zip(clipped, Fg, strict=True))
+    if not scale > 0:
+        return float("nan"), float("nan")
+    clipped = [Zk / scale for Zk in clipped]
+    n = int(round(np.sqrt(TR[0].shape[0])))
+    roots, deficit = [], 0.0
+    for maps in (TR, TS):
+        W = sum(T @ Zk.ravel(order="F") for T, Zk in zip(maps, clipped, strict=True))
+        W = W.reshape((n, n), order="F")
+        w, V = np.linalg.eigh((W + W.T) / 2)
+        deficit = max(deficit, -float(w[0]))
+        roots.append((V * np.sqrt(np.maximum(w, 0.0))) @ V.T)
+    nuclear = float(np.sum(np.linalg.svd(roots[0] @ roots[1], compute_uv=False)))
+    return sum(float(np.sum(Zk * F)) for Zk, F in zip(clipped, F0, strict=True)) + 2.0 * nuclear, deficit
+
+
+def dual_estimate(dp, solvers: tuple[str, ...] = ("CVXOPT", "CLARABEL"),
+                  time_limit: float | None = None) -> tuple[float, float, str]:
+    """The Lagrange dual of the synthesis LMIs of dp (no ρ bound, no margin), evaluated at a checked point.
+
+    The dual of ``min γ s.t. F_k(R̂, Ŝ, γ) ⪯ 0, [[R̂, I], [I, Ŝ]] ⪰ 0`` is solved by each solver and its
+    point evaluated in numpy (:func:`_dual_value`). Returns ``(g, deficit, solver)`` of the point with
+    the smallest deficit (``nan`` if none). **Not a proved bound**: at the LTI optimum R̂ or Ŝ grows
+    without bound along a direction where W is singular, and the rounding of that zero eigenvalue
+    (``deficit``, ~1e-11) is multiplied by ‖Ŝ‖ (unst02: g lies 5e-7 relative *above* sb10dd's checked
+    closed loop, with ‖Ŝ‖ = 1.4e4 at margin 1e-8). A margin ``W ⪰ μI`` makes the dual infeasible (the
+    LMIs have a recession direction). So g is an estimate of γ*(h) from below, good to about
+    deficit·‖Ŝ‖.
+    """
+    import cvxpy as cp
+
+    from .lmi import run_solver
+
+    parts = _affine_parts(dp)
+    F0, Fg, TR, TS = parts
+    n = dp.n
+    best = (float("nan"), float("nan"), "")
+    for solver in solvers:
+        Z = [cp.Variable(F.shape, PSD=True) for F in F0]
+        W11, W22 = (cp.reshape(sum(T @ cp.vec(Zk, order="F") for T, Zk in zip(maps, Z, strict=True)), (n, n),
+                               order="F") for maps in (TR, TS))
+        W12 = cp.Variable((n, n))
+        W = cp.bmat([[W11, W12], [W12.T, W22]])
+        constraints = [(W + W.T) / 2 >> 0,
+                       sum(cp.sum(cp.multiply(Zk, -G)) for Zk, G in zip(Z, Fg, strict=True)) == 1]
+        objective = cp.Maximize(sum(cp.sum(cp.multiply(Zk, F)) for Zk, F in zip(Z, F0, strict=True))
+                                - 2 * cp.trace(W12))
+        report = run_solver(cp.Problem(objective, constraints), solver, "LTI dual estimate", time_limit)
+        if any(Zk.value is None for Zk in Z):
+            log.info("LTI dual estimate with %s: %s, no point", solver, report.status)
+            continue
+        value, deficit = _dual_value(parts, [Zk.value for Zk in Z])
+        log.info("LTI dual estimate with %s: %s, value %.9g, W deficit %.2g", solver, report.status, value,
+                 deficit)
+        if np.isfinite(value) and not deficit >= best[1]:
+            best = (value, deficit, solver)
+    return best
+
+
+def lmi_upper_bound(dp, solvers: tuple[str, ...] = ("CVXOPT", "CLARABEL"), margin: float = 1e-8,
+                    time_limit: float | None = None) -> tuple[float, str]:
+    """The smallest γ verified for the pair of the γ minimisation of dp's LMIs (no ρ bound).
+
+    CVXOPT first, CLARABEL if CVXOPT's pair fails the eigenvalue check. Returns ``(γ, solver)``;
+    ``(inf, statuses)`` if neither pair checks out.
+    """
+    from .infeasibility import synthesis_lmi_problem
+    from .lmi import run_solver, verified_gamma
+
+    statuses = []
+    for solver in solvers:
+        problem, R, S, gamma = synthesis_lmi_problem(dp, None, margin)
+        report = run_solver(problem, solver, "LTI LMI anchor", time_limit)
+        value = float(gamma.value) if gamma.value is not None else float("nan")
+        checked = verified_gamma(dp, R.value, S.value, value) \
+            if R.value is not None and S.value is not None and np.isfinite(value) else float("inf")
+        log.info("LTI LMI anchor with %s: γ = %.9g (%s), verified %.9g", solver, value, report.status,
+                 checked)
+        if np.isfinite(checked):
+            return float(checked), solver
+        statuses.append(f"{solver}: {report.status}")
+    return float("inf"), "; ".join(statuses)
+
+
+def lmi_anchor(P: GeneralizedPlant, h: float, model: str, time_limit: float | None = None) -> LmiAnchor:
+    """The three numbers of :class:`LmiAnchor` for P sampled at the one period h."""
+    import time
+
+    start = time.perf_counter()
+    dp = single_period_delta(P, h)
+    upper, upper_solver = lmi_upper_bound(dp, time_limit=time_limit)
+    dual, deficit, dual_solver = dual_estimate(dp, time_limit=time_limit)
+    lower = frequency_lower_bound(P)
+    return LmiAnchor(float(h), model, upper, upper_solver, dual, deficit, dual_solver, lower,
+                     time.perf_counter() - start)
+
+
+def lmi_anchors(augmented: AugmentedPlant, time_limit: float | None = None) -> tuple[LmiAnchor, ...]:
+    """:func:`lmi_anchor` at the periods of :func:`gamma_bracket` (h_min exact; h_max exact and Taylor)."""
+    polytope = augmented.polytope
+    h_min, h_max = polytope.h_min, polytope.h_max
+    anchors = [lmi_anchor(augmented.exact_at_period(h_min), h_min, "exact", time_limit)]
+    if h_max > h_min:
+        anchors.append(lmi_anchor(augmented.exact_at_period(h_max), h_max, "exact", time_limit))
+        anchors.append(lmi_anchor(augmented.taylor_at_period(h_max), h_max, "taylor", time_limit))
+    return tuple(anchors)

@@ -8,7 +8,8 @@ time (default 1). Per plant it records the sb10dd LTI anchors at h_min and h_max
 largest is a lower bound of any LPV γ), the bound-free γ infimum estimate of the synthesis LMIs by a
 second solver (lpvgen.lti_bound.lpv_infimum_estimate: the gap split into "one Lyapunov function" and
 "numerics"; computed after the design and timed apart, ``infimum_time``), lpvgen's γ_opt and
-γ_certified, the wall time of anchors + design, the exit code and the first line of the error.
+γ_certified, the wall time of the sb10dd anchors + design, the exit code and the first line of the
+error. The LMI anchors (below) run after the design, timed apart (``lmi_anchor_time``).
 Results are appended to a JSON-lines file as they come, so a run can be split into small batches
 (``--resume`` skips the plants already recorded); the Markdown table for docs/synthesis.md and the
 totals are written at the end from everything recorded.
@@ -93,10 +94,6 @@ def run_one(name: str, emit=None) -> dict:
         record["lti_lower"] = bracket.lower
         record["regularised"] = bracket.regularised
         t0 = time.perf_counter()
-        record["lmi_anchors"] = [a.as_dict() for a in lmi_anchors(augmented, time_limit=60.0)]
-        record["lmi_anchor_time"] = time.perf_counter() - t0
-        record.update(anchor_summary(record))
-        t0 = time.perf_counter()
         result = design(spec, augmented)
         record["design_time"] = time.perf_counter() - t0
         record["gamma_opt"] = result.gamma.optimal
@@ -121,6 +118,16 @@ def run_one(name: str, emit=None) -> dict:
     record["cpu"] = resource.getrusage(resource.RUSAGE_SELF).ru_utime
     if emit is not None:
         emit(_json_ready(record))
+    if "anchors" in record:  # the LMI anchors, after the design (CVXOPT alone takes 20 s on units07)
+        t0 = time.perf_counter()
+        try:
+            record["lmi_anchors"] = [a.as_dict() for a in lmi_anchors(augmented, time_limit=60.0)]
+            record.update(anchor_summary(record))
+        except Exception as error:  # noqa: BLE001 - a failed anchor is a result too
+            record["lmi_anchor_error"] = f"internal {type(error).__name__}: {error}"
+        record["lmi_anchor_time"] = time.perf_counter() - t0
+        if emit is not None:
+            emit(_json_ready(record))
     if "order" in record:  # the plant was built: the bound-free infimum estimate of the gap split
         t0 = time.perf_counter()
         try:
@@ -247,7 +254,7 @@ def run_subprocess(name: str, timeout: float) -> dict:
     except subprocess.TimeoutExpired as expired:
         out = expired.stdout.decode(errors="replace") if isinstance(expired.stdout, bytes) else expired.stdout
         done_lines = [line for line in (out or "").splitlines() if line.startswith("{")]
-        if done_lines:  # the design finished; the infimum estimate ran out of time
+        if done_lines:  # the design finished; the LMI anchors or the infimum estimate ran out of time
             return {**json.loads(done_lines[-1]), "infimum": {"status": f"no answer within {timeout:g} s"}}
         err = expired.stderr.decode(errors="replace") if isinstance(expired.stderr, bytes) else expired.stderr
         last = (err or "").strip().splitlines()[-1:] or ["nothing logged"]

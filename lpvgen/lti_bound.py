@@ -419,34 +419,68 @@ def swept_hinf_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray) 
                          frequency_grid(A))
 
 
+#: A frequency or a side of the Parrott bound counts only if its estimated rounding error is below
+#: this fraction of its value (skipping a frequency can only lower the bound).
+PARROTT_ACCURACY = 1e-6
+
+
 def frequency_lower_bound(P: GeneralizedPlant) -> float:
-    """A proved lower bound of γ* of the discrete LTI plant P: the frequency-wise Parrott bound.
+    """A lower bound of γ* of the discrete LTI plant P: the frequency-wise Parrott bound.
 
     For any controller, ``T_zw = P11 + P12·Q·P21`` at each frequency (Q the controller's response
     through the loop), so ``σ̄(T_zw) >= max(σ̄(Π₁₂⊥P11), σ̄(P11Π₂₁⊥))``, Π₁₂⊥ the projection onto the
     complement of range P12 and Π₂₁⊥ onto ker P21; the largest value on :func:`frequency_grid`
-    (refined around its peaks) bounds γ* from below. It holds for controllers of any order and needs
-    no solver.
+    (refined around its peaks) bounds γ* from below, for controllers of any order, with no solver.
+
+    Proved in exact arithmetic; in floating point only where the evaluation is accurate. Near a pole
+    on the unit circle (an integrator: flex09 at θ = 1e-12, ‖P12‖ = 3.2e15 against σ_min 0.22) the
+    projection's rounding error, ``ε‖P11‖‖P12‖/σ_min(P12)``, is larger than the value itself, and the
+    computed "bound" was 1.26 where a frozen loop has norm 0.177. So a side counts only if that
+    estimate, plus the resolvent's ``ε·cond(e^{iθ}I − A)·‖P11‖``, is below
+    :data:`PARROTT_ACCURACY` of its value.
     """
     mw, pz = P.Bw.shape[1], P.Cz.shape[0]
     B, C = np.hstack([P.Bw, P.Bu]), np.vstack([P.Cz, P.Cy])
     D = np.block([[P.Dzw, P.Dzu], [P.Dyw, P.Dyu]])
+    from .augment import diagonally_balanced
+
+    A_bal = diagonally_balanced(P.A, B, C)[0] if P.A.size else P.A
 
     def parrott(thetas: np.ndarray) -> np.ndarray:
         G = frequency_response(P.A, B, C, D, thetas)
-        return np.array([_parrott_at(g[:pz, :mw], g[:pz, mw:], g[pz:, :mw]) for g in G])
+        if P.A.size:
+            eye = np.eye(P.A.shape[0])
+            conditions = np.linalg.cond(np.exp(1j * thetas)[:, None, None] * eye[None] - A_bal[None])
+        else:
+            conditions = np.ones(len(thetas))
+        return np.array([_parrott_at(g[:pz, :mw], g[:pz, mw:], g[pz:, :mw], cond)
+                         for g, cond in zip(G, conditions, strict=True)])
     return _refined_peak(parrott, frequency_grid(P.A))[0]
 
 
-def _parrott_at(P11: np.ndarray, P12: np.ndarray, P21: np.ndarray) -> float:
-    """``max(σ̄(Π₁₂⊥P11), σ̄(P11Π₂₁⊥))`` at one frequency (0 where both projections are empty)."""
-    def complement(M: np.ndarray) -> np.ndarray:       # orthonormal basis of (range M)⊥
+def _parrott_at(P11: np.ndarray, P12: np.ndarray, P21: np.ndarray, resolvent_condition: float = 1.0) -> float:
+    """``max(σ̄(Π₁₂⊥P11), σ̄(P11Π₂₁⊥))`` at one frequency, over the sides whose rounding is small.
+
+    0 where both projections are empty or no side passes the accuracy test of
+    :func:`frequency_lower_bound`.
+    """
+    eps = np.finfo(float).eps
+    norm11 = float(np.linalg.norm(P11, 2)) if P11.size else 0.0
+
+    def complement(M: np.ndarray) -> tuple[np.ndarray, float]:   # basis of (range M)⊥, ‖M‖/σ_rank
         U, s, _ = np.linalg.svd(M)
         rank = int(np.sum(s > 1e-12 * s[0])) if s.size and s[0] > 0 else 0
-        return U[:, rank:]
-    left = complement(P12).conj().T @ P11
-    right = P11 @ complement(P21.conj().T)
-    return max([float(np.linalg.norm(M, 2)) for M in (left, right) if M.size] or [0.0])
+        return U[:, rank:], (s[0] / s[rank - 1] if rank else 1.0)
+    values = []
+    for basis, ratio, side in ((*complement(P12), "left"), (*complement(P21.conj().T), "right")):
+        M = basis.conj().T @ P11 if side == "left" else P11 @ basis
+        if not M.size:
+            continue
+        value = float(np.linalg.norm(M, 2))
+        error = eps * norm11 * (ratio * max(len(P11), 1) + resolvent_condition)
+        if error <= PARROTT_ACCURACY * value:
+            values.append(value)
+    return max(values or [0.0])
 
 
 def single_period_delta(P: GeneralizedPlant, h: float):
@@ -521,13 +555,18 @@ def _dual_value(parts, Z: list[np.ndarray]) -> tuple[float, float]:
     return sum(float(np.sum(Zk * F)) for Zk, F in zip(clipped, F0, strict=True)) + 2.0 * nuclear, deficit
 
 
+#: A dual point whose W deficit is below this is not improved on by the next solver.
+DUAL_DEFICIT_ENOUGH = 1e-10
+
+
 def dual_estimate(dp, solvers: tuple[str, ...] = ("CVXOPT", "CLARABEL"),
                   time_limit: float | None = None) -> tuple[float, float, str]:
     """The Lagrange dual of the synthesis LMIs of dp (no ρ bound, no margin), evaluated at a checked point.
 
     The dual of ``min γ s.t. F_k(R̂, Ŝ, γ) ⪯ 0, [[R̂, I], [I, Ŝ]] ⪰ 0`` is solved by each solver and its
-    point evaluated in numpy (:func:`_dual_value`). Returns ``(g, deficit, solver)`` of the point with
-    the smallest deficit (``nan`` if none). **Not a proved bound**: at the LTI optimum R̂ or Ŝ grows
+    point evaluated in numpy (:func:`_dual_value`), until one has a deficit below
+    :data:`DUAL_DEFICIT_ENOUGH`. Returns ``(g, deficit, solver)`` of the point with the smallest deficit
+    (``nan`` if none). **Not a proved bound**: at the LTI optimum R̂ or Ŝ grows
     without bound along a direction where W is singular, and the rounding of that zero eigenvalue
     (``deficit``, ~1e-11) is multiplied by ‖Ŝ‖ (unst02: g lies 5e-7 relative *above* sb10dd's checked
     closed loop, with ‖Ŝ‖ = 1.4e4 at margin 1e-8). A margin ``W ⪰ μI`` makes the dual infeasible (the
@@ -561,6 +600,8 @@ def dual_estimate(dp, solvers: tuple[str, ...] = ("CVXOPT", "CLARABEL"),
                  deficit)
         if np.isfinite(value) and not deficit >= best[1]:
             best = (value, deficit, solver)
+        if deficit < DUAL_DEFICIT_ENOUGH:
+            break
     return best
 
 

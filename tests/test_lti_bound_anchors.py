@@ -157,3 +157,49 @@ def test_single_period_delta_keeps_the_lti_optimum_of_the_plant():
     scaled, _ = lmi_upper_bound(single_period_delta(Q, 0.01))
     assert optimum * (1 - 1e-5) <= plain <= optimum * (1 + 1e-3)
     assert scaled == pytest.approx(plain, rel=3e-4) and scaled >= optimum * (1 - 1e-5)
+
+
+def test_the_runner_s_direct_check_of_a_real_design_and_of_a_forged_certificate():
+    """unst02 designed for real: its controller frozen at 5 periods, closed by the runner with the exact
+    ZOH plant and swept, stays below γ_certified and agrees with ab13dd of lpvgen's own loop; the same
+    record with γ_certified forged to just below the largest swept gain, or just below the LMI dual, is
+    a false certificate although the sb10dd anchor is left as it was."""
+    from lpvgen.design import design
+    from lpvgen.verify import closed_loop
+
+    spec = parse_spec(PLANTS["unst02"].spec, "unst02.toml")
+    augmented = build_augmented_plant(spec)
+    result = design(spec, augmented)
+    sweep = runner.frozen_sweep(augmented, result)
+    assert [c["h"] for c in sweep] == pytest.approx(np.linspace(augmented.polytope.h_min,
+                                                                augmented.polytope.h_max, runner.FROZEN_PERIODS))
+    for check in sweep:
+        lpvgen_loop = closed_loop(augmented.exact_at_period(check["h"]),
+                                  result.synthesis_controller.matrices_at(check["h"]))
+        assert check["gain"] == pytest.approx(linf_norm_discrete(*lpvgen_loop, check["h"]), rel=1e-9)
+    bracket = gamma_bracket(augmented)
+    record = {"name": "unst02", "exit": 0, "gamma_certified": result.gamma.certified, "lti_lower": bracket.lower,
+              "anchors": [a.as_dict() for a in bracket.anchors], "frozen_sweep": sweep,
+              "frozen_norms": {"h_min": sweep[0]["gain"], "h_max": sweep[-1]["gain"]},
+              "lmi_anchors": [a.as_dict() for a in lmi_anchors(augmented)]}
+    record.update(runner.anchor_summary(record))
+    assert runner.certificate_contradictions(record) == []
+    assert record["lti_proved"] < record["lti_dual"] <= record["lti_anchor"] * (1 + 1e-5)
+    assert max(c["gain"] for c in sweep) <= result.gamma.certified
+    forged = {**record, "gamma_certified": max(c["gain"] for c in sweep) * (1 - 1e-5)}
+    assert runner.false_certificate(forged)
+    assert runner.false_certificate({**record, "frozen_sweep": [], "gamma_certified": record["lti_dual"] * 0.999})
+
+
+def test_the_parrott_bound_skips_the_frequencies_where_rounding_decides_it():
+    """flex09 has an integrator (a pole at z = 1): at θ = 1e-12 ‖P12‖ = 3.2e15 against σ_min 0.22, and
+    the projection computed in double precision gave 1.26, above the 0.174 that sb10dd's controller
+    achieves at h_max (a "lower bound" above an achieved γ). Those frequencies are now skipped."""
+    from lpvgen.lti_bound import lti_anchor
+
+    augmented = build_augmented_plant(parse_spec(PLANTS["flex09"].spec))
+    h = augmented.polytope.h_max
+    P = augmented.exact_at_period(h)
+    achieved = lti_anchor(P, h, "exact", relative_tolerance=1e-3).gamma
+    assert achieved < 0.18
+    assert 0 < frequency_lower_bound(P) <= achieved

@@ -11,8 +11,8 @@ then prints, without running the long stages:
   Jacobi-scaled margin of the explicit central controller at each γ step (docs/synthesis.md, third pass);
 * for the exact-plant proof of :mod:`lpvgen.exact_certificate`: its rounding allowance, the largest
   eigenvalue of the state block of the exact BRL with the synthesis's P̂ at 5 periods (positive: that
-  P̂ cannot prove the period), ‖Z‖₂ against the spectral radius of Z, ‖sym A‖₂, ‖[I 0]Z⁴‖₂ and σ_G
-  (the last three scale its remainder bound).
+  P̂ cannot prove the period), ‖Z‖₂ against the spectral radius of Z, ‖sym A‖₂, ‖[I 0]Z⁴‖₂, σ_G and
+  the column-by-column factor (they scale its remainder bound).
 """
 
 import sys
@@ -73,7 +73,8 @@ def main(name: str) -> None:
           f"h = {np.array2string(periods, precision=4)}: {np.array2string(state_block, precision=3)}")
     print(f"exact proof: ‖Z‖₂ = {np.linalg.norm(ex.Z, 2):.3g}, spectral radius of Z "
           f"{np.max(np.abs(np.linalg.eigvals(ex.Z))):.3g}, ‖sym A‖₂ = {ex.growth:.3g} (the remainder's "
-          f"exponential rate), ‖[I 0]Z⁴‖₂ = {ex.Zp_norms[0]:.3g}, σ_G = {ex.sigma_G:.3g}")
+          f"exponential rate), ‖[I 0]Z⁴‖₂ = {ex.Zp_norms[0]:.3g}, σ_G = {ex.sigma_G:.3g}, column by column "
+          f"Σ_b σ_b‖W_b‖ = {ex.column_bound:.3g} (against σ_G‖[I 0]Z⁴‖₂ = {ex.sigma_G * ex.Zp_norms[0]:.3g})")
 
 
 if __name__ == "__main__":

@@ -605,18 +605,27 @@ def dual_estimate(dp, solvers: tuple[str, ...] = ("CVXOPT", "CLARABEL"),
     return best
 
 
-def lmi_upper_bound(dp, solvers: tuple[str, ...] = ("CVXOPT", "CLARABEL"), margin: float = 1e-8,
-                    time_limit: float | None = None) -> tuple[float, str]:
+#: CVXOPT also minimises the one-period LMIs up to this order (dp.n), and the smaller verified γ counts.
+#: CVXOPT is the sharper (unst02: 2e-6 above sb10dd's optimum, CLARABEL 8e-5) but slow and failing on
+#: large orders (flex09, n = 23: failed after 66 s per period; units07, n = 15: after 20 s), where
+#: CLARABEL verifies in 3 s.
+CVXOPT_MAX_ORDER = 12
+
+
+def lmi_upper_bound(dp, margin: float = 1e-8, time_limit: float | None = None) -> tuple[float, str]:
     """The smallest γ verified for the pair of the γ minimisation of dp's LMIs (no ρ bound).
 
-    CVXOPT first, CLARABEL if CVXOPT's pair fails the eigenvalue check. Returns ``(γ, solver)``;
-    ``(inf, statuses)`` if neither pair checks out.
+    CLARABEL, and CVXOPT as well up to :data:`CVXOPT_MAX_ORDER` (or when CLARABEL's pair fails the
+    eigenvalue check); the smaller verified γ counts. Returns ``(γ, solver)``; ``(inf, statuses)``
+    if no pair checks out.
     """
     from .infeasibility import synthesis_lmi_problem
     from .lmi import run_solver, verified_gamma
 
-    statuses = []
-    for solver in solvers:
+    statuses, best = [], (float("inf"), "")
+    for solver in ("CLARABEL", "CVXOPT"):
+        if solver == "CVXOPT" and np.isfinite(best[0]) and dp.n > CVXOPT_MAX_ORDER:
+            break
         problem, R, S, gamma = synthesis_lmi_problem(dp, None, margin)
         report = run_solver(problem, solver, "LTI LMI anchor", time_limit)
         value = float(gamma.value) if gamma.value is not None else float("nan")
@@ -624,10 +633,10 @@ def lmi_upper_bound(dp, solvers: tuple[str, ...] = ("CVXOPT", "CLARABEL"), margi
             if R.value is not None and S.value is not None and np.isfinite(value) else float("inf")
         log.info("LTI LMI anchor with %s: γ = %.9g (%s), verified %.9g", solver, value, report.status,
                  checked)
-        if np.isfinite(checked):
-            return float(checked), solver
+        if checked < best[0]:
+            best = (float(checked), solver)
         statuses.append(f"{solver}: {report.status}")
-    return float("inf"), "; ".join(statuses)
+    return best if np.isfinite(best[0]) else (float("inf"), "; ".join(statuses))
 
 
 def lmi_anchor(P: GeneralizedPlant, h: float, model: str, time_limit: float | None = None) -> LmiAnchor:

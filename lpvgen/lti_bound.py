@@ -228,6 +228,22 @@ def gamma_bracket(augmented: AugmentedPlant, relative_tolerance: float = 1e-6) -
     return bracket
 
 
+def _solve_and_verify(dp, problem: tuple, solver: str, stage: str, time_limit: float | None) -> tuple:
+    """Solve a γ minimisation ``(problem, R̂, Ŝ, γ)`` of dp's LMIs: ``(report, γ, verified γ)``.
+
+    The verified γ is the smallest γ the returned pair satisfies by eigenvalues
+    (:func:`lpvgen.lmi.verified_gamma`), ``inf`` if there is no pair or it fails.
+    """
+    from .lmi import run_solver, verified_gamma
+
+    cvx_problem, R, S, gamma = problem
+    report = run_solver(cvx_problem, solver, stage, time_limit)
+    value = float(gamma.value) if gamma.value is not None else float("nan")
+    checked = verified_gamma(dp, R.value, S.value, value) \
+        if R.value is not None and S.value is not None and np.isfinite(value) else float("inf")
+    return report, value, float(checked)
+
+
 #: The bound ρ of the fallback estimate when no solver returns the bound-free one (gebal coordinates).
 ESTIMATE_BOUND = 1e8
 
@@ -287,7 +303,7 @@ def lpv_infimum_estimate(augmented: AugmentedPlant, solvers: tuple[str, ...] = (
     import time
 
     from .infeasibility import synthesis_lmi_problem
-    from .lmi import balancing_transform, delta_form, gamma_problem, run_solver, verified_gamma
+    from .lmi import balancing_transform, delta_form, gamma_problem
 
     start = time.perf_counter()
     dp = delta_form(augmented)
@@ -295,12 +311,9 @@ def lpv_infimum_estimate(augmented: AugmentedPlant, solvers: tuple[str, ...] = (
     estimate = None
     for bound in (None, ESTIMATE_BOUND):
         for solver in solvers:
-            problem, R, S, gamma = (synthesis_lmi_problem(dp, None, margin) if bound is None
-                                    else gamma_problem(dp, bound, margin))
-            report = run_solver(problem, solver, "infimum estimate", time_limit)
-            value = float(gamma.value) if gamma.value is not None else float("nan")
-            checked = verified_gamma(dp, R.value, S.value, value) \
-                if R.value is not None and np.isfinite(value) else float("inf")
+            problem = (synthesis_lmi_problem(dp, None, margin) if bound is None
+                       else gamma_problem(dp, bound, margin))
+            report, value, checked = _solve_and_verify(dp, problem, solver, "infimum estimate", time_limit)
             estimate = InfimumEstimate(solver, report.status, value, float(checked), bound,
                                        time.perf_counter() - start)
             log.info("LPV infimum estimate with %s (bound %s): γ = %.6g (%s, verified %.6g)", solver, bound,
@@ -316,10 +329,8 @@ class LmiAnchor:
 
     Attributes
     ----------
-    h : float
-        The period (s).
-    model : str
-        ``"exact"`` (ZOH) or ``"taylor"``.
+    h, model : float, str
+        The period (s) and the plant sampled there, as in :class:`LtiAnchor`.
     upper : float
         **Achieved (upper bound of γ*(h))**: the smallest γ the solver's pair ``(R̂, Ŝ)`` of the
         one-period synthesis LMIs satisfies, checked by eigenvalues (:func:`lpvgen.lmi.verified_gamma`),
@@ -620,17 +631,13 @@ def lmi_upper_bound(dp, margin: float = 1e-8, time_limit: float | None = None) -
     if no pair checks out.
     """
     from .infeasibility import synthesis_lmi_problem
-    from .lmi import run_solver, verified_gamma
 
     statuses, best = [], (float("inf"), "")
     for solver in ("CLARABEL", "CVXOPT"):
         if solver == "CVXOPT" and np.isfinite(best[0]) and dp.n > CVXOPT_MAX_ORDER:
             break
-        problem, R, S, gamma = synthesis_lmi_problem(dp, None, margin)
-        report = run_solver(problem, solver, "LTI LMI anchor", time_limit)
-        value = float(gamma.value) if gamma.value is not None else float("nan")
-        checked = verified_gamma(dp, R.value, S.value, value) \
-            if R.value is not None and S.value is not None and np.isfinite(value) else float("inf")
+        report, value, checked = _solve_and_verify(dp, synthesis_lmi_problem(dp, None, margin), solver,
+                                                   "LTI LMI anchor", time_limit)
         log.info("LTI LMI anchor with %s: γ = %.9g (%s), verified %.9g", solver, value, report.status,
                  checked)
         if checked < best[0]:

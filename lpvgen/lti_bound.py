@@ -17,6 +17,23 @@ whose closed loop is stable with H∞ norm (``ab13dd``) <= γ (sb10dd returns de
 without an error). So each anchor is an *achieved* γ: an upper estimate of γ*(h), tight when sb10dd
 is accurate down to the optimum (the benchmark checks it against lpvgen's own frozen controllers).
 
+**What kind of number each anchor is** (per frozen period h; γ*(h) the LTI optimum there):
+
+* sb10dd (:func:`gamma_bracket`, :class:`LtiAnchor`): **achieved**, ``γ*(h) <= gamma``; tight only where
+  sb10dd is accurate (flex09 at h_min: 0.496 where the LPV loop frozen there has norm 0.177).
+* the one-period synthesis LMIs (:func:`lmi_anchors`, :class:`LmiAnchor` ``upper``): **achieved**,
+  ``γ*(h) <= upper``: a pair checked by eigenvalues (flex09 at h_min: 0.155624).
+* their Lagrange dual (``dual``, :func:`dual_estimate`): an **estimate from below, not proved** (a
+  rounded zero eigenvalue along an unbounded Lyapunov direction; measured within 4e-6 of the achieved
+  values, on either side).
+* the frequency-wise Parrott bound (``lower``, :func:`frequency_lower_bound`): a **lower bound**,
+  ``γ*(h) >= lower``, exact in exact arithmetic and evaluated only where a rounding estimate is below
+  1e-6 of the value; loose (0.1 on flex09).
+
+So "γ_certified below the anchor" is only a contradiction against ``lower`` (and, to its accuracy,
+``dual``); the achieved anchors measure the gap. :attr:`GammaBracket.lower` is, despite its name, the
+largest *achieved* sb10dd γ.
+
 :func:`lpv_infimum_estimate` gives the other end of the issue-18 gap split: the same synthesis LMIs
 with no bound ρ on R̂, Ŝ, minimised by a second solver (CVXOPT), an estimate of the infimum of the
 common-Lyapunov-function LPV γ. ``anchor → estimate`` is the price of one Lyapunov function over the
@@ -82,7 +99,7 @@ class GammaBracket:
 
     @property
     def lower(self) -> float:
-        """The largest finite anchor: no LPV controller certifies a smaller γ."""
+        """The largest finite anchor: an achieved γ, an upper estimate of ``max_h γ*(h)``."""
         finite = [a.gamma for a in self.anchors if np.isfinite(a.gamma)]
         return max(finite) if finite else float("nan")
 

@@ -24,8 +24,8 @@ is accurate down to the optimum (the benchmark checks it against lpvgen's own fr
 * the one-period synthesis LMIs (:func:`lmi_anchors`, :class:`LmiAnchor` ``upper``): **achieved**,
   ``γ*(h) <= upper``: a pair checked by eigenvalues (flex09 at h_min: 0.155624).
 * their Lagrange dual (``dual``, :func:`dual_estimate`): an **estimate from below, not proved** (a
-  rounded zero eigenvalue along an unbounded Lyapunov direction; measured within 4e-6 of the achieved
-  values, on either side).
+  rounded zero eigenvalue along an unbounded Lyapunov direction; measured up to 1.1e-6 above an
+  achieved value).
 * the frequency-wise Parrott bound (``lower``, :func:`frequency_lower_bound`): a **lower bound**,
   ``γ*(h) >= lower``, exact in exact arithmetic and evaluated only where a rounding estimate is below
   1e-6 of the value; loose (0.1 on flex09).

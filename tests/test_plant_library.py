@@ -3,7 +3,8 @@
 For each plant of ``QUICK``: the design must certify; γ_certified must not lie below the largest sb10dd
 LTI anchor (that would be a false certificate, since the LPV controller frozen at a period is an LTI
 controller); and the frozen closed loops at h_min and h_max, built here from the exact ZOH plant with
-the test's own interconnection, must have H∞ norms <= γ_certified (within the certificate's 1e-3).
+the test's own interconnection, must have H∞ norms <= γ_certified (within 1e-6: the certificate
+covers the exact plant at every period) and above the proved Parrott lower bound.
 The 4-state property-test reproducer (γ* ≈ 172 by sb10dd, once reported infeasible) is in the subset
 and must land within 3 % of its anchor.
 
@@ -23,7 +24,7 @@ from lpvgen.conditioning import data_conditioning
 from lpvgen.design import design
 from lpvgen.errors import NumericalFailureError
 from lpvgen.failure import synthesis_failure
-from lpvgen.lti_bound import GammaBracket, LtiAnchor, gamma_bracket
+from lpvgen.lti_bound import GammaBracket, LtiAnchor, frequency_lower_bound, gamma_bracket
 from lpvgen.norms import linf_norm_discrete
 from lpvgen.spec import parse_spec
 
@@ -66,11 +67,16 @@ def test_quick_subset_certifies_above_the_lti_anchor(name):
     result = design(spec, augmented)
     certified = result.gamma.certified
     assert np.isfinite(bracket.lower)
+    # sb10dd's anchor is an achieved γ (an upper estimate of γ*): on these plants it is accurate
     assert certified >= bracket.lower * (1 - 1e-5), "a certified γ below the LTI optimum is a false certificate"
     for h in (augmented.polytope.h_min, augmented.polytope.h_max):
-        loop = closed_loop_matrices(augmented.exact_at_period(h), result.synthesis_controller.matrices_at(h))
+        plant = augmented.exact_at_period(h)
+        loop = closed_loop_matrices(plant, result.synthesis_controller.matrices_at(h))
         assert np.max(np.abs(np.linalg.eigvals(loop[0]))) < 1.0
-        assert linf_norm_discrete(*loop, h) <= certified * (1 + 1e-3)
+        frozen = linf_norm_discrete(*loop, h)
+        assert frozen <= certified * (1 + 1e-6)
+        # the proved (frequency-wise Parrott) lower bound lies below every achieved gain
+        assert frequency_lower_bound(plant) <= frozen * (1 + 1e-9)
     if name == "prop4":  # the property-test reproducer: γ* ≈ 172, no longer "infeasible"
         assert bracket.lower == pytest.approx(172.0, rel=3e-3)
         assert certified <= bracket.lower * 1.03

@@ -43,8 +43,9 @@ def _lower_bound(bracket: GammaBracket | None) -> str:
                      for a in bracket.failed)
     if bracket.lower == bracket.lower:  # finite
         regularised = ", regularised singular problem" if bracket.regularised else ""
-        return (f"the LTI optimum at the frozen periods is finite (γ* >= {bracket.lower:.6g} by "
-                f"sb10dd{regularised}){failed}")
+        # an achieved γ: γ* <= it (the anchor of lpvgen.lti_bound is no lower bound)
+        return (f"the LTI optimum at the frozen periods is finite (sb10dd achieves γ = {bracket.lower:.6g}"
+                f"{regularised}){failed}")
     return f"the plant passes A3, so its LTI optimum is finite{failed}"
 
 

@@ -27,7 +27,8 @@ def _matrix(m: np.ndarray) -> str:
 
 
 def _slow_spec() -> str:
-    """A 20-state plant: even its one-vertex presolve runs for ~10 s inside Clarabel's native code."""
+    """A 20-state plant: even its one-vertex presolve runs for seconds inside a solver's native code
+    (CVXOPT-NE's cone LP first, then Clarabel)."""
     A, B, C = random_plant(np.random.default_rng(1), 20, 1, 2, stable=True)
     M = np.random.default_rng(2).standard_normal((1, 20))
     return pendulum_spec_text().replace('model = "t_pendulum"', f"A = {_matrix(A)}\nB = {_matrix(B)}\n"
@@ -65,22 +66,29 @@ def _run_until(argv: list[str], marker: str, signum: int, tmp_path: Path, delay:
     return child.returncode, reaction, "".join(lines) + rest
 
 
-# The real Clarabel solve, with a marker printed when it starts (the cvxpy compile before it is Python
-# code and would answer a signal anyway).
+# The real Clarabel solve, or CVXOPT's cone LP (CVXOPT-NE, first for the slow spec's 20 states), with a
+# marker printed when it starts (the cvxpy compile before it is Python code and would answer a signal
+# anyway).
 IN_CLARABEL = textwrap.dedent("""
     import sys
     import clarabel
+    import cvxopt.solvers
     import lpvgen.cli
     native = clarabel.DefaultSolver
     class MarkedSolver:
         def __init__(self, *args):
             self._solver = native(*args)
         def solve(self):
-            print("hook: inside Clarabel", file=sys.stderr, flush=True)
+            print("hook: inside a native solver", file=sys.stderr, flush=True)
             return self._solver.solve()
         def __getattr__(self, name):
             return getattr(self._solver, name)
     clarabel.DefaultSolver = MarkedSolver
+    native_conelp = cvxopt.solvers.conelp
+    def marked_conelp(*args, **kwargs):
+        print("hook: inside a native solver", file=sys.stderr, flush=True)
+        return native_conelp(*args, **kwargs)
+    cvxopt.solvers.conelp = marked_conelp
     sys.exit(lpvgen.cli.main(sys.argv[1:]))
 """)
 
@@ -90,7 +98,7 @@ IN_CLARABEL = textwrap.dedent("""
                          ids=["SIGINT", "SIGTERM"])
 def test_signal_during_a_native_solve_ends_the_design_within_2_s(tmp_path, signum, codes):
     (tmp_path / "spec.toml").write_text(_slow_spec())
-    code, reaction, err = _run_until(["design", "spec.toml", "-o", "d.json"], "hook: inside Clarabel",
+    code, reaction, err = _run_until(["design", "spec.toml", "-o", "d.json"], "hook: inside a native solver",
                                      signum, tmp_path, delay=0.5, code=IN_CLARABEL)
     assert code in codes, err[-2000:]
     assert reaction < REACTION_S, f"{reaction:.2f} s"

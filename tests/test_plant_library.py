@@ -101,7 +101,7 @@ def test_a_numerical_failure_names_the_lti_bound_and_gives_no_weight_advice():
     error = synthesis_failure(problems, _bracket(171.97), None, ("CLARABEL", "SCS"), (1e5,))
     assert isinstance(error, NumericalFailureError) and error.exit_code == 3
     text = str(error)
-    assert "numerical failure, not a proof of infeasibility" in text and "γ* >= 171.97" in text
+    assert "numerical failure, not a proof of infeasibility" in text and "sb10dd achieves γ = 171.97" in text and "γ* >=" not in text
     assert "relax the weights" not in text and "CLARABEL, SCS" in text
 
 

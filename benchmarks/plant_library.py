@@ -399,8 +399,8 @@ def totals(records: list[dict]) -> str:
             f"{sum(false_certificate(r) for r in records)} false certificates; gap γ_certified/γ*_LTI − 1: "
             f"{summary(gaps)}; split on the {len(split)} certified plants with an infimum estimate: one "
             f"Lyapunov function (γ_inf/γ*_LTI − 1) {summary(lyapunov)}, numerics (γ_certified/γ_inf − 1) "
-            f"{summary(numerics)} (of which γ_opt/γ_inf − 1 {summary(solver_part)}, the rest the 1 % "
-            "back-off and the reconstruction)")
+            f"{summary(numerics)} (of which γ_opt/γ_inf − 1 {summary(solver_part)}, the rest the "
+            "back-off β and the reconstruction)")
 
 
 def conditioning_table(names: list[str]) -> str:

@@ -23,6 +23,29 @@ def _columns(operator, size):
     return np.array([operator.forward(e) for e in np.eye(size)]).T
 
 
+def assert_normal_matrix_by_columns(operator, rng, d, linear):
+    """The structured normal matrix at random scalings V (one per LMI of order d) is symmetric and
+    equal to :func:`normal_matrix_by_columns`."""
+    V = []
+    for _ in operator.lmis:
+        M = rng.standard_normal((d, d))
+        V.append(M @ M.T + np.eye(d))
+    expected = normal_matrix_by_columns(operator, V, linear)
+    H = operator.normal_matrix(V, linear)
+    assert np.allclose(H, H.T, atol=1e-10 * np.abs(expected).max())
+    assert np.allclose(H, expected, rtol=1e-10, atol=1e-10 * np.abs(expected).max())
+
+
+def normal_matrix_by_columns(operator, V, linear):
+    """``Gᵀ(WᵀW)⁻¹G`` formed column by column from the operator (one bound scalar, then the LMIs)."""
+    scaled = []
+    for col in _columns(operator, operator.num_x + 1).T:
+        blocks = operator.blocks(col)
+        scaled.append(np.concatenate([linear * col[:1]] + [(Vj @ B @ Vj).reshape(-1, order="F")
+                                                           for Vj, B in zip(V, blocks, strict=True)]))
+    return np.array([operator.transpose(col) for col in scaled]).T
+
+
 def test_operator_is_the_lmi_map_and_its_transpose_the_adjoint_under_the_trace_inner_product():
     rng = np.random.default_rng(1)
     n = 4
@@ -47,21 +70,7 @@ def test_normal_matrix_is_g_transpose_scaled_g_formed_column_by_column():
     n, d = 4, 6
     lmis = _random_lmis(rng, n, d)
     operator = _Operator(lmis, n, 1, np.array([0]))
-    V = []
-    for _ in lmis:
-        R = rng.standard_normal((d, d))
-        V.append(R @ R.T + np.eye(d))
-    linear = np.array([2.5])
-    columns = _columns(operator, operator.num_x + 1)
-    scaled = []
-    for col in columns.T:
-        blocks = operator.blocks(col)
-        scaled.append(np.concatenate([linear * col[:1]] + [(Vj @ B @ Vj).reshape(-1, order="F")
-                                                           for Vj, B in zip(V, blocks, strict=True)]))
-    expected = np.array([operator.transpose(col) for col in scaled]).T
-    H = operator.normal_matrix(V, linear)
-    assert np.allclose(H, H.T, atol=1e-10)
-    assert np.allclose(H, expected, rtol=1e-10, atol=1e-10 * np.abs(expected).max())
+    assert_normal_matrix_by_columns(operator, rng, d, np.array([2.5]))
 
 
 def test_optimum_is_clarabels_through_cvxpy():

@@ -5,6 +5,7 @@ matrix against Gᵀ(WᵀW)⁻¹G formed column by column, the optimum against Cl
 import numpy as np
 import pytest
 from conftest import pendulum_spec_text, servo_spec_text
+from test_exact_congruence_sdp import assert_normal_matrix_by_columns
 
 from lpvgen import lmi
 from lpvgen.augment import build_augmented_plant
@@ -68,20 +69,7 @@ def test_block_diagonal_normal_matrix_is_g_transpose_scaled_g_column_by_column()
         lmis.append(CongruenceLmi(C + C.T, factors, np.array([0.5, -0.5, 1.0]), scalars + np.swapaxes(scalars, 1, 2)))
     operator = _Operator(lmis, n, 1, np.array([0]), blocks)
     assert operator.num_x == 3 * 4 // 2 + 2 * 3 // 2
-    V = []
-    for _ in lmis:
-        M = rng.standard_normal((d, d))
-        V.append(M @ M.T + np.eye(d))
-    linear = np.array([1.5])
-    columns = np.array([operator.forward(e) for e in np.eye(operator.num_x + 1)]).T
-    scaled = []
-    for col in columns.T:
-        parts = operator.blocks(col)
-        scaled.append(np.concatenate([linear * col[:1]] + [(Vj @ B @ Vj).reshape(-1, order="F")
-                                                           for Vj, B in zip(V, parts, strict=True)]))
-    expected = np.array([operator.transpose(col) for col in scaled]).T
-    H = operator.normal_matrix(V, linear)
-    assert np.allclose(H, expected, rtol=1e-10, atol=1e-10 * np.abs(expected).max())
+    assert_normal_matrix_by_columns(operator, rng, d, np.array([1.5]))
     # the unknowns are the blocks' upper triangles only: no entry couples the two blocks
     block_of = np.repeat(np.arange(len(blocks)), blocks)
     assert np.array_equal(block_of[operator.rows], block_of[operator.cols])

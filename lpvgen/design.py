@@ -16,7 +16,7 @@ from .callable_module import make_callable
 from .conditioning import data_conditioning
 from .controller import LPVController
 from .deadline import Deadline
-from .design_record import FORMAT_VERSION, MAX_DESIGN_BYTES, Design, _controller_dict, integrity_hash  # noqa: F401, E501 (re-exported)
+from .design_record import FORMAT_VERSION, MAX_DESIGN_BYTES, Design, integrity_hash  # noqa: F401 (re-exported)
 from .errors import InfeasibleError, LmiFailedError, NotCertifiedError
 from .failure import lmi_infeasibility, synthesis_failure
 from .gamma_bisection import bisect_after_failure

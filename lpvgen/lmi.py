@@ -413,10 +413,11 @@ DIRECT_SOLVERS = ("CLARABEL",)
 #: design puts it first in the chain when R̂ and Ŝ have more than :data:`STRUCTURED_ABOVE` unknowns.
 STRUCTURED_SOLVER = "CVXOPT-NE"
 #: Unknowns of R̂ and Ŝ (n(n + 1) at augmented order n) above which the synthesis SDPs go to
-#: :data:`STRUCTURED_SOLVER` first: from augmented order 14 on. Measured γ-minimisation times, Clarabel
-#: against CVXOPT-NE, random plants of docs/benchmarks.md: augmented order 10: 0.14 s / 0.37 s; 14:
-#: 0.72 s / 0.50 s; 18: 3.69 s / 0.92 s; 26: 27.8 s (in the design) / 3.25 s; 34: Clarabel's
-#: NumericalError / 11.0 s. CVXOPT-NE's γ was the lower one at every order (docs/synthesis.md).
+#: :data:`STRUCTURED_SOLVER` first: from augmented order 14 on. γ-minimisation wall times, Clarabel
+#: against CVXOPT-NE (``benchmarks/synthesis_solvers.py``, docs/synthesis.md "CVXOPT-NE"): augmented order
+#: 10: 0.17 s / 0.42 s; 14: 0.60 s / 0.45 s; 18: 2.37 s / 1.00 s; 26: 25.6 s / 4.0 s; 34: Clarabel's
+#: NumericalError / 11.0 s; CVXOPT-NE's γ the lower one at every order. CVXOPT cannot be stopped by
+#: ``synthesis.time_limit`` within a solve (at most 100 iterations; the next solve does not start).
 STRUCTURED_ABOVE = 200
 
 

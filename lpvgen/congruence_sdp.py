@@ -280,17 +280,17 @@ def solve_congruence_sdp(lmis: list[CongruenceLmi], n: int, objective: np.ndarra
                                 time.perf_counter() - start)
     seconds = time.perf_counter() - start
     status = found["status"]
-    residual = found["primal infeasibility"]
-    if status == "unknown" and found["x"] is not None and residual is not None and residual < 1e-5:
+    residual, gap = found["primal infeasibility"], found["relative gap"]
+    stopped_with_point = status == "unknown" and found["x"] is not None
+    if stopped_with_point and residual is not None and residual < 1e-5:
         status = "optimal_inaccurate"
-    elif status == "unknown" and found["x"] is not None and any_point and found["relative gap"] is not None \
-            and found["relative gap"] <= UNKNOWN_GAP:
-        pass
-    elif status not in ("optimal",):
+    elif stopped_with_point and any_point and gap is not None and gap <= UNKNOWN_GAP:
+        status = "unknown"  # the caller checks the point itself
+    elif status != "optimal":
         status = {"primal infeasible": "infeasible", "dual infeasible": "unbounded"}.get(
             status, f"solver_error: CVXOPT {status}")
     log.debug("congruence SDP: %s in %d iterations, %.3f s (relative gap %s, primal residual %s)", status,
-              found["iterations"], seconds, found["relative gap"], residual)
+              found["iterations"], seconds, gap, residual)
     if status not in ("optimal", "optimal_inaccurate", "unknown"):
         return CongruenceResult(status, None, None, found["iterations"], seconds)
     x = np.array(found["x"]).ravel()

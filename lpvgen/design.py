@@ -36,10 +36,6 @@ AUTO_TOLERANCE = 0.01
 #: Largest N that ``taylor_order = "auto"`` tries.
 AUTO_MAX_ORDER = 5
 
-def _solver_order(spec: Spec, augmented: AugmentedPlant | None = None) -> tuple[str, ...]:
-    return solver_order(spec.synthesis, augmented.order if augmented is not None else 0)
-
-
 def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
     """Run the whole pipeline on a spec and return the certified design.
 
@@ -95,8 +91,8 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
     # Each solver, at the spec's bound ρ, then 10ρ and ρ/10 if the reconstruction or the certificate
     # fails (a bound can be too tight for the reconstruction or too loose for the solver). Such a failure
     # at a back-off β below RETRY_BACKOFF first retries the same solver and bound at RETRY_BACKOFF.
-    attempts = [(solver, factor, spec.synthesis.backoff) for solver in _solver_order(spec, augmented)
-                for factor in (1.0, 10.0, 0.1)]
+    chain = solver_order(spec.synthesis, augmented.order)
+    attempts = [(solver, factor, spec.synthesis.backoff) for solver in chain for factor in (1.0, 10.0, 0.1)]
     failed_bounds: tuple[tuple[str, float], ...] = ()  # γ minimisations that failed: not solved again
     attempt = -1
     while attempt + 1 < len(attempts):
@@ -123,7 +119,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
             t1 = time.perf_counter()
             progress.stage_done(f"synthesis ({solver})", t1 - t0)
             synthesised = True
-            recon = reconstruct_with_fallbacks(solution, _solver_order(spec, augmented), deadline)
+            recon = reconstruct_with_fallbacks(solution, chain, deadline)
             t2 = time.perf_counter()
             progress.stage_done("reconstruction", t2 - t1)
         except InfeasibleError as error:
@@ -157,9 +153,8 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                 log.info("not certified at back-off %g: retried at %g", backoff, RETRY_BACKOFF)
                 attempts.insert(attempt + 1, retry_backoff)
             continue
-        primary = _solver_order(spec, augmented)[0]
-        if solver != primary:
-            log.warning("primary solver %s failed; fallback %s certified", primary, solver)
+        if solver != chain[0]:
+            log.warning("primary solver %s failed; fallback %s certified", chain[0], solver)
         elif factor != 1.0:
             log.warning("certified with the Lyapunov bound %.3g instead of %.3g", options.bound, bound)
         stage_time = {r.stage: r.wall_time for r in solution.reports}
@@ -184,7 +179,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                               conservatism_gap=cert.conservatism_gap),
             lyapunov=lyapunov,
             solver=SolverRecord(
-                name=solver, fallback_used=solver != _solver_order(spec, augmented)[0],
+                name=solver, fallback_used=solver != chain[0],
                 options={"lyapunov_bound": options.bound, "lyapunov_bound_used": solution.bound,
                          "presolve_bound": options.presolve_bound,
                          "backoff": options.backoff, "margin": options.margin},
@@ -196,7 +191,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
     if not_certified is not None:
         raise NotCertifiedError(f"no certified controller ({not_certified}); raise sampling.taylor_order "
                                 "or narrow the period range")
-    raise synthesis_failure(problems, bracket(), data_conditioning(augmented), _solver_order(spec, augmented),
+    raise synthesis_failure(problems, bracket(), data_conditioning(augmented), chain,
                             tuple(bound * f for f in (10.0, 1.0, 0.1, 0.01, 0.001)),
                             lmi_infeasibility(augmented, deadline))
 

@@ -426,13 +426,13 @@ def sdp_solver_for(solver: str) -> str:
     return "CLARABEL" if solver == STRUCTURED_SOLVER else solver
 
 
-def _structured_or_conic(solver: str, build):
-    """``build(builder)`` with the builder of ``solver``: Clarabel's conic data, or CVXOPT-NE's factors."""
-    if solver == STRUCTURED_SOLVER:
-        from .structured_synthesis import CongruenceBuilder
+def _builder_for(solver: str):
+    """The SDP builder of a direct solver: CVXOPT-NE's factors, or None (Clarabel's conic data)."""
+    if solver != STRUCTURED_SOLVER:
+        return None
+    from .structured_synthesis import CongruenceBuilder
 
-        return build(CongruenceBuilder())
-    return build(None)
+    return CongruenceBuilder()
 
 
 def run_conic(problem: "ConicProblem", stage: str = "", time_limit: "float | Deadline | None" = None
@@ -519,8 +519,7 @@ def _minimise_gamma(dp: DeltaPlant, bound: float, margin: float, solver: str, st
                     time_limit: float | None, G: np.ndarray | None = None
                     ) -> tuple[float, np.ndarray | None, np.ndarray | None, SolverReport]:
     if solver in DIRECT_SOLVERS or solver == STRUCTURED_SOLVER:
-        conic, R_var, S_var, gamma_var = _structured_or_conic(
-            solver, lambda builder: gamma_conic(dp, bound, margin, G, builder))
+        conic, R_var, S_var, gamma_var = gamma_conic(dp, bound, margin, G, _builder_for(solver))
         result, report = run_conic(conic, stage, time_limit)
         if result is None or result.x is None:
             return float("nan"), None, None, report
@@ -536,8 +535,7 @@ def _backoff(dp: DeltaPlant, gamma_target: float, bound: float, margin: float, s
              time_limit: float | None, G: np.ndarray | None = None
              ) -> tuple[np.ndarray | None, np.ndarray | None, float, SolverReport]:
     if solver in DIRECT_SOLVERS or solver == STRUCTURED_SOLVER:
-        conic, R_var, S_var, t_var = _structured_or_conic(
-            solver, lambda builder: backoff_conic(dp, gamma_target, bound, margin, G, builder))
+        conic, R_var, S_var, t_var = backoff_conic(dp, gamma_target, bound, margin, G, _builder_for(solver))
         result, report = run_conic(conic, "backoff", time_limit)
         if result is None or result.x is None:
             return None, None, float("nan"), report
@@ -667,7 +665,9 @@ def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL"
             R_b, S_b, t_b, report_b = _backoff(dp, target, bound, options.margin, solver, time_limit)
             reports.append(report_b)
             checked_b = verified_gamma(dp, R_b, S_b, target) if R_b is not None else float("inf")
-            if _verifies(checked_b, target):  # as the γ minimisation: CVXOPT-NE ends within ~1e-6 of it
+            # the γ minimisation's tolerance: CVXOPT-NE's back-off pair of the order-16 random plant
+            # verified above target·(1 + 1e-6), the former test, and below target·(1 + 1e-3)
+            if _verifies(checked_b, target):
                 R, S, gamma_b, t = R_b, S_b, checked_b, t_b
             else:
                 log.info("back-off with %s not verified (%s); keeping the γ_opt pair", solver,

@@ -28,13 +28,18 @@ class CongruenceBuilder:
     def __init__(self) -> None:
         self._count = 0
         self._matrices: list[Variable] = []
-        self._scalars: list[Variable] = []
+        self._block_start: dict[int, int] = {}    # a matrix variable's offset → its first row in X
+        self._scalar_index: dict[int, int] = {}   # a scalar's offset → its index among the scalars
         self._lmis: list[tuple[np.ndarray, list[tuple]]] = []
 
     def _variable(self, shape: tuple[int, int], symmetric: bool) -> Variable:
         variable = Variable(self._count, shape, symmetric)
         self._count += variable.size
-        (self._matrices if symmetric else self._scalars).append(variable)
+        if symmetric:
+            self._block_start[variable.offset] = sum(v.shape[0] for v in self._matrices)
+            self._matrices.append(variable)
+        else:
+            self._scalar_index[variable.offset] = len(self._scalar_index)
         return variable
 
     def symmetric(self, n: int) -> Variable:
@@ -66,27 +71,21 @@ class CongruenceBuilder:
         """The scalar ``variable >= value`` (a 1×1 LMI ``value − v ⪯ 0``)."""
         self._lmis.append((np.array([[float(value)]]), [("scalar", variable, -np.ones((1, 1)))]))
 
-    def _blocks(self) -> tuple[tuple[int, ...], dict[int, int]]:
-        sizes = tuple(v.shape[0] for v in self._matrices)
-        starts = dict(zip((v.offset for v in self._matrices), np.cumsum((0,) + sizes[:-1]), strict=True))
-        return sizes, {k: int(v) for k, v in starts.items()}
-
     def lmis(self) -> tuple[list[CongruenceLmi], tuple[int, ...]]:
         """The recorded LMIs in :mod:`lpvgen.congruence_sdp`'s form, and the block orders of X."""
-        sizes, starts = self._blocks()
+        sizes = tuple(v.shape[0] for v in self._matrices)
         n = sum(sizes)
-        index = {v.offset: i for i, v in enumerate(self._scalars)}
         out = []
         for constant, terms in self._lmis:
             d = constant.shape[0]
             factors, weights = [], []
-            scalars = np.zeros((len(self._scalars), d, d))
+            scalars = np.zeros((len(self._scalar_index), d, d))
             for kind, variable, *data in terms:
                 if kind == "scalar":
-                    scalars[index[variable.offset]] += data[0]
+                    scalars[self._scalar_index[variable.offset]] += data[0]
                     continue
                 left, right = data
-                start, size = starts[variable.offset], variable.shape[0]
+                start, size = self._block_start[variable.offset], variable.shape[0]
                 for factor, weight in ((left + right, 0.5), (left - right, -0.5)):
                     if not np.any(factor):
                         continue
@@ -112,10 +111,9 @@ class CongruenceBuilder:
     def solve(self, objective: list[tuple[Variable, float]]) -> ConicResult:
         """Minimise ``Σ c·v`` over the scalars; ``x`` laid out as a ConicBuilder's."""
         lmis, sizes = self.lmis()
-        index = {v.offset: i for i, v in enumerate(self._scalars)}
-        c = np.zeros(len(self._scalars))
+        c = np.zeros(len(self._scalar_index))
         for variable, weight in objective:
-            c[index[variable.offset]] += weight
+            c[self._scalar_index[variable.offset]] += weight
         start = time.perf_counter()
         found = solve_congruence_sdp(lmis, sum(sizes), c, blocks=sizes, any_point=True)
         wall = time.perf_counter() - start
@@ -123,13 +121,12 @@ class CongruenceBuilder:
             return ConicResult(found.status, None, None, None, None, found.iterations, found.solve_time,
                                wall, {})
         x = np.zeros(self._count)
-        _, starts = self._blocks()
         for variable in self._matrices:
-            first, size = starts[variable.offset], variable.shape[0]
+            first, size = self._block_start[variable.offset], variable.shape[0]
             block = found.X[first:first + size, first:first + size]
             x[variable.columns] = block[np.triu_indices(size)]
-        for variable in self._scalars:
-            x[variable.offset] = found.scalars[index[variable.offset]]
+        for offset, index in self._scalar_index.items():
+            x[offset] = found.scalars[index]
         objective_value = float(c @ found.scalars)
         return ConicResult(found.status, x, None, None, objective_value, found.iterations, found.solve_time,
                            wall, {})

@@ -323,7 +323,7 @@ def test_design_passes_one_deadline_to_every_solve(monkeypatch):
     spec = parse_spec(r('solver = "CLARABEL"', 'solver = "CLARABEL"\ntime_limit = 7.5'))
     with pytest.raises(InfeasibleError):
         lpvgen.design.design(spec)
-    solvers = lpvgen.design._solver_order(spec)  # CLARABEL, then the default fallbacks CVXOPT and SCS
+    solvers = lpvgen.solver_chain.solver_order(spec.synthesis)  # CLARABEL, then the fallbacks CVXOPT, SCS
     assert len(seen) == 3 * len(solvers) and all(t is seen[0] for t in seen)  # each solver × 3 bounds, one clock
     assert isinstance(seen[0], Deadline) and seen[0].limit == 7.5 and 0 < seen[0].remaining() <= 7.5
 

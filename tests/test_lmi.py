@@ -122,7 +122,7 @@ def test_failed_lmis_try_the_other_bounds_then_bisect_once_per_solver_by_type(mo
     import importlib
 
     from lpvgen.errors import InfeasibleError, LmiFailedError
-    from lpvgen.solver_chain import INTERIOR_POINT
+    from lpvgen.solver_chain import INTERIOR_POINT, solver_order
 
     design_module = importlib.import_module("lpvgen.design")  # lpvgen.design is also a function
     calls, bisections = [], []
@@ -140,7 +140,7 @@ def test_failed_lmis_try_the_other_bounds_then_bisect_once_per_solver_by_type(mo
     spec = servo(0.01)
     with pytest.raises(InfeasibleError, match="CLARABEL gave up"):
         design_module.design(spec)
-    order = design_module._solver_order(spec)
+    order = solver_order(spec.synthesis)  # a 2-state servo: no CVXOPT-NE
     rho = spec.synthesis.lyapunov_bound
     interior = [s for s in order if s in INTERIOR_POINT]
     assert calls == [((s,), rho * f) for s in order for f in ((1.0, 10.0, 0.1) if s in interior else (1.0,))]

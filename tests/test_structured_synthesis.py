@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from conftest import pendulum_spec_text, servo_spec_text
 from test_exact_congruence_sdp import assert_normal_matrix_by_columns
+from test_plant_library import PLANTS
 
 from lpvgen import lmi
 from lpvgen.augment import build_augmented_plant
@@ -111,19 +112,8 @@ def test_the_chain_puts_cvxopt_ne_first_only_for_large_default_designs():
     assert lmi.STRUCTURED_SOLVER not in solver_order(other.synthesis, 30)
 
 
-def _library_plant(name: str):
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "plants" / "library.py"
-    spec = importlib.util.spec_from_file_location("plant_library_data", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return next(p for p in module.library() if p.name == name)
-
-
 def _library_delta_plant(name: str):
-    dp = lmi.delta_form(build_augmented_plant(parse_spec(_library_plant(name).spec)))
+    dp = lmi.delta_form(build_augmented_plant(parse_spec(PLANTS[name].spec)))
     dp = dp.transformed(lmi.balancing_transform(dp))
     _, R0, S0, _ = lmi._minimise_gamma(dp.vertex_subset([0]), 1e3, 1e-8, lmi.STRUCTURED_SOLVER, "presolve", None)
     return dp.transformed(balancing_similarity(R0, S0)[0])
@@ -159,7 +149,7 @@ def test_a_cvxopt_ne_design_is_certified_and_verifies_from_its_file(tmp_path):
 
     from lpvgen.design import design
 
-    plant = _library_plant("unst07")
+    plant = PLANTS["unst07"]
     result = design(parse_spec(plant.spec))
     assert result.solver.name == lmi.STRUCTURED_SOLVER and not result.solver.fallback_used
     assert result.gamma.optimal_verified <= result.gamma.certified

@@ -42,7 +42,7 @@ from math import factorial
 
 import numpy as np
 from numpy.polynomial import polynomial as npoly
-from scipy.linalg import expm, matrix_balance
+from scipy.linalg import blas, eigh, expm, matrix_balance
 
 from .augment import AugmentedPlant
 from .brl import CongruentBrl, LyapunovData, closed_loop
@@ -191,30 +191,76 @@ def _expand(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: Con
     # balanced 100), and its exponential overflowed.
     t = np.concatenate([s, np.ones(m)])
     G = G * (s[:, None] / t[None, :]).reshape(-1)[:, None, None]
-    n2 = brl.calP.shape[0]                                   # closed-loop order in brl's coordinates
-    mwp = base.Bw.shape[1] + base.Cz.shape[0]
-    K_idx = np.arange(n2, n2 + mwp)
-    J_idx = np.concatenate([np.arange(n2), np.arange(n2 + mwp, F0.shape[0])])
-    # a fixed Jacobi scaling from the midpoint; the w, z blocks share one scale 1/√γ_ref
-    mid = np.abs(np.diag(_direct(augmented, raw, brl, 0.5 * (augmented.polytope.h_min +
-                                                             augmented.polytope.h_max))))
-    d = 1.0 / np.sqrt(np.maximum(mid, 1e-12 * mid.max()))
-    d[K_idx] = 1.0 / np.sqrt(gamma_scale)
+    J_idx, K_idx = _block_indices(brl, base)
+    d = jacobi_scale(augmented, raw, brl, gamma_scale)
     outer = d[:, None] * d[None, :]
     F0, G, H = F0 * outer, G * outer, H * outer
-    sigma_G = float(np.linalg.svd(G.reshape(G.shape[0], -1), compute_uv=False)[0])
+    sigma_G, sigmas = sensitivities(G, n)
     H_norms = np.array([np.max(np.abs(np.linalg.eigvalsh(h))) for h in H])
     growth, power_norms = derivative_growth(Z, n)
-    column_bound = column_sensitivity(G, Z, n)
+    column_bound = column_sensitivity(sigmas, Z, n)
     return _Expansion(F0, G, H, sigma_G, H_norms, Z, growth, power_norms, column_bound, J_idx, K_idx,
                       1.0 / gamma_scale, d)
 
 
-def column_sensitivity(G: np.ndarray, Z: np.ndarray, n: int) -> float:
+def _block_indices(brl: CongruentBrl, plant) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the γ-free blocks (J) and of the w, z blocks (K) of the BRL matrix of ``brl``."""
+    n2 = brl.calP.shape[0]                                   # closed-loop order in brl's coordinates
+    mwp = plant.Bw.shape[1] + plant.Cz.shape[0]
+    return np.concatenate([np.arange(n2), np.arange(n2 + mwp, 2 * n2 + mwp)]), np.arange(n2, n2 + mwp)
+
+
+def jacobi_scale(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
+                 gamma_scale: float) -> np.ndarray:
+    """The fixed diagonal scaling D of the BRL matrix: Jacobi at the midpoint, ``1/√γ_ref`` on w, z."""
+    h_mid = 0.5 * (augmented.polytope.h_min + augmented.polytope.h_max)
+    mid = np.abs(np.diag(_direct(augmented, raw, brl, h_mid)))
+    d = 1.0 / np.sqrt(np.maximum(mid, 1e-12 * mid.max()))
+    d[_block_indices(brl, augmented.exact_at_period(h_mid))[1]] = 1.0 / np.sqrt(gamma_scale)
+    return d
+
+
+def largest_singular_value_bound(gram: np.ndarray, frobenius_squared: float, inner: int) -> float:
+    """An upper bound of ``σ_max(M)`` from the computed Gram matrix ``fl(MMᵀ)`` (upper triangle used).
+
+    ``σ_max(M)² = λ_max(MMᵀ)``; the computed Gram matrix differs from ``MMᵀ`` by at most
+    ``γ_k|M||M|ᵀ`` entrywise (k = ``inner``, the length of the rows of M), whose spectral norm is at
+    most ``γ_k‖M‖_F²``, and the symmetric eigensolver is backward stable (``O(size·ε)`` relative).
+    Both allowances are added, so the result is not below the exact value (the SVD it replaces
+    carried the same size of rounding, unbounded). Forming the Gram matrix is one BLAS-3 product;
+    bidiagonalising M (an SVD) is mostly BLAS-2 and costs ~10 times more (order 32: 19.8 s of 56).
+    """
+    eps = np.finfo(float).eps
+    size = gram.shape[0]
+    top = float(eigh(gram, lower=False, eigvals_only=True, subset_by_index=[size - 1, size - 1],
+                     check_finite=False)[0])
+    allowance = 1.01 * inner * eps * frobenius_squared
+    return float(np.sqrt(max(top, 0.0) * (1.0 + 4.0 * size * eps) + allowance))
+
+
+def sensitivities(G: np.ndarray, n: int) -> tuple[float, np.ndarray]:
+    """σ_G, the largest singular value of ``vec Φ ↦ vec F̃``, and σ_b of each column b of Φ alone.
+
+    G holds one matrix per entry (a, b) of Φ (n rows), row-major. Both come from one Gram matrix of
+    the flattened G: column b's Gram matrix is its sub-matrix of the rows ``a·columns + b``.
+    Each is an upper bound (:func:`largest_singular_value_bound`).
+    """
+    flat = G.reshape(G.shape[0], -1)
+    columns = G.shape[0] // n
+    gram = blas.dsyrk(1.0, flat.T, trans=1)                 # flat·flatᵀ, upper triangle
+    squares = np.einsum("ij,ij->i", flat, flat)             # ‖G_ab‖_F²
+    sigma_G = largest_singular_value_bound(gram, float(squares.sum()), flat.shape[1])
+    per_column = squares.reshape(n, columns).sum(axis=0)
+    sigmas = np.array([largest_singular_value_bound(gram[b::columns, b::columns], float(per_column[b]),
+                                                    flat.shape[1]) for b in range(columns)])
+    return sigma_G, sigmas
+
+
+def column_sensitivity(sigmas: np.ndarray, Z: np.ndarray, n: int) -> float:
     """``Σ_b σ_b‖W_b‖₂``, the remainder's Φ factor taken column by column.
 
-    σ_b is the largest singular value of the map from column b of Φ to vec F̃, W_b column b of
-    ``W = [I 0]Z^(ORDER+1)``.
+    σ_b is the largest singular value of the map from column b of Φ to vec F̃ (:func:`sensitivities`),
+    W_b column b of ``W = [I 0]Z^(ORDER+1)``.
 
     ``‖Σ_ab Φ_ab G_ab‖₂ <= Σ_b σ_b‖Φ_b‖₂`` and ``Φ^(ORDER+1)_b(h + τ) = e^{A(h+τ)}W_b``, so
     ``‖e^{Ah}‖₂·e^{‖sym A‖₂|τ|}·Σ_b σ_b‖W_b‖₂`` bounds the Φ part of the remainder column by column.
@@ -222,10 +268,7 @@ def column_sensitivity(G: np.ndarray, Z: np.ndarray, n: int) -> float:
     to 6.7e16, the largest σ_b where ‖W_b‖ = 1e8), it is smaller than ``σ_G‖Φ^(ORDER+1)‖_F`` (by
     6.8e4 on units07), whose σ_G pairs the most sensitive column with the largest one.
     """
-    columns = Z.shape[0]
-    per_column = G.reshape(n, columns, -1)
     W = np.linalg.matrix_power(Z, ORDER + 1)[:n]
-    sigmas = [np.linalg.svd(per_column[:, b, :], compute_uv=False)[0] for b in range(columns)]
     return float(np.dot(sigmas, np.linalg.norm(W, axis=0)))
 
 
@@ -564,7 +607,7 @@ def certify_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], ly
         else:
             polytope = augmented.polytope
             periods = np.linspace(polytope.h_min, polytope.h_max, FRESH_PERIODS)
-            scale = _expand(augmented, raw, brl, scale_gamma).scale
+            scale = jacobi_scale(augmented, raw, brl, scale_gamma)
             # X ⪯ BOUND·I first; if its X proves no better than P̂, once more with X ⪯ c·λ_max(𝒫)·I
             for bound in (BOUND, RETRY_BOUND * float(np.linalg.eigvalsh(brl.calP)[-1])):
                 found = fresh_lyapunov(augmented, raw, brl, periods, scale, scale_gamma * (1 + FRESH_TRIGGER),

@@ -124,12 +124,13 @@ class _Operator:
         self.offsets = np.concatenate([[len(bounded)], len(bounded) + np.cumsum([d * d for d in self.sizes])])
         # ⟨E_k, Z⟩ for symmetric Z: Z_aa, or Z_ab + Z_ba = 2 Z_ab
         self.coordinate_weight = np.where(self.rows == self.cols, 1.0, 2.0)
-        half = np.where(self.rows == self.cols, 0.5, 1.0)
-        self._halves = half[:, None] * half[None, :]
-        # flat indices into S (n²×n²) of S[(q_k, q_l), (p_k, p_l)] and S[(p_k, q_l), (q_k, p_l)]
-        n, p, q = n, self.rows[:, None], self.cols[:, None]
-        self._first = (q * n + q.T) * n * n + p * n + p.T
-        self._second = (p * n + q.T) * n * n + q * n + p.T
+        self._half = np.where(self.rows == self.cols, 0.5, 1.0)
+        # the normal matrix's rows grouped by the column q of their coordinate (p, q): for each q, the
+        # coordinates k and their rows p; and the flat indices r·n + s and s·n + r of every (r, s)
+        self._by_column = [(k, self.rows[k]) for k in (np.flatnonzero(self.cols == q) for q in range(n))
+                           if len(k)]
+        self._direct = self.rows * n + self.cols
+        self._swapped = self.cols * n + self.rows
 
     def matrix(self, x: np.ndarray) -> np.ndarray:
         X = np.zeros((self.n, self.n))
@@ -167,31 +168,41 @@ class _Operator:
         """``Gᵀ(WᵀW)⁻¹G``, ``(WᵀW)⁻¹ = V_j · V_j`` on the LMI blocks and ``diag(linear)`` on the bounds.
 
         The X block: ``vec F(X) = Σ_a w_a (L_aᵀ ⊗ L_aᵀ) vec X``, so the full-vec matrix is
-        ``Σ_ab w_a w_b K_ab ⊗ K_ab`` with ``K_ab = L_a V L_bᵀ``, whose entry ((p, q), (r, s)) is
-        ``K[q, s]·K[p, r]``: all of them at once are one matrix product,
-        ``S[(q, s), (p, r)] = Σ_c w_c K_c[q, s] K_c[p, r]`` over the pairs c of every LMI. On the
-        coordinates of X (``E_k = e_p e_qᵀ + e_q e_pᵀ``, ``p <= q``) the four entries of each pair
-        of E's add to ``2(S[(q, s), (p, r)] + S[(p, s), (q, r)])`` (halved per diagonal E).
+        ``Σ_ab w_a w_b K_ab ⊗ K_ab`` with ``K_ab = L_a V L_bᵀ``: with ``S[q, s, p, r] = Σ_c w_c
+        K_c[q, s] K_c[p, r]`` over the pairs c of every LMI, the four entries of each pair of
+        coordinates ``E_k = e_p e_qᵀ + e_q e_pᵀ`` (``p <= q``) and ``E_l`` (``r <= s``) add to
+        ``2(S[q, s, p, r] + S[p, s, q, r])`` (halved per diagonal E), and ``S[p, s, q, r] =
+        S[q, r, p, s]``. So the rows of all k with the same q are one BLAS-3 product,
+        ``Y_q[p, r, s] = Σ_c K_c[p, r]·w_c K_c[q, s]`` over the rows p of those k, read at
+        ``(r, s)`` and ``(s, r)``: n products of (rows·n × pairs)(pairs × n), half the flops of
+        forming all of S (n² × n²) and without gathering from it (order 68: 0.24 s a matrix,
+        most of it the gathers from S's 171 MB).
         """
-        m = self.num_x
-        p, q = self.rows, self.cols
+        m, n = self.num_x, self.n
         stacked, weights = [], []
         cross = np.zeros((m, self.num_scalars))
-        H = np.zeros((m + self.num_scalars,) * 2)
+        H = np.empty((m + self.num_scalars,) * 2)
+        H[m:, m:] = 0.0
         for lmi, Vj in zip(self.lmis, V, strict=True):
             LV = lmi.factors @ Vj                  # (terms, n, d)
             for a in range(len(lmi.weights)):
                 for b in range(len(lmi.weights)):
-                    stacked.append((LV[a] @ lmi.factors[b].T).ravel())
+                    stacked.append(LV[a] @ lmi.factors[b].T)
                     weights.append(lmi.weights[a] * lmi.weights[b])
             if lmi.scalars.shape[0]:
                 VMV = Vj @ lmi.scalars @ Vj        # (scalars, d, d)
                 for i, Y in enumerate(VMV):
-                    cross[:, i] += lmi.adjoint(Y)[p, q] * self.coordinate_weight
+                    cross[:, i] += lmi.adjoint(Y)[self.rows, self.cols] * self.coordinate_weight
                 H[m:, m:] += np.einsum("kij,lji->kl", lmi.scalars, VMV)
-        K = np.array(stacked)                      # (pairs, n²), entry (c, q·n + s)
-        S = (K.T * np.array(weights)) @ K
-        H[:m, :m] = 2.0 * (S.take(self._first) + S.take(self._second)) * self._halves
+        K = np.array(stacked)                      # (pairs, n, n)
+        weighted = K * np.array(weights)[:, None, None]
+        halves = 2.0 * self._half                  # 2·half_l; each row's half_k is applied below
+        for k, p in self._by_column:
+            q = self.cols[k[0]]
+            Y = (K[:, p, :].reshape(len(K), -1).T @ weighted[:, q, :]).reshape(len(p), n * n)
+            block = Y[:, self._direct]
+            block += Y[:, self._swapped]
+            H[k, :m] = block * self._half[k][:, None] * halves[None, :]
         H[:m, m:] = cross
         H[m:, :m] = cross.T
         H[m + self.bounded, m + self.bounded] += linear
@@ -249,7 +260,7 @@ def solve_congruence_sdp(lmis: list[CongruenceLmi], n: int, objective: np.ndarra
         di = np.array(W["di"]).ravel()
         H = operator.normal_matrix(V, di**2)
         try:
-            factor = cho_factor(H)
+            factor = cho_factor(H, overwrite_a=True, check_finite=False)
         except LinAlgError as error:
             raise ArithmeticError("singular normal equations") from error
 
@@ -259,7 +270,7 @@ def solve_congruence_sdp(lmis: list[CongruenceLmi], n: int, objective: np.ndarra
             scaled = np.concatenate([di**2 * bz[:len(bounded)]]
                                     + [(Vj @ B @ Vj).reshape(-1, order="F")
                                        for Vj, B in zip(V, bz_blocks, strict=True)])
-            ux = cho_solve(factor, bx + operator.transpose(scaled))
+            ux = cho_solve(factor, bx + operator.transpose(scaled), check_finite=False)
             residual = operator.forward(ux) - np.concatenate(
                 [bz[:len(bounded)]] + [B.reshape(-1, order="F") for B in bz_blocks])
             # W uz = W⁻ᵀ(G ux − bz): diag(di) on the bounds, rtiᵀ(·)rti on the LMI blocks

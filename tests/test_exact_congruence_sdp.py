@@ -149,3 +149,28 @@ def test_design_timings_solver_counts_the_fresh_sdp(pendulum_design):
     assert exact["fresh_method"] == "clarabel" and exact["solver_time"] > 0
     reported = sum(r["solve_time"] or 0.0 for r in pendulum_design.solver.reports)
     assert pendulum_design.timings["solver"] == pytest.approx(reported + exact["solver_time"], rel=1e-9)
+
+
+@pytest.mark.parametrize("blocks", [None, (3, 4)])
+def test_normal_matrix_of_a_badly_scaled_x_matches_column_by_column_entry_by_entry(blocks):
+    """Rows of the factors 8 decades apart (X's entries in mixed units), one X or two blocks: every
+    entry of the normal matrix (per row q, one BLAS-3 product) against the column-by-column
+    ``Gᵀ(WᵀW)⁻¹G``, relative to ``√(H_kk H_ll)`` (H is a Gram matrix), so that small entries count."""
+    rng = np.random.default_rng(11)
+    n, d = 7, 9
+    rows = np.diag(10.0 ** np.linspace(-4, 4, n))
+    lmis = []
+    for _ in range(3):
+        factors = rows @ rng.standard_normal((2, n, d))
+        C = rng.standard_normal((d, d))
+        lmis.append(CongruenceLmi(C + C.T, factors, np.array([0.8, -1.3]), np.eye(d)[None]))
+    operator = _Operator(lmis, n, 1, np.array([0]), blocks)
+    V = []
+    for _ in lmis:
+        M = rng.standard_normal((d, d))
+        V.append(M @ M.T + 0.1 * np.eye(d))
+    H = operator.normal_matrix(V, np.array([2.5]))
+    expected = normal_matrix_by_columns(operator, V, np.array([2.5]))
+    scale = np.sqrt(np.outer(np.diag(expected), np.diag(expected)))
+    assert np.all(np.abs(H - expected) <= 1e-12 * scale)
+    assert np.all(np.abs(H - H.T) <= 1e-12 * scale)

@@ -91,24 +91,35 @@ class CongruentBrl:
         """The γ-free BRL matrix ``F`` of the closed loop ``(A, B, C, D)``.
 
         With ``linear=True`` only the linear part of the affine map ``(A, B, C, D) ↦ F`` (no ``−I``
-        in ``Â`` and no ``−𝒫`` block): the map of a perturbation of the closed loop.
+        in ``Â`` and no ``−𝒫`` block): the map of a perturbation of the closed loop. A, B, C, D may
+        carry leading batch axes (one closed loop each, the same for all four): F then has them too.
         """
         h = self.h_scale
-        A_delta = self.S_in @ A @ self.S_out
+        A_delta = _products(self.S_in, A, self.S_out)
         if not linear:
-            A_delta = A_delta - np.eye(A_delta.shape[0])  # S_in, S_out may also project
+            A_delta = A_delta - np.eye(A_delta.shape[-1])  # S_in, S_out may also project
         A_delta = A_delta / h
-        calA = self.left @ A_delta @ self.Pi1
-        calB = self.left @ (self.S_in @ B) / h
-        calC = C @ self.S_out @ self.Pi1
-        m, p, n2 = B.shape[1], C.shape[0], calA.shape[0]
+        calA = _products(self.left, A_delta, self.Pi1)
+        calB = _products(self.left, _products(self.S_in, B, None), None) / h
+        calC = _products(None, _products(None, C, self.S_out), self.Pi1)
+        m, p, n2 = B.shape[-1], C.shape[-2], calA.shape[-1]
         r = np.sqrt(h)
-        return np.block([
-            [calA + calA.T, calB, calC.T, r * calA.T],
-            [calB.T, np.zeros((m, m)), D.T, r * calB.T],
-            [calC, D, np.zeros((p, p)), np.zeros((p, n2))],
-            [r * calA, r * calB, np.zeros((n2, p)), np.zeros((n2, n2)) if linear else -self.lyapunov_block],
-        ])
+        w, z, x = n2, n2 + m, n2 + m + p       # the first index of the w, z and second state blocks
+        F = np.zeros(A.shape[:-2] + (2 * n2 + m + p,) * 2)
+        F[..., :w, :w] = calA + _t(calA)
+        F[..., :w, w:z] = calB
+        F[..., :w, z:x] = _t(calC)
+        F[..., :w, x:] = r * _t(calA)
+        F[..., w:z, :w] = _t(calB)
+        F[..., w:z, z:x] = _t(D)
+        F[..., w:z, x:] = r * _t(calB)
+        F[..., z:x, :w] = calC
+        F[..., z:x, w:z] = D
+        F[..., x:, :w] = r * calA
+        F[..., x:, w:z] = r * calB
+        if not linear:
+            F[..., x:, x:] = -self.lyapunov_block
+        return F
 
     @staticmethod
     def gamma_mask(n_closed: int, m: int, p: int) -> np.ndarray:
@@ -120,3 +131,28 @@ class CongruentBrl:
         F = self.blocks(A, B, C, D)
         mask = self.gamma_mask(A.shape[0], B.shape[1], C.shape[0])
         return lambda gamma: F - gamma * np.diag(mask)
+
+
+def _t(M: np.ndarray) -> np.ndarray:
+    """The transpose of each matrix of a stack (the last two axes)."""
+    return np.swapaxes(M, -1, -2)
+
+
+def _products(left: np.ndarray | None, M: np.ndarray, right: np.ndarray | None) -> np.ndarray:
+    """``left @ M @ right`` (either may be None) for one matrix M or a stack of them.
+
+    A stack is multiplied as one tall matrix product (BLAS-3) instead of numpy's matmul broadcast of
+    a fixed matrix over a stack, which does not call BLAS (order 32: 0.95 s against 0.07 s).
+    """
+    if M.ndim == 2:
+        out = M if left is None else left @ M
+        return out if right is None else out @ right
+    batch, rows, cols = M.shape[:-2], M.shape[-2], M.shape[-1]
+    out = M.reshape(-1, rows, cols)
+    if left is not None:                    # left·M_i for every i: (M_iᵀ leftᵀ)ᵀ, one product
+        out = (np.swapaxes(out, 1, 2).reshape(-1, rows) @ left.T).reshape(len(out), cols, -1)
+        out = np.swapaxes(out, 1, 2)
+        rows = left.shape[0]
+    if right is not None:
+        out = (np.ascontiguousarray(out).reshape(-1, cols) @ right).reshape(len(out), rows, -1)
+    return out.reshape(batch + out.shape[-2:])

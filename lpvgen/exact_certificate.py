@@ -168,7 +168,7 @@ def _expand(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: Con
     base = plant_at(identity)
     F0 = brl.blocks(*closed_loop(base, zero_K))
     origin = plant_at(np.zeros((n, n + m)))
-    G = []
+    loops = []
     for a in range(n):
         for b in range(n + m):
             E = np.zeros((n, n + m))
@@ -176,25 +176,27 @@ def _expand(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: Con
             P = plant_at(E)
             # the Φ-dependent part of P' only (the weight rows are constant)
             Pd = type(P)(**{k: getattr(P, k) - getattr(origin, k) for k in P.__dict__})
-            G.append(brl.blocks(*closed_loop(Pd, zero_K), linear=True))
+            loops.append(closed_loop(Pd, zero_K))
+    G = brl.blocks(*(np.array(part) for part in zip(*loops, strict=True)), linear=True)
     Pc = type(base)(**{k: getattr(base, k) if k in ("Bu", "Cy", "Dzu", "Dyw", "Dyu") else
                        np.zeros_like(getattr(base, k)) for k in base.__dict__})
     H = []
     for q in range(coeffs.shape[1]):
         Kq = VertexMatrices(*(sum(coeffs[i, q] * getattr(v, k) for i, v in enumerate(raw)) for k in "ABCD"))
         H.append(brl.blocks(*closed_loop(Pc, Kq), linear=True))
-    G, H = np.array(G), np.array(H)
+    H = np.array(H)
     # Balanced coordinates of the expansion: with S = diag(s) balancing A (powers of 2, so exact) and
     # T = diag(S, I), Z = T Ẑ T⁻¹ and Φ(h) = S Φ̂(h) T⁻¹ with Φ̂ = [I 0]e^{Ẑh}; F̃ is unchanged if each
     # G_ab is weighted by s_a / t_b. States in mixed units (µm beside km) make ‖Z‖ huge while the
     # dynamics are slow: the remainder bound e^{‖Z‖r}‖Z⁴‖ then holds on no cell (units03: ‖A‖ 4.5e9,
     # balanced 100), and its exponential overflowed.
     t = np.concatenate([s, np.ones(m)])
-    G = G * (s[:, None] / t[None, :]).reshape(-1)[:, None, None]
+    G *= (s[:, None] / t[None, :]).reshape(-1)[:, None, None]
     J_idx, K_idx = _block_indices(brl, base)
     d = jacobi_scale(augmented, raw, brl, gamma_scale)
     outer = d[:, None] * d[None, :]
-    F0, G, H = F0 * outer, G * outer, H * outer
+    F0, H = F0 * outer, H * outer
+    G *= outer                                               # in place: G is the largest array here
     sigma_G, sigmas = sensitivities(G, n)
     H_norms = np.array([np.max(np.abs(np.linalg.eigvalsh(h))) for h in H])
     growth, power_norms = derivative_growth(Z, n)

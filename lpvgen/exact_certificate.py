@@ -426,11 +426,9 @@ def prove_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
     ExactProof
     """
     start = time.perf_counter()
-    ex = _expand(augmented, raw, brl, gamma_scale)
     polytope = augmented.polytope
     n = augmented.continuous.A.shape[0]
     h_min, h_max = polytope.h_min, polytope.h_max
-    margin = _self_check(ex, augmented, raw, brl, n)
     if h_max == h_min:
         centres, radii = np.array([h_min]), np.zeros(1)
     else:
@@ -439,6 +437,16 @@ def prove_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
         # the end points are where the Taylor error peaks: make them centres of small cells too
         centres = np.concatenate([centres, [h_min, h_max]])
         radii = np.concatenate([radii, [0.0, 0.0]])
+    failing = _clearly_failing_period(augmented, raw, brl, gamma_scale, centres)
+    if failing is not None:
+        proof = ExactProof(gamma=float("inf"), gamma_grid=float("inf"), stable=False, worst_period=failing,
+                           num_cells=0, num_evaluations=len(centres), refinements=0,
+                           seconds=time.perf_counter() - start)
+        log.info("exact-plant proof: no γ, the γ-free blocks are not negative definite at h = %.6g s "
+                 "(%.3f s)", failing, proof.seconds)
+        return proof
+    ex = _expand(augmented, raw, brl, gamma_scale)
+    margin = _self_check(ex, augmented, raw, brl, n)
     evaluations, rounds, attempts, proven = 0, 0, 0, 0
     grid_best, grid_period = 0.0, h_min
     gamma = 0.0
@@ -486,6 +494,31 @@ def prove_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
     log.info("exact-plant proof: γ = %.9g (grid %.9g) on %d cells, %d rounds, %.3f s", proof.gamma,
              proof.gamma_grid, proof.num_cells, rounds, proof.seconds)
     return proof
+
+
+#: Largest eigenvalue of the γ-free blocks of the Jacobi-scaled BRL matrix (diagonal ~1), evaluated
+#: directly at a centre of the first partition, above which the proof is not attempted: the expansion
+#: agrees with the direct evaluation to ~1e-13 per entry (:func:`_self_check`), so it would find the
+#: same blocks indefinite there, and the proof would end with no γ after the whole expansion (order
+#: 32: 1.9 s, twice per design).
+SCREEN_LEVEL = 1e-6
+
+
+def _clearly_failing_period(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
+                            gamma_scale: float, centres: np.ndarray) -> float | None:
+    """The first centre where the directly evaluated γ-free blocks have an eigenvalue above SCREEN_LEVEL.
+
+    None when there is no such centre: the proof then runs. A centre found here only stops a proof
+    that would fail (no γ is claimed), so it can never make the certificate claim more.
+    """
+    outer = jacobi_scale(augmented, raw, brl, gamma_scale)
+    outer = outer[:, None] * outer[None, :]
+    J, _ = _block_indices(brl, augmented.exact_at_period(float(centres[0])))
+    for h in centres:
+        F = _direct(augmented, raw, brl, float(h)) * outer
+        if np.linalg.eigvalsh(F[np.ix_(J, J)])[-1] > SCREEN_LEVEL:
+            return float(h)
+    return None
 
 
 #: Rounding allowance on the Jacobi-scaled BRL matrix (its diagonal is ~1).

@@ -35,6 +35,7 @@ times the largest disagreement of the expansion with a direct evaluation at five
 ~1e-13 on the pendulum). It is not interval arithmetic.
 """
 
+import functools
 import logging
 import time
 from dataclasses import dataclass
@@ -135,21 +136,40 @@ ORDER = 3
 
 @dataclass(frozen=True, eq=False)
 class _Expansion:
-    """``F̃(h) = F0 + Σ Φ̃_ab G_ab + Σ t^q H_q`` (scaled), with what the bounds need."""
+    """``F̃(h) = F0 + Σ Φ̃_ab G_ab + Σ t^q H_q`` (scaled), with what the bounds need.
+
+    The Φ sensitivities (:attr:`sigma_G`, :attr:`column_bound`) are computed when the remainder bound
+    first needs them: a proof that ends at its first grid (no γ) never does (order 32: 0.55 s).
+    """
 
     F0: np.ndarray            # (d, d)
     G: np.ndarray             # (n·(n+m), d, d)
     H: np.ndarray             # (Q, d, d)
-    sigma_G: float
     H_norms: np.ndarray       # (Q,)
     Z: np.ndarray
     growth: float             # ‖sym A‖₂ (A = Z's state block): ‖e^{Aτ}‖₂ <= e^{growth·|τ|}
     Zp_norms: np.ndarray      # ‖[I 0]Z^(ORDER+1)‖ = ‖[A^(ORDER+1), A^ORDER·B]‖, (spectral, Frobenius)
-    column_bound: float       # Σ_b σ_b‖([I 0]Z^(ORDER+1))_b‖₂, σ_b the norm of Φ's column b ↦ F̃
     J: np.ndarray             # indices of the γ-free blocks
     K: np.ndarray             # indices of the w, z blocks
     c2: float                 # scale² of the w, z blocks: the BRL is F̃ − γ·c2·E
     scale: np.ndarray         # the diagonal D of F̃ = D F D
+
+    @functools.cached_property
+    def _sensitivities(self) -> tuple[float, np.ndarray]:
+        return sensitivities(self.G, self.G.shape[0] // self.Z.shape[0])
+
+    @property
+    def sigma_G(self) -> float:
+        """The largest singular value of ``vec Φ ↦ vec F̃`` (an upper bound, :func:`sensitivities`)."""
+        return self._sensitivities[0]
+
+    @functools.cached_property
+    def column_bound(self) -> float:
+        """``Σ_b σ_b‖([I 0]Z^(ORDER+1))_b‖₂``, σ_b the norm of Φ's column b ↦ F̃.
+
+        See :func:`column_sensitivity`.
+        """
+        return column_sensitivity(self._sensitivities[1], self.Z, self.G.shape[0] // self.Z.shape[0])
 
 
 def _expand(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
@@ -197,12 +217,9 @@ def _expand(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: Con
     outer = d[:, None] * d[None, :]
     F0, H = F0 * outer, H * outer
     G *= outer                                               # in place: G is the largest array here
-    sigma_G, sigmas = sensitivities(G, n)
     H_norms = np.array([np.max(np.abs(np.linalg.eigvalsh(h))) for h in H])
     growth, power_norms = derivative_growth(Z, n)
-    column_bound = column_sensitivity(sigmas, Z, n)
-    return _Expansion(F0, G, H, sigma_G, H_norms, Z, growth, power_norms, column_bound, J_idx, K_idx,
-                      1.0 / gamma_scale, d)
+    return _Expansion(F0, G, H, H_norms, Z, growth, power_norms, J_idx, K_idx, 1.0 / gamma_scale, d)
 
 
 def _block_indices(brl: CongruentBrl, plant) -> tuple[np.ndarray, np.ndarray]:

@@ -139,11 +139,12 @@ class _Expansion:
     """``F̃(h) = F0 + Σ Φ̃_ab G_ab + Σ t^q H_q`` (scaled), with what the bounds need.
 
     The Φ sensitivities (:attr:`sigma_G`, :attr:`column_bound`) are computed when the remainder bound
-    first needs them: a proof that ends at its first grid (no γ) never does (order 32: 0.55 s).
+    first needs them: a proof that ends at its first grid (no γ) never does (order 32: 0.55 s). The
+    G_ab are exactly symmetric, so only their upper triangles are kept (:class:`SymmetricStack`).
     """
 
     F0: np.ndarray            # (d, d)
-    G: np.ndarray             # (n·(n+m), d, d)
+    G: "SymmetricStack"       # n·(n+m) matrices (d, d)
     H: np.ndarray             # (Q, d, d)
     H_norms: np.ndarray       # (Q,)
     Z: np.ndarray
@@ -156,7 +157,7 @@ class _Expansion:
 
     @functools.cached_property
     def _sensitivities(self) -> tuple[float, np.ndarray]:
-        return sensitivities(self.G, self.G.shape[0] // self.Z.shape[0])
+        return sensitivities(self.G, len(self.G) // self.Z.shape[0])
 
     @property
     def sigma_G(self) -> float:
@@ -169,7 +170,47 @@ class _Expansion:
 
         See :func:`column_sensitivity`.
         """
-        return column_sensitivity(self._sensitivities[1], self.Z, self.G.shape[0] // self.Z.shape[0])
+        return column_sensitivity(self._sensitivities[1], self.Z, len(self.G) // self.Z.shape[0])
+
+
+@dataclass(frozen=True, eq=False)
+class SymmetricStack:
+    """A stack of exactly symmetric (d×d) matrices kept as their upper triangles (row by row).
+
+    Combinations ``Σ_i c_i G_i`` are one matrix product on the triangles, mirrored: the same sums
+    as on the full matrices (each entry is the same dot product), at half the flops and memory.
+    """
+
+    upper: np.ndarray         # (len, d(d+1)/2)
+    size: int
+
+    @classmethod
+    def of(cls, G: np.ndarray) -> "SymmetricStack":
+        """The triangles of a stack G (len, d, d) whose matrices are symmetric."""
+        rows, cols = np.triu_indices(G.shape[1])
+        return cls(np.ascontiguousarray(G[:, rows, cols]), G.shape[1])
+
+    def __len__(self) -> int:
+        return self.upper.shape[0]
+
+    @functools.cached_property
+    def _indices(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.triu_indices(self.size)
+
+    @functools.cached_property
+    def diagonal(self) -> np.ndarray:
+        """Positions of the diagonal entries among the triangle's."""
+        rows, cols = self._indices
+        return np.flatnonzero(rows == cols)
+
+    def combine(self, coefficients: np.ndarray) -> np.ndarray:
+        """``Σ_i c_ki G_i`` for each row k of ``coefficients`` (k, len): shape (k, d, d)."""
+        values = coefficients @ self.upper
+        rows, cols = self._indices
+        out = np.empty((len(values), self.size, self.size))
+        out[:, rows, cols] = values
+        out[:, cols, rows] = values
+        return out
 
 
 def _expand(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
@@ -217,6 +258,7 @@ def _expand(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: Con
     outer = d[:, None] * d[None, :]
     F0, H = F0 * outer, H * outer
     G *= outer                                               # in place: G is the largest array here
+    G = SymmetricStack.of(G)
     H_norms = np.array([np.max(np.abs(np.linalg.eigvalsh(h))) for h in H])
     growth, power_norms = derivative_growth(Z, n)
     return _Expansion(F0, G, H, H_norms, Z, growth, power_norms, J_idx, K_idx, 1.0 / gamma_scale, d)
@@ -257,21 +299,23 @@ def largest_singular_value_bound(gram: np.ndarray, frobenius_squared: float, inn
     return float(np.sqrt(max(top, 0.0) * (1.0 + 4.0 * size * eps) + allowance))
 
 
-def sensitivities(G: np.ndarray, n: int) -> tuple[float, np.ndarray]:
+def sensitivities(G: SymmetricStack, n: int) -> tuple[float, np.ndarray]:
     """σ_G, the largest singular value of ``vec Φ ↦ vec F̃``, and σ_b of each column b of Φ alone.
 
-    G holds one matrix per entry (a, b) of Φ (n rows), row-major. Both come from one Gram matrix of
-    the flattened G: column b's Gram matrix is its sub-matrix of the rows ``a·columns + b``.
-    Each is an upper bound (:func:`largest_singular_value_bound`).
+    G holds one matrix per entry (a, b) of Φ (n rows), row-major. Both come from one Gram matrix
+    ``⟨G_i, G_j⟩`` (Frobenius): on the triangles T, ``2·TTᵀ − T_dT_dᵀ`` (T_d the diagonal entries);
+    column b's Gram matrix is its sub-matrix of the rows ``a·columns + b``. Each is an upper bound
+    (:func:`largest_singular_value_bound`, with three times its rounding allowance for the difference).
     """
-    flat = G.reshape(G.shape[0], -1)
-    columns = G.shape[0] // n
-    gram = blas.dsyrk(1.0, flat.T, trans=1)                 # flat·flatᵀ, upper triangle
-    squares = np.einsum("ij,ij->i", flat, flat)             # ‖G_ab‖_F²
-    sigma_G = largest_singular_value_bound(gram, float(squares.sum()), flat.shape[1])
+    flat, diagonal = G.upper, G.upper[:, G.diagonal]
+    columns = len(G) // n
+    gram = 2.0 * blas.dsyrk(1.0, flat.T, trans=1) - blas.dsyrk(1.0, diagonal.T, trans=1)   # upper triangle
+    squares = 2.0 * np.einsum("ij,ij->i", flat, flat) - np.einsum("ij,ij->i", diagonal, diagonal)
+    inner = 3 * G.size**2                                   # the allowance of a sum of this length
+    sigma_G = largest_singular_value_bound(gram, float(squares.sum()), inner)
     per_column = squares.reshape(n, columns).sum(axis=0)
-    sigmas = np.array([largest_singular_value_bound(gram[b::columns, b::columns], float(per_column[b]),
-                                                    flat.shape[1]) for b in range(columns)])
+    sigmas = np.array([largest_singular_value_bound(gram[b::columns, b::columns], float(per_column[b]), inner)
+                       for b in range(columns)])
     return sigma_G, sigmas
 
 
@@ -335,7 +379,7 @@ def _taylor_terms(ex: _Expansion, polytope: Polytope, n: int, centres: np.ndarra
     phi_tilde[:, :, :n] -= np.eye(n)
     t = (centres - polytope.h_min) / span if span > 0 else np.zeros_like(centres)
     Q = ex.H.shape[0]
-    F = ex.F0[None] + np.tensordot(phi_tilde.reshape(k, -1), ex.G, axes=1) + \
+    F = ex.F0[None] + ex.G.combine(phi_tilde.reshape(k, -1)) + \
         np.tensordot(t[:, None] ** np.arange(Q)[None, :], ex.H, axes=1)
     derivatives = []
     phi_p = exps
@@ -345,7 +389,7 @@ def _taylor_terms(ex: _Expansion, polytope: Polytope, n: int, centres: np.ndarra
         if span > 0:
             for q in range(p, Q):
                 coef[:, q] = _falling(q, p) * t ** (q - p) / span**p
-        derivatives.append(np.tensordot(phi_p.reshape(k, -1), ex.G, axes=1)
+        derivatives.append(ex.G.combine(phi_p.reshape(k, -1))
                            + np.tensordot(coef, ex.H, axes=1))
     state = exps[:, :, :n]
     norms = np.stack([np.linalg.norm(state, axis=(1, 2)), np.linalg.norm(state, 2, axis=(1, 2))], axis=1)
@@ -563,7 +607,7 @@ def _self_check(ex: _Expansion, augmented: AugmentedPlant, raw: tuple[VertexMatr
         phi[:, :n] -= np.eye(n)
         span = polytope.h_max - polytope.h_min
         t = (h - polytope.h_min) / span if span > 0 else 0.0
-        F = ex.F0 + np.tensordot(phi.reshape(-1), ex.G, axes=1) + \
+        F = ex.F0 + ex.G.combine(phi.reshape(1, -1))[0] + \
             np.tensordot(t ** np.arange(ex.H.shape[0]), ex.H, axes=1)
         gap = float(np.max(np.abs(F - direct)))
         worst = max(worst, gap)

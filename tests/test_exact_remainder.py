@@ -57,7 +57,7 @@ def test_the_column_by_column_factor_bounds_the_map_and_beats_sigma_g_when_colum
     """``‖Σ_ab Φ⁗_ab G_ab‖₂ <= ‖e^{Ah_k}‖₂ e^{‖sym A‖r} Σ_b σ_b‖W_b‖`` on units07's Z with a map G whose
     most sensitive column is a small one of Φ (as the proof's is: σ_b 6.7e16 where ‖W_b‖ = 1e8), checked
     against the map applied to Φ⁗ sampled on the cell; σ_G·‖Φ⁗‖_F is 1e6 times looser there."""
-    from lpvgen.exact_certificate import column_sensitivity, sensitivities
+    from lpvgen.exact_certificate import SymmetricStack, column_sensitivity, sensitivities
 
     Z, n, h_min, h_max = _generator("units07")
     columns = Z.shape[0]
@@ -69,7 +69,8 @@ def test_the_column_by_column_factor_bounds_the_map_and_beats_sigma_g_when_colum
     G = (G + np.swapaxes(G, 2, 3)).reshape(n * columns, d, d)
     h_k, r = 0.5 * (h_min + h_max), (h_max - h_min) / 32
     growth, _ = derivative_growth(Z, n)
-    bound = np.linalg.norm(expm(h_k * Z)[:n, :n], 2) * exp(growth * r) * column_sensitivity(sensitivities(G, n)[1], Z, n)
+    sigmas = sensitivities(SymmetricStack.of(G), n)[1]
+    bound = np.linalg.norm(expm(h_k * Z)[:n, :n], 2) * exp(growth * r) * column_sensitivity(sigmas, Z, n)
     Zp = np.linalg.matrix_power(Z, ORDER + 1)
     applied = [np.linalg.norm(np.tensordot((expm(h * Z)[:n] @ Zp).reshape(-1), G, axes=1), 2)
                for h in np.linspace(h_k - r, h_k + r, 21)]
@@ -84,16 +85,31 @@ def test_the_gram_sensitivities_bound_the_svd_and_match_it_to_rounding(decades):
     """σ_G and the σ_b of each column of Φ, computed from one Gram matrix (BLAS-3) instead of SVDs,
     against numpy's SVD of the same maps: never below, and within 1e-9 relative, also when the rows
     of G differ by 12 decades (units07's σ_b span 8e5 to 6.7e16)."""
-    from lpvgen.exact_certificate import sensitivities
+    from lpvgen.exact_certificate import SymmetricStack, sensitivities
 
     rng = np.random.default_rng(7)
     n, columns, d = 5, 7, 9
     sizes = 10.0 ** rng.uniform(-decades / 2, decades / 2, size=(n, columns))
     G = rng.normal(size=(n, columns, d, d)) * sizes[:, :, None, None]
     G = (G + np.swapaxes(G, 2, 3)).reshape(n * columns, d, d)
-    sigma_G, sigmas = sensitivities(G, n)
+    sigma_G, sigmas = sensitivities(SymmetricStack.of(G), n)
     exact_G = np.linalg.svd(G.reshape(n * columns, -1), compute_uv=False)[0]
     per_column = G.reshape(n, columns, -1)
     exact = np.array([np.linalg.svd(per_column[:, b], compute_uv=False)[0] for b in range(columns)])
     assert exact_G <= sigma_G <= exact_G * (1 + 1e-9)
     assert np.all(exact <= sigmas) and np.all(sigmas <= exact * (1 + 1e-9))
+
+
+def test_combinations_of_the_kept_triangles_are_those_of_the_full_symmetric_matrices():
+    """The proof's F̃ and its derivatives, ``Σ_i c_i G_i`` on the upper triangles mirrored, against the
+    same combination of the full matrices (entries 10 decades apart)."""
+    from lpvgen.exact_certificate import SymmetricStack
+
+    rng = np.random.default_rng(8)
+    G = rng.normal(size=(30, 8, 8)) * 10.0 ** rng.uniform(-5, 5, size=(30, 1, 1))
+    G = G + np.swapaxes(G, 1, 2)
+    coefficients = rng.normal(size=(6, 30))
+    combined = SymmetricStack.of(G).combine(coefficients)
+    full = np.tensordot(coefficients, G, axes=1)
+    assert np.allclose(combined, full, rtol=0, atol=1e-13 * np.abs(full).max())
+    assert np.array_equal(combined, np.swapaxes(combined, 1, 2))

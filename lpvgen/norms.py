@@ -200,7 +200,8 @@ class _BalancedSystem:
         if A.shape[0] == 0:
             return None
         A, B, C = diagonally_balanced(A, B, C)
-        return cls(A, B, C, D, np.abs(np.angle(np.linalg.eigvals(A))))
+        # a complex pair has one angle |arg λ|: each distinct angle once (the gain at it is the same)
+        return cls(A, B, C, D, np.unique(np.abs(np.angle(np.linalg.eigvals(A)))))
 
     @functools.cached_property
     def sampled(self) -> float:

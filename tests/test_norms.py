@@ -209,3 +209,20 @@ def test_a_pole_on_the_circle_makes_the_largest_norm_infinite_as_the_loop_does()
     assert loop[1] == np.inf
     assert largest_linf_norm(family, [0.01] * 3) == (np.inf, 1)
     assert may_reach_level(*family[0], np.inf) and may_reach_level(*family[0], np.nan)  # no conclusion
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_sampled_bound_at_each_distinct_pole_angle_is_the_one_at_every_pole(seed):
+    """The lower bound of largest_linf_norm samples each distinct |arg λ| once (a complex pair, and
+    real poles of one sign, share one): the same largest gain as sampling at every pole, on a badly
+    scaled loop with complex pairs and real poles of both signs."""
+    rng = np.random.default_rng(seed)
+    blocks = [np.array([[0.9, 0.3], [-0.3, 0.9]]), np.array([[0.2, 0.7], [-0.7, 0.2]]), np.diag([0.5, 0.3, -0.4])]
+    T = rng.normal(size=(7, 7)) @ np.diag(10.0 ** rng.uniform(-4, 4, 7))
+    A = T @ block_diag(*blocks) @ np.linalg.inv(T)
+    B, C, D = T @ rng.normal(size=(7, 2)), rng.normal(size=(2, 7)) @ np.linalg.inv(T), rng.normal(size=(2, 2))
+    system = norms._BalancedSystem.of(A, B, C, D)
+    every = np.abs(np.angle(np.linalg.eigvals(system.A)))
+    assert len(system.pole_angles) < len(every)
+    gains = norms.frequency_gain(system.A, system.B, system.C, system.D, np.concatenate([[0.0, np.pi], every]))
+    assert system.sampled == np.max(gains)

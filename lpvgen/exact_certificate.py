@@ -424,7 +424,8 @@ def _cells_hold(ex: _Expansion, F: np.ndarray, derivatives: np.ndarray, remainde
 
     With ``M = −(F̃(h_k) − γc²E) ≻ 0`` and ``W = M^{-1/2}``, it holds when
     ``Σ_p r^p/p!‖W F̃^(p) W‖₂ + ‖W‖₂²·remainder < 1`` (Weyl on ``I − WΔW``; ``remainder`` includes
-    the rounding allowance).
+    the rounding allowance). The terms are not negative, so a cell whose sum has reached 1 fails
+    whatever follows: the later terms are evaluated only on the cells still below 1.
     """
     M = -F
     M[:, ex.K, ex.K] += gamma * ex.c2
@@ -432,9 +433,15 @@ def _cells_hold(ex: _Expansion, F: np.ndarray, derivatives: np.ndarray, remainde
     ok = w[:, 0] > 0
     root = np.where(w > 0, 1.0 / np.sqrt(np.where(w > 0, w, 1.0)), 0.0)
     total = np.where(ok, remainder * np.where(ok, root[:, 0] ** 2, 0.0), np.inf)
+    radii = np.broadcast_to(radii, total.shape)
     for p, Dp in enumerate(derivatives, start=1):
-        Y = np.swapaxes(V, 1, 2) @ Dp @ V * root[:, :, None] * root[:, None, :]
-        total = total + radii**p / factorial(p) * np.max(np.abs(np.linalg.eigvalsh(Y)), axis=1)
+        live = np.flatnonzero(total < 1.0)
+        if not len(live):
+            break
+        Vl, rl = V[live], root[live]
+        Y = np.swapaxes(Vl, 1, 2) @ Dp[live] @ Vl * rl[:, :, None] * rl[:, None, :]
+        norms = np.max(np.abs(np.linalg.eigvalsh(Y)), axis=1)
+        total[live] = total[live] + radii[live]**p / factorial(p) * norms
     return ok & (total < 1.0)
 
 

@@ -41,3 +41,36 @@ def test_the_synthesis_matrix_that_proves_a_gamma_is_not_screened(pendulum_desig
     screened, full = _both(augmented, raw, brl, gamma_scale, monkeypatch)
     assert np.isfinite(full.gamma)
     assert _record(screened) == _record(full)
+
+
+def test_the_cell_test_that_stops_at_a_sum_of_one_decides_every_cell_as_the_full_sum():
+    """_cells_hold evaluates the derivative terms only on cells whose sum is still below 1; against
+    the full sum of every term on cells failing at each term, passing, and with M not definite."""
+    from math import factorial
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(3)
+    k, d = 60, 7
+    Q = rng.normal(size=(k, d, d))
+    F = -(Q @ np.swapaxes(Q, 1, 2)) - 0.05 * np.eye(d)
+    F[:5] += 3.0 * np.eye(d)                                             # M not positive definite
+    derivatives = rng.normal(size=(3, k, d, d)) * np.array([1.0, 5.0, 30.0])[:, None, None, None]
+    derivatives = derivatives + np.swapaxes(derivatives, 2, 3)
+    radii = 10.0 ** rng.uniform(-3, -0.5, k)
+    remainder = 10.0 ** rng.uniform(-4, -1, k)
+    ex = SimpleNamespace(K=np.array([5, 6]), c2=0.5)
+    holds = exact_certificate._cells_hold(ex, F.copy(), derivatives, remainder, radii, 2.0)
+    M = -F
+    M[:, ex.K, ex.K] += 2.0 * ex.c2
+    expected = []
+    for j in range(k):
+        w, V = np.linalg.eigh(M[j])
+        if w[0] <= 0:
+            expected.append(False)
+            continue
+        W = V @ np.diag(w ** -0.5) @ V.T
+        total = remainder[j] / w[0] + sum(radii[j] ** p / factorial(p) * np.linalg.norm(W @ D[j] @ W, 2)
+                                          for p, D in enumerate(derivatives, start=1))
+        expected.append(total < 1.0)
+    assert 5 < sum(expected) < k - 10                                    # both outcomes, often
+    assert holds.tolist() == expected

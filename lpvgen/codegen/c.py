@@ -25,6 +25,7 @@ from ..identifiers import prefix_problem
 from ..outputs import write_folder
 from ..resources import data_folder
 from ..signals import Signals, controller_inputs
+from .template_cache import template_cache
 
 log = logging.getLogger(__name__)
 
@@ -392,20 +393,19 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
 
 # ------------------------------------------------------------------------------------ rendering
 def jinja_environment() -> jinja2.Environment:
-    """The Jinja environment of ``templates/c/`` (strict undefined, trimmed blocks, no escaping)."""
+    """The Jinja environment of ``templates/c/`` (strict undefined, trimmed blocks, no escaping).
+
+    Compiled templates are kept between runs (:mod:`lpvgen.codegen.template_cache`).
+    """
     folder = data_folder("templates").joinpath("c")
 
     def load(name: str) -> str:
         return folder.joinpath(name).read_text(encoding="utf-8")
 
-    return jinja2.Environment(
-        loader=jinja2.FunctionLoader(load),
-        undefined=jinja2.StrictUndefined,
-        keep_trailing_newline=True,
-        trim_blocks=True,
-        lstrip_blocks=True,
-        autoescape=False,
-    )
+    options = dict(undefined=jinja2.StrictUndefined, keep_trailing_newline=True, trim_blocks=True,
+                   lstrip_blocks=True, autoescape=False)
+    return jinja2.Environment(loader=jinja2.FunctionLoader(load),
+                              bytecode_cache=template_cache(repr(options)), **options)
 
 
 def render_files(context: Mapping[str, Any], templates: tuple[tuple[str, str], ...] = TEMPLATES,

@@ -59,8 +59,35 @@ def scaled_max_eigenvalue(matrix: np.ndarray) -> float:
     return float(np.linalg.eigvalsh(L / d[:, None] / d[None, :])[-1])
 
 
+def threshold_gamma(constant: np.ndarray, gamma_rows: np.ndarray) -> float | None:
+    """The γ at which ``constant − γ·diag(gamma_rows)`` stops being negative definite, in closed form.
+
+    ``gamma_rows`` is 1 on the rows γ enters and 0 elsewhere. With the rows split that way, the
+    matrix is negative definite exactly when its γ-free block ``F₀₀`` is and ``γ`` exceeds the
+    largest eigenvalue of the Schur complement ``F₁₁ − F₁₀F₀₀⁻¹F₀₁`` (which is returned). None when
+    ``F₀₀`` is not negative definite (no γ works) or the rows are not such a mask.
+    """
+    F = (constant + constant.T) / 2
+    ones = gamma_rows == 1.0
+    if not np.all(ones | (gamma_rows == 0.0)) or not np.any(ones):
+        return None
+    F00, F01, F11 = F[np.ix_(~ones, ~ones)], F[np.ix_(~ones, ones)], F[np.ix_(ones, ones)]
+    try:
+        L = np.linalg.cholesky(-F00) if F00.size else np.zeros((0, 0))
+    except np.linalg.LinAlgError:
+        return None
+    W = np.linalg.solve(L, F01) if F00.size else np.zeros((0, F11.shape[0]))
+    schur = F11 + W.T @ W
+    return float(np.linalg.eigvalsh((schur + schur.T) / 2)[-1])
+
+
+#: Relative steps above an estimate of the threshold at which :func:`smallest_gamma` looks for its
+#: upper end (the Jacobi-scaled margin puts the threshold a little above the unscaled one).
+ESTIMATE_STEPS = (1e-9, 1e-7, 1e-5, 1e-3)
+
+
 def smallest_gamma(lmi_of_gamma, gamma_high: float, tolerance: float = 1e-9,
-                   margin: float = 0.0) -> float:
+                   margin: float = 0.0, estimate: float | None = None) -> float:
     """Smallest γ in ``(0, gamma_high·2^k]`` with ``scaled_max_eigenvalue(lmi_of_gamma(γ)) < -margin``.
 
     ``lmi_of_gamma(γ)`` returns one matrix, or a list of the diagonal blocks of one: each block is
@@ -68,18 +95,28 @@ def smallest_gamma(lmi_of_gamma, gamma_high: float, tolerance: float = 1e-9,
     and the Jacobi scaling is per row), so r blocks cost r small eigen-decompositions instead of
     one large one. The LMIs of lpvgen are monotone in γ (a larger γ only adds ``−(Δγ)I`` blocks),
     so bisection finds the threshold. Returns ``inf`` if no γ up to 1e12 works.
+
+    ``estimate`` (e.g. :func:`threshold_gamma`) only shortens the search: the bisection starts from
+    ``[estimate·(1 − tolerance), estimate·(1 + step)]`` when the LMI fails at the first end and holds
+    at the second (``step`` the first of :data:`ESTIMATE_STEPS` that holds), else from
+    ``(0, gamma_high·2^k]``. Either way the result is a γ at which the LMI holds, within
+    ``tolerance`` (relative) of the threshold.
     """
     def holds(gamma: float) -> bool:
         lmis = lmi_of_gamma(gamma)
         blocks = [lmis] if isinstance(lmis, np.ndarray) else lmis
         return all(scaled_max_eigenvalue(block) < -margin for block in blocks)
 
-    high = gamma_high
-    while not holds(high):
-        high *= 2.0
-        if high > 1e12:
-            return float("inf")
-    low = 0.0
+    bracket = _bracket(holds, estimate, tolerance) if estimate is not None else None
+    if bracket is not None:
+        low, high = bracket
+    else:
+        high = gamma_high
+        while not holds(high):
+            high *= 2.0
+            if high > 1e12:
+                return float("inf")
+        low = 0.0
     while high - low > tolerance * high:
         mid = 0.5 * (low + high)
         if holds(mid):
@@ -87,6 +124,19 @@ def smallest_gamma(lmi_of_gamma, gamma_high: float, tolerance: float = 1e-9,
         else:
             low = mid
     return high
+
+
+def _bracket(holds, estimate: float, tolerance: float) -> tuple[float, float] | None:
+    """``(low, high)`` around ``estimate`` with the LMI failing at low and holding at high, or None."""
+    if not (np.isfinite(estimate) and estimate > 0.0):
+        return None
+    low = estimate * (1.0 - tolerance)
+    if holds(low):
+        return None
+    for step in ESTIMATE_STEPS:
+        if holds(estimate * (1.0 + step)):
+            return low, estimate * (1.0 + step)
+    return None
 
 
 def projected_lmis(dp, R_hat: np.ndarray, S_hat: np.ndarray, gamma: float) -> list[np.ndarray]:

@@ -26,7 +26,14 @@ from .controller import VertexMatrices
 from .errors import InfeasibleError
 from .explicit import AffineLmi, affine_cov_lmi, central_controller
 from .lmi import DIRECT_SOLVERS, DeltaPlant, LmiSolution, SolverReport, run_conic, run_solver, sdp_solver_for
-from .lyapunov import balancing_similarity, factor_coupling, psd_sqrt, scaled_max_eigenvalue, smallest_gamma
+from .lyapunov import (
+    balancing_similarity,
+    factor_coupling,
+    psd_sqrt,
+    scaled_max_eigenvalue,
+    smallest_gamma,
+    threshold_gamma,
+)
 
 log = logging.getLogger(__name__)
 
@@ -204,7 +211,8 @@ def _explicit_vertex(lmi: AffineLmi, gamma_backoff: float) -> tuple[np.ndarray, 
         if theta is None or scaled_max_eigenvalue(lmi.at(theta, gamma)) >= -EXPLICIT_CHECK_MARGIN:
             continue
         gamma_i = smallest_gamma(lambda g, t=theta: lmi.at(t, g), gamma, tolerance=1e-10,
-                                 margin=EXPLICIT_CHECK_MARGIN)
+                                 margin=EXPLICIT_CHECK_MARGIN,
+                                 estimate=threshold_gamma(lmi.at(theta, 0.0), lmi.gamma_rows))
         return theta, gamma_i
     return None
 

@@ -132,19 +132,23 @@ def certificate_periods(augmented: AugmentedPlant, num_periods: int) -> np.ndarr
 
 def _exact_loops(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
                  implemented: tuple[VertexMatrices, ...], h: float,
-                 discretised: tuple[np.ndarray, np.ndarray] | None = None):
+                 discretised: tuple[np.ndarray, np.ndarray] | None = None,
+                 blended: tuple[VertexMatrices, VertexMatrices] | None = None):
     """At period h: K(α(h)), the weighted loop with the exact ZOH plant, the implemented loop's A.
 
-    ``discretised`` is the plant's exact ZOH ``(A_d, [Bw_d Bu_d])`` at h when already computed.
+    ``discretised`` is the plant's exact ZOH ``(A_d, [Bw_d Bu_d])`` at h when already computed, and
+    ``blended`` the pair ``(K(α(h)), implemented K(α(h)))``.
     """
-    alpha = augmented.polytope.coordinates(h)
-    K = _blend(raw, alpha)
+    if blended is None:
+        alpha = augmented.polytope.coordinates(h)
+        blended = (_blend(raw, alpha), _blend(implemented, alpha))
+    K, K_implemented = blended
     plant = augmented.continuous
     if discretised is None:
         discretised = zoh(plant.A, np.hstack([plant.Bw, plant.Bu]), h)  # once per period, for both loops
     A_d, B_d = discretised
     exact = closed_loop(augmented.interconnect_discrete(A_d, B_d), K)
-    impl_loop = _implemented_loop(augmented, _blend(implemented, alpha), A_d, B_d[:, plant.Bw.shape[1]:])
+    impl_loop = _implemented_loop(augmented, K_implemented, A_d, B_d[:, plant.Bw.shape[1]:])
     return K, exact, impl_loop
 
 
@@ -297,7 +301,9 @@ def _grid_loops(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
     """:func:`_exact_loops` at every period, the exact ZOH of all periods one batched expm."""
     plant = augmented.continuous
     A_d, B_d = zoh_periods(plant.A, np.hstack([plant.Bw, plant.Bu]), periods)
-    return [_exact_loops(augmented, raw, implemented, float(h), (A_d[k], B_d[k]))
+    alphas = np.array([augmented.polytope.coordinates(float(h)) for h in periods])
+    K, K_implemented = _blend_periods(raw, alphas), _blend_periods(implemented, alphas)
+    return [_exact_loops(augmented, raw, implemented, float(h), (A_d[k], B_d[k]), (K[k], K_implemented[k]))
             for k, h in enumerate(periods)]
 
 
@@ -320,3 +326,18 @@ def _worst_channel(loops: list, periods: np.ndarray, outputs: int,
 def _blend(vertices: tuple[VertexMatrices, ...], alpha: np.ndarray) -> VertexMatrices:
     return VertexMatrices(*(sum(a * getattr(v, name) for a, v in zip(alpha, vertices, strict=True))
                             for name in ("A", "B", "C", "D")))
+
+
+def _blend_periods(vertices: tuple[VertexMatrices, ...], alphas: np.ndarray) -> list[VertexMatrices]:
+    """:func:`_blend` at every row of ``alphas`` (shape (k, r)), with the same sums in the same order.
+
+    The loop runs over the r vertices on (k, ·, ·) stacks instead of over k·r matrices: each entry
+    is still ``((α₀M₀ + α₁M₁) + α₂M₂) + …``, so the result is bit-identical to :func:`_blend`'s.
+    """
+    stacks = []
+    for name in ("A", "B", "C", "D"):
+        total = 0
+        for i, v in enumerate(vertices):
+            total = total + alphas[:, i, None, None] * getattr(v, name)[None]
+        stacks.append(total)
+    return [VertexMatrices(*(stack[k] for stack in stacks)) for k in range(alphas.shape[0])]

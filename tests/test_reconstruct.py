@@ -227,3 +227,46 @@ def test_an_sdp_that_no_controller_can_satisfy_is_not_solved(pendulum_solution, 
     monkeypatch.setattr(reconstruct_module, "_sdp_vertex", lambda dp, i, *a: solved.append(i) or real(dp, i, *a))
     recon = reconstruct(solution, method="sdp", margin=beyond)
     assert solved == [] and set(recon.methods) == {"explicit"}
+
+
+def test_threshold_gamma_is_where_the_lmi_stops_being_negative_definite():
+    """The closed form against eigenvalues just below and above it, and None where no γ works."""
+    from lpvgen.lyapunov import threshold_gamma
+
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        lmi, _ = random_feasible_lmi(rng, size=int(rng.integers(6, 20)))
+        constant = lmi.at(np.zeros((lmi.Gamma.shape[1], lmi.Lambda.shape[0])), 0.0)
+        gamma = threshold_gamma(constant, lmi.gamma_rows)
+        top = (lambda g: np.linalg.eigvalsh(constant - g * np.diag(lmi.gamma_rows))[-1])
+        if gamma is None:  # then the γ-free block has an eigenvalue >= 0
+            free = lmi.gamma_rows == 0
+            assert np.linalg.eigvalsh(constant[np.ix_(free, free)])[-1] >= 0
+            continue
+        scale = max(abs(gamma), 1.0)
+        assert top(gamma + 1e-7 * scale) < 0 < top(gamma - 1e-7 * scale)
+    assert threshold_gamma(np.eye(3), np.array([1.0, 0.0, 0.0])) is None  # γ-free rows positive
+    assert threshold_gamma(-np.eye(3), np.array([0.5, 0.0, 0.0])) is None  # not a 0/1 mask
+
+
+@pytest.mark.parametrize("estimate", ["exact", "high", "low", "nan", None])
+def test_an_estimate_only_shortens_the_bisection(pendulum_solution, estimate):
+    """The explicit vertices' γ_i with a right, a wrong or no estimate agree to the tolerance."""
+    from lpvgen.lyapunov import smallest_gamma, threshold_gamma
+
+    _, _, solution = pendulum_solution
+    dp = solution.delta_plant
+    roots = psd_sqrt(solution.R_hat) + psd_sqrt(solution.S_hat)
+    for i in range(dp.num_vertices):
+        lmi = affine_cov_lmi(dp, i, roots)
+        gamma = solution.gamma_backoff * (1 + 1e-6)
+        theta = central_controller(lmi, gamma)
+        plain = smallest_gamma(lambda g, t=theta: lmi.at(t, g), gamma, tolerance=1e-10, margin=1e-9)
+        closed = threshold_gamma(lmi.at(theta, 0.0), lmi.gamma_rows)
+        guess = {"exact": closed, "high": 1.5 * closed, "low": 0.5 * closed, "nan": float("nan"),
+                 None: None}[estimate]
+        fast = smallest_gamma(lambda g, t=theta: lmi.at(t, g), gamma, tolerance=1e-10, margin=1e-9,
+                              estimate=guess)
+        assert abs(fast - plain) <= 2e-10 * plain
+        assert scaled_max_eigenvalue(lmi.at(theta, fast)) < -1e-9
+        assert closed <= fast  # the scaled margin only raises the threshold

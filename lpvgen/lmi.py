@@ -44,7 +44,13 @@ from . import interrupts
 from .augment import AugmentedPlant
 from .deadline import Deadline, seconds_left
 from .errors import LmiFailedError
-from .lyapunov import balancing_similarity, projected_lmis, scaled_max_eigenvalue, smallest_gamma
+from .lyapunov import (
+    balancing_similarity,
+    blocks_threshold,
+    projected_lmis,
+    scaled_max_eigenvalue,
+    smallest_gamma,
+)
 from .spec import DEFAULT_BACKOFF
 
 if TYPE_CHECKING:  # cvxpy (~0.7 s to import) is imported by the functions that build SDPs
@@ -484,7 +490,7 @@ def verified_gamma(dp: DeltaPlant, R_hat: np.ndarray, S_hat: np.ndarray, gamma_h
     at_zero = projected_lmis(dp, R_hat, S_hat, 0.0)
     slopes = [L0 - L1 for L0, L1 in zip(at_zero, projected_lmis(dp, R_hat, S_hat, 1.0), strict=True)]
     return smallest_gamma(lambda g: [L0 - g * G for L0, G in zip(at_zero, slopes, strict=True)],
-                          max(gamma_hint, 1e-6), tolerance=1e-10)
+                          max(gamma_hint, 1e-6), tolerance=1e-10, estimate=blocks_threshold(at_zero, slopes))
 
 
 def _bound_constraints(R: "cp.Variable", S: "cp.Variable", bound: float, G: np.ndarray | None) -> list:

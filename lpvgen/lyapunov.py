@@ -68,6 +68,7 @@ def threshold_gamma(constant: np.ndarray, gamma_rows: np.ndarray) -> float | Non
     ``F₀₀`` is not negative definite (no γ works) or the rows are not such a mask.
     """
     F = (constant + constant.T) / 2
+    gamma_rows = np.asarray(gamma_rows, dtype=float)
     ones = gamma_rows == 1.0
     if not np.all(ones | (gamma_rows == 0.0)) or not np.any(ones):
         return None
@@ -79,6 +80,32 @@ def threshold_gamma(constant: np.ndarray, gamma_rows: np.ndarray) -> float | Non
     W = np.linalg.solve(L, F01) if F00.size else np.zeros((0, F11.shape[0]))
     schur = F11 + W.T @ W
     return float(np.linalg.eigvalsh((schur + schur.T) / 2)[-1])
+
+
+def pencil_threshold(constant: np.ndarray, slope: np.ndarray) -> float | None:
+    """:func:`threshold_gamma` of ``constant − γ·slope`` for a symmetric ``slope ⪰ 0`` (an estimate).
+
+    A diagonal 0/1 ``slope`` is the mask itself; any other is first brought to one by the
+    congruence with its eigenvectors, scaled by ``1/√λ`` on its range (eigenvalues within 1e-9 of
+    the largest from 0 count as its kernel: a slope found as a difference of two LMIs has rounding
+    there). None when no γ works or ``slope`` has a negative eigenvalue.
+    Only an estimate for :func:`smallest_gamma`'s bracket, which checks it by eigenvalues.
+    """
+    diagonal = np.diag(slope)
+    if not np.any(slope - np.diag(diagonal)) and np.all((diagonal == 0.0) | (diagonal == 1.0)):
+        return threshold_gamma(constant, diagonal)
+    values, vectors = np.linalg.eigh((slope + slope.T) / 2)
+    if values.size == 0 or values[-1] <= 0.0 or values[0] < -1e-9 * values[-1]:
+        return None
+    range_ = values > 1e-9 * values[-1]
+    T = vectors * np.where(range_, 1.0 / np.sqrt(np.where(range_, values, 1.0)), 1.0)
+    return threshold_gamma(T.T @ constant @ T, range_.astype(float))
+
+
+def blocks_threshold(constants: list[np.ndarray], slopes: list[np.ndarray]) -> float | None:
+    """The largest :func:`pencil_threshold` over diagonal blocks (None if any block has none)."""
+    values = [pencil_threshold(c, s) for c, s in zip(constants, slopes, strict=True)]
+    return None if not values or any(v is None for v in values) else max(values)
 
 
 #: Relative steps above an estimate of the threshold at which :func:`smallest_gamma` looks for its

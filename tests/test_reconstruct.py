@@ -229,6 +229,10 @@ def test_an_sdp_that_no_controller_can_satisfy_is_not_solved(pendulum_solution, 
     assert solved == [] and set(recon.methods) == {"explicit"}
 
 
+def largest(matrix: np.ndarray) -> float:
+    return float(np.linalg.eigvalsh((matrix + matrix.T) / 2)[-1])
+
+
 def test_threshold_gamma_is_where_the_lmi_stops_being_negative_definite():
     """The closed form against eigenvalues just below and above it, and None where no γ works."""
     from lpvgen.lyapunov import threshold_gamma
@@ -238,13 +242,13 @@ def test_threshold_gamma_is_where_the_lmi_stops_being_negative_definite():
         lmi, _ = random_feasible_lmi(rng, size=int(rng.integers(6, 20)))
         constant = lmi.at(np.zeros((lmi.Gamma.shape[1], lmi.Lambda.shape[0])), 0.0)
         gamma = threshold_gamma(constant, lmi.gamma_rows)
-        top = (lambda g: np.linalg.eigvalsh(constant - g * np.diag(lmi.gamma_rows))[-1])
+        mask = np.diag(lmi.gamma_rows)
         if gamma is None:  # then the γ-free block has an eigenvalue >= 0
             free = lmi.gamma_rows == 0
             assert np.linalg.eigvalsh(constant[np.ix_(free, free)])[-1] >= 0
             continue
         scale = max(abs(gamma), 1.0)
-        assert top(gamma + 1e-7 * scale) < 0 < top(gamma - 1e-7 * scale)
+        assert largest(constant - (gamma + 1e-7 * scale) * mask) < 0 < largest(constant - (gamma - 1e-7 * scale) * mask)
     assert threshold_gamma(np.eye(3), np.array([1.0, 0.0, 0.0])) is None  # γ-free rows positive
     assert threshold_gamma(-np.eye(3), np.array([0.5, 0.0, 0.0])) is None  # not a 0/1 mask
 
@@ -261,12 +265,49 @@ def test_an_estimate_only_shortens_the_bisection(pendulum_solution, estimate):
         lmi = affine_cov_lmi(dp, i, roots)
         gamma = solution.gamma_backoff * (1 + 1e-6)
         theta = central_controller(lmi, gamma)
-        plain = smallest_gamma(lambda g, t=theta: lmi.at(t, g), gamma, tolerance=1e-10, margin=1e-9)
+        plain = smallest_gamma(lambda g, t=theta, m=lmi: m.at(t, g), gamma, tolerance=1e-10, margin=1e-9)
         closed = threshold_gamma(lmi.at(theta, 0.0), lmi.gamma_rows)
         guess = {"exact": closed, "high": 1.5 * closed, "low": 0.5 * closed, "nan": float("nan"),
                  None: None}[estimate]
-        fast = smallest_gamma(lambda g, t=theta: lmi.at(t, g), gamma, tolerance=1e-10, margin=1e-9,
+        fast = smallest_gamma(lambda g, t=theta, m=lmi: m.at(t, g), gamma, tolerance=1e-10, margin=1e-9,
                               estimate=guess)
         assert abs(fast - plain) <= 2e-10 * plain
         assert scaled_max_eigenvalue(lmi.at(theta, fast)) < -1e-9
         assert closed <= fast  # the scaled margin only raises the threshold
+
+
+def test_pencil_threshold_of_a_rank_deficient_slope():
+    """``L₀ − γG`` with G ⪰ 0 of rank 3 (and rounding on its kernel): the sign change of λ_max."""
+    from lpvgen.lyapunov import pencil_threshold
+
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        size = int(rng.integers(5, 15))
+        Q = np.linalg.qr(rng.standard_normal((size, size)))[0]
+        G = Q[:, :3] @ np.diag(rng.uniform(0.1, 2.0, 3)) @ Q[:, :3].T
+        G += 1e-13 * (lambda E: E + E.T)(rng.standard_normal((size, size)))
+        kernel = Q[:, 3:]
+        L0 = kernel @ (-np.diag(rng.uniform(0.5, 3.0, size - 3))) @ kernel.T
+        cross = rng.standard_normal((size, size))
+        L0 += Q[:, :3] @ Q[:, :3].T @ cross + (Q[:, :3] @ Q[:, :3].T @ cross).T
+        gamma = pencil_threshold(L0, G)
+        scale = max(abs(gamma), 1.0)
+        assert largest(L0 - (gamma + 1e-6 * scale) * G) < 0 < largest(L0 - (gamma - 1e-6 * scale) * G)
+    assert pencil_threshold(-np.eye(2), -np.eye(2)) is None  # a negative slope
+
+
+def test_verified_gamma_is_the_same_with_or_without_the_estimate(pendulum_solution, monkeypatch):
+    """The closed-form start changes γ only within the bisection's tolerance, with fewer checks."""
+    from lpvgen import lmi, lyapunov
+
+    _, _, solution = pendulum_solution
+    args = (solution.delta_plant, solution.R_hat, solution.S_hat, solution.gamma_opt)
+    checks = []
+    counted = lyapunov.scaled_max_eigenvalue
+    monkeypatch.setattr(lyapunov, "scaled_max_eigenvalue", lambda m: checks.append(1) or counted(m))
+    fast = lmi.verified_gamma(*args)
+    fast_checks = len(checks)
+    monkeypatch.setattr(lmi, "blocks_threshold", lambda *a: None)
+    plain = lmi.verified_gamma(*args)
+    assert abs(fast - plain) <= 2e-10 * plain
+    assert 3 * fast_checks < len(checks) - fast_checks  # the estimate was used

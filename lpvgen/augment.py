@@ -24,7 +24,7 @@ from .errors import SpecError
 from .polytope import Polytope
 from .sampling import TaylorModel, zoh
 from .spec import GeneralProblem, Spec, TrackingProblem
-from .statespace import GeneralizedPlant, StateSpaceMatrices, block_diagonal
+from .statespace import GeneralizedPlant, StateSpaceMatrices, block_diagonal, block_matrix
 from .weights import VariableWeight, constant_weight, sensitivity_weight
 
 #: Relative tolerance of the PBH rank test (A3), relative to the matrix norm.
@@ -114,7 +114,7 @@ def interconnect(A: np.ndarray, Bw: np.ndarray, Bu: np.ndarray, plant: Generaliz
     n, nI, nO, nF = A.shape[0], AI.shape[0], AO.shape[0], AF.shape[0]
     mu = Bu.shape[1]
     Z = np.zeros
-    A_aug = np.block([
+    A_aug = block_matrix([
         [A, Bw @ CI, Z((n, nO)), Bu @ CF],
         [Z((nI, n)), AI, Z((nI, nO)), Z((nI, nF))],
         [BO @ Cz, BO @ Dzw @ CI, AO, Z((nO, nF))],

@@ -39,6 +39,28 @@ class StateSpaceMatrices:
         return self.C @ np.linalg.solve(z * np.eye(self.order) - self.A, self.B) + self.D
 
 
+def block_matrix(rows: list[list[np.ndarray]]) -> np.ndarray:
+    """``numpy.block`` of a list of rows of 2-D float arrays, by one allocation and slice copies.
+
+    The same matrix, bit for bit, at a fraction of ``numpy.block``'s cost on the small blocks of
+    the per-period loops. Each row's blocks share a height, each column's a width (taken from the
+    first row); a block of another shape is a ``ValueError``, as with ``numpy.block``.
+    """
+    heights = [row[0].shape[0] for row in rows]
+    widths = [block.shape[1] for block in rows[0]]
+    result = np.empty((sum(heights), sum(widths)), dtype=np.result_type(*(b for row in rows for b in row)))
+    top = 0
+    for height, row in zip(heights, rows, strict=True):
+        left = 0
+        for width, block in zip(widths, row, strict=True):
+            if block.shape != (height, width):  # a slice assignment would broadcast it silently
+                raise ValueError(f"block of shape {block.shape} where ({height}, {width}) belongs")
+            result[top:top + height, left:left + width] = block
+            left += width
+        top += height
+    return result
+
+
 def series(first: StateSpaceMatrices, second: StateSpaceMatrices) -> StateSpaceMatrices:
     """``second ∘ first``: the output of ``first`` drives ``second``. States: (first, second)."""
     n1, n2 = first.order, second.order

@@ -34,6 +34,7 @@ from .lyapunov import scaled_max_eigenvalue, smallest_gamma
 from .norms import largest_linf_norm
 from .results import CertificateSummary, WorstChannel
 from .sampling import zoh, zoh_periods
+from .statespace import block_matrix
 
 __all__ = ["Certificate", "LyapunovData", "certify", "closed_loop"]
 
@@ -121,8 +122,8 @@ def _implemented_loop(augmented: AugmentedPlant, K: VertexMatrices, A_d: np.ndar
                       Bu_d: np.ndarray) -> np.ndarray:
     """State matrix of the exact-ZOH plant (constant weight parts included) with the implemented K."""
     plant = augmented.continuous
-    return np.block([[A_d + Bu_d @ K.D @ plant.Cy, Bu_d @ K.C],
-                     [K.B @ plant.Cy, K.A + K.B @ plant.Dyu @ K.C]])
+    return block_matrix([[A_d + Bu_d @ K.D @ plant.Cy, Bu_d @ K.C],
+                         [K.B @ plant.Cy, K.A + K.B @ plant.Dyu @ K.C]])
 
 
 def certificate_periods(augmented: AugmentedPlant, num_periods: int) -> np.ndarray:

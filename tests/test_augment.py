@@ -153,3 +153,20 @@ tracked = [[0.0, 1.0]]
 """)
     with pytest.raises(SpecError, match=r"A3 violated: \(A'_0, B'_u\) is not stabilisable"):
         build_augmented_plant(spec)
+
+
+def test_block_matrix_is_numpy_block_bit_for_bit():
+    """The fast assembly of the per-period loops against numpy.block, empty blocks included."""
+    from lpvgen.statespace import block_matrix
+
+    rng = np.random.default_rng(2)
+    for _ in range(30):
+        heights = rng.integers(0, 4, size=int(rng.integers(1, 4)))
+        widths = rng.integers(0, 4, size=int(rng.integers(1, 5)))
+        rows = [[rng.standard_normal((h, w)) for w in widths] for h in heights]
+        expected = np.block(rows)
+        assert np.array_equal(block_matrix(rows), expected) and block_matrix(rows).shape == expected.shape
+    with pytest.raises(ValueError):
+        block_matrix([[np.zeros((2, 2)), np.zeros((2, 1))], [np.zeros((1, 2)), np.zeros((1, 2))]])
+    with pytest.raises(ValueError):  # would broadcast into its slot
+        block_matrix([[np.zeros((2, 2)), np.zeros((2, 2))], [np.zeros((2, 2)), np.zeros((1, 1))]])

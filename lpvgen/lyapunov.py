@@ -129,10 +129,18 @@ def smallest_gamma(lmi_of_gamma, gamma_high: float, tolerance: float = 1e-9,
     ``(0, gamma_high·2^k]``. Either way the result is a γ at which the LMI holds, within
     ``tolerance`` (relative) of the threshold.
     """
+    failing = [0]  # the block that failed last is checked first: the answer is the same, and a
+    # failing γ usually costs one eigen-decomposition instead of up to r
+
     def holds(gamma: float) -> bool:
         lmis = lmi_of_gamma(gamma)
         blocks = [lmis] if isinstance(lmis, np.ndarray) else lmis
-        return all(scaled_max_eigenvalue(block) < -margin for block in blocks)
+        first = failing[0] if failing[0] < len(blocks) else 0
+        for index in (first, *(i for i in range(len(blocks)) if i != first)):
+            if not scaled_max_eigenvalue(blocks[index]) < -margin:
+                failing[0] = index
+                return False
+        return True
 
     bracket = _bracket(holds, estimate, tolerance) if estimate is not None else None
     if bracket is not None:

@@ -410,3 +410,25 @@ def test_is_bounded_rejects_non_finite_and_large_states():
     assert sim.is_bounded(np.ones((3, 4)), 1.0)
     assert not sim.is_bounded(np.array([[0.0, np.nan]]), 1.0)
     assert not sim.is_bounded(np.array([[0.0, 2.0]]), 1.0)
+
+
+def test_csv_rows_are_what_csv_writer_writes(tmp_path):
+    """The rows joined directly equal csv.writer's, for nan, ±inf, -0.0, tiny and huge values."""
+    import csv
+    import io
+
+    special = [float("nan"), float("inf"), -float("inf"), -0.0, 5e-324, 1.7976931348623157e308, 0.1, -2.5e-7]
+    t = np.arange(len(special), dtype=float)
+    column = np.array(special)[:, None]
+    result = sim.SimulationResult(t=t, h=np.full(len(t), 1e-3), r=column, y=column[::-1], u=-column,
+                                  x=np.hstack([column, -column]), flags=np.arange(len(t)) * 5,
+                                  reference_labels=('r "quoted", (rad)',), output_labels=("y, m",),
+                                  input_labels=("u",), state_labels=("a", "b"))
+    path = tmp_path / "run.csv"
+    result.to_csv(path)
+    expected = io.StringIO()
+    writer = csv.writer(expected, lineterminator="\n")
+    writer.writerow(["t (s)", "h (s)", 'r:r "quoted", (rad)', "y:y, m", "u:u", "x:a", "x:b", "flags"])
+    data = np.hstack([t[:, None], result.h[:, None], result.r, result.y, result.u, result.x])
+    writer.writerows([*map(repr, row.tolist()), str(int(flag))] for row, flag in zip(data, result.flags, strict=True))
+    assert path.read_text(encoding="utf-8") == expected.getvalue()

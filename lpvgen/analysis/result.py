@@ -84,10 +84,11 @@ class SimulationResult:
         data = np.hstack(blocks) if len(self.t) else np.empty((0, len(header) - 1))
 
         text = io.StringIO()
-        writer = csv.writer(text, lineterminator="\n")
-        writer.writerow(header)
-        writer.writerows([*map(repr, row.tolist()), str(int(flag))]
-                         for row, flag in zip(data, self.flags, strict=True))
+        csv.writer(text, lineterminator="\n").writerow(header)  # labels may need quoting
+        # the rows are numbers only (a float's repr has no comma, quote or newline): joined directly,
+        # as csv.writer would write them, at a third less cost
+        text.write("".join([",".join(map(repr, row)) + f",{int(flag)}\n"
+                            for row, flag in zip(data.tolist(), self.flags.tolist(), strict=True)]))
         write_text_atomic(path, text.getvalue())
 
     @classmethod

@@ -1,0 +1,103 @@
+"""The pendulum's per-vertex reconstruction SDPs: how much the controller depends on the solver's path.
+
+``min γ_i`` s.t. ``Ψ(γ_i) + ΓΘΛ + (ΓΘΛ)ᵀ ⪯ −margin·I`` has one optimal γ_i but a face of optimal Θ.
+The controller lpvgen emits is the point of that face the interior-point method stops at. This script
+solves the three SDPs of ``examples/t_pendulum/design.toml`` (the very problems ``lpvgen design``
+solves, taken from the run) with
+
+* Clarabel as lpvgen calls it (the reference),
+* Clarabel with a setting that should not matter (no chordal decomposition; no equilibration),
+* CVXOPT's dense ``solvers.sdp`` on the same LMI (the normal-equations method),
+
+and prints γ_i, the relative change ‖Θ − Θ_ref‖/‖Θ_ref‖, the iterations and the wall time of each.
+It is the evidence for docs/benchmarks.md §1.0h: a faster solver for these SDPs is a different
+controller, not the same one sooner. Run::
+
+    PYTHONPATH=. OPENBLAS_NUM_THREADS=1 python benchmarks/reconstruction_face.py
+"""
+
+import time
+
+import numpy as np
+from common import PENDULUM_SPEC, machine_summary, table
+
+
+def captured_vertex_lmis() -> list:
+    """The (AffineLmi, margin) of every SDP ``lpvgen design`` solves for the pendulum's vertices."""
+    from lpvgen import reconstruct
+    from lpvgen.design import design
+    from lpvgen.spec import load_spec
+
+    captured = []
+    solve_vertex = reconstruct._conic_vertex
+
+    def capture(lmi, i, margin, time_limit):
+        captured.append((lmi, margin))
+        return solve_vertex(lmi, i, margin, time_limit)
+
+    reconstruct._conic_vertex = capture
+    try:
+        design(load_spec(PENDULUM_SPEC))
+    finally:
+        reconstruct._conic_vertex = solve_vertex
+    return captured
+
+
+def clarabel(lmi, margin: float, changes: dict) -> tuple[np.ndarray, float, int, float]:
+    """Θ, γ, iterations and wall time of lpvgen's own Clarabel problem, with settings changed."""
+    from lpvgen.conic import ConicBuilder, congruence, scalar_times, solve
+    from lpvgen.lmi import SOLVER_OPTIONS
+
+    builder = ConicBuilder()
+    gamma = builder.scalar()
+    theta = builder.matrix(lmi.Gamma.shape[1], lmi.Lambda.shape[0])
+    builder.lmi(lmi.psi0, [congruence(theta, lmi.Gamma, lmi.Lambda.T),
+                           scalar_times(gamma, -np.diag(lmi.gamma_rows))], margin)
+    result = solve(builder.problem([(gamma, 1.0)]), {**SOLVER_OPTIONS["CLARABEL"], **changes})
+    return theta.value(result.x), float(gamma.value(result.x)[0, 0]), result.iterations, result.wall_time
+
+
+def cvxopt_dense(lmi, margin: float) -> tuple[np.ndarray, float, int, float]:
+    """The same LMI for ``cvxopt.solvers.sdp``: ``G x + s = h``, s in the PSD cone, x = (γ, vec Θ)."""
+    from cvxopt import matrix, solvers
+
+    p, q, size = lmi.Gamma.shape[1], lmi.Lambda.shape[0], lmi.psi0.shape[0]
+    columns = [-np.diag(lmi.gamma_rows).ravel(order="F")]
+    for j in range(q):
+        for i in range(p):
+            term = np.outer(lmi.Gamma[:, i], lmi.Lambda[j, :])
+            columns.append((term + term.T).ravel(order="F"))
+    h = -(lmi.psi0 + lmi.psi0.T) / 2 - margin * np.eye(size)
+    c = np.zeros(1 + p * q)
+    c[0] = 1.0
+    options = {"show_progress": False, "abstol": 1e-10, "reltol": 1e-10, "feastol": 1e-10}
+    start = time.perf_counter()
+    solution = solvers.sdp(matrix(c), Gs=[matrix(np.column_stack(columns))], hs=[matrix(h)], options=options)
+    wall = time.perf_counter() - start
+    x = np.array(solution["x"]).ravel()
+    return x[1:].reshape((p, q), order="F"), float(x[0]), int(solution["iterations"]), wall
+
+
+def main() -> int:
+    print(machine_summary())
+    rows = []
+    for vertex, (lmi, margin) in enumerate(captured_vertex_lmis()):
+        reference, gamma_ref, iterations, wall = clarabel(lmi, margin, {})
+        runs = {"Clarabel as lpvgen calls it": (reference, gamma_ref, iterations, wall),
+                "Clarabel, no chordal decomposition": clarabel(lmi, margin,
+                                                               {"chordal_decomposition_enable": False}),
+                "Clarabel, no equilibration": clarabel(lmi, margin, {"equilibrate_enable": False}),
+                "CVXOPT solvers.sdp (dense)": cvxopt_dense(lmi, margin)}
+        for name, (theta, gamma, its, seconds) in runs.items():
+            worst = float(np.linalg.eigvalsh(lmi.at(theta, gamma))[-1])
+            rows.append([vertex, name, f"{gamma:.12g}", f"{(gamma - gamma_ref) / gamma_ref:+.1e}",
+                         f"{np.linalg.norm(theta - reference) / np.linalg.norm(reference):.2e}",
+                         f"{worst:.2e}", its, f"{seconds:.3f}"])
+    print(table(["vertex", "solver", "γ_i", "γ_i vs reference", "‖Θ − Θ_ref‖/‖Θ_ref‖",
+                 "λ_max of the LMI", "iterations", "wall (s)"], rows,
+                "Pendulum reconstruction SDPs: one γ_i, many Θ"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -159,7 +159,7 @@ def run_loop(plant, controller, profile: PeriodProfile, duration: float,
     diverged = False
     t, k = 0.0, 0
     while t < duration:
-        if state_limit is not None and not np.max(np.abs(x)) <= state_limit:  # NaN fails <= too
+        if state_limit is not None and not abs(x).max() <= state_limit:  # NaN fails <= too
             if warn_on_divergence:
                 log.warning("the state left the bound |x| ≤ %g at t = %.4g s: stopping the simulation",
                             state_limit, t)

@@ -30,6 +30,8 @@ Run::
 """
 
 import argparse
+import functools
+import hashlib
 import json
 import logging
 import os
@@ -163,13 +165,34 @@ def _count_direct_solves() -> list[float]:
 
 
 # ----------------------------------------------------------------------------------- parent
+@functools.cache
+def caches_folder() -> Path:
+    """Scratch folder of the child processes' bytecode and template caches (one subfolder per tree)."""
+    return Path(tempfile.mkdtemp(prefix="lpvgen-design-cost-caches-"))
+
+
+def installed_like(tree: Path) -> dict[str, str]:
+    """Environment of a child that runs ``tree`` as an installed lpvgen runs: with ``.pyc`` files.
+
+    pip byte-compiles a package when it installs it, so a user's ``lpvgen`` never compiles its
+    sources; a source tree on ``PYTHONPATH`` with ``PYTHONDONTWRITEBYTECODE=1`` (set on the
+    benchmark machine) compiles all of lpvgen in every process, about 50 ms. The children keep
+    their bytecode in :func:`caches_folder` (``PYTHONPYCACHEPREFIX``; nothing is written into the tree) and
+    emit's compiled templates there too (``LPVGEN_CACHE_DIR``); the first run of a command fills
+    them, and the CLI rows show the fastest of their runs.
+    """
+    folder = caches_folder() / hashlib.sha256(str(tree.resolve()).encode()).hexdigest()[:12]
+    return {"PYTHONPYCACHEPREFIX": str(folder / "pyc"), "LPVGEN_CACHE_DIR": str(folder / "templates")}
+
+
 def run_process(command: list[str], tree: Path, cwd: Path | None = None) -> tuple[float, float, float, str]:
-    """(wall s, CPU s, peak MB, stdout) of ``command`` with ``tree`` first on PYTHONPATH.
+    """(wall s, CPU s, peak MB, stdout) of ``command`` with ``tree`` first on PYTHONPATH, installed-like.
 
     It runs in ``cwd``, by default the temporary folder: ``python -c`` puts the working folder
     first on sys.path, and the repository root would shadow ``tree``.
     """
-    env = {**os.environ, "PYTHONPATH": str(tree)}
+    env = {**os.environ, "PYTHONPATH": str(tree), **installed_like(tree)}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     cwd = cwd or Path(tempfile.gettempdir())
     start = time.perf_counter()
     with tempfile.TemporaryFile() as out:
@@ -211,13 +234,33 @@ def python_wall(statement: str, tree: Path, runs: int) -> float:
 
 
 def solver_time_of(design_json: Path) -> float:
-    reports = json.loads(design_json.read_text())["solver"]["reports"]
-    return sum(float(r["solve_time"] or 0.0) for r in reports)
+    """Every solve time the solver reported in the design: ``timings.solver``, which counts the exact
+    certificate's fresh-Lyapunov SDP too; the sum of ``solver.reports`` (the synthesis and the
+    reconstruction only) on a tree whose design.json has no ``timings.solver``."""
+    data = json.loads(design_json.read_text())
+    if "solver" in data.get("timings", {}):
+        return float(data["timings"]["solver"])
+    return sum(float(r["solve_time"] or 0.0) for r in data["solver"]["reports"])
+
+
+def warm_up(trees: dict[str, Path], folder: Path) -> None:
+    """Fill each tree's bytecode and template caches (:func:`installed_like`) before anything is timed:
+    a pendulum design and its emit through the CLI, and the modules only larger designs import."""
+    modules = ("cvxopt.solvers", "lpvgen.structured_synthesis", "lpvgen.congruence_sdp", "lpvgen.explicit")
+    statement = ("import importlib\nfor name in " + repr(modules) + ":\n    try:\n"
+                 "        importlib.import_module(name)\n    except ImportError:\n        pass")
+    for label, tree in trees.items():
+        out = folder / f"warm-up-{label}.json"
+        python = [sys.executable, "-m", "lpvgen"]
+        run_process([*python, "design", str(PENDULUM_SPEC), "-o", str(out)], tree, folder)
+        run_process([*python, "emit", str(out), "-o", str(folder / f"warm-up-{label}")], tree, folder)
+        run_process([sys.executable, "-c", statement], tree, folder)
 
 
 def cli_rows(trees: dict[str, Path], runs: int, folder: Path) -> tuple[list, dict]:
     """The CLI targets: design end to end, --version, import lpvgen, emit."""
     rows, facts = [], {}
+    warm_up(trees, folder)
     start = {label: python_wall("pass", tree, runs) for label, tree in trees.items()}
     imports = {label: python_wall(design_imports(tree), tree, runs) - start[label]
                for label, tree in trees.items()}

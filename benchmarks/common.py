@@ -8,12 +8,15 @@ Every benchmark runs from a source tree without installing lpvgen::
 repository: scratch files go to a fresh temporary folder.
 """
 
+import functools
+import hashlib
 import os
 import platform
 import re
 import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -286,6 +289,30 @@ def machine_summary() -> str:
     load = " ".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
     return (f"machine: {cpu}, {os.cpu_count()} logical CPUs, {memory} RAM, load average {load}\n"
             f"python {platform.python_version()} ({sys.executable}), numpy {np.__version__}")
+
+
+# ---------------------------------------------------------------------------- child processes
+@functools.cache
+def caches_folder() -> Path:
+    """Scratch folder of the child processes' bytecode and template caches (one subfolder per tree)."""
+    return Path(tempfile.mkdtemp(prefix="lpvgen-benchmark-caches-"))
+
+
+def child_environment(tree: Path, **extra: str) -> dict[str, str]:
+    """Environment of a child that runs ``tree`` (first on PYTHONPATH) as an installed lpvgen runs.
+
+    pip byte-compiles a package when it installs it, so a user's ``lpvgen`` never compiles its
+    sources; a source tree on ``PYTHONPATH`` with ``PYTHONDONTWRITEBYTECODE=1`` (set on the
+    benchmark machine) compiles all of lpvgen in every process, about 50 ms. The children keep
+    their bytecode in :func:`caches_folder` (``PYTHONPYCACHEPREFIX``; nothing is written into the
+    tree) and emit's compiled templates there too (``LPVGEN_CACHE_DIR``). The first run of a command
+    fills them: time the fastest of several runs, or warm up first.
+    """
+    folder = caches_folder() / hashlib.sha256(str(tree.resolve()).encode()).hexdigest()[:12]
+    env = {**os.environ, "PYTHONPATH": str(tree), "PYTHONPYCACHEPREFIX": str(folder / "pyc"),
+           "LPVGEN_CACHE_DIR": str(folder / "templates"), **extra}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
 
 
 def scratch_folder(name: str) -> Path:

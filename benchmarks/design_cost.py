@@ -30,8 +30,6 @@ Run::
 """
 
 import argparse
-import functools
-import hashlib
 import json
 import logging
 import os
@@ -44,6 +42,7 @@ from pathlib import Path
 from common import (
     PENDULUM_SPEC,
     ROOT,
+    child_environment,
     machine_summary,
     pendulum_spec_text,
     random_plant_spec_text,
@@ -165,34 +164,14 @@ def _count_direct_solves() -> list[float]:
 
 
 # ----------------------------------------------------------------------------------- parent
-@functools.cache
-def caches_folder() -> Path:
-    """Scratch folder of the child processes' bytecode and template caches (one subfolder per tree)."""
-    return Path(tempfile.mkdtemp(prefix="lpvgen-design-cost-caches-"))
-
-
-def installed_like(tree: Path) -> dict[str, str]:
-    """Environment of a child that runs ``tree`` as an installed lpvgen runs: with ``.pyc`` files.
-
-    pip byte-compiles a package when it installs it, so a user's ``lpvgen`` never compiles its
-    sources; a source tree on ``PYTHONPATH`` with ``PYTHONDONTWRITEBYTECODE=1`` (set on the
-    benchmark machine) compiles all of lpvgen in every process, about 50 ms. The children keep
-    their bytecode in :func:`caches_folder` (``PYTHONPYCACHEPREFIX``; nothing is written into the tree) and
-    emit's compiled templates there too (``LPVGEN_CACHE_DIR``); the first run of a command fills
-    them, and the CLI rows show the fastest of their runs.
-    """
-    folder = caches_folder() / hashlib.sha256(str(tree.resolve()).encode()).hexdigest()[:12]
-    return {"PYTHONPYCACHEPREFIX": str(folder / "pyc"), "LPVGEN_CACHE_DIR": str(folder / "templates")}
-
-
 def run_process(command: list[str], tree: Path, cwd: Path | None = None) -> tuple[float, float, float, str]:
-    """(wall s, CPU s, peak MB, stdout) of ``command`` with ``tree`` first on PYTHONPATH, installed-like.
+    """(wall s, CPU s, peak MB, stdout) of ``command`` with ``tree`` first on PYTHONPATH.
 
+    The child runs as an installed lpvgen does, with bytecode (:func:`common.child_environment`).
     It runs in ``cwd``, by default the temporary folder: ``python -c`` puts the working folder
     first on sys.path, and the repository root would shadow ``tree``.
     """
-    env = {**os.environ, "PYTHONPATH": str(tree), **installed_like(tree)}
-    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env = child_environment(tree)
     cwd = cwd or Path(tempfile.gettempdir())
     start = time.perf_counter()
     with tempfile.TemporaryFile() as out:
@@ -244,8 +223,8 @@ def solver_time_of(design_json: Path) -> float:
 
 
 def warm_up(trees: dict[str, Path], folder: Path) -> None:
-    """Fill each tree's bytecode and template caches (:func:`installed_like`) before anything is timed:
-    a pendulum design and its emit through the CLI, and the modules only larger designs import."""
+    """Fill each tree's bytecode and template caches (:func:`common.child_environment`) before anything
+    is timed: a pendulum design and its emit through the CLI, and the modules only larger designs import."""
     modules = ("cvxopt.solvers", "lpvgen.structured_synthesis", "lpvgen.congruence_sdp", "lpvgen.explicit")
     statement = ("import importlib\nfor name in " + repr(modules) + ":\n    try:\n"
                  "        importlib.import_module(name)\n    except ImportError:\n        pass")

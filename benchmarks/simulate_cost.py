@@ -29,7 +29,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from common import PENDULUM_SPEC, machine_summary, scratch_folder, table
+from common import PENDULUM_SPEC, child_environment, machine_summary, scratch_folder, table
 
 DURATION = 60.0
 
@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _cli_run(command: list[str], tree: Path) -> tuple[float, float]:
     """(wall, CPU) seconds of one run of ``command`` with ``tree`` first on PYTHONPATH."""
-    env = dict(os.environ, PYTHONPATH=str(tree), OPENBLAS_NUM_THREADS="1")
+    env = child_environment(tree, OPENBLAS_NUM_THREADS="1")
     start = time.perf_counter()
     process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, status, usage = os.wait4(process.pid, 0)

@@ -10,7 +10,9 @@ degree-6 Taylor factor per sample). This script measures, in one run and side by
 * ``after``: the loop as ``lpvgen simulate`` runs it now;
 * the nonlinear pendulum (RK4) for comparison;
 * ``lpvgen simulate DESIGN --plant linear --profile sine -o run.csv`` end to end (a subprocess:
-  import, design load, run, CSV), the number the target (≤ 3 s) is about.
+  import, design load, run, CSV), the number the target (≤ 3 s) is about. It runs as an installed
+  lpvgen does, with bytecode (``common.child_environment``): its first run fills the cache, so use
+  ``--repeat 2`` or more (the best run is shown).
 
 Each in-process time is the best of ``--repeat`` runs (CPU time of this process, so the load of
 other processes inflates it less than wall time); the largest difference between the two linear

@@ -42,6 +42,7 @@ from pathlib import Path
 from common import (
     PENDULUM_SPEC,
     ROOT,
+    child_environment,
     machine_summary,
     pendulum_spec_text,
     random_plant_spec_text,
@@ -166,10 +167,11 @@ def _count_direct_solves() -> list[float]:
 def run_process(command: list[str], tree: Path, cwd: Path | None = None) -> tuple[float, float, float, str]:
     """(wall s, CPU s, peak MB, stdout) of ``command`` with ``tree`` first on PYTHONPATH.
 
+    The child runs as an installed lpvgen does, with bytecode (:func:`common.child_environment`).
     It runs in ``cwd``, by default the temporary folder: ``python -c`` puts the working folder
     first on sys.path, and the repository root would shadow ``tree``.
     """
-    env = {**os.environ, "PYTHONPATH": str(tree)}
+    env = child_environment(tree)
     cwd = cwd or Path(tempfile.gettempdir())
     start = time.perf_counter()
     with tempfile.TemporaryFile() as out:
@@ -211,13 +213,33 @@ def python_wall(statement: str, tree: Path, runs: int) -> float:
 
 
 def solver_time_of(design_json: Path) -> float:
-    reports = json.loads(design_json.read_text())["solver"]["reports"]
-    return sum(float(r["solve_time"] or 0.0) for r in reports)
+    """Every solve time the solver reported in the design: ``timings.solver``, which counts the exact
+    certificate's fresh-Lyapunov SDP too; the sum of ``solver.reports`` (the synthesis and the
+    reconstruction only) on a tree whose design.json has no ``timings.solver``."""
+    data = json.loads(design_json.read_text())
+    if "solver" in data.get("timings", {}):
+        return float(data["timings"]["solver"])
+    return sum(float(r["solve_time"] or 0.0) for r in data["solver"]["reports"])
+
+
+def warm_up(trees: dict[str, Path], folder: Path) -> None:
+    """Fill each tree's bytecode and template caches (:func:`common.child_environment`) before anything
+    is timed: a pendulum design and its emit through the CLI, and the modules only larger designs import."""
+    modules = ("cvxopt.solvers", "lpvgen.structured_synthesis", "lpvgen.congruence_sdp", "lpvgen.explicit")
+    statement = ("import importlib\nfor name in " + repr(modules) + ":\n    try:\n"
+                 "        importlib.import_module(name)\n    except ImportError:\n        pass")
+    for label, tree in trees.items():
+        out = folder / f"warm-up-{label}.json"
+        python = [sys.executable, "-m", "lpvgen"]
+        run_process([*python, "design", str(PENDULUM_SPEC), "-o", str(out)], tree, folder)
+        run_process([*python, "emit", str(out), "-o", str(folder / f"warm-up-{label}")], tree, folder)
+        run_process([sys.executable, "-c", statement], tree, folder)
 
 
 def cli_rows(trees: dict[str, Path], runs: int, folder: Path) -> tuple[list, dict]:
     """The CLI targets: design end to end, --version, import lpvgen, emit."""
     rows, facts = [], {}
+    warm_up(trees, folder)
     start = {label: python_wall("pass", tree, runs) for label, tree in trees.items()}
     imports = {label: python_wall(design_imports(tree), tree, runs) - start[label]
                for label, tree in trees.items()}

@@ -10,7 +10,9 @@ degree-6 Taylor factor per sample). This script measures, in one run and side by
 * ``after``: the loop as ``lpvgen simulate`` runs it now;
 * the nonlinear pendulum (RK4) for comparison;
 * ``lpvgen simulate DESIGN --plant linear --profile sine -o run.csv`` end to end (a subprocess:
-  import, design load, run, CSV), the number the target (≤ 3 s) is about.
+  import, design load, run, CSV), the number the target (≤ 3 s) is about. It runs as an installed
+  lpvgen does, with bytecode (``common.child_environment``): its first run fills the cache, so use
+  ``--repeat 2`` or more (the best run is shown).
 
 Each in-process time is the best of ``--repeat`` runs (CPU time of this process, so the load of
 other processes inflates it less than wall time); the largest difference between the two linear
@@ -29,7 +31,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from common import PENDULUM_SPEC, machine_summary, scratch_folder, table
+from common import PENDULUM_SPEC, child_environment, machine_summary, scratch_folder, table
 
 DURATION = 60.0
 
@@ -113,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _cli_run(command: list[str], tree: Path) -> tuple[float, float]:
     """(wall, CPU) seconds of one run of ``command`` with ``tree`` first on PYTHONPATH."""
-    env = dict(os.environ, PYTHONPATH=str(tree), OPENBLAS_NUM_THREADS="1")
+    env = child_environment(tree, OPENBLAS_NUM_THREADS="1")
     start = time.perf_counter()
     process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, status, usage = os.wait4(process.pid, 0)

@@ -16,7 +16,8 @@ blocks). Its derivatives are explicit: ``Φ^(p) = Φ Z^p`` with ``Φ = [e^{Ah}, 
 inequality prove the BRL on the whole cell when ``Σ_p r^p/p!‖W F̃^(p)(h_k) W‖₂ + ‖W‖₂²(R₄ + margin)
 < 1``, where ``R₄ = r⁴/4!·(σ_G e^{‖sym A‖₂r} min(‖e^{Ah_k}‖_F‖[I 0]Z⁴‖₂, ‖e^{Ah_k}‖₂‖[I 0]Z⁴‖_F) +
 Σ_q |(t^q)⁗|_max ‖H_q‖₂)`` bounds the remainder (σ_G the largest singular value of the map ``vec Φ ↦
-vec F̃``; Z, Φ and that map are taken in the coordinates that balance A, by a diagonal similarity of
+vec F̃``, bounded from above through its Gram matrix, :func:`sensitivities`; Z, Φ and that map are
+taken in the coordinates that balance A, by a diagonal similarity of
 powers of 2, so that states in mixed units do not inflate ‖Z‖). The state factor is exact algebra,
 not an estimate: Z's last rows are zero, so ``Φ^(4)(h_k + τ) = e^{A(h_k+τ)}[I 0]Z⁴``, and
 ``‖e^{Aτ}‖₂ <= e^{‖sym A‖₂|τ|}`` (the logarithmic norm of ±A); the input matrix B enters only

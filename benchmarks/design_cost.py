@@ -39,6 +39,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 from common import (
     PENDULUM_SPEC,
     ROOT,
@@ -194,6 +195,19 @@ def design_in_child(config: str, tree: Path, compare_sdp: bool) -> dict:
     result = json.loads(text.strip().splitlines()[-1])
     result.update({"process_wall": wall, "process_cpu": cpu, "process_peak_mb": peak, "load": load})
     return result
+
+
+def median_design(config: str, tree: Path, compare_sdp: bool, runs: int) -> dict:
+    """The run of median wall time among ``runs`` child runs of ``config`` (all its stages from that run).
+
+    The machine's noise moves one run by ±20-30 %; the scaling rows divide by the first row, so one
+    slow or fast base run moves every ratio. ``runs`` counts the runs in the row (``design runs``)."""
+    results = [design_in_child(config, tree, compare_sdp) for _ in range(runs)]
+    ok = sorted((r for r in results if "error" not in r), key=lambda r: r["wall"])
+    chosen = ok[(len(ok) - 1) // 2] if ok else results[0]
+    chosen["design_runs"] = runs
+    chosen["walls"] = [round(r["wall"], 3) for r in results]
+    return chosen
 
 
 def best_cli(trees: dict[str, Path], arguments: list[str], runs: int, folder: Path) -> dict:
@@ -352,6 +366,24 @@ def scaling_rows(results: list[dict]) -> list:
     return rows
 
 
+def growth_line(results: list[dict], size: str) -> str:
+    """The least-squares slopes of log(wall − solver) and log(solver) against log(size) over the rows.
+
+    A slope is the exponent p of cost ∝ size^p fitted to all rows at once, so one noisy row (the
+    first, which every ratio column divides by) moves it less than it moves the ratios."""
+    sizes = np.log([float(r[size]) for r in results])
+    own = np.log([max(r["wall"] - solver_total(r), 1e-9) for r in results])
+    solver = np.log([max(solver_total(r), 1e-9) for r in results])
+    if len(results) < 2 or np.ptp(sizes) == 0:
+        return ""
+    slope_own, slope_solver = np.polyfit(sizes, own, 1)[0], np.polyfit(sizes, solver, 1)[0]
+    runs = results[0].get("design_runs", 1)
+    return (f"Fitted growth over {len(results)} rows against {size.replace('_', ' ')} (log-log least "
+            f"squares; each row the median of {runs} run(s)): wall − solver ∝ size^{slope_own:.2f}, solver ∝ "
+            f"size^{slope_solver:.2f}: the pipeline's own cost grows "
+            f"{'no faster' if slope_own <= slope_solver else 'faster'} than the solver's.\n")
+
+
 def target_rows(results: list[dict]) -> list:
     rows = []
     for r in results:
@@ -418,6 +450,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sdp-max-order", type=int, default=16,
                         help="largest plant order where the SDP reconstruction is compared (default 16)")
     parser.add_argument("--runs", type=int, default=3, help="runs of each CLI command (the fastest is shown)")
+    parser.add_argument("--design-runs", type=int, default=1,
+                        help="child runs of each design; the run of median wall time is shown (default 1)")
     parser.add_argument("--quick", action="store_true", help="a few small configurations only")
     parser.add_argument("--only", nargs="+", metavar="CONFIG",
                         help='only these designs, e.g. "pendulum N=6 full" "random n=16"')
@@ -466,7 +500,7 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             compare = label == "after" and order_of(config) <= args.sdp_max_order and not args.no_compare
             start = time.perf_counter()
-            result = design_in_child(config, tree, compare)
+            result = median_design(config, tree, compare, args.design_runs)
             result["label"] = label
             results.append(result)
             print(f"  {config} ({label}): {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
@@ -499,6 +533,7 @@ def main(argv: list[str] | None = None) -> int:
         print(table(["config", "n aug", "r", "wall (s)", "CPU (s)", "solver (s)", "wall − solver",
                      "wall / first", "solver / first", "(wall − solver) / first", "peak MB", "γ_opt",
                      "γ_certified", "certified", "load"], scaling_rows(chosen), f"Scaling over {title}"))
+        print(growth_line(chosen, "vertices" if group is vertices else "augmented_order"))
     print(json.dumps({"cli": facts, "designs": results + failed}, indent=1), file=sys.stderr)
     return 0
 

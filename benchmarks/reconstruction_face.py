@@ -11,15 +11,20 @@ solves, taken from the run) with
 
 and prints γ_i, the relative change ‖Θ − Θ_ref‖/‖Θ_ref‖, the iterations and the wall time of each.
 It is the evidence for docs/benchmarks.md §1.0h: a faster solver for these SDPs is a different
-controller, not the same one sooner. Run::
+controller, not the same one sooner. With ``--claims`` it also designs the pendulum with CVXOPT's Θ
+at every vertex (everything else as ``lpvgen design`` does it), prints its certificate and runs
+``lpvgen report --check`` on it (the report's claims, Figs. 5-8). Run::
 
-    PYTHONPATH=. OPENBLAS_NUM_THREADS=1 python benchmarks/reconstruction_face.py
+    PYTHONPATH=. OPENBLAS_NUM_THREADS=1 python benchmarks/reconstruction_face.py [--claims]
 """
 
+import argparse
+import subprocess
+import sys
 import time
 
 import numpy as np
-from common import PENDULUM_SPEC, machine_summary, table
+from common import PENDULUM_SPEC, machine_summary, scratch_folder, table
 
 
 def captured_vertex_lmis() -> list:
@@ -78,7 +83,41 @@ def cvxopt_dense(lmi, margin: float) -> tuple[np.ndarray, float, int, float]:
     return x[1:].reshape((p, q), order="F"), float(x[0]), int(solution["iterations"]), wall
 
 
-def main() -> int:
+def design_with_cvxopt_vertices() -> int:
+    """The pendulum designed with CVXOPT's Θ at each vertex, then ``lpvgen report --check`` on it."""
+    from lpvgen import reconstruct
+    from lpvgen.design import design
+    from lpvgen.lmi import SolverReport
+    from lpvgen.spec import load_spec
+
+    def vertex(lmi, i, margin, time_limit):
+        theta, gamma, iterations, wall = cvxopt_dense(lmi, margin)
+        return theta, gamma, SolverReport(stage=f"reconstruct vertex {i}", solver="CVXOPT", status="optimal",
+                                          objective=gamma, iterations=iterations, solve_time=wall,
+                                          setup_time=None, wall_time=wall, residuals={})
+
+    solve_vertex = reconstruct._conic_vertex
+    reconstruct._conic_vertex = vertex
+    try:
+        result = design(load_spec(PENDULUM_SPEC))
+    finally:
+        reconstruct._conic_vertex = solve_vertex
+    folder = scratch_folder("reconstruction-face")
+    result.save(folder / "design.json")
+    gamma = result.gamma
+    print(f"with CVXOPT's Θ: γ_opt {gamma.optimal_verified:.6g}, γ_certified {gamma.certified:.6g}, "
+          f"certified {result.certificate.passed}; {folder / 'design.json'}")
+    report = subprocess.run([sys.executable, "-m", "lpvgen", "report", str(folder / "design.json"), "-o",
+                             str(folder / "report"), "--check"], capture_output=True, text=True)
+    print(report.stdout + report.stderr)
+    return report.returncode
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--claims", action="store_true",
+                        help="also design with CVXOPT's Θ and run `lpvgen report --check` on it")
+    args = parser.parse_args(argv)
     print(machine_summary())
     rows = []
     for vertex, (lmi, margin) in enumerate(captured_vertex_lmis()):
@@ -96,7 +135,7 @@ def main() -> int:
     print(table(["vertex", "solver", "γ_i", "γ_i vs reference", "‖Θ − Θ_ref‖/‖Θ_ref‖",
                  "λ_max of the LMI", "iterations", "wall (s)"], rows,
                 "Pendulum reconstruction SDPs: one γ_i, many Θ"))
-    return 0
+    return design_with_cvxopt_vertices() if args.claims else 0
 
 
 if __name__ == "__main__":

@@ -23,7 +23,6 @@ FORMAT_VERSION = 1
 MAX_DESIGN_BYTES = 128 * 1024 * 1024
 
 
-
 @dataclass(frozen=True, eq=False)
 class Design:
     """A certified design: the artifact that is saved, verified, simulated and emitted.

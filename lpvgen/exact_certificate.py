@@ -215,7 +215,8 @@ class SymmetricStack:
 
 
 def _expand(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
-            gamma_scale: float) -> _Expansion:
+            gamma_scale: float, scale: np.ndarray | None = None) -> _Expansion:
+    """The expansion of F̃ in Φ and t, scaled by ``scale`` (default :func:`jacobi_scale`'s)."""
     plant = augmented.continuous
     n, mw, mu = plant.A.shape[0], plant.Bw.shape[1], plant.Bu.shape[1]
     m = mw + mu
@@ -255,7 +256,7 @@ def _expand(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: Con
     t = np.concatenate([s, np.ones(m)])
     G *= (s[:, None] / t[None, :]).reshape(-1)[:, None, None]
     J_idx, K_idx = _block_indices(brl, base)
-    d = jacobi_scale(augmented, raw, brl, gamma_scale)
+    d = jacobi_scale(augmented, raw, brl, gamma_scale) if scale is None else scale
     outer = d[:, None] * d[None, :]
     F0, H = F0 * outer, H * outer
     G *= outer                                               # in place: G is the largest array here
@@ -278,7 +279,7 @@ def jacobi_scale(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl
     h_mid = 0.5 * (augmented.polytope.h_min + augmented.polytope.h_max)
     mid = np.abs(np.diag(_direct(augmented, raw, brl, h_mid)))
     d = 1.0 / np.sqrt(np.maximum(mid, 1e-12 * mid.max()))
-    d[_block_indices(brl, augmented.exact_at_period(h_mid))[1]] = 1.0 / np.sqrt(gamma_scale)
+    d[_block_indices(brl, augmented.vertices[0])[1]] = 1.0 / np.sqrt(gamma_scale)  # shapes only
     return d
 
 
@@ -506,7 +507,8 @@ def prove_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
         # the end points are where the Taylor error peaks: make them centres of small cells too
         centres = np.concatenate([centres, [h_min, h_max]])
         radii = np.concatenate([radii, [0.0, 0.0]])
-    failing = _clearly_failing_period(augmented, raw, brl, gamma_scale, centres)
+    scale = jacobi_scale(augmented, raw, brl, gamma_scale)  # one midpoint evaluation for both
+    failing = _clearly_failing_period(augmented, raw, brl, scale, centres)
     if failing is not None:
         proof = ExactProof(gamma=float("inf"), gamma_grid=float("inf"), stable=False, worst_period=failing,
                            num_cells=0, num_evaluations=len(centres), refinements=0,
@@ -514,7 +516,7 @@ def prove_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
         log.info("exact-plant proof: no γ, the γ-free blocks are not negative definite at h = %.6g s "
                  "(%.3f s)", failing, proof.seconds)
         return proof
-    ex = _expand(augmented, raw, brl, gamma_scale)
+    ex = _expand(augmented, raw, brl, gamma_scale, scale)
     margin = _self_check(ex, augmented, raw, brl, n)
     evaluations, rounds, attempts, proven = 0, 0, 0, 0
     grid_best, grid_period = 0.0, h_min
@@ -574,15 +576,15 @@ SCREEN_LEVEL = 1e-6
 
 
 def _clearly_failing_period(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
-                            gamma_scale: float, centres: np.ndarray) -> float | None:
+                            scale: np.ndarray, centres: np.ndarray) -> float | None:
     """The first centre where the directly evaluated γ-free blocks have an eigenvalue above SCREEN_LEVEL.
 
-    None when there is no such centre: the proof then runs. A centre found here only stops a proof
-    that would fail (no γ is claimed), so it can never make the certificate claim more.
+    ``scale`` is :func:`jacobi_scale`'s. None when there is no such centre: the proof then runs. A
+    centre found here only stops a proof that would fail (no γ is claimed), so it can never make the
+    certificate claim more.
     """
-    outer = jacobi_scale(augmented, raw, brl, gamma_scale)
-    outer = outer[:, None] * outer[None, :]
-    J, _ = _block_indices(brl, augmented.exact_at_period(float(centres[0])))
+    outer = scale[:, None] * scale[None, :]
+    J, _ = _block_indices(brl, augmented.vertices[0])  # shapes only
     for h in centres:
         F = _direct(augmented, raw, brl, float(h)) * outer
         if np.linalg.eigvalsh(F[np.ix_(J, J)])[-1] > SCREEN_LEVEL:

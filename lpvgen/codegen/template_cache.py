@@ -1,7 +1,7 @@
 """A cache of the compiled C templates, so that ``lpvgen emit`` does not compile them on every run.
 
 Jinja compiles a template's text to Python code before it renders it: about 40 ms for the five
-templates of a floating-point target, on every ``lpvgen emit`` (docs/benchmarks.md §1.0g). Jinja's
+templates of a floating-point target, on every ``lpvgen emit`` (docs/benchmarks.md §1.0h). Jinja's
 own :class:`jinja2.FileSystemBytecodeCache` keeps that code between runs, the way Python keeps
 ``.pyc`` files. This module gives it a place of its own and makes it harmless:
 

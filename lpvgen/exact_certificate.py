@@ -647,6 +647,8 @@ class ExactCertificate:
         The solve times the fresh SDP's solver reported (s; 0 when no SDP ran).
     fresh_method : str or None
         The fresh SDP's solver path (:func:`lpvgen.exact_lyapunov.fresh_method`), None when none ran.
+    fresh_solvers : tuple of str
+        On the ``"clarabel"`` path, the solver of each of its solves (``"DENSE-IPM"``, ``"CLARABEL"``).
     """
 
     gamma: float
@@ -656,13 +658,15 @@ class ExactCertificate:
     seconds: float
     solver_seconds: float = 0.0
     fresh_method: str | None = None
+    fresh_solvers: tuple[str, ...] = ()
 
     def as_dict(self) -> dict:
         """A JSON-ready summary (the matrix is stored with the Lyapunov data, not here)."""
         return {"gamma": self.gamma, "lyapunov": "fresh" if self.fresh_lyapunov is not None else "synthesis",
                 "synthesis": self.synthesis.as_dict(),
                 "fresh": None if self.fresh is None else self.fresh.as_dict(), "seconds": self.seconds,
-                "solver_time": self.solver_seconds, "fresh_method": self.fresh_method}
+                "solver_time": self.solver_seconds, "fresh_method": self.fresh_method,
+                "fresh_solvers": list(self.fresh_solvers)}
 
 
 #: The fresh SDP is tried when the synthesis's P̂ proves more than (1 + FRESH_TRIGGER)·γ_Taylor.
@@ -706,7 +710,7 @@ def certify_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], ly
     brl = coordinates if coordinates is not None else CongruentBrl.from_lyapunov(lyapunov, raw[0].A.shape[0])
     synthesis = prove_exact(augmented, raw, brl, scale_gamma)
     fresh, X = None, None
-    solver_seconds, method = 0.0, None
+    solver_seconds, method, solvers = 0.0, None, ()
     if synthesis.gamma > scale_gamma * (1 + FRESH_TRIGGER):
         if lyapunov.exact is not None:
             fresh, X = _prove_candidate(augmented, raw, brl.with_lyapunov(lyapunov.exact), scale_gamma)
@@ -719,6 +723,7 @@ def certify_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], ly
                 found = fresh_lyapunov(augmented, raw, brl, periods, scale, scale_gamma * (1 + FRESH_TRIGGER),
                                        solver, bound=bound)
                 solver_seconds, method = solver_seconds + found.solver_seconds, found.method
+                solvers += found.solvers
                 proof, matrix = _prove_candidate(augmented, raw, found.coordinates, scale_gamma)
                 if proof is not None and (fresh is None or proof.gamma < fresh.gamma):
                     fresh, X = proof, matrix
@@ -729,7 +734,7 @@ def certify_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], ly
             X = None
     gamma = min(synthesis.gamma, fresh.gamma if fresh is not None else float("inf"))
     return ExactCertificate(float(gamma), synthesis, fresh, X, time.perf_counter() - start, solver_seconds,
-                            method)
+                            method, solvers)
 
 
 def _prove_candidate(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],

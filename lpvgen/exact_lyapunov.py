@@ -51,12 +51,16 @@ class FreshLyapunov:
         The γ of the last margin solve (a hint; it is proved elsewhere); ``nan`` when none.
     method : str
         ``"congruence"`` (CVXOPT with the structured normal equations, :mod:`lpvgen.congruence_sdp`),
-        ``"clarabel"`` (:mod:`lpvgen.conic`) or ``"cvxpy"``.
+        ``"clarabel"`` (lpvgen's conic data, :mod:`lpvgen.conic`: solved by :mod:`lpvgen.dense_sdp`,
+        by Clarabel where that finds no solution; ``solvers`` says which) or ``"cvxpy"``.
     solver_seconds : float
         The sum of the solve times of all its solves (s), as each solver reports them (CVXOPT
         reports none: the wall time of its solve).
     iterations : tuple of int
         Interior-point iterations of each solve.
+    solvers : tuple of str
+        The solver of each solve on the ``"clarabel"`` path (``"DENSE-IPM"`` or ``"CLARABEL"``);
+        empty on the others.
     """
 
     coordinates: CongruentBrl | None
@@ -64,6 +68,7 @@ class FreshLyapunov:
     method: str
     solver_seconds: float
     iterations: tuple[int, ...]
+    solvers: tuple[str, ...] = ()
 
 
 #: Above this many unknowns of X the fresh SDP is solved by CVXOPT on the structured normal
@@ -128,15 +133,19 @@ def fresh_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], b
         method = fresh_method(n2) if solver == "CLARABEL" else "cvxpy"
     times: list[float] = []
     iterations: list[int] = []
+    solvers: list[str] = []
     if method == "congruence":
         solve = _congruence_solver(data, h, scale, mask, bound, times, iterations)
     else:
         lmis, basis = _stacked_lmis(data, h, scale)
-        solve = _conic_solver(lmis, basis, mask, bound, times, iterations) if method == "clarabel" else \
-            _cvxpy_solver(lmis, basis, mask, bound, solver, times, iterations)
+        if method == "clarabel":
+            solve = _conic_solver(lmis, basis, mask, bound, times, iterations, solvers)
+        else:
+            solve = _cvxpy_solver(lmis, basis, mask, bound, solver, times, iterations)
 
     def failed() -> FreshLyapunov:
-        return FreshLyapunov(None, float("nan"), method, float(sum(times)), tuple(iterations))
+        return FreshLyapunov(None, float("nan"), method, float(sum(times)), tuple(iterations),
+                             tuple(solvers))
 
     # the widest margin at the target γ; if there is none, the smallest γ and then the margin
     found = solve("margin", gamma_target)
@@ -152,10 +161,11 @@ def fresh_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], b
             if found[2] > MIN_MARGIN:
                 break
     X_value, gamma_value, margin_value = found
-    log.info("fresh Lyapunov SDP (%s): margin %.3g at γ = %.9g on %d periods, %.3f s", method, margin_value,
-             gamma_value, len(periods), sum(times))
+    log.info("fresh Lyapunov SDP (%s%s): margin %.3g at γ = %.9g on %d periods, %.3f s", method,
+             "" if not solvers else ", " + "/".join(solvers), margin_value, gamma_value, len(periods),
+             sum(times))
     return FreshLyapunov(brl.with_lyapunov(X_value), gamma_value, method, float(sum(times)),
-                         tuple(iterations))
+                         tuple(iterations), tuple(solvers))
 
 
 def _stacked_lmis(data: list[tuple[np.ndarray, ...]], h: float, scale: np.ndarray
@@ -238,9 +248,13 @@ def _congruence_solver(data: list[tuple[np.ndarray, ...]], h: float, scale: np.n
 #: One solve of the fresh-Lyapunov SDP: ``solve("margin", γ)`` maximises the margin at that γ,
 #: ``solve("gamma", None)`` minimises γ (margin 1e-9); each returns ``(X, γ, margin)`` or None.
 def _conic_solver(lmis: list[tuple[np.ndarray, np.ndarray]], basis: np.ndarray, mask: np.ndarray,
-                  bound: float, times: list[float], iterations: list[int]):
-    """The SDP solves with Clarabel directly (conic data built by lpvgen.conic; no cvxpy)."""
-    from .conic import ConicBuilder, scalar_times, solve, stacked_coefficients
+                  bound: float, times: list[float], iterations: list[int], solvers: list[str]):
+    """The SDP solves on lpvgen's conic data (no cvxpy): :mod:`lpvgen.dense_sdp`, else Clarabel.
+
+    ``solvers`` collects the name of the solver of each solve.
+    """
+    from .conic import ConicBuilder, scalar_times, stacked_coefficients
+    from .dense_sdp import solve_or_clarabel
 
     n2, size = basis.shape[1], lmis[0][0].shape[0]
 
@@ -260,7 +274,8 @@ def _conic_solver(lmis: list[tuple[np.ndarray, np.ndarray]], basis: np.ndarray, 
         if margin is not None:
             builder.at_most(margin, 1.0)
         problem = builder.problem([(margin, -1.0)] if margin is not None else [(gamma, 1.0)])
-        result = solve(problem, _options("CLARABEL"))
+        result, name = solve_or_clarabel(problem, _options("CLARABEL"))
+        solvers.append(name)
         times.append(result.solve_time or 0.0)
         iterations.append(result.iterations or 0)
         log.debug("fresh Lyapunov SDP: %s in %s iterations", result.status, result.iterations)

@@ -441,11 +441,13 @@ def _builder_for(solver: str):
     return CongruenceBuilder()
 
 
-def run_conic(problem: "ConicProblem", stage: str = "", time_limit: "float | Deadline | None" = None
-              ) -> "tuple[ConicResult | None, SolverReport]":
+def run_conic(problem: "ConicProblem", stage: str = "", time_limit: "float | Deadline | None" = None,
+              dense_first: bool = False) -> "tuple[ConicResult | None, SolverReport]":
     """Solve ``problem`` with Clarabel directly, or a StructuredProblem with CVXOPT-NE.
 
-    The report reads as :func:`run_solver`'s.
+    With ``dense_first``, a small problem goes to :mod:`lpvgen.dense_sdp` first and to Clarabel only
+    if that finds no solution (:func:`lpvgen.dense_sdp.solve_or_clarabel`; the report names the
+    solver whose point it is). The report reads as :func:`run_solver`'s.
 
     The result is None when the design's time was already up (status ``user_limit``, no solve).
     """
@@ -458,7 +460,14 @@ def run_conic(problem: "ConicProblem", stage: str = "", time_limit: "float | Dea
     if limit is not None and limit <= 0.0:
         return None, SolverReport(stage, name, "user_limit", None, None, None, None, 0.0)
     log.debug("solving %s with %s (direct)", stage or "an SDP", name)
-    result = problem.solve() if structured else solve(problem, SOLVER_OPTIONS["CLARABEL"], limit)
+    if structured:
+        result = problem.solve()
+    elif dense_first:
+        from .dense_sdp import solve_or_clarabel
+
+        result, name = solve_or_clarabel(problem, SOLVER_OPTIONS["CLARABEL"], limit)
+    else:
+        result = solve(problem, SOLVER_OPTIONS["CLARABEL"], limit)
     objective = result.objective if result.objective is not None and np.isfinite(result.objective) else None
     return result, SolverReport(stage=stage, solver=name, status=result.status, objective=objective,
                                 iterations=result.iterations, solve_time=result.solve_time, setup_time=None,

@@ -221,7 +221,8 @@ def _sdp_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], lmi: Affi
                 margin: float, time_limit: float | None) -> tuple[np.ndarray, float, SolverReport]:
     """Θ of vertex i minimising γ_i, by one SDP; raises InfeasibleError if the solver finds none.
 
-    ``lmi`` is the vertex's :func:`lpvgen.explicit.affine_cov_lmi` (Clarabel solves it directly);
+    ``lmi`` is the vertex's :func:`lpvgen.explicit.affine_cov_lmi` (solved directly: by
+    :mod:`lpvgen.dense_sdp`, or Clarabel where that finds no solution);
     other solvers get :func:`_cov_lmi`'s cvxpy form of the same matrix from ``dp`` and ``roots``.
     """
     if solver in DIRECT_SOLVERS:
@@ -246,7 +247,10 @@ def _sdp_vertex(dp: DeltaPlant, i: int, roots: tuple[np.ndarray, ...], lmi: Affi
 
 def _conic_vertex(lmi: AffineLmi, i: int, margin: float,
                   time_limit: float | None) -> tuple[np.ndarray, float, SolverReport]:
-    """:func:`_sdp_vertex` with Clarabel directly: ``min γ`` s.t. ``Ψ(γ) + ΓΘΛ + (ΓΘΛ)ᵀ ≺ −margin·I``.
+    """:func:`_sdp_vertex` without cvxpy: ``min γ`` s.t. ``Ψ(γ) + ΓΘΛ + (ΓΘΛ)ᵀ ≺ −margin·I``.
+
+    The dense normal-equations method of :mod:`lpvgen.dense_sdp` first (0.03 s against Clarabel's
+    0.13 s on the pendulum's vertices, docs/benchmarks.md §1.0i), Clarabel if it finds no solution.
 
     The LMI is :func:`lpvgen.explicit.affine_cov_lmi`'s, the same matrix as :func:`_cov_lmi`'s.
     """
@@ -257,9 +261,10 @@ def _conic_vertex(lmi: AffineLmi, i: int, margin: float,
     theta = builder.matrix(lmi.Gamma.shape[1], lmi.Lambda.shape[0])
     builder.lmi(lmi.psi0, [congruence(theta, lmi.Gamma, lmi.Lambda.T),
                            scalar_times(gamma, -np.diag(lmi.gamma_rows))], margin)
-    result, report = run_conic(builder.problem([(gamma, 1.0)]), f"reconstruct vertex {i}", time_limit)
+    result, report = run_conic(builder.problem([(gamma, 1.0)]), f"reconstruct vertex {i}", time_limit,
+                               dense_first=True)
     if result is None or result.x is None:
-        raise InfeasibleError(f"controller reconstruction failed at vertex {i} (CLARABEL: "
+        raise InfeasibleError(f"controller reconstruction failed at vertex {i} ({report.solver}: "
                               f"{report.status}); try another synthesis.solver")
     return theta.value(result.x), float(gamma.value(result.x)[0, 0]), report
 

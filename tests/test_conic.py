@@ -140,7 +140,8 @@ def test_direct_and_cvxpy_reconstruction_sdps_agree_on_the_pendulum(monkeypatch)
         theta_c, gamma_c, _ = reconstruct_module._sdp_vertex(dp, i, roots, lmi_i, "CLARABEL", 1e-8, None)
         monkeypatch.undo()
         assert gamma_d == pytest.approx(gamma_c, rel=1e-6)
-        assert report.solver == "CLARABEL" and report.solve_time > 0
+        # the direct path solves these by the dense normal-equations method (lpvgen.dense_sdp)
+        assert report.solver == "DENSE-IPM" and report.status == "optimal" and report.solve_time > 0
 
 
 def fresh_sdp_inputs(design):

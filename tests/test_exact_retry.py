@@ -51,4 +51,6 @@ def test_the_pendulum_needs_no_second_solve(pendulum_design, bounds):
     certificate = certify_exact(build_augmented_plant(design.spec), design.synthesis_controller.vertices,
                                 replace(design.lyapunov, exact=None), design.gamma.taylor_vertices)
     assert bounds == [exact_lyapunov.BOUND]
-    assert certificate.gamma == pytest.approx(1.1677206808, rel=1e-9)
+    # 1.1677206808 with Clarabel's reconstruction and fresh SDP; the dense method's (lpvgen.dense_sdp)
+    # controller and X give 1.1676426694 (docs/benchmarks.md §1.0i)
+    assert certificate.gamma == pytest.approx(1.1676426694, rel=1e-9)

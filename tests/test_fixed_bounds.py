@@ -233,9 +233,17 @@ def test_unperturbed_quantisation_keeps_the_design_gamma(pendulum_design):
 
 
 def test_fine_quantisation_keeps_the_certificate_and_coarse_loses_it(pendulum_design):
+    """28 fractional bits keep the certificate, 16 lose it.
+
+    Between them the proof is not monotone in the bits: for the controller of the dense reconstruction
+    (lpvgen.dense_sdp) 20, 22, 26 and 28 bits are certified (γ 1.2109, 1.1777, 1.16878, 1.16875) but
+    24 bits are not: the fresh X's γ-free blocks have a margin of 5e-7 and the proof's rounding
+    allowance there is 8.7e-7 (the pendulum's singular tracking problem; docs/benchmarks.md §1.0i). The
+    controller of Clarabel's reconstruction failed at 20 bits and held at 22-28.
+    """
     vertices = pendulum_design.controller.vertices
-    fine = quantised_certificate(pendulum_design, quantise(vertices, 24))
-    print(f"24 fractional bits: γ = {fine.gamma:.6g} (design {fine.design_gamma:.6g}, frozen {fine.frozen_gamma:.6g})")
+    fine = quantised_certificate(pendulum_design, quantise(vertices, 28))
+    print(f"28 fractional bits: γ = {fine.gamma:.6g} (design {fine.design_gamma:.6g}, frozen {fine.frozen_gamma:.6g})")
     assert fine.passed and fine.frozen_gamma <= fine.gamma <= pendulum_design.gamma.certified * 1.01
     coarse = quantised_certificate(pendulum_design, quantise(vertices, 16))
     assert not coarse.passed and "fractional bits" in coarse.failure

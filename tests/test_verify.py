@@ -127,10 +127,11 @@ def test_one_to_twenty_ms_with_n_1_is_refused_with_the_exact_plant_gamma():
     assert cert.exact_failure.startswith("Taylor order N = 1 is too low for [1, 20] ms: the exact sampled "
                                          "plant is certified only for γ = ")
     assert "raise sampling.taylor_order" in cert.exact_failure
-    # far above the Taylor-vertex γ. (The audit's best common-P γ, 6.07, was for the controller the
-    # cvxpy-built SDPs gave; with the direct conic data the controller differs and its exact-plant γ
-    # is 3.79, 3.786 with the fresh SDP through cvxpy on the same controller: measured for issue 14.)
-    assert cert.gamma_certified >= 2.0 * cert.gamma_taylor_vertices
+    # above the accepted +10 % of the Taylor-vertex γ. How far depends on the controller, which is
+    # the reconstruction SDP's point of a face of optimal Θ: 6.07 for the controller the cvxpy-built
+    # SDPs gave (the audit's best common P), 3.79 with Clarabel on lpvgen's conic data, 2.027 with the
+    # dense normal-equations method (lpvgen.dense_sdp; issue 14, docs/benchmarks.md §1.0i).
+    assert cert.gamma_certified > 1.10 * cert.gamma_taylor_vertices
 
 
 def test_taylor_order_auto_raises_n_until_the_exact_certificate_agrees():

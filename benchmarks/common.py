@@ -320,3 +320,23 @@ def scratch_folder(name: str) -> Path:
     import tempfile
 
     return Path(tempfile.mkdtemp(prefix=f"lpvgen-{name}-"))
+
+
+def captured_calls(owner: object, name: str, run) -> list[tuple]:
+    """The positional arguments of every call of ``owner.name`` while ``run()`` runs.
+
+    The calls still go through to the original, which is restored afterwards.
+    """
+    captured: list[tuple] = []
+    original = getattr(owner, name)
+
+    def capture(*args, **kwargs):
+        captured.append(args)
+        return original(*args, **kwargs)
+
+    setattr(owner, name, capture)
+    try:
+        run()
+    finally:
+        setattr(owner, name, original)
+    return captured

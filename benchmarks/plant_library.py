@@ -439,6 +439,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="recompute the LPV infimum estimates of the recorded plants (designs kept)")
     parser.add_argument("--conditioning", action="store_true",
                         help="only print the LMI-data conditioning table (no synthesis)")
+    parser.add_argument("--compare", type=Path, metavar="OLD.jsonl",
+                        help="also print how γ_certified and the design time moved against older results")
     args = parser.parse_args(argv)
     if args.worker:
         print(json.dumps(run_one(args.worker, lambda record: print(json.dumps(record), flush=True))))
@@ -488,7 +490,40 @@ def main(argv: list[str] | None = None) -> int:
     records = [recorded[n] for n in order if n in recorded]
     Path(args.table).write_text(table(records), encoding="utf-8")
     print(totals(records))
+    if args.compare:
+        lines = args.compare.read_text(encoding="utf-8").splitlines()
+        old = [json.loads(line) for line in lines if line.strip()]
+        print(comparison(records, {record["name"]: record for record in old}))
     return 0
+
+
+def comparison(records: list[dict], old: dict[str, dict]) -> str:
+    """γ_certified and design time of ``records`` against the same plants in ``old`` (by name)."""
+    lines, moved, unchanged, both, sums = [], [], 0, 0, [0.0, 0.0]
+    for record in records:
+        before = old.get(record["name"])
+        if before is None:
+            continue
+        new_gamma, old_gamma = record.get("gamma_certified"), before.get("gamma_certified")
+        if new_gamma is None or old_gamma is None:
+            lines.append(f"{record['name']}: certified before {old_gamma is not None}, "
+                         f"now {new_gamma is not None}")
+            continue
+        both += 1
+        sums[0] += before.get("design_time") or 0.0
+        sums[1] += record.get("design_time") or 0.0
+        change = new_gamma / old_gamma - 1.0
+        if abs(change) <= 1e-6:
+            unchanged += 1
+        else:
+            moved.append((abs(change), record["name"], change, old_gamma, new_gamma))
+    lines.append(f"certified in both: {both}; γ_certified unchanged to 1e-6 relative: {unchanged}; "
+                 f"moved: {len(moved)} ({sum(1 for m in moved if m[2] > 0)} up, "
+                 f"{sum(1 for m in moved if m[2] < 0)} down)")
+    for _, name, change, before, after in sorted(moved, reverse=True):
+        lines.append(f"  {name:10s} {before:.9g} -> {after:.9g} ({100 * change:+.4f} %)")
+    lines.append(f"design time summed over those plants: {sums[0]:.1f} s before, {sums[1]:.1f} s now")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

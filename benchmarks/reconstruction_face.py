@@ -5,12 +5,13 @@ The controller lpvgen emits is the point of that face the interior-point method 
 solves the three SDPs of ``examples/t_pendulum/design.toml`` (the very problems ``lpvgen design``
 solves, taken from the run) with
 
-* Clarabel as lpvgen calls it (the reference),
+* lpvgen's dense normal-equations method (:mod:`lpvgen.dense_sdp`), as lpvgen calls it (the reference),
+* Clarabel, as lpvgen called it before (docs/benchmarks.md §1.0i),
 * Clarabel with a setting that should not matter (no chordal decomposition; no equilibration),
 * CVXOPT's dense ``solvers.sdp`` on the same LMI (the normal-equations method),
 
 and prints γ_i, the relative change ‖Θ − Θ_ref‖/‖Θ_ref‖, the iterations and the wall time of each.
-It is the evidence for docs/benchmarks.md §1.0h: a faster solver for these SDPs is a different
+It is the evidence for docs/benchmarks.md §1.0h-1.0i: a faster solver for these SDPs is a different
 controller, not the same one sooner. With ``--claims`` it also designs the pendulum with CVXOPT's Θ
 at every vertex (everything else as ``lpvgen design`` does it), prints its certificate and runs
 ``lpvgen report --check`` on it (the report's claims, Figs. 5-8). Run::
@@ -24,7 +25,7 @@ import sys
 import time
 
 import numpy as np
-from common import PENDULUM_SPEC, machine_summary, scratch_folder, table
+from common import PENDULUM_SPEC, captured_calls, machine_summary, scratch_folder, table
 
 
 def captured_vertex_lmis() -> list:
@@ -33,32 +34,38 @@ def captured_vertex_lmis() -> list:
     from lpvgen.design import design
     from lpvgen.spec import load_spec
 
-    captured = []
-    solve_vertex = reconstruct._conic_vertex
-
-    def capture(lmi, i, margin, time_limit):
-        captured.append((lmi, margin))
-        return solve_vertex(lmi, i, margin, time_limit)
-
-    reconstruct._conic_vertex = capture
-    try:
-        design(load_spec(PENDULUM_SPEC))
-    finally:
-        reconstruct._conic_vertex = solve_vertex
-    return captured
+    calls = captured_calls(reconstruct, "_conic_vertex", lambda: design(load_spec(PENDULUM_SPEC)))
+    return [(args[0], args[2]) for args in calls]
 
 
-def clarabel(lmi, margin: float, changes: dict) -> tuple[np.ndarray, float, int, float]:
-    """Θ, γ, iterations and wall time of lpvgen's own Clarabel problem, with settings changed."""
-    from lpvgen.conic import ConicBuilder, congruence, scalar_times, solve
-    from lpvgen.lmi import SOLVER_OPTIONS
+def vertex_problem(lmi, margin: float):
+    """lpvgen's conic data of one vertex SDP, with its Θ and γ variables."""
+    from lpvgen.conic import ConicBuilder, congruence, scalar_times
 
     builder = ConicBuilder()
     gamma = builder.scalar()
     theta = builder.matrix(lmi.Gamma.shape[1], lmi.Lambda.shape[0])
     builder.lmi(lmi.psi0, [congruence(theta, lmi.Gamma, lmi.Lambda.T),
                            scalar_times(gamma, -np.diag(lmi.gamma_rows))], margin)
-    result = solve(builder.problem([(gamma, 1.0)]), {**SOLVER_OPTIONS["CLARABEL"], **changes})
+    return builder.problem([(gamma, 1.0)]), theta, gamma
+
+
+def clarabel(lmi, margin: float, changes: dict) -> tuple[np.ndarray, float, int, float]:
+    """Θ, γ, iterations and wall time of lpvgen's own Clarabel problem, with settings changed."""
+    from lpvgen.conic import solve
+    from lpvgen.lmi import SOLVER_OPTIONS
+
+    problem, theta, gamma = vertex_problem(lmi, margin)
+    result = solve(problem, {**SOLVER_OPTIONS["CLARABEL"], **changes})
+    return theta.value(result.x), float(gamma.value(result.x)[0, 0]), result.iterations, result.wall_time
+
+
+def dense(lmi, margin: float) -> tuple[np.ndarray, float, int, float]:
+    """The same problem by :mod:`lpvgen.dense_sdp` (what ``lpvgen design`` uses)."""
+    from lpvgen import dense_sdp
+
+    problem, theta, gamma = vertex_problem(lmi, margin)
+    result = dense_sdp.solve(problem)
     return theta.value(result.x), float(gamma.value(result.x)[0, 0]), result.iterations, result.wall_time
 
 
@@ -121,8 +128,9 @@ def main(argv: list[str] | None = None) -> int:
     print(machine_summary())
     rows = []
     for vertex, (lmi, margin) in enumerate(captured_vertex_lmis()):
-        reference, gamma_ref, iterations, wall = clarabel(lmi, margin, {})
-        runs = {"Clarabel as lpvgen calls it": (reference, gamma_ref, iterations, wall),
+        reference, gamma_ref, iterations, wall = dense(lmi, margin)
+        runs = {"dense_sdp, as lpvgen calls it": (reference, gamma_ref, iterations, wall),
+                "Clarabel, as lpvgen called it before": clarabel(lmi, margin, {}),
                 "Clarabel, no chordal decomposition": clarabel(lmi, margin,
                                                                {"chordal_decomposition_enable": False}),
                 "Clarabel, no equilibration": clarabel(lmi, margin, {"equilibrate_enable": False}),

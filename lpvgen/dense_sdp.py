@@ -433,9 +433,22 @@ def solve_or_clarabel(problem: ConicProblem, clarabel_settings: dict,
                       time_limit: float | None = None) -> tuple[ConicResult, str]:
     """Solve by this method where it is :func:`suitable` and reaches :data:`SOLVED`, else by Clarabel.
 
-    Returns the result and the name of the solver whose point it is (:data:`NAME` or
-    ``"CLARABEL"``). When Clarabel runs after a failed attempt here, the result's ``solve_time``
-    and ``wall_time`` include the attempt, so the design's solver time counts both.
+    Parameters
+    ----------
+    problem : ConicProblem
+        The data.
+    clarabel_settings : dict
+        Clarabel's settings for this stage, used when Clarabel solves it.
+    time_limit : float, optional
+        Wall-time limit (s) of both attempts together.
+
+    Returns
+    -------
+    result : ConicResult
+        The solution. When Clarabel ran after a failed attempt here, its ``solve_time`` and
+        ``wall_time`` include the attempt, so the design's solver time counts both.
+    solver : str
+        Whose point it is: :data:`NAME` or ``"CLARABEL"``.
     """
     from dataclasses import replace
 

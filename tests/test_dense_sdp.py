@@ -130,3 +130,36 @@ def test_iteration_limit_is_not_optimal():
     problem, _ = _largest_eigenvalue_problem(M + M.T)
     result = dense_sdp.solve(problem, max_iterations=2)
     assert result.status not in ("optimal",)
+
+
+def test_the_pendulum_design_uses_the_dense_method_and_certifies_without_it(monkeypatch):
+    """Its reconstruction and fresh SDPs go to the dense method; with that method failing, Clarabel
+    solves them and the design is certified as well (the fallback of solve_or_clarabel)."""
+    from conftest import pendulum_spec_text
+
+    from lpvgen.design import design
+    from lpvgen.spec import parse_spec
+
+    spec = parse_spec(pendulum_spec_text())
+    first = design(spec)
+    solvers = {r["stage"]: r["solver"] for r in first.solver.reports}
+    assert all(solvers[f"reconstruct vertex {i}"] == dense_sdp.NAME for i in range(3))
+    assert list(first.certificate.exact["fresh_solvers"]) == [dense_sdp.NAME]
+    assert first.certificate.passed
+
+    from dataclasses import replace
+
+    original = dense_sdp.solve
+
+    def failing(problem, time_limit=None, max_iterations=dense_sdp.MAX_ITERATIONS):
+        return replace(original(problem, time_limit, max_iterations=1), status="solver_error: forced", x=None)
+
+    monkeypatch.setattr(dense_sdp, "solve", failing)
+    second = design(spec)
+    solvers = {r["stage"]: r["solver"] for r in second.solver.reports}
+    assert all(solvers[f"reconstruct vertex {i}"] == "CLARABEL" for i in range(3))
+    assert list(second.certificate.exact["fresh_solvers"]) == ["CLARABEL"]
+    assert second.certificate.passed
+    # Clarabel's controller is the one the README described before the dense method: γ_certified 1.16772
+    assert second.gamma.certified == pytest.approx(1.1677206808, rel=1e-6)
+    assert first.gamma.certified == pytest.approx(1.1676426694, rel=1e-6)

@@ -265,8 +265,19 @@ def solve(problem: ConicProblem, time_limit: float | None = None,
         ``status`` is ``"optimal"`` within the tolerances (:data:`FEASIBILITY`, :data:`GAP_ABSOLUTE`,
         :data:`GAP_RELATIVE`), ``"optimal_inaccurate"`` within the reduced ones when the method
         stalls, else ``"user_limit"`` or ``"solver_error: …"``. ``solve_time`` is the wall time of
-        the solve; s and z are in the problem's row order.
+        the solve; s and z are in the problem's row order. The result does not depend on the number
+        of BLAS threads: the solve runs with one.
     """
+    from threadpoolctl import threadpool_limits
+
+    # One BLAS thread: the normal matrix is a product with a long inner dimension, and OpenBLAS's
+    # threaded product rounds differently with the number of threads, which moved the pendulum's
+    # γ_certified by 2e-6 between 1 and 2 threads. At these sizes one thread costs nothing.
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _solve(problem, time_limit, max_iterations)
+
+
+def _solve(problem: ConicProblem, time_limit: float | None, max_iterations: int) -> ConicResult:
     start = time.perf_counter()
     if not suitable(problem):
         raise ValueError("dense_sdp.solve: the problem has a zero cone or is too large (see suitable())")

@@ -163,3 +163,34 @@ def test_the_pendulum_design_uses_the_dense_method_and_certifies_without_it(monk
     # Clarabel's controller is the one the README described before the dense method: γ_certified 1.16772
     assert second.gamma.certified == pytest.approx(1.1677206808, rel=1e-6)
     assert first.gamma.certified == pytest.approx(1.1676426694, rel=1e-6)
+
+
+def test_the_result_does_not_depend_on_the_number_of_blas_threads(pendulum_design):
+    """The reconstruction SDPs of the pendulum, solved with 1 and 2 BLAS threads around the call: the
+    same bits (without the solver's own one-thread limit, OpenBLAS's threaded normal-matrix product
+    moved the pendulum's γ_certified by 2e-6 between OPENBLAS_NUM_THREADS=1 and 2)."""
+    from threadpoolctl import threadpool_limits
+
+    from lpvgen import reconstruct
+    from lpvgen.augment import build_augmented_plant
+    from lpvgen.conic import ConicBuilder
+    from lpvgen.explicit import affine_cov_lmi
+    from lpvgen.lmi import synthesise
+    from lpvgen.lyapunov import psd_sqrt
+
+    solution = synthesise(build_augmented_plant(pendulum_design.spec))
+    roots = psd_sqrt(solution.R_hat) + psd_sqrt(solution.S_hat)
+    lmi = affine_cov_lmi(solution.delta_plant, 0, roots)
+    builder = ConicBuilder()
+    gamma = builder.scalar()
+    theta = builder.matrix(lmi.Gamma.shape[1], lmi.Lambda.shape[0])
+    builder.lmi(lmi.psi0, [builder.congruence(theta, lmi.Gamma, lmi.Lambda.T),
+                           scalar_times(gamma, -np.diag(lmi.gamma_rows))], 1e-8)
+    problem = builder.problem([(gamma, 1.0)])
+    assert reconstruct.sdp_unknowns(solution.delta_plant) > 0
+    results = []
+    for threads in (1, 2):
+        with threadpool_limits(limits=threads, user_api="blas"):
+            results.append(dense_sdp.solve(problem))
+    assert results[0].status == results[1].status == "optimal"
+    assert np.array_equal(results[0].x, results[1].x)

@@ -38,22 +38,11 @@ def captured_vertex_lmis() -> list:
     return [(args[0], args[2]) for args in calls]
 
 
-def vertex_problem(lmi, margin: float):
-    """lpvgen's conic data of one vertex SDP, with its Θ and γ variables."""
-    from lpvgen.conic import ConicBuilder, congruence, scalar_times
-
-    builder = ConicBuilder()
-    gamma = builder.scalar()
-    theta = builder.matrix(lmi.Gamma.shape[1], lmi.Lambda.shape[0])
-    builder.lmi(lmi.psi0, [congruence(theta, lmi.Gamma, lmi.Lambda.T),
-                           scalar_times(gamma, -np.diag(lmi.gamma_rows))], margin)
-    return builder.problem([(gamma, 1.0)]), theta, gamma
-
-
 def clarabel(lmi, margin: float, changes: dict) -> tuple[np.ndarray, float, int, float]:
     """Θ, γ, iterations and wall time of lpvgen's own Clarabel problem, with settings changed."""
     from lpvgen.conic import solve
     from lpvgen.lmi import SOLVER_OPTIONS
+    from lpvgen.reconstruct import vertex_problem
 
     problem, theta, gamma = vertex_problem(lmi, margin)
     result = solve(problem, {**SOLVER_OPTIONS["CLARABEL"], **changes})
@@ -63,6 +52,7 @@ def clarabel(lmi, margin: float, changes: dict) -> tuple[np.ndarray, float, int,
 def dense(lmi, margin: float) -> tuple[np.ndarray, float, int, float]:
     """The same problem by :mod:`lpvgen.dense_sdp` (what ``lpvgen design`` uses)."""
     from lpvgen import dense_sdp
+    from lpvgen.reconstruct import vertex_problem
 
     problem, theta, gamma = vertex_problem(lmi, margin)
     result = dense_sdp.solve(problem)

@@ -92,13 +92,14 @@ def svec(matrix: np.ndarray) -> np.ndarray:
 
 
 def smat(vector: np.ndarray) -> np.ndarray:
-    """The symmetric matrix of an svec vector (the inverse of :func:`svec`)."""
-    size = int(round((np.sqrt(8 * len(vector) + 1) - 1) / 2))
+    """The symmetric matrix of an svec vector (the inverse of :func:`svec`), or of each vector of a stack."""
+    vector = np.asarray(vector)
+    size = int(round((np.sqrt(8 * vector.shape[-1] + 1) - 1) / 2))
     rows, cols = svec_indices(size)
-    entries = np.asarray(vector) * np.where(rows == cols, 1.0, np.sqrt(0.5))
-    matrix = np.zeros((size, size))
-    matrix[rows, cols] = entries
-    matrix[cols, rows] = entries
+    entries = vector * np.where(rows == cols, 1.0, np.sqrt(0.5))
+    matrix = np.zeros(vector.shape[:-1] + (size, size))
+    matrix[..., rows, cols] = entries
+    matrix[..., cols, rows] = entries
     return matrix
 
 

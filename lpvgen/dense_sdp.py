@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import LinAlgError, cho_factor, cho_solve, solve_triangular
 
-from .conic import ConicProblem, ConicResult, svec_indices
+from .conic import ConicProblem, ConicResult, smat, svec
 
 log = logging.getLogger(__name__)
 
@@ -88,21 +88,6 @@ class _Order:
         return flat @ (V @ self.F @ V).reshape(flat.shape).T
 
 
-def _smat_stack(vectors: np.ndarray, order: int) -> np.ndarray:
-    """Symmetric matrices (…, d, d) of svec vectors (…, d(d+1)/2)."""
-    rows, cols = svec_indices(order)
-    entries = vectors * np.where(rows == cols, 1.0, np.sqrt(0.5))
-    matrices = np.zeros(vectors.shape[:-1] + (order, order))
-    matrices[..., rows, cols] = entries
-    matrices[..., cols, rows] = entries
-    return matrices
-
-
-def _svec_stack(matrices: np.ndarray) -> np.ndarray:
-    rows, cols = svec_indices(matrices.shape[-1])
-    return matrices[..., rows, cols] * np.where(rows == cols, 1.0, np.sqrt(2.0))
-
-
 class _Data:
     """The problem split by cone: PSD cones grouped by order, nonnegative rows together."""
 
@@ -120,10 +105,9 @@ class _Data:
                 linear.append(rows)
             start += count
         self.orders = []
-        for dim, blocks in sorted(by_order.items()):
+        for _, blocks in sorted(by_order.items()):
             rows = np.array(blocks)
-            self.orders.append(_Order(rows, _smat_stack(np.moveaxis(A[rows], -1, 0), dim),
-                                      _smat_stack(b[rows], dim)))
+            self.orders.append(_Order(rows, smat(np.moveaxis(A[rows], -1, 0)), smat(b[rows])))
         self.linear_rows = np.concatenate(linear) if linear else np.zeros(0, int)
         self.a = A[self.linear_rows]
         self.b_linear = b[self.linear_rows]
@@ -148,7 +132,7 @@ class _Data:
         """The svec vector of all cones, in the problem's row order."""
         out = np.zeros(self.rows_total)
         for o, Sj in zip(self.orders, S, strict=True):
-            out[o.rows] = _svec_stack(Sj)
+            out[o.rows] = svec(Sj)
         out[self.linear_rows] = s
         return out
 
@@ -286,12 +270,12 @@ def _solve(problem: ConicProblem, time_limit: float | None, max_iterations: int)
     def result(status, point, iterations, residuals):
         present = point is not None
         x = point.x if present else None
+        seconds = time.perf_counter() - start
         return ConicResult(status=status, x=x,
                            s=data.stacked(point.S(), point.s) if present else None,
                            z=data.stacked(point.Z(), point.z) if present else None,
                            objective=float(data.q @ x) if present else None, iterations=iterations,
-                           solve_time=time.perf_counter() - start, wall_time=time.perf_counter() - start,
-                           residuals=residuals)
+                           solve_time=seconds, wall_time=seconds, residuals=residuals)
 
     try:
         H0 = cho_factor(data.normal([np.eye(o.B.shape[-1])[None].repeat(len(o.B), 0) for o in data.orders],

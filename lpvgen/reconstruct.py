@@ -18,6 +18,7 @@ controller matrices follow by inverting the change of variables.
 
 import logging
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -34,6 +35,9 @@ from .lyapunov import (
     smallest_gamma,
     threshold_gamma,
 )
+
+if TYPE_CHECKING:  # conic is imported where an SDP is built
+    from .conic import ConicProblem, Variable
 
 log = logging.getLogger(__name__)
 
@@ -254,6 +258,19 @@ def _conic_vertex(lmi: AffineLmi, i: int, margin: float,
 
     The LMI is :func:`lpvgen.explicit.affine_cov_lmi`'s, the same matrix as :func:`_cov_lmi`'s.
     """
+    problem, theta, gamma = vertex_problem(lmi, margin)
+    result, report = run_conic(problem, f"reconstruct vertex {i}", time_limit, dense_first=True)
+    if result is None or result.x is None:
+        raise InfeasibleError(f"controller reconstruction failed at vertex {i} ({report.solver}: "
+                              f"{report.status}); try another synthesis.solver")
+    return theta.value(result.x), float(gamma.value(result.x)[0, 0]), report
+
+
+def vertex_problem(lmi: AffineLmi, margin: float) -> tuple["ConicProblem", "Variable", "Variable"]:
+    """The conic data of a vertex SDP, ``min γ`` s.t. ``Ψ(γ) + ΓΘΛ + (ΓΘΛ)ᵀ ⪯ −margin·I``.
+
+    Returns the problem and its Θ and γ variables (their ``value(x)`` reads them from a solution).
+    """
     from .conic import ConicBuilder, congruence, scalar_times
 
     builder = ConicBuilder()
@@ -261,12 +278,7 @@ def _conic_vertex(lmi: AffineLmi, i: int, margin: float,
     theta = builder.matrix(lmi.Gamma.shape[1], lmi.Lambda.shape[0])
     builder.lmi(lmi.psi0, [congruence(theta, lmi.Gamma, lmi.Lambda.T),
                            scalar_times(gamma, -np.diag(lmi.gamma_rows))], margin)
-    result, report = run_conic(builder.problem([(gamma, 1.0)]), f"reconstruct vertex {i}", time_limit,
-                               dense_first=True)
-    if result is None or result.x is None:
-        raise InfeasibleError(f"controller reconstruction failed at vertex {i} ({report.solver}: "
-                              f"{report.status}); try another synthesis.solver")
-    return theta.value(result.x), float(gamma.value(result.x)[0, 0]), report
+    return builder.problem([(gamma, 1.0)]), theta, gamma
 
 
 class _ChangeOfVariables:

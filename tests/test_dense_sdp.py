@@ -173,20 +173,13 @@ def test_the_result_does_not_depend_on_the_number_of_blas_threads(pendulum_desig
 
     from lpvgen import reconstruct
     from lpvgen.augment import build_augmented_plant
-    from lpvgen.conic import ConicBuilder
     from lpvgen.explicit import affine_cov_lmi
     from lpvgen.lmi import synthesise
     from lpvgen.lyapunov import psd_sqrt
 
     solution = synthesise(build_augmented_plant(pendulum_design.spec))
     roots = psd_sqrt(solution.R_hat) + psd_sqrt(solution.S_hat)
-    lmi = affine_cov_lmi(solution.delta_plant, 0, roots)
-    builder = ConicBuilder()
-    gamma = builder.scalar()
-    theta = builder.matrix(lmi.Gamma.shape[1], lmi.Lambda.shape[0])
-    builder.lmi(lmi.psi0, [builder.congruence(theta, lmi.Gamma, lmi.Lambda.T),
-                           scalar_times(gamma, -np.diag(lmi.gamma_rows))], 1e-8)
-    problem = builder.problem([(gamma, 1.0)])
+    problem, _, _ = reconstruct.vertex_problem(affine_cov_lmi(solution.delta_plant, 0, roots), 1e-8)
     assert reconstruct.sdp_unknowns(solution.delta_plant) > 0
     results = []
     for threads in (1, 2):

@@ -160,9 +160,18 @@ def test_the_pendulum_design_uses_the_dense_method_and_certifies_without_it(monk
     assert all(solvers[f"reconstruct vertex {i}"] == "CLARABEL" for i in range(3))
     assert list(second.certificate.exact["fresh_solvers"]) == ["CLARABEL"]
     assert second.certificate.passed
-    # Clarabel's controller is the one the README described before the dense method: γ_certified 1.16772
-    assert second.gamma.certified == pytest.approx(1.1677206808, rel=1e-6)
-    assert first.gamma.certified == pytest.approx(1.1676426694, rel=1e-6)
+    # The two reconstructions stop at different points of the face of optimal vertex controllers (their
+    # digits depend on the solver and on the BLAS kernel), so the properties are: the same synthesis
+    # (γ_opt, γ_backoff bit for bit); each γ_certified inside the certificate's bracket (at or above its
+    # loop's frozen-period H∞ maximum, slycot ab13dd on the exact plant; at most the accepted excess over
+    # the Taylor-vertex γ); and the two within 1 % of each other (same problem, same controller quality).
+    from lpvgen.verify import EXACT_TOLERANCE
+
+    assert second.gamma.optimal == first.gamma.optimal and second.gamma.backoff == first.gamma.backoff
+    for result in (first, second):
+        g = result.gamma
+        assert g.lti_lower_bound <= g.certified <= g.taylor_vertices * (1 + EXACT_TOLERANCE)
+    assert second.gamma.certified == pytest.approx(first.gamma.certified, rel=1e-2)
 
 
 def test_the_result_does_not_depend_on_the_number_of_blas_threads(pendulum_design):

@@ -136,10 +136,14 @@ def test_fresh_sdp_by_cvxopt_on_the_normal_equations_proves_the_gamma_of_clarabe
         assert found.method == method and found.solver_seconds > 0 and found.iterations[0] > 5
         assert np.all(np.linalg.eigvalsh(found.coordinates.calP) > 0)
         proved[method] = prove_exact(augmented, raw, found.coordinates, scale_gamma).gamma
-    assert proved["congruence"] == pytest.approx(proved["clarabel"], rel=1e-5)
+    # the widest-margin X is not unique, and the proof fixes γ at (1 + rtol) times the largest γ a cell
+    # centre needs (rtol = 1e-4): two equally good X's prove γ's that agree to that resolution
+    assert proved["congruence"] == pytest.approx(proved["clarabel"], rel=2e-4)
     assert proved["congruence"] < prove_exact(augmented, raw, brl, scale_gamma).gamma
     assert fresh_method(brl.calP.shape[0]) == "clarabel"
-    assert proved["clarabel"] == pytest.approx(pendulum_design.gamma.certified, rel=1e-6)
+    # the design's own fresh SDP (the dense method first) proves the same γ to that resolution
+    assert proved["clarabel"] == pytest.approx(pendulum_design.gamma.certified, rel=2e-4)
+    assert pendulum_design.gamma.lti_lower_bound <= min(proved.values())
 
 
 def test_design_timings_solver_counts_the_fresh_sdp(pendulum_design):

@@ -339,3 +339,35 @@ def test_random_small_systems_never_exceed_their_bounds(seed):
 def test_error_bound_refuses_signal_bounds_of_another_range(small_bounds):
     with pytest.raises(ValueError, match="not invariant"):
         error_bound(SMALL, SMALL, 2 * SMALL_Y_MAX, np.zeros(2), np.zeros(1), 0.0, signals=small_bounds)
+
+
+def test_the_quantised_proof_restricts_the_loop_to_its_invariant_subspace(pendulum_design):
+    """The proof of a quantised controller is of the loop on ``ε = x_F − C̃x = 0``: the columns of its
+    ``S_out`` must span a subspace the closed loop maps into itself. With the emitted ``C̃`` quantised to
+    12 bits, coordinates built from the balancing T alone (``C̃ = [0 I]T`` assumed) leave it by the
+    rounding of C̃ (the proof was then of a compression of the loop); the emitted-C̃ coordinates do not."""
+    from lpvgen.augment import build_augmented_plant
+    from lpvgen.brl import closed_loop
+    from lpvgen.fixedpoint.bounds_certificate import (
+        _balanced_transform,
+        _filter_command,
+        commanded_controller,
+        restricted_coordinates,
+    )
+
+    design = pendulum_design
+    augmented = build_augmented_plant(design.spec)
+    quantised = quantise(design.controller.vertices, 12)
+    filter_A, filter_B_inverse = _filter_command(augmented)
+    K = commanded_controller(quantised[0], filter_A, filter_B_inverse)
+    A_loop = closed_loop(augmented.exact_at_period(augmented.polytope.h_min), K)[0]
+    T = _balanced_transform(design, augmented)
+
+    def leak(coordinates):
+        S_out, S_in = coordinates.S_out, coordinates.S_in
+        assert np.allclose(S_in @ S_out, np.eye(S_out.shape[1]), atol=1e-9)
+        image = A_loop @ S_out
+        return np.linalg.norm(image - S_out @ (S_in @ image)) / np.linalg.norm(image)
+
+    assert leak(restricted_coordinates(design, augmented, T, quantised[0].C)) < 1e-12
+    assert leak(restricted_coordinates(design, augmented, T, T[-filter_A.shape[0]:, :])) > 1e-6

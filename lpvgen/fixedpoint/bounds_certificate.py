@@ -99,6 +99,20 @@ def commanded_controller(quantised: VertexMatrices, filter_A: np.ndarray,
     return VertexMatrices(A, B, filter_B_inverse @ (C @ A - filter_A @ C), filter_B_inverse @ (C @ B))
 
 
+def common_output_map(vertices: Sequence[VertexMatrices]) -> np.ndarray:
+    """The emitted output map ``C̃``, which must be the same at every vertex (``u_p = x_F = C̃x``).
+
+    The construction of :func:`commanded_controller` needs it: with a ``C̃`` that varied with α the
+    blended ``K_q(α)`` would not be ``Σ α_i K_q,i`` and ``ε⁺ = A_F ε`` would not hold.
+    """
+    C = vertices[0].C
+    for i, vertex in enumerate(vertices[1:], start=1):
+        if not np.array_equal(vertex.C, C):
+            raise ValueError(f"quantised certificate: the emitted output map C of vertex {i} differs from "
+                             "vertex 0's (it is the input filter's, the same at every vertex)")
+    return C
+
+
 #: The design's emitted vertices must be rebuilt from its synthesis controllers to this relative accuracy.
 REBUILD_TOLERANCE = 1e-9
 
@@ -115,14 +129,20 @@ def _balanced_transform(design, augmented: AugmentedPlant) -> np.ndarray:
     return np.eye(n) if T is None else T
 
 
-def restricted_coordinates(design, augmented: AugmentedPlant, T: np.ndarray) -> CongruentBrl:
+def restricted_coordinates(design, augmented: AugmentedPlant, T: np.ndarray,
+                           output_map: np.ndarray | None = None) -> CongruentBrl:
     """The congruence for loops with K_q restricted to ``ε = 0``, in the synthesis's coordinates.
 
-    ``(p, x_e) = Mζ`` with ``ζ = (p, x_K, ε)`` and ``x_e = T⁻¹((x_K; E_F p) − (0; ε))``. The subspace
-    ``ε = 0`` is invariant (``ε⁺ = A_F ε``), so the loop on it is ``[I 0]M⁻¹ A M[I; 0]``: the
-    rectangular similarity ``S_in = S_in^syn [I 0] M⁻¹``, ``S_out = M [I; 0] S_out^syn`` gives it in
-    the synthesis's coordinates ``(p, x_K)``, where the design's Lyapunov matrix (its fresh one if
-    it has one) applies unchanged.
+    ``(p, x_e) = Mζ`` with ``ζ = (p, x_K, ε)`` and ``x_e = N⁻¹((x_K; E_F p) − (0; ε))``, ``N = [[I 0]T;
+    C̃]`` (``C̃`` the emitted output map ``output_map``, the same at every vertex), so that ``ε = E_F p −
+    C̃x_e`` and ``[I 0]T x_e = x_K`` hold exactly. The subspace ``ε = 0`` is invariant (``ε⁺ = A_F ε``),
+    so the loop on it is ``[I 0]M⁻¹ A M[I; 0]``: the rectangular similarity ``S_in = S_in^syn [I 0]
+    M⁻¹``, ``S_out = M [I; 0] S_out^syn`` gives it in the synthesis's coordinates ``(p, x_K)``, where
+    the design's Lyapunov matrix (its fresh one if it has one) applies unchanged. For the unquantised
+    controller ``C̃ = [0 I]T`` and ``N = T``; a quantised ``C̃`` differs from ``[0 I]T`` by its rounding,
+    and only ``N`` keeps the image of ``S_out`` inside the invariant subspace (with ``T`` the proof
+    would be of a compression of the loop, not of the loop). T itself only places the Lyapunov
+    matrix: any invertible T gives a proof of the loop, a T far from the design's a poorer γ.
     """
     nK = design.synthesis_controller.nx
     base = CongruentBrl.from_lyapunov(design.lyapunov, nK)
@@ -130,7 +150,8 @@ def restricted_coordinates(design, augmented: AugmentedPlant, T: np.ndarray) -> 
         base = base.with_lyapunov(design.lyapunov.exact)
     n_p = augmented.order
     nF = augmented.input_filter.A.shape[0]
-    T_inv = np.linalg.inv(T)
+    C_emitted = T[nK:, :] if output_map is None else output_map
+    T_inv = np.linalg.inv(np.vstack([T[:nK, :], C_emitted]))
     select_filter = np.zeros((nF, n_p))
     select_filter[:, n_p - nF:] = np.eye(nF)            # the filter is the last block of P'
     M = np.block([
@@ -179,7 +200,7 @@ def quantised_certificate(design, quantised_vertices: Sequence[VertexMatrices],
                          f"{len(design.controller.vertices)}")
     controllers = tuple(commanded_controller(q, filter_A, filter_B_inverse) for q in quantised_vertices)
     T = _balanced_transform(design, augmented)
-    coordinates = restricted_coordinates(design, augmented, T)
+    coordinates = restricted_coordinates(design, augmented, T, common_output_map(quantised_vertices))
     gamma_taylor = design.gamma.taylor_vertices or design.gamma.certified
     exact = certify_exact(augmented, controllers, replace(design.lyapunov, exact=None), gamma_taylor,
                           design.solver.name or design.spec.synthesis.solver, coordinates=coordinates)

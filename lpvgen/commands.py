@@ -106,7 +106,7 @@ def run_verify(args: argparse.Namespace) -> int:
     """``lpvgen verify DESIGN``: exit 0 if certified, 3 if not."""
     from .augment import build_augmented_plant
     from .design_record import Design
-    from .errors import NotCertifiedError
+    from .emitted_proof import GAMMA_AGREEMENT, prove_emitted
     from .lmi import sdp_solver_for
     from .verify import certify
 
@@ -117,17 +117,23 @@ def run_verify(args: argparse.Namespace) -> int:
                    solver=sdp_solver_for(loaded.solver.name))
     if not cert.passed:
         raise NotCertifiedError(f"{args.design}: {cert.failures[0]}")
-    saved = loaded.gamma.certified
-    if not cert.gamma_certified <= saved * (1 + 1e-6):
-        raise NotCertifiedError(f"{args.design}: γ_certified: the exact-plant certificate proves "
-                                f"{cert.gamma_certified:.9g}, the file claims {saved:.9g}; "
-                                "re-run `lpvgen design`")
+    stored = loaded.gamma
+    recomputed = {"certified": cert.gamma_certified, "taylor_vertices": cert.gamma_taylor_vertices,
+                  "lti_lower_bound": cert.lti_lower_bound}
+    for field, proved in recomputed.items():
+        claimed = getattr(stored, field)
+        if not abs(proved - claimed) <= GAMMA_AGREEMENT * abs(claimed):
+            raise NotCertifiedError(f"{args.design}: gamma.{field}: the file claims {claimed:.9g}, the "
+                                    f"certificate computes {proved:.9g}; re-run `lpvgen design`")
+    emitted = prove_emitted(loaded, args.design)  # the vertices emit renders, proved themselves
     proof = cert.exact
-    print(f"{args.design}: certified, γ = {cert.gamma_certified:.6g} for the exact sampled plant under "
-          f"arbitrary switching ({proof['lyapunov']} Lyapunov matrix, {proof['seconds']:.2g} s); Taylor "
-          f"vertices {cert.gamma_taylor_vertices:.6g}; frozen-period H∞ max {cert.hinf_exact_max:.6g} over "
-          f"{cert.num_periods} periods (gap {100 * cert.conservatism_gap:.3g} %); closed-loop spectral "
-          f"radius <= {max(cert.grid_spectral_radius, cert.implemented_spectral_radius):.9f}")
+    radius = max(cert.grid_spectral_radius, cert.implemented_spectral_radius)
+    print(f"{args.design}: certified, γ = {emitted.gamma:.6g} for the emitted controller on the exact "
+          f"sampled plant under arbitrary switching ({emitted.lyapunov} Lyapunov matrix, "
+          f"{emitted.seconds:.2g} s; synthesis controllers {cert.gamma_certified:.6g}, "
+          f"{proof['lyapunov']} matrix); Taylor vertices {cert.gamma_taylor_vertices:.6g}; frozen-period "
+          f"H∞ max {cert.hinf_exact_max:.6g} over {cert.num_periods} periods (gap "
+          f"{100 * cert.conservatism_gap:.3g} %); closed-loop spectral radius <= {radius:.9f}")
     return 0
 
 
@@ -152,8 +158,6 @@ def _emit_args(parser: argparse.ArgumentParser) -> None:
 @command("emit", "emit the controller as C99 sources (tables, α(h), runtime, CMake, example)", _emit_args)
 def run_emit(args: argparse.Namespace) -> int:
     """``lpvgen emit --target c (SPEC|DESIGN) [-o DIR] [--precision ...] [--prefix ...] [--force]``."""
-    from .emit import emit
-
     prefix = args.prefix
     if prefix is not None and not prefix:
         raise SpecError("--prefix: must not be empty")
@@ -172,9 +176,14 @@ def run_emit(args: argparse.Namespace) -> int:
         for line in emit_fixed_point(loaded, outdir, precision=args.precision, prefix=prefix,
                                      force=args.force).summary():
             print(f"{loaded.name}: {line}")
+        print(f"{loaded.name}: wrote {args.target.upper()} ({args.precision}) to {outdir}")
     else:
-        emit(loaded, outdir, target=args.target, precision=args.precision, prefix=prefix, force=args.force)
-    print(f"{loaded.name}: wrote {args.target.upper()} ({args.precision}) to {outdir}")
+        from .emit import emit_floating_point
+
+        _, proof = emit_floating_point(loaded, outdir, target=args.target, precision=args.precision,
+                                       prefix=prefix, force=args.force)
+        print(f"{loaded.name}: wrote {args.target.upper()} ({args.precision}) to {outdir}; γ_certified = "
+              f"{proof.gamma:.6g}, proved for the emitted vertex matrices on the exact sampled plant")
     if args.check:
         from .codegen.check import check_folder
 

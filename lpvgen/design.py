@@ -22,7 +22,7 @@ from .failure import lmi_infeasibility, synthesis_failure
 from .gamma_bisection import bisect_after_failure
 from .lmi import STRUCTURED_SOLVER, LmiOptions, sdp_solver_for, synthesise
 from .lti_bound import gamma_bracket
-from .reconstruct import balanced_realisation, implemented_controller
+from .realisation import balanced_realisation, implemented_controller
 from .results import GammaResult, SolverRecord
 from .solver_chain import INTERIOR_POINT, reconstruct_with_fallbacks, solver_order
 from .spec import RETRY_BACKOFF, Spec

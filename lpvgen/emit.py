@@ -1,8 +1,11 @@
 """``lpvgen.emit``: turn a design into sources for a target (only C99 so far).
 
-Before anything is written the design is checked again, cheaply: its closed loop with the exact
-ZOH plant must be stable on the certificate's period grid (:func:`lpvgen.verify.grid_spectral_radii`),
-so that no design file, even one written by hand with a correct hash, yields C for an unstable loop.
+Before anything is written the controller that will be rendered is proved
+(:func:`lpvgen.emitted_proof.prove_emitted`: the exact-plant certificate run on the emitted vertex
+matrices themselves, under arbitrary switching of h), the design file's γ_certified must agree with
+that proof, and the implemented loop must be stable on the certificate's period grid
+(:func:`lpvgen.verify.grid_spectral_radii`). The header's ``gamma_certified`` is the proof's γ, so no
+design file, even one edited with its hash recomputed, yields C that the header misdescribes.
 """
 
 from pathlib import Path
@@ -10,6 +13,7 @@ from typing import Literal
 
 from .callable_module import make_callable
 from .design_record import Design
+from .emitted_proof import EmittedProof, prove_emitted
 from .errors import NotCertifiedError, SpecError
 
 
@@ -81,16 +85,29 @@ def emit(design: Design, outdir: str | Path, target: Literal["c"] = "c",
     SpecError
         Bad target, prefix, precision or output folder.
     NotCertifiedError
-        The closed loop is unstable with the exact plant somewhere on the period grid (or, in fixed
-        point, the quantised controller loses the certificate).
+        The emitted vertex matrices are not proved on the exact sampled plant, the design file's
+        γ_certified or synthesis controllers disagree with them, the implemented loop is unstable
+        somewhere on the period grid, or (in fixed point) the quantised controller loses the
+        certificate. Nothing is written.
     """
     if precision in ("q31", "q15"):
         return emit_fixed_point(design, outdir, target, precision, prefix, force).path
+    return emit_floating_point(design, outdir, target, precision, prefix, force)[0]
+
+
+def emit_floating_point(design: Design, outdir: str | Path, target: Literal["c"] = "c",
+                        precision: Literal["double", "single"] = "double", prefix: str | None = None,
+                        force: bool = False) -> "tuple[Path, EmittedProof]":
+    """:func:`emit` in floating point, returning the folder and the proof of the emitted controller.
+
+    Parameters and errors as :func:`emit`.
+    """
     from .codegen import emit_c
 
-    provenance = _checked_provenance(design, target, prefix)
-    return emit_c(design.controller, outdir, prefix=prefix or design.name, precision=precision,
+    provenance, proof = _checked_provenance(design, target, prefix)
+    path = emit_c(design.controller, outdir, prefix=prefix or design.name, precision=precision,
                   provenance=provenance, force=force, signals=design.spec.signals)
+    return path, proof
 
 
 def emit_fixed_point(design: Design, outdir: str | Path, target: Literal["c"] = "c",
@@ -102,18 +119,22 @@ def emit_fixed_point(design: Design, outdir: str | Path, target: Literal["c"] = 
     """
     from .fixedpoint.emit import emit_fixed
 
-    provenance = _checked_provenance(design, target, prefix)
+    provenance, _ = _checked_provenance(design, target, prefix)
     return emit_fixed(design, outdir, precision, prefix=prefix or design.name, provenance=provenance,
                       force=force)
 
 
-def _checked_provenance(design: Design, target: str, prefix: str | None) -> dict:
-    """Check the target, the prefix and the closed loop's stability; the header's provenance lines."""
+def _checked_provenance(design: Design, target: str, prefix: str | None) -> "tuple[dict, EmittedProof]":
+    """Check the target and the prefix, prove the emitted controller; the header's provenance lines."""
     if target != "c":
         raise SpecError(f"--target {target!r}: only 'c' is supported")
     from .codegen.c import check_prefix
 
     check_prefix(prefix or design.name)
+    try:
+        proof = prove_emitted(design)
+    except NotCertifiedError as error:
+        raise NotCertifiedError(f"{error}; no C written") from None
     check_stability(design)
     return {
         "lpvgen_version": design.lpvgen_version,
@@ -121,9 +142,9 @@ def _checked_provenance(design: Design, target: str, prefix: str | None) -> dict
         "spec_sha256": design.spec.sha256,
         "polytope": design.polytope.kind,
         "taylor_order": design.polytope.order,
-        "gamma_certified": design.gamma.certified,
+        "gamma_certified": proof.gamma,
         "solver": design.solver.name,
-    }
+    }, proof
 
 
 make_callable(__name__, emit)  # ``lpvgen.emit(design, outdir)`` although lpvgen.emit is this module

@@ -94,7 +94,8 @@ def candidate_design(text: str):
     from lpvgen.brl import LyapunovData
     from lpvgen.controller import LPVController
     from lpvgen.lmi import LmiOptions, synthesise
-    from lpvgen.reconstruct import implemented_controller, reconstruct
+    from lpvgen.realisation import implemented_controller
+    from lpvgen.reconstruct import reconstruct
     from lpvgen.spec import parse_spec
 
     if text not in _CANDIDATES:

@@ -90,13 +90,21 @@ def test_a_tampered_design_is_refused_by_its_integrity_hash(tmp_path, design_dat
         assert code == 2 and "integrity hash does not match" in line, line
 
 
-# Measured (spectral radius on the 200-period grid): A + 5 gives 5.99982089, the spec's range
-# moved to 11-13 ms 3.52044075, the vertices swapped 1.00488932.
+# Each is caught by the proof of the emitted vertices before anything is written: A + 5, and the range
+# moved to 11-13 ms (the input filter is discretised at h_min), no longer match the rebuild from the
+# synthesis controllers; with the vertices swapped (both controllers alike, so they still match) the
+# emitted matrices have no certificate on the exact plant (spectral radius 1.00488932 on the grid).
+TAMPERING_REASONS = {"unstable_A": "differ from the ones rebuilt from the synthesis controllers",
+                     "period_range_shifted": "differ from the ones rebuilt from the synthesis controllers",
+                     "vertices_swapped": "no common quadratic certificate"}
+
+
 @pytest.mark.parametrize("edit", list(TAMPERING), ids=list(TAMPERING))
 def test_a_tampered_design_with_a_correct_hash_is_not_emitted(tmp_path, design_data, edit):
-    results = emit_and_verify(tmp_path, rehashed(TAMPERING[edit](design_data)), commands=("emit",))
+    results = emit_and_verify(tmp_path, rehashed(TAMPERING[edit](design_data)))
     code, line = results["emit"]
-    assert code == 3 and "unstable" in line and "no C written" in line, line
+    assert code == 3 and TAMPERING_REASONS[edit] in line and "no C written" in line, line
+    assert results["verify"][0] == 3, results["verify"]
 
 
 def test_verify_takes_the_period_range_from_the_spec(tmp_path, design_data):

@@ -11,7 +11,8 @@ from lpvgen.explicit import AffineLmi, affine_cov_lmi, central_controller
 from lpvgen.lmi import LmiOptions, synthesise
 from lpvgen.lyapunov import psd_sqrt, scaled_max_eigenvalue
 from lpvgen.norms import linf_norm_discrete
-from lpvgen.reconstruct import _cov_lmi, implemented_controller, reconstruct
+from lpvgen.realisation import implemented_controller
+from lpvgen.reconstruct import _cov_lmi, reconstruct
 from lpvgen.spec import parse_spec
 from lpvgen.verify import LyapunovData, certify, closed_loop
 

@@ -38,7 +38,7 @@ from ..brl import CongruentBrl, closed_loop
 from ..controller import VertexMatrices
 from ..exact_certificate import ExactCertificate, certify_exact
 from ..norms import linf_norm_discrete
-from ..reconstruct import balanced_realisation, implemented_controller
+from ..realisation import balanced_realisation, implemented_controller
 
 log = logging.getLogger(__name__)
 
@@ -122,9 +122,9 @@ def _balanced_transform(design, augmented: AugmentedPlant) -> np.ndarray:
     rebuilt, T = balanced_realisation(implemented_controller(design.synthesis_controller.vertices, augmented))
     for ours, theirs in zip(rebuilt, design.controller.vertices, strict=True):
         gap = np.max(np.abs(ours.stacked() - theirs.stacked()))
-        if gap > REBUILD_TOLERANCE * max(1.0, np.max(np.abs(theirs.stacked()))):
-            raise RuntimeError(f"quantised certificate: the emitted vertices differ from the ones rebuilt "
-                               f"from the synthesis controllers by {gap:.3g}")
+        if not gap <= REBUILD_TOLERANCE * max(1.0, np.max(np.abs(theirs.stacked()))):
+            raise ValueError(f"quantised certificate: the emitted vertices differ from the ones rebuilt "
+                             f"from the synthesis controllers by {gap:.3g}")
     n = rebuilt[0].A.shape[0]
     return np.eye(n) if T is None else T
 

@@ -129,6 +129,9 @@ def _report_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dpi", default="100", help="resolution of the PNG figures (default: 100)")
     parser.add_argument("--check", action="store_true",
                         help="exit 3 when a measured claim fails (the report is written all the same)")
+    parser.add_argument("--force", action="store_true",
+                        help="write into a folder that holds other files and no lpvgen-manifest.json "
+                             "(they are left alone; lpvgen never replaces a file it did not write)")
 
 
 @command("report", "write the paper's figures (Figs. 5-8), the measured claims and summary.md", _report_args)
@@ -151,8 +154,8 @@ def run_report(args: argparse.Namespace) -> int:
         raise SpecError(f"--dpi {args.dpi}: must be an integer in [20, 600]")
     loaded = Design.load(args.design)
     closed_loop.require_tracking(loaded, "the report")
-    report.check_output_folder(Path(args.output))
-    claims = report.write_report(loaded, args.output, dpi=dpi, workers=workers)
+    report.check_output_folder(args.output, args.force)
+    claims = report.write_report(loaded, args.output, dpi=dpi, workers=workers, force=args.force)
     verdict = claim_checks.claims_hold(claims)
     st, bw, sw = claims["settling"], claims["bandwidth"], claims["switching"]
     u_unit = f" {claims['units']['input']}" if claims["units"]["input"] else ""

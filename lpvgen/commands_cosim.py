@@ -12,6 +12,9 @@ def _cosim_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", default="cosim",
                         help="output folder, written atomically (default: cosim)")
     parser.add_argument("--dpi", default="100", help="resolution of the PNG figures (default: 100)")
+    parser.add_argument("--force", action="store_true",
+                        help="write into a folder that holds other files and no lpvgen-manifest.json "
+                             "(they are left alone; lpvgen never replaces a file it did not write)")
 
 
 @command("cosim", "co-simulate the generated C controller with a scheduled CPU and a feedback scheduler",
@@ -30,9 +33,9 @@ def run_cosim(args: argparse.Namespace) -> int:
         raise SpecError(f"--dpi {args.dpi}: must be an integer in [20, 600]")
     scenario = load_scenario(args.scenario)
     outdir = Path(args.output)
-    check_output_folder(outdir)
+    check_output_folder(outdir, args.force)
     result = cosim(scenario)
-    write_outputs(result, outdir, dpi=dpi)
+    write_outputs(result, outdir, dpi=dpi, force=args.force)
     wall = sum(result.run_seconds.values())
     simulated = scenario.duration * len(result.runs)
     print(f"{result.design.name}: {scenario.duration:g} s co-simulated for {', '.join(result.runs)}; "

@@ -1,8 +1,8 @@
 """The one rule for names that reach the generated C: identifiers and the design prefix.
 
 :func:`identifier_problem` says why a string cannot be a C identifier of the generated code (a
-signal name, say): it must be ``[A-Za-z][A-Za-z0-9_]*``, not a C (C99/C11) or C++ keyword, and not
-reserved (no leading ``_``, no ``__``).
+signal name, say): it must be ``[A-Za-z][A-Za-z0-9_]*``, at most :data:`MAX_IDENTIFIER_LENGTH`
+characters, not a C (C99/C11) or C++ keyword, and not reserved (no leading ``_``, no ``__``).
 
 :func:`prefix_problem` adds what the prefix (``name`` in the spec, ``--prefix``) also names: the
 files ``{prefix}.h``/``{prefix}.c`` (so not a C or POSIX header such as ``stdio``, which the
@@ -19,6 +19,10 @@ import re
 #: keeps every identifier within the 63 significant characters C99 guarantees (5.2.4.1), and
 #: build paths (``CMakeFiles/{prefix}_example.dir/...``) far below file-system limits.
 MAX_PREFIX_LENGTH = 32
+#: Longest signal name: the same bound as the prefix. The longest macro of a signal,
+#: ``{PREFIX}_U_MAX_{NAME}``, can then still pass C99's 63 significant characters, which the
+#: emitter checks for the prefix it is given (:func:`lpvgen.codegen.c.macro_namer`).
+MAX_IDENTIFIER_LENGTH = 32
 
 _IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 
@@ -74,6 +78,8 @@ def identifier_problem(name: object) -> str | None:
     if not isinstance(name, str) or not _IDENTIFIER.match(name):
         return ("must be a C identifier (letters, digits, _; not starting with a digit or _, no '__', "
                 "not a C keyword)")
+    if len(name) > MAX_IDENTIFIER_LENGTH:
+        return f"is {len(name)} characters long, at most {MAX_IDENTIFIER_LENGTH}; choose a shorter name"
     if "__" in name:
         return "must be a C identifier without '__' (reserved for the C implementation)"
     if name in C_KEYWORDS:
@@ -100,14 +106,14 @@ def prefix_problem(prefix: object) -> str | None:
         A phrase that says what is wrong and how to fix it.
 
     """
+    if isinstance(prefix, str) and len(prefix) > MAX_PREFIX_LENGTH:
+        return (f"is {len(prefix)} characters long, at most {MAX_PREFIX_LENGTH} (it starts every "
+                "generated name and file); choose a shorter name")
     problem = identifier_problem(prefix)
     if problem is not None:
         return problem
     prefix = str(prefix)
     folded = prefix.lower()
-    if len(prefix) > MAX_PREFIX_LENGTH:
-        return (f"is {len(prefix)} characters long, at most {MAX_PREFIX_LENGTH} (it starts every "
-                "generated name and file); choose a shorter name")
     if folded in RUNTIME_NAMES or folded.startswith("lpv_"):
         return ("clashes with a file or name of the C runtime or the example (lpv, lpv_*, main, "
                 "lpv_runtime); choose another name")

@@ -4,9 +4,17 @@
   same folder and ``os.replace``; a reader sees the old file or the new one, never a part.
 * :func:`atomic_output`: the same for writers that want a path (``figure.savefig(path)``).
 * :func:`write_folder`: a set of files in a folder that lpvgen shares with its user (an emitted C
-  folder). lpvgen owns exactly the files named in the folder's manifest ``lpvgen-manifest.json``
-  (names and sha256); a re-write replaces or removes only those, and never touches any other
-  file or folder. SIGINT and SIGTERM during the write leave the old complete set or the new one.
+  folder, a report, a cosim run). lpvgen owns a file only if the folder's manifest
+  ``lpvgen-manifest.json`` names it with its sha256 and this write produces a file of that name;
+  a re-write replaces only those, and never deletes, replaces or moves any other file or
+  folder. One writer at a time holds the folder (:mod:`lpvgen.folder_lock`). SIGINT and SIGTERM
+  during the write leave the old complete set or the new one.
+* :func:`require_output_folder`, :func:`check_output_folder`: the same rules checked before a
+  command's work, so that a bad ``-o`` costs nothing.
+
+Outputs are regular files and folders: a device, FIFO or socket (or a symlink to one) is refused,
+a symlink to a regular file or folder is written through (the link stays). Every ``OSError`` of
+an output becomes one :class:`~lpvgen.errors.SpecError` line.
 
 Temporary files are created with mode ``0o666`` and ``O_EXCL``, so the umask applies to them as
 to any new file (``tempfile.mkstemp`` would make them 0600).
@@ -21,10 +29,14 @@ import os
 import re
 import secrets
 import signal
+import stat
+import struct
+import sys
 import threading
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 
+from . import folder_lock
 from .errors import LpvgenError, SpecError
 
 log = logging.getLogger(__name__)
@@ -37,11 +49,13 @@ MANIFEST_FORMAT = 1
 MANIFEST_MAX_BYTES = 1 << 20
 #: Marks lpvgen's temporary files (``.NAME.TOKEN.lpvgen-tmp``).
 TEMPORARY_TAG = ".lpvgen-tmp"
+#: Files are hashed in pieces of this size (a large file in an output folder is never read whole).
+HASH_CHUNK_BYTES = 1 << 20
 
 #: Test hook: called with the name of each step of :func:`write_folder` (``"staged NAME"``,
-#: ``"commit"``, ``"backed-up NAME"``, ``"replaced NAME"``, ``"manifest"``, ``"removed NAME"``,
-#: ``"done"``) and of :func:`atomic_output` (``"write NAME"``, just before the rename), so that
-#: tests can inject a signal or an error between any two steps.
+#: ``"commit"``, ``"backed-up NAME"``, ``"replaced NAME"``, ``"manifest"``, ``"done"``) and of
+#: :func:`atomic_output` (``"write NAME"``, just before the rename), so that tests can inject a
+#: signal or an error between any two steps.
 _STEP_HOOK: Callable[[str], None] | None = None
 
 
@@ -81,6 +95,82 @@ def _create_temporary(folder: Path, name: str, suffix: str = "") -> tuple[int, P
             continue
 
 
+def _kind(mode: int) -> str:
+    """What a path that is neither a regular file nor a folder is, in words."""
+    for test, name in ((stat.S_ISCHR, "character device"), (stat.S_ISBLK, "block device"),
+                       (stat.S_ISFIFO, "FIFO"), (stat.S_ISSOCK, "socket")):
+        if test(mode):
+            return name
+    return "special file"  # pragma: no cover - doors, whiteouts
+
+
+def _shown(path: Path, option: str | None) -> str:
+    return f"{option} {path}" if option else str(path)
+
+
+def _existing_ancestor(path: Path) -> Path:
+    while not os.path.lexists(path) and path != path.parent:
+        path = path.parent
+    return path
+
+
+def output_file_target(path: str | os.PathLike, option: str | None = None) -> Path:
+    """The regular file that an output path names: the path, or the file a symlink points to.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The output the user gave (it may not exist yet; an existing folder is returned as it is,
+        for the caller to refuse in its own words).
+    option : str, optional
+        The option's name for the message (``-o``, ``--plot``).
+
+    Returns
+    -------
+    Path
+        ``path``, or for a symlink to a regular file the file it points to (written in place
+        of the link, which stays).
+
+    Raises
+    ------
+    SpecError
+        If ``path`` is a device, FIFO or socket, a symlink to one or to nothing, or cannot be
+        examined.
+
+    """
+    path = Path(path)
+    try:
+        status = os.stat(path)
+    except FileNotFoundError:
+        if os.path.islink(path):
+            raise SpecError(f"{_shown(path, option)}: is a symlink to nothing ({os.readlink(path)}); "
+                            f"remove it or choose another {option or 'output'}") from None
+        return path
+    except OSError as error:
+        raise SpecError(f"{_shown(path, option)}: cannot be examined ({error.strerror}); choose "
+                        f"another {option or 'output'}") from None
+    if not stat.S_ISREG(status.st_mode) and not stat.S_ISDIR(status.st_mode):
+        through = " (through a symlink)" if os.path.islink(path) else ""
+        raise SpecError(f"{_shown(path, option)}: is a {_kind(status.st_mode)}{through}, not a regular "
+                        f"file; lpvgen writes only regular files, give a file path")
+    if stat.S_ISREG(status.st_mode) and os.path.islink(path):
+        return _resolved(path, status, option)
+    return path
+
+
+def _resolved(path: Path, status: os.stat_result, option: str | None) -> Path:
+    """Where the symlink ``path`` leads, if that name reaches the same file (not a /proc magic link)."""
+    real = Path(os.path.realpath(path))
+    try:
+        same = os.stat(real)
+    except OSError:
+        same = None
+    if same is None or (same.st_dev, same.st_ino) != (status.st_dev, status.st_ino):
+        raise SpecError(f"{_shown(path, option)}: is a symlink ({os.readlink(path)}) to something "
+                        "without a path lpvgen can write through; give a regular path")
+    return real
+
+
 def require_output_folder(value: str, option: str) -> Path:
     """The path of an output option, checked before any work: its folder must already exist.
 
@@ -94,22 +184,46 @@ def require_output_folder(value: str, option: str) -> Path:
     Returns
     -------
     Path
+        The path as given.
+
+    Raises
+    ------
+    SpecError
+        If the folder does not exist, or the path is a device, FIFO or socket (or a symlink to
+        one), see :func:`output_file_target`.
+
     """
     path = Path(value)
     folder = _folder_of(path)
     if not folder.is_dir():
         raise SpecError(f"{option} {value}: the folder {folder} does not exist; create it "
                         f"(mkdir -p {folder}) or choose another {option}")
+    output_file_target(path, option)
     return path
 
 
-def _check_file_target(path: Path) -> Path:
-    folder = _folder_of(path)
-    if path.is_dir():
+def _check_file_target(path: Path) -> tuple[Path, Path]:
+    """The file to replace (through a symlink) and its folder; SpecError for what cannot be one."""
+    target = output_file_target(path)
+    if target.is_dir():
         raise SpecError(f"{path}: is a folder; give a file name (e.g. {path / 'design.json'})")
+    folder = _folder_of(target)
     if not folder.is_dir():
         raise SpecError(f"{path}: the folder {folder} does not exist; create it or choose another -o")
-    return folder
+    return target, folder
+
+
+def _require_replaceable(target: Path, path: Path) -> None:
+    """Just before the rename: ``target`` must still be absent or a regular file (not swapped)."""
+    try:
+        status = os.lstat(target)
+    except FileNotFoundError:
+        return
+    if not stat.S_ISREG(status.st_mode):
+        what = "a folder" if stat.S_ISDIR(status.st_mode) else f"a {_kind(status.st_mode)}"
+        if stat.S_ISLNK(status.st_mode):
+            what = "a symlink"
+        raise SpecError(f"{path}: became {what} while lpvgen was writing it; nothing was written")
 
 
 def _cannot_write(path: Path, error: OSError) -> SpecError:
@@ -169,13 +283,15 @@ def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
     Raises
     ------
     SpecError
-        If the folder does not exist, ``path`` is a folder, or the file cannot be written.
+        If the folder does not exist, ``path`` is a folder, a device, FIFO or socket (or a
+        symlink to one), or the file cannot be written. A symlink to a regular file is written
+        through: the file it points to is replaced, the link stays.
 
     """
     path = Path(path)
-    folder = _check_file_target(path)
+    target, folder = _check_file_target(path)
     try:
-        fd, temporary = _create_temporary(folder, path.name, path.suffix)
+        fd, temporary = _create_temporary(folder, target.name, target.suffix)
         os.close(fd)
     except OSError as error:
         raise _cannot_write(path, error) from None
@@ -185,10 +301,12 @@ def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
             _fsync_file(temporary)
             _step(f"write {path.name}")
             guard.commit()
-            os.replace(temporary, path)
+            _require_replaceable(target, path)
+            os.replace(temporary, target)
         except BaseException as error:
             guard.commit()
-            temporary.unlink(missing_ok=True)
+            with contextlib.suppress(OSError):
+                temporary.unlink(missing_ok=True)
             if isinstance(error, OSError):
                 raise _cannot_write(path, error) from None
             raise
@@ -219,8 +337,15 @@ def _not_a_manifest(outdir: Path, why: str) -> SpecError:
                      "another folder (-o DIR)")
 
 
-def read_manifest(outdir: Path) -> dict[str, str] | None:
-    """The files lpvgen owns in ``outdir`` (name to sha256), or None without a manifest.
+def read_manifest(outdir: Path, label: Path | None = None) -> dict[str, str] | None:
+    """The files lpvgen wrote into ``outdir`` (name to sha256), or None without a manifest.
+
+    Parameters
+    ----------
+    outdir : Path
+        The folder.
+    label : Path, optional
+        Its name in messages (default ``outdir``).
 
     Raises
     ------
@@ -230,6 +355,7 @@ def read_manifest(outdir: Path) -> dict[str, str] | None:
 
     """
     path = outdir / MANIFEST_NAME
+    outdir = outdir if label is None else label
     if not os.path.lexists(path):
         return None
     if path.is_symlink() or not path.is_file():
@@ -260,10 +386,14 @@ def read_manifest(outdir: Path) -> dict[str, str] | None:
 
 
 def _hash_of_file(path: Path) -> str | None:
-    """sha256 of a regular file, or None for anything else (folder, symlink, device)."""
+    """sha256 of a regular file, read in pieces, or None for anything else (folder, symlink, device)."""
     if path.is_symlink() or not path.is_file():
         return None
-    return sha256_of(path.read_bytes())
+    digest = hashlib.sha256()
+    with path.open("rb", buffering=0) as handle:
+        while chunk := handle.read(HASH_CHUNK_BYTES):
+            digest.update(chunk)
+    return digest.hexdigest()
 
 
 # ------------------------------------------------------------------------------------- signals
@@ -315,13 +445,17 @@ class _SignalGuard:
 
 
 # ------------------------------------------------------------------------------------- a folder
-def _unwritable(outdir: Path, error: OSError) -> SpecError:
+def _unwritable(outdir: Path, error: OSError, leftovers: list[Path] = ()) -> SpecError:
     reason = error.strerror or type(error).__name__
+    left = ""
+    if leftovers:
+        names = _listing([path.name for path in leftovers])
+        left = f"; {len(leftovers)} temporary files could not be removed ({names})"
     if error.errno == errno.ENAMETOOLONG:
         return SpecError(f"output folder '{outdir}': a path is too long ({reason}); choose a shorter "
-                         "folder (-o DIR) or a shorter name/--prefix")
+                         f"folder (-o DIR) or a shorter name/--prefix{left}")
     return SpecError(f"output folder '{outdir}' cannot be written ({reason}); "
-                     "choose a writable folder (-o DIR)")
+                     f"choose a writable folder (-o DIR){left}")
 
 
 def _listing(names: list[str]) -> str:
@@ -329,24 +463,74 @@ def _listing(names: list[str]) -> str:
     return shown + (f" and {len(names) - 3} more" if len(names) > 3 else "")
 
 
-def _plan(files: Mapping[str, bytes], outdir: Path, owned: dict[str, str] | None,
-          force: bool) -> tuple[list[str], list[str]]:
-    """Which existing files get replaced and which owned files become obsolete; refuse the rest."""
-    if owned is None and outdir.is_dir():
-        foreign = [p.name for p in outdir.iterdir() if p.name not in files and not is_temporary(p.name)]
+def output_folder_target(outdir: str | os.PathLike, option: str = "-o") -> Path:
+    """The folder an output folder path names: the path, or the folder a symlink points to.
+
+    Parameters
+    ----------
+    outdir : str or path-like
+        The folder the user gave (it may not exist yet).
+    option : str
+        The option's name for the message.
+
+    Returns
+    -------
+    Path
+        ``outdir``, or for a symlink to a folder the folder it points to.
+
+    Raises
+    ------
+    SpecError
+        If ``outdir`` exists and is not a folder (a file, a device, FIFO or socket, a symlink to
+        one or to nothing), or a missing ``outdir`` is below something that is not a folder.
+
+    """
+    outdir = Path(outdir)
+    try:
+        status = os.stat(outdir)
+    except FileNotFoundError:
+        if os.path.islink(outdir):
+            raise SpecError(f"output folder '{outdir}' is a symlink to nothing ({os.readlink(outdir)}); "
+                            f"remove it or choose another folder ({option} DIR)") from None
+        ancestor = _existing_ancestor(outdir)
+        if not ancestor.is_dir():
+            raise SpecError(f"output folder '{outdir}': {ancestor} is not a folder; choose another "
+                            f"folder ({option} DIR)") from None
+        return outdir
+    except OSError as error:
+        raise SpecError(f"output folder '{outdir}' cannot be examined ({error.strerror}); choose another "
+                        f"folder ({option} DIR)") from None
+    if not stat.S_ISDIR(status.st_mode):
+        what = "a file" if stat.S_ISREG(status.st_mode) else f"a {_kind(status.st_mode)}"
+        through = " (through a symlink)" if os.path.islink(outdir) else ""
+        raise SpecError(f"output folder '{outdir}' exists and is {what}{through}, not a folder; choose "
+                        f"another path ({option} DIR)")
+    return _resolved(outdir, status, option) if os.path.islink(outdir) else outdir
+
+
+def _plan(files: Mapping[str, bytes | None], folder: Path, owned: dict[str, str] | None, force: bool,
+          label: Path) -> list[str]:
+    """The existing files that get replaced; refuse everything else that is in the way.
+
+    A content of None (a check before the content exists) counts a file of that name as lpvgen's
+    only if the manifest names it with its current sha256.
+    """
+    if owned is None and folder.is_dir():
+        foreign = [p.name for p in folder.iterdir() if p.name not in files and not is_temporary(p.name)]
         if foreign and not force:
             raise SpecError(
-                f"output folder '{outdir}' holds files lpvgen did not write ({_listing(foreign)}) and "
+                f"output folder '{label}' holds files lpvgen did not write ({_listing(foreign)}) and "
                 f"no {MANIFEST_NAME}; choose a new or empty folder, or pass --force to add the "
                 "generated files beside them (nothing of yours is replaced or deleted)")
     owned = owned or {}
     replaced, conflicts = [], []
     for name, content in files.items():
-        target = outdir / name
+        target = folder / name
         if not os.path.lexists(target):
             continue
         digest = _hash_of_file(target)
-        if digest is not None and (owned.get(name) == digest or digest == sha256_of(content)):
+        if digest is not None and (owned.get(name) == digest
+                                   or (content is not None and digest == sha256_of(content))):
             replaced.append(name)
         else:
             edited = name in owned and digest is not None
@@ -354,46 +538,109 @@ def _plan(files: Mapping[str, bytes], outdir: Path, owned: dict[str, str] | None
             conflicts.append(f"{name} ({why})")
     if conflicts:
         raise SpecError(
-            f"output folder '{outdir}': {_listing(conflicts)} would be overwritten; lpvgen replaces "
+            f"output folder '{label}': {_listing(conflicts)} would be overwritten; lpvgen replaces "
             "only files it wrote and that are unchanged; move them away or choose another folder (-o DIR)")
-    obsolete = []
-    for name, digest in owned.items():
-        if name in files or not os.path.lexists(outdir / name):
-            continue
-        if _hash_of_file(outdir / name) == digest:
-            obsolete.append(name)
-        else:
-            log.warning("%s: %s was edited since lpvgen wrote it; left in place", outdir, name)
-    return replaced, obsolete
+    for name in sorted(set(owned) - set(files)):
+        if os.path.lexists(folder / name):
+            log.warning("%s: %s is listed in %s but not written now; left in place and no longer listed "
+                        "(lpvgen deletes nothing; remove it if it is not needed)", label, name, MANIFEST_NAME)
+    return replaced
 
 
-def _missing_folders(outdir: Path) -> list[Path]:
-    """``outdir`` and its missing parents, innermost first."""
-    missing = []
-    folder = outdir
-    while not os.path.lexists(folder) and folder != folder.parent:
-        missing.append(folder)
-        folder = folder.parent
-    return missing
+def check_output_folder(outdir: str | os.PathLike, names: Iterable[str], *, force: bool = False,
+                        option: str = "-o") -> Path:
+    """Check, before a command's work, that :func:`write_folder` could write ``names`` into ``outdir``.
+
+    Parameters
+    ----------
+    outdir : str or path-like
+        The output folder (it may not exist yet).
+    names : iterable of str
+        The files the command will write.
+    force : bool, default False
+        As for :func:`write_folder`.
+    option : str
+        The option's name for the message.
+
+    Returns
+    -------
+    Path
+        The folder to write (a symlink resolved).
+
+    Raises
+    ------
+    SpecError
+        For everything :func:`write_folder` would refuse; a file of one of ``names`` that the
+        manifest does not name with its current sha256 is refused here (its content is not known
+        yet).
+
+    """
+    label = Path(outdir)
+    folder = output_folder_target(label, option)
+    if folder.is_dir():
+        try:
+            _plan(dict.fromkeys(names), folder, read_manifest(folder, label), force, label)
+        except OSError as error:
+            raise _unwritable(label, error) from None
+    return folder
+
+
+#: ``FS_IOC_GETFLAGS`` (Linux): ``_IOR('f', 1, long)``, and the flags that forbid renames.
+_FS_IOC_GETFLAGS = (2 << 30) | (struct.calcsize("l") << 16) | (ord("f") << 8) | 1
+_FS_IMMUTABLE_FL, _FS_APPEND_FL = 0x10, 0x20
+
+
+def _refuse_append_only(folder: Path, label: Path) -> None:
+    """Refuse a folder marked append-only or immutable (``chattr +a/+i``) before anything is staged.
+
+    In such a folder files can be created but not renamed or removed, so every temporary file
+    would stay behind. Where the flags cannot be read (not Linux, a file system without them)
+    nothing is refused; a failed rename is then rolled back as usual.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import fcntl
+
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            flags = bytearray(8)
+            fcntl.ioctl(fd, _FS_IOC_GETFLAGS, flags, True)
+        finally:
+            os.close(fd)
+    except (OSError, ImportError):
+        return
+    value = int.from_bytes(flags[:4], sys.byteorder)
+    if value & (_FS_APPEND_FL | _FS_IMMUTABLE_FL):
+        which = "append-only (chattr +a)" if value & _FS_APPEND_FL else "immutable (chattr +i)"
+        raise SpecError(f"output folder '{label}' is {which}: lpvgen could add files but not replace "
+                        "them; choose another folder (-o DIR) or clear the flag (chattr -a/-i)")
 
 
 def write_folder(files: Mapping[str, bytes], outdir: str | os.PathLike, *, force: bool = False) -> Path:
-    """Write ``files`` into the folder ``outdir``, owning exactly them.
+    """Write ``files`` into the folder ``outdir``; replace only files lpvgen wrote there.
 
-    ``outdir`` is created if needed. If it holds a manifest, the files it names (and whose
-    content is unchanged) are replaced or, if no longer generated, removed; every other file and
-    folder stays as it is. The new manifest is written last. A folder with other files and no
-    manifest is refused unless ``force``; a file that would be overwritten and is not lpvgen's
-    (not in the manifest, or edited since) is always refused, unless its content is already
-    exactly the new one.
+    ``outdir`` is created if needed (a symlink to a folder is written through). An existing file
+    of one of ``files``' names is replaced only if the folder's manifest names it with its
+    current content (lpvgen wrote it and nobody edited it since) or it already holds exactly the
+    new content; anything else in the way is refused. Nothing else is ever replaced, moved or
+    deleted: files the manifest names that this write does not produce are left in place (with a
+    warning) and no longer listed. The new manifest, written last, names exactly ``files``. A
+    folder with other files and no manifest is refused unless ``force`` (the files are then
+    left beside the new ones).
+
+    One writer at a time: the folder is locked (:func:`lpvgen.folder_lock.locked`) from before
+    the manifest is read until the write is complete; a second writer waits for the first, for
+    at most :data:`lpvgen.folder_lock.LOCK_WAIT_S`. Files that appear during the write are left
+    alone.
 
     Every file is first written to a temporary file beside its target; then, with SIGINT and
-    SIGTERM deferred, the old files are kept as hard links (or renamed), the new ones renamed in,
-    the manifest replaced and the obsolete files removed. An error or a signal before that commit
-    removes the temporary files and restores the folder; a signal during it is raised again
-    once the folder is complete. So an interrupt leaves the old complete output or the new one
-    (a power cut or SIGKILL during the few renames of the commit can leave a mix, which the
-    manifest then describes as the old set: re-run the emit).
+    SIGTERM deferred, the old files are kept as hard links (or renamed), the new ones renamed in
+    and the manifest replaced. An error or a signal before that commit removes the temporary
+    files and restores the folder; a signal during it is raised again once the folder is
+    complete. So an interrupt leaves the old complete output or the new one (a power cut or
+    SIGKILL during the few renames of the commit can leave a mix, which the manifest then
+    describes as the old set: re-run the command).
 
     Parameters
     ----------
@@ -412,34 +659,42 @@ def write_folder(files: Mapping[str, bytes], outdir: str | os.PathLike, *, force
     Raises
     ------
     SpecError
-        If ``outdir`` cannot be written, is not a folder, would lose a file that is not lpvgen's,
-        or holds foreign files without a manifest (and not ``force``).
+        If ``outdir`` cannot be written, is not a folder, is append-only, would lose a file that is
+        not lpvgen's, holds foreign files without a manifest (and not ``force``), or another writer
+        holds it for too long. Every OSError becomes this one-line error.
     WriteInterruptedError
         If SIGINT or SIGTERM arrived before the commit and its handler did not raise.
 
     """
-    outdir = Path(outdir)
+    label = Path(outdir)
     for name in files:
         if not _is_plain_name(name) or name == MANIFEST_NAME:
             raise ValueError(f"write_folder: {name!r} is not a plain file name lpvgen may write")
-    if outdir.is_symlink() or (os.path.lexists(outdir) and not outdir.is_dir()):
-        raise SpecError(f"output folder '{outdir}' exists and is not a folder; choose another path (-o DIR)")
-    owned = read_manifest(outdir) if outdir.is_dir() else None
-    try:
-        replaced, obsolete = _plan(files, outdir, owned, force)
-    except OSError as error:
-        raise _unwritable(outdir, error) from None
+    folder = output_folder_target(label)
     all_files = dict(files)
     manifest = manifest_text(all_files).encode("utf-8")
-    created = _missing_folders(outdir)
+    try:
+        with folder_lock.locked(folder, label):
+            _refuse_append_only(folder, label)
+            owned = read_manifest(folder, label)
+            replaced = _plan(all_files, folder, owned, force, label)
+            _commit(all_files, manifest, folder, label, replaced, owned is not None)
+    except OSError as error:  # creating or opening the folder, reading it for the plan
+        raise _unwritable(label, error) from None
+    return label
+
+
+def _commit(files: dict[str, bytes], manifest: bytes, folder: Path, label: Path, replaced: list[str],
+            has_manifest: bool) -> None:
+    """Stage every file, then swap them in (see :func:`write_folder`); roll back on any error."""
+    names = {*files, MANIFEST_NAME}
     staged: dict[str, Path] = {}
     backups: dict[str, Path] = {}
     done: list[str] = []
     with _SignalGuard() as guard:
         try:
-            outdir.mkdir(parents=True, exist_ok=True)
-            for name, content in [*all_files.items(), (MANIFEST_NAME, manifest)]:
-                fd, staged[name] = _create_temporary(outdir, name)
+            for name, content in [*files.items(), (MANIFEST_NAME, manifest)]:
+                fd, staged[name] = _create_temporary(folder, name)
                 with os.fdopen(fd, "wb") as handle:
                     handle.write(content)
                     handle.flush()
@@ -447,33 +702,39 @@ def write_folder(files: Mapping[str, bytes], outdir: str | os.PathLike, *, force
                 _step(f"staged {name}")
             _step("commit")
             guard.commit()
-            for name in [*replaced, *([MANIFEST_NAME] if owned is not None else [])]:
-                backups[name] = _keep_old(outdir / name, outdir)
+            for name in [*replaced, *([MANIFEST_NAME] if has_manifest else [])]:
+                backups[name] = _keep_old(folder / name, folder)
                 _step(f"backed-up {name}")
-            for name in [*all_files, MANIFEST_NAME]:
-                os.replace(staged[name], outdir / name)
+            for name in [*files, MANIFEST_NAME]:
+                _require_replaceable(folder / name, label / name)
+                os.replace(staged[name], folder / name)
                 del staged[name]  # after the rename: a failed rename leaves it to the roll-back
                 done.append(name)
                 _step(f"replaced {name}" if name != MANIFEST_NAME else "manifest")
         except BaseException as error:
             guard.commit()  # no second interrupt while rolling back
-            _roll_back(outdir, done, backups, staged, created)
+            leftovers = _roll_back(folder, done, backups, staged)
             if isinstance(error, OSError):
-                raise _unwritable(outdir, error) from None
+                raise _unwritable(label, error, leftovers) from None
             raise
-        for name in obsolete:
-            with contextlib.suppress(OSError):
-                (outdir / name).unlink()
-            _step(f"removed {name}")
         for backup in backups.values():
-            backup.unlink(missing_ok=True)
-        for leftover in outdir.iterdir():  # temporary files of a killed earlier write
-            if is_temporary(leftover.name) and leftover.is_file() and not leftover.is_symlink():
-                with contextlib.suppress(OSError):
-                    leftover.unlink()
-        _fsync_folder(outdir)
+            with contextlib.suppress(OSError):
+                backup.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            for leftover in folder.iterdir():  # temporary files of a killed earlier write of these names
+                if _temporary_of(leftover.name, names) and leftover.is_file() and not leftover.is_symlink():
+                    with contextlib.suppress(OSError):
+                        leftover.unlink()
+        _fsync_folder(folder)
         _step("done")
-    return outdir
+
+
+def _temporary_of(name: str, names: set[str]) -> bool:
+    """Whether ``name`` is a temporary file of one of ``names`` (``.NAME.TOKEN.lpvgen-tmp...``)."""
+    if not is_temporary(name):
+        return False
+    stem = name[1:name.rindex(TEMPORARY_TAG)]
+    return stem.rsplit(".", 1)[0] in names
 
 
 def _keep_old(path: Path, outdir: Path) -> Path:
@@ -488,15 +749,18 @@ def _keep_old(path: Path, outdir: Path) -> Path:
     return backup
 
 
-def _roll_back(outdir: Path, done: list[str], backups: dict[str, Path], staged: dict[str, Path],
-               created: list[Path]) -> None:
-    """Undo an unfinished :func:`write_folder`: old files back, new and temporary files gone."""
+def _roll_back(outdir: Path, done: list[str], backups: dict[str, Path],
+               staged: dict[str, Path]) -> list[Path]:
+    """Undo an unfinished commit: old files back, new and temporary files gone.
+
+    Never raises; returns the temporary files that could not be removed.
+    """
     for name in done:
-        if name in backups:
-            with contextlib.suppress(OSError):
+        with contextlib.suppress(OSError):
+            if name in backups:
                 os.replace(backups.pop(name), outdir / name)
-        else:
-            (outdir / name).unlink(missing_ok=True)
+            else:
+                (outdir / name).unlink(missing_ok=True)
     for name, backup in backups.items():  # backed up but not replaced (or a rename fallback)
         with contextlib.suppress(OSError):
             if not os.path.lexists(outdir / name):
@@ -504,10 +768,9 @@ def _roll_back(outdir: Path, done: list[str], backups: dict[str, Path], staged: 
             else:
                 backup.unlink()
     for temporary in staged.values():
-        temporary.unlink(missing_ok=True)
-    for folder in created:  # innermost first; only folders this call made, and only if empty
         with contextlib.suppress(OSError):
-            folder.rmdir()
+            temporary.unlink(missing_ok=True)
+    return [path for path in [*staged.values(), *backups.values()] if os.path.lexists(path)]
 
 
 def _fsync_file(path: Path) -> None:

@@ -128,7 +128,8 @@ def take_signal_tables(plant_table: Any, problem_table: Any) -> SignalTables:
 def _check_name(name: Any, where: str) -> str:
     problem = identifier_problem(name)
     if problem is not None:
-        raise SpecError(f"{where} = {name!r}: {problem}; it names an index macro in the C")
+        shown = repr(name) if not isinstance(name, str) or len(name) <= 40 else f"'{name[:12]}…'"
+        raise SpecError(f"{where} = {shown}: {problem}; it names an index macro in the C")
     return name
 
 

@@ -6,9 +6,12 @@ with the field path (``sampling.h_min``, ``weights.error.M_S``, ...). The full k
 defaults is in ``docs/spec.md``.
 """
 
+import errno
 import hashlib
 import logging
 import math
+import os
+import stat
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -458,17 +461,22 @@ def _input_filter(problem: _Table) -> float:
     return bandwidth
 
 
+def _solver_name(name: str, field: str) -> str:
+    """A solver name exactly as :data:`KNOWN_SOLVERS` spells it (upper case), else a SpecError."""
+    if name in KNOWN_SOLVERS:
+        return name
+    if name.upper() in KNOWN_SOLVERS:
+        raise SpecError(f"{field} = {name!r}: solver names are upper case; write {name.upper()!r} "
+                        f"(one of {', '.join(KNOWN_SOLVERS)})")
+    raise SpecError(f"{field} = {name!r}: use one of {', '.join(KNOWN_SOLVERS)}")
+
+
 def _synthesis(table: _Table) -> SynthesisSpec:
-    solver = table.string("solver", "CLARABEL").upper()
-    if solver not in KNOWN_SOLVERS:
-        raise SpecError(f"synthesis.solver = {solver!r}: use one of {', '.join(KNOWN_SOLVERS)}")
+    solver = _solver_name(table.string("solver", "CLARABEL"), "synthesis.solver")
     fallback = table.take("fallback_solvers", ["CVXOPT", "SCS"])
     if not isinstance(fallback, list) or not all(isinstance(s, str) for s in fallback):
         raise SpecError("synthesis.fallback_solvers: expected a list of solver names")
-    fallback = tuple(s.upper() for s in fallback)
-    for s in fallback:
-        if s not in KNOWN_SOLVERS:
-            raise SpecError(f"synthesis.fallback_solvers: {s!r} unknown; use {', '.join(KNOWN_SOLVERS)}")
+    fallback = tuple(_solver_name(s, f"synthesis.fallback_solvers[{i}]") for i, s in enumerate(fallback))
     backoff = table.number("backoff", DEFAULT_BACKOFF)
     if not 0.0 <= backoff <= 1.0:
         raise SpecError(f"synthesis.backoff = {backoff!r}: must be in [0, 1] (a fraction of γ_opt)")
@@ -573,6 +581,26 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
     return Spec(name, kind, plant, sampling, problem, synthesis, text, signals)
 
 
+def _read_regular_file(path: Path, limit: int) -> bytes:
+    """At most ``limit`` bytes of the regular file ``path``; SpecError for anything else.
+
+    The type is checked before the file is opened for reading (a FIFO would block the open), and
+    again on the open file (opened without blocking), so a path swapped in between is refused too.
+    """
+    status = os.stat(path)
+    if stat.S_ISDIR(status.st_mode):
+        raise IsADirectoryError(errno.EISDIR, "is a folder", str(path))
+    if not stat.S_ISREG(status.st_mode):
+        raise SpecError(f"{path}: not a regular file; give the spec file (.toml)")
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    with os.fdopen(fd, "rb") as handle:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise SpecError(f"{path}: not a regular file; give the spec file (.toml)")
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        return handle.read(limit)
+
+
 def load_spec(path: str | Path) -> Spec:
     """Read and validate the TOML spec at ``path``.
 
@@ -587,8 +615,7 @@ def load_spec(path: str | Path) -> Spec:
     """
     path = Path(path)
     try:
-        with path.open("rb") as handle:
-            raw = handle.read(MAX_SPEC_BYTES + 1)
+        raw = _read_regular_file(path, MAX_SPEC_BYTES + 1)
     except FileNotFoundError:
         raise SpecError(f"{path}: no such spec file") from None
     except IsADirectoryError:

@@ -278,8 +278,28 @@ def test_cosim_refuses_an_output_folder_that_holds_other_files(tmp_path, capsys)
     (tmp_path / "out" / "notes.txt").write_text("mine")
     code = main(["cosim", str(path), "-o", str(tmp_path / "out")])
     err = capsys.readouterr().err
-    assert code == 2 and err.count("\n") == 1 and "not part of a cosim run (notes.txt)" in err, err
+    assert code == 2 and err.count("\n") == 1 and "holds files lpvgen did not write (notes.txt)" in err, err
     assert [p.name for p in (tmp_path / "out").iterdir()] == ["notes.txt"]
+
+
+def test_cosim_refuses_a_users_file_of_a_cosim_name_before_the_run_and_force_passes_foreign_files(
+        tmp_path, capsys):
+    path = tmp_path / "scenario.toml"
+    path.write_text('design = "unused.json"\n' + LOADED.format(duration=0.5, seed=1, controllers='["lpv"]',
+                                                              policy="fp"))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.md").write_text("mine")
+    for extra in ([], ["--force"]):
+        code = main(["cosim", str(path), "-o", str(out), *extra])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1, err
+        assert "summary.md (not written by lpvgen) would be overwritten" in err, err
+    (out / "summary.md").unlink()
+    (out / "notes.txt").write_text("mine")
+    assert main(["cosim", str(path), "-o", str(out), "--force"]) == 2
+    assert "no such design file" in capsys.readouterr().err  # past the folder check: --force accepted
+    assert [p.name for p in out.iterdir()] == ["notes.txt"]
 
 
 def test_the_compile_step_without_cffi_is_one_error_line(design, tmp_path, monkeypatch):

@@ -123,15 +123,34 @@ def test_reemit_into_an_earlier_emit_keeps_build_tree_notes_and_the_design_file(
     assert no_temporaries(out)
 
 
-def test_reemit_with_a_new_prefix_removes_only_the_old_generated_files(tmp_path):
+def test_reemit_with_a_new_prefix_leaves_the_old_files_and_lists_only_the_new(tmp_path, caplog):
+    """lpvgen deletes nothing: a file the manifest names but this emit does not write stays."""
     out = tmp_path / "out"
     emit(out, 0, prefix="old_name")
+    old = {name: (out / name).read_bytes() for name in ("old_name.h", "old_name.c")}
     files = user_files(out)
     emit(out, 1, prefix=PREFIX)
-    assert not (out / "old_name.h").exists() and not (out / "old_name.c").exists()
+    assert {name: (out / name).read_bytes() for name in old} == old
     assert_user_files_intact(out, files)
     owned = json.loads((out / MANIFEST_NAME).read_text())["files"]
-    assert f"{PREFIX}.h" in owned and "old_name.h" not in owned
+    assert f"{PREFIX}.h" in owned and "old_name.h" not in owned and "old_name.c" not in owned
+    assert "old_name.h is listed in lpvgen-manifest.json but not written now; left in place" in caplog.text
+    emit(out, 0, prefix="old_name")  # the same content again: adopted, listed again
+    assert "old_name.h" in json.loads((out / MANIFEST_NAME).read_text())["files"]
+
+
+def test_a_hand_edited_manifest_cannot_make_lpvgen_delete_a_users_file(tmp_path):
+    """A manifest that lists the user's notes.txt with its true sha256: the next emit keeps the file."""
+    out = tmp_path / "out"
+    emit(out, 0)
+    notes = out / "notes.txt"
+    notes.write_bytes(b"my notes\n")
+    manifest = json.loads((out / MANIFEST_NAME).read_text())
+    manifest["files"]["notes.txt"] = hashlib.sha256(b"my notes\n").hexdigest()
+    (out / MANIFEST_NAME).write_text(json.dumps(manifest))
+    emit(out, 1)
+    assert notes.read_bytes() == b"my notes\n"
+    assert "notes.txt" not in json.loads((out / MANIFEST_NAME).read_text())["files"]
 
 
 def test_an_edited_generated_file_is_never_overwritten(tmp_path):

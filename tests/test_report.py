@@ -7,8 +7,10 @@ One pendulum design, one set of closed-loop runs and one report folder are made 
 import copy
 import csv
 import dataclasses
+import json
 import logging
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -27,6 +29,7 @@ from lpvgen.cli import main
 from lpvgen.design import design
 from lpvgen.errors import SpecError
 from lpvgen.models import t_pendulum
+from lpvgen.outputs import MANIFEST_NAME
 from lpvgen.spec import load_spec, parse_spec
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -73,7 +76,7 @@ def test_report_writes_each_figure_as_a_valid_png(report_dir, name):
 
 
 def test_report_folder_holds_only_report_files_and_no_temporaries(report_dir):
-    assert sorted(p.name for p in report_dir.iterdir()) == sorted(report.REPORT_FILES)
+    assert sorted(p.name for p in report_dir.iterdir()) == sorted((*report.REPORT_FILES, MANIFEST_NAME))
     assert not [p for p in report_dir.parent.iterdir() if p.name.startswith(".")]
 
 
@@ -84,23 +87,107 @@ def test_summary_states_the_certified_gamma_of_the_design(report_dir, pendulum_d
     assert "Measured claims" in summary
 
 
+def tree(folder: Path) -> dict[str, bytes | None]:
+    """Every path under ``folder`` with its bytes (None for folders)."""
+    return {p.relative_to(folder).as_posix(): (None if p.is_dir() else p.read_bytes())
+            for p in sorted(folder.rglob("*"))}
+
+
 def test_report_refuses_a_folder_with_foreign_files(pendulum_design, scenarios, claims, tmp_path):
     (tmp_path / "notes.txt").write_text("keep me")
-    with pytest.raises(SpecError, match="not part of a report"):
+    with pytest.raises(SpecError, match=r"holds files lpvgen did not write \(notes.txt\)"):
         analysis.write_report(pendulum_design, tmp_path, scenarios, claims)
     assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]
+    analysis.write_report(pendulum_design, tmp_path, scenarios, claims, dpi=20, force=True)
+    assert (tmp_path / "notes.txt").read_text() == "keep me" and (tmp_path / "summary.md").is_file()
 
 
-def test_report_replaces_a_previous_report(report_dir, tmp_path):
-    old = tmp_path / "rep"
-    shutil.copytree(report_dir, old)
-    (old / "summary.md").write_text("stale")
-    fresh = tmp_path / "new"
-    fresh.mkdir()
-    (fresh / "summary.md").write_text("fresh")
-    report.replace_folder(fresh, old)
-    assert (old / "summary.md").read_text() == "fresh"
+def test_report_replaces_its_own_files_and_refuses_an_edited_one(pendulum_design, scenarios, claims, report_dir,
+                                                                  tmp_path):
+    rep = tmp_path / "rep"
+    shutil.copytree(report_dir, rep)
+    analysis.write_report(pendulum_design, rep, scenarios, claims, dpi=20)  # lpvgen's (manifest): replaced
+    assert (rep / "fig5_taylor_error.png").read_bytes() != (report_dir / "fig5_taylor_error.png").read_bytes()
+    (rep / "summary.md").write_text("my edit")
+    with pytest.raises(SpecError, match=r"summary.md \(edited since lpvgen wrote it\) would be overwritten"):
+        analysis.write_report(pendulum_design, rep, scenarios, claims, dpi=20, force=True)
+    assert (rep / "summary.md").read_text() == "my edit"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
+
+
+@pytest.mark.parametrize("mine", ["file", "folder"])
+def test_report_never_replaces_a_summary_md_of_the_user(pendulum_design, scenarios, claims, tmp_path, mine):
+    """rep/summary.md written by the user, or a folder rep/summary.md/ with a chapter inside: kept."""
+    rep = tmp_path / "rep"
+    rep.mkdir()
+    if mine == "file":
+        (rep / "summary.md").write_text("my summary")
+    else:
+        (rep / "summary.md").mkdir()
+        (rep / "summary.md" / "thesis_chapter.tex").write_text("\\chapter{Results}")
+    before = tree(rep)
+    for force in (False, True):
+        with pytest.raises(SpecError, match=r"summary.md \(not written by lpvgen\) would be overwritten"):
+            analysis.write_report(pendulum_design, rep, scenarios, claims, dpi=20, force=force)
+        assert tree(rep) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
+
+
+def test_cli_report_refuses_a_users_summary_md_before_the_runs(design_file, tmp_path, capsys, monkeypatch):
+    rep = tmp_path / "rep"
+    rep.mkdir()
+    (rep / "summary.md").write_text("my summary")
+    monkeypatch.setattr(report, "run_scenarios", lambda *a, **k: pytest.fail("ran before refusing"))
+    assert main(["report", str(design_file), "-o", str(rep), "--force"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "summary.md (not written by lpvgen) would be overwritten" in err, err
+    assert (rep / "summary.md").read_text() == "my summary"
+
+
+def test_a_file_added_while_the_report_runs_is_kept(pendulum_design, scenarios, claims, report_dir, tmp_path,
+                                                     monkeypatch):
+    rep = tmp_path / "rep"
+    shutil.copytree(report_dir, rep)
+    drawn = report.summary_markdown
+
+    def summary_while_the_user_saves_a_file(*args, **kwargs):
+        (rep / "notes.txt").write_text("saved during the run")
+        return drawn(*args, **kwargs)
+
+    monkeypatch.setattr(report, "summary_markdown", summary_while_the_user_saves_a_file)
+    analysis.write_report(pendulum_design, rep, scenarios, claims, dpi=20)
+    assert (rep / "notes.txt").read_text() == "saved during the run"
+    assert "notes.txt" not in json.loads((rep / MANIFEST_NAME).read_text())["files"]
+
+
+def test_a_symlinked_report_folder_is_written_through_and_nothing_is_left_beside_it(
+        pendulum_design, scenarios, claims, report_dir, tmp_path):
+    target = tmp_path / "elsewhere" / "my_reports"
+    target.parent.mkdir()
+    shutil.copytree(report_dir, target)
+    link = tmp_path / "work" / "rep"
+    link.parent.mkdir()
+    link.symlink_to(target, target_is_directory=True)
+    analysis.write_report(pendulum_design, link, scenarios, claims, dpi=20)
+    assert link.is_symlink() and (target / "summary.md").is_file()
+    assert sorted(p.name for p in link.parent.iterdir()) == ["rep"]
+    assert sorted(p.name for p in target.parent.iterdir()) == ["my_reports"]
+    assert sorted(p.name for p in target.iterdir()) == sorted((*report.REPORT_FILES, MANIFEST_NAME))
+
+
+@pytest.mark.parametrize("special", ["fifo", "symlink to /dev/null"])
+def test_report_into_a_fifo_or_device_is_refused_before_the_runs(design_file, tmp_path, capsys, monkeypatch,
+                                                                  special):
+    out = tmp_path / "rep"
+    if special == "fifo":
+        os.mkfifo(out)
+    else:
+        out.symlink_to("/dev/null")
+    monkeypatch.setattr(report, "run_scenarios", lambda *a, **k: pytest.fail("ran before refusing"))
+    assert main(["report", str(design_file), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not a folder" in err, err
+    assert os.path.lexists(out) and not out.is_file() and not out.is_dir()
 
 
 # ------------------------------------------------------------------------------ frequency domain

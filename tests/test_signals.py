@@ -143,6 +143,10 @@ BAD = [
     ("tracked_names_in_general", _replace(GENERAL, 'kind = "general"', 'kind = "general"\ntracked_names = ["a"]'),
      "problem.tracked_names: only for kind = \"tracking\""),
     ("z_count", _replace(GENERAL, '[[problem.z]]\nname = "effort"\n', ""), "problem.z: 1 entries, expected 2"),
+    ("input_name_too_long", motor(inputs=INPUTS.replace('"voltage"', '"' + "v" * 64 + '"')),
+     "plant.inputs[0].name = 'vvvvvvvvvvvv…': is 64 characters long, at most 32"),
+    ("output_name_too_long", motor(outputs=OUTPUTS.replace('"speed"', '"' + "s" * 300 + '"')),
+     "plant.outputs[1].name = 'ssssssssssss…': is 300 characters long, at most 32"),
 ]
 
 
@@ -172,6 +176,33 @@ def test_signal_names_whose_macros_clash_are_refused(pendulum_design, tmp_path):
     with pytest.raises(SpecError, match="T_PENDULUM_Y_THETA_REF clashes"):
         emit_c(pendulum_design.controller, tmp_path / "c", prefix="t_pendulum", signals=signals)
     assert not (tmp_path / "c").exists()
+
+
+def test_the_longest_names_fit_but_a_macro_beyond_63_characters_is_refused(pendulum_design, tmp_path):
+    """32 characters is the limit of a signal name and of a prefix; their macros must also stay within
+    the 63 significant characters C99 guarantees, which the emitter checks for the prefix it is given."""
+    assert parse_spec(motor(inputs=INPUTS.replace('"voltage"', '"' + "v" * 32 + '"'))).signals.inputs[0].name == "v" * 32
+    inputs = (Signal("f" * 32, "N", -1.0, 1.0),)
+    signals = dataclasses.replace(pendulum_design.spec.signals, inputs=inputs)
+    emit_c(pendulum_design.controller, tmp_path / "short", prefix="p" * 24, signals=signals)  # 24 + 7 + 32 = 63
+    assert f"#define {'P' * 24}_U_MAX_{'F' * 32} " in (tmp_path / "short" / f"{'p' * 24}.h").read_text()
+    with pytest.raises(SpecError, match=r"plant.inputs\[0\].name = 'f+': its C macro P+… is 64 characters long"):
+        emit_c(pendulum_design.controller, tmp_path / "long", prefix="p" * 25, signals=signals)
+    assert not (tmp_path / "long").exists()
+
+
+@pytest.mark.parametrize("low, high", [(1.0, 1.000000001), (-1e-46, 1e-46), (100.0, 100.000001)])
+def test_single_precision_refuses_limits_that_round_to_one_float(pendulum_design, tmp_path, low, high):
+    assert low < high and np.float32(low) == np.float32(high)  # the case: distinct doubles, one float
+    signals = dataclasses.replace(pendulum_design.spec.signals, inputs=(Signal("force", "N", low, high),))
+    with pytest.raises(SpecError, match=r"plant.inputs\[0\].min = .* both round to .* in single precision"):
+        emit_c(pendulum_design.controller, tmp_path / "c", prefix="t_pendulum", precision="single",
+               signals=signals)
+    assert not (tmp_path / "c").exists()
+    emit_c(pendulum_design.controller, tmp_path / "d", prefix="t_pendulum", signals=signals)  # double: distinct
+    header = (tmp_path / "d" / "t_pendulum.h").read_text()
+    assert f"U_MIN_FORCE {low!r} " in header.replace("(", "").replace(")", "")
+    assert f"U_MAX_FORCE {high!r} " in header.replace("(", "").replace(")", "")
 
 
 def test_header_lists_every_signal_with_its_macro(pendulum_design, tmp_path):

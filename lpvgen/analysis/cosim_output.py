@@ -1,8 +1,8 @@
 """The output folder of ``lpvgen cosim``: metrics.json, trace.csv, schedule.png, response.png, summary.md.
 
 The files go through :func:`lpvgen.outputs.write_folder` (temporary files, then renames, with a
-manifest), so a failed run leaves nothing half-written; an existing folder is accepted only if it
-holds nothing but these files (checked before the run).
+manifest), so a failed run leaves nothing half-written, and only files lpvgen wrote are ever
+replaced; the folder is checked before the run (:func:`check_output_folder`).
 ``metrics.json`` holds no wall times, so the same scenario and seed give the same bytes.
 """
 
@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..outputs import MANIFEST_NAME, write_folder
+from .. import outputs
+from ..outputs import write_folder
 from ..signals import Signals
-from . import report
 from .cosim_loop import CONTROL, SCHEDULER, LoopRun
 from .cosim_run import CosimResult
 from .figures import new_figure
@@ -25,15 +25,16 @@ from .figures import new_figure
 log = logging.getLogger(__name__)
 
 COSIM_FILES = ("metrics.json", "trace.csv", "schedule.png", "response.png", "summary.md")
-#: What a cosim folder may hold: its files and write_folder's manifest.
-_ALLOWED = (*COSIM_FILES, MANIFEST_NAME)
 #: Width of the default Gantt window (s).
 GANTT_WIDTH = 0.05
 
 
-def check_output_folder(outdir: Path) -> None:
-    """Raise SpecError unless ``outdir`` can become a cosim folder (new, empty, or an old cosim folder)."""
-    report.check_output_folder(Path(outdir), _ALLOWED, "a cosim run")
+def check_output_folder(outdir: str | os.PathLike, force: bool = False) -> Path:
+    """Raise SpecError unless a cosim run can be written into ``outdir`` (checked before the run).
+
+    See :func:`lpvgen.outputs.check_output_folder`.
+    """
+    return outputs.check_output_folder(outdir, COSIM_FILES, force=force)
 
 
 def signals_of(result: CosimResult) -> Signals:
@@ -207,10 +208,14 @@ def _png(figure, dpi: int) -> bytes:
     return buffer.getvalue()
 
 
-def write_outputs(result: CosimResult, outdir: str | os.PathLike, dpi: int = 100) -> Path:
-    """Write the cosim folder atomically (:func:`lpvgen.outputs.write_folder`); returns its path."""
+def write_outputs(result: CosimResult, outdir: str | os.PathLike, dpi: int = 100,
+                  force: bool = False) -> Path:
+    """Write the cosim folder atomically (:func:`lpvgen.outputs.write_folder`); returns its path.
+
+    ``force`` also writes into a folder that holds other files and no manifest (they stay).
+    """
     outdir = Path(outdir)
-    check_output_folder(outdir)
+    check_output_folder(outdir, force)
     files = {
         "metrics.json": metrics_json(result).encode("utf-8"),
         "trace.csv": trace_csv(result).encode("utf-8"),
@@ -218,7 +223,7 @@ def write_outputs(result: CosimResult, outdir: str | os.PathLike, dpi: int = 100
         "response.png": _png(response_figure(result), dpi),
         "summary.md": summary_markdown(result, sum(result.run_seconds.values())).encode("utf-8"),
     }
-    write_folder(files, outdir)
+    write_folder(files, outdir, force=force)
     log.info("wrote %s", outdir)
     return outdir
 

@@ -1,19 +1,21 @@
 """``lpvgen report``: the report folder of a design (paper §V, Figs. 5-8, summary.md, claims.json).
 
-Everything is written into a temporary folder beside the target, which is then renamed to it.
+The files are written by :func:`lpvgen.outputs.write_folder`, under the rule of every lpvgen
+output folder: lpvgen replaces only the files its manifest says it wrote (and that are
+unchanged), refuses a folder with other files unless ``force`` (and even then touches none of
+them), and never deletes anything.
 """
 
+import io
 import json
 import logging
 import os
-import shutil
-import tempfile
 import time
-from collections.abc import Sequence
 from pathlib import Path
 
 from .. import progress
-from ..errors import SpecError
+from ..outputs import check_output_folder as check_folder
+from ..outputs import write_folder
 from .claims import measure_claims
 from .closed_loop import require_tracking, untracked_outputs
 from .figures import reference_text, response_figure, sensitivity_figure, taylor_error_figure
@@ -23,56 +25,32 @@ from .summary import summary_markdown
 
 log = logging.getLogger(__name__)
 
-#: The files :func:`write_report` writes; an existing output folder may hold nothing else.
+#: The files :func:`write_report` writes (beside the folder's manifest).
 REPORT_FILES = ("fig5_taylor_error.png", "fig6_sensitivities.png", "fig7_sine_period.png",
                 "fig8_square_period.png", "summary.md", "claims.json")
 
 
-def check_output_folder(outdir: Path, allowed: Sequence[str] = REPORT_FILES, what: str = "a report") -> None:
-    """Raise SpecError unless ``outdir`` can hold ``allowed`` files (new, empty, or holding only those)."""
-    outdir = Path(outdir)
-    parent = outdir.parent if str(outdir.parent) else Path(".")
-    if not parent.is_dir():
-        raise SpecError(f"-o {outdir}: the parent folder {parent} does not exist; create it or "
-                        "choose another -o")
-    if outdir.exists():
-        if not outdir.is_dir():
-            raise SpecError(f"-o {outdir}: exists and is not a folder; choose another -o")
-        foreign = sorted(entry.name for entry in outdir.iterdir() if entry.name not in allowed)
-        if foreign:
-            listed = ", ".join(foreign[:3]) + (", …" if len(foreign) > 3 else "")
-            raise SpecError(f"-o {outdir}: holds files that are not part of {what} ({listed}); "
-                            "choose a new or empty folder")
+def check_output_folder(outdir: str | os.PathLike, force: bool = False) -> Path:
+    """Raise SpecError unless a report can be written into ``outdir`` (checked before the runs).
+
+    See :func:`lpvgen.outputs.check_output_folder`.
+    """
+    return check_folder(outdir, REPORT_FILES, force=force)
 
 
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-def replace_folder(new: Path, outdir: Path) -> None:
-    """Move ``new`` to ``outdir``; an existing report folder is swapped out, then removed."""
-    if not outdir.exists():
-        new.rename(outdir)
-        return
-    old = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.old.", dir=outdir.parent))
-    old.rmdir()
-    outdir.rename(old)
-    try:
-        new.rename(outdir)
-    except BaseException:
-        old.rename(outdir)
-        raise
-    shutil.rmtree(old, ignore_errors=True)
+def _png(figure, dpi: int) -> bytes:
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=dpi)
+    return buffer.getvalue()
 
 
 def write_report(design, outdir: str | os.PathLike, scenarios: Scenarios | None = None,
-                 claims: dict | None = None, dpi: int = 100, workers: int | None = None) -> dict:
+                 claims: dict | None = None, dpi: int = 100, workers: int | None = None,
+                 force: bool = False) -> dict:
     """Write the report folder: Figs. 5-8, ``summary.md`` and ``claims.json``, atomically.
 
-    Everything is written into a temporary folder beside ``outdir``, which is then renamed to it.
-    An existing ``outdir`` is replaced only if it holds nothing but report files.
+    Through :func:`lpvgen.outputs.write_folder`: the folder is checked before the runs and
+    written once everything is drawn; files that are not lpvgen's are never touched.
 
     Parameters
     ----------
@@ -88,6 +66,8 @@ def write_report(design, outdir: str | os.PathLike, scenarios: Scenarios | None 
         Resolution of the PNGs.
     workers : int, optional
         Processes for the simulations.
+    force : bool, default False
+        Also write into a folder that holds other files and no manifest (they are left alone).
 
     Returns
     -------
@@ -98,7 +78,7 @@ def write_report(design, outdir: str | os.PathLike, scenarios: Scenarios | None 
 
     require_tracking(design, "the report")
     outdir = Path(outdir)
-    check_output_folder(outdir)
+    check_output_folder(outdir, force)
     start = time.perf_counter()
     scenarios = scenarios or run_scenarios(design, workers=workers)
     progress.stage_done("report simulations", time.perf_counter() - start)
@@ -108,32 +88,24 @@ def write_report(design, outdir: str | os.PathLike, scenarios: Scenarios | None 
     augmented = build_augmented_plant(design.spec)
     settings = scenarios.settings
     outputs = untracked_outputs(design)
-    parent = outdir.parent if str(outdir.parent) else Path(".")
-    temporary = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.", dir=parent))
-    temporary.chmod(0o777 & ~_umask())  # mkdtemp makes it 0700; the report is an ordinary folder
-    try:
-        log.info("drawing the figures into %s", temporary)
-        start = time.perf_counter()
-        reference = reference_text(design, settings.amplitude)
-        figures = {
-            "fig5_taylor_error.png": taylor_error_figure(design),
-            "fig6_sensitivities.png": sensitivity_figure(design, augmented=augmented),
-            "fig7_sine_period.png": response_figure(
-                scenarios.runs["sine"], f"Fig. 7 — {scenarios.plant_kind} plant, sinusoidal "
-                f"period ({settings.sine_omega:g} rad/s), {reference}", outputs),
-            "fig8_square_period.png": response_figure(
-                scenarios.runs["square"], f"Fig. 8 — {scenarios.plant_kind} plant, square "
-                f"period ({settings.square_period_s:g} s), {reference}", outputs),
-        }
-        for name, figure in figures.items():
-            figure.savefig(temporary / name, format="png", dpi=dpi)
-        progress.stage_done("report figures", time.perf_counter() - start)
-        rows = frequency_table(design, augmented)
-        (temporary / "summary.md").write_text(summary_markdown(design, claims, rows), encoding="utf-8")
-        (temporary / "claims.json").write_text(json.dumps({"claims": claims, "frequency": rows}, indent=1)
-                                               + "\n", encoding="utf-8")
-        replace_folder(temporary, outdir)
-    except BaseException:
-        shutil.rmtree(temporary, ignore_errors=True)
-        raise
+    log.info("drawing the figures")
+    start = time.perf_counter()
+    reference = reference_text(design, settings.amplitude)
+    figures = {
+        "fig5_taylor_error.png": taylor_error_figure(design),
+        "fig6_sensitivities.png": sensitivity_figure(design, augmented=augmented),
+        "fig7_sine_period.png": response_figure(
+            scenarios.runs["sine"], f"Fig. 7 — {scenarios.plant_kind} plant, sinusoidal "
+            f"period ({settings.sine_omega:g} rad/s), {reference}", outputs),
+        "fig8_square_period.png": response_figure(
+            scenarios.runs["square"], f"Fig. 8 — {scenarios.plant_kind} plant, square "
+            f"period ({settings.square_period_s:g} s), {reference}", outputs),
+    }
+    files = {name: _png(figure, dpi) for name, figure in figures.items()}
+    progress.stage_done("report figures", time.perf_counter() - start)
+    rows = frequency_table(design, augmented)
+    files["summary.md"] = summary_markdown(design, claims, rows).encode("utf-8")
+    claims_text = json.dumps({"claims": claims, "frequency": rows}, indent=1) + "\n"
+    files["claims.json"] = claims_text.encode("utf-8")
+    write_folder(files, outdir, force=force)
     return claims

@@ -259,16 +259,25 @@ _FIXED_MACROS = ("NX", "NY", "NU", "NUM_VERTICES", "TAYLOR_ORDER", "H_MIN", "H_M
                  "HAS_FEEDTHROUGH", "THETA_ROWS", "THETA_COLS", "THETA_SIZE", "H")
 
 
+#: Significant initial characters of a macro name that C99 guarantees (5.2.4.1).
+MAX_MACRO_LENGTH = 63
+
+
 def macro_namer(PREFIX: str, reserved: tuple[str, ...] = ()) -> Callable[[str, str], str]:
     """A function ``macro(name, where)`` giving ``{PREFIX}_{NAME}``, refusing a macro given twice.
 
-    ``reserved`` are the header's other macro names (without the prefix); a clash raises
-    :class:`SpecError` naming ``where`` (the signal).
+    ``reserved`` are the header's other macro names (without the prefix); a clash, or a macro
+    longer than the :data:`MAX_MACRO_LENGTH` characters C99 keeps significant (a 32-character
+    prefix with a 32-character signal name), raises :class:`SpecError` naming ``where`` (the signal).
     """
     macros = {f"{PREFIX}_{name}" for name in reserved}
 
     def macro(name: str, where: str) -> str:
         full = f"{PREFIX}_{name.upper()}"
+        if len(full) > MAX_MACRO_LENGTH:
+            raise SpecError(f"{where}: its C macro {full[:24]}… is {len(full)} characters long, over the "
+                            f"{MAX_MACRO_LENGTH} that C99 keeps significant; shorten the signal name or the "
+                            "prefix (--prefix)")
         if full in macros:
             raise SpecError(f"{where}: its C macro {full} clashes with another macro of the header; rename "
                             "the signal")
@@ -279,7 +288,7 @@ def macro_namer(PREFIX: str, reserved: tuple[str, ...] = ()) -> Callable[[str, s
 
 
 def _signal_context(controller: LPVController, signals: Signals | None, PREFIX: str,
-                    lit: Callable[[float, str], str]) -> dict[str, Any]:
+                    lit: Callable[[float, str], str], precision: Precision = "double") -> dict[str, Any]:
     """The header's table of y and u entries (index, name, unit, role, limits) and their index macros.
 
     Without ``signals`` the table holds the controller's own names and no macros are defined.
@@ -305,10 +314,16 @@ def _signal_context(controller: LPVController, signals: Signals | None, PREFIX: 
                                "macro": macro(f"U_{signal.name}", where)}
         if signal.limited:
             assert signal.min is not None and signal.max is not None
+            low, high = lit(signal.min, f"plant.inputs[{i}].min"), lit(signal.max, f"plant.inputs[{i}].max")
+            rounded = np.float32 if precision == "single" else float
+            if not rounded(signal.min) < rounded(signal.max):  # min < max as doubles, one float
+                raise SpecError(f"plant.inputs[{i}].min = {signal.min!r} and max = {signal.max!r}: both "
+                                f"round to {low} in single precision, so the C would clamp u[{i}] to one "
+                                "value; widen the limits or emit with --precision double")
             row["limits"] = {
                 "min_repr": repr(signal.min), "max_repr": repr(signal.max),
-                "min": _parenthesised(lit(signal.min, f"plant.inputs[{i}].min")),
-                "max": _parenthesised(lit(signal.max, f"plant.inputs[{i}].max")),
+                "min": _parenthesised(low),
+                "max": _parenthesised(high),
                 "min_macro": macro(f"U_MIN_{signal.name}", where),
                 "max_macro": macro(f"U_MAX_{signal.name}", where),
             }
@@ -386,7 +401,7 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
         "has_feedthrough": any(bool(np.any(np.asarray(v.D) != 0.0)) for v in controller.vertices),
         "vertices": _vertex_context(controller, lit),
     }
-    context.update(_signal_context(controller, signals, prefix.upper(), lit))
+    context.update(_signal_context(controller, signals, prefix.upper(), lit, precision))
     context.update(_coordinate_context(controller, lit))
     return context
 

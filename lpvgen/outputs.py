@@ -488,7 +488,7 @@ def output_folder_target(outdir: str | os.PathLike, option: str = "-o") -> Path:
     outdir = Path(outdir)
     try:
         status = os.stat(outdir)
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):
         if os.path.islink(outdir):
             raise SpecError(f"output folder '{outdir}' is a symlink to nothing ({os.readlink(outdir)}); "
                             f"remove it or choose another folder ({option} DIR)") from None
@@ -739,13 +739,16 @@ def _temporary_of(name: str, names: set[str]) -> bool:
 
 def _keep_old(path: Path, outdir: Path) -> Path:
     """A temporary hard link to the file at ``path`` (a rename where links are not supported)."""
-    fd, backup = _create_temporary(outdir, path.name, ".old")
-    os.close(fd)
-    backup.unlink()
-    try:
-        os.link(path, backup)
-    except OSError:
-        os.rename(path, backup)
+    while True:
+        backup = outdir / f".{path.name}.{secrets.token_hex(4)}{TEMPORARY_TAG}.old"
+        try:
+            os.link(path, backup)
+            return backup
+        except FileExistsError:  # pragma: no cover - a 32-bit token collision
+            continue
+        except OSError:
+            break
+    os.rename(path, backup)
     return backup
 
 

@@ -175,6 +175,11 @@ def test_a_symlinked_report_folder_is_written_through_and_nothing_is_left_beside
     assert sorted(p.name for p in target.iterdir()) == sorted((*report.REPORT_FILES, MANIFEST_NAME))
 
 
+def test_the_committed_figures_are_lpvgens_so_reproduce_py_can_rewrite_them():
+    """examples/t_pendulum/figures carries the manifest of its files: a report may replace them."""
+    report.check_output_folder(ROOT / "examples" / "t_pendulum" / "figures")
+
+
 @pytest.mark.parametrize("special", ["fifo", "symlink to /dev/null"])
 def test_report_into_a_fifo_or_device_is_refused_before_the_runs(design_file, tmp_path, capsys, monkeypatch,
                                                                   special):

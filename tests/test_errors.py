@@ -170,7 +170,7 @@ CASES = [
          design_edit="hash+rehash"),
     Case("design_missing_field", "emit", None, 2, "lyapunov: missing", design_edit="drop+rehash"),
     Case("emit_bad_prefix", "emit", None, 2, "prefix", extra_args=("--prefix", "9lives")),
-    Case("emit_unwritable_folder", "emit", None, 2, "cannot", extra_args=("-o", "{tmp}/a_file/out")),
+    Case("emit_unwritable_folder", "emit", None, 2, "{tmp}/a_file is not a folder", extra_args=("-o", "{tmp}/a_file/out")),
     Case("design_output_folder_missing", "design", BASE, 2, "does not exist", extra_args=("-o", "{tmp}/no/such/d.json")),
     Case("spec_file_missing", "design", None, 2, "no such spec file"),
     Case("design_file_missing", "emit", None, 2, "no such design file", design_edit="missing"),

@@ -177,7 +177,7 @@ def test_load_spec_reads_at_most_one_mebibyte(tmp_path):
     spec.write_bytes(b"# " + b"x" * MAX_SPEC_BYTES)
     with pytest.raises(SpecError, match="larger than 1048576 bytes"):
         load_spec(spec)
-    with pytest.raises(SpecError, match="^/dev/zero: larger than"):
+    with pytest.raises(SpecError, match="^/dev/zero: not a regular file; give the spec file"):
         load_spec("/dev/zero")
     spec.write_bytes(b"name = \"\xff\"")
     with pytest.raises(SpecError, match="not UTF-8 text"):

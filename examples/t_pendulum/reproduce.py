@@ -22,8 +22,11 @@ import time
 from pathlib import Path
 
 from lpvgen import analysis
+from lpvgen.analysis.report import check_output_folder as check_report_folder
 from lpvgen.design import design
-from lpvgen.spec import load_spec
+from lpvgen.errors import LpvgenError
+from lpvgen.outputs import check_output_folder, write_folder
+from lpvgen.spec import load_spec, parse_spec
 
 HERE = Path(__file__).resolve().parent
 BASE_SPEC = HERE / "design.toml"
@@ -44,20 +47,24 @@ def variant_text(base: str, order: int, kind: str) -> str:
 
 
 def design_variants() -> tuple[list[dict], object]:
-    """Design every variant; return the table rows and the design that matches design.toml."""
-    BUILD.mkdir(exist_ok=True)
+    """Design every variant; return the table rows and the design that matches design.toml.
+
+    The variant specs and their designs are written together into ``build/`` under lpvgen's
+    output-folder rule (:func:`lpvgen.outputs.write_folder`: only files it wrote are replaced).
+    """
     base = BASE_SPEC.read_text(encoding="utf-8")
     base_spec = load_spec(BASE_SPEC)
-    rows, chosen = [], None
+    rows, chosen, files = [], None, {}
     for order, kind, paper in VARIANTS:
         path = BUILD / f"design_N{order}_{kind}.toml"
-        path.write_text(variant_text(base, order, kind), encoding="utf-8")
-        spec = load_spec(path)
+        text = variant_text(base, order, kind)
+        spec = parse_spec(text, str(path))
         start = time.perf_counter()
         result = design(spec)
         elapsed = time.perf_counter() - start
         print(f"reproduce: {kind} N = {order} designed in {elapsed:.1f} s", file=sys.stderr)
-        result.save(path.with_suffix(".json"))
+        files[path.name] = text.encode("utf-8")
+        files[path.with_suffix(".json").name] = result.dumps().encode("utf-8")
         rows.append({"polytope": kind, "N": order, "vertices": result.polytope.num_vertices,
                      "gamma_opt": result.gamma.optimal, "gamma_taylor": result.gamma.taylor_vertices,
                      "gamma_certified": result.gamma.certified, "paper": paper, "time_s": elapsed})
@@ -65,6 +72,7 @@ def design_variants() -> tuple[list[dict], object]:
             chosen = result
     if chosen is None:
         raise SystemExit(f"{BASE_SPEC}: its (taylor_order, polytope) is not one of the table's rows")
+    write_folder(files, BUILD)
     return rows, chosen
 
 
@@ -125,6 +133,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(name)s: %(message)s")
+    names = [f"design_N{order}_{kind}.{ext}" for order, kind, _ in VARIANTS for ext in ("toml", "json")]
+    check_output_folder(BUILD, names)  # both folders checked before minutes of work
+    check_report_folder(args.figures)
     start = time.perf_counter()
     rows, chosen = design_variants()
     print_table(rows)
@@ -143,4 +154,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except LpvgenError as error:  # one line, as the CLI prints it
+        print(f"reproduce: error: {error}", file=sys.stderr)
+        sys.exit(error.exit_code)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from .cli_registry import command
 from .errors import NotCertifiedError, SpecError
-from .outputs import require_output_folder
+from .outputs import output_file_target, require_output_folder
 
 log = logging.getLogger("lpvgen")
 
@@ -36,7 +36,9 @@ def design_output_path(value: str) -> Path:
         if not path.is_dir():
             raise SpecError(f"-o {value}: the folder does not exist; create it, or give a file name such "
                             "as design.json")
-        return path / "design.json"
+        inside = path / "design.json"
+        output_file_target(inside, "-o")  # a FIFO or device of that name: refused before the design
+        return inside
     return require_output_folder(value, "-o")
 
 

@@ -111,8 +111,11 @@ def locked(folder: Path, label: Path | None = None) -> Iterator[list[Path]]:
     try:
         while True:
             created += [path for path in _make_folders(folder) if path not in created]
+            if fcntl is None:  # no flock (Windows): unlocked, and a folder cannot be opened there
+                holding = True
+                break
             fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
-            state = True if fcntl is None else _try_lock(fd)
+            state = _try_lock(fd)
             while state is False and time.monotonic() < deadline:
                 time.sleep(POLL_S)
                 state = _try_lock(fd)

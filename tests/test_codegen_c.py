@@ -400,10 +400,12 @@ def test_two_emits_are_byte_identical(tmp_path):
 
 
 def test_emit_replaces_an_earlier_emit(tmp_path):
+    """The shared files are replaced; the old prefix's stay (lpvgen deletes nothing) but leave the manifest."""
     outdir = tmp_path / "out"
     emit_c(synthetic_controller(CASES[0]), outdir, prefix="old_name")
     emit_c(synthetic_controller(CASES[1]), outdir, prefix=PREFIX)
-    assert not (outdir / "old_name.h").exists() and (outdir / f"{PREFIX}.h").is_file()
+    assert (outdir / "old_name.h").exists() and (outdir / f"{PREFIX}.h").is_file()
+    assert "old_name.h" not in (outdir / "lpvgen-manifest.json").read_text()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary folder left
 
 

@@ -162,6 +162,19 @@ def test_design_output_that_is_a_fifo_or_device_is_refused_before_the_synthesis(
     assert (after.st_ino, after.st_mode) == (before.st_ino, before.st_mode)
 
 
+def test_design_into_a_folder_whose_design_json_is_a_fifo_is_refused_before_the_synthesis(tmp_path, capsys,
+                                                                                        monkeypatch):
+    import lpvgen.design
+
+    monkeypatch.setattr(lpvgen.design, "design", lambda spec: pytest.fail("designed before refusing"))
+    (tmp_path / "spec.toml").write_text(pendulum_spec_text())
+    (tmp_path / "out").mkdir()
+    os.mkfifo(tmp_path / "out" / "design.json")
+    assert main(["design", str(tmp_path / "spec.toml"), "-o", str(tmp_path / "out")]) == 2
+    assert "design.json: is a FIFO, not a regular file" in capsys.readouterr().err
+    assert (tmp_path / "out" / "design.json").is_fifo()
+
+
 def test_a_dangling_symlink_as_output_is_refused_and_kept(tmp_path, capsys, monkeypatch):
     import lpvgen.design
 

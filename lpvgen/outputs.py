@@ -6,9 +6,10 @@
 * :func:`write_folder`: a set of files in a folder that lpvgen shares with its user (an emitted C
   folder, a report, a cosim run). lpvgen owns a file only if the folder's manifest
   ``lpvgen-manifest.json`` names it with its sha256 and this write produces a file of that name;
-  a re-write replaces only those, and never deletes, replaces or moves any other file or
-  folder. One writer at a time holds the folder (:mod:`lpvgen.folder_lock`). SIGINT and SIGTERM
-  during the write leave the old complete set or the new one.
+  a re-write replaces only those, never touches any other file or folder, and deletes nothing
+  (not even a listed file it no longer writes). One writer at a time holds the folder
+  (:mod:`lpvgen.folder_lock`). SIGINT and SIGTERM during the write leave the old complete set or
+  the new one.
 * :func:`require_output_folder`, :func:`check_output_folder`: the same rules checked before a
   command's work, so that a bad ``-o`` costs nothing.
 
@@ -319,7 +320,7 @@ def sha256_of(data: bytes) -> str:
 
 
 def _is_plain_name(name: object) -> bool:
-    """A file name without folders that is not hidden: the only names lpvgen writes or removes."""
+    """A file name without folders that is not hidden: the only names lpvgen writes."""
     return (isinstance(name, str) and bool(name) and name == os.path.basename(name) and "\\" not in name
             and not name.startswith(".") and "\0" not in name)
 

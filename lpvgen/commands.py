@@ -6,13 +6,17 @@ from pathlib import Path
 
 from .cli_registry import command
 from .errors import NotCertifiedError, SpecError
-from .outputs import output_file_target, require_output_folder
+from .outputs import check_output_folder, output_file_target, require_output_folder
 
 log = logging.getLogger("lpvgen")
 
 
-def _load_design_or_spec(path: str):
-    """A Design from ``design.json``, or by designing from a ``.toml`` spec."""
+def _load_design_or_spec(path: str, before_design=None):
+    """A Design from ``design.json``, or by designing from a ``.toml`` spec.
+
+    ``before_design(name)``, if given, runs once the design's name is known and before any synthesis
+    (a check of the output folder, so that a refused folder costs no design).
+    """
     from .design_record import Design
 
     file = Path(path)
@@ -21,12 +25,17 @@ def _load_design_or_spec(path: str):
         from .spec import load_spec
 
         spec = load_spec(file)
+        if before_design is not None:
+            before_design(spec.name)
         log.info("designing %s from %s", spec.name, file)
         result = design(spec)
         for line in gamma_lines(result):
             print(line)
         return result
-    return Design.load(file)
+    loaded = Design.load(file)
+    if before_design is not None:
+        before_design(loaded.name)
+    return loaded
 
 
 def design_output_path(value: str) -> Path:
@@ -163,8 +172,14 @@ def run_emit(args: argparse.Namespace) -> int:
     prefix = args.prefix
     if prefix is not None and not prefix:
         raise SpecError("--prefix: must not be empty")
-    loaded = _load_design_or_spec(args.source)
-    outdir = Path(args.output) if args.output else Path("build") / (prefix or loaded.name)
+    def output_folder(name: str) -> Path:
+        return Path(args.output) if args.output else Path("build") / (prefix or name)
+
+    def check_folder_first(name: str) -> None:  # a refused folder costs no design and no proof
+        check_output_folder(output_folder(name), (), force=args.force)
+
+    loaded = _load_design_or_spec(args.source, check_folder_first)
+    outdir = output_folder(loaded.name)
     if args.check and args.precision in ("q31", "q15"):
         raise SpecError(f"--check: not available with --precision {args.precision} (the fixed-point C is "
                         "checked bit for bit by lpvgen's tests, docs/fixedpoint.md); drop --check")

@@ -239,3 +239,33 @@ def test_a_random_edit_is_refused_or_proved_at_the_gamma_printed(tmp_path_factor
         assert verify_code == 0 and f"γ = {gamma:.6g} for the emitted controller" in results["verify"][1]
     else:
         assert not results["written"]
+
+
+def test_emit_refuses_a_folder_before_designing_or_proving(tmp_path, monkeypatch):
+    """A folder emit would refuse costs neither a design nor a proof: spec.toml into a folder of foreign
+    files, and a design file into a FIFO, are refused (exit 2) before either runs."""
+    import os
+
+    import lpvgen.design
+    import lpvgen.emitted_proof
+
+    saved = cached_design(pendulum_spec_text()).dumps()
+
+    def must_not_run(*args, **kwargs):
+        raise AssertionError("the work ran before the output folder was checked")
+
+    monkeypatch.setattr(lpvgen.design, "design", must_not_run)
+    monkeypatch.setattr(lpvgen.emitted_proof, "prove_emitted", must_not_run)
+    spec = tmp_path / "spec.toml"
+    spec.write_text(pendulum_spec_text())
+    busy = tmp_path / "busy"
+    busy.mkdir()
+    (busy / "notes.txt").write_text("mine")
+    code, _, err = run(["emit", str(spec), "-o", str(busy)])
+    assert code == 2 and "holds files lpvgen did not write" in err, err
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    path = tmp_path / "design.json"
+    path.write_text(saved)
+    code, _, err = run(["emit", str(path), "-o", str(fifo)])
+    assert code == 2 and "FIFO" in err, err

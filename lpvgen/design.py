@@ -40,7 +40,9 @@ def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
     """Run the whole pipeline on a spec and return the certified design.
 
     Each solver (``synthesis.solver``, then ``synthesis.fallback_solvers``) is tried in turn; the
-    first whose controller passes the certificate is used (a fallback is logged). With
+    first whose controller passes the certificate is used (a fallback is logged), unless its γ
+    minimisation ended with a status other than ``optimal``: then the next interior-point solver of
+    the chain solves the same problem too, and the lower certified γ is kept. With
     ``taylor_order = "auto"`` the pipeline runs for N = 1, 2, ... until the exact-plant γ is within
     ``AUTO_TOLERANCE`` of the Taylor-vertex γ (``EXACT_TOLERANCE`` at ``AUTO_MAX_ORDER``).
 
@@ -94,6 +96,8 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
     chain = solver_order(spec.synthesis, augmented.order)
     attempts = [(solver, factor, spec.synthesis.backoff) for solver in chain for factor in (1.0, 10.0, 0.1)]
     failed_bounds: tuple[tuple[str, float], ...] = ()  # γ minimisations that failed: not solved again
+    best: Design | None = None  # the lowest γ_certified so far, once a second solver is consulted
+    looked_again = False
     attempt = -1
     while attempt + 1 < len(attempts):
         attempt += 1
@@ -141,6 +145,9 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
         t3 = time.perf_counter()
         progress.stage_done("certificate", t3 - t2)
         if cert.exact_failure is not None:
+            if best is not None:  # the second look at an inexact optimum found nothing better
+                log.info("%s: %s; keeping %s's design", solver, cert.exact_failure, best.solver.name)
+                break
             # the Taylor order is too low for the range: another bound or solver will not fix that
             error = NotCertifiedError(cert.exact_failure)
             error.order_too_low = True
@@ -153,7 +160,10 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                 log.info("not certified at back-off %g: retried at %g", backoff, RETRY_BACKOFF)
                 attempts.insert(attempt + 1, retry_backoff)
             continue
-        if solver != chain[0]:
+        if best is not None:
+            log.info("%s certified γ = %.6g (%s: %.6g)", solver, cert.gamma_certified, best.solver.name,
+                     best.gamma.certified)
+        elif solver != chain[0]:
             log.warning("primary solver %s failed; fallback %s certified", chain[0], solver)
         elif factor != 1.0:
             log.warning("certified with the Lyapunov bound %.3g instead of %.3g", options.bound, bound)
@@ -166,7 +176,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                         + cert.exact.get("solver_time", 0.0),
                         "total": time.perf_counter() - start})
         lyapunov = replace(lyapunov, exact=cert.exact_lyapunov)
-        return Design(
+        candidate = Design(
             spec=spec,
             controller=LPVController(augmented.polytope, implemented, augmented.y_names, augmented.u_names,
                                      spec.signals.input_limits),
@@ -188,12 +198,42 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                 reports=tuple(r.as_dict() for r in solution.reports + recon.reports)),
             certificate=cert.summary(), timings=timings,
         )
+        if best is None or candidate.gamma.certified < best.gamma.certified:
+            best = candidate
+        second = None if looked_again else _second_opinion(solution, chain, solver)
+        if second is None:
+            return best
+        # an inexact γ minimisation is not taken for the optimum: the next interior-point solver of the
+        # chain solves the same problem, and the lower certified γ of the two is kept
+        log.info("%s's γ minimisation ended %s: trying %s as well", solver, _gamma_status(solution), second)
+        attempts[attempt + 1:] = [(second, 1.0, spec.synthesis.backoff)]
+        looked_again = True
+    if best is not None:
+        return best
     if not_certified is not None:
         raise NotCertifiedError(f"no certified controller ({not_certified}); raise sampling.taylor_order "
                                 "or narrow the period range")
     raise synthesis_failure(problems, bracket(), data_conditioning(augmented), chain,
                             tuple(bound * f for f in (10.0, 1.0, 0.1, 0.01, 0.001)),
                             lmi_infeasibility(augmented, deadline))
+
+
+def _gamma_status(solution) -> str:
+    """The solver status of the γ minimisation that gave ``solution``'s γ_opt."""
+    return next((r.status for r in reversed(solution.reports) if r.stage == "gamma"), "optimal")
+
+
+def _second_opinion(solution, chain: tuple[str, ...], solver: str) -> str | None:
+    """The interior-point solver after ``solver`` in the chain, if the γ minimisation was inexact.
+
+    A status other than ``optimal`` (``optimal_inaccurate``) is a verified γ, but not necessarily
+    near the optimum: on a magnetic-levitation plant Clarabel's inaccurate optimum was 4.75 where
+    CVXOPT's optimal one was 2.08 (γ_certified 4.69 against 2.07).
+    """
+    if _gamma_status(solution) == "optimal":
+        return None
+    later = chain[chain.index(solver) + 1:]
+    return next((name for name in later if name in INTERIOR_POINT), None)
 
 
 def _design_spec_or_path(spec: "Spec | str | Path",

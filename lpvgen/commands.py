@@ -57,10 +57,15 @@ def gamma_lines(result) -> list[str]:
     A second line says when ``γ_certified > 1`` that the weighted specs are not met, naming the output
     with the largest frozen gain and the period where it peaks.
     """
+    from .exact_grid import GRID_PERIODS
+
     g = result.gamma
     lines = [f"{result.name}: γ_opt = {g.optimal:.6g}, γ_certified = {g.certified:.6g} (exact sampled "
              f"plant, arbitrary switching of h; Taylor vertices {g.taylor_vertices:.6g}), frozen-period "
              f"lower bound {g.lti_lower_bound:.6g} (conservatism gap {100 * g.conservatism_gap:.3g} %)"]
+    if g.exact_grid is not None:
+        lines[0] += (f"; the same LMIs on the exact plant at {GRID_PERIODS} periods reach {g.exact_grid:.6g} "
+                     f"(polytope cost ×{g.certified / g.exact_grid:.3g})")
     worst = result.certificate.worst_channel
     if g.certified > 1.0 and worst:
         lines.append(f"{result.name}: γ_certified = {g.certified:.6g} > 1: the weighted specs are not "

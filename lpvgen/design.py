@@ -18,6 +18,7 @@ from .controller import LPVController
 from .deadline import Deadline
 from .design_record import FORMAT_VERSION, MAX_DESIGN_BYTES, Design, integrity_hash  # noqa: F401 (re-exported)
 from .errors import InfeasibleError, LmiFailedError, NotCertifiedError
+from .exact_grid import exact_grid_gamma, polytope_cost_warning
 from .failure import lmi_infeasibility, synthesis_failure
 from .gamma_bisection import bisect_after_failure
 from .lmi import STRUCTURED_SOLVER, LmiOptions, sdp_solver_for, synthesise
@@ -202,20 +203,37 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
             best = candidate
         second = None if looked_again else _second_opinion(solution, chain, solver)
         if second is None:
-            return best
+            return _with_exact_grid(best, augmented, deadline)
         # an inexact γ minimisation is not taken for the optimum: the next interior-point solver of the
         # chain solves the same problem, and the lower certified γ of the two is kept
         log.info("%s's γ minimisation ended %s: trying %s as well", solver, _gamma_status(solution), second)
         attempts[attempt + 1:] = [(second, 1.0, spec.synthesis.backoff)]
         looked_again = True
     if best is not None:
-        return best
+        return _with_exact_grid(best, augmented, deadline)
     if not_certified is not None:
         raise NotCertifiedError(f"no certified controller ({not_certified}); raise sampling.taylor_order "
                                 "or narrow the period range")
     raise synthesis_failure(problems, bracket(), data_conditioning(augmented), chain,
                             tuple(bound * f for f in (10.0, 1.0, 0.1, 0.01, 0.001)),
                             lmi_infeasibility(augmented, deadline))
+
+
+def _with_exact_grid(result: Design, augmented: AugmentedPlant, deadline: Deadline) -> Design:
+    """``result`` with ``gamma.exact_grid``, and the one-line warning when the polytope costs > 25 %."""
+    start = time.perf_counter()
+    # at most about half the design's own time again (the grid has GRID_PERIODS vertices, the reduced
+    # simplex N + 1): a grid that would take longer is skipped, and the design says nothing of it
+    budget = min(deadline.remaining(), 1.0 + 0.5 * result.timings.get("total", 0.0))
+    grid = exact_grid_gamma(augmented, result.solver.name, result.solver.options["lyapunov_bound_used"],
+                            time_limit=budget)
+    seconds = time.perf_counter() - start
+    progress.stage_done("exact-plant grid", seconds)
+    warning = polytope_cost_warning(result.name, result.gamma.certified, grid)
+    if warning:
+        log.warning("%s", warning)
+    timings = {**result.timings, "exact_grid": seconds}
+    return replace(result, gamma=replace(result.gamma, exact_grid=grid), timings=timings)
 
 
 def _gamma_status(solution) -> str:

@@ -118,6 +118,10 @@ class GammaResult(_JsonObject):
         The largest frozen-period H∞ norm: no certificate can be below it.
     conservatism_gap : float or None
         ``certified / lti_lower_bound − 1``.
+    exact_grid : float or None
+        γ of the same synthesis LMIs on the exact sampled plant at a grid of periods
+        (:func:`lpvgen.exact_grid.exact_grid_gamma`): what the Taylor polytope costs is
+        ``certified / exact_grid``. None when not computed (older files) or not verified.
 
     Keys this lpvgen does not know are all numbers, kept as read in ``extra``.
     """
@@ -129,6 +133,7 @@ class GammaResult(_JsonObject):
     certified: float
     lti_lower_bound: float | None = None
     conservatism_gap: float | None = None
+    exact_grid: float | None = None
 
 
 @dataclass(frozen=True, kw_only=True)

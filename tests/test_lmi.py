@@ -151,9 +151,15 @@ def test_failed_lmis_try_the_other_bounds_then_bisect_once_per_solver_by_type(mo
 def test_design_timings_hold_the_solver_time_and_the_total():
     """``timings.solver`` is the sum of the solve times in the design's own solver reports and of the
     exact certificate's fresh SDP."""
+    from dataclasses import replace
+
     from lpvgen.design import design
 
-    result = design(servo(0.01))
+    # Clarabel alone: its γ stage ends inexact on this servo, and the design would then keep CVXOPT's
+    # lower γ, whose solve times cvxpy does not report (None), so the sum would be 0
+    spec = servo(0.01)
+    result = design(replace(spec, synthesis=replace(spec.synthesis, fallback_solvers=())))
+    assert result.solver.name == "CLARABEL"
     timings = result.timings
     reported = sum(r["solve_time"] or 0.0 for r in result.solver.reports)
     reported += result.certificate.exact.get("solver_time", 0.0)  # the exact certificate's fresh SDP

@@ -91,8 +91,12 @@ def test_bounded_real_lemma_against_frequency_sweep(seed):
     assert value == pytest.approx(reference.objective, rel=1e-6)
 
 
-def test_infeasible_problem_falls_back_to_clarabel():
-    """``t ≥ 1`` and ``t ≤ 0``: the dense method cannot solve it, Clarabel says infeasible, its time counted."""
+def test_infeasible_problem_falls_back_to_clarabel(monkeypatch):
+    """``t ≥ 1`` and ``t ≤ 0``: the dense method cannot solve it, Clarabel says infeasible, and the
+    failed attempt's time is counted in the result (the attempt's reported times are made 1000 s here,
+    so the sum is checked, not the machine's speed)."""
+    from dataclasses import replace
+
     builder = ConicBuilder()
     t = builder.scalar()
     builder.at_least(t, 1.0)
@@ -101,10 +105,13 @@ def test_infeasible_problem_falls_back_to_clarabel():
     problem = builder.problem([(t, 1.0)])
     alone = dense_sdp.solve(problem)
     assert alone.status not in dense_sdp.SOLVED
+    original = dense_sdp.solve
+    monkeypatch.setattr(dense_sdp, "solve", lambda *a, **k: replace(original(*a, **k), wall_time=1000.0,
+                                                                      solve_time=1000.0))
     result, name = dense_sdp.solve_or_clarabel(problem, SOLVER_OPTIONS["CLARABEL"])
     assert name == "CLARABEL"
     assert result.status.startswith("infeasible")
-    assert result.wall_time >= alone.wall_time * 0.5
+    assert result.wall_time >= 1000.0 and result.solve_time >= 1000.0
 
 
 def test_solved_problem_stays_dense():

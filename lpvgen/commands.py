@@ -48,14 +48,23 @@ def gamma_lines(result) -> list[str]:
     """
     g = result.gamma
     lines = [f"{result.name}: γ_opt = {g.optimal:.6g}, γ_certified = {g.certified:.6g} (exact sampled "
-             f"plant, arbitrary switching of h; Taylor vertices {g.taylor_vertices:.6g}), frozen-period "
-             f"lower bound {g.lti_lower_bound:.6g} (conservatism gap {100 * g.conservatism_gap:.3g} %)"]
+             f"plant, arbitrary switching of h, {_schedule_words(result)}; Taylor vertices "
+             f"{g.taylor_vertices:.6g}), frozen-period lower bound {g.lti_lower_bound:.6g} (conservatism gap "
+             f"{100 * g.conservatism_gap:.3g} %)"]
     worst = result.certificate.worst_channel
     if g.certified > 1.0 and worst:
         lines.append(f"{result.name}: γ_certified = {g.certified:.6g} > 1: the weighted specs are not "
                      f"met; the largest frozen gain is {_z_name(result, worst.index)} = "
                      f"{worst.gain:.4g} at h = {1e3 * worst.period:.6g} ms")
     return lines
+
+
+def _schedule_words(result) -> str:
+    """Which period the certified loop gives the C (``sampling.schedule``), in words."""
+    if result.spec.sampling.schedule == "behind":
+        ahead = (result.certificate.schedule or {}).get("gamma_ahead", float("nan"))
+        return f"controller at the interval behind, any period of the range (ahead: {ahead:.6g})"
+    return "controller at the interval ahead"
 
 
 def _z_name(result, index: int) -> str:
@@ -118,10 +127,14 @@ def run_verify(args: argparse.Namespace) -> int:
     if not cert.passed:
         raise NotCertifiedError(f"{args.design}: {cert.failures[0]}")
     saved = loaded.gamma.certified
-    if not cert.gamma_certified <= saved * (1 + 1e-6):
+    if loaded.spec.sampling.schedule == "ahead" and not cert.gamma_certified <= saved * (1 + 1e-6):
         raise NotCertifiedError(f"{args.design}: γ_certified: the exact-plant certificate proves "
                                 f"{cert.gamma_certified:.9g}, the file claims {saved:.9g}; "
                                 "re-run `lpvgen design`")
+    if loaded.spec.sampling.schedule == "behind":  # the class the design declares
+        from .schedule_certificate import verify_schedule
+
+        verify_schedule(args.design, loaded, augmented, cert.gamma_certified)
     proof = cert.exact
     print(f"{args.design}: certified, γ = {cert.gamma_certified:.6g} for the exact sampled plant under "
           f"arbitrary switching ({proof['lyapunov']} Lyapunov matrix, {proof['seconds']:.2g} s); Taylor "

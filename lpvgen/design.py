@@ -166,6 +166,13 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                         + cert.exact.get("solver_time", 0.0),
                         "total": time.perf_counter() - start})
         lyapunov = replace(lyapunov, exact=cert.exact_lyapunov)
+        gamma_certified, summary = cert.gamma_certified, cert.summary()
+        if spec.sampling.schedule == "behind":  # the controller is given the interval behind: prove that loop
+            from .schedule_certificate import certify_schedule
+
+            gamma_certified, record = certify_schedule(augmented, recon.vertex_controllers, lyapunov,
+                                                       cert.gamma_certified, sdp_solver_for(solver))
+            summary = replace(summary, schedule=record)
         return Design(
             spec=spec,
             controller=LPVController(augmented.polytope, implemented, augmented.y_names, augmented.u_names,
@@ -175,7 +182,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                 tuple(f"{u}_cmd" for u in augmented.u_names)),
             gamma=GammaResult(optimal=solution.gamma_opt, optimal_verified=solution.gamma_opt_verified,
                               backoff=solution.gamma_backoff, taylor_vertices=cert.gamma_taylor_vertices,
-                              certified=cert.gamma_certified, lti_lower_bound=cert.lti_lower_bound,
+                              certified=gamma_certified, lti_lower_bound=cert.lti_lower_bound,
                               conservatism_gap=cert.conservatism_gap),
             lyapunov=lyapunov,
             solver=SolverRecord(
@@ -186,7 +193,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                 coupling_margin=solution.coupling_margin, vertex_gammas=tuple(recon.vertex_gammas),
                 reconstruction=tuple(recon.methods),
                 reports=tuple(r.as_dict() for r in solution.reports + recon.reports)),
-            certificate=cert.summary(), timings=timings,
+            certificate=summary, timings=timings,
         )
     if not_certified is not None:
         raise NotCertifiedError(f"no certified controller ({not_certified}); raise sampling.taylor_order "

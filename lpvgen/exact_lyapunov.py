@@ -116,14 +116,35 @@ def fresh_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], b
     -------
     FreshLyapunov
     """
+    loops = []
+    for period in periods:
+        alpha = augmented.polytope.coordinates(float(period))
+        K = VertexMatrices(*(sum(a * getattr(v, k) for a, v in zip(alpha, raw, strict=True)) for k in "ABCD"))
+        loops.append(closed_loop(augmented.exact_at_period(float(period)), K))
+    return fresh_lyapunov_of_loops(loops, brl, scale, gamma_target, solver, method, bound)
+
+
+def fresh_lyapunov_of_loops(loops: list[tuple[np.ndarray, ...]], brl: CongruentBrl, scale: np.ndarray,
+                            gamma_target: float, solver: str = "CLARABEL", method: str | None = None,
+                            bound: float = BOUND) -> FreshLyapunov:
+    """The common X of the given closed loops ``(A, B, C, D)`` (the SDP of :func:`fresh_lyapunov`).
+
+    Parameters
+    ----------
+    loops : list of tuple of ndarray
+        Closed loops in the coordinates of P' (:func:`lpvgen.brl.closed_loop`), one LMI each.
+    brl, scale, gamma_target, solver, method, bound
+        As for :func:`fresh_lyapunov`.
+
+    Returns
+    -------
+    FreshLyapunov
+    """
     Pi1 = brl.Pi1
     Pi1_inv = np.linalg.inv(Pi1)
     h = brl.h_scale
     data = []
-    for period in periods:
-        alpha = augmented.polytope.coordinates(float(period))
-        K = VertexMatrices(*(sum(a * getattr(v, k) for a, v in zip(alpha, raw, strict=True)) for k in "ABCD"))
-        A, B, C, D = closed_loop(augmented.exact_at_period(float(period)), K)
+    for A, B, C, D in loops:
         A_delta = (brl.S_in @ A @ brl.S_out - np.eye(brl.S_in.shape[0])) / h
         data.append((Pi1_inv @ A_delta @ Pi1, Pi1_inv @ brl.S_in @ B / h, C @ brl.S_out @ Pi1, D))
     n2, m, p = data[0][0].shape[0], data[0][1].shape[1], data[0][2].shape[0]
@@ -161,8 +182,8 @@ def fresh_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], b
             if found[2] > MIN_MARGIN:
                 break
     X_value, gamma_value, margin_value = found
-    log.info("fresh Lyapunov SDP (%s%s): margin %.3g at γ = %.9g on %d periods, %.3f s", method,
-             "" if not solvers else ", " + "/".join(solvers), margin_value, gamma_value, len(periods),
+    log.info("fresh Lyapunov SDP (%s%s): margin %.3g at γ = %.9g on %d loops, %.3f s", method,
+             "" if not solvers else ", " + "/".join(solvers), margin_value, gamma_value, len(loops),
              sum(times))
     return FreshLyapunov(brl.with_lyapunov(X_value), gamma_value, method, float(sum(times)),
                          tuple(iterations), tuple(solvers))

@@ -211,6 +211,10 @@ class CertificateSummary(_JsonObject):
         The number of periods of the grid.
     exact : mapping or None
         The exact-plant proof (:meth:`lpvgen.exact_certificate.ExactCertificate.as_dict`), as JSON data.
+    schedule : mapping or None
+        With ``sampling.schedule = "behind"``: the proof for the controller blended at any period
+        (:meth:`lpvgen.schedule_certificate.AnyPeriodProof.as_dict`, ``gamma_ahead`` and its Lyapunov
+        matrix); absent for ``"ahead"``.
     worst_channel : WorstChannel or None
         The output with the largest frozen gain.
     """
@@ -236,3 +240,4 @@ class CertificateSummary(_JsonObject):
     num_periods: int | None = None
     exact: Mapping[str, Any] | None = None
     worst_channel: WorstChannel | None = None
+    schedule: Mapping[str, Any] | None = None

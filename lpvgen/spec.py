@@ -198,6 +198,10 @@ class SamplingSpec:
     #: Frequency (Hz) of the timer that measures the period in ticks (``*_set_period_ticks`` of the
     #: fixed-point C, h = ticks / tick_hz); None when not given (the fixed-point emit then refuses).
     tick_hz: float | None = None
+    #: Which period the C is given at sample k (``*_set_period``), and so which loop the certificate
+    #: covers: ``"ahead"``, the interval that sample starts (h_k, the period the scheduler programs
+    #: for the next release), or ``"behind"``, the measured interval that ended at it (h_(k−1)).
+    schedule: str = "ahead"
 
     @property
     def expansion_point(self) -> float:
@@ -346,8 +350,13 @@ def _sampling(table: _Table) -> SamplingSpec:
             raise SpecError(f"sampling.h0 = {h0!r}: the reduced polytope needs h0 = h_min; remove h0 or "
                             "use polytope = \"full\"")
     tick_hz = _tick_rate(table, h_min, h_max) if "tick_hz" in table.data else None
+    schedule = table.string("schedule", "ahead", SCHEDULES)
     table.finish()
-    return SamplingSpec(h_min, h_max, order, polytope, h0, auto, tick_hz)
+    return SamplingSpec(h_min, h_max, order, polytope, h0, auto, tick_hz, schedule)
+
+
+#: ``sampling.schedule``: the period passed to the C at sample k is the interval ahead of it or behind it.
+SCHEDULES = ("ahead", "behind")
 
 
 #: Timer frequencies ``sampling.tick_hz`` accepted (Hz).

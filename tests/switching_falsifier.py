@@ -33,18 +33,40 @@ class SwitchingWitness:
     spectral_radius: float
 
 
-def exact_loops(design, augmented, periods) -> list[tuple[np.ndarray, ...]]:
-    """Closed loops (A, B, C, D) of the exact ZOH plant with the blended K at each period."""
+#: The information patterns: which period the controller at sample k is blended at.
+#: ``"ahead"``: h_k, the interval that starts at sample k; ``"behind"``: h_{k−1}, the measured one.
+SCHEDULES = ("ahead", "behind")
+
+
+def controller_periods(pattern, schedule: str) -> tuple[float, ...]:
+    """The period the controller is given at each step of a periodic ``pattern`` of plant periods.
+
+    With ``"behind"`` step k gets h_{k−1}, cyclically (the pattern repeats, so the first step gets
+    the last period of the previous repetition).
+    """
+    if schedule == "ahead":
+        return tuple(pattern)
+    if schedule == "behind":
+        return tuple(pattern[-1:]) + tuple(pattern[:-1])
+    raise ValueError(f"schedule {schedule!r}: use one of {SCHEDULES}")
+
+
+def exact_loops(design, augmented, periods, blend_periods=None) -> list[tuple[np.ndarray, ...]]:
+    """Closed loops (A, B, C, D) of the exact ZOH plant over each period with the blended K.
+
+    K is blended at ``blend_periods[k]`` (default: the plant's own period, the ``"ahead"`` pattern).
+    """
+    blend_periods = periods if blend_periods is None else blend_periods
     plant = augmented.continuous
     n = plant.A.shape[0]
     B = np.hstack([plant.Bw, plant.Bu])
     block = np.zeros((n + B.shape[1], n + B.shape[1]))
     block[:n, :n], block[:n, n:] = plant.A, B
     loops = []
-    for h in periods:
+    for h, theta in zip(periods, blend_periods, strict=True):
         E = expm(block * h)
         P = augmented.interconnect_discrete(E[:n, :n], E[:n, n:])
-        loops.append(closed_loop_matrices(P, design.synthesis_controller.matrices_at(float(h))))
+        loops.append(closed_loop_matrices(P, design.synthesis_controller.matrices_at(float(theta))))
     return loops
 
 

@@ -134,7 +134,9 @@ def run_verify(args: argparse.Namespace) -> int:
     if loaded.spec.sampling.schedule == "behind":  # the class the design declares
         from .schedule_certificate import verify_schedule
 
-        verify_schedule(args.design, loaded, augmented, cert.gamma_certified)
+        gamma_behind = verify_schedule(args.design, loaded, augmented, cert.gamma_certified)
+        print(f"{args.design}: certified for the controller at the interval behind (any period of the "
+              f"range), γ = {gamma_behind:.6g}")
     proof = cert.exact
     print(f"{args.design}: certified, γ = {cert.gamma_certified:.6g} for the exact sampled plant under "
           f"arbitrary switching ({proof['lyapunov']} Lyapunov matrix, {proof['seconds']:.2g} s); Taylor "

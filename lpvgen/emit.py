@@ -90,7 +90,8 @@ def emit(design: Design, outdir: str | Path, target: Literal["c"] = "c",
 
     provenance = _checked_provenance(design, target, prefix)
     return emit_c(design.controller, outdir, prefix=prefix or design.name, precision=precision,
-                  provenance=provenance, force=force, signals=design.spec.signals)
+                  provenance=provenance, force=force, signals=design.spec.signals,
+                  schedule=design.spec.sampling.schedule)
 
 
 def emit_fixed_point(design: Design, outdir: str | Path, target: Literal["c"] = "c",

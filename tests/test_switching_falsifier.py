@@ -79,3 +79,32 @@ def test_certified_general_kind_design_passes_the_falsifier():
     witness = sf.check_design(design, build_augmented_plant(design.spec))
     assert witness.spectral_radius < 1.0
     assert witness.gain <= design.gamma.certified, witness
+
+
+#: The pattern of the audit (ms): two slow intervals, then three fast ones, repeated.
+AUDIT_PATTERN = (3e-3, 3e-3, 1e-3, 1e-3, 1e-3)
+
+
+def test_behind_pattern_gives_each_step_the_previous_interval():
+    assert sf.controller_periods((1.0, 2.0, 3.0), "ahead") == (1.0, 2.0, 3.0)
+    assert sf.controller_periods((1.0, 2.0, 3.0), "behind") == (3.0, 1.0, 2.0)
+    with pytest.raises(ValueError):
+        sf.controller_periods((1.0,), "late")
+
+
+def test_pendulum_certificate_covers_the_interval_ahead_and_not_the_interval_behind():
+    """The bundled design (schedule = "ahead"): the C given the interval ahead stays below γ_certified on
+    the audit's pattern; given the interval behind, the same pattern is more than twice γ_certified,
+    so a design that declares "behind" must prove its own γ (lpvgen/schedule_certificate.py)."""
+    design = cached_design(pendulum_spec_text())
+    assert design.spec.sampling.schedule == "ahead"
+    augmented = build_augmented_plant(design.spec)
+    gains = {}
+    for schedule in sf.SCHEDULES:
+        loops = sf.exact_loops(design, augmented, AUDIT_PATTERN, sf.controller_periods(AUDIT_PATTERN, schedule))
+        gains[schedule] = sf.hinf_sweep(*sf.lifted(loops), points=2000)
+        horizon = [loops[k % len(loops)] for k in range(400)]
+        # the time-domain lower bound agrees with the lifting from below
+        assert sf.finite_horizon_gain(horizon) <= gains[schedule] * (1 + 1e-3)
+    assert gains["ahead"] <= design.gamma.certified
+    assert gains["behind"] > 2.0 * design.gamma.certified, gains

@@ -326,9 +326,19 @@ def runtime_version(header: str = "lpv_runtime.h", macro: str = "LPV_RUNTIME_VER
     return match.group(1)
 
 
+#: The header's sentence on which period to pass to ``*_set_period``, per ``sampling.schedule``.
+PERIOD_TO_PASS = {
+    "ahead": ("pass h = the interval ahead, from this sample to the next (the period the",
+              "scheduler programs for the next release): the loop gamma_certified covers "
+              "(sampling.schedule = \"ahead\")"),
+    "behind": ("pass h = the interval behind, measured from the previous sample to this one: the loop",
+               "gamma_certified covers (sampling.schedule = \"behind\")"),
+}
+
+
 def template_context(controller: LPVController, *, prefix: str, precision: Precision = "double",
                      provenance: Mapping[str, Any] | None = None,
-                     signals: Signals | None = None) -> dict[str, Any]:
+                     signals: Signals | None = None, schedule: str = "ahead") -> dict[str, Any]:
     """Everything the C templates need, as strings and plain values.
 
     Parameters
@@ -347,6 +357,8 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
         macros ``{PREFIX}_Y_<name>``/``{PREFIX}_U_<name>`` and, for inputs with limits,
         ``{PREFIX}_U_MIN_<name>``/``_MAX_`` and the clamp of u. Without it the table uses the
         controller's names and there are no macros and no clamp.
+    schedule : {"ahead", "behind"}
+        ``sampling.schedule``: the header says which period to pass to ``*_set_period``.
 
     Returns
     -------
@@ -385,6 +397,7 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
         "one": lit(1.0, "1"),
         "has_feedthrough": any(bool(np.any(np.asarray(v.D) != 0.0)) for v in controller.vertices),
         "vertices": _vertex_context(controller, lit),
+        "period_to_pass": PERIOD_TO_PASS[schedule],
     }
     context.update(_signal_context(controller, signals, prefix.upper(), lit))
     context.update(_coordinate_context(controller, lit))
@@ -441,7 +454,7 @@ def render_files(context: Mapping[str, Any], templates: tuple[tuple[str, str], .
 
 def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
            precision: Precision = "double", provenance: Mapping[str, Any] | None = None,
-           force: bool = False, signals: Signals | None = None) -> Path:
+           force: bool = False, signals: Signals | None = None, schedule: str = "ahead") -> Path:
     """Emit ``controller`` as a folder of C99 sources.
 
     The folder holds ``{prefix}.h`` (the API), ``{prefix}.c`` (vertex tables and α(h)),
@@ -468,6 +481,8 @@ def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
         files and no manifest.
     signals : Signals, optional
         Names, units and limits of the signals (``spec.signals``), see :func:`template_context`.
+    schedule : {"ahead", "behind"}
+        ``sampling.schedule``, see :func:`template_context`.
 
     Returns
     -------
@@ -483,7 +498,7 @@ def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
 
     """
     context = template_context(controller, prefix=prefix, precision=precision, provenance=provenance,
-                               signals=signals)
+                               signals=signals, schedule=schedule)
     files = render_files(context)
     path = write_folder(files, outdir, force=force)
     log.info("emitted C controller '%s' (%s precision) into %s", prefix, precision, path)

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from ..codegen.c import (
+    PERIOD_TO_PASS,
     check_prefix,
     macro_namer,
     provenance_lines,
@@ -113,7 +114,7 @@ def _time_base_literal(base) -> list[str]:
 
 def fixed_template_context(plan: FixedPointPlan, controller: LPVController, *, prefix: str,
                            provenance: Mapping[str, Any] | None = None,
-                           signals: Signals | None = None) -> dict[str, Any]:
+                           signals: Signals | None = None, schedule: str = "ahead") -> dict[str, Any]:
     """Everything the fixed-point templates need, as strings and plain values.
 
     Parameters
@@ -128,6 +129,8 @@ def fixed_template_context(plan: FixedPointPlan, controller: LPVController, *, p
         Key-value pairs for the header comments.
     signals : Signals, optional
         The spec's signals (names, units, roles).
+    schedule : {"ahead", "behind"}
+        ``sampling.schedule``: the header says which period to pass.
     """
     check_prefix(prefix)
     if identifier_problem(prefix) is not None:  # pragma: no cover - check_prefix is stricter
@@ -153,6 +156,7 @@ def fixed_template_context(plan: FixedPointPlan, controller: LPVController, *, p
         "shifts": [str(s) for s in plan.tables.shifts],
         "methods": safe_comment("; ".join(plan.methods)),
         "vertices": _vertex_rows(plan, controller),
+        "period_to_pass": PERIOD_TO_PASS[schedule],
     }
     context.update(_signal_rows(plan, controller, signals, PREFIX))
     return context
@@ -160,7 +164,7 @@ def fixed_template_context(plan: FixedPointPlan, controller: LPVController, *, p
 
 def emit_fixed_c(plan: FixedPointPlan, controller: LPVController, outdir: str | Path, *, prefix: str,
                  provenance: Mapping[str, Any] | None = None, force: bool = False,
-                 signals: Signals | None = None) -> Path:
+                 signals: Signals | None = None, schedule: str = "ahead") -> Path:
     """Emit the fixed-point controller of ``plan`` as a folder of C99 sources.
 
     The folder holds ``{prefix}.h`` (API, Q formats, guarantees), ``{prefix}.c`` (integer tables),
@@ -172,5 +176,6 @@ def emit_fixed_c(plan: FixedPointPlan, controller: LPVController, outdir: str | 
     Path
         The output folder.
     """
-    context = fixed_template_context(plan, controller, prefix=prefix, provenance=provenance, signals=signals)
+    context = fixed_template_context(plan, controller, prefix=prefix, provenance=provenance, signals=signals,
+                                     schedule=schedule)
     return write_folder(render_files(context, FIXED_TEMPLATES, FIXED_RUNTIME_FILES), outdir, force=force)

@@ -110,6 +110,6 @@ def emit_fixed(design: Design, outdir: str | Path, precision: str, *, prefix: st
     lines = dict(provenance or {})
     lines["gamma_quantised"] = gamma
     path = emit_fixed_c(plan, design.controller, outdir, prefix=prefix, provenance=lines, force=force,
-                        signals=design.spec.signals)
+                        signals=design.spec.signals, schedule=design.spec.sampling.schedule)
     log.info("emitted %s controller '%s' into %s", precision, prefix, path)
     return FixedEmitResult(path, plan, gamma, method)

@@ -1,0 +1,100 @@
+"""``sampling.schedule``: which period the C is given, and the proof for the interval behind.
+
+The Bernstein form of the blended controller is checked against the implementation's blend
+(``LPVController.matrices_at``); the class proof against the falsifier's behind patterns
+(tests/switching_falsifier.py, code independent of the certificate).
+"""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import switching_falsifier as sf
+from conftest import cached_design, pendulum_spec_text
+
+from lpvgen.augment import build_augmented_plant
+from lpvgen.design_record import Design
+from lpvgen.errors import SpecError
+from lpvgen.schedule_certificate import bernstein_controllers, reprove_schedule
+from lpvgen.spec import parse_spec
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def with_schedule(text: str, schedule: str) -> str:
+    return text.replace('polytope = "reduced"', f'polytope = "reduced"\nschedule = "{schedule}"', 1)
+
+
+def test_schedule_defaults_to_ahead_and_refuses_other_values():
+    assert parse_spec(pendulum_spec_text()).sampling.schedule == "ahead"
+    assert parse_spec(with_schedule(pendulum_spec_text(), "behind")).sampling.schedule == "behind"
+    with pytest.raises(SpecError, match=r"sampling.schedule = 'late': use one of 'ahead', 'behind'"):
+        parse_spec(with_schedule(pendulum_spec_text(), "late"))
+
+
+@pytest.mark.parametrize("order, kind", [(2, "reduced"), (2, "full"), (3, "full")])
+def test_bernstein_controllers_reproduce_the_blend_on_each_cell(order, kind):
+    """``Σ_j B_j(u)K̃_j`` is the implementation's K(θ) on the cell (B_j the Bernstein basis)."""
+    from math import comb
+
+    design = cached_design(pendulum_spec_text(order, kind))
+    controller = design.synthesis_controller
+    polytope = design.polytope
+    span = polytope.h_max - polytope.h_min
+    for low, high in ((0.0, 1.0), (0.25, 0.5), (0.9, 1.0)):
+        coefficients = bernstein_controllers(controller.vertices, polytope, low, high)
+        degree = len(coefficients) - 1
+        for u in (0.0, 0.3, 0.77, 1.0):
+            basis = [comb(degree, j) * u**j * (1 - u) ** (degree - j) for j in range(degree + 1)]
+            direct = controller.matrices_at(polytope.h_min + span * (low + (high - low) * u))
+            for key in "ABCD":
+                blended = sum(b * getattr(k, key) for b, k in zip(basis, coefficients, strict=True))
+                np.testing.assert_allclose(blended, getattr(direct, key), rtol=0,
+                                           atol=1e-10 * (1 + np.max(np.abs(getattr(direct, key)))))
+
+
+def test_a_behind_design_the_proof_cannot_cover_is_refused_with_exit_3(tmp_path):
+    """The bundled pendulum given the interval behind: the falsifier reaches 2.78 (audit pattern), and
+    one Lyapunov matrix for every pair of periods holds for no γ: `lpvgen design` refuses, writes nothing."""
+    spec = tmp_path / "behind.toml"
+    spec.write_text(with_schedule((ROOT / "examples/t_pendulum/design.toml").read_text(), "behind"))
+    out = tmp_path / "design.json"
+    run = subprocess.run([sys.executable, "-m", "lpvgen", "design", str(spec), "-o", str(out)],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert run.returncode == 3, run.stderr
+    assert run.stderr.count("\n") == 1 and 'sampling.schedule = "behind": no γ is proved' in run.stderr
+    assert "Traceback" not in run.stderr
+    assert not out.exists()
+
+
+def test_a_fixed_period_behind_design_is_certified_stored_and_reproved(tmp_path):
+    """With h_min = h_max the interval behind is the interval ahead: the class γ is proved, stored in
+    design.json, re-proved by verify, and the falsifier's behind search stays below it."""
+    from lpvgen.design import design as run_design
+
+    text = with_schedule(pendulum_spec_text(), "behind").replace("h_max = 0.003", "h_max = 0.001")
+    result = run_design(parse_spec(text))
+    record = result.certificate.schedule
+    assert record is not None and record["gamma"] == result.gamma.certified
+    assert np.isfinite(result.gamma.certified)
+    path = result.save(tmp_path / "design.json")
+    loaded = Design.load(path)
+    assert json.loads(path.read_text())["certificate"]["schedule"]["gamma"] == result.gamma.certified
+    augmented = build_augmented_plant(loaded.spec)
+    again = reprove_schedule(augmented, loaded.synthesis_controller.vertices, loaded.lyapunov,
+                             loaded.certificate.schedule, record["gamma_ahead"])
+    assert again == pytest.approx(result.gamma.certified, rel=1e-9)
+    witness = sf.check_design(loaded, augmented)
+    assert witness.gain <= loaded.gamma.certified
+    run = subprocess.run([sys.executable, "-m", "lpvgen", "verify", str(path)], capture_output=True,
+                         text=True, cwd=ROOT)
+    assert run.returncode == 0, run.stderr
+    assert "interval behind" in run.stdout
+
+
+def test_the_ahead_design_file_has_no_schedule_record():
+    design = cached_design(pendulum_spec_text())
+    assert "schedule" not in design.to_dict()["certificate"]

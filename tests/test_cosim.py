@@ -1,6 +1,7 @@
 """`lpvgen cosim`: the generated C in the scheduled loop, against independent computations."""
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -114,7 +115,9 @@ def test_metrics_match_the_recorded_trace(design, loaded_run):
     m = loaded_run.metrics["controllers"]["lpv"]
     run = loaded_run.runs["lpv"]
     assert m["jobs"] == len(run.jobs) and m["controller_code"] == "c" and m["bounded"] is True
-    h = [job.h for job in run.jobs[1:]]
+    releases = [job.record.release for job in run.jobs]
+    h = [job.interval for job in run.jobs[:-1]]  # the real intervals, release to release
+    np.testing.assert_allclose(h, np.diff(releases), rtol=1e-9)
     assert m["mean_period"] == pytest.approx(np.mean(h), rel=1e-12)
     assert m["min_period"] == min(h) and m["max_period"] == max(h)
     assert m["c_flags"] == sum(1 for job in run.jobs if job.flags)
@@ -206,13 +209,32 @@ u_ref = 0.8
 """
 
 
-def test_a_late_control_job_delays_the_next_sample_and_the_c_flags_the_long_period(design):
+def test_a_late_control_job_delays_the_next_sample_and_leaves_the_certified_loop(design):
+    """The design gives the C the interval ahead (the commanded period, h_min until the scheduler's first
+    measurement, then h_max); every job overruns to 3.5 ms, so every step but the last is off the
+    certified loop and counted."""
+    assert design.spec.sampling.schedule == "ahead"
     result = cosim(parsed(OVERRUN), design)
     jobs, m = result.runs["lpv"].jobs, result.metrics["controllers"]["lpv"]
     for previous, job in zip(jobs, jobs[1:], strict=False):
         assert job.record.release == pytest.approx(previous.record.finish, abs=1e-15)
+        assert previous.interval == pytest.approx(0.0035, rel=1e-12)
+    assert {job.h for job in jobs} <= {design.polytope.h_min, design.polytope.h_max}
+    assert jobs[-1].h == design.polytope.h_max and all(job.flags == 0 for job in jobs)
+    assert m["deadline_misses"] == len(jobs) and m["c_flags"] == 0
+    assert m["off_schedule_steps"] == len(jobs) - 1
+
+
+def test_a_behind_design_is_given_the_measured_interval_and_flags_the_long_period(design):
+    sampling = replace(design.spec.sampling, schedule="behind")
+    behind = replace(design, spec=replace(design.spec, sampling=sampling))
+    result = cosim(parsed(OVERRUN), behind)
+    jobs, m = result.runs["lpv"].jobs, result.metrics["controllers"]["lpv"]
+    for job in jobs[1:]:
         assert job.h == pytest.approx(0.0035, rel=1e-12) and job.flags == FLAG_H_ABOVE_RANGE
     assert m["deadline_misses"] == len(jobs) and m["c_flags"] == len(jobs) - 1
+    # the first job is given the commanded period and runs 3.5 ms; the rest are given what they got
+    assert m["off_schedule_steps"] == 1
 
 
 def test_edf_runs_the_same_loop(design):

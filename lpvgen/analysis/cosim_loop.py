@@ -3,10 +3,14 @@
 The control task (task order 0) at its release ``r_k``:
 
 1. the plant is sampled, ``y_k``, and the controller input is ``v_k = [r(r_k); y_k]``;
-2. the controller is told ``h_k = r_k − r_(k−1)``, the release-to-release period the task actually
-   got (the commanded period for the first job; an on-time period is passed as the commanded
-   number itself, not as a difference of rounded times), by ``set_period(h_k)``, and computes
-   ``u_k`` by ``step`` (output, then update). Out-of-range ``h_k`` shows up in the returned flags;
+2. the controller is told the period its design's ``sampling.schedule`` certifies, by
+   ``set_period(h)``, and computes ``u_k`` by ``step`` (output, then update): with ``"ahead"`` the
+   interval ahead, ``h`` commanded at ``r_k`` (the next release is ``r_k + h`` unless job k is
+   late); with ``"behind"`` the interval behind, ``r_k − r_(k−1)`` (the commanded period for the
+   first job; an on-time period is passed as the commanded number itself, not as a difference of
+   rounded times). A step whose real interval ``r_(k+1) − r_k`` differs from the period passed
+   leaves the certified loop: :func:`off_schedule_steps` counts them. Out-of-range periods show up
+   in the returned flags;
 3. a job of its execution time runs on the core; ``u_k`` is applied at the job's completion (or at
    ``r_k`` with ``latency = "zero"``);
 4. the next release is ``r_k + h`` with ``h`` the period commanded at ``r_k``, or the completion of
@@ -51,6 +55,9 @@ class ControlJob:
         The reference v, the measured outputs and the applied inputs, in the spec's units.
     flags : int
         The controller's status flags of this step.
+    interval : float
+        The real interval from this release to the next (s): the commanded period, or longer when
+        this job was late.
     """
 
     record: JobRecord
@@ -59,6 +66,7 @@ class ControlJob:
     y: tuple[float, ...]
     u: tuple[float, ...]
     flags: int
+    interval: float = float("nan")
 
     @property
     def latency(self) -> float:
@@ -139,6 +147,8 @@ class LoopSetup:
     scheduler_wcet: float
     scheduler_priority: int | None
     tasks: tuple[PeriodicTask, ...]
+    #: ``sampling.schedule`` of the design: the period passed is the interval ahead or behind.
+    schedule: str = "ahead"
 
 
 def _control_task(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, controller, clock: PlantClock,
@@ -154,7 +164,7 @@ def _control_task(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, controller
         y = clock.measure()
         r = np.atleast_1d(np.asarray(reference(release), dtype=float))
         h_commanded = command[0]
-        h = h_commanded if interval is None else interval
+        h = h_commanded if interval is None or setup.schedule == "ahead" else interval
         u = np.atleast_1d(controller.step(np.concatenate([r, y]), h))
         flags = int(controller.flags)
         if setup.zero_latency:
@@ -166,11 +176,11 @@ def _control_task(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, controller
         if not setup.zero_latency:
             clock.advance_to(record.finish)
             clock.actuate(u)
-        jobs.append(ControlJob(record, float(h), tuple(map(float, r)), tuple(map(float, y)),
-                               tuple(map(float, u)), flags))
         # The next release: on time, or when this job completes if it is late. The interval is kept
         # as a number (not a difference of times) so an on-time period is passed exactly.
         interval = h_commanded if record.finish <= deadline else record.finish - release
+        jobs.append(ControlJob(record, float(h), tuple(map(float, r)), tuple(map(float, y)),
+                               tuple(map(float, u)), flags, float(interval)))
         release, index = release + interval, index + 1
 
 
@@ -208,6 +218,20 @@ def _feedback_scheduler(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, rule
         yield env.timeout(release - env.now)
         env.process(_feedback_job(env, cpu, setup, rule, index, release, last, command, samples, others))
         index += 1
+
+
+#: Relative difference between the period passed and the real interval that counts as a step off
+#: the certified loop (an on-time interval is the commanded number itself, so it differs by 0).
+OFF_SCHEDULE_TOLERANCE = 1e-9
+
+
+def off_schedule_steps(jobs: Sequence[ControlJob]) -> int:
+    """Steps whose real interval (to the next release) differs from the period passed to the C.
+
+    With ``schedule = "ahead"`` these are the steps after a late job (the next sample was delayed);
+    with ``"behind"`` every change of period too. The last job has no next release and is not counted.
+    """
+    return sum(1 for job in jobs[:-1] if abs(job.interval - job.h) > OFF_SCHEDULE_TOLERANCE * job.h)
 
 
 def run_cosim_loop(name: str, setup: LoopSetup, rule: PeriodPolicy, controller, clock: PlantClock,

@@ -27,7 +27,7 @@ from ..design import Design
 from ..errors import SpecError
 from ..spec import GeneralProblem, SamplingSpec, Spec, TrackingProblem
 from .cosim_kernel import rate_monotonic
-from .cosim_loop import CONTROL, LoopRun, LoopSetup, PeriodPolicy, run_cosim_loop
+from .cosim_loop import CONTROL, LoopRun, LoopSetup, PeriodPolicy, off_schedule_steps, run_cosim_loop
 from .cosim_plant import OdePlant, PlantClock, ZohPlant
 from .cosim_scenario import Scenario, load_scenario
 from .plants import _model_module, default_plant_kind, nonlinear_plant
@@ -37,7 +37,7 @@ log = logging.getLogger(__name__)
 
 #: Metrics of each controller, in the order of metrics.json.
 METRIC_KEYS = ("ise", "iu2", "max_abs_error", "bounded", "deadline_misses", "jobs", "mean_period",
-               "min_period", "max_period", "utilisation", "c_flags", "controller_code")
+               "min_period", "max_period", "utilisation", "c_flags", "controller_code", "off_schedule_steps")
 
 _SINGLE_PERIOD_DESIGNS: dict[tuple[str, float], Design] = {}
 
@@ -128,7 +128,7 @@ def _reference(scenario: Scenario, channels: int):
     return SquareReference(scenario.reference.amplitude, scenario.reference.period, (1.0,) * channels)
 
 
-def _setup(scenario: Scenario, h_min: float) -> LoopSetup:
+def _setup(scenario: Scenario, h_min: float, schedule: str = "ahead") -> LoopSetup:
     priorities = [scenario.control.priority, scenario.scheduler.priority]
     priorities += [t.priority for t in scenario.tasks]
     tasks = scenario.tasks
@@ -137,7 +137,7 @@ def _setup(scenario: Scenario, h_min: float) -> LoopSetup:
         tasks = tuple(replace(t, priority=p) for t, p in zip(tasks, priorities[2:], strict=True))
     return LoopSetup(scenario.policy, scenario.duration, scenario.seed, scenario.control.execution,
                      priorities[0], scenario.control.latency == "zero", scenario.scheduler.period,
-                     scenario.scheduler.wcet, priorities[1], tasks)
+                     scenario.scheduler.wcet, priorities[1], tasks, schedule)
 
 
 def _compiled(design: Design, precision: str, folder: Path) -> tuple[object, str]:
@@ -150,7 +150,7 @@ def _compiled(design: Design, precision: str, folder: Path) -> tuple[object, str
 def metrics_of(run: LoopRun, step: float) -> dict:
     """The metrics.json entry of one run (see docs/cosim.md)."""
     error = run.grid_error.reshape(len(run.grid_t), -1)
-    periods = np.array([job.h for job in run.jobs[1:]])  # release-to-release, as passed to the C
+    periods = np.array([job.interval for job in run.jobs[:-1]])  # release to release
     busy = sum(min(s.end, run.duration) - s.start for s in run.schedule.segments if s.start < run.duration)
 
     def number(values: np.ndarray, reduce) -> float | None:
@@ -169,6 +169,7 @@ def metrics_of(run: LoopRun, step: float) -> dict:
         "utilisation": float(busy / run.duration),
         "c_flags": sum(1 for job in run.jobs if job.flags != 0),
         "controller_code": "c",
+        "off_schedule_steps": off_schedule_steps(run.jobs),
     }
 
 
@@ -206,7 +207,7 @@ def cosim(scenario: Scenario | str | Path, design: Design | None = None) -> Cosi
     plant = _plant(design, scenario.plant)
     tracked = design.spec.problem.tracked
     reference = _reference(scenario, tracked.shape[0])
-    setup = _setup(scenario, h_min)
+    setup = _setup(scenario, h_min, design.spec.sampling.schedule)
     step = scenario.metrics_step or h_min
     wcet = scenario.control.execution.wcet
     feedback = PeriodPolicy(wcet, scenario.scheduler.u_ref, h_min, h_max)

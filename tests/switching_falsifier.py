@@ -124,16 +124,30 @@ def hinf_sweep(A, B, C, D, points: int = 400) -> float:
 REPEATS = ((1, 1), (1, 2), (1, 3), (1, 4), (2, 1), (3, 1), (4, 1))
 
 
+def design_schedule(design) -> str:
+    """The information pattern a design claims (``sampling.schedule``; ``"ahead"`` if it says none)."""
+    spec = getattr(design, "spec", None)
+    return getattr(getattr(spec, "sampling", None), "schedule", "ahead")
+
+
 def periodic_search(design, augmented, grid_size: int = 5) -> SwitchingWitness:
-    """The worst of the constant periods and the patterns a^j b^k on a uniform grid of periods."""
+    """The worst of the constant periods and the patterns a^j b^k on a uniform grid of periods.
+
+    The controller is blended at the period the design's schedule gives it (:func:`design_schedule`).
+    """
     polytope = design.polytope
+    schedule = design_schedule(design)
     periods = np.linspace(polytope.h_min, polytope.h_max, grid_size)
-    loops = dict(zip(periods, exact_loops(design, augmented, periods), strict=True))
     patterns = [(h,) for h in periods]
     patterns += [(a,) * j + (b,) * k for a, b in combinations(periods, 2) for j, k in REPEATS]
+    pairs = {(h, theta) for pattern in patterns
+             for h, theta in zip(pattern, controller_periods(pattern, schedule), strict=True)}
+    loops = dict(zip(pairs, exact_loops(design, augmented, [p[0] for p in pairs], [p[1] for p in pairs]),
+                     strict=True))
     worst, radius = SwitchingWitness(0.0, (), 0.0), 0.0
     for pattern in patterns:
-        A, B, C, D = lifted([loops[h] for h in pattern])
+        A, B, C, D = lifted([loops[pair] for pair in zip(pattern, controller_periods(pattern, schedule),
+                                                         strict=True)])
         radius = max(radius, float(np.max(np.abs(np.linalg.eigvals(A)))) ** (1.0 / len(pattern)))
         gain = hinf_sweep(A, B, C, D)
         if gain > worst.gain:
@@ -179,10 +193,11 @@ def _adjoint(loops, z):
 
 
 def check_design(design, augmented) -> SwitchingWitness:
-    """The periodic search, then power iteration over 200+ steps of its worst pattern."""
+    """The periodic search, then power iteration over 200+ steps of its worst pattern (both with the
+    controller at the period the design's schedule gives it)."""
     witness = periodic_search(design, augmented)
     pattern = witness.pattern or (design.polytope.h_min,)
-    loops = exact_loops(design, augmented, pattern)
+    loops = exact_loops(design, augmented, pattern, controller_periods(pattern, design_schedule(design)))
     horizon = [loops[k % len(loops)] for k in range(max(200, 2 * len(loops)))]
     finite = finite_horizon_gain(horizon)
     return SwitchingWitness(max(witness.gain, finite), witness.pattern, witness.spectral_radius)

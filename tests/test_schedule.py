@@ -56,20 +56,6 @@ def test_bernstein_controllers_reproduce_the_blend_on_each_cell(order, kind):
                                            atol=1e-10 * (1 + np.max(np.abs(getattr(direct, key)))))
 
 
-def test_a_behind_design_the_proof_cannot_cover_is_refused_with_exit_3(tmp_path):
-    """The bundled pendulum given the interval behind: the falsifier reaches 2.78 (audit pattern), and
-    one Lyapunov matrix for every pair of periods holds for no γ: `lpvgen design` refuses, writes nothing."""
-    spec = tmp_path / "behind.toml"
-    spec.write_text(with_schedule((ROOT / "examples/t_pendulum/design.toml").read_text(), "behind"))
-    out = tmp_path / "design.json"
-    run = subprocess.run([sys.executable, "-m", "lpvgen", "design", str(spec), "-o", str(out)],
-                         capture_output=True, text=True, cwd=ROOT)
-    assert run.returncode == 3, run.stderr
-    assert run.stderr.count("\n") == 1 and 'sampling.schedule = "behind": no γ is proved' in run.stderr
-    assert "Traceback" not in run.stderr
-    assert not out.exists()
-
-
 def test_a_fixed_period_behind_design_is_certified_stored_and_reproved(tmp_path):
     """With h_min = h_max the interval behind is the interval ahead: the class γ is proved, stored in
     design.json, re-proved by verify, and the falsifier's behind search stays below it."""

@@ -71,7 +71,13 @@ def row(name: str, text: str) -> str:
                                result.gamma.certified)
     seconds = time.perf_counter() - start
     behind, pattern = worst["behind"]
-    shown = ", ".join(f"{1e3 * h:.3g}" for h in pattern)
+    runs = []                                  # the pattern as runs "a ms ×j"
+    for h in pattern:
+        if runs and runs[-1][0] == h:
+            runs[-1][1] += 1
+        else:
+            runs.append([h, 1])
+    shown = ", ".join(f"{1e3 * h:.3g}" + (f" ×{count}" if count > 1 else "") for h, count in runs)
     return (f"| {name} | [{1e3 * result.polytope.h_min:.3g}, {1e3 * result.polytope.h_max:.3g}] ms | "
             f"{result.gamma.certified:.4g} | {worst['ahead'][0]:.4g} | {behind:.4g} ({shown}) | "
             f"{proof.gamma:.4g} | {seconds:.1f} |")

@@ -49,6 +49,9 @@ INITIAL_CELLS = 4
 MAX_CELLS = 32
 #: The worst cell is split again while that lowers the class γ by more than this fraction.
 SPLIT_GAIN = 2e-3
+#: Points per axis of the grid of (plant period, controller period) pairs screened for a frozen
+#: loop that is not stable: the class holds every pair at every step, so such a pair refutes it.
+SCREEN_POINTS = 5
 
 
 @dataclass(frozen=True)
@@ -81,10 +84,11 @@ class AnyPeriodProof:
     worst_plant_period: float
     seconds: float
     matrix: np.ndarray | None = None
+    unstable_pair: tuple[float, float, float] | None = None
 
     def as_dict(self) -> dict:
         """A JSON-ready dict (the fresh matrix, when it is the one that proves, as ``matrix``)."""
-        data = {key: value for key, value in self.__dict__.items() if key != "matrix"}
+        data = {key: value for key, value in self.__dict__.items() if key not in ("matrix", "unstable_pair")}
         if self.lyapunov == "fresh" and self.matrix is not None:
             data["matrix"] = self.matrix.tolist()
         return data
@@ -204,11 +208,17 @@ def certify_any_period(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...
     from .exact_lyapunov import fresh_lyapunov_of_loops
 
     start = time.perf_counter()
+    polytope = augmented.polytope
+    unstable = unstable_frozen_pair(augmented, raw)
+    if unstable is not None:
+        log.info("any-period certificate: no γ, the frozen loop with the plant at %.6g s and the controller "
+                 "at %.6g s has spectral radius %.9f", *unstable)
+        return AnyPeriodProof(float("inf"), "none", 0, 0, unstable[1], unstable[0],
+                              time.perf_counter() - start, None, unstable)
     scale_gamma = gamma_ahead if np.isfinite(gamma_ahead) and gamma_ahead > 0 else 1.0
     base = CongruentBrl.from_lyapunov(lyapunov, raw[0].A.shape[0])
     ahead = base if lyapunov.exact is None else base.with_lyapunov(lyapunov.exact)
     candidates = [("ahead", *prove_any_period(augmented, raw, ahead, scale_gamma))]
-    polytope = augmented.polytope
     controllers = []
     edges = np.linspace(0.0, 1.0, INITIAL_CELLS + 1)
     for low, high in zip(edges[:-1], edges[1:], strict=True):
@@ -232,13 +242,38 @@ def certify_any_period(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...
     return proof
 
 
-def behind_refusal(gamma_ahead: float) -> str:
+def unstable_frozen_pair(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
+                         points: int = SCREEN_POINTS) -> tuple[float, float, float] | None:
+    """The first grid pair (plant period, controller period, spectral radius) whose loop is not stable.
+
+    None when every frozen loop of the grid has spectral radius < 1. The class holds every pair at
+    every step, a constant mismatched pair included, so one such pair means no γ can be proved for it.
+    """
+    polytope = augmented.polytope
+    periods = np.linspace(polytope.h_min, polytope.h_max, points)
+    for h in periods:
+        plant = augmented.exact_at_period(float(h))
+        for theta in periods:
+            alpha = polytope.coordinates(float(theta))
+            K = VertexMatrices(*(sum(a * getattr(v, k) for a, v in zip(alpha, raw, strict=True))
+                                 for k in "ABCD"))
+            radius = float(np.max(np.abs(np.linalg.eigvals(closed_loop(plant, K)[0]))))
+            if radius >= 1.0:
+                return float(h), float(theta), radius
+    return None
+
+
+def behind_refusal(gamma_ahead: float, unstable: tuple[float, float, float] | None = None) -> str:
     """The message of a design declaring ``schedule = "behind"`` whose class no γ is proved for."""
+    if unstable is not None:
+        reason = (f"the loop with the plant over {1e3 * unstable[0]:.6g} ms and the controller blended at "
+                  f"{1e3 * unstable[1]:.6g} ms is not stable, spectral radius {unstable[2]:.6f}")
+    else:
+        reason = "one Lyapunov matrix for every pair of plant and controller periods holds for no γ"
     return (f"sampling.schedule = \"behind\": no γ is proved for the controller blended at the interval "
-            f"behind (one Lyapunov matrix for every pair of plant and controller periods holds for no γ; "
-            f"the loop given the interval ahead is certified at γ = {gamma_ahead:.6g}); pass the period of "
-            "the coming interval to *_set_period and set schedule = \"ahead\" (docs/synthesis.md, "
-            "\"Which period the controller is given\")")
+            f"behind ({reason}; the loop given the interval ahead is certified at γ = {gamma_ahead:.6g}); "
+            "pass the period of the coming interval to *_set_period and set schedule = \"ahead\" "
+            "(docs/synthesis.md, \"Which period the controller is given\")")
 
 
 def certify_schedule(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], lyapunov: LyapunovData,
@@ -254,7 +289,7 @@ def certify_schedule(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
 
     proof = certify_any_period(augmented, raw, lyapunov, gamma_ahead, solver)
     if not np.isfinite(proof.gamma):
-        raise NotCertifiedError(behind_refusal(gamma_ahead))
+        raise NotCertifiedError(behind_refusal(gamma_ahead, proof.unstable_pair))
     return proof.gamma, {"gamma_ahead": float(gamma_ahead), **proof.as_dict()}
 
 

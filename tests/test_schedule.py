@@ -84,3 +84,50 @@ def test_a_fixed_period_behind_design_is_certified_stored_and_reproved(tmp_path)
 def test_the_ahead_design_file_has_no_schedule_record():
     design = cached_design(pendulum_spec_text())
     assert "schedule" not in design.to_dict()["certificate"]
+
+
+def test_the_screened_pair_is_unstable_by_the_falsifiers_own_loop():
+    """The pendulum with the plant over one period and the controller blended at another is not stable
+    for some pairs of [1, 3] ms; the screen's pair is one, by the falsifier's independent closed loop."""
+    from lpvgen.schedule_certificate import unstable_frozen_pair
+
+    design = cached_design(pendulum_spec_text())
+    augmented = build_augmented_plant(design.spec)
+    h, theta, radius = unstable_frozen_pair(augmented, design.synthesis_controller.vertices)
+    assert h != theta
+    A = sf.exact_loops(design, augmented, (h,), (theta,))[0][0]
+    independent = float(np.max(np.abs(np.linalg.eigvals(A))))
+    assert independent >= 1.0 and independent == pytest.approx(radius, rel=1e-9)
+    matched = sf.exact_loops(design, augmented, (h,), (h,))[0][0]
+    assert np.max(np.abs(np.linalg.eigvals(matched))) < 1.0
+
+
+def library_spec(name: str) -> str:
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from plants.library import library
+
+    return next(p.spec for p in library() if p.name == name)
+
+
+def test_a_behind_design_of_an_unstable_plant_bounds_the_falsifiers_behind_patterns(tmp_path):
+    """unst02 of the plant library given the interval behind: the pattern 16.6, 33.2 ms reaches far more
+    than the ahead γ_certified, and the design that declares "behind" proves a γ above every behind
+    pattern the falsifier finds; `lpvgen verify` re-proves it from the file."""
+    from lpvgen.design import design as run_design
+
+    ahead = run_design(parse_spec(library_spec("unst02")))
+    behind = run_design(parse_spec(with_schedule(library_spec("unst02"), "behind")))
+    augmented = build_augmented_plant(behind.spec)
+    assert behind.certificate.schedule["gamma_ahead"] == pytest.approx(ahead.gamma.certified, rel=1e-9)
+    pattern = (behind.polytope.h_min, behind.polytope.h_max)
+    loops = sf.exact_loops(behind, augmented, pattern, sf.controller_periods(pattern, "behind"))
+    behind_gain = sf.hinf_sweep(*sf.lifted(loops))
+    assert behind_gain > 2 * ahead.gamma.certified
+    witness = sf.check_design(behind, augmented)         # the behind patterns (the design's schedule)
+    assert witness.spectral_radius < 1.0
+    assert max(witness.gain, behind_gain) <= behind.gamma.certified, (witness, behind.gamma.certified)
+    path = behind.save(tmp_path / "design.json")
+    run = subprocess.run([sys.executable, "-m", "lpvgen", "verify", str(path)], capture_output=True,
+                         text=True, cwd=ROOT)
+    assert run.returncode == 0, run.stderr
+    assert f"γ = {behind.gamma.certified:.6g}" in run.stdout.splitlines()[0]

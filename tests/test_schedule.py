@@ -79,6 +79,12 @@ def test_a_fixed_period_behind_design_is_certified_stored_and_reproved(tmp_path)
                          text=True, cwd=ROOT)
     assert run.returncode == 0, run.stderr
     assert "interval behind" in run.stdout
+    from lpvgen.emit import emit
+
+    header = (emit(loaded, tmp_path / "c") / "t_pendulum.h").read_text()
+    assert "pass h = the interval behind" in header and "interval ahead" not in header
+    ahead_header = (emit(cached_design(pendulum_spec_text()), tmp_path / "ahead") / "t_pendulum.h").read_text()
+    assert "pass h = the interval ahead" in ahead_header and 'schedule = "ahead"' in ahead_header
 
 
 def test_the_ahead_design_file_has_no_schedule_record():

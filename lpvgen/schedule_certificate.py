@@ -19,7 +19,10 @@ holds at every ``(h, θ)`` of the cell. Each of those is a one-dimensional proof
 :func:`~lpvgen.exact_certificate.prove_exact` already does (a constant controller). The per-step
 dissipation inequality of the common matrix then gives the ℓ2 gain under any sequence of pairs.
 Splitting a cell (de Casteljau) gives coefficients that are convex combinations of its own, so a
-finer partition can only lower the γ; the worst cell is split while that pays.
+finer partition can only lower the γ needed; the worst cell is split while that pays. The class
+contains constant mismatched pairs, so a frozen loop (plant at h, controller at θ) that is not stable
+refutes it: a grid of pairs is screened first (:func:`unstable_frozen_pair`), and only ever stops a
+proof that would fail.
 
 The common matrix is the ahead certificate's (the synthesis's P̂ or its fresh matrix) or a fresh one
 from the SDP of :func:`~lpvgen.exact_lyapunov.fresh_lyapunov_of_loops` on the Bernstein controllers
@@ -41,8 +44,6 @@ from .exact_certificate import FRESH_PERIODS, alpha_polynomials, jacobi_scale, p
 
 log = logging.getLogger(__name__)
 
-#: The schedules a spec may declare: which period the C is given at sample k.
-SCHEDULES = ("ahead", "behind")
 #: Cells of t of the first partition (and of the fresh SDP's controllers).
 INITIAL_CELLS = 4
 #: Most cells of t the worst-cell splitting goes to.
@@ -63,7 +64,8 @@ class AnyPeriodProof:
     gamma : float
         Every γ above this is proved for every pair (plant period, controller period) (``inf``: none).
     lyapunov : str
-        ``"ahead"`` (the ahead certificate's matrix) or ``"fresh"`` (this proof's own SDP).
+        ``"ahead"`` (the ahead certificate's matrix), ``"fresh"`` (this proof's own SDP) or ``"none"``
+        (a frozen pair is not stable: :attr:`unstable_pair`).
     cells : int
         Cells of the controller's period in the final partition.
     controllers : int
@@ -74,6 +76,10 @@ class AnyPeriodProof:
         The plant period (s) that needs the largest γ there.
     seconds : float
         Wall time, SDP included.
+    matrix : ndarray or None
+        The fresh matrix, when it is the one that proves.
+    unstable_pair : tuple of float or None
+        (plant period, controller period, spectral radius) of a frozen loop that is not stable.
     """
 
     gamma: float

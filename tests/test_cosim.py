@@ -233,8 +233,8 @@ def test_a_behind_design_is_given_the_measured_interval_and_flags_the_long_perio
     for job in jobs[1:]:
         assert job.h == pytest.approx(0.0035, rel=1e-12) and job.flags == FLAG_H_ABOVE_RANGE
     assert m["deadline_misses"] == len(jobs) and m["c_flags"] == len(jobs) - 1
-    # the first job is given the commanded period and runs 3.5 ms; the rest are given what they got
-    assert m["off_schedule_steps"] == 1
+    # every interval is 3.5 ms, beyond h_max: every step but the last leaves the certified range
+    assert m["off_schedule_steps"] == len(jobs) - 1
 
 
 def test_edf_runs_the_same_loop(design):
@@ -352,3 +352,19 @@ def test_a_starved_feedback_scheduler_keeps_being_released_and_measures_late(des
     assert len(run.scheduler) == len(jobs) == 9 and [s.t for s in run.scheduler] == sorted(j.finish for j in jobs.values())
     assert result.metrics["controllers"]["lpv"]["bounded"] is True
     assert all(not j.missed for j in run.schedule.jobs if j.task == "control")
+
+
+def test_off_schedule_steps_count_what_the_design_does_not_certify():
+    """Ahead: a real interval other than the period passed (a late job), or out of range; behind: only
+    out of range (its certificate holds for any pair of periods of the range). The last job is not
+    counted (it has no next release)."""
+    from lpvgen.analysis.cosim_loop import ControlJob, off_schedule_steps
+
+    def jobs(pairs):  # (period passed, real interval)
+        return [ControlJob(None, h, (), (), (), 0, interval) for h, interval in pairs]
+
+    late = jobs([(0.001, 0.001), (0.001, 0.0015), (0.002, 0.002), (0.002, 0.0035), (0.003, 0.01)])
+    assert off_schedule_steps(late, "ahead", 0.001, 0.003) == 2
+    assert off_schedule_steps(late, "behind", 0.001, 0.003) == 1
+    on_time = jobs([(0.001, 0.001), (0.003, 0.003), (0.003 * (1 + 1e-12), 0.003)])
+    assert off_schedule_steps(on_time, "ahead", 0.001, 0.003) == 0

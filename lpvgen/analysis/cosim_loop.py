@@ -8,9 +8,8 @@ The control task (task order 0) at its release ``r_k``:
    interval ahead, ``h`` commanded at ``r_k`` (the next release is ``r_k + h`` unless job k is
    late); with ``"behind"`` the interval behind, ``r_k − r_(k−1)`` (the commanded period for the
    first job; an on-time period is passed as the commanded number itself, not as a difference of
-   rounded times). A step whose real interval ``r_(k+1) − r_k`` differs from the period passed
-   leaves the certified loop: :func:`off_schedule_steps` counts them. Out-of-range periods show up
-   in the returned flags;
+   rounded times). A step outside the class the design certifies (:func:`off_schedule_steps`)
+   is counted; out-of-range periods passed show up in the returned flags;
 3. a job of its execution time runs on the core; ``u_k`` is applied at the job's completion (or at
    ``r_k`` with ``latency = "zero"``);
 4. the next release is ``r_k + h`` with ``h`` the period commanded at ``r_k``, or the completion of
@@ -220,18 +219,28 @@ def _feedback_scheduler(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, rule
         index += 1
 
 
-#: Relative difference between the period passed and the real interval that counts as a step off
-#: the certified loop (an on-time interval is the commanded number itself, so it differs by 0).
+#: Relative difference between two periods that counts (an on-time interval is the commanded number
+#: itself, so it differs by 0).
 OFF_SCHEDULE_TOLERANCE = 1e-9
 
 
-def off_schedule_steps(jobs: Sequence[ControlJob]) -> int:
-    """Steps whose real interval (to the next release) differs from the period passed to the C.
+def off_schedule_steps(jobs: Sequence[ControlJob], schedule: str, h_min: float, h_max: float) -> int:
+    """Steps outside the loop the design's certificate covers.
 
-    With ``schedule = "ahead"`` these are the steps after a late job (the next sample was delayed);
-    with ``"behind"`` every change of period too. The last job has no next release and is not counted.
+    A step leaves it when its real interval (to the next release) or the period passed to the C lies
+    outside [h_min, h_max], and, with ``schedule = "ahead"``, when the real interval differs from the
+    period passed (the step of a late job: its next sample came later than programmed). With
+    ``"behind"`` the certificate holds for any pair of periods of the range, so a change of period is
+    not counted. The last job has no next release and is not counted.
     """
-    return sum(1 for job in jobs[:-1] if abs(job.interval - job.h) > OFF_SCHEDULE_TOLERANCE * job.h)
+    low, high = h_min * (1 - OFF_SCHEDULE_TOLERANCE), h_max * (1 + OFF_SCHEDULE_TOLERANCE)
+
+    def leaves(job: ControlJob) -> bool:
+        if not (low <= job.interval <= high and low <= job.h <= high):
+            return True
+        return schedule == "ahead" and abs(job.interval - job.h) > OFF_SCHEDULE_TOLERANCE * job.h
+
+    return sum(1 for job in jobs[:-1] if leaves(job))
 
 
 def run_cosim_loop(name: str, setup: LoopSetup, rule: PeriodPolicy, controller, clock: PlantClock,

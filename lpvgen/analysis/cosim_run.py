@@ -147,8 +147,8 @@ def _compiled(design: Design, precision: str, folder: Path) -> tuple[object, str
     return build(folder, design.name), design.name
 
 
-def metrics_of(run: LoopRun, step: float) -> dict:
-    """The metrics.json entry of one run (see docs/cosim.md)."""
+def metrics_of(run: LoopRun, step: float, design: Design | None = None) -> dict:
+    """The metrics.json entry of one run (see docs/cosim.md); ``design`` the controller's design."""
     error = run.grid_error.reshape(len(run.grid_t), -1)
     periods = np.array([job.interval for job in run.jobs[:-1]])  # release to release
     busy = sum(min(s.end, run.duration) - s.start for s in run.schedule.segments if s.start < run.duration)
@@ -169,7 +169,8 @@ def metrics_of(run: LoopRun, step: float) -> dict:
         "utilisation": float(busy / run.duration),
         "c_flags": sum(1 for job in run.jobs if job.flags != 0),
         "controller_code": "c",
-        "off_schedule_steps": off_schedule_steps(run.jobs),
+        "off_schedule_steps": None if design is None else off_schedule_steps(
+            run.jobs, design.spec.sampling.schedule, design.polytope.h_min, design.polytope.h_max),
     }
 
 
@@ -235,7 +236,7 @@ def cosim(scenario: Scenario | str | Path, design: Design | None = None) -> Cosi
             log.info("%s: %d control jobs in %.3g s of wall time", name, len(runs[name].jobs),
                      run_seconds[name])
     metrics = {"format": 1, "scenario": scenario.as_dict(),
-               "controllers": {name: metrics_of(run, step) for name, run in runs.items()}}
+               "controllers": {name: metrics_of(run, step, designs[name]) for name, run in runs.items()}}
     return CosimResult(scenario, design, runs, metrics, design_seconds, run_seconds)
 
 

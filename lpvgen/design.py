@@ -183,7 +183,8 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
             gamma=GammaResult(optimal=solution.gamma_opt, optimal_verified=solution.gamma_opt_verified,
                               backoff=solution.gamma_backoff, taylor_vertices=cert.gamma_taylor_vertices,
                               certified=gamma_certified, lti_lower_bound=cert.lti_lower_bound,
-                              conservatism_gap=cert.conservatism_gap),
+                              conservatism_gap=cert.conservatism_gap if summary.schedule is None
+                              else gamma_certified / cert.lti_lower_bound - 1.0),
             lyapunov=lyapunov,
             solver=SolverRecord(
                 name=solver, fallback_used=solver != chain[0],

@@ -125,6 +125,8 @@ def test_a_behind_design_of_an_unstable_plant_bounds_the_falsifiers_behind_patte
     behind = run_design(parse_spec(with_schedule(library_spec("unst02"), "behind")))
     augmented = build_augmented_plant(behind.spec)
     assert behind.certificate.schedule["gamma_ahead"] == pytest.approx(ahead.gamma.certified, rel=1e-9)
+    gap = behind.gamma.certified / behind.gamma.lti_lower_bound - 1
+    assert behind.gamma.conservatism_gap == pytest.approx(gap, rel=1e-12) and gap > 1.0
     pattern = (behind.polytope.h_min, behind.polytope.h_max)
     loops = sf.exact_loops(behind, augmented, pattern, sf.controller_periods(pattern, "behind"))
     behind_gain = sf.hinf_sweep(*sf.lifted(loops))

@@ -61,8 +61,9 @@ def gamma_lines(result) -> list[str]:
 
     g = result.gamma
     lines = [f"{result.name}: γ_opt = {g.optimal:.6g}, γ_certified = {g.certified:.6g} (exact sampled "
-             f"plant, arbitrary switching of h; Taylor vertices {g.taylor_vertices:.6g}), frozen-period "
-             f"lower bound {g.lti_lower_bound:.6g} (conservatism gap {100 * g.conservatism_gap:.3g} %)"]
+             f"plant, arbitrary switching of h, {_schedule_words(result)}; Taylor vertices "
+             f"{g.taylor_vertices:.6g}), frozen-period lower bound {g.lti_lower_bound:.6g} (conservatism gap "
+             f"{100 * g.conservatism_gap:.3g} %)"]
     if g.exact_grid is not None:
         lines[0] += (f"; the same LMIs on the exact plant at {GRID_PERIODS} periods reach {g.exact_grid:.6g} "
                      f"(polytope cost ×{g.certified / g.exact_grid:.3g})")
@@ -72,6 +73,14 @@ def gamma_lines(result) -> list[str]:
                      f"met; the largest frozen gain is {_z_name(result, worst.index)} = "
                      f"{worst.gain:.4g} at h = {1e3 * worst.period:.6g} ms")
     return lines
+
+
+def _schedule_words(result) -> str:
+    """Which period the certified loop gives the C (``sampling.schedule``), in words."""
+    if result.spec.sampling.schedule == "behind":
+        ahead = (result.certificate.schedule or {}).get("gamma_ahead", float("nan"))
+        return f"controller at the interval behind, any period of the range (ahead: {ahead:.6g})"
+    return "controller at the interval ahead"
 
 
 def _z_name(result, index: int) -> str:
@@ -133,15 +142,21 @@ def run_verify(args: argparse.Namespace) -> int:
                    solver=sdp_solver_for(loaded.solver.name))
     if not cert.passed:
         raise NotCertifiedError(f"{args.design}: {cert.failures[0]}")
-    stored = loaded.gamma
-    recomputed = {"certified": cert.gamma_certified, "taylor_vertices": cert.gamma_taylor_vertices,
-                  "lti_lower_bound": cert.lti_lower_bound}
-    for field, proved in recomputed.items():
-        claimed = getattr(stored, field)
+    behind = loaded.spec.sampling.schedule == "behind"
+    # the certificate of the loop with the controller at the interval ahead; a "behind" design stores it in
+    # certificate.gamma_certified and its class γ in gamma.certified (proved again below)
+    recomputed = {"certified": (cert.gamma_certified, loaded.certificate.gamma_certified if behind
+                                else loaded.gamma.certified),
+                  "taylor_vertices": (cert.gamma_taylor_vertices, loaded.gamma.taylor_vertices),
+                  "lti_lower_bound": (cert.lti_lower_bound, loaded.gamma.lti_lower_bound)}
+    for field, (proved, claimed) in recomputed.items():
         if not abs(proved - claimed) <= GAMMA_AGREEMENT * abs(claimed):
             raise NotCertifiedError(f"{args.design}: gamma.{field}: the file claims {claimed:.9g}, the "
                                     f"certificate computes {proved:.9g}; re-run `lpvgen design`")
     emitted = prove_emitted(loaded, args.design)  # the vertices emit renders, proved themselves
+    if behind:  # the class the design declares, proved again
+        print(f"{args.design}: certified for the controller at the interval behind (any period of the "
+              f"range), γ = {emitted.class_gamma:.6g}")
     proof = cert.exact
     radius = max(cert.grid_spectral_radius, cert.implemented_spectral_radius)
     print(f"{args.design}: certified, γ = {emitted.gamma:.6g} for the emitted controller on the exact "
@@ -204,8 +219,11 @@ def run_emit(args: argparse.Namespace) -> int:
 
         _, proof = emit_floating_point(loaded, outdir, target=args.target, precision=args.precision,
                                        prefix=prefix, force=args.force)
+        behind = "" if loaded.spec.sampling.schedule == "ahead" else (
+            f" (controller at the interval ahead; at the interval behind, the design's class: "
+            f"{proof.class_gamma:.6g})")
         print(f"{loaded.name}: wrote {args.target.upper()} ({args.precision}) to {outdir}; γ_certified = "
-              f"{proof.gamma:.6g}, proved for the emitted vertex matrices on the exact sampled plant")
+              f"{proof.gamma:.6g}, proved for the emitted vertex matrices on the exact sampled plant{behind}")
     if args.check:
         from .codegen.check import check_folder
 

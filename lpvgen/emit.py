@@ -106,7 +106,8 @@ def emit_floating_point(design: Design, outdir: str | Path, target: Literal["c"]
 
     provenance, proof = _checked_provenance(design, target, prefix)
     path = emit_c(design.controller, outdir, prefix=prefix or design.name, precision=precision,
-                  provenance=provenance, force=force, signals=design.spec.signals)
+                  provenance=provenance, force=force, signals=design.spec.signals,
+                  schedule=design.spec.sampling.schedule)
     return path, proof
 
 
@@ -142,7 +143,7 @@ def _checked_provenance(design: Design, target: str, prefix: str | None) -> "tup
         "spec_sha256": design.spec.sha256,
         "polytope": design.polytope.kind,
         "taylor_order": design.polytope.order,
-        "gamma_certified": proof.gamma,
+        "gamma_certified": proof.class_gamma,
         "solver": design.solver.name,
     }, proof
 

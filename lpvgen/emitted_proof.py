@@ -37,11 +37,17 @@ class EmittedProof:
         The largest frozen-period H∞ norm of that loop on a grid of h (slycot ab13dd): a lower bound
         of ``gamma``, checked against it.
     stored_gamma : float
-        The design file's ``gamma.certified`` (agrees with ``gamma`` to :data:`GAMMA_AGREEMENT`).
+        The design file's ``gamma.certified`` (``certificate.gamma_certified`` for a design whose
+        controller is given the interval behind), which agrees with ``gamma`` to :data:`GAMMA_AGREEMENT`.
     lyapunov : str
         ``"stored"`` (the design file's matrix proved it) or ``"fresh"`` (a fresh matrix from an SDP).
     seconds : float
         Wall time of the proof.
+    class_gamma : float
+        γ for the period class the design declares (``sampling.schedule``): ``gamma`` for the interval
+        ahead; for the interval behind, the class proof re-run in numpy on the synthesis controllers
+        (which the emitted vertices match), :func:`lpvgen.schedule_certificate.verify_schedule`. The
+        header's ``gamma_certified``.
     """
 
     gamma: float
@@ -49,6 +55,7 @@ class EmittedProof:
     stored_gamma: float
     lyapunov: str
     seconds: float
+    class_gamma: float
 
 
 def prove_emitted(design, origin: str | None = None) -> EmittedProof:
@@ -82,16 +89,26 @@ def prove_emitted(design, origin: str | None = None) -> EmittedProof:
     except ValueError as error:  # the emitted structure (D = 0, one output map C) is not the filter's
         raise NotCertifiedError(f"{where}: controller: {_reason(error)}; the file was edited: re-run "
                                 "`lpvgen design`") from None
-    stored = float(design.gamma.certified)
+    # the emitted proof is of the loop with the controller at the interval ahead; a "behind" design keeps
+    # that γ in certificate.gamma_certified and its class γ in gamma.certified (lpvgen.schedule_certificate)
+    behind = design.spec.sampling.schedule == "behind"
+    stored = float(design.certificate.gamma_certified if behind else design.gamma.certified)
+    field = "certificate.gamma_certified" if behind else "gamma.certified"
     if not np.isfinite(result.gamma):
         raise NotCertifiedError(f"{where}: controller: the emitted vertex matrices have no common quadratic "
                                 "certificate on the exact sampled plant; re-run `lpvgen design`")
     if not abs(result.gamma - stored) <= GAMMA_AGREEMENT * stored:
-        raise NotCertifiedError(f"{where}: gamma.certified: the file claims {stored:.9g}, the proof of the "
+        raise NotCertifiedError(f"{where}: {field}: the file claims {stored:.9g}, the proof of the "
                                 f"emitted controller gives {result.gamma:.9g}; re-run `lpvgen design`")
     lyapunov = "fresh" if result.exact.fresh_lyapunov is not None else "stored"
+    class_gamma = float(result.gamma)
+    if behind:
+        from .augment import build_augmented_plant
+        from .schedule_certificate import verify_schedule
+
+        class_gamma = verify_schedule(where, design, build_augmented_plant(design.spec), stored)
     return EmittedProof(float(result.gamma), float(result.frozen_gamma), stored, lyapunov,
-                        time.perf_counter() - start)
+                        time.perf_counter() - start, class_gamma)
 
 
 def _reason(error: ValueError) -> str:

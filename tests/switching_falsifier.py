@@ -33,18 +33,40 @@ class SwitchingWitness:
     spectral_radius: float
 
 
-def exact_loops(design, augmented, periods) -> list[tuple[np.ndarray, ...]]:
-    """Closed loops (A, B, C, D) of the exact ZOH plant with the blended K at each period."""
+#: The information patterns: which period the controller at sample k is blended at.
+#: ``"ahead"``: h_k, the interval that starts at sample k; ``"behind"``: h_{k−1}, the measured one.
+SCHEDULES = ("ahead", "behind")
+
+
+def controller_periods(pattern, schedule: str) -> tuple[float, ...]:
+    """The period the controller is given at each step of a periodic ``pattern`` of plant periods.
+
+    With ``"behind"`` step k gets h_{k−1}, cyclically (the pattern repeats, so the first step gets
+    the last period of the previous repetition).
+    """
+    if schedule == "ahead":
+        return tuple(pattern)
+    if schedule == "behind":
+        return tuple(pattern[-1:]) + tuple(pattern[:-1])
+    raise ValueError(f"schedule {schedule!r}: use one of {SCHEDULES}")
+
+
+def exact_loops(design, augmented, periods, blend_periods=None) -> list[tuple[np.ndarray, ...]]:
+    """Closed loops (A, B, C, D) of the exact ZOH plant over each period with the blended K.
+
+    K is blended at ``blend_periods[k]`` (default: the plant's own period, the ``"ahead"`` pattern).
+    """
+    blend_periods = periods if blend_periods is None else blend_periods
     plant = augmented.continuous
     n = plant.A.shape[0]
     B = np.hstack([plant.Bw, plant.Bu])
     block = np.zeros((n + B.shape[1], n + B.shape[1]))
     block[:n, :n], block[:n, n:] = plant.A, B
     loops = []
-    for h in periods:
+    for h, theta in zip(periods, blend_periods, strict=True):
         E = expm(block * h)
         P = augmented.interconnect_discrete(E[:n, :n], E[:n, n:])
-        loops.append(closed_loop_matrices(P, design.synthesis_controller.matrices_at(float(h))))
+        loops.append(closed_loop_matrices(P, design.synthesis_controller.matrices_at(float(theta))))
     return loops
 
 
@@ -102,16 +124,30 @@ def hinf_sweep(A, B, C, D, points: int = 400) -> float:
 REPEATS = ((1, 1), (1, 2), (1, 3), (1, 4), (2, 1), (3, 1), (4, 1))
 
 
+def design_schedule(design) -> str:
+    """The information pattern a design claims (``sampling.schedule``; ``"ahead"`` if it says none)."""
+    spec = getattr(design, "spec", None)
+    return getattr(getattr(spec, "sampling", None), "schedule", "ahead")
+
+
 def periodic_search(design, augmented, grid_size: int = 5) -> SwitchingWitness:
-    """The worst of the constant periods and the patterns a^j b^k on a uniform grid of periods."""
+    """The worst of the constant periods and the patterns a^j b^k on a uniform grid of periods.
+
+    The controller is blended at the period the design's schedule gives it (:func:`design_schedule`).
+    """
     polytope = design.polytope
+    schedule = design_schedule(design)
     periods = np.linspace(polytope.h_min, polytope.h_max, grid_size)
-    loops = dict(zip(periods, exact_loops(design, augmented, periods), strict=True))
     patterns = [(h,) for h in periods]
     patterns += [(a,) * j + (b,) * k for a, b in combinations(periods, 2) for j, k in REPEATS]
+    pairs = {(h, theta) for pattern in patterns
+             for h, theta in zip(pattern, controller_periods(pattern, schedule), strict=True)}
+    loops = dict(zip(pairs, exact_loops(design, augmented, [p[0] for p in pairs], [p[1] for p in pairs]),
+                     strict=True))
     worst, radius = SwitchingWitness(0.0, (), 0.0), 0.0
     for pattern in patterns:
-        A, B, C, D = lifted([loops[h] for h in pattern])
+        A, B, C, D = lifted([loops[pair] for pair in zip(pattern, controller_periods(pattern, schedule),
+                                                         strict=True)])
         radius = max(radius, float(np.max(np.abs(np.linalg.eigvals(A)))) ** (1.0 / len(pattern)))
         gain = hinf_sweep(A, B, C, D)
         if gain > worst.gain:
@@ -157,10 +193,11 @@ def _adjoint(loops, z):
 
 
 def check_design(design, augmented) -> SwitchingWitness:
-    """The periodic search, then power iteration over 200+ steps of its worst pattern."""
+    """The periodic search, then power iteration over 200+ steps of its worst pattern (both with the
+    controller at the period the design's schedule gives it)."""
     witness = periodic_search(design, augmented)
     pattern = witness.pattern or (design.polytope.h_min,)
-    loops = exact_loops(design, augmented, pattern)
+    loops = exact_loops(design, augmented, pattern, controller_periods(pattern, design_schedule(design)))
     horizon = [loops[k % len(loops)] for k in range(max(200, 2 * len(loops)))]
     finite = finite_horizon_gain(horizon)
     return SwitchingWitness(max(witness.gain, finite), witness.pattern, witness.spectral_radius)

@@ -3,10 +3,13 @@
 The control task (task order 0) at its release ``r_k``:
 
 1. the plant is sampled, ``y_k``, and the controller input is ``v_k = [r(r_k); y_k]``;
-2. the controller is told ``h_k = r_k − r_(k−1)``, the release-to-release period the task actually
-   got (the commanded period for the first job; an on-time period is passed as the commanded
-   number itself, not as a difference of rounded times), by ``set_period(h_k)``, and computes
-   ``u_k`` by ``step`` (output, then update). Out-of-range ``h_k`` shows up in the returned flags;
+2. the controller is told the period its design's ``sampling.schedule`` certifies, by
+   ``set_period(h)``, and computes ``u_k`` by ``step`` (output, then update): with ``"ahead"`` the
+   interval ahead, ``h`` commanded at ``r_k`` (the next release is ``r_k + h`` unless job k is
+   late); with ``"behind"`` the interval behind, ``r_k − r_(k−1)`` (the commanded period for the
+   first job; an on-time period is passed as the commanded number itself, not as a difference of
+   rounded times). A step outside the class the design certifies (:func:`off_schedule_steps`)
+   is counted; out-of-range periods passed show up in the returned flags;
 3. a job of its execution time runs on the core; ``u_k`` is applied at the job's completion (or at
    ``r_k`` with ``latency = "zero"``);
 4. the next release is ``r_k + h`` with ``h`` the period commanded at ``r_k``, or the completion of
@@ -51,6 +54,9 @@ class ControlJob:
         The reference v, the measured outputs and the applied inputs, in the spec's units.
     flags : int
         The controller's status flags of this step.
+    interval : float
+        The real interval from this release to the next (s): the commanded period, or longer when
+        this job was late.
     """
 
     record: JobRecord
@@ -59,6 +65,7 @@ class ControlJob:
     y: tuple[float, ...]
     u: tuple[float, ...]
     flags: int
+    interval: float = float("nan")
 
     @property
     def latency(self) -> float:
@@ -139,6 +146,8 @@ class LoopSetup:
     scheduler_wcet: float
     scheduler_priority: int | None
     tasks: tuple[PeriodicTask, ...]
+    #: ``sampling.schedule`` of the design: the period passed is the interval ahead or behind.
+    schedule: str = "ahead"
 
 
 def _control_task(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, controller, clock: PlantClock,
@@ -154,7 +163,7 @@ def _control_task(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, controller
         y = clock.measure()
         r = np.atleast_1d(np.asarray(reference(release), dtype=float))
         h_commanded = command[0]
-        h = h_commanded if interval is None else interval
+        h = h_commanded if interval is None or setup.schedule == "ahead" else interval
         u = np.atleast_1d(controller.step(np.concatenate([r, y]), h))
         flags = int(controller.flags)
         if setup.zero_latency:
@@ -166,11 +175,11 @@ def _control_task(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, controller
         if not setup.zero_latency:
             clock.advance_to(record.finish)
             clock.actuate(u)
-        jobs.append(ControlJob(record, float(h), tuple(map(float, r)), tuple(map(float, y)),
-                               tuple(map(float, u)), flags))
         # The next release: on time, or when this job completes if it is late. The interval is kept
         # as a number (not a difference of times) so an on-time period is passed exactly.
         interval = h_commanded if record.finish <= deadline else record.finish - release
+        jobs.append(ControlJob(record, float(h), tuple(map(float, r)), tuple(map(float, y)),
+                               tuple(map(float, u)), flags, float(interval)))
         release, index = release + interval, index + 1
 
 
@@ -208,6 +217,30 @@ def _feedback_scheduler(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, rule
         yield env.timeout(release - env.now)
         env.process(_feedback_job(env, cpu, setup, rule, index, release, last, command, samples, others))
         index += 1
+
+
+#: Relative difference between two periods that counts (an on-time interval is the commanded number
+#: itself, so it differs by 0).
+OFF_SCHEDULE_TOLERANCE = 1e-9
+
+
+def off_schedule_steps(jobs: Sequence[ControlJob], schedule: str, h_min: float, h_max: float) -> int:
+    """Steps outside the loop the design's certificate covers.
+
+    A step leaves it when its real interval (to the next release) or the period passed to the C lies
+    outside [h_min, h_max], and, with ``schedule = "ahead"``, when the real interval differs from the
+    period passed (the step of a late job: its next sample came later than programmed). With
+    ``"behind"`` the certificate holds for any pair of periods of the range, so a change of period is
+    not counted. The last job has no next release and is not counted.
+    """
+    low, high = h_min * (1 - OFF_SCHEDULE_TOLERANCE), h_max * (1 + OFF_SCHEDULE_TOLERANCE)
+
+    def leaves(job: ControlJob) -> bool:
+        if not (low <= job.interval <= high and low <= job.h <= high):
+            return True
+        return schedule == "ahead" and abs(job.interval - job.h) > OFF_SCHEDULE_TOLERANCE * job.h
+
+    return sum(1 for job in jobs[:-1] if leaves(job))
 
 
 def run_cosim_loop(name: str, setup: LoopSetup, rule: PeriodPolicy, controller, clock: PlantClock,

@@ -169,7 +169,9 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
         elif factor != 1.0:
             log.warning("certified with the Lyapunov bound %.3g instead of %.3g", options.bound, bound)
         stage_time = {r.stage: r.wall_time for r in solution.reports}
-        timings.update({"lmi": stage_time.get("presolve", 0.0) + stage_time.get("gamma", 0.0),
+        lmi_time = sum(r.wall_time for r in solution.reports
+                       if r.stage.split(" ")[0] in ("presolve", "gamma"))
+        timings.update({"lmi": lmi_time,
                         "backoff": stage_time.get("backoff", 0.0),
                         "synthesis_total": t1 - t0, "reconstruct": t2 - t1, "certificate": t3 - t2,
                         "exact_certificate": cert.exact.get("seconds", 0.0),
@@ -246,7 +248,7 @@ def _with_exact_grid(result: Design, augmented: AugmentedPlant, deadline: Deadli
 
 def _gamma_status(solution) -> str:
     """The solver status of the γ minimisation that gave ``solution``'s γ_opt."""
-    return next((r.status for r in reversed(solution.reports) if r.stage == "gamma"), "optimal")
+    return solution.gamma_status
 
 
 def _second_opinion(solution, chain: tuple[str, ...], solver: str) -> str | None:

@@ -160,6 +160,54 @@ def balancing_transform(dp: DeltaPlant) -> np.ndarray:
     return np.diag(scale[:n] / (np.exp(np.mean(np.log(rest))) if rest.size else 1.0))
 
 
+def exact_balancing_transform(dp: DeltaPlant, max_steps: int = 100) -> np.ndarray:
+    """Diagonal T that balances ``[[Â, B̂], [C, 0]]`` of vertex 0 exactly, the inputs and outputs fixed.
+
+    :func:`balancing_transform` (LAPACK gebal) stops when no power-of-2 step improves a row by 5 %, so
+    its result depends on where it starts: the same plant in other state units gets other coordinates,
+    and the Lyapunov bound ρ, imposed in them, another γ (a magnetic-levitation plant: γ_opt 4.75 in SI,
+    22.6 with position and velocity in mm). Here ``log d`` minimises ``Σ_ij M_ij² d_j²/d_i²`` over the
+    state entries (M = |[[Â, B̂], [C, 0]]| without its diagonal; the inputs' and outputs' d fixed at 1),
+    a strictly convex function whose minimum balances every state's row and column 2-norms, by Newton's
+    method to rounding. A diagonal change of the state units x' = Sx moves the minimiser by −log S and
+    leaves the balanced plant unchanged. A state with no other entry in its row or its column cannot be
+    balanced and keeps d = 1.
+    """
+    A = dp.A[0]
+    B = np.hstack([dp.B1[0], dp.B2])
+    C = np.vstack([dp.C1[0], dp.C2])
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    W = np.zeros((n + m + p,) * 2)  # states, then inputs (columns), then outputs (rows)
+    W[:n, :n] = A ** 2
+    W[:n, n:n + m] = B ** 2
+    W[n + m:, :n] = C ** 2
+    np.fill_diagonal(W, 0.0)
+    free = np.flatnonzero((W[:n].sum(axis=1) > 0) & (W[:, :n].sum(axis=0) > 0))
+    y = np.zeros(W.shape[0])
+
+    def cost(values: np.ndarray) -> float:
+        return float(np.sum(W * np.exp(2.0 * (values[None, :] - values[:, None]))))
+
+    for _ in range(max_steps):
+        E = W * np.exp(2.0 * (y[None, :] - y[:, None]))  # the balanced entries, squared
+        gradient = 2.0 * (E.sum(axis=0) - E.sum(axis=1))[free]
+        H = -4.0 * (E + E.T)
+        np.fill_diagonal(H, 4.0 * (E.sum(axis=0) + E.sum(axis=1)))
+        H = H[np.ix_(free, free)]
+        step = -np.linalg.lstsq(H, gradient, rcond=None)[0]
+        here, length = cost(y), 1.0
+        while length > 1e-12:  # backtracking: the cost must not grow
+            trial = y.copy()
+            trial[free] += length * step
+            if cost(trial) <= here:
+                break
+            length *= 0.5
+        y = trial
+        if np.max(np.abs(length * step), initial=0.0) < 1e-13:
+            break
+    return np.diag(np.exp(y[:n]))
+
+
 @dataclass(frozen=True, eq=False)
 class SolverReport:
     """What a solver said about one SDP."""
@@ -600,6 +648,8 @@ class LmiSolution:
         The solver whose results were used.
     bound : float
         The bound ρ actually used (``options.bound`` or a step down from it).
+    gamma_status : str
+        The solver status of the γ minimisation whose pair was kept.
     """
 
     gamma_opt: float
@@ -612,6 +662,71 @@ class LmiSolution:
     reports: tuple[SolverReport, ...]
     solver: str
     bound: float
+    #: The solver status of the γ minimisation whose pair was kept.
+    gamma_status: str = "optimal"
+
+
+#: The stage-name suffix of the solves in exactly balanced coordinates (:func:`exact_balancing_transform`).
+EXACT_BALANCING = " (exact balancing)"
+
+
+@dataclass(frozen=True)
+class _GammaStage:
+    """A verified γ minimisation: γ_opt, its eigenvalue check, the pair, its coordinates, ρ, the report."""
+
+    gamma: float
+    checked: float
+    R: np.ndarray
+    S: np.ndarray
+    dp: DeltaPlant
+    bound: float
+    report: SolverReport
+
+    def __iter__(self):
+        return iter((self.gamma, self.checked, self.R, self.S, self.dp, self.bound, self.report))
+
+
+def _gamma_stage(dp_base: DeltaPlant, solver: str, options: LmiOptions, time_limit, suffix: str,
+                 reports: list, failed_bounds: list) -> "_GammaStage | str":
+    """Presolve, its balancing, then the γ minimisation at ρ, ρ/10, ρ/100 in ``dp_base``'s coordinates.
+
+    Appends every report (stages ``presolve`` and ``gamma``, with ``suffix``) and every failed
+    ``(solver, ρ)``; returns the first verified result, or why there is none.
+    """
+    # The presolve uses vertex 0 (h = h0) only: it is common to the full and the reduced polytope,
+    # so both get the same coordinates and the same bound set (reduced γ <= full γ structurally).
+    # If its bound is too tight (large γ needs large R̂, Ŝ), it is relaxed ×100, twice at most.
+    for presolve_bound in (options.presolve_bound, 1e2 * options.presolve_bound,
+                           1e4 * options.presolve_bound):
+        gamma0, R0, S0, report = _minimise_gamma(dp_base.vertex_subset([0]), presolve_bound, options.margin,
+                                                 solver, "presolve" + suffix, time_limit)
+        reports.append(report)
+        found = _positive_definite(R0) and _positive_definite(S0)
+        if found or not report.status.startswith("infeasible"):
+            break
+    # The presolve pair only defines the balancing coordinates: it must be positive definite.
+    if not (_positive_definite(R0) and _positive_definite(S0)):
+        log.info("synthesis presolve%s with %s failed (%s)", suffix, solver, report.status)
+        return f"{solver} {describe_status(report.status)}"
+    T, _ = balancing_similarity(R0, S0)
+    dp = dp_base.transformed(T)
+    # The largest bound whose result verifies: ρ, then ρ/10, ρ/100.
+    status = "not solved again (failed before at these bounds)"
+    for bound in (options.bound, options.bound / 10.0, options.bound / 100.0):
+        if any(name == solver and np.isclose(bound, failed, rtol=1e-9, atol=0.0)
+               for name, failed in options.failed_bounds):
+            log.info("γ minimisation with %s at bound %.3g failed before: not solved again", solver, bound)
+            continue
+        gamma, R, S, report = _minimise_gamma(dp, bound, options.margin, solver, "gamma" + suffix, time_limit)
+        reports.append(report)
+        checked = verified_gamma(dp, R, S, gamma) if R is not None else float("inf")
+        if _verifies(checked, gamma):
+            return _GammaStage(gamma, checked, R, S, dp, bound, report)
+        status = describe_status(report.status)
+        failed_bounds.append((solver, bound))
+        log.info("γ minimisation%s with %s at bound %.3g not verified (%s, γ=%s, verified %s)", suffix,
+                 solver, bound, report.status, gamma, checked)
+    return f"{solver} {status}"
 
 
 def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL",),
@@ -629,50 +744,26 @@ def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL"
         :attr:`LmiOptions.failed_bounds`.
     """
     options = options or LmiOptions()
-    dp_base = delta_form(augmented, options.h_scale)
-    dp_base = dp_base.transformed(balancing_transform(dp_base))
+    delta = delta_form(augmented, options.h_scale)
+    # Two diagonal balancings of the same plant: LAPACK's (the coordinates the published numbers were
+    # made in) and the exact one, which does not depend on the user's state units. The γ minimisation
+    # runs in both and the lower verified γ_opt is kept (the first on a tie); CVXOPT-NE, for the large
+    # plants, runs in the first only (its γ stage is most of a large design's time).
+    bases = [("", delta.transformed(balancing_transform(delta))),
+             (EXACT_BALANCING, delta.transformed(exact_balancing_transform(delta)))]
     reports: list[SolverReport] = []
     failures = []
     failed_bounds: list[tuple[str, float]] = []
     for solver in solvers:
-        # The presolve uses vertex 0 (h = h0) only: it is common to the full and the reduced polytope,
-        # so both get the same coordinates and the same bound set (reduced γ <= full γ structurally).
-        # If its bound is too tight (large γ needs large R̂, Ŝ), it is relaxed ×100, twice at most.
-        for presolve_bound in (options.presolve_bound, 1e2 * options.presolve_bound,
-                               1e4 * options.presolve_bound):
-            gamma0, R0, S0, report = _minimise_gamma(dp_base.vertex_subset([0]), presolve_bound,
-                                                     options.margin, solver, "presolve", time_limit)
-            reports.append(report)
-            found = _positive_definite(R0) and _positive_definite(S0)
-            if found or not report.status.startswith("infeasible"):
-                break
-        # The presolve pair only defines the balancing coordinates: it must be positive definite.
-        if not (_positive_definite(R0) and _positive_definite(S0)):
-            failures.append(f"{solver} {describe_status(report.status)}")
-            log.info("synthesis presolve with %s failed (%s)", solver, report.status)
+        stages, problems = [], []
+        for suffix, dp_base in bases[:1] if solver == STRUCTURED_SOLVER else bases:
+            stage = _gamma_stage(dp_base, solver, options, time_limit, suffix, reports, failed_bounds)
+            (problems if isinstance(stage, str) else stages).append(stage)
+        if not stages:
+            failures.append(problems[0])
             continue
-        T, _ = balancing_similarity(R0, S0)
-        dp = dp_base.transformed(T)
-        # The largest bound whose result verifies: ρ, then ρ/10, ρ/100.
-        status = "not solved again (failed before at these bounds)"
-        for bound in (options.bound, options.bound / 10.0, options.bound / 100.0):
-            if any(name == solver and np.isclose(bound, failed, rtol=1e-9, atol=0.0)
-                   for name, failed in options.failed_bounds):
-                log.info("γ minimisation with %s at bound %.3g failed before: not solved again",
-                         solver, bound)
-                continue
-            gamma, R, S, report = _minimise_gamma(dp, bound, options.margin, solver, "gamma", time_limit)
-            reports.append(report)
-            checked = verified_gamma(dp, R, S, gamma) if R is not None else float("inf")
-            if _verifies(checked, gamma):
-                break
-            status = describe_status(report.status)
-            failed_bounds.append((solver, bound))
-            log.info("γ minimisation with %s at bound %.3g not verified (%s, γ=%s, verified %s)",
-                        solver, bound, report.status, gamma, checked)
-        else:
-            failures.append(f"{solver} {status}")
-            continue
+        best = min(stages, key=lambda s: s.checked)  # min keeps the first of equal values
+        gamma, checked, R, S, dp, bound, report = best
         log.info("γ_opt = %.6g with %s (%s), verified %.6g", gamma, solver, report.status, checked)
         gamma_b, t = checked, 1.0
         if options.backoff > 0.0:
@@ -690,7 +781,7 @@ def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL"
         T3, sigma = balancing_similarity(R, S)
         dp_final = dp.transformed(T3)
         return LmiSolution(gamma, checked, gamma_b, t, np.diag(sigma), np.diag(sigma), dp_final,
-                           tuple(reports), solver, bound)
+                           tuple(reports), solver, bound, report.status)
     raise LmiFailedError("no verified solution of the synthesis LMIs (" + "; ".join(failures)
                          + "); relax the weights or the period range, or try another synthesis.solver",
                          tuple(failed_bounds))

@@ -242,7 +242,8 @@ def _with_exact_grid(result: Design, augmented: AugmentedPlant, deadline: Deadli
     warning = polytope_cost_warning(result.name, result.gamma.certified, grid)
     if warning:
         log.warning("%s", warning)
-    timings = {**result.timings, "exact_grid": seconds}
+    timings = {**result.timings, "exact_grid": seconds,
+               "total": result.timings.get("total", 0.0) + seconds}  # the whole design(), the grid included
     return replace(result, gamma=replace(result.gamma, exact_grid=grid), timings=timings)
 
 

@@ -34,7 +34,8 @@ def test_check_passes_on_the_pendulum_with_every_compiler(pendulum_design, tmp_p
     assert {os.path.realpath(r.compiler) for r in results} == _distinct_compilers()
     for result in results:
         assert result.precision == precision and result.steps == check.REPLAY_STEPS
-        assert result.max_error <= check.U_TOLERANCE[precision]
+        assert result.measure.ratio <= check.SAFETY_FACTOR
+        assert result.measure.one_step_ratio <= check.SAFETY_FACTOR
         if precision == "single":  # float rounding shows, so the replay compares something real
             assert result.max_error > 1e-9
     assert {path.name: path.read_bytes() for path in out.iterdir()} == before  # nothing added or changed
@@ -57,8 +58,8 @@ def test_each_compiler_compiles_and_builds_the_replayed_controller(pendulum_desi
     strict = log.read_text().splitlines()
     assert len(strict) == len(list(out.glob("*.c"))) >= 3  # {prefix}.c, lpv_runtime.c, main.c
     assert all("-Werror" in line and " -c " in line for line in strict)
-    error, precision = check.replay(pendulum_design, out, steps=50, compiler=str(wrapper))
-    assert precision == "double" and error <= check.U_TOLERANCE["double"]
+    measure = check.replay(pendulum_design, out, steps=50, compiler=str(wrapper))
+    assert measure.precision == "double" and measure.ratio <= check.SAFETY_FACTOR
     built = log.read_text().splitlines()[len(strict):]
     compiled = [line for line in built if " -c " in line and "-shared" not in line]
     assert len(compiled) == 3  # the cffi module, the controller, the runtime
@@ -83,8 +84,8 @@ def test_cc_with_arguments_is_one_compiler_command(pendulum_design, tmp_path, mo
     assert check.compiler_name(command) == "gcc -fno-common"
     out = _emit(pendulum_design, tmp_path)
     check.compile_strict(out, command)
-    error, precision = check.replay(pendulum_design, out, steps=50, compiler=command)
-    assert precision == "double" and error <= check.U_TOLERANCE["double"]
+    measure = check.replay(pendulum_design, out, steps=50, compiler=command)
+    assert measure.precision == "double" and measure.ratio <= check.SAFETY_FACTOR
     assert check.compiler_version(command).startswith("gcc")
 
 
@@ -149,8 +150,12 @@ def test_cli_check_prints_a_line_per_compiler_and_refuses_without_a_compiler(pen
     assert len(lines) == len(_distinct_compilers())
     for line in lines:
         assert "compiled warning-free (" in line and "-Werror" in line, line
-        measured = float(re.search(r"= ([0-9.e+-]+) \(tolerance 1e-12\)", line).group(1))
-        assert measured <= 1e-12
+        found = re.search(r"max \|u_C - u_Python\| = ([0-9.e+-]+) \(rounding bound there ([0-9.e+-]+)\), "
+                          r"at most ([0-9.e+-]+) x the bound over the run, ([0-9.e+-]+) x per step "
+                          r"\(allowed 2 x\)", line)
+        measured, bound, over_run, per_step = map(float, found.groups())
+        assert measured <= 1e-12 and measured <= bound  # double rounding of a pendulum u of order 1
+        assert over_run <= 2.0 and per_step <= 2.0
     missing = _cli("emit", str(design_file), "-o", str(tmp_path / "none"), "--check",
                    env={"CC": "no-such-cc-lpvgen"}, cwd=tmp_path)
     assert missing.returncode == 2
@@ -170,15 +175,15 @@ def test_cli_check_failure_is_exit_3_and_the_folder_stays_written(pendulum_desig
 
     design_file = tmp_path / "design.json"
     design_file.write_text(pendulum_design.dumps())
-    # A zero tolerance: the double replay differs by rounding (~1e-14), so it must be refused.
-    monkeypatch.setitem(check.U_TOLERANCE, "double", 0.0)
+    # A zero safety factor: the double replay differs by rounding (~1e-14), so it must be refused.
+    monkeypatch.setattr(check, "SAFETY_FACTOR", 0.0)
     out = tmp_path / "c"
     code = main(["emit", str(design_file), "-o", str(out), "--check"])
     captured = capsys.readouterr()
     errors = [line for line in captured.err.splitlines() if ": error: " in line]
     assert code == 3 and len(errors) == 1 and "Traceback" not in captured.err, captured.err
     assert errors[0].startswith(f"lpvgen emit: error: {out}: written but failed the check: ")
-    assert "departs from the Python reference" in errors[0] and "> 0 (double)" in errors[0]
+    assert "departs from the Python reference" in errors[0] and "(double; allowed 0 x)" in errors[0]
     assert ": built with " in errors[0]  # the compiler is named
     assert (out / f"{pendulum_design.name}.c").is_file() and (out / "lpvgen-manifest.json").is_file()
 

@@ -10,13 +10,13 @@ C compiler found (:func:`find_compilers`: ``$CC`` if set, gcc and clang; each re
    for :data:`REPLAY_STEPS` steps in closed loop with the design's linear plant (exact ZOH) and a square
    reference, under a period sequence that holds h_min and h_max, switches between them, sweeps and
    draws random periods in the range and leaves it on both sides (flagged). The Python reference
-   controller is driven with the same ``(h_k, v_k)`` sequence; u is compared at every step with the
-   tolerance of the equivalence tests (``max |u_C − u_Py| / (1 + |u_Py|)``: 1e-12 double, 1e-4 single),
-   and the flags must be equal.
-
-The replay compares two implementations of the controller on one input sequence; the plant only
-makes that sequence a closed-loop one. A nonlinear plant (the pendulum's model) would change the
-inputs, not what is compared, so the linear plant is used for every design.
+   controller is driven with the same ``(h_k, v_k)`` sequence. At every step and output,
+   ``|u_C − u_Py|`` must be at most :data:`SAFETY_FACTOR` times a bound of the rounding errors of
+   both implementations along that run (:mod:`lpvgen.codegen.rounding_bound`: a forward error
+   analysis of α(h), the blend and the matrix-vector products, carried through the controller's own
+   state recursion), and the flags must be equal, but for the saturation flag where the reference's
+   u before the clamp lies within that band of a limit. A failure therefore means the C computes
+   another controller than the reference, not that rounding was larger than a fixed tolerance.
 """
 
 import logging
@@ -30,8 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..controller import FLAG_U_SATURATED
 from ..errors import NotCertifiedError, SpecError
 from .build import build_controller, emitted_prefix, header_precision
+from .rounding_bound import local_bounds, one_step_run, reference_run, rounding_bound
 
 log = logging.getLogger(__name__)
 
@@ -40,8 +42,10 @@ STRICT_FLAGS: tuple[str, ...] = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "
                                  "-Wdouble-promotion", "-Wshadow", "-Werror", "-O2")
 #: Steps of the closed-loop replay.
 REPLAY_STEPS = 2000
-#: max |u_C − u_Py| / (1 + |u_Py|) per precision, as in the closed-loop equivalence tests.
-U_TOLERANCE = {"double": 1e-12, "single": 1e-4}
+#: |u_C − u_Py| may be this many times its first-order rounding bound (lpvgen.codegen.rounding_bound):
+#: the margin covers the second-order terms the bound leaves out (products of two rounding errors,
+#: the error of the bound's own double arithmetic), each a relative 1e-6 or less of the bound.
+SAFETY_FACTOR = 2.0
 
 _MISSING_TOOLS = "--check needs a C compiler (gcc/clang) and cffi; install them or drop --check"
 
@@ -60,28 +64,34 @@ class CheckResult:
         Its flags.
     steps : int
         Steps of the closed-loop replay.
-    max_error : float
-        ``max |u_C − u_Py| / (1 + |u_Py|)`` over the replay.
-    tolerance : float
-        The bound it was checked against.
-    precision : str
-        ``"double"`` or ``"single"``.
+    measure : ReplayMeasure
+        The replay's worst error and its rounding bound.
     """
 
     compiler: str
     version: str
     flags: tuple[str, ...]
     steps: int
-    max_error: float
-    tolerance: float
-    precision: str
+    measure: "ReplayMeasure"
+
+    @property
+    def precision(self) -> str:
+        """``"double"`` or ``"single"``."""
+        return self.measure.precision
+
+    @property
+    def max_error(self) -> float:
+        """``max |u_C − u_Py|`` over the replay (u's units)."""
+        return self.measure.max_error
 
     def summary(self) -> str:
         """The line ``lpvgen emit --check`` prints for this compiler on success."""
         name = compiler_name(self.compiler)
+        m = self.measure
         return (f"check: {self.version}: compiled warning-free ({name} {' '.join(self.flags)}); closed loop "
-                f"{self.steps} steps ({self.precision}), max |u_C - u_Python| / (1 + |u_Python|) "
-                f"= {self.max_error:.3g} (tolerance {self.tolerance:g})")
+                f"{self.steps} steps ({self.precision}), max |u_C - u_Python| = {m.max_error:.3g} "
+                f"(rounding bound there {m.bound:.3g}), at most {m.ratio:.3g} x the bound over the run, "
+                f"{m.one_step_ratio:.3g} x per step (allowed {SAFETY_FACTOR:g} x)")
 
 
 def find_compilers() -> tuple[str, ...]:
@@ -210,31 +220,120 @@ class _PeriodSequence:
         return float(self.values[k])
 
 
-def replay(design, folder: str | Path, steps: int = REPLAY_STEPS,
-           compiler: str | None = None) -> tuple[float, str]:
-    """Run the C of ``folder`` in closed loop and the Python reference on the same ``(h_k, v_k)``.
+@dataclass(frozen=True)
+class ReplayMeasure:
+    """What :func:`replay` measured: the worst error against its rounding bound.
 
-    Parameters
+    Attributes
     ----------
-    design : Design
-        The design the folder was emitted from.
-    folder : str or Path
-        The emitted folder.
-    steps : int
-        Replay length.
-    compiler : str, optional
-        The compiler that builds the C (default the platform's).
-
-    Returns
-    -------
-    (float, str)
-        ``max |u_C − u_Py| / (1 + |u_Py|)`` and the folder's precision.
-
-    Raises
-    ------
-    NotCertifiedError
-        u or the flags differ beyond the precision's tolerance at some step.
+    max_error : float
+        ``max |u_C − u_Py|`` over the steps and outputs (u's units).
+    bound : float
+        The rounding bound (:func:`~lpvgen.codegen.rounding_bound.rounding_bound`) at that step and output.
+    ratio : float
+        ``max |u_C − u_Py| / bound`` over the steps and outputs; the check requires it
+        ``≤`` :data:`SAFETY_FACTOR`.
+    one_step_ratio : float
+        The same for each single step of the C against the reference's step from the C's own state
+        (u and the new state, against their one-step bounds); also required ``≤`` :data:`SAFETY_FACTOR`.
+    precision : str
+        The folder's precision.
     """
+
+    max_error: float
+    bound: float
+    ratio: float
+    one_step_ratio: float
+    precision: str
+
+
+def _ratio(error: np.ndarray, bound: np.ndarray) -> np.ndarray:
+    """error / bound, 0 where both are 0, inf where only the bound is."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(error == 0.0, 0.0, error / bound)
+    return np.where(np.isnan(ratio), np.inf, ratio)
+
+
+def _check_flags(folder, run, reference, bound, limits) -> None:
+    """The C's flags equal the reference's, but for a saturation decided within the bound of a limit."""
+    differ = np.flatnonzero(run.flags != reference.flags)
+    for k in differ:
+        k = int(k)
+        c_flags, python_flags = int(run.flags[k]), int(reference.flags[k])
+        near_limit = [
+            i for i, pair in enumerate(limits) if pair is not None
+            and min(abs(reference.u_raw[k, i] - pair[0]), abs(reference.u_raw[k, i] - pair[1]))
+            <= SAFETY_FACTOR * bound[k, i]
+        ]
+        if (c_flags ^ python_flags) == FLAG_U_SATURATED and near_limit:
+            continue
+        where = f"at step {k} (h = {float(run.h[k])!r} s: C {c_flags}, Python {python_flags})"
+        if (c_flags ^ python_flags) == FLAG_U_SATURATED:
+            i = int(np.argmin([np.inf if pair is None else min(abs(reference.u_raw[k, j] - pair[0]),
+                                                                abs(reference.u_raw[k, j] - pair[1]))
+                               for j, pair in enumerate(limits)]))
+            where += (f": u[{i}] before the clamp is {float(reference.u_raw[k, i]):.6g}, farther from its "
+                      f"limits {limits[i]} than {SAFETY_FACTOR:g} x its rounding bound "
+                      f"{float(bound[k, i]):.3g}")
+        raise NotCertifiedError(f"{folder}: the C and the Python reference flag differently {where}")
+
+
+@dataclass(frozen=True)
+class ReplayRecord:
+    """One replay: the C's closed-loop run, the reference's record on its inputs, the rounding bound.
+
+    Attributes
+    ----------
+    run : LoopRun
+        The closed loop with the C (``h``, ``r``, ``y``, ``u``, ``flags`` per step).
+    reference : ReferenceRun
+        The Python reference driven by the same ``(h_k, v_k)``.
+    bound : ndarray, shape (steps, n_u)
+        The rounding bound of ``|u_C − u_Py|`` per step and output.
+    precision : str
+        The folder's precision.
+    c_states : ndarray, shape (steps + 1, n_x)
+        The C's state before each step, and after the last.
+    one_step : ReferenceRun
+        The reference's step k taken from the C's state before step k.
+    one_step_bound : LocalBounds
+        The rounding bounds of those single steps (u: ``output``, new state: ``update``).
+    """
+
+    run: object
+    reference: object
+    bound: np.ndarray
+    precision: str
+    c_states: np.ndarray
+    one_step: object
+    one_step_bound: object
+
+
+class _StateRecorder:
+    """A controller that delegates to the compiled C and records its state before every step."""
+
+    def __init__(self, controller) -> None:
+        self.controller = controller
+        self.states: list[np.ndarray] = []
+
+    def reset(self) -> None:
+        self.controller.reset()
+        self.states = []
+
+    def set_period(self, h: float) -> int:
+        return self.controller.set_period(h)
+
+    def output(self, v: np.ndarray) -> np.ndarray:
+        self.states.append(self.controller.state)
+        return self.controller.output(v)
+
+    def update(self, v: np.ndarray) -> int:
+        return self.controller.update(v)
+
+
+def replay_record(design, folder: str | Path, steps: int = REPLAY_STEPS,
+                  compiler: str | None = None) -> ReplayRecord:
+    """The closed-loop replay of :func:`replay`, recorded, without its verdict (same parameters)."""
     from ..analysis import linear_plant, run_loop, square_reference
     from ..analysis.settings import ScenarioSettings
 
@@ -253,31 +352,96 @@ def replay(design, folder: str | Path, steps: int = REPLAY_STEPS,
         general = design.spec.problem.plant
         plant = LinearPlant(general.A, general.Bu, general.Cy, general.Dyu)
         x0, reference = np.full(plant.nx, 0.1), None
-    run = run_loop(plant, c_controller, schedule, duration, reference, x0=x0, state_limit=None)
-    python = design.controller.for_precision(c_controller.precision)
-    u_python = np.empty_like(run.u)
-    flags_python = np.empty_like(run.flags)
-    for k, v in enumerate(np.concatenate((run.r, run.y), axis=1)):
-        flags = int(python.set_period(float(run.h[k])) or 0)
-        u_python[k] = python.output(v)
-        flags_python[k] = flags | int(python.update(v) or 0)
+    recorder = _StateRecorder(c_controller)
+    run = run_loop(plant, recorder, schedule, duration, reference, x0=x0, state_limit=None)
+    c_states = np.array([*recorder.states, c_controller.state]).reshape(len(run.h) + 1, c_controller.nx)
     precision = c_controller.precision
-    tolerance = U_TOLERANCE[precision]
-    error = np.abs(run.u - u_python) / (1.0 + np.abs(u_python))
-    worst = int(np.argmax(np.where(np.isnan(error), np.inf, error))) if error.size else 0
-    max_error = float(error.max()) if error.size else 0.0
-    mismatch = np.flatnonzero(run.flags != flags_python)
-    if mismatch.size:
-        k = int(mismatch[0])
+    python = design.controller.for_precision(precision)
+    inputs = np.concatenate((run.r, run.y), axis=1)
+    record = reference_run(python, run.h, inputs)
+    one_step = one_step_run(python, run.h, inputs, c_states[:-1])
+    return ReplayRecord(run, record, rounding_bound(python, record, precision), precision, c_states,
+                        one_step, local_bounds(python, one_step, precision))
+
+
+def replay(design, folder: str | Path, steps: int = REPLAY_STEPS,
+           compiler: str | None = None) -> ReplayMeasure:
+    """Run the C of ``folder`` in closed loop and the Python reference on the same ``(h_k, v_k)``.
+
+    At every step ``|u_C − u_Py|`` must be at most :data:`SAFETY_FACTOR` times the rounding bound
+    of :func:`~lpvgen.codegen.rounding_bound.rounding_bound` (per output, in u's units), and the
+    flags equal, except :data:`~lpvgen.controller.FLAG_U_SATURATED` where the reference's u before
+    the clamp is within that band of a limit (either side may then clamp).
+
+    Parameters
+    ----------
+    design : Design
+        The design the folder was emitted from.
+    folder : str or Path
+        The emitted folder.
+    steps : int
+        Replay length.
+    compiler : str, optional
+        The compiler that builds the C (default the platform's).
+
+    Returns
+    -------
+    ReplayMeasure
+
+    Raises
+    ------
+    NotCertifiedError
+        u departs from the reference by more than the band, or the flags differ, at some step.
+    """
+    replayed = replay_record(design, folder, steps, compiler)
+    run, record, bound, precision = replayed.run, replayed.reference, replayed.bound, replayed.precision
+    if not run.u.size:
+        return ReplayMeasure(0.0, 0.0, 0.0, 0.0, precision)
+    names = design.controller.output_names
+    one_step = _one_step_ratio(folder, replayed, names)
+    error = np.abs(run.u - record.u)
+    error = np.where(np.isnan(error), np.inf, error)
+    ratio = _ratio(error, bound)
+    worst = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+    largest = np.unravel_index(int(np.argmax(error)), error.shape)
+    if not ratio[worst] <= SAFETY_FACTOR:
+        k, i = int(worst[0]), int(worst[1])
         raise NotCertifiedError(
-            f"{folder}: the C and the Python reference flag differently at step {k} "
-            f"(h = {float(run.h[k])!r} s: C {int(run.flags[k])}, Python {int(flags_python[k])})")
-    if not max_error <= tolerance:
-        raise NotCertifiedError(
-            f"{folder}: the C departs from the Python reference in closed loop: at step {worst} "
-            f"(h = {float(run.h[worst])!r} s) |u_C - u_Python| / (1 + |u_Python|) = {max_error:.3g} > "
-            f"{tolerance:g} ({precision})")
-    return max_error, precision
+            f"{folder}: the C departs from the Python reference in closed loop: at step {k} "
+            f"(h = {float(run.h[k])!r} s) |u_C - u_Python| = {float(error[k, i]):.3g} for {names[i]}, "
+            f"{float(ratio[k, i]):.3g} x its rounding bound {float(bound[k, i]):.3g} ({precision}; "
+            f"allowed {SAFETY_FACTOR:g} x)")
+    _check_flags(folder, run, record, bound, design.controller.output_limits)
+    return ReplayMeasure(float(error[largest]), float(bound[largest]), float(ratio[worst]), one_step,
+                         precision)
+
+
+def _one_step_ratio(folder, replayed: ReplayRecord, names) -> float:
+    """The largest |C's step − reference's step from the C's state| / its one-step bound (u and x).
+
+    Raises
+    ------
+    NotCertifiedError
+        A step's u or new state is more than :data:`SAFETY_FACTOR` times its bound away.
+    """
+    run, one, local = replayed.run, replayed.one_step, replayed.one_step_bound
+    u_error = np.abs(run.u - one.u)
+    x_error = np.where(one.updated[:, None], np.abs(replayed.c_states[1:] - one.x_next), 0.0)
+    worst = 0.0
+    for what, error, bound in (("u", u_error, local.output), ("x", x_error, local.update)):
+        ratio = _ratio(np.where(np.isnan(error), np.inf, error), bound)
+        if not ratio.size:
+            continue
+        k, i = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+        if not ratio[k, i] <= SAFETY_FACTOR:
+            label = names[i] if what == "u" else f"the state x[{i}]"
+            raise NotCertifiedError(
+                f"{folder}: the C departs from the Python reference in closed loop: its step {k} "
+                f"(h = {float(run.h[k])!r} s) differs from the reference's step from the same state by "
+                f"{float(error[k, i]):.3g} in {label}, {float(ratio[k, i]):.3g} x its one-step rounding "
+                f"bound {float(bound[k, i]):.3g} ({replayed.precision}; allowed {SAFETY_FACTOR:g} x)")
+        worst = max(worst, float(ratio[k, i]))
+    return worst
 
 
 def check_folder(design, folder: str | Path, steps: int = REPLAY_STEPS,
@@ -313,9 +477,8 @@ def check_folder(design, folder: str | Path, steps: int = REPLAY_STEPS,
     for compiler in compilers:
         compile_strict(folder, compiler)
         try:
-            max_error, precision = replay(design, folder, steps, compiler)
+            measure = replay(design, folder, steps, compiler)
         except NotCertifiedError as error:
             raise NotCertifiedError(f"built with {compiler_name(compiler)}: {error}") from None
-        results.append(CheckResult(compiler, compiler_version(compiler), STRICT_FLAGS, steps, max_error,
-                                   U_TOLERANCE[precision], precision))
+        results.append(CheckResult(compiler, compiler_version(compiler), STRICT_FLAGS, steps, measure))
     return tuple(results)

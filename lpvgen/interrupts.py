@@ -27,9 +27,16 @@ _installed = False
 class Interrupted(KeyboardInterrupt):
     """A SIGINT or SIGTERM received by the CLI."""
 
-    def __init__(self, signum: int):
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
+    def __init__(self, signum: "int | str"):
+        # SimPy re-raises a process's exception as ``type(e)(*e.args)``, i.e. from the name ('SIGINT'):
+        # take the name as well as the number (a ValueError from the cosim's event loop before).
+        number = signal.Signals[signum] if isinstance(signum, str) else signal.Signals(signum)
+        super().__init__(number.name)
+        self.signum = int(number)
+
+    def __reduce__(self) -> tuple:
+        """Pickled by the signal number (a process-pool worker sends it back to the CLI)."""
+        return (type(self), (self.signum,))
 
     @property
     def exit_code(self) -> int:

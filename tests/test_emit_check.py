@@ -190,6 +190,17 @@ def test_cli_check_failure_is_exit_3_and_the_folder_stays_written(pendulum_desig
 
 def test_check_failures_are_in_the_error_table():
     doc = (Path(__file__).resolve().parent.parent / "docs" / "errors.md").read_text()
-    for name in ("emit_check_no_compiler", "emit_check_cc_missing", "emit_check_warning",
+    for name in ("emit_check_no_compiler", "emit_check_cc_missing", "emit_check_cc_not_compiling", "emit_check_warning",
                  "emit_check_replay_mismatch"):
         assert f"`{name}`" in doc, name
+
+
+def test_a_cc_that_compiles_nothing_is_one_error_not_an_internal_one(pendulum_design, tmp_path):
+    """``CC=true``: it exits 0 without writing anything; the replay's module then failed to load
+    ("internal error: ImportError: … cannot open shared object file")."""
+    design_file = tmp_path / "design.json"
+    design_file.write_text(pendulum_design.dumps())
+    done = _cli("emit", str(design_file), "-o", str(tmp_path / "c"), "--check", env={"CC": "true"}, cwd=tmp_path)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip() == ("lpvgen emit: error: --check: true wrote no object file for lpv_runtime.c: it "
+                                   "is not a working C compiler; set CC to one (gcc, clang), or unset it")

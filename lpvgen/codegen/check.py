@@ -50,6 +50,12 @@ SAFETY_FACTOR = 2.0
 _MISSING_TOOLS = "--check needs a C compiler (gcc/clang) and cffi; install them or drop --check"
 
 
+def _not_a_compiler(compiler: str, what: str) -> str:
+    """The one-line error for a compiler command that ran but did not compile (``CC=true``)."""
+    return (f"--check: {compiler_name(compiler)} {what}: it is not a working C compiler; set CC to one "
+            "(gcc, clang), or unset it")
+
+
 @dataclass(frozen=True)
 class CheckResult:
     """What :func:`check_folder` measured with one compiler.
@@ -197,6 +203,8 @@ def compile_strict(folder: str | Path, compiler: str) -> None:
                 first = diagnostics[0] if diagnostics else f"exit status {done.returncode}"
                 raise NotCertifiedError(f"{source.name}: does not compile warning-free with "
                                         f"{compiler_name(compiler)} {' '.join(STRICT_FLAGS)}: {first}")
+            if not (Path(work) / f"{source.stem}.o").is_file():
+                raise SpecError(_not_a_compiler(compiler, f"wrote no object file for {source.name}"))
 
 
 class _PeriodSequence:
@@ -337,7 +345,11 @@ def replay_record(design, folder: str | Path, steps: int = REPLAY_STEPS,
     from ..analysis import linear_plant, run_loop, square_reference
     from ..analysis.settings import ScenarioSettings
 
-    c_controller = build_controller(folder, compiler=compiler)
+    try:
+        c_controller = build_controller(folder, compiler=compiler)
+    except (ImportError, OSError) as error:  # it compiled each file, yet the module does not load
+        raise SpecError(_not_a_compiler(compiler or "the default compiler",
+                                        f"built no loadable controller ({type(error).__name__})")) from None
     poly = design.polytope
     schedule = _PeriodSequence(poly.h_min, poly.h_max, steps)
     duration = float(np.sum(schedule.values[:steps])) - 0.5 * float(schedule.values[steps - 1])

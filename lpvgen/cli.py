@@ -18,7 +18,7 @@ from typing import NoReturn
 # user's own setting wins.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from . import __version__, interrupts, mpl_config
+from . import __version__, interrupts, mpl_config, std_streams
 from .cli_registry import COMMANDS
 from .errors import LpvgenError
 
@@ -93,6 +93,15 @@ def _configure_logging(command: str, verbose: bool) -> list[logging.Handler]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI and return its exit code."""
+    try:
+        with std_streams.guarded_streams():
+            return _main(argv)
+    except std_streams.StdoutError as error:
+        print(f"lpvgen: error: {error}", file=sys.stderr)
+        return error.exit_code
+
+
+def _main(argv: Sequence[str] | None) -> int:
     mpl_config.ensure_config_dir()
     parser = build_parser()
     try:
@@ -112,7 +121,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     restore_signals = interrupts.install()
     try:
         with warnings.catch_warnings():
-            return COMMANDS[command].run(args)
+            code = COMMANDS[command].run(args)
+        sys.stdout.flush()  # a full or broken stdout shows here, as this command's error
+        return code
+    except std_streams.StdoutError as error:
+        print(f"lpvgen {command}: error: {error}", file=sys.stderr)
+        std_streams.silence_stdout()
+        return error.exit_code
     except LpvgenError as error:
         print(f"lpvgen {command}: error: {error}", file=sys.stderr)
         return error.exit_code

@@ -9,6 +9,7 @@ defaults is in ``docs/spec.md``.
 import hashlib
 import logging
 import math
+import sys
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -500,6 +501,26 @@ def _check_growth(A: np.ndarray, h_max: float) -> None:
                         "sampling.h_max) or check the units of A")
 
 
+def load_toml(text: str, origin: str, what: str = "spec", reference: str = "docs/spec.md") -> dict:
+    """``tomllib.loads(text)``, every failure one :class:`SpecError` naming ``origin``.
+
+    Besides bad syntax and deep nesting, an integer of more than 4300 digits (Python's limit of
+    integer-string conversion) was a ValueError behind "internal error".
+    """
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise SpecError(f"{origin}: not valid TOML ({error}); fix the syntax") from None
+    except RecursionError:
+        raise SpecError(f"{origin}: arrays or tables nested too deep for a {what}; a {what} nests at most "
+                        f"a few levels (see {reference})") from None
+    except ValueError as error:
+        if "integer string conversion" not in str(error):
+            raise
+        raise SpecError(f"{origin}: a number has more than {sys.get_int_max_str_digits()} digits; "
+                        f"no value needs that many (see {reference})") from None
+
+
 def parse_spec(text: str, origin: str = "<spec>") -> Spec:
     """Parse and validate a TOML spec.
 
@@ -514,13 +535,7 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
     -------
     Spec
     """
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise SpecError(f"{origin}: not valid TOML ({error}); fix the syntax") from None
-    except RecursionError:
-        raise SpecError(f"{origin}: arrays or tables nested too deep for a spec; a spec nests at most "
-                        "a few levels (see docs/spec.md)") from None
+    data = load_toml(text, origin)
     top = _Table(data, "")
     name = top.string("name")
     if (problem := prefix_problem(name)) is not None:

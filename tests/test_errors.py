@@ -78,6 +78,8 @@ ISSUE_12B_CASES = [
          "plant.A: an unstable mode with Re(λ)·h_max = 3e+06"),
     Case("parameter_tiny", "design", _params("m1 = 1e-300"), 2, "plant.params.m1 = 1e-300: outside the supported range"),
     Case("parameter_huge", "design", _params("g = 1e300"), 2, "plant.params.g = 1e+300: outside the supported range"),
+    Case("integer_over_4300_digits", "design", r("M_S = 2.0", "M_S = " + "9" * 5001), 2,
+         "a number has more than 4300 digits; no value needs that many (see docs/spec.md)"),
     Case("arrays_nested_deep", "design", r("M_U = 5.0", "M_U = " + "[" * 5000 + "]" * 5000), 2, "nested too deep"),
     Case("tables_nested_deep", "design", r("M_U = 5.0", "M_U = " + "{a=" * 3000 + "1" + "}" * 3000), 2, "nested too deep"),
     Case("pole_pair_not_a_number", "design", _general('["x", 0]'), 2, "weights.output[0].poles[0][0] = 'x': expected a number"),

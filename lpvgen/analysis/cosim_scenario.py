@@ -6,14 +6,13 @@ with the field (``control.wcet``, ``task[1].load[0].scale``, ...). The reference
 """
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ..design_file import read_capped
 from ..errors import SpecError
-from ..spec import _Table
+from ..spec import _Table, load_toml
 from .cosim_kernel import EXECUTION_MODELS, POLICIES, ExecutionTime, LoadStep, PeriodicTask
 
 #: Controllers a scenario can compare, in the order they are run and reported.
@@ -235,10 +234,7 @@ def parse_scenario(text: str, origin: str = "<scenario>", folder: str | Path = "
 
 
 def _parse(text: str, origin: str, folder: Path) -> Scenario:
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise SpecError(f"{origin}: not valid TOML ({error}); fix the syntax") from None
+    data = load_toml(text, origin, "scenario", "docs/cosim.md")
     top = _Table(data, "")
     design, spec = _file(top, "design", folder), _file(top, "spec", folder)
     if (design is None) == (spec is None):

@@ -232,6 +232,22 @@ BAD = [
     ("cosim_unknown_controller", '["lpv"]', '["lpv", "pid"]', "controllers = ['lpv', 'pid']"),
     ("cosim_no_design", 'design = "unused.json"\n', "", "design: give exactly one of"),
     ("cosim_design_missing", "", "", "no such design file"),
+    ("cosim_sigma_huge", 'exec = "lognormal"', 'exec = "lognormal"\nsigma = 1e300',
+     "task[0].sigma = 1e+300: must be in [0, 10]"),
+    # Rates and durations that would run for hours: refused before any work, one line naming the field.
+    ("cosim_task_period_tiny", "period = 0.01\nwcet = 0.006", "period = 1e-9\nwcet = 1e-10",
+     "duration = 0.5 s with task[0].period = 1e-09 s: 5e+08 events in a run (5e+08 from task[0].period), "
+     "at most 1e+06; shorten duration or lengthen the period (docs/cosim.md, Limits)"),
+    ("cosim_scheduler_period_tiny", "period = 0.05\nu_ref = 0.8\nwcet = 0.0001", "period = 1e-9\nu_ref = 0.8",
+     "with scheduler.period = 1e-09 s: 5e+08 events"),
+    ("cosim_load_period_tiny", "t = 0.3\nscale = 1.8", "t = 0.3\nscale = 1.8\nperiod = 1e-9",
+     "with task[0].period = 1e-09 s: 5e+08 events"),
+    ("cosim_metrics_step_tiny", 'plant = "linear"', 'plant = "linear"\nmetrics_step = 1e-9',
+     "with metrics_step = 1e-09 s: 5e+08 events"),
+    ("cosim_duration_huge", "duration = 0.5", "duration = 1e6", "duration = 1e+06 s with task[0].period = 0.01 s"),
+    ("cosim_too_many_tasks", "[reference]", "".join(f'[[task]]\nname = "t{i}"\nperiod = 1.0\nwcet = 0.001\n'
+                                                    for i in range(2000)) + "[reference]",
+     "task: 2001 [[task]] tables, at most 64 (docs/cosim.md, Limits)"),
 ]
 
 
@@ -330,3 +346,4 @@ def test_a_starved_feedback_scheduler_keeps_being_released_and_measures_late(des
     assert len(run.scheduler) == len(jobs) == 9 and [s.t for s in run.scheduler] == sorted(j.finish for j in jobs.values())
     assert result.metrics["controllers"]["lpv"]["bounded"] is True
     assert all(not j.missed for j in run.schedule.jobs if j.task == "control")
+

@@ -127,3 +127,17 @@ def test_seeded_execution_times_repeat_and_stay_in_their_bounds():
     assert max(demands) <= 0.5
     median = sorted(demands)[len(demands) // 2]
     assert abs(median - 0.2) < 0.03  # the median of the unclipped part is 0.2
+
+
+def test_a_huge_lognormal_sigma_is_clipped_at_wcet_not_an_overflow():
+    """``sigma = 1e300`` (the scenario now refuses it) gave OverflowError in math.exp."""
+    import math
+
+    import numpy as np
+
+    from lpvgen.analysis.cosim_kernel import ExecutionTime
+
+    rng = np.random.default_rng(0)
+    draws = [ExecutionTime("lognormal", 0.004, None, None, 1e300).sample(rng) for _ in range(50)]
+    assert all(d == 0.004 or 0.0 <= d < 0.004 for d in draws) and all(math.isfinite(d) for d in draws)
+    assert 0.004 in draws  # half the normal draws are positive: clipped

@@ -88,7 +88,10 @@ class ExecutionTime:
             low = 0.5 * self.wcet if self.bcet is None else self.bcet
             return float(rng.uniform(low, self.wcet))
         median = 0.5 * self.wcet if self.median is None else self.median
-        return float(min(self.wcet, median * math.exp(self.sigma * rng.standard_normal())))
+        exponent = self.sigma * rng.standard_normal()
+        if exponent >= math.log(self.wcet / median):  # clipped at wcet before exp: never an OverflowError
+            return self.wcet
+        return float(min(self.wcet, median * math.exp(exponent)))
 
 
 @dataclass(frozen=True)

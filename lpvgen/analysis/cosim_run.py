@@ -29,7 +29,7 @@ from ..spec import GeneralProblem, SamplingSpec, Spec, TrackingProblem
 from .cosim_kernel import rate_monotonic
 from .cosim_loop import CONTROL, LoopRun, LoopSetup, PeriodPolicy, run_cosim_loop
 from .cosim_plant import OdePlant, PlantClock, ZohPlant
-from .cosim_scenario import Scenario, load_scenario
+from .cosim_scenario import Scenario, check_event_budget, event_periods, load_scenario
 from .plants import _model_module, default_plant_kind, nonlinear_plant
 from .references import SquareReference
 
@@ -206,6 +206,8 @@ def cosim(scenario: Scenario | str | Path, design: Design | None = None) -> Cosi
     plant = _plant(design, scenario.plant)
     tracked = design.spec.problem.tracked
     reference = _reference(scenario, tracked.shape[0])
+    check_event_budget(scenario.duration, event_periods(scenario.tasks, scenario.scheduler.period,
+                                                        scenario.metrics_step, h_min))
     setup = _setup(scenario, h_min)
     step = scenario.metrics_step or h_min
     wcet = scenario.control.execution.wcet

@@ -109,6 +109,16 @@ class Scenario:
         }
 
 
+#: Largest log-normal ``sigma`` of an execution time (docs/cosim.md).
+MAX_SIGMA = 10.0
+#: Most background tasks a scenario may hold (docs/cosim.md, "Limits").
+MAX_TASKS = 64
+#: Most events one controller's run may hold: releases of every task and of the feedback scheduler,
+#: control samples and points of the metrics grid, ``duration × Σ rates`` (docs/cosim.md, "Limits").
+#: The example (examples/t_pendulum/cosim.toml) holds 6.9e4.
+MAX_EVENTS = 1_000_000
+
+
 def _execution(table: _Table, wcet_required: bool = True) -> ExecutionTime:
     wcet = table.number("wcet") if wcet_required else table.number("wcet", 0.0)
     if wcet < 0.0 or (wcet_required and wcet == 0.0):
@@ -121,8 +131,9 @@ def _execution(table: _Table, wcet_required: bool = True) -> ExecutionTime:
         raise SpecError(f"{table.field('bcet')} = {bcet!r}: only for exec = \"uniform\", in [0, wcet]")
     if median is not None and not (kind == "lognormal" and 0.0 < median):
         raise SpecError(f"{table.field('median')} = {median!r}: only for exec = \"lognormal\", > 0 (s)")
-    if sigma < 0.0:
-        raise SpecError(f"{table.field('sigma')} = {sigma!r}: must be >= 0")
+    if not 0.0 <= sigma <= MAX_SIGMA:
+        raise SpecError(f"{table.field('sigma')} = {sigma!r}: must be in [0, {MAX_SIGMA:g}] (a log-normal "
+                        f"spread of exp({MAX_SIGMA:g}) is already more than any CPU shows)")
     return ExecutionTime(kind, wcet, bcet, median, sigma)
 
 
@@ -158,6 +169,8 @@ def _load_steps(value: Any, path: str) -> tuple[LoadStep, ...]:
 def _tasks(value: Any) -> list[tuple[PeriodicTask, str]]:
     if not isinstance(value, list):
         raise SpecError("task: expected [[task]] tables")
+    if len(value) > MAX_TASKS:
+        raise SpecError(f"task: {len(value)} [[task]] tables, at most {MAX_TASKS} (docs/cosim.md, Limits)")
     tasks = []
     for i, item in enumerate(value):
         table = _Table(item, f"task[{i}]")
@@ -285,9 +298,53 @@ def _parse(text: str, origin: str, folder: Path) -> Scenario:
         missing = next(field for field, p in priorities.items() if p is None)
         raise SpecError(f"{missing}: missing; under cpu.policy = \"fp\" give a priority to every task "
                         "or to none (then rate-monotonic)")
+    check_event_budget(duration, event_periods([task for task, _ in tasks], scheduler.period, metrics_step))
     return Scenario(design, spec, duration, seed, tuple(controllers), policy, control, scheduler,
                     tuple(task for task, _ in tasks), reference, plant, precision, gantt, metrics_step,
                     state_limit, text)
+
+
+def event_periods(tasks, scheduler_period: float, metrics_step: float | None,
+                  h_min: float | None = None) -> list[tuple[str, float]]:
+    """The periodic sources of a run's events, by the field that sets each period (s).
+
+    Tasks (their shortest period over the load steps), the feedback scheduler, the metrics grid
+    (default h_min) and, with ``h_min``, the control task at its fastest.
+    """
+    periods = [(f"task[{i}].period", min([task.period, *(s.period for s in task.load if s.period)]))
+               for i, task in enumerate(tasks)]
+    periods.append(("scheduler.period", scheduler_period))
+    if metrics_step is not None or h_min is not None:
+        periods.append(("metrics_step", metrics_step or h_min))
+    if h_min is not None:
+        periods.append(("the design's h_min", h_min))
+    return periods
+
+
+def check_event_budget(duration: float, periods: list[tuple[str, float]]) -> None:
+    """Refuse a run of more than :data:`MAX_EVENTS` events, ``duration × Σ 1/period``, in one line.
+
+    Parameters
+    ----------
+    duration : float
+        The scenario's duration (s).
+    periods : list of (str, float)
+        Each periodic source of events, by the field that sets its period (s): tasks (their shortest
+        period over the load steps), the feedback scheduler, the metrics grid, the control task.
+
+    Raises
+    ------
+    SpecError
+        Naming the source with the most events and the fix.
+    """
+    counts = [(duration / period, field, period) for field, period in periods]
+    total = sum(count for count, _, _ in counts)
+    if total <= MAX_EVENTS:
+        return
+    count, field, period = max(counts)
+    raise SpecError(f"duration = {duration:g} s with {field} = {period:g} s: {total:.3g} events in a run "
+                    f"({count:.3g} from {field}), at most {MAX_EVENTS:.0e}; shorten duration or lengthen "
+                    "the period (docs/cosim.md, Limits)")
 
 
 #: A scenario is a short TOML file; anything larger is not one.

@@ -199,3 +199,31 @@ def test_a_saturation_decided_within_the_bound_of_the_limit_is_accepted():
                                                 r"limits \(-12.0, 12.0\) than 2 x its rounding bound 1e-11"):
         check._check_flags("out", run, reference, bound, ((-12.0, 12.0),))
 
+
+
+def _library_plant(name: str):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("plant_library_data", ROOT / "benchmarks/plants/library.py")
+    library = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(library)
+    return next(plant for plant in library.library() if plant.name == name)
+
+
+@needs_cc
+@pytest.mark.parametrize("name, precision", [("unst00", "single"), ("units00", "double"), ("units00", "single")])
+def test_library_designs_at_the_edges_of_the_arithmetic_pass(name, precision, tmp_path):
+    """unst00 decays into float subnormals (|u_C − u| = 4.1e-48 against a relative-only bound of 2e-54);
+    units00's loop diverges once the periods leave the range and its controller, run open loop by the
+    C's inputs, drifts from the C at its own rate (the reference's state overflowed: flags 0 vs 16).
+    The check compares what rounding can be blamed for and says how far."""
+    design = cached_design(_library_plant(name).spec)
+    out = tmp_path / "c"
+    emit(design, out, precision=precision)
+    measure = check.replay(design, out)
+    assert measure.ratio <= check.SAFETY_FACTOR and measure.one_step_ratio <= check.SAFETY_FACTOR
+    if name == "units00":
+        assert 1000 < measure.compared < check.REPLAY_STEPS  # stops in the last fifth (periods outside)
+        assert measure.trajectory_steps < measure.compared
+    else:
+        assert measure.compared == measure.trajectory_steps == check.REPLAY_STEPS

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..controller import FLAG_U_SATURATED
+from ..controller import FLAG_STATE_OVERFLOW, FLAG_U_SATURATED
 from ..errors import NotCertifiedError, SpecError
 from .build import build_controller, emitted_prefix, header_precision
 from .rounding_bound import local_bounds, one_step_run, reference_run, rounding_bound
@@ -94,8 +94,13 @@ class CheckResult:
         """The line ``lpvgen emit --check`` prints for this compiler on success."""
         name = compiler_name(self.compiler)
         m = self.measure
+        horizon = "" if m.compared == self.steps else (
+            f", compared over the first {m.compared} (then the loop diverged, periods outside the range)")
+        if m.trajectory_steps < m.compared:
+            horizon += (f", along the run over the first {m.trajectory_steps} (then the reference, run open "
+                        "loop, drifted past its bound)")
         return (f"check: {self.version}: compiled warning-free ({name} {' '.join(self.flags)}); closed loop "
-                f"{self.steps} steps ({self.precision}), max |u_C - u_Python| = {m.max_error:.3g} "
+                f"{self.steps} steps ({self.precision}){horizon}, max |u_C - u_Python| = {m.max_error:.3g} "
                 f"(rounding bound there {m.bound:.3g}), at most {m.ratio:.3g} x the bound over the run, "
                 f"{m.one_step_ratio:.3g} x per step (allowed {SAFETY_FACTOR:g} x)")
 
@@ -246,6 +251,10 @@ class ReplayMeasure:
         (u and the new state, against their one-step bounds); also required ``≤`` :data:`SAFETY_FACTOR`.
     precision : str
         The folder's precision.
+    compared : int
+        Steps compared (all but those after the loop diverged, :func:`compared_steps`).
+    trajectory_steps : int
+        Steps of the comparison along the run (fewer if the reference's own state overflowed).
     """
 
     max_error: float
@@ -253,6 +262,8 @@ class ReplayMeasure:
     ratio: float
     one_step_ratio: float
     precision: str
+    compared: int
+    trajectory_steps: int
 
 
 def _ratio(error: np.ndarray, bound: np.ndarray) -> np.ndarray:
@@ -262,9 +273,10 @@ def _ratio(error: np.ndarray, bound: np.ndarray) -> np.ndarray:
     return np.where(np.isnan(ratio), np.inf, ratio)
 
 
-def _check_flags(folder, run, reference, bound, limits) -> None:
+def _check_flags(folder, run, reference, bound, limits, steps: int | None = None) -> None:
     """The C's flags equal the reference's, but for a saturation decided within the bound of a limit."""
-    differ = np.flatnonzero(run.flags != reference.flags)
+    n = len(run.flags) if steps is None else steps
+    differ = np.flatnonzero(run.flags[:n] != reference.flags[:n])
     for k in differ:
         k = int(k)
         c_flags, python_flags = int(run.flags[k]), int(reference.flags[k])
@@ -407,13 +419,17 @@ def replay(design, folder: str | Path, steps: int = REPLAY_STEPS,
     """
     replayed = replay_record(design, folder, steps, compiler)
     run, record, bound, precision = replayed.run, replayed.reference, replayed.bound, replayed.precision
-    if not run.u.size:
-        return ReplayMeasure(0.0, 0.0, 0.0, 0.0, precision)
+    compared = compared_steps(replayed, steps)
+    if compared == 0:
+        return ReplayMeasure(0.0, 0.0, 0.0, 0.0, precision, 0, 0)
     names = design.controller.output_names
-    one_step = _one_step_ratio(folder, replayed, names)
-    error = np.abs(run.u - record.u)
+    one_step = _one_step_ratio(folder, replayed, names, compared)
+    _check_flags(folder, run, replayed.one_step, replayed.one_step_bound.output,
+                 design.controller.output_limits, compared)
+    along = _trajectory_steps(run, record, bound, compared, min(compared, 4 * max(steps // 5, 1)))
+    error = np.abs(run.u[:along] - record.u[:along])
     error = np.where(np.isnan(error), np.inf, error)
-    ratio = _ratio(error, bound)
+    ratio = _ratio(error, bound[:along])
     worst = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
     largest = np.unravel_index(int(np.argmax(error)), error.shape)
     if not ratio[worst] <= SAFETY_FACTOR:
@@ -423,12 +439,50 @@ def replay(design, folder: str | Path, steps: int = REPLAY_STEPS,
             f"(h = {float(run.h[k])!r} s) |u_C - u_Python| = {float(error[k, i]):.3g} for {names[i]}, "
             f"{float(ratio[k, i]):.3g} x its rounding bound {float(bound[k, i]):.3g} ({precision}; "
             f"allowed {SAFETY_FACTOR:g} x)")
-    _check_flags(folder, run, record, bound, design.controller.output_limits)
     return ReplayMeasure(float(error[largest]), float(bound[largest]), float(ratio[worst]), one_step,
-                         precision)
+                         precision, compared, along)
 
 
-def _one_step_ratio(folder, replayed: ReplayRecord, names) -> float:
+def _trajectory_steps(run, record, bound: np.ndarray, compared: int, in_range: int) -> int:
+    """Steps over which u along the run is compared with the reference's own run.
+
+    An unstable controller run open loop by the C's inputs (the reference is not in the loop)
+    drifts from the C at its own rate: the bound grows with it, and once it exceeds the size of u
+    (or the reference's state overflows and its update is skipped, so that the recursion no longer
+    holds) the comparison says nothing more. The one-step comparison covers every step regardless.
+    """
+    scale = float(np.max(np.abs(run.u[:in_range]), initial=0.0))  # u's size with periods in range
+    loose = np.flatnonzero(np.any(~(bound[:compared] <= max(scale, 1e-300)), axis=1)
+                           | (record.flags[:compared] & FLAG_STATE_OVERFLOW != 0))
+    return int(loose[0]) if loose.size else compared
+
+
+#: The comparison stops where the loop has grown this many times beyond its size over the in-range
+#: part of the replay (periods outside the range may destabilise it: the design is certified inside).
+DIVERGENCE_FACTOR = 1e6
+
+
+def compared_steps(replayed: "ReplayRecord", steps: int) -> int:
+    """How many steps of the replay are compared: all, or those before the loop diverges.
+
+    The loop (the plant's state, the C's state and u) may grow without bound once the periods
+    leave [h_min, h_max] (the replay's last fifth). The comparison stops at the first step where it
+    exceeds :data:`DIVERGENCE_FACTOR` times its largest size over the in-range steps, or comes
+    within 1e12 of the precision's overflow, where a rounding bound no longer holds.
+    """
+    run = replayed.run
+    count = len(run.h)
+    size = np.max(np.abs(np.concatenate((run.x, replayed.c_states[:count], run.u), axis=1)), axis=1,
+                  initial=0.0)
+    in_range = min(count, 4 * max(steps // 5, 1))
+    scale = float(np.nanmax(size[:in_range], initial=0.0)) if in_range else 0.0
+    real = np.float32 if replayed.precision == "single" else np.float64
+    limit = min(DIVERGENCE_FACTOR * scale if scale > 0.0 else np.inf, float(np.finfo(real).max) * 1e-12)
+    beyond = np.flatnonzero(~(size <= limit))
+    return int(beyond[0]) if beyond.size else count
+
+
+def _one_step_ratio(folder, replayed: ReplayRecord, names, compared: int) -> float:
     """The largest |C's step − reference's step from the C's state| / its one-step bound (u and x).
 
     Raises
@@ -437,10 +491,11 @@ def _one_step_ratio(folder, replayed: ReplayRecord, names) -> float:
         A step's u or new state is more than :data:`SAFETY_FACTOR` times its bound away.
     """
     run, one, local = replayed.run, replayed.one_step, replayed.one_step_bound
-    u_error = np.abs(run.u - one.u)
-    x_error = np.where(one.updated[:, None], np.abs(replayed.c_states[1:] - one.x_next), 0.0)
+    n = compared
+    u_error = np.abs(run.u[:n] - one.u[:n])
+    x_error = np.where(one.updated[:n, None], np.abs(replayed.c_states[1:n + 1] - one.x_next[:n]), 0.0)
     worst = 0.0
-    for what, error, bound in (("u", u_error, local.output), ("x", x_error, local.update)):
+    for what, error, bound in (("u", u_error, local.output[:n]), ("x", x_error, local.update[:n])):
         ratio = _ratio(np.where(np.isnan(error), np.inf, error), bound)
         if not ratio.size:
             continue

@@ -37,10 +37,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..controller import FLAG_STATE_OVERFLOW, FLAG_Y_NOT_FINITE, LPVController, period_end_tolerance
+from ..controller import (
+    FLAG_STATE_OVERFLOW,
+    FLAG_U_SATURATED,
+    FLAG_Y_NOT_FINITE,
+    LPVController,
+    period_end_tolerance,
+)
 
 #: Unit roundoff per precision: half a unit in the last place of 1.
 UNIT_ROUNDOFF = {"double": 2.0 ** -53, "single": 2.0 ** -24}
+#: Absolute error of a product that lands among the subnormals: half their spacing (gradual underflow,
+#: ``fl(x·y) = x·y (1 + δ) + η``, ``|η| ≤`` this).
+UNDERFLOW = {"double": 2.0 ** -1075, "single": 2.0 ** -150}
 
 
 def gamma(n: int | float, u: float) -> float:
@@ -231,14 +240,20 @@ def _summation_weights(terms: int, u: float) -> np.ndarray:
 
 
 def _blend_error(tables: np.ndarray, alpha: np.ndarray, error: CoordinateError, u: float,
-                 u_table: float) -> np.ndarray:
-    """Bound of |Θ_computed − Θ| for a blend with unit roundoff ``u`` (tables rounded by ``u_table``)."""
+                 u_table: float, eta: float) -> np.ndarray:
+    """Bound of |Θ_computed − Θ| for a blend with unit roundoff ``u``.
+
+    The tables are rounded by ``u_table``; ``eta`` per product covers underflow (α's own 2N + 1
+    products and the r products α_i T_i).
+    """
     magnitude = np.abs(tables)
+    r, order = tables.shape[0], error.s_error.shape[1]
     along = np.abs(np.einsum("kij,irc->kjrc", error.slope, tables))  # |∂Θ/∂s_j|
     d_theta = np.einsum("kjrc,kj->krc", along, error.s_error)
     d_theta += np.einsum("ki,irc->krc", error.rounding, magnitude)
     weights = _summation_weights(tables.shape[0], u) + u_table  # vertex 0 first, as lpv_blend sums
     d_theta += np.einsum("ki,irc->krc", np.abs(alpha) * weights[None, :], magnitude)
+    d_theta += eta * ((2 * order + 1) * magnitude.sum(axis=0) + r)[None, :, :]
     return d_theta
 
 
@@ -287,18 +302,22 @@ def local_bounds(controller: LPVController, run: ReferenceRun, precision: str) -
     # (r, nx + nu, m): the reference's layout [[A − I, B], [C, D]]
     tables = np.stack([v.increment_form() for v in controller.vertices])
     m = tables.shape[2]
-    d_theta = (_blend_error(tables, run.alpha, coordinate_error(controller, run.h, u_c, u_in), u_c, u_table)
-               + _blend_error(tables, run.alpha, coordinate_error(controller, run.h, u_d, 0.0), u_d, 0.0))
+    eta_c, eta_d = UNDERFLOW[precision], UNDERFLOW["double"]
+    c_side = coordinate_error(controller, run.h, u_c, u_in)
+    reference_side = coordinate_error(controller, run.h, u_d, 0.0)
+    d_theta = (_blend_error(tables, run.alpha, c_side, u_c, u_table, eta_c)
+               + _blend_error(tables, run.alpha, reference_side, u_d, 0.0, eta_d))
     theta = np.einsum("ki,irc->krc", run.alpha, tables)
     # the C's products: each row summed left to right over [x; v]; the reference's in BLAS order (γ_m)
     weights = _summation_weights(m, u_c) + gamma(m, u_d)
     product = d_theta + (np.abs(theta) + d_theta) * weights[None, None, :]
     z = np.abs(run.z)
     d_input = np.zeros_like(z)
-    d_input[:, nx:] = u_in * z[:, nx:]
+    d_input[:, nx:] = u_in * z[:, nx:] + (eta_c if precision == "single" else 0.0)
     with np.errstate(over="ignore", invalid="ignore"):
         local = np.einsum("krc,kc->kr", product, z) + np.einsum("krc,kc->kr", np.abs(theta), d_input)
-        update = local[:, :nx] + (u_c + u_d) * np.abs(run.x_next)
+        local += m * (eta_c + eta_d)  # each row's m products may underflow
+        update = local[:, :nx] + (u_c + u_d) * np.abs(run.x_next) + eta_c + eta_d
     update = np.where(run.updated[:, None], update, 0.0)
     A = np.eye(nx)[None, :, :] + np.where(run.updated[:, None, None], theta[:, :nx, :nx], 0.0)
     return LocalBounds(output=local[:, nx:], update=update, A=A, C=theta[:, nx:, :nx])
@@ -376,6 +395,7 @@ def one_step_run(controller: LPVController, h: np.ndarray, v: np.ndarray,
     for period in h:
         flags.append(int(controller.set_period(float(period)) or 0))
         scheduled.append(controller.period)
+    flags = np.asarray(flags)
     scheduled = np.asarray(scheduled)
     alpha = np.stack([controller.polytope.coordinates(period) for period in scheduled])
     tables = np.stack([vertex.increment_form() for vertex in controller.vertices])
@@ -390,6 +410,10 @@ def one_step_run(controller: LPVController, h: np.ndarray, v: np.ndarray,
     for i, limits in enumerate(controller.output_limits):
         if limits is not None:
             u[:, i] = np.clip(u[:, i], limits[0], limits[1])
-    return ReferenceRun(h=scheduled, alpha=alpha, z=z, x_next=x_next, updated=finite, u_raw=u_raw, u=u,
-                        flags=np.asarray(flags))
+            flags = flags | np.where(u[:, i] != u_raw[:, i], FLAG_U_SATURATED, 0)
+    overflow = finite & ~np.all(np.isfinite(x_next), axis=1)
+    flags = flags | np.where(~finite, FLAG_Y_NOT_FINITE, 0) | np.where(overflow, FLAG_STATE_OVERFLOW, 0)
+    x_next = np.where(overflow[:, None], x_before, x_next)
+    return ReferenceRun(h=scheduled, alpha=alpha, z=z, x_next=x_next, updated=finite & ~overflow, u_raw=u_raw,
+                        u=u, flags=flags)
 

@@ -12,13 +12,18 @@ unit roundoff ``u = 2^-53`` (double) or ``2^-24`` (single) and ``γ_n = n u / (1
   tolerance (added there);
 * **coordinates** α(h): the error of ``s = (h − h_min)·(1/δ_max)`` (reduced) or of
   ``s_j = ((h − h0)^j − lo_j)·(1/span_j)`` (full box), from the rounded h and literals, the
-  subtraction, the running power and the product; then ``|δα_i| ≤ Σ_j |∂α_i/∂s_j| |δs_j|`` plus the
-  rounding of α's own products (``γ_{2N}`` relative to α_i or to the powers of s);
-* **blend** ``Θ = Σ_i α_i T_i`` accumulated over the r vertices:
-  ``|δΘ| ≤ Σ_i |δα_i| |T_i| + (γ_r + u_T) Σ_i |α_i| |T_i|``, ``u_T = u`` for the float tables
-  (rounded from double), 0 for the double ones (written exactly);
-* **matrix-vector products** over ``m = n_x + n_y`` columns, ``z = [x; v]``:
-  ``|δ(Θ z)| ≤ |δΘ| |z| + γ_m |Θ| |z|``, and the state update's last addition ``u |x⁺|``.
+  subtraction, the running power and the product; that error moves α along the curve, to first
+  order ``δα_i = Σ_j (∂α_i/∂s_j) δs_j``, plus the rounding ``ρ_i`` of α's own products (``γ_{2N}``
+  relative to α_i or to the powers of s);
+* **blend** ``Θ = Σ_i α_i T_i`` accumulated over the r vertices from vertex 0:
+  ``|δΘ| ≤ Σ_j |Σ_i (∂α_i/∂s_j) T_i| |δs_j| + Σ_i |ρ_i| |T_i| + Σ_i (γ_(r−i+1) + u_T) |α_i| |T_i|``:
+  the first term holds differences of the vertex tables (Σ_i ∂α_i/∂s_j = 0), far smaller than the
+  tables where Θ varies little with h; ``u_T = u`` for the float tables (rounded from double), 0 for
+  the double ones (written exactly);
+* **matrix-vector products** over ``m = n_x + n_y`` columns, ``z = [x; v]``, each row summed left
+  to right: ``|δ(Θ z)| ≤ |δΘ| |z| + Σ_c γ_(m−c+2) |Θ_c| |z_c|`` (γ_m for the first term), and the
+  state update's last addition ``u |x⁺|``;
+* **underflow**: half the subnormal spacing (:data:`UNDERFLOW`) per product that may land there.
 
 These local errors enter the controller state: with ``e_k`` the state error,
 ``e_{k+1} = A_K(h_k) e_k + d_k`` with ``|d_k| ≤ b_k`` (the update's local bound), and the output error

@@ -49,6 +49,11 @@ def _positive(value: str | None, option: str, unit: str) -> float | None:
     return number
 
 
+#: Most samples one ``lpvgen simulate`` run may take (duration / h_min): about 80 µs each on the
+#: pendulum's nonlinear plant (60 s at h_min = 1 ms: 31 000 samples in 2.5 s), so about 80 s.
+MAX_SIMULATE_SAMPLES = 1_000_000
+
+
 def _simulate_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("design", help="design.json to simulate")
     parser.add_argument("--profile", default="sine",
@@ -76,8 +81,11 @@ def run_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
     from .analysis import closed_loop, plants, settings
+    from .analysis.profiles import PROFILES
     from .design_record import Design
 
+    if args.profile not in PROFILES:  # before "nothing to write": the misspelled profile is the news
+        raise SpecError(f"--profile {args.profile!r}: use one of {', '.join(PROFILES)}")
     csv_path = _output_path(args.output, "-o", ".csv")
     png_path = _output_path(args.plot, "--plot", ".png")
     if csv_path is None and png_path is None:
@@ -91,6 +99,11 @@ def run_simulate(args: argparse.Namespace) -> int:
         raise SpecError(f"--period: only used with --profile constant or jitter, not {args.profile!r}")
     loaded = Design.load(args.design)
     closed_loop.require_tracking(loaded, "lpvgen simulate")
+    samples = duration / loaded.polytope.h_min  # every profile keeps h >= h_min
+    if samples > MAX_SIMULATE_SAMPLES:
+        raise SpecError(f"--duration {args.duration}: {samples:.3g} samples at h_min = "
+                        f"{loaded.polytope.h_min:g} s, at most {MAX_SIMULATE_SAMPLES:.0e} (about 80 s); "
+                        "shorten the run")
     plant = plants.plant_for(loaded, args.plant)  # rejects a bad --plant before the run
     plant_kind = args.plant or plants.default_plant_kind(loaded)
     amplitude = settings.ScenarioSettings.for_design(loaded).amplitude if amplitude is None else amplitude

@@ -237,7 +237,7 @@ BAD = [
     # Rates and durations that would run for hours: refused before any work, one line naming the field.
     ("cosim_task_period_tiny", "period = 0.01\nwcet = 0.006", "period = 1e-9\nwcet = 1e-10",
      "duration = 0.5 s with task[0].period = 1e-09 s: 5e+08 events in a run (5e+08 from task[0].period), "
-     "at most 1e+06; shorten duration or lengthen the period (docs/cosim.md, Limits)"),
+     "at most 5e+05; shorten duration or lengthen the period (docs/cosim.md, Limits)"),
     ("cosim_scheduler_period_tiny", "period = 0.05\nu_ref = 0.8\nwcet = 0.0001", "period = 1e-9\nu_ref = 0.8",
      "with scheduler.period = 1e-09 s: 5e+08 events"),
     ("cosim_load_period_tiny", "t = 0.3\nscale = 1.8", "t = 0.3\nscale = 1.8\nperiod = 1e-9",

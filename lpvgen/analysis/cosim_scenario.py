@@ -116,7 +116,7 @@ MAX_TASKS = 64
 #: Most events one controller's run may hold: releases of every task and of the feedback scheduler,
 #: control samples and points of the metrics grid, ``duration × Σ rates`` (docs/cosim.md, "Limits").
 #: The example (examples/t_pendulum/cosim.toml) holds 6.9e4.
-MAX_EVENTS = 1_000_000
+MAX_EVENTS = 500_000
 
 
 def _execution(table: _Table, wcet_required: bool = True) -> ExecutionTime:

@@ -38,7 +38,7 @@ def run_cosim(args: argparse.Namespace) -> int:
     print(f"{result.design.name}: {scenario.duration:g} s co-simulated for {', '.join(result.runs)}; "
           f"wrote {outdir} ({wall / simulated:.3g} s of wall time per simulated second)")
     for name, m in result.metrics["controllers"].items():
-        state = "bounded" if m["bounded"] else "LOST"
+        state = "bounded" if m["bounded"] else f"LOST at t = {m['lost_at']:.4g} s ({m['lost_reason']})"
         mean_ms = 1e3 * (m["mean_period"] or 0.0)
         print(f"  {name}: ISE {m['ise']:.4g}, ∫u² {m['iu2']:.4g}, max|e| {m['max_abs_error']:.4g}, {state}, "
               f"{m['jobs']} jobs, mean h {mean_ms:.4g} ms, CPU {m['utilisation']:.3g}, "

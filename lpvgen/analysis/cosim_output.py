@@ -123,28 +123,57 @@ def schedule_figure(result: CosimResult):
     return figure
 
 
+def _limits(values: list[np.ndarray], fallback: tuple[float, float]) -> tuple[float, float]:
+    """y-limits holding ``values`` (the kept runs' curves) with a 10 % margin; ``fallback`` if none."""
+    finite = [v[np.isfinite(v)] for v in values]
+    finite = [v for v in finite if v.size]
+    low, high = (min(float(v.min()) for v in finite), max(float(v.max()) for v in finite)) if finite \
+        else fallback
+    low, high = min(low, fallback[0]), max(high, fallback[1])
+    margin = 0.1 * (high - low) or 1.0
+    return low - margin, high + margin
+
+
 def response_figure(result: CosimResult):
-    """Tracked signals with their reference, and the plant inputs, for each controller."""
+    """Tracked signals with their reference, and the plant inputs, for each controller.
+
+    The axes hold the reference and the runs that kept the plant (and the actuator limits): a lost
+    run, marked by a dotted line at the time it was lost and "LOST" in its label, leaves the axes
+    instead of stretching them (a diverged run used to hide the others at 20 000 mm).
+    """
     signals = signals_of(result)
     k, m = len(signals.tracked), len(signals.inputs)
     figure = new_figure(10.0, 2.4 * (k + m))
     axes = np.atleast_1d(figure.subplots(k + m, 1, sharex=True))
+    kept_tracked, kept_u = [[] for _ in range(k)], [[] for _ in range(m)]
     for name, run in reversed(result.runs.items()):  # the first controller drawn last, on top
         colour = _colour(result, name)
-        for i in range(k):
-            axes[i].plot(run.grid_t, run.grid_tracked[:, i], linewidth=0.9, label=name, color=colour)
+        label = name if run.lost_at is None else f"{name} (LOST at {run.lost_at:.3g} s)"
         times = [j.record.finish for j in run.jobs]
+        for i in range(k):
+            axes[i].plot(run.grid_t, run.grid_tracked[:, i], linewidth=0.9, label=label, color=colour)
+            if run.lost_at is None:
+                kept_tracked[i].append(run.grid_tracked[:, i])
+            else:
+                axes[i].axvline(run.lost_at, color=colour, linestyle=":", linewidth=1.0)
         for j in range(m):
-            axes[k + j].step(times, [job.u[j] for job in run.jobs], where="post", linewidth=0.7, label=name,
-                             color=colour)
+            u = np.array([job.u[j] for job in run.jobs])
+            axes[k + j].step(times, u, where="post", linewidth=0.7, label=label, color=colour)
+            if run.lost_at is None:
+                kept_u[j].append(u)
     first = next(iter(result.runs.values()))
     reference = first.grid_tracked + first.grid_error
     for i, signal in enumerate(signals.tracked):
         axes[i].plot(first.grid_t, reference[:, i], color="black", linestyle="--", linewidth=0.8,
                      label="reference")
+        ref = reference[:, i][np.isfinite(reference[:, i])]
+        around = (float(ref.min()), float(ref.max())) if ref.size else (-1.0, 1.0)
+        axes[i].set_ylim(*_limits(kept_tracked[i], around))
         axes[i].set_ylabel(signal.label())
         axes[i].legend(fontsize="small", ncols=5)
     for j, signal in enumerate(signals.inputs):
+        limits = (signal.min, signal.max) if signal.limited else (0.0, 0.0)
+        axes[k + j].set_ylim(*_limits(kept_u[j], limits))
         axes[k + j].set_ylabel(signal.label())
         axes[k + j].legend(fontsize="small", ncols=4)
     axes[-1].set_xlabel("t (s)")
@@ -164,10 +193,14 @@ def _cell(value) -> str:
     return str(value)
 
 
-def _comparison(name: str, run: dict, base: str, reference: dict) -> str:
-    ratio = run["ise"] / reference["ise"] if reference["ise"] else float("nan")
-    state = "kept the plant" if run["bounded"] else "LOST the plant"
-    return (f"- `{name}` vs `{base}`: ISE {run['ise']:.4g} vs {reference['ise']:.4g} (ratio {ratio:.3g}), "
+def _comparison(name: str, run: dict, base: str, reference: dict, duration: float) -> str:
+    """One sentence: ``name`` against ``base``; ISE over the time every run reached if one was lost."""
+    key, over = "ise", ""
+    if run["common_horizon"] < duration:
+        key, over = "ise_common", f" over the first {run['common_horizon']:.4g} s (every run reached it)"
+    ratio = run[key] / reference[key] if reference[key] else float("nan")
+    state = "kept the plant" if run["bounded"] else f"LOST the plant at t = {run['lost_at']:.4g} s"
+    return (f"- `{name}` vs `{base}`: ISE{over} {run[key]:.4g} vs {reference[key]:.4g} (ratio {ratio:.3g}), "
             f"∫u² {run['iu2']:.4g} vs {reference['iu2']:.4g}, CPU {run['utilisation']:.3g} vs "
             f"{reference['utilisation']:.3g}, mean period {_cell(run['mean_period'])} vs "
             f"{_cell(reference['mean_period'])} s; `{name}` {state}.")
@@ -183,12 +216,16 @@ def summary_markdown(result: CosimResult, wall_seconds: float | None = None) -> 
              f"{scenario.control.latency}; the same load trace for every controller.", "",
              "| metric | " + " | ".join(controllers) + " |", "|---|" + "---|" * len(controllers)]
     for key in keys:
-        lines.append(f"| {key} | " + " | ".join(_cell(c[key]) for c in controllers.values()) + " |")
+        if key != "lost_reason":  # a sentence: below the table
+            lines.append(f"| {key} | " + " | ".join(_cell(c[key]) for c in controllers.values()) + " |")
     lines.append("")
+    for name, run in controllers.items():
+        if not run["bounded"]:
+            lines.append(f"- `{name}` LOST the plant at t = {run['lost_at']:.4g} s: {run['lost_reason']}.")
     if "lpv" in controllers:
         for name, run in controllers.items():
             if name != "lpv":
-                lines.append(_comparison(name, run, "lpv", controllers["lpv"]))
+                lines.append(_comparison(name, run, "lpv", controllers["lpv"], scenario.duration))
     for name, run in result.runs.items():
         late = sum(1 for j in run.schedule.jobs if j.task != CONTROL and j.missed)
         lines.append(f"- `{name}` run: {late} background/scheduler deadline misses.")

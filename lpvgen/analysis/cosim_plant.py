@@ -92,6 +92,52 @@ class OdePlant:
         return bool(self.is_lost(x)) if self.is_lost is not None else False
 
 
+@dataclass(frozen=True)
+class LossTest:
+    """When a co-simulated plant counts as lost, in the signals' own units.
+
+    Attributes
+    ----------
+    tracked_names : tuple of str
+        The tracked signals' names (with unit) for the message.
+    tracked_bounds : ndarray, shape (k,)
+        A tracked signal is lost when it is farther than this from its reference.
+    output_names : tuple of str
+        Names (with unit) of the measured outputs that have a range.
+    output_ranges : tuple of (int, float, float)
+        ``(output index, low, high)``: lost when that output leaves ``[low, high]``.
+    state_limit : float or None
+        With a scenario's ``state_limit``: lost when ``max|x|`` exceeds it (plant units).
+    why : str
+        How the bounds were set (for the message), e.g. "100 x the reference amplitude".
+    """
+
+    tracked_names: tuple[str, ...]
+    tracked_bounds: np.ndarray
+    output_names: tuple[str, ...] = ()
+    output_ranges: tuple[tuple[int, float, float], ...] = ()
+    state_limit: float | None = None
+    why: str = ""
+
+    def reason(self, x: np.ndarray, error: np.ndarray, y: np.ndarray | None) -> str | None:
+        """Why the plant is lost at state ``x`` (tracking ``error``, outputs ``y``), or None."""
+        if not np.all(np.isfinite(x)):
+            return "the plant state is not finite"
+        if self.state_limit is not None and np.max(np.abs(x), initial=0.0) > self.state_limit:
+            i = int(np.argmax(np.abs(x)))
+            return f"|x[{i}]| = {abs(float(x[i])):.4g} exceeds state_limit = {self.state_limit:g}"
+        far = np.abs(error) > self.tracked_bounds
+        if np.any(far):
+            i = int(np.argmax(far))
+            return (f"{self.tracked_names[i]} is {abs(float(error[i])):.4g} from its reference, beyond "
+                    f"{float(self.tracked_bounds[i]):.4g} ({self.why})")
+        if y is not None:
+            for name, (i, low, high) in zip(self.output_names, self.output_ranges, strict=True):
+                if not low <= y[i] <= high:
+                    return f"{name} = {float(y[i]):.4g} left [{low:.4g}, {high:.4g}] ({self.why})"
+        return None
+
+
 @dataclass(eq=False)
 class PlantClock:
     """The plant of one run: state, held input and time, plus the tracked error on a fixed grid.
@@ -106,20 +152,22 @@ class PlantClock:
         ``r(t) -> array (k,)``.
     step : float
         Spacing of the evaluation grid (s).
-    state_limit : float
-        The plant is lost when ``max|x|`` exceeds this or the state is not finite.
+    loss : LossTest or float
+        When the plant counts as lost (:class:`LossTest`), besides the model's own test; a float is
+        a ``state_limit`` alone (``max|x|`` in plant units).
     """
 
     plant: ZohPlant | OdePlant
     tracked: np.ndarray
     reference: Callable[[float], np.ndarray]
     step: float
-    state_limit: float
+    loss: "LossTest | float"
     nu: int
     t: float = 0.0
     x: np.ndarray = None
     u: np.ndarray = None
     lost_at: float | None = None
+    lost_reason: str | None = None
     grid_t: list = field(default_factory=list)
     grid_error: list = field(default_factory=list)
     grid_tracked: list = field(default_factory=list)
@@ -127,6 +175,8 @@ class PlantClock:
     _next_grid: int = 0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.loss, LossTest):
+            self.loss = LossTest((), np.zeros(0), state_limit=float(self.loss))
         self.x = np.zeros(self.plant.nx) if self.x is None else np.asarray(self.x, dtype=float)
         self.u = np.zeros(self.nu) if self.u is None else self.u
         self._record(0.0, self.x)
@@ -139,8 +189,13 @@ class PlantClock:
         self.grid_error.append(np.asarray(self.reference(t), dtype=float) - value)
 
     def _check(self, t: float, x: np.ndarray) -> bool:
-        if not (np.all(np.isfinite(x)) and np.max(np.abs(x)) <= self.state_limit) or self.plant.lost(x):
-            self.lost_at = t
+        error = np.asarray(self.reference(t), dtype=float) - self.tracked @ x
+        y = np.atleast_1d(self.plant.measure(x, self.u)) if self.loss.output_ranges else None
+        reason = self.loss.reason(x, error, y)
+        if reason is None and self.plant.lost(x):
+            reason = "the model's own test of a lost plant"
+        if reason is not None:
+            self.lost_at, self.lost_reason = t, reason
             return False
         return True
 

@@ -28,7 +28,7 @@ from ..errors import SpecError
 from ..spec import GeneralProblem, SamplingSpec, Spec, TrackingProblem
 from .cosim_kernel import rate_monotonic
 from .cosim_loop import CONTROL, LoopRun, LoopSetup, PeriodPolicy, run_cosim_loop
-from .cosim_plant import OdePlant, PlantClock, ZohPlant
+from .cosim_plant import LossTest, OdePlant, PlantClock, ZohPlant
 from .cosim_scenario import Scenario, check_event_budget, event_periods, load_scenario
 from .plants import _model_module, default_plant_kind, nonlinear_plant
 from .references import SquareReference
@@ -36,8 +36,9 @@ from .references import SquareReference
 log = logging.getLogger(__name__)
 
 #: Metrics of each controller, in the order of metrics.json.
-METRIC_KEYS = ("ise", "iu2", "max_abs_error", "bounded", "deadline_misses", "jobs", "mean_period",
-               "min_period", "max_period", "utilisation", "c_flags", "controller_code")
+METRIC_KEYS = ("ise", "iu2", "max_abs_error", "bounded", "lost_at", "lost_reason", "ise_common",
+               "common_horizon", "deadline_misses", "jobs", "mean_period", "min_period", "max_period",
+               "utilisation", "c_flags", "controller_code")
 
 _SINGLE_PERIOD_DESIGNS: dict[tuple[str, float], Design] = {}
 
@@ -122,6 +123,60 @@ def _plant(design: Design, kind: str | None) -> ZohPlant | OdePlant:
     return OdePlant(model, getattr(_model_module(design.spec), "lost", None))
 
 
+#: A plant counts as lost when a tracked signal is this many reference amplitudes from its reference
+#: (half its range's widths without a reference), or a measured output with a range leaves its range
+#: widened this many times about its centre (docs/cosim.md, "lost").
+LOST_MULTIPLE = 100.0
+#: Without any such scale (no reference, no ranges) and no ``state_limit``: max|x| in plant units.
+FALLBACK_STATE_LIMIT = 1e6
+
+
+def _label(signal) -> str:
+    return f"{signal.name} ({signal.unit})" if signal.unit else signal.name
+
+
+def loss_test(design: Design, scenario: Scenario) -> LossTest:
+    """When a run's plant is lost, from the spec's signal ranges and the scenario's reference.
+
+    Parameters
+    ----------
+    design : Design
+        Its spec's signals (names, units, output ranges).
+    scenario : Scenario
+        Its reference amplitude, and its ``state_limit`` if given (then also applied, in plant units).
+
+    Returns
+    -------
+    LossTest
+    """
+    signals = design.spec.signals
+    tracked = signals.tracked if signals is not None else ()
+    amplitude = scenario.reference.amplitude if scenario.reference.kind == "square" else 0.0
+    bounds, names = [], []
+    for i in range(design.spec.problem.tracked.shape[0]):
+        signal = tracked[i] if i < len(tracked) else None
+        names.append(_label(signal) if signal is not None else f"e{i}")
+        if amplitude > 0.0:
+            bounds.append(LOST_MULTIPLE * amplitude)
+        elif signal is not None and signal.limited:
+            bounds.append(LOST_MULTIPLE * 0.5 * (signal.max - signal.min))
+        else:
+            bounds.append(np.inf)
+    ranges, range_names = [], []
+    for i, signal in enumerate(signals.outputs if signals is not None else ()):
+        if signal.limited:
+            centre, half = 0.5 * (signal.max + signal.min), 0.5 * (signal.max - signal.min)
+            ranges.append((i, centre - LOST_MULTIPLE * half, centre + LOST_MULTIPLE * half))
+            range_names.append(_label(signal))
+    state_limit = scenario.state_limit
+    if state_limit is None and not ranges and not np.isfinite(bounds).any():
+        state_limit = FALLBACK_STATE_LIMIT
+    why = (f"{LOST_MULTIPLE:g} x the reference amplitude {amplitude:g}" if amplitude > 0.0
+           else f"{LOST_MULTIPLE:g} x its range")
+    return LossTest(tuple(names), np.array(bounds, dtype=float), tuple(range_names), tuple(ranges),
+                    state_limit, why)
+
+
 def _reference(scenario: Scenario, channels: int):
     if scenario.reference.kind == "none":
         return lambda t: np.zeros(channels)
@@ -147,8 +202,14 @@ def _compiled(design: Design, precision: str, folder: Path) -> tuple[object, str
     return build(folder, design.name), design.name
 
 
-def metrics_of(run: LoopRun, step: float) -> dict:
-    """The metrics.json entry of one run (see docs/cosim.md)."""
+def metrics_of(run: LoopRun, step: float, lost_reason: str | None = None,
+               horizon: float | None = None) -> dict:
+    """The metrics.json entry of one run (see docs/cosim.md).
+
+    ``horizon`` is the time every compared run reached (the earliest loss, else the duration):
+    ``ise_common`` integrates over it, so that runs cut short at different times are compared over
+    the same interval.
+    """
     error = run.grid_error.reshape(len(run.grid_t), -1)
     periods = np.array([job.h for job in run.jobs[1:]])  # release-to-release, as passed to the C
     busy = sum(min(s.end, run.duration) - s.start for s in run.schedule.segments if s.start < run.duration)
@@ -156,11 +217,17 @@ def metrics_of(run: LoopRun, step: float) -> dict:
     def number(values: np.ndarray, reduce) -> float | None:
         return float(reduce(values)) if values.size else None
 
+    grid_t = np.asarray(run.grid_t, dtype=float)
+    common = run.duration if horizon is None else horizon
     return {
         "ise": float(np.sum(error**2) * step),
         "iu2": float(run.iu2),
         "max_abs_error": number(np.abs(error), np.max),
         "bounded": run.lost_at is None,
+        "lost_at": run.lost_at,
+        "lost_reason": lost_reason,
+        "ise_common": float(np.sum(error[grid_t < common] ** 2) * step),
+        "common_horizon": float(common),
         "deadline_misses": sum(1 for job in run.jobs if job.record.missed),
         "jobs": len(run.jobs),
         "mean_period": number(periods, np.mean),
@@ -224,19 +291,24 @@ def cosim(scenario: Scenario | str | Path, design: Design | None = None) -> Cosi
         else:
             designs[name] = design
     runs, run_seconds = {}, {}
+    loss = loss_test(design, scenario)
+    reasons: dict[str, str | None] = {}
     with tempfile.TemporaryDirectory(prefix="lpvgen-cosim-") as folder:
         for name in scenario.controllers:
             module, prefix = _compiled(designs[name], scenario.precision, Path(folder) / name)
             controller = CController(module, prefix)
-            clock = PlantClock(plant, tracked, reference, step, scenario.state_limit,
-                               design.spec.plant.B.shape[1])
+            clock = PlantClock(plant, tracked, reference, step, loss, design.spec.plant.B.shape[1])
             started = time.perf_counter()
             runs[name] = run_cosim_loop(name, setup, rules[name], controller, clock, reference)
+            reasons[name] = clock.lost_reason
             run_seconds[name] = time.perf_counter() - started
             log.info("%s: %d control jobs in %.3g s of wall time", name, len(runs[name].jobs),
                      run_seconds[name])
+    horizon = min((run.lost_at for run in runs.values() if run.lost_at is not None),
+                  default=scenario.duration)
     metrics = {"format": 1, "scenario": scenario.as_dict(),
-               "controllers": {name: metrics_of(run, step) for name, run in runs.items()}}
+               "controllers": {name: metrics_of(run, step, reasons[name], horizon)
+                               for name, run in runs.items()}}
     return CosimResult(scenario, design, runs, metrics, design_seconds, run_seconds)
 
 

@@ -80,7 +80,7 @@ class Scenario:
     precision: str
     gantt: tuple[float, float] | None
     metrics_step: float | None
-    state_limit: float
+    state_limit: float | None
     source: str = ""
 
     def as_dict(self) -> dict[str, Any]:
@@ -265,7 +265,7 @@ def _parse(text: str, origin: str, folder: Path) -> Scenario:
     plant = top.string("plant", None, PLANT_KINDS) if "plant" in top.data else None
     precision = top.string("precision", "double", PRECISIONS)
     metrics_step = top.number("metrics_step", positive=True) if "metrics_step" in top.data else None
-    state_limit = top.number("state_limit", 100.0, positive=True)
+    state_limit = top.number("state_limit", positive=True) if "state_limit" in top.data else None
 
     cpu = top.table("cpu")
     policy = cpu.string("policy", "fp", POLICIES)

@@ -313,11 +313,20 @@ class Spec:
 
 
 # -------------------------------------------------------------------------------------- loaders
+#: Narrowest period range other than a single period, relative to h_max: a range 1 ulp wide made α(h)
+#: ill-conditioned ("α(h) polynomial expansion disagrees", an internal error); 1e-6 is 8 float ulps.
+MIN_RELATIVE_RANGE = 1e-6
+
+
 def _sampling(table: _Table) -> SamplingSpec:
     h_min = table.number("h_min", positive=True, allowed=PERIOD)
     h_max = table.number("h_max", positive=True, allowed=PERIOD)
     if h_max < h_min:
         raise SpecError(f"sampling.h_max = {h_max!r} < h_min = {h_min!r}: h_max must be >= h_min")
+    if 0.0 < h_max - h_min < MIN_RELATIVE_RANGE * h_max:
+        raise SpecError(f"sampling: h_max - h_min = {h_max - h_min:.3g} s is narrower than "
+                        f"{MIN_RELATIVE_RANGE:g} x h_max, below what α(h) and a float period resolve; "
+                        "give h_max = h_min for a single period, or a wider range")
     given = table.data.get("taylor_order", 2)
     auto = given == "auto"
     if isinstance(given, str) and not auto:

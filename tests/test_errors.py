@@ -80,6 +80,8 @@ ISSUE_12B_CASES = [
     Case("parameter_huge", "design", _params("g = 1e300"), 2, "plant.params.g = 1e+300: outside the supported range"),
     Case("integer_over_4300_digits", "design", r("M_S = 2.0", "M_S = " + "9" * 5001), 2,
          "a number has more than 4300 digits; no value needs that many (see docs/spec.md)"),
+    Case("period_range_one_ulp", "design", r("h_max = 0.003", "h_max = 0.0010000000000000002"), 2,
+         "sampling: h_max - h_min = 2.17e-19 s is narrower than 1e-06 x h_max"),
     Case("arrays_nested_deep", "design", r("M_U = 5.0", "M_U = " + "[" * 5000 + "]" * 5000), 2, "nested too deep"),
     Case("tables_nested_deep", "design", r("M_U = 5.0", "M_U = " + "{a=" * 3000 + "1" + "}" * 3000), 2, "nested too deep"),
     Case("pole_pair_not_a_number", "design", _general('["x", 0]'), 2, "weights.output[0].poles[0][0] = 'x': expected a number"),

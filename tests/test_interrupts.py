@@ -130,3 +130,17 @@ def test_signal_in_python_code_gives_one_line_and_128_plus_signal(tmp_path, sign
     name = signal.Signals(signum).name
     assert err.strip().splitlines()[-1] == f"lpvgen design: interrupted ({name}); nothing written"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["spec.toml"]
+
+
+@pytest.mark.parametrize("signum, expected", [(signal.SIGTERM, 143), (signal.SIGINT, 130)], ids=["SIGTERM", "SIGINT"])
+def test_a_signal_during_the_report_s_parallel_runs_ends_it_within_2_s(tmp_path, signum, expected):
+    """The process pool's ``with`` block waited for every running simulation: 6-8 s after the signal."""
+    from conftest import cached_design
+
+    (tmp_path / "d.json").write_text(cached_design(pendulum_spec_text()).dumps())
+    code, reaction, err = _run_until(["report", "d.json", "-o", "rep", "-v"], "simulating", signum, tmp_path,
+                                     delay=0.5)
+    assert code == expected, err[-2000:]
+    assert reaction < REACTION_S, f"{reaction:.2f} s"
+    assert not (tmp_path / "rep").exists()
+    assert "Traceback" not in err

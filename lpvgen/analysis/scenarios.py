@@ -77,6 +77,19 @@ def _run_job(design, settings: ScenarioSettings, plant_kind: str, job: Job) -> S
                     state_limit=STATE_LIMIT, warn_on_divergence=False)
 
 
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Terminate a pool's worker processes and drop its queued runs.
+
+    ``shutdown(wait=True)`` (what the ``with`` block does) waits for every running simulation: a
+    signal then ended ``lpvgen report`` 6-8 s late, and a SIGTERM sent to the CLI alone (its workers
+    do not get it) not at all until they finished.
+    """
+    for process in list(getattr(pool, "_processes", {}).values()):  # no public API kills a worker
+        if process.is_alive():
+            process.kill()  # not terminate(): a forked worker has the CLI's SIGTERM handler, runs on
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
 def run_scenarios(design, settings: ScenarioSettings | None = None, plant_kind: str | None = None,
                   workers: int | None = None) -> Scenarios:
     """Run every scenario of :class:`Scenarios`, in parallel processes.
@@ -103,9 +116,14 @@ def run_scenarios(design, settings: ScenarioSettings | None = None, plant_kind: 
     if workers <= 1:
         results = [_run_job(design, settings, plant_kind, job) for job in jobs]
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        pool = ProcessPoolExecutor(max_workers=workers)
+        try:
             futures = [pool.submit(_run_job, design, settings, plant_kind, job) for job in jobs]
             results = [future.result() for future in futures]
+        except BaseException:  # SIGINT/SIGTERM (or a failed run): stop the workers now, not after their runs
+            _stop_workers(pool)
+            raise
+        pool.shutdown()
     tracked = design.spec.signals.tracked
     unit = tracked[0].unit if len({s.unit for s in tracked}) == 1 else ""
     for job, result in zip(jobs, results, strict=True):

@@ -77,3 +77,34 @@ def native_call() -> Iterator[None]:
     finally:
         for sig in HANDLED:
             signal.signal(sig, _raise_interrupted)
+
+
+@contextlib.contextmanager
+def solver_interrupts(solver: str) -> Iterator[None]:
+    """Turn a solver's own catch of SIGINT back into the CLI's interrupt.
+
+    SCS installs its own SIGINT handler for the length of a solve: a Ctrl-C then ends that solve with
+    status ``SIGINT``, which cvxpy reports as a solver error, and the design went on with the next
+    solver (a SIGINT during an SCS solve ended in a finished design, exit 0). Within this block a solve
+    that SCS ended on SIGINT raises :class:`Interrupted` (the CLI exits 130). Does nothing for other
+    solvers or when the CLI's handlers are not installed.
+    """
+    if solver != "SCS" or not _installed:
+        yield
+        return
+    import scs
+
+    native = scs.solve
+
+    def solve(*args, **kwargs):
+        result = native(*args, **kwargs)
+        info = result.get("info", {}) if isinstance(result, dict) else {}
+        if info.get("status_val", info.get("statusVal")) == scs.SIGINT:
+            raise Interrupted(signal.SIGINT)
+        return result
+
+    scs.solve = solve
+    try:
+        yield
+    finally:
+        scs.solve = native

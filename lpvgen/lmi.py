@@ -215,7 +215,7 @@ def run_solver(problem: "cp.Problem", solver: str, stage: str = "",
     else:
         log.debug("solving %s with %s", stage or "an SDP", solver)
         try:
-            with warnings.catch_warnings(), interrupts.native_call():
+            with warnings.catch_warnings(), interrupts.native_call(), interrupts.solver_interrupts(solver):
                 warnings.simplefilter("ignore")  # "may be inaccurate": reported, verified by eigenvalues
                 problem.solve(solver=solver, **options)
             status = str(problem.status)

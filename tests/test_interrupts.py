@@ -144,3 +144,15 @@ def test_a_signal_during_the_report_s_parallel_runs_ends_it_within_2_s(tmp_path,
     assert reaction < REACTION_S, f"{reaction:.2f} s"
     assert not (tmp_path / "rep").exists()
     assert "Traceback" not in err
+
+
+def test_sigint_during_an_scs_solve_ends_the_design_within_2_s(tmp_path):
+    """SCS catches SIGINT itself and ends the solve as failed: the design went on with the fallback
+    solvers and finished (exit 0)."""
+    (tmp_path / "spec.toml").write_text(pendulum_spec_text().replace('solver = "CLARABEL"', 'solver = "SCS"'))
+    code, reaction, err = _run_until(["design", "spec.toml", "-o", "d.json", "-v"], "with SCS", signal.SIGINT,
+                                     tmp_path, delay=0.5)
+    assert code == 130, err[-2000:]
+    assert reaction < REACTION_S, f"{reaction:.2f} s"
+    assert err.strip().splitlines()[-1] == "lpvgen design: interrupted (SIGINT); nothing written"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["spec.toml"]

@@ -6,6 +6,7 @@ with the field path (``sampling.h_min``, ``weights.error.M_S``, ...). The full k
 defaults is in ``docs/spec.md``.
 """
 
+import difflib
 import hashlib
 import logging
 import math
@@ -56,11 +57,13 @@ class _Table:
             raise SpecError(f"{path or 'spec'}: expected a table, got {type(data).__name__}")
         self.data = dict(data)
         self.path = path
+        self.asked: set[str] = set()  # every key read, present or not: the candidates of "did you mean"
 
     def field(self, key: str) -> str:
         return f"{self.path}.{key}" if self.path else key
 
     def take(self, key: str, default: Any = _MISSING) -> Any:
+        self.asked.add(key)
         if key in self.data:
             return self.data.pop(key)
         if default is _MISSING:
@@ -125,8 +128,11 @@ class _Table:
         if self.data:
             unknown = ", ".join(sorted(self.data))
             where = self.path or "the top level"
-            raise SpecError(f"{self.field(sorted(self.data)[0])}: unknown key ({unknown} in {where}); "
-                            "check the spelling against docs/spec.md")
+            first = sorted(self.data)[0]
+            close = difflib.get_close_matches(first, sorted(self.asked - set(self.data)), n=1, cutoff=0.6)
+            fix = f"did you mean {close[0]} (docs/spec.md)?" if close else \
+                "check the spelling against docs/spec.md"
+            raise SpecError(f"{self.field(first)}: unknown key ({unknown} in {where}); {fix}")
 
 
 def to_matrix(value: Any, field_path: str, rows: int | None = None, cols: int | None = None) -> np.ndarray:

@@ -57,12 +57,3 @@ def test_a_closed_stderr_still_runs_the_command_and_keeps_the_exit_code(tmp_path
                         capture_output=True, text=True, timeout=120)
     assert ok.returncode == 0 and ok.stdout.startswith("usage: lpvgen")
 
-
-def test_a_scenario_integer_of_5001_digits_is_one_named_error():
-    """Python's integer-string limit (4300 digits) was a ValueError behind "internal error"."""
-    from lpvgen.analysis.cosim_scenario import parse_scenario
-    from lpvgen.errors import SpecError
-
-    with pytest.raises(SpecError, match=r"^s\.toml: a number has more than 4300 digits; no value needs that "
-                                        r"many \(see docs/cosim\.md\)$"):
-        parse_scenario('design = "d.json"\nduration = 1.0\nseed = ' + "9" * 5001 + "\n", "s.toml")

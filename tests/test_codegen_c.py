@@ -532,3 +532,24 @@ def test_a_period_a_few_roundings_past_an_end_is_scheduled_there_unflagged(works
         assert c_controller.period == float(real(end)) and reference.period == end
     far = case.h_max * (1 + 1e-4)
     assert c_controller.set_period(far) == FLAG_H_ABOVE_RANGE == reference.set_period(far)
+
+
+def test_the_example_main_prints_the_sample_s_flags_saturation_included(pendulum_design, tmp_path):
+    """main.c printed set_period's return value, the period flags alone: the saturation never showed."""
+    import shutil
+
+    from lpvgen.emit import emit
+
+    compiler = shutil.which("gcc") or shutil.which("cc")
+    if compiler is None:
+        pytest.skip("needs a C compiler")
+    folder = tmp_path / "c"
+    emit(pendulum_design, folder)
+    name = pendulum_design.name
+    sources = [str(folder / f"{name}.c"), str(folder / "lpv_runtime.c"), str(folder / "main.c")]
+    built = subprocess.run([compiler, *WARNING_FLAGS, *sources, "-o", str(tmp_path / "example")],
+                           capture_output=True, text=True)
+    assert built.returncode == 0, built.stderr
+    lines = subprocess.run([str(tmp_path / "example")], capture_output=True, text=True, timeout=10).stdout.splitlines()
+    saturated = [line for line in lines if " flags=32 " in line]
+    assert saturated and all(line.endswith((" u = 1", " u = -1")) for line in saturated)  # clamped to ±1 N

@@ -50,7 +50,7 @@ def _positive(value: str | None, option: str, unit: str) -> float | None:
 
 
 #: Most samples one ``lpvgen simulate`` run may take (duration / h_min): about 80 µs each on the
-#: pendulum's nonlinear plant (60 s at h_min = 1 ms: 31 000 samples in 2.5 s), so about 80 s.
+#: example design's nonlinear plant (60 s at h_min = 1 ms: 31 000 samples in 2.5 s), so about 80 s.
 MAX_SIMULATE_SAMPLES = 1_000_000
 
 

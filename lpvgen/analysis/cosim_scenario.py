@@ -115,7 +115,7 @@ MAX_SIGMA = 10.0
 MAX_TASKS = 64
 #: Most events one controller's run may hold: releases of every task and of the feedback scheduler,
 #: control samples and points of the metrics grid, ``duration × Σ rates`` (docs/cosim.md, "Limits").
-#: The example (examples/t_pendulum/cosim.toml) holds 6.9e4.
+#: The shipped example scenario (docs/cosim.md, "Limits") holds 6.9e4.
 MAX_EVENTS = 500_000
 
 

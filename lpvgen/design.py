@@ -107,19 +107,22 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
         synthesised = False
         try:
             t0 = time.perf_counter()
-            try:
-                solution = synthesise(augmented, (solver,), options, deadline)
-            except LmiFailedError as failure:  # no γ-minimisation result verified at this bound
-                failed_bounds += failure.failed_bounds
-                if solver == STRUCTURED_SOLVER or (solver in INTERIOR_POINT
-                                                   and any(a[0] == solver for a in attempts[attempt + 1:])):
-                    raise  # the other bounds first (flex02 verifies at ρ/10), the bisection after them
-                solution = bisect_after_failure(failure, augmented, (solver,), replace(options, bound=bound),
-                                                deadline, lambda: bracket().lower)
+            with progress.heartbeat(f"synthesis ({solver})"):
+                try:
+                    solution = synthesise(augmented, (solver,), options, deadline)
+                except LmiFailedError as failure:  # no γ-minimisation result verified at this bound
+                    failed_bounds += failure.failed_bounds
+                    later = any(a[0] == solver for a in attempts[attempt + 1:])
+                    if solver == STRUCTURED_SOLVER or (solver in INTERIOR_POINT and later):
+                        raise  # the other bounds first (flex02 verifies at ρ/10), the bisection after them
+                    solution = bisect_after_failure(failure, augmented, (solver,),
+                                                    replace(options, bound=bound), deadline,
+                                                    lambda: bracket().lower)
             t1 = time.perf_counter()
             progress.stage_done(f"synthesis ({solver})", t1 - t0)
             synthesised = True
-            recon = reconstruct_with_fallbacks(solution, chain, deadline)
+            with progress.heartbeat("reconstruction"):
+                recon = reconstruct_with_fallbacks(solution, chain, deadline)
             t2 = time.perf_counter()
             progress.stage_done("reconstruction", t2 - t1)
         except InfeasibleError as error:
@@ -135,9 +138,10 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
         implemented, _ = balanced_realisation(implemented_controller(recon.vertex_controllers, augmented))
         lyapunov = LyapunovData(solution.delta_plant.h_scale, solution.delta_plant.transform,
                                 solution.R_hat, solution.S_hat)
-        cert: Certificate = certify(augmented, recon.vertex_controllers, implemented, lyapunov,
-                                    max(recon.vertex_gammas), spec.synthesis.certificate_periods,
-                                    solver=sdp_solver_for(solver), exact_tolerance=exact_tolerance)
+        with progress.heartbeat("certificate"):
+            cert: Certificate = certify(augmented, recon.vertex_controllers, implemented, lyapunov,
+                                        max(recon.vertex_gammas), spec.synthesis.certificate_periods,
+                                        solver=sdp_solver_for(solver), exact_tolerance=exact_tolerance)
         t3 = time.perf_counter()
         progress.stage_done("certificate", t3 - t2)
         if cert.exact_failure is not None:

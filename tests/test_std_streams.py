@@ -57,3 +57,4 @@ def test_a_closed_stderr_still_runs_the_command_and_keeps_the_exit_code(tmp_path
                         capture_output=True, text=True, timeout=120)
     assert ok.returncode == 0 and ok.stdout.startswith("usage: lpvgen")
 
+

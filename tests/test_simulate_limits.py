@@ -4,7 +4,6 @@ even without an output."""
 import time
 
 from lpvgen.cli import main
-from lpvgen.commands_analysis import MAX_SIMULATE_SAMPLES
 
 
 def test_a_duration_beyond_the_sample_limit_is_refused_at_once(pendulum_design, tmp_path, capsys):
@@ -18,6 +17,9 @@ def test_a_duration_beyond_the_sample_limit_is_refused_at_once(pendulum_design, 
     assert err == ("lpvgen simulate: error: --duration 1e7: 1e+10 samples at h_min = 0.001 s, at most 1e+06 "
                    "(about 80 s); shorten the run")
     assert not (tmp_path / "run.csv").exists()
+    # imported after main() registered the commands, in their order (the usage line lists them)
+    from lpvgen.commands_analysis import MAX_SIMULATE_SAMPLES
+
     assert MAX_SIMULATE_SAMPLES * pendulum_design.polytope.h_min == 1000.0  # 1000 s of the pendulum pass
 
 

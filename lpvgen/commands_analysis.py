@@ -65,6 +65,9 @@ def _simulate_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--period", default=None,
                         help="constant: the period in s (default h_min); jitter: the nominal period "
                              "(default mid-range)")
+    parser.add_argument("--square-period", default=None,
+                        help="square: the period of the switching h_min -> h_max -> h_min, in s "
+                             "(default: the report's, 24)")
     parser.add_argument("--amplitude", default=None,
                         help="level of the square reference, in the tracked signal's unit (default: the "
                              "report's, 1 unless the spec's model gives its own)")
@@ -97,6 +100,9 @@ def run_simulate(args: argparse.Namespace) -> int:
     seed = _integer(args.seed, "--seed")
     if period is not None and args.profile not in ("constant", "jitter"):
         raise SpecError(f"--period: only used with --profile constant or jitter, not {args.profile!r}")
+    square_period = _positive(args.square_period, "--square-period", "s")
+    if square_period is not None and args.profile != "square":
+        raise SpecError(f"--square-period: only used with --profile square, not {args.profile!r}")
     loaded = Design.load(args.design)
     closed_loop.require_tracking(loaded, "lpvgen simulate")
     samples = duration / loaded.polytope.h_min  # every profile keeps h >= h_min
@@ -107,7 +113,12 @@ def run_simulate(args: argparse.Namespace) -> int:
     plant = plants.plant_for(loaded, args.plant)  # rejects a bad --plant before the run
     plant_kind = args.plant or plants.default_plant_kind(loaded)
     amplitude = settings.ScenarioSettings.for_design(loaded).amplitude if amplitude is None else amplitude
-    result = closed_loop.simulate(loaded, args.profile, duration, plant, amplitude=amplitude,
+    profile = args.profile
+    if square_period is not None:
+        from .analysis.profiles import square_period as square
+
+        profile = square(loaded.polytope.h_min, loaded.polytope.h_max, square_period)
+    result = closed_loop.simulate(loaded, profile, duration, plant, amplitude=amplitude,
                                   reference_period_s=reference_period, period=period, seed=seed)
     written = []
     if csv_path is not None:

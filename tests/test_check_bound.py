@@ -227,3 +227,22 @@ def test_library_designs_at_the_edges_of_the_arithmetic_pass(name, precision, tm
         assert measure.trajectory_steps < measure.compared
     else:
         assert measure.compared == measure.trajectory_steps == check.REPLAY_STEPS
+
+
+@needs_cc
+@pytest.mark.parametrize("name", sorted(SPECS))
+def test_the_comparison_along_the_run_catches_a_planted_entry_on_its_own(name, tmp_path_factory, tmp_path,
+                                                                         monkeypatch):
+    """With the one-step comparison switched off, the run's carried bound still catches 1e-9 (double)."""
+    design, out, record = _folder(name, "double", tmp_path_factory)
+    vertex, column = _influential_entry(design, record)
+    index = _index(design, vertex, 0, column)
+
+    def edit(literals, text):
+        start, end = literals[index]
+        return text[:start] + f"({_literal_value(text[start:end]) * (1.0 + 1e-9)!r})" + text[end:]
+
+    planted = _plant(out, tmp_path, edit)
+    monkeypatch.setattr(check, "_one_step_ratio", lambda *args: 0.0)
+    with pytest.raises(NotCertifiedError, match=r"departs from the Python reference in closed loop: at step \d+ "):
+        check.replay(design, planted)

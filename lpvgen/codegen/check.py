@@ -10,12 +10,14 @@ C compiler found (:func:`find_compilers`: ``$CC`` if set, gcc and clang; each re
    for :data:`REPLAY_STEPS` steps in closed loop with the design's linear plant (exact ZOH) and a square
    reference, under a period sequence that holds h_min and h_max, switches between them, sweeps and
    draws random periods in the range and leaves it on both sides (flagged). The Python reference
-   controller is driven with the same ``(h_k, v_k)`` sequence. At every step and output,
-   ``|u_C − u_Py|`` must be at most :data:`SAFETY_FACTOR` times a bound of the rounding errors of
-   both implementations along that run (:mod:`lpvgen.codegen.rounding_bound`: a forward error
-   analysis of α(h), the blend and the matrix-vector products, carried through the controller's own
-   state recursion), and the flags must be equal, but for the saturation flag where the reference's
-   u before the clamp lies within that band of a limit. A failure therefore means the C computes
+   controller is driven with the same ``(h_k, v_k)`` sequence. Every step of the C must lie within
+   :data:`SAFETY_FACTOR` times the rounding bound of the reference's step from the C's own state
+   (its u and its new state; :mod:`lpvgen.codegen.rounding_bound`: a forward error analysis of α(h),
+   the blend and the matrix-vector products), with the same flags but for a saturation decided
+   within that band of a limit; and ``|u_C − u_Py|`` along the run must lie within that factor of
+   the local bounds carried through the controller's own state recursion. The replay is compared
+   until the loop diverges (:func:`compared_steps`: periods outside the range may destabilise it),
+   and along the run while its bound stays below u's size. A failure therefore means the C computes
    another controller than the reference, not that rounding was larger than a fixed tolerance.
 """
 

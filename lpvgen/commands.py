@@ -6,13 +6,17 @@ from pathlib import Path
 
 from .cli_registry import command
 from .errors import NotCertifiedError, SpecError
-from .outputs import require_output_folder
+from .outputs import check_output_folder, output_file_target, require_output_folder
 
 log = logging.getLogger("lpvgen")
 
 
-def _load_design_or_spec(path: str):
-    """A Design from ``design.json``, or by designing from a ``.toml`` spec."""
+def _load_design_or_spec(path: str, before_design=None):
+    """A Design from ``design.json``, or by designing from a ``.toml`` spec.
+
+    ``before_design(name)``, if given, runs once the design's name is known and before any synthesis
+    (a check of the output folder, so that a refused folder costs no design).
+    """
     from .design_record import Design
 
     file = Path(path)
@@ -21,12 +25,17 @@ def _load_design_or_spec(path: str):
         from .spec import load_spec
 
         spec = load_spec(file)
+        if before_design is not None:
+            before_design(spec.name)
         log.info("designing %s from %s", spec.name, file)
         result = design(spec)
         for line in gamma_lines(result):
             print(line)
         return result
-    return Design.load(file)
+    loaded = Design.load(file)
+    if before_design is not None:
+        before_design(loaded.name)
+    return loaded
 
 
 def design_output_path(value: str) -> Path:
@@ -36,7 +45,9 @@ def design_output_path(value: str) -> Path:
         if not path.is_dir():
             raise SpecError(f"-o {value}: the folder does not exist; create it, or give a file name such "
                             "as design.json")
-        return path / "design.json"
+        inside = path / "design.json"
+        output_file_target(inside, "-o")  # a FIFO or device of that name: refused before the design
+        return inside
     return require_output_folder(value, "-o")
 
 
@@ -46,16 +57,30 @@ def gamma_lines(result) -> list[str]:
     A second line says when ``γ_certified > 1`` that the weighted specs are not met, naming the output
     with the largest frozen gain and the period where it peaks.
     """
+    from .exact_grid import GRID_PERIODS
+
     g = result.gamma
     lines = [f"{result.name}: γ_opt = {g.optimal:.6g}, γ_certified = {g.certified:.6g} (exact sampled "
-             f"plant, arbitrary switching of h; Taylor vertices {g.taylor_vertices:.6g}), frozen-period "
-             f"lower bound {g.lti_lower_bound:.6g} (conservatism gap {100 * g.conservatism_gap:.3g} %)"]
+             f"plant, arbitrary switching of h, {_schedule_words(result)}; Taylor vertices "
+             f"{g.taylor_vertices:.6g}), frozen-period lower bound {g.lti_lower_bound:.6g} (conservatism gap "
+             f"{100 * g.conservatism_gap:.3g} %)"]
+    if g.exact_grid is not None:
+        lines[0] += (f"; the same LMIs on the exact plant at {GRID_PERIODS} periods reach {g.exact_grid:.6g} "
+                     f"(polytope cost ×{g.certified / g.exact_grid:.3g})")
     worst = result.certificate.worst_channel
     if g.certified > 1.0 and worst:
         lines.append(f"{result.name}: γ_certified = {g.certified:.6g} > 1: the weighted specs are not "
                      f"met; the largest frozen gain is {_z_name(result, worst.index)} = "
                      f"{worst.gain:.4g} at h = {1e3 * worst.period:.6g} ms")
     return lines
+
+
+def _schedule_words(result) -> str:
+    """Which period the certified loop gives the C (``sampling.schedule``), in words."""
+    if result.spec.sampling.schedule == "behind":
+        ahead = (result.certificate.schedule or {}).get("gamma_ahead", float("nan"))
+        return f"controller at the interval behind, any period of the range (ahead: {ahead:.6g})"
+    return "controller at the interval ahead"
 
 
 def _z_name(result, index: int) -> str:
@@ -106,7 +131,7 @@ def run_verify(args: argparse.Namespace) -> int:
     """``lpvgen verify DESIGN``: exit 0 if certified, 3 if not."""
     from .augment import build_augmented_plant
     from .design_record import Design
-    from .errors import NotCertifiedError
+    from .emitted_proof import GAMMA_AGREEMENT, prove_emitted
     from .lmi import sdp_solver_for
     from .verify import certify
 
@@ -117,17 +142,29 @@ def run_verify(args: argparse.Namespace) -> int:
                    solver=sdp_solver_for(loaded.solver.name))
     if not cert.passed:
         raise NotCertifiedError(f"{args.design}: {cert.failures[0]}")
-    saved = loaded.gamma.certified
-    if not cert.gamma_certified <= saved * (1 + 1e-6):
-        raise NotCertifiedError(f"{args.design}: γ_certified: the exact-plant certificate proves "
-                                f"{cert.gamma_certified:.9g}, the file claims {saved:.9g}; "
-                                "re-run `lpvgen design`")
+    behind = loaded.spec.sampling.schedule == "behind"
+    # the certificate of the loop with the controller at the interval ahead; a "behind" design stores it in
+    # certificate.gamma_certified and its class γ in gamma.certified (proved again below)
+    recomputed = {"certified": (cert.gamma_certified, loaded.certificate.gamma_certified if behind
+                                else loaded.gamma.certified),
+                  "taylor_vertices": (cert.gamma_taylor_vertices, loaded.gamma.taylor_vertices),
+                  "lti_lower_bound": (cert.lti_lower_bound, loaded.gamma.lti_lower_bound)}
+    for field, (proved, claimed) in recomputed.items():
+        if not abs(proved - claimed) <= GAMMA_AGREEMENT * abs(claimed):
+            raise NotCertifiedError(f"{args.design}: gamma.{field}: the file claims {claimed:.9g}, the "
+                                    f"certificate computes {proved:.9g}; re-run `lpvgen design`")
+    emitted = prove_emitted(loaded, args.design)  # the vertices emit renders, proved themselves
+    if behind:  # the class the design declares, proved again
+        print(f"{args.design}: certified for the controller at the interval behind (any period of the "
+              f"range), γ = {emitted.class_gamma:.6g}")
     proof = cert.exact
-    print(f"{args.design}: certified, γ = {cert.gamma_certified:.6g} for the exact sampled plant under "
-          f"arbitrary switching ({proof['lyapunov']} Lyapunov matrix, {proof['seconds']:.2g} s); Taylor "
-          f"vertices {cert.gamma_taylor_vertices:.6g}; frozen-period H∞ max {cert.hinf_exact_max:.6g} over "
-          f"{cert.num_periods} periods (gap {100 * cert.conservatism_gap:.3g} %); closed-loop spectral "
-          f"radius <= {max(cert.grid_spectral_radius, cert.implemented_spectral_radius):.9f}")
+    radius = max(cert.grid_spectral_radius, cert.implemented_spectral_radius)
+    print(f"{args.design}: certified, γ = {emitted.gamma:.6g} for the emitted controller on the exact "
+          f"sampled plant under arbitrary switching ({emitted.lyapunov} Lyapunov matrix, "
+          f"{emitted.seconds:.2g} s; synthesis controllers {cert.gamma_certified:.6g}, "
+          f"{proof['lyapunov']} matrix); Taylor vertices {cert.gamma_taylor_vertices:.6g}; frozen-period "
+          f"H∞ max {cert.hinf_exact_max:.6g} over {cert.num_periods} periods (gap "
+          f"{100 * cert.conservatism_gap:.3g} %); closed-loop spectral radius <= {radius:.9f}")
     return 0
 
 
@@ -152,13 +189,17 @@ def _emit_args(parser: argparse.ArgumentParser) -> None:
 @command("emit", "emit the controller as C99 sources (tables, α(h), runtime, CMake, example)", _emit_args)
 def run_emit(args: argparse.Namespace) -> int:
     """``lpvgen emit --target c (SPEC|DESIGN) [-o DIR] [--precision ...] [--prefix ...] [--force]``."""
-    from .emit import emit
-
     prefix = args.prefix
     if prefix is not None and not prefix:
         raise SpecError("--prefix: must not be empty")
-    loaded = _load_design_or_spec(args.source)
-    outdir = Path(args.output) if args.output else Path("build") / (prefix or loaded.name)
+    def output_folder(name: str) -> Path:
+        return Path(args.output) if args.output else Path("build") / (prefix or name)
+
+    def check_folder_first(name: str) -> None:  # a refused folder costs no design and no proof
+        check_output_folder(output_folder(name), (), force=args.force)
+
+    loaded = _load_design_or_spec(args.source, check_folder_first)
+    outdir = output_folder(loaded.name)
     if args.check and args.precision in ("q31", "q15"):
         raise SpecError(f"--check: not available with --precision {args.precision} (the fixed-point C is "
                         "checked bit for bit by lpvgen's tests, docs/fixedpoint.md); drop --check")
@@ -172,9 +213,17 @@ def run_emit(args: argparse.Namespace) -> int:
         for line in emit_fixed_point(loaded, outdir, precision=args.precision, prefix=prefix,
                                      force=args.force).summary():
             print(f"{loaded.name}: {line}")
+        print(f"{loaded.name}: wrote {args.target.upper()} ({args.precision}) to {outdir}")
     else:
-        emit(loaded, outdir, target=args.target, precision=args.precision, prefix=prefix, force=args.force)
-    print(f"{loaded.name}: wrote {args.target.upper()} ({args.precision}) to {outdir}")
+        from .emit import emit_floating_point
+
+        _, proof = emit_floating_point(loaded, outdir, target=args.target, precision=args.precision,
+                                       prefix=prefix, force=args.force)
+        behind = "" if loaded.spec.sampling.schedule == "ahead" else (
+            f" (controller at the interval ahead; at the interval behind, the design's class: "
+            f"{proof.class_gamma:.6g})")
+        print(f"{loaded.name}: wrote {args.target.upper()} ({args.precision}) to {outdir}; γ_certified = "
+              f"{proof.gamma:.6g}, proved for the emitted vertex matrices on the exact sampled plant{behind}")
     if args.check:
         from .codegen.check import check_folder
 

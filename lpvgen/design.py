@@ -18,11 +18,12 @@ from .controller import LPVController
 from .deadline import Deadline
 from .design_record import FORMAT_VERSION, MAX_DESIGN_BYTES, Design, integrity_hash  # noqa: F401 (re-exported)
 from .errors import InfeasibleError, LmiFailedError, NotCertifiedError
+from .exact_grid import exact_grid_gamma, polytope_cost_warning
 from .failure import lmi_infeasibility, synthesis_failure
 from .gamma_bisection import bisect_after_failure
 from .lmi import STRUCTURED_SOLVER, LmiOptions, sdp_solver_for, synthesise
 from .lti_bound import gamma_bracket
-from .reconstruct import balanced_realisation, implemented_controller
+from .realisation import balanced_realisation, implemented_controller
 from .results import GammaResult, SolverRecord
 from .solver_chain import INTERIOR_POINT, reconstruct_with_fallbacks, solver_order
 from .spec import RETRY_BACKOFF, Spec
@@ -40,7 +41,9 @@ def design(spec: Spec, augmented: AugmentedPlant | None = None) -> Design:
     """Run the whole pipeline on a spec and return the certified design.
 
     Each solver (``synthesis.solver``, then ``synthesis.fallback_solvers``) is tried in turn; the
-    first whose controller passes the certificate is used (a fallback is logged). With
+    first whose controller passes the certificate is used (a fallback is logged), unless its γ
+    minimisation ended with a status other than ``optimal``: then the next interior-point solver of
+    the chain solves the same problem too, and the lower certified γ is kept. With
     ``taylor_order = "auto"`` the pipeline runs for N = 1, 2, ... until the exact-plant γ is within
     ``AUTO_TOLERANCE`` of the Taylor-vertex γ (``EXACT_TOLERANCE`` at ``AUTO_MAX_ORDER``).
 
@@ -94,6 +97,8 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
     chain = solver_order(spec.synthesis, augmented.order)
     attempts = [(solver, factor, spec.synthesis.backoff) for solver in chain for factor in (1.0, 10.0, 0.1)]
     failed_bounds: tuple[tuple[str, float], ...] = ()  # γ minimisations that failed: not solved again
+    best: Design | None = None  # the lowest γ_certified so far, once a second solver is consulted
+    looked_again = False
     attempt = -1
     while attempt + 1 < len(attempts):
         attempt += 1
@@ -145,6 +150,9 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
         t3 = time.perf_counter()
         progress.stage_done("certificate", t3 - t2)
         if cert.exact_failure is not None:
+            if best is not None:  # the second look at an inexact optimum found nothing better
+                log.info("%s: %s; keeping %s's design", solver, cert.exact_failure, best.solver.name)
+                break
             # the Taylor order is too low for the range: another bound or solver will not fix that
             error = NotCertifiedError(cert.exact_failure)
             error.order_too_low = True
@@ -157,12 +165,17 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                 log.info("not certified at back-off %g: retried at %g", backoff, RETRY_BACKOFF)
                 attempts.insert(attempt + 1, retry_backoff)
             continue
-        if solver != chain[0]:
+        if best is not None:
+            log.info("%s certified γ = %.6g (%s: %.6g)", solver, cert.gamma_certified, best.solver.name,
+                     best.gamma.certified)
+        elif solver != chain[0]:
             log.warning("primary solver %s failed; fallback %s certified", chain[0], solver)
         elif factor != 1.0:
             log.warning("certified with the Lyapunov bound %.3g instead of %.3g", options.bound, bound)
         stage_time = {r.stage: r.wall_time for r in solution.reports}
-        timings.update({"lmi": stage_time.get("presolve", 0.0) + stage_time.get("gamma", 0.0),
+        lmi_time = sum(r.wall_time for r in solution.reports
+                       if r.stage.split(" ")[0] in ("presolve", "gamma"))
+        timings.update({"lmi": lmi_time,
                         "backoff": stage_time.get("backoff", 0.0),
                         "synthesis_total": t1 - t0, "reconstruct": t2 - t1, "certificate": t3 - t2,
                         "exact_certificate": cert.exact.get("seconds", 0.0),
@@ -170,7 +183,14 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                         + cert.exact.get("solver_time", 0.0),
                         "total": time.perf_counter() - start})
         lyapunov = replace(lyapunov, exact=cert.exact_lyapunov)
-        return Design(
+        gamma_certified, summary = cert.gamma_certified, cert.summary()
+        if spec.sampling.schedule == "behind":  # the controller is given the interval behind: prove that loop
+            from .schedule_certificate import certify_schedule
+
+            gamma_certified, record = certify_schedule(augmented, recon.vertex_controllers, lyapunov,
+                                                       cert.gamma_certified, sdp_solver_for(solver))
+            summary = replace(summary, schedule=record)
+        candidate = Design(
             spec=spec,
             controller=LPVController(augmented.polytope, implemented, augmented.y_names, augmented.u_names,
                                      spec.signals.input_limits),
@@ -179,8 +199,9 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                 tuple(f"{u}_cmd" for u in augmented.u_names)),
             gamma=GammaResult(optimal=solution.gamma_opt, optimal_verified=solution.gamma_opt_verified,
                               backoff=solution.gamma_backoff, taylor_vertices=cert.gamma_taylor_vertices,
-                              certified=cert.gamma_certified, lti_lower_bound=cert.lti_lower_bound,
-                              conservatism_gap=cert.conservatism_gap),
+                              certified=gamma_certified, lti_lower_bound=cert.lti_lower_bound,
+                              conservatism_gap=cert.conservatism_gap if summary.schedule is None
+                              else gamma_certified / cert.lti_lower_bound - 1.0),
             lyapunov=lyapunov,
             solver=SolverRecord(
                 name=solver, fallback_used=solver != chain[0],
@@ -190,14 +211,61 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                 coupling_margin=solution.coupling_margin, vertex_gammas=tuple(recon.vertex_gammas),
                 reconstruction=tuple(recon.methods),
                 reports=tuple(r.as_dict() for r in solution.reports + recon.reports)),
-            certificate=cert.summary(), timings=timings,
+            certificate=summary, timings=timings,
         )
+        if best is None or candidate.gamma.certified < best.gamma.certified:
+            best = candidate
+        second = None if looked_again else _second_opinion(solution, chain, solver)
+        if second is None:
+            return _with_exact_grid(best, augmented, deadline)
+        # an inexact γ minimisation is not taken for the optimum: the next interior-point solver of the
+        # chain solves the same problem, and the lower certified γ of the two is kept
+        log.info("%s's γ minimisation ended %s: trying %s as well", solver, _gamma_status(solution), second)
+        attempts[attempt + 1:] = [(second, 1.0, spec.synthesis.backoff)]
+        looked_again = True
+    if best is not None:
+        return _with_exact_grid(best, augmented, deadline)
     if not_certified is not None:
         raise NotCertifiedError(f"no certified controller ({not_certified}); raise sampling.taylor_order "
                                 "or narrow the period range")
     raise synthesis_failure(problems, bracket(), data_conditioning(augmented), chain,
                             tuple(bound * f for f in (10.0, 1.0, 0.1, 0.01, 0.001)),
                             lmi_infeasibility(augmented, deadline))
+
+
+def _with_exact_grid(result: Design, augmented: AugmentedPlant, deadline: Deadline) -> Design:
+    """``result`` with ``gamma.exact_grid``, and the one-line warning when the polytope costs > 25 %."""
+    start = time.perf_counter()
+    # at most about half the design's own time again (the grid has GRID_PERIODS vertices, the reduced
+    # simplex N + 1): a grid that would take longer is skipped, and the design says nothing of it
+    budget = min(deadline.remaining(), 1.0 + 0.5 * result.timings.get("total", 0.0))
+    grid = exact_grid_gamma(augmented, result.solver.name, result.solver.options["lyapunov_bound_used"],
+                            time_limit=budget)
+    seconds = time.perf_counter() - start
+    progress.stage_done("exact-plant grid", seconds)
+    warning = polytope_cost_warning(result.name, result.gamma.certified, grid)
+    if warning:
+        log.warning("%s", warning)
+    timings = {**result.timings, "exact_grid": seconds}
+    return replace(result, gamma=replace(result.gamma, exact_grid=grid), timings=timings)
+
+
+def _gamma_status(solution) -> str:
+    """The solver status of the γ minimisation that gave ``solution``'s γ_opt."""
+    return solution.gamma_status
+
+
+def _second_opinion(solution, chain: tuple[str, ...], solver: str) -> str | None:
+    """The interior-point solver after ``solver`` in the chain, if the γ minimisation was inexact.
+
+    A status other than ``optimal`` (``optimal_inaccurate``) is a verified γ, but not necessarily
+    near the optimum: on a magnetic-levitation plant Clarabel's inaccurate optimum was 4.75 where
+    CVXOPT's optimal one was 2.08 (γ_certified 4.69 against 2.07).
+    """
+    if _gamma_status(solution) == "optimal":
+        return None
+    later = chain[chain.index(solver) + 1:]
+    return next((name for name in later if name in INTERIOR_POINT), None)
 
 
 def _design_spec_or_path(spec: "Spec | str | Path",

@@ -118,6 +118,10 @@ class GammaResult(_JsonObject):
         The largest frozen-period H∞ norm: no certificate can be below it.
     conservatism_gap : float or None
         ``certified / lti_lower_bound − 1``.
+    exact_grid : float or None
+        γ of the same synthesis LMIs on the exact sampled plant at a grid of periods
+        (:func:`lpvgen.exact_grid.exact_grid_gamma`): what the Taylor polytope costs is
+        ``certified / exact_grid``. None when not computed (older files) or not verified.
 
     Keys this lpvgen does not know are all numbers, kept as read in ``extra``.
     """
@@ -129,6 +133,7 @@ class GammaResult(_JsonObject):
     certified: float
     lti_lower_bound: float | None = None
     conservatism_gap: float | None = None
+    exact_grid: float | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -211,6 +216,10 @@ class CertificateSummary(_JsonObject):
         The number of periods of the grid.
     exact : mapping or None
         The exact-plant proof (:meth:`lpvgen.exact_certificate.ExactCertificate.as_dict`), as JSON data.
+    schedule : mapping or None
+        With ``sampling.schedule = "behind"``: the proof for the controller blended at any period
+        (:meth:`lpvgen.schedule_certificate.AnyPeriodProof.as_dict`, ``gamma_ahead`` and its Lyapunov
+        matrix); absent for ``"ahead"``.
     worst_channel : WorstChannel or None
         The output with the largest frozen gain.
     """
@@ -236,3 +245,4 @@ class CertificateSummary(_JsonObject):
     num_periods: int | None = None
     exact: Mapping[str, Any] | None = None
     worst_channel: WorstChannel | None = None
+    schedule: Mapping[str, Any] | None = None

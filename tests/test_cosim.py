@@ -1,6 +1,7 @@
 """`lpvgen cosim`: the generated C in the scheduled loop, against independent computations."""
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -114,7 +115,9 @@ def test_metrics_match_the_recorded_trace(design, loaded_run):
     m = loaded_run.metrics["controllers"]["lpv"]
     run = loaded_run.runs["lpv"]
     assert m["jobs"] == len(run.jobs) and m["controller_code"] == "c" and m["bounded"] is True
-    h = [job.h for job in run.jobs[1:]]
+    releases = [job.record.release for job in run.jobs]
+    h = [job.interval for job in run.jobs[:-1]]  # the real intervals, release to release
+    np.testing.assert_allclose(h, np.diff(releases), rtol=1e-9)
     assert m["mean_period"] == pytest.approx(np.mean(h), rel=1e-12)
     assert m["min_period"] == min(h) and m["max_period"] == max(h)
     assert m["c_flags"] == sum(1 for job in run.jobs if job.flags)
@@ -206,13 +209,32 @@ u_ref = 0.8
 """
 
 
-def test_a_late_control_job_delays_the_next_sample_and_the_c_flags_the_long_period(design):
+def test_a_late_control_job_delays_the_next_sample_and_leaves_the_certified_loop(design):
+    """The design gives the C the interval ahead (the commanded period, h_min until the scheduler's first
+    measurement, then h_max); every job overruns to 3.5 ms, so every step but the last is off the
+    certified loop and counted."""
+    assert design.spec.sampling.schedule == "ahead"
     result = cosim(parsed(OVERRUN), design)
     jobs, m = result.runs["lpv"].jobs, result.metrics["controllers"]["lpv"]
     for previous, job in zip(jobs, jobs[1:], strict=False):
         assert job.record.release == pytest.approx(previous.record.finish, abs=1e-15)
+        assert previous.interval == pytest.approx(0.0035, rel=1e-12)
+    assert {job.h for job in jobs} <= {design.polytope.h_min, design.polytope.h_max}
+    assert jobs[-1].h == design.polytope.h_max and all(job.flags == 0 for job in jobs)
+    assert m["deadline_misses"] == len(jobs) and m["c_flags"] == 0
+    assert m["off_schedule_steps"] == len(jobs) - 1
+
+
+def test_a_behind_design_is_given_the_measured_interval_and_flags_the_long_period(design):
+    sampling = replace(design.spec.sampling, schedule="behind")
+    behind = replace(design, spec=replace(design.spec, sampling=sampling))
+    result = cosim(parsed(OVERRUN), behind)
+    jobs, m = result.runs["lpv"].jobs, result.metrics["controllers"]["lpv"]
+    for job in jobs[1:]:
         assert job.h == pytest.approx(0.0035, rel=1e-12) and job.flags == FLAG_H_ABOVE_RANGE
     assert m["deadline_misses"] == len(jobs) and m["c_flags"] == len(jobs) - 1
+    # every interval is 3.5 ms, beyond h_max: every step but the last leaves the certified range
+    assert m["off_schedule_steps"] == len(jobs) - 1
 
 
 def test_edf_runs_the_same_loop(design):
@@ -294,8 +316,28 @@ def test_cosim_refuses_an_output_folder_that_holds_other_files(tmp_path, capsys)
     (tmp_path / "out" / "notes.txt").write_text("mine")
     code = main(["cosim", str(path), "-o", str(tmp_path / "out")])
     err = capsys.readouterr().err
-    assert code == 2 and err.count("\n") == 1 and "not part of a cosim run (notes.txt)" in err, err
+    assert code == 2 and err.count("\n") == 1 and "holds files lpvgen did not write (notes.txt)" in err, err
     assert [p.name for p in (tmp_path / "out").iterdir()] == ["notes.txt"]
+
+
+def test_cosim_refuses_a_users_file_of_a_cosim_name_before_the_run_and_force_passes_foreign_files(
+        tmp_path, capsys):
+    path = tmp_path / "scenario.toml"
+    path.write_text('design = "unused.json"\n' + LOADED.format(duration=0.5, seed=1, controllers='["lpv"]',
+                                                              policy="fp"))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.md").write_text("mine")
+    for extra in ([], ["--force"]):
+        code = main(["cosim", str(path), "-o", str(out), *extra])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1, err
+        assert "summary.md (not written by lpvgen) would be overwritten" in err, err
+    (out / "summary.md").unlink()
+    (out / "notes.txt").write_text("mine")
+    assert main(["cosim", str(path), "-o", str(out), "--force"]) == 2
+    assert "no such design file" in capsys.readouterr().err  # past the folder check: --force accepted
+    assert [p.name for p in out.iterdir()] == ["notes.txt"]
 
 
 def test_the_compile_step_without_cffi_is_one_error_line(design, tmp_path, monkeypatch):
@@ -347,3 +389,18 @@ def test_a_starved_feedback_scheduler_keeps_being_released_and_measures_late(des
     assert result.metrics["controllers"]["lpv"]["bounded"] is True
     assert all(not j.missed for j in run.schedule.jobs if j.task == "control")
 
+
+def test_off_schedule_steps_count_what_the_design_does_not_certify():
+    """Ahead: a real interval other than the period passed (a late job), or out of range; behind: only
+    out of range (its certificate holds for any pair of periods of the range). The last job is not
+    counted (it has no next release)."""
+    from lpvgen.analysis.cosim_loop import ControlJob, off_schedule_steps
+
+    def jobs(pairs):  # (period passed, real interval)
+        return [ControlJob(None, h, (), (), (), 0, interval) for h, interval in pairs]
+
+    late = jobs([(0.001, 0.001), (0.001, 0.0015), (0.002, 0.002), (0.002, 0.0035), (0.003, 0.01)])
+    assert off_schedule_steps(late, "ahead", 0.001, 0.003) == 2
+    assert off_schedule_steps(late, "behind", 0.001, 0.003) == 1
+    on_time = jobs([(0.001, 0.001), (0.003, 0.003), (0.003 * (1 + 1e-12), 0.003)])
+    assert off_schedule_steps(on_time, "ahead", 0.001, 0.003) == 0

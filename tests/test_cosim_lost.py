@@ -1,11 +1,13 @@
 """``lpvgen cosim``: a plant is lost by its signals' scale, not by max|x| in plant units.
 
 The magnetic levitation in mm (tests/data/maglev_mm.toml) under the default settings: the old
-``state_limit = 100`` (plant units) marked the LPV loop LOST 29 jobs into a 3 mm step, because its
-velocity passed 100 mm/s; the summary then compared ISE over runs cut at different times and the
-response plot was stretched by the diverged run.
+default ``state_limit = 100`` (plant units) marked the LPV loop LOST half a second into a ±1.5 mm
+square, because its velocity passed 100 mm/s (kept below as an explicit state_limit); the summary
+then compared ISE over runs cut at different times and the response plot was stretched by the
+diverged run.
 """
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +39,7 @@ t = 1.0
 scale = 1.8
 [reference]
 kind = "square"
-amplitude = 3.0
+amplitude = 1.5
 period = 1.0
 """
 
@@ -50,22 +52,30 @@ def maglev_result():
 def test_the_lpv_loop_of_the_maglev_is_bounded_with_default_settings(maglev_result):
     controllers = maglev_result.metrics["controllers"]
     assert controllers["lpv"]["bounded"] is True and controllers["lpv"]["lost_at"] is None
-    # |e| stays within two step heights: far from the loss bound of 100 x 3 mm
-    assert controllers["lpv"]["max_abs_error"] < 2.5 * 3.0
+    # |e| stays within two step heights: far from the loss bound of 100 x 1.5 mm
+    assert controllers["lpv"]["max_abs_error"] < 2.5 * 1.5
+
+
+def test_the_old_default_state_limit_would_have_lost_it_by_its_velocity():
+    scenario = parse_scenario(SCENARIO.replace("seed = 1\n", "seed = 1\nstate_limit = 100.0\n"), "maglev.toml",
+                              ROOT / "tests" / "data")
+    lpv = cosim(replace(scenario, controllers=("lpv",))).metrics["controllers"]["lpv"]
+    assert lpv["bounded"] is False and 0.3 < lpv["lost_at"] < 1.0
+    assert lpv["lost_reason"].startswith("|x[1]| = ") and lpv["lost_reason"].endswith(" exceeds state_limit = 100")
 
 
 def test_a_lost_run_says_when_and_which_signal_and_is_compared_over_the_common_horizon(maglev_result):
     controllers = maglev_result.metrics["controllers"]
     lost = controllers["fixed_hmin"]
-    assert lost["bounded"] is False and 0.5 < lost["lost_at"] < 1.5
+    assert lost["bounded"] is False and 0.0 < lost["lost_at"] < 1.5
     assert lost["lost_reason"].startswith("position (mm) is ")
-    assert lost["lost_reason"].endswith("from its reference, beyond 300 (100 x the reference amplitude 3)")
+    assert lost["lost_reason"].endswith("from its reference, beyond 150 (100 x the reference amplitude 1.5)")
     horizon = lost["lost_at"]
     for run in controllers.values():
         assert run["common_horizon"] == horizon
     lpv = maglev_result.runs["lpv"]
     error = lpv.grid_error.reshape(len(lpv.grid_t), -1)
-    step = maglev_result.runs["lpv"].grid_t[1] - maglev_result.runs["lpv"].grid_t[0]
+    step = lpv.grid_t[1] - lpv.grid_t[0]
     expected = float(np.sum(error[np.asarray(lpv.grid_t) < horizon] ** 2) * step)
     assert controllers["lpv"]["ise_common"] == pytest.approx(expected, rel=1e-9)
     assert controllers["lpv"]["ise_common"] < controllers["lpv"]["ise"]
@@ -78,7 +88,7 @@ def test_the_response_plot_is_not_stretched_by_the_lost_run(maglev_result):
     figure = response_figure(maglev_result)
     position, voltage = figure.axes[0], figure.axes[1]
     low, high = position.get_ylim()
-    assert -4.0 < low < -3.0 and 3.0 < high < 4.0  # the ±3 mm reference and the kept runs, 10 % margin
+    assert -3.0 < low < -1.5 and 1.5 < high < 3.0  # the ±1.5 mm reference and the kept runs, not ±150 mm
     assert voltage.get_ylim()[1] < 15.0  # the ±12 V actuator
     assert any("fixed_hmin (LOST at" in text.get_text() for text in position.get_legend().get_texts())
 

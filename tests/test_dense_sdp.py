@@ -91,8 +91,12 @@ def test_bounded_real_lemma_against_frequency_sweep(seed):
     assert value == pytest.approx(reference.objective, rel=1e-6)
 
 
-def test_infeasible_problem_falls_back_to_clarabel():
-    """``t ≥ 1`` and ``t ≤ 0``: the dense method cannot solve it, Clarabel says infeasible, its time counted."""
+def test_infeasible_problem_falls_back_to_clarabel(monkeypatch):
+    """``t ≥ 1`` and ``t ≤ 0``: the dense method cannot solve it, Clarabel says infeasible, and the
+    failed attempt's time is counted in the result (the attempt's reported times are made 1000 s here,
+    so the sum is checked, not the machine's speed)."""
+    from dataclasses import replace
+
     builder = ConicBuilder()
     t = builder.scalar()
     builder.at_least(t, 1.0)
@@ -101,10 +105,13 @@ def test_infeasible_problem_falls_back_to_clarabel():
     problem = builder.problem([(t, 1.0)])
     alone = dense_sdp.solve(problem)
     assert alone.status not in dense_sdp.SOLVED
+    original = dense_sdp.solve
+    monkeypatch.setattr(dense_sdp, "solve", lambda *a, **k: replace(original(*a, **k), wall_time=1000.0,
+                                                                      solve_time=1000.0))
     result, name = dense_sdp.solve_or_clarabel(problem, SOLVER_OPTIONS["CLARABEL"])
     assert name == "CLARABEL"
     assert result.status.startswith("infeasible")
-    assert result.wall_time >= alone.wall_time * 0.5
+    assert result.wall_time >= 1000.0 and result.solve_time >= 1000.0
 
 
 def test_solved_problem_stays_dense():
@@ -160,9 +167,18 @@ def test_the_pendulum_design_uses_the_dense_method_and_certifies_without_it(monk
     assert all(solvers[f"reconstruct vertex {i}"] == "CLARABEL" for i in range(3))
     assert list(second.certificate.exact["fresh_solvers"]) == ["CLARABEL"]
     assert second.certificate.passed
-    # Clarabel's controller is the one the README described before the dense method: γ_certified 1.16772
-    assert second.gamma.certified == pytest.approx(1.1677206808, rel=1e-6)
-    assert first.gamma.certified == pytest.approx(1.1676426694, rel=1e-6)
+    # The two reconstructions stop at different points of the face of optimal vertex controllers (their
+    # digits depend on the solver and on the BLAS kernel), so the properties are: the same synthesis
+    # (γ_opt, γ_backoff bit for bit); each γ_certified inside the certificate's bracket (at or above its
+    # loop's frozen-period H∞ maximum, slycot ab13dd on the exact plant; at most the accepted excess over
+    # the Taylor-vertex γ); and the two within 1 % of each other (same problem, same controller quality).
+    from lpvgen.verify import EXACT_TOLERANCE
+
+    assert second.gamma.optimal == first.gamma.optimal and second.gamma.backoff == first.gamma.backoff
+    for result in (first, second):
+        g = result.gamma
+        assert g.lti_lower_bound <= g.certified <= g.taylor_vertices * (1 + EXACT_TOLERANCE)
+    assert second.gamma.certified == pytest.approx(first.gamma.certified, rel=1e-2)
 
 
 def test_the_result_does_not_depend_on_the_number_of_blas_threads(pendulum_design):

@@ -27,7 +27,7 @@ from ..design import Design
 from ..errors import SpecError
 from ..spec import GeneralProblem, SamplingSpec, Spec, TrackingProblem
 from .cosim_kernel import rate_monotonic
-from .cosim_loop import CONTROL, LoopRun, LoopSetup, PeriodPolicy, run_cosim_loop
+from .cosim_loop import CONTROL, LoopRun, LoopSetup, PeriodPolicy, off_schedule_steps, run_cosim_loop
 from .cosim_plant import LossTest, OdePlant, PlantClock, ZohPlant
 from .cosim_scenario import Scenario, check_event_budget, event_periods, load_scenario
 from .plants import _model_module, default_plant_kind, nonlinear_plant
@@ -38,7 +38,7 @@ log = logging.getLogger(__name__)
 #: Metrics of each controller, in the order of metrics.json.
 METRIC_KEYS = ("ise", "iu2", "max_abs_error", "bounded", "lost_at", "lost_reason", "ise_common",
                "common_horizon", "deadline_misses", "jobs", "mean_period", "min_period", "max_period",
-               "utilisation", "c_flags", "controller_code")
+               "utilisation", "c_flags", "controller_code", "off_schedule_steps")
 
 _SINGLE_PERIOD_DESIGNS: dict[tuple[str, float], Design] = {}
 
@@ -183,7 +183,7 @@ def _reference(scenario: Scenario, channels: int):
     return SquareReference(scenario.reference.amplitude, scenario.reference.period, (1.0,) * channels)
 
 
-def _setup(scenario: Scenario, h_min: float) -> LoopSetup:
+def _setup(scenario: Scenario, h_min: float, schedule: str = "ahead") -> LoopSetup:
     priorities = [scenario.control.priority, scenario.scheduler.priority]
     priorities += [t.priority for t in scenario.tasks]
     tasks = scenario.tasks
@@ -192,7 +192,7 @@ def _setup(scenario: Scenario, h_min: float) -> LoopSetup:
         tasks = tuple(replace(t, priority=p) for t, p in zip(tasks, priorities[2:], strict=True))
     return LoopSetup(scenario.policy, scenario.duration, scenario.seed, scenario.control.execution,
                      priorities[0], scenario.control.latency == "zero", scenario.scheduler.period,
-                     scenario.scheduler.wcet, priorities[1], tasks)
+                     scenario.scheduler.wcet, priorities[1], tasks, schedule)
 
 
 def _compiled(design: Design, precision: str, folder: Path) -> tuple[object, str]:
@@ -202,16 +202,16 @@ def _compiled(design: Design, precision: str, folder: Path) -> tuple[object, str
     return build(folder, design.name), design.name
 
 
-def metrics_of(run: LoopRun, step: float, lost_reason: str | None = None,
+def metrics_of(run: LoopRun, step: float, design: Design | None = None, lost_reason: str | None = None,
                horizon: float | None = None) -> dict:
-    """The metrics.json entry of one run (see docs/cosim.md).
+    """The metrics.json entry of one run (see docs/cosim.md); ``design`` the controller's design.
 
     ``horizon`` is the time every compared run reached (the earliest loss, else the duration):
     ``ise_common`` integrates over it, so that runs cut short at different times are compared over
     the same interval.
     """
     error = run.grid_error.reshape(len(run.grid_t), -1)
-    periods = np.array([job.h for job in run.jobs[1:]])  # release-to-release, as passed to the C
+    periods = np.array([job.interval for job in run.jobs[:-1]])  # release to release
     busy = sum(min(s.end, run.duration) - s.start for s in run.schedule.segments if s.start < run.duration)
 
     def number(values: np.ndarray, reduce) -> float | None:
@@ -236,6 +236,8 @@ def metrics_of(run: LoopRun, step: float, lost_reason: str | None = None,
         "utilisation": float(busy / run.duration),
         "c_flags": sum(1 for job in run.jobs if job.flags != 0),
         "controller_code": "c",
+        "off_schedule_steps": None if design is None else off_schedule_steps(
+            run.jobs, design.spec.sampling.schedule, design.polytope.h_min, design.polytope.h_max),
     }
 
 
@@ -275,7 +277,7 @@ def cosim(scenario: Scenario | str | Path, design: Design | None = None) -> Cosi
     reference = _reference(scenario, tracked.shape[0])
     check_event_budget(scenario.duration, event_periods(scenario.tasks, scenario.scheduler.period,
                                                         scenario.metrics_step, h_min))
-    setup = _setup(scenario, h_min)
+    setup = _setup(scenario, h_min, design.spec.sampling.schedule)
     step = scenario.metrics_step or h_min
     wcet = scenario.control.execution.wcet
     feedback = PeriodPolicy(wcet, scenario.scheduler.u_ref, h_min, h_max)
@@ -307,7 +309,7 @@ def cosim(scenario: Scenario | str | Path, design: Design | None = None) -> Cosi
     horizon = min((run.lost_at for run in runs.values() if run.lost_at is not None),
                   default=scenario.duration)
     metrics = {"format": 1, "scenario": scenario.as_dict(),
-               "controllers": {name: metrics_of(run, step, reasons[name], horizon)
+               "controllers": {name: metrics_of(run, step, designs[name], reasons[name], horizon)
                                for name, run in runs.items()}}
     return CosimResult(scenario, design, runs, metrics, design_seconds, run_seconds)
 

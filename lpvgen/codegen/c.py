@@ -259,16 +259,25 @@ _FIXED_MACROS = ("NX", "NY", "NU", "NUM_VERTICES", "TAYLOR_ORDER", "H_MIN", "H_M
                  "HAS_FEEDTHROUGH", "THETA_ROWS", "THETA_COLS", "THETA_SIZE", "H")
 
 
+#: Significant initial characters of a macro name that C99 guarantees (5.2.4.1).
+MAX_MACRO_LENGTH = 63
+
+
 def macro_namer(PREFIX: str, reserved: tuple[str, ...] = ()) -> Callable[[str, str], str]:
     """A function ``macro(name, where)`` giving ``{PREFIX}_{NAME}``, refusing a macro given twice.
 
-    ``reserved`` are the header's other macro names (without the prefix); a clash raises
-    :class:`SpecError` naming ``where`` (the signal).
+    ``reserved`` are the header's other macro names (without the prefix); a clash, or a macro
+    longer than the :data:`MAX_MACRO_LENGTH` characters C99 keeps significant (a 32-character
+    prefix with a 32-character signal name), raises :class:`SpecError` naming ``where`` (the signal).
     """
     macros = {f"{PREFIX}_{name}" for name in reserved}
 
     def macro(name: str, where: str) -> str:
         full = f"{PREFIX}_{name.upper()}"
+        if len(full) > MAX_MACRO_LENGTH:
+            raise SpecError(f"{where}: its C macro {full[:24]}… is {len(full)} characters long, over the "
+                            f"{MAX_MACRO_LENGTH} that C99 keeps significant; shorten the signal name or the "
+                            "prefix (--prefix)")
         if full in macros:
             raise SpecError(f"{where}: its C macro {full} clashes with another macro of the header; rename "
                             "the signal")
@@ -279,7 +288,7 @@ def macro_namer(PREFIX: str, reserved: tuple[str, ...] = ()) -> Callable[[str, s
 
 
 def _signal_context(controller: LPVController, signals: Signals | None, PREFIX: str,
-                    lit: Callable[[float, str], str]) -> dict[str, Any]:
+                    lit: Callable[[float, str], str], precision: Precision = "double") -> dict[str, Any]:
     """The header's table of y and u entries (index, name, unit, role, limits) and their index macros.
 
     Without ``signals`` the table holds the controller's own names and no macros are defined.
@@ -305,10 +314,16 @@ def _signal_context(controller: LPVController, signals: Signals | None, PREFIX: 
                                "macro": macro(f"U_{signal.name}", where)}
         if signal.limited:
             assert signal.min is not None and signal.max is not None
+            low, high = lit(signal.min, f"plant.inputs[{i}].min"), lit(signal.max, f"plant.inputs[{i}].max")
+            rounded = np.float32 if precision == "single" else float
+            if not rounded(signal.min) < rounded(signal.max):  # min < max as doubles, one float
+                raise SpecError(f"plant.inputs[{i}].min = {signal.min!r} and max = {signal.max!r}: both "
+                                f"round to {low} in single precision, so the C would clamp u[{i}] to one "
+                                "value; widen the limits or emit with --precision double")
             row["limits"] = {
                 "min_repr": repr(signal.min), "max_repr": repr(signal.max),
-                "min": _parenthesised(lit(signal.min, f"plant.inputs[{i}].min")),
-                "max": _parenthesised(lit(signal.max, f"plant.inputs[{i}].max")),
+                "min": _parenthesised(low),
+                "max": _parenthesised(high),
                 "min_macro": macro(f"U_MIN_{signal.name}", where),
                 "max_macro": macro(f"U_MAX_{signal.name}", where),
             }
@@ -326,9 +341,19 @@ def runtime_version(header: str = "lpv_runtime.h", macro: str = "LPV_RUNTIME_VER
     return match.group(1)
 
 
+#: The header's sentence on which period to pass to ``*_set_period``, per ``sampling.schedule``.
+PERIOD_TO_PASS = {
+    "ahead": ("pass h = the interval ahead, from this sample to the next (the period the",
+              "scheduler programs for the next release): the loop gamma_certified covers "
+              "(sampling.schedule = \"ahead\")"),
+    "behind": ("pass h = the interval behind, measured from the previous sample to this one: the loop",
+               "gamma_certified covers (sampling.schedule = \"behind\")"),
+}
+
+
 def template_context(controller: LPVController, *, prefix: str, precision: Precision = "double",
                      provenance: Mapping[str, Any] | None = None,
-                     signals: Signals | None = None) -> dict[str, Any]:
+                     signals: Signals | None = None, schedule: str = "ahead") -> dict[str, Any]:
     """Everything the C templates need, as strings and plain values.
 
     Parameters
@@ -347,6 +372,8 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
         macros ``{PREFIX}_Y_<name>``/``{PREFIX}_U_<name>`` and, for inputs with limits,
         ``{PREFIX}_U_MIN_<name>``/``_MAX_`` and the clamp of u. Without it the table uses the
         controller's names and there are no macros and no clamp.
+    schedule : {"ahead", "behind"}
+        ``sampling.schedule``: the header says which period to pass to ``*_set_period``.
 
     Returns
     -------
@@ -385,8 +412,9 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
         "one": lit(1.0, "1"),
         "has_feedthrough": any(bool(np.any(np.asarray(v.D) != 0.0)) for v in controller.vertices),
         "vertices": _vertex_context(controller, lit),
+        "period_to_pass": PERIOD_TO_PASS[schedule],
     }
-    context.update(_signal_context(controller, signals, prefix.upper(), lit))
+    context.update(_signal_context(controller, signals, prefix.upper(), lit, precision))
     context.update(_coordinate_context(controller, lit))
     return context
 
@@ -441,7 +469,7 @@ def render_files(context: Mapping[str, Any], templates: tuple[tuple[str, str], .
 
 def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
            precision: Precision = "double", provenance: Mapping[str, Any] | None = None,
-           force: bool = False, signals: Signals | None = None) -> Path:
+           force: bool = False, signals: Signals | None = None, schedule: str = "ahead") -> Path:
     """Emit ``controller`` as a folder of C99 sources.
 
     The folder holds ``{prefix}.h`` (the API), ``{prefix}.c`` (vertex tables and α(h)),
@@ -468,6 +496,8 @@ def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
         files and no manifest.
     signals : Signals, optional
         Names, units and limits of the signals (``spec.signals``), see :func:`template_context`.
+    schedule : {"ahead", "behind"}
+        ``sampling.schedule``, see :func:`template_context`.
 
     Returns
     -------
@@ -483,7 +513,7 @@ def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
 
     """
     context = template_context(controller, prefix=prefix, precision=precision, provenance=provenance,
-                               signals=signals)
+                               signals=signals, schedule=schedule)
     files = render_files(context)
     path = write_folder(files, outdir, force=force)
     log.info("emitted C controller '%s' (%s precision) into %s", prefix, precision, path)

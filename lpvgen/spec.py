@@ -6,12 +6,14 @@ with the field path (``sampling.h_min``, ``weights.error.M_S``, ...). The full k
 defaults is in ``docs/spec.md``.
 """
 
+import difflib
 import errno
 import hashlib
 import logging
 import math
 import os
 import stat
+import sys
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -58,11 +60,13 @@ class _Table:
             raise SpecError(f"{path or 'spec'}: expected a table, got {type(data).__name__}")
         self.data = dict(data)
         self.path = path
+        self.asked: set[str] = set()  # every key read, present or not: the candidates of "did you mean"
 
     def field(self, key: str) -> str:
         return f"{self.path}.{key}" if self.path else key
 
     def take(self, key: str, default: Any = _MISSING) -> Any:
+        self.asked.add(key)
         if key in self.data:
             return self.data.pop(key)
         if default is _MISSING:
@@ -127,8 +131,11 @@ class _Table:
         if self.data:
             unknown = ", ".join(sorted(self.data))
             where = self.path or "the top level"
-            raise SpecError(f"{self.field(sorted(self.data)[0])}: unknown key ({unknown} in {where}); "
-                            "check the spelling against docs/spec.md")
+            first = sorted(self.data)[0]
+            close = difflib.get_close_matches(first, sorted(self.asked - set(self.data)), n=1, cutoff=0.6)
+            fix = f"did you mean {close[0]} (docs/spec.md)?" if close else \
+                "check the spelling against docs/spec.md"
+            raise SpecError(f"{self.field(first)}: unknown key ({unknown} in {where}); {fix}")
 
 
 def to_matrix(value: Any, field_path: str, rows: int | None = None, cols: int | None = None) -> np.ndarray:
@@ -319,11 +326,20 @@ class Spec:
 
 
 # -------------------------------------------------------------------------------------- loaders
+#: Narrowest period range other than a single period, relative to h_max: a range 1 ulp wide made α(h)
+#: ill-conditioned ("α(h) polynomial expansion disagrees", an internal error); 1e-6 is 8 float ulps.
+MIN_RELATIVE_RANGE = 1e-6
+
+
 def _sampling(table: _Table) -> SamplingSpec:
     h_min = table.number("h_min", positive=True, allowed=PERIOD)
     h_max = table.number("h_max", positive=True, allowed=PERIOD)
     if h_max < h_min:
         raise SpecError(f"sampling.h_max = {h_max!r} < h_min = {h_min!r}: h_max must be >= h_min")
+    if 0.0 < h_max - h_min < MIN_RELATIVE_RANGE * h_max:
+        raise SpecError(f"sampling: h_max - h_min = {h_max - h_min:.3g} s is narrower than "
+                        f"{MIN_RELATIVE_RANGE:g} x h_max, below what α(h) and a float period resolve; "
+                        "give h_max = h_min for a single period, or a wider range")
     given = table.data.get("taylor_order", 2)
     auto = given == "auto"
     if isinstance(given, str) and not auto:
@@ -517,6 +533,26 @@ def _check_growth(A: np.ndarray, h_max: float) -> None:
                         "sampling.h_max) or check the units of A")
 
 
+def load_toml(text: str, origin: str, what: str = "spec", reference: str = "docs/spec.md") -> dict:
+    """``tomllib.loads(text)``, every failure one :class:`SpecError` naming ``origin``.
+
+    Besides bad syntax and deep nesting, an integer of more than 4300 digits (Python's limit of
+    integer-string conversion) was a ValueError behind "internal error".
+    """
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise SpecError(f"{origin}: not valid TOML ({error}); fix the syntax") from None
+    except RecursionError:
+        raise SpecError(f"{origin}: arrays or tables nested too deep for a {what}; a {what} nests at most "
+                        f"a few levels (see {reference})") from None
+    except ValueError as error:
+        if "integer string conversion" not in str(error):
+            raise
+        raise SpecError(f"{origin}: a number has more than {sys.get_int_max_str_digits()} digits; "
+                        f"no value needs that many (see {reference})") from None
+
+
 def parse_spec(text: str, origin: str = "<spec>") -> Spec:
     """Parse and validate a TOML spec.
 
@@ -531,13 +567,7 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
     -------
     Spec
     """
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise SpecError(f"{origin}: not valid TOML ({error}); fix the syntax") from None
-    except RecursionError:
-        raise SpecError(f"{origin}: arrays or tables nested too deep for a spec; a spec nests at most "
-                        "a few levels (see docs/spec.md)") from None
+    data = load_toml(text, origin)
     top = _Table(data, "")
     name = top.string("name")
     if (problem := prefix_problem(name)) is not None:

@@ -130,3 +130,29 @@ def test_signal_in_python_code_gives_one_line_and_128_plus_signal(tmp_path, sign
     name = signal.Signals(signum).name
     assert err.strip().splitlines()[-1] == f"lpvgen design: interrupted ({name}); nothing written"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["spec.toml"]
+
+
+@pytest.mark.parametrize("signum, expected", [(signal.SIGTERM, 143), (signal.SIGINT, 130)], ids=["SIGTERM", "SIGINT"])
+def test_a_signal_during_the_report_s_parallel_runs_ends_it_within_2_s(tmp_path, signum, expected):
+    """The process pool's ``with`` block waited for every running simulation: 6-8 s after the signal."""
+    from conftest import cached_design
+
+    (tmp_path / "d.json").write_text(cached_design(pendulum_spec_text()).dumps())
+    code, reaction, err = _run_until(["report", "d.json", "-o", "rep", "-v"], "simulating", signum, tmp_path,
+                                     delay=0.5)
+    assert code == expected, err[-2000:]
+    assert reaction < REACTION_S, f"{reaction:.2f} s"
+    assert not (tmp_path / "rep").exists()
+    assert "Traceback" not in err
+
+
+def test_sigint_during_an_scs_solve_ends_the_design_within_2_s(tmp_path):
+    """SCS catches SIGINT itself and ends the solve as failed: the design went on with the fallback
+    solvers and finished (exit 0)."""
+    (tmp_path / "spec.toml").write_text(pendulum_spec_text().replace('solver = "CLARABEL"', 'solver = "SCS"'))
+    code, reaction, err = _run_until(["design", "spec.toml", "-o", "d.json", "-v"], "with SCS", signal.SIGINT,
+                                     tmp_path, delay=0.5)
+    assert code == 130, err[-2000:]
+    assert reaction < REACTION_S, f"{reaction:.2f} s"
+    assert err.strip().splitlines()[-1] == "lpvgen design: interrupted (SIGINT); nothing written"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["spec.toml"]

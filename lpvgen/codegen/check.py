@@ -10,13 +10,15 @@ C compiler found (:func:`find_compilers`: ``$CC`` if set, gcc and clang; each re
    for :data:`REPLAY_STEPS` steps in closed loop with the design's linear plant (exact ZOH) and a square
    reference, under a period sequence that holds h_min and h_max, switches between them, sweeps and
    draws random periods in the range and leaves it on both sides (flagged). The Python reference
-   controller is driven with the same ``(h_k, v_k)`` sequence; u is compared at every step with the
-   tolerance of the equivalence tests (``max |u_C − u_Py| / (1 + |u_Py|)``: 1e-12 double, 1e-4 single),
-   and the flags must be equal.
-
-The replay compares two implementations of the controller on one input sequence; the plant only
-makes that sequence a closed-loop one. A nonlinear plant (the pendulum's model) would change the
-inputs, not what is compared, so the linear plant is used for every design.
+   controller is driven with the same ``(h_k, v_k)`` sequence. Every step of the C must lie within
+   :data:`SAFETY_FACTOR` times the rounding bound of the reference's step from the C's own state
+   (its u and its new state; :mod:`lpvgen.codegen.rounding_bound`: a forward error analysis of α(h),
+   the blend and the matrix-vector products), with the same flags but for a saturation decided
+   within that band of a limit; and ``|u_C − u_Py|`` along the run must lie within that factor of
+   the local bounds carried through the controller's own state recursion. The replay is compared
+   until the loop diverges (:func:`compared_steps`: periods outside the range may destabilise it),
+   and along the run while its bound stays below u's size. A failure therefore means the C computes
+   another controller than the reference, not that rounding was larger than a fixed tolerance.
 """
 
 import logging
@@ -30,8 +32,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..controller import FLAG_STATE_OVERFLOW, FLAG_U_SATURATED
 from ..errors import NotCertifiedError, SpecError
 from .build import build_controller, emitted_prefix, header_precision
+from .rounding_bound import local_bounds, one_step_run, reference_run, rounding_bound
 
 log = logging.getLogger(__name__)
 
@@ -40,10 +44,18 @@ STRICT_FLAGS: tuple[str, ...] = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "
                                  "-Wdouble-promotion", "-Wshadow", "-Werror", "-O2")
 #: Steps of the closed-loop replay.
 REPLAY_STEPS = 2000
-#: max |u_C − u_Py| / (1 + |u_Py|) per precision, as in the closed-loop equivalence tests.
-U_TOLERANCE = {"double": 1e-12, "single": 1e-4}
+#: |u_C − u_Py| may be this many times its first-order rounding bound (lpvgen.codegen.rounding_bound):
+#: the margin covers the second-order terms the bound leaves out (products of two rounding errors,
+#: the error of the bound's own double arithmetic), each a relative 1e-6 or less of the bound.
+SAFETY_FACTOR = 2.0
 
 _MISSING_TOOLS = "--check needs a C compiler (gcc/clang) and cffi; install them or drop --check"
+
+
+def _not_a_compiler(compiler: str, what: str) -> str:
+    """The one-line error for a compiler command that ran but did not compile (``CC=true``)."""
+    return (f"--check: {compiler_name(compiler)} {what}: it is not a working C compiler; set CC to one "
+            "(gcc, clang), or unset it")
 
 
 @dataclass(frozen=True)
@@ -60,28 +72,39 @@ class CheckResult:
         Its flags.
     steps : int
         Steps of the closed-loop replay.
-    max_error : float
-        ``max |u_C − u_Py| / (1 + |u_Py|)`` over the replay.
-    tolerance : float
-        The bound it was checked against.
-    precision : str
-        ``"double"`` or ``"single"``.
+    measure : ReplayMeasure
+        The replay's worst error and its rounding bound.
     """
 
     compiler: str
     version: str
     flags: tuple[str, ...]
     steps: int
-    max_error: float
-    tolerance: float
-    precision: str
+    measure: "ReplayMeasure"
+
+    @property
+    def precision(self) -> str:
+        """``"double"`` or ``"single"``."""
+        return self.measure.precision
+
+    @property
+    def max_error(self) -> float:
+        """``max |u_C − u_Py|`` over the replay (u's units)."""
+        return self.measure.max_error
 
     def summary(self) -> str:
         """The line ``lpvgen emit --check`` prints for this compiler on success."""
         name = compiler_name(self.compiler)
+        m = self.measure
+        horizon = "" if m.compared == self.steps else (
+            f", compared over the first {m.compared} (then the loop diverged, periods outside the range)")
+        if m.trajectory_steps < m.compared:
+            horizon += (f", along the run over the first {m.trajectory_steps} (then the reference, run open "
+                        "loop, drifted past its bound)")
         return (f"check: {self.version}: compiled warning-free ({name} {' '.join(self.flags)}); closed loop "
-                f"{self.steps} steps ({self.precision}), max |u_C - u_Python| / (1 + |u_Python|) "
-                f"= {self.max_error:.3g} (tolerance {self.tolerance:g})")
+                f"{self.steps} steps ({self.precision}){horizon}, max |u_C - u_Python| = {m.max_error:.3g} "
+                f"(rounding bound there {m.bound:.3g}), at most {m.ratio:.3g} x the bound over the run, "
+                f"{m.one_step_ratio:.3g} x per step (allowed {SAFETY_FACTOR:g} x)")
 
 
 def find_compilers() -> tuple[str, ...]:
@@ -187,6 +210,8 @@ def compile_strict(folder: str | Path, compiler: str) -> None:
                 first = diagnostics[0] if diagnostics else f"exit status {done.returncode}"
                 raise NotCertifiedError(f"{source.name}: does not compile warning-free with "
                                         f"{compiler_name(compiler)} {' '.join(STRICT_FLAGS)}: {first}")
+            if not (Path(work) / f"{source.stem}.o").is_file():
+                raise SpecError(_not_a_compiler(compiler, f"wrote no object file for {source.name}"))
 
 
 class _PeriodSequence:
@@ -210,35 +235,135 @@ class _PeriodSequence:
         return float(self.values[k])
 
 
-def replay(design, folder: str | Path, steps: int = REPLAY_STEPS,
-           compiler: str | None = None) -> tuple[float, str]:
-    """Run the C of ``folder`` in closed loop and the Python reference on the same ``(h_k, v_k)``.
+@dataclass(frozen=True)
+class ReplayMeasure:
+    """What :func:`replay` measured: the worst error against its rounding bound.
 
-    Parameters
+    Attributes
     ----------
-    design : Design
-        The design the folder was emitted from.
-    folder : str or Path
-        The emitted folder.
-    steps : int
-        Replay length.
-    compiler : str, optional
-        The compiler that builds the C (default the platform's).
-
-    Returns
-    -------
-    (float, str)
-        ``max |u_C − u_Py| / (1 + |u_Py|)`` and the folder's precision.
-
-    Raises
-    ------
-    NotCertifiedError
-        u or the flags differ beyond the precision's tolerance at some step.
+    max_error : float
+        ``max |u_C − u_Py|`` over the steps and outputs (u's units).
+    bound : float
+        The rounding bound (:func:`~lpvgen.codegen.rounding_bound.rounding_bound`) at that step and output.
+    ratio : float
+        ``max |u_C − u_Py| / bound`` over the steps and outputs; the check requires it
+        ``≤`` :data:`SAFETY_FACTOR`.
+    one_step_ratio : float
+        The same for each single step of the C against the reference's step from the C's own state
+        (u and the new state, against their one-step bounds); also required ``≤`` :data:`SAFETY_FACTOR`.
+    precision : str
+        The folder's precision.
+    compared : int
+        Steps compared (all but those after the loop diverged, :func:`compared_steps`).
+    trajectory_steps : int
+        Steps of the comparison along the run (fewer if the reference's own state overflowed).
     """
+
+    max_error: float
+    bound: float
+    ratio: float
+    one_step_ratio: float
+    precision: str
+    compared: int
+    trajectory_steps: int
+
+
+def _ratio(error: np.ndarray, bound: np.ndarray) -> np.ndarray:
+    """error / bound, 0 where both are 0, inf where only the bound is."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(error == 0.0, 0.0, error / bound)
+    return np.where(np.isnan(ratio), np.inf, ratio)
+
+
+def _check_flags(folder, run, reference, bound, limits, steps: int | None = None) -> None:
+    """The C's flags equal the reference's, but for a saturation decided within the bound of a limit."""
+    n = len(run.flags) if steps is None else steps
+    differ = np.flatnonzero(run.flags[:n] != reference.flags[:n])
+    for k in differ:
+        k = int(k)
+        c_flags, python_flags = int(run.flags[k]), int(reference.flags[k])
+        near_limit = [
+            i for i, pair in enumerate(limits) if pair is not None
+            and min(abs(reference.u_raw[k, i] - pair[0]), abs(reference.u_raw[k, i] - pair[1]))
+            <= SAFETY_FACTOR * bound[k, i]
+        ]
+        if (c_flags ^ python_flags) == FLAG_U_SATURATED and near_limit:
+            continue
+        where = f"at step {k} (h = {float(run.h[k])!r} s: C {c_flags}, Python {python_flags})"
+        if (c_flags ^ python_flags) == FLAG_U_SATURATED:
+            i = int(np.argmin([np.inf if pair is None else min(abs(reference.u_raw[k, j] - pair[0]),
+                                                                abs(reference.u_raw[k, j] - pair[1]))
+                               for j, pair in enumerate(limits)]))
+            where += (f": u[{i}] before the clamp is {float(reference.u_raw[k, i]):.6g}, farther from its "
+                      f"limits {limits[i]} than {SAFETY_FACTOR:g} x its rounding bound "
+                      f"{float(bound[k, i]):.3g}")
+        raise NotCertifiedError(f"{folder}: the C and the Python reference flag differently {where}")
+
+
+@dataclass(frozen=True)
+class ReplayRecord:
+    """One replay: the C's closed-loop run, the reference's record on its inputs, the rounding bound.
+
+    Attributes
+    ----------
+    run : LoopRun
+        The closed loop with the C (``h``, ``r``, ``y``, ``u``, ``flags`` per step).
+    reference : ReferenceRun
+        The Python reference driven by the same ``(h_k, v_k)``.
+    bound : ndarray, shape (steps, n_u)
+        The rounding bound of ``|u_C − u_Py|`` per step and output.
+    precision : str
+        The folder's precision.
+    c_states : ndarray, shape (steps + 1, n_x)
+        The C's state before each step, and after the last.
+    one_step : ReferenceRun
+        The reference's step k taken from the C's state before step k.
+    one_step_bound : LocalBounds
+        The rounding bounds of those single steps (u: ``output``, new state: ``update``).
+    """
+
+    run: object
+    reference: object
+    bound: np.ndarray
+    precision: str
+    c_states: np.ndarray
+    one_step: object
+    one_step_bound: object
+
+
+class _StateRecorder:
+    """A controller that delegates to the compiled C and records its state before every step."""
+
+    def __init__(self, controller) -> None:
+        self.controller = controller
+        self.states: list[np.ndarray] = []
+
+    def reset(self) -> None:
+        self.controller.reset()
+        self.states = []
+
+    def set_period(self, h: float) -> int:
+        return self.controller.set_period(h)
+
+    def output(self, v: np.ndarray) -> np.ndarray:
+        self.states.append(self.controller.state)
+        return self.controller.output(v)
+
+    def update(self, v: np.ndarray) -> int:
+        return self.controller.update(v)
+
+
+def replay_record(design, folder: str | Path, steps: int = REPLAY_STEPS,
+                  compiler: str | None = None) -> ReplayRecord:
+    """The closed-loop replay of :func:`replay`, recorded, without its verdict (same parameters)."""
     from ..analysis import linear_plant, run_loop, square_reference
     from ..analysis.settings import ScenarioSettings
 
-    c_controller = build_controller(folder, compiler=compiler)
+    try:
+        c_controller = build_controller(folder, compiler=compiler)
+    except (ImportError, OSError) as error:  # it compiled each file, yet the module does not load
+        raise SpecError(_not_a_compiler(compiler or "the default compiler",
+                                        f"built no loadable controller ({type(error).__name__})")) from None
     poly = design.polytope
     schedule = _PeriodSequence(poly.h_min, poly.h_max, steps)
     duration = float(np.sum(schedule.values[:steps])) - 0.5 * float(schedule.values[steps - 1])
@@ -253,31 +378,139 @@ def replay(design, folder: str | Path, steps: int = REPLAY_STEPS,
         general = design.spec.problem.plant
         plant = LinearPlant(general.A, general.Bu, general.Cy, general.Dyu)
         x0, reference = np.full(plant.nx, 0.1), None
-    run = run_loop(plant, c_controller, schedule, duration, reference, x0=x0, state_limit=None)
-    python = design.controller.for_precision(c_controller.precision)
-    u_python = np.empty_like(run.u)
-    flags_python = np.empty_like(run.flags)
-    for k, v in enumerate(np.concatenate((run.r, run.y), axis=1)):
-        flags = int(python.set_period(float(run.h[k])) or 0)
-        u_python[k] = python.output(v)
-        flags_python[k] = flags | int(python.update(v) or 0)
+    recorder = _StateRecorder(c_controller)
+    run = run_loop(plant, recorder, schedule, duration, reference, x0=x0, state_limit=None)
+    c_states = np.array([*recorder.states, c_controller.state]).reshape(len(run.h) + 1, c_controller.nx)
     precision = c_controller.precision
-    tolerance = U_TOLERANCE[precision]
-    error = np.abs(run.u - u_python) / (1.0 + np.abs(u_python))
-    worst = int(np.argmax(np.where(np.isnan(error), np.inf, error))) if error.size else 0
-    max_error = float(error.max()) if error.size else 0.0
-    mismatch = np.flatnonzero(run.flags != flags_python)
-    if mismatch.size:
-        k = int(mismatch[0])
+    python = design.controller.for_precision(precision)
+    inputs = np.concatenate((run.r, run.y), axis=1)
+    record = reference_run(python, run.h, inputs)
+    one_step = one_step_run(python, run.h, inputs, c_states[:-1])
+    return ReplayRecord(run, record, rounding_bound(python, record, precision), precision, c_states,
+                        one_step, local_bounds(python, one_step, precision))
+
+
+def replay(design, folder: str | Path, steps: int = REPLAY_STEPS,
+           compiler: str | None = None) -> ReplayMeasure:
+    """Run the C of ``folder`` in closed loop and the Python reference on the same ``(h_k, v_k)``.
+
+    At every step ``|u_C − u_Py|`` must be at most :data:`SAFETY_FACTOR` times the rounding bound
+    of :func:`~lpvgen.codegen.rounding_bound.rounding_bound` (per output, in u's units), and the
+    flags equal, except :data:`~lpvgen.controller.FLAG_U_SATURATED` where the reference's u before
+    the clamp is within that band of a limit (either side may then clamp).
+
+    Parameters
+    ----------
+    design : Design
+        The design the folder was emitted from.
+    folder : str or Path
+        The emitted folder.
+    steps : int
+        Replay length.
+    compiler : str, optional
+        The compiler that builds the C (default the platform's).
+
+    Returns
+    -------
+    ReplayMeasure
+
+    Raises
+    ------
+    NotCertifiedError
+        u departs from the reference by more than the band, or the flags differ, at some step.
+    """
+    replayed = replay_record(design, folder, steps, compiler)
+    run, record, bound, precision = replayed.run, replayed.reference, replayed.bound, replayed.precision
+    compared = compared_steps(replayed, steps)
+    if compared == 0:
+        return ReplayMeasure(0.0, 0.0, 0.0, 0.0, precision, 0, 0)
+    names = design.controller.output_names
+    one_step = _one_step_ratio(folder, replayed, names, compared)
+    _check_flags(folder, run, replayed.one_step, replayed.one_step_bound.output,
+                 design.controller.output_limits, compared)
+    along = _trajectory_steps(run, record, bound, compared, min(compared, 4 * max(steps // 5, 1)))
+    error = np.abs(run.u[:along] - record.u[:along])
+    error = np.where(np.isnan(error), np.inf, error)
+    ratio = _ratio(error, bound[:along])
+    worst = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+    largest = np.unravel_index(int(np.argmax(error)), error.shape)
+    if not ratio[worst] <= SAFETY_FACTOR:
+        k, i = int(worst[0]), int(worst[1])
         raise NotCertifiedError(
-            f"{folder}: the C and the Python reference flag differently at step {k} "
-            f"(h = {float(run.h[k])!r} s: C {int(run.flags[k])}, Python {int(flags_python[k])})")
-    if not max_error <= tolerance:
-        raise NotCertifiedError(
-            f"{folder}: the C departs from the Python reference in closed loop: at step {worst} "
-            f"(h = {float(run.h[worst])!r} s) |u_C - u_Python| / (1 + |u_Python|) = {max_error:.3g} > "
-            f"{tolerance:g} ({precision})")
-    return max_error, precision
+            f"{folder}: the C departs from the Python reference in closed loop: at step {k} "
+            f"(h = {float(run.h[k])!r} s) |u_C - u_Python| = {float(error[k, i]):.3g} for {names[i]}, "
+            f"{float(ratio[k, i]):.3g} x its rounding bound {float(bound[k, i]):.3g} ({precision}; "
+            f"allowed {SAFETY_FACTOR:g} x)")
+    return ReplayMeasure(float(error[largest]), float(bound[largest]), float(ratio[worst]), one_step,
+                         precision, compared, along)
+
+
+def _trajectory_steps(run, record, bound: np.ndarray, compared: int, in_range: int) -> int:
+    """Steps over which u along the run is compared with the reference's own run.
+
+    An unstable controller run open loop by the C's inputs (the reference is not in the loop)
+    drifts from the C at its own rate: the bound grows with it, and once it exceeds the size of u
+    (or the reference's state overflows and its update is skipped, so that the recursion no longer
+    holds) the comparison says nothing more. The one-step comparison covers every step regardless.
+    """
+    scale = float(np.max(np.abs(run.u[:in_range]), initial=0.0))  # u's size with periods in range
+    loose = np.flatnonzero(np.any(~(bound[:compared] <= max(scale, 1e-300)), axis=1)
+                           | (record.flags[:compared] & FLAG_STATE_OVERFLOW != 0))
+    return int(loose[0]) if loose.size else compared
+
+
+#: The comparison stops where the loop has grown this many times beyond its size over the in-range
+#: part of the replay (periods outside the range may destabilise it: the design is certified inside).
+DIVERGENCE_FACTOR = 1e6
+
+
+def compared_steps(replayed: "ReplayRecord", steps: int) -> int:
+    """How many steps of the replay are compared: all, or those before the loop diverges.
+
+    The loop (the plant's state, the C's state and u) may grow without bound once the periods
+    leave [h_min, h_max] (the replay's last fifth). The comparison stops at the first step where it
+    exceeds :data:`DIVERGENCE_FACTOR` times its largest size over the in-range steps, or comes
+    within 1e12 of the precision's overflow, where a rounding bound no longer holds.
+    """
+    run = replayed.run
+    count = len(run.h)
+    size = np.max(np.abs(np.concatenate((run.x, replayed.c_states[:count], run.u), axis=1)), axis=1,
+                  initial=0.0)
+    in_range = min(count, 4 * max(steps // 5, 1))
+    scale = float(np.nanmax(size[:in_range], initial=0.0)) if in_range else 0.0
+    real = np.float32 if replayed.precision == "single" else np.float64
+    limit = min(DIVERGENCE_FACTOR * scale if scale > 0.0 else np.inf, float(np.finfo(real).max) * 1e-12)
+    beyond = np.flatnonzero(~(size <= limit))
+    return int(beyond[0]) if beyond.size else count
+
+
+def _one_step_ratio(folder, replayed: ReplayRecord, names, compared: int) -> float:
+    """The largest |C's step − reference's step from the C's state| / its one-step bound (u and x).
+
+    Raises
+    ------
+    NotCertifiedError
+        A step's u or new state is more than :data:`SAFETY_FACTOR` times its bound away.
+    """
+    run, one, local = replayed.run, replayed.one_step, replayed.one_step_bound
+    n = compared
+    u_error = np.abs(run.u[:n] - one.u[:n])
+    x_error = np.where(one.updated[:n, None], np.abs(replayed.c_states[1:n + 1] - one.x_next[:n]), 0.0)
+    worst = 0.0
+    for what, error, bound in (("u", u_error, local.output[:n]), ("x", x_error, local.update[:n])):
+        ratio = _ratio(np.where(np.isnan(error), np.inf, error), bound)
+        if not ratio.size:
+            continue
+        k, i = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+        if not ratio[k, i] <= SAFETY_FACTOR:
+            label = names[i] if what == "u" else f"the state x[{i}]"
+            raise NotCertifiedError(
+                f"{folder}: the C departs from the Python reference in closed loop: its step {k} "
+                f"(h = {float(run.h[k])!r} s) differs from the reference's step from the same state by "
+                f"{float(error[k, i]):.3g} in {label}, {float(ratio[k, i]):.3g} x its one-step rounding "
+                f"bound {float(bound[k, i]):.3g} ({replayed.precision}; allowed {SAFETY_FACTOR:g} x)")
+        worst = max(worst, float(ratio[k, i]))
+    return worst
 
 
 def check_folder(design, folder: str | Path, steps: int = REPLAY_STEPS,
@@ -313,9 +546,8 @@ def check_folder(design, folder: str | Path, steps: int = REPLAY_STEPS,
     for compiler in compilers:
         compile_strict(folder, compiler)
         try:
-            max_error, precision = replay(design, folder, steps, compiler)
+            measure = replay(design, folder, steps, compiler)
         except NotCertifiedError as error:
             raise NotCertifiedError(f"built with {compiler_name(compiler)}: {error}") from None
-        results.append(CheckResult(compiler, compiler_version(compiler), STRICT_FLAGS, steps, max_error,
-                                   U_TOLERANCE[precision], precision))
+        results.append(CheckResult(compiler, compiler_version(compiler), STRICT_FLAGS, steps, measure))
     return tuple(results)

@@ -58,7 +58,7 @@ def test_a_status_that_lies_is_caught_by_the_eigenvalue_check(monkeypatch):
 
     def lying(dp, bound, margin, solver, stage, time_limit, *args, **kwargs):
         gamma, R, S, report = real(dp, bound, margin, solver, stage, time_limit, *args, **kwargs)
-        if stage == "gamma" and R is not None:
+        if stage.startswith("gamma") and R is not None:  # in both balancings' coordinates
             return gamma * 0.5, R, S, report  # claims half the γ its pair achieves
         return gamma, R, S, report
 
@@ -74,24 +74,30 @@ def test_a_status_that_lies_is_caught_by_the_eigenvalue_check(monkeypatch):
 
 def test_a_gamma_minimisation_that_failed_is_not_solved_again(monkeypatch):
     """The design's retries at 10ρ and ρ/10 overlap the ρ, ρ/10, ρ/100 of its first synthesis: a
-    bound whose γ minimisation failed the check is not solved again (9 solves before, 5 now)."""
+    bound whose γ minimisation failed the check is not solved again (9 solves before, 5 now), in each
+    of the two balancings' coordinates."""
     real = lmi._minimise_gamma
     solved = []
 
     def lying(dp, bound, margin, solver, stage, time_limit, *args, **kwargs):
         gamma, R, S, report = real(dp, bound, margin, solver, stage, time_limit, *args, **kwargs)
-        if stage == "gamma":
-            solved.append((solver, bound))
+        if stage.startswith("gamma"):
+            solved.append((stage, solver, bound))
             if R is not None:
                 return gamma * 0.5, R, S, report
         return gamma, R, S, report
 
     monkeypatch.setattr(lmi, "_minimise_gamma", lying)
+    import lpvgen.design
+
+    monkeypatch.setattr(lpvgen.design, "exact_grid_gamma", lambda *args, **kwargs: None)  # its own solves
     spec = parse_spec(SERVO.format(solver="CLARABEL", fallback="[]"))
     design(spec)
     rho = spec.synthesis.lyapunov_bound
-    assert len(solved) == len(set(solved)) == 5
-    assert sorted(b / rho for _, b in solved) == pytest.approx([1e-3, 1e-2, 1e-1, 1.0, 10.0])
+    assert len(solved) == len(set(solved)) == 10
+    for stage in ("gamma", "gamma" + lmi.EXACT_BALANCING):
+        bounds = sorted(b / rho for s, _, b in solved if s == stage)
+        assert bounds == pytest.approx([1e-3, 1e-2, 1e-1, 1.0, 10.0]), stage
 
 
 def test_pendulum_design_uses_the_primary_solver_without_fallback(pendulum_design):

@@ -120,3 +120,14 @@ def pendulum_range_text(h_max: float, order) -> str:
     order_text = f'"{order}"' if isinstance(order, str) else str(order)
     return pendulum_spec_text().replace("h_max = 0.003", f"h_max = {h_max!r}").replace(
         "taylor_order = 2", f"taylor_order = {order_text}")
+
+
+def rehashed(data: dict) -> dict:
+    """A copy of design.json's content with its integrity hash recomputed, as someone editing it would."""
+    import copy
+
+    from lpvgen.design_record import integrity_hash
+
+    data = copy.deepcopy(data)
+    data["integrity"] = integrity_hash(data)
+    return data

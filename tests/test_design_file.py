@@ -16,7 +16,7 @@ import math
 import os
 
 import pytest
-from conftest import cached_design, pendulum_spec_text
+from conftest import cached_design, pendulum_spec_text, rehashed
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -28,12 +28,6 @@ from lpvgen.errors import SpecError
 @pytest.fixture(scope="module")
 def design_data() -> dict:
     return json.loads(cached_design(pendulum_spec_text()).dumps())
-
-
-def rehashed(data: dict) -> dict:
-    data = copy.deepcopy(data)
-    data["integrity"] = integrity_hash(data)
-    return data
 
 
 def run(tmp_path, argv: list[str]) -> tuple[int, list[str]]:

@@ -21,7 +21,7 @@ import re
 import numpy as np
 import pytest
 import switching_falsifier as sf
-from conftest import cached_design, pendulum_spec_text
+from conftest import cached_design, pendulum_spec_text, rehashed
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from lti_reference import closed_loop_matrices
@@ -29,19 +29,12 @@ from lti_reference import closed_loop_matrices
 from lpvgen.augment import build_augmented_plant
 from lpvgen.cli import main
 from lpvgen.controller import VertexMatrices
-from lpvgen.design import integrity_hash
 from lpvgen.spec import parse_spec
 
 
 @pytest.fixture(scope="module")
 def design_data() -> dict:
     return json.loads(cached_design(pendulum_spec_text()).dumps())
-
-
-def rehashed(data: dict) -> dict:
-    data = copy.deepcopy(data)
-    data["integrity"] = integrity_hash(data)
-    return data
 
 
 def run(argv: list[str]) -> tuple[int, str, str]:

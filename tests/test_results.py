@@ -122,7 +122,9 @@ def test_a_fresh_design_writes_the_same_keys_in_the_same_order(pendulum_design):
     """design() builds the types; design.json keeps the order of the file main wrote."""
     fresh, old = json.loads(pendulum_design.dumps()), json.loads((DATA / FIXTURES[0]).read_text())
     for key in ("gamma", "solver", "certificate"):
-        assert list(fresh[key]) == list(old[key]), key
+        # keys added since that file are written after the old ones (gamma.exact_grid)
+        assert list(fresh[key])[:len(old[key])] == list(old[key]), key
+    assert list(fresh["gamma"])[len(old["gamma"]):] == ["exact_grid"]
     assert list(fresh["certificate"]["worst_channel"]) == ["index", "gain", "period"]
 
 

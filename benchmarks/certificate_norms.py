@@ -35,7 +35,8 @@ def _best(run, repeat: int):
 
 def main(argv: list[str] | None = None) -> int:
     from lpvgen import norms
-    from lpvgen.reconstruct import implemented_controller, reconstruct
+    from lpvgen.realisation import implemented_controller
+    from lpvgen.reconstruct import reconstruct
     from lpvgen.verify import _grid_loops, _spectral_radius, certificate_periods
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -205,7 +205,8 @@ def run_design_stages(text: str, origin: str = "<benchmark>") -> StagedDesign:
     It calls the same library functions in the same order with the spec's primary solver (no
     fallback), and returns the times even when the certificate fails (``certified`` False).
     """
-    from lpvgen.reconstruct import implemented_controller, reconstruct
+    from lpvgen.realisation import implemented_controller
+    from lpvgen.reconstruct import reconstruct
     from lpvgen.verify import certify
 
     run = timed_synthesis(text, origin)

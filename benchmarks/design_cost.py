@@ -91,7 +91,8 @@ def run_child(config: str, compare_sdp: bool) -> dict:
     import resource
 
     from lpvgen import lmi
-    from lpvgen.reconstruct import implemented_controller, reconstruct
+    from lpvgen.realisation import implemented_controller
+    from lpvgen.reconstruct import reconstruct
 
     if not getattr(lmi, "DIRECT_SOLVERS", ()):  # an older tree drives Clarabel through cvxpy
         import cvxpy  # noqa: F401  (imported before the clock starts: imports are measured apart)

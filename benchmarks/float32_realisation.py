@@ -2,7 +2,7 @@
 
 The generated single-precision controller differs from the float64 reference by rounding, which
 the controller's slow poles integrate. Two choices of the generator set how much (commit
-23c9e9e): the state basis (the designed coordinates, or ``reconstruct.balanced_realisation``,
+23c9e9e): the state basis (the designed coordinates, or ``realisation.balanced_realisation``,
 which balances the summed vertex Gramians) and the update form (shift ``x ← A x + B y`` with
 tables holding A, or increment ``x ← x + ((A − I) x + B y)`` with tables holding A − I, computed
 in float64 and then rounded). This script measures the four combinations on the same design:
@@ -108,7 +108,7 @@ class Float32Controller:
 def designed_basis(design):
     """The implemented controller's vertices in the designed coordinates (before balancing)."""
     from lpvgen.augment import build_augmented_plant
-    from lpvgen.reconstruct import implemented_controller
+    from lpvgen.realisation import implemented_controller
 
     return implemented_controller(design.synthesis_controller.vertices, build_augmented_plant(design.spec))
 

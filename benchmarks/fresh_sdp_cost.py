@@ -28,7 +28,8 @@ from design_cost import config_text  # noqa: E402
 
 from lpvgen import exact_lyapunov  # noqa: E402
 from lpvgen.exact_certificate import FRESH_TRIGGER, prove_exact  # noqa: E402
-from lpvgen.reconstruct import implemented_controller, reconstruct  # noqa: E402
+from lpvgen.realisation import implemented_controller  # noqa: E402
+from lpvgen.reconstruct import reconstruct  # noqa: E402
 from lpvgen.verify import certify  # noqa: E402
 
 

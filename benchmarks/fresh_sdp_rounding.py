@@ -26,7 +26,8 @@ ULP = 2.2e-16
 
 def main(argv: list[str] | None = None) -> int:
     from lpvgen import congruence_sdp
-    from lpvgen.reconstruct import implemented_controller, reconstruct
+    from lpvgen.realisation import implemented_controller
+    from lpvgen.reconstruct import reconstruct
     from lpvgen.verify import certify
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -99,6 +99,9 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
     failed_bounds: tuple[tuple[str, float], ...] = ()  # γ minimisations that failed: not solved again
     best: Design | None = None  # the lowest γ_certified so far, once a second solver is consulted
     looked_again = False
+    # The γ stage also runs in exactly balanced coordinates; once a controller from them fails the
+    # certificate, this design goes on in LAPACK's alone (the same attempt first)
+    exact_balancing = True
     attempt = -1
     while attempt + 1 < len(attempts):
         attempt += 1
@@ -108,7 +111,8 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
             problems.append(f"time limit reached before the {solver} attempt (synthesis.time_limit = "
                             f"{deadline.limit:g} s covers the whole design); raise synthesis.time_limit")
             break
-        options = LmiOptions(bound=bound * factor, backoff=backoff, failed_bounds=failed_bounds)
+        options = LmiOptions(bound=bound * factor, backoff=backoff, failed_bounds=failed_bounds,
+                             exact_balancing=exact_balancing)
         synthesised = False
         try:
             t0 = time.perf_counter()
@@ -149,6 +153,12 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                                         solver=sdp_solver_for(solver), exact_tolerance=exact_tolerance)
         t3 = time.perf_counter()
         progress.stage_done("certificate", t3 - t2)
+        if (cert.exact_failure is not None or not cert.passed) and solution.balancing == "exact":
+            log.info("%s: the controller of the exactly balanced coordinates is not certified (%s); "
+                     "solved again in LAPACK's", solver, (cert.exact_failure or cert.failures[0]))
+            exact_balancing = False
+            attempts.insert(attempt + 1, (solver, factor, backoff))
+            continue
         if cert.exact_failure is not None:
             if best is not None:  # the second look at an inexact optimum found nothing better
                 log.info("%s: %s; keeping %s's design", solver, cert.exact_failure, best.solver.name)

@@ -325,6 +325,8 @@ class LmiOptions:
         ``(solver, ρ)`` pairs at which this γ minimisation already failed its eigenvalue check:
         :func:`synthesise` does not solve them again (the same data give the same result). The
         design loop's retries at 10ρ and ρ/10 overlap the ρ, ρ/10, ρ/100 of its first call.
+    exact_balancing : bool
+        Also solve in the exactly balanced coordinates and keep the lower verified γ_opt.
     """
 
     bound: float = 1e5
@@ -333,6 +335,8 @@ class LmiOptions:
     margin: float = 1e-8
     h_scale: float | None = None
     failed_bounds: tuple[tuple[str, float], ...] = ()
+    #: Also solve in the exactly balanced coordinates (:func:`exact_balancing_transform`).
+    exact_balancing: bool = True
 
 
 def _sym(expr: "cp.Expression") -> "cp.Expression":
@@ -664,6 +668,8 @@ class LmiSolution:
     bound: float
     #: The solver status of the γ minimisation whose pair was kept.
     gamma_status: str = "optimal"
+    #: The coordinates it was solved in: ``"lapack"`` or ``"exact"`` (:func:`exact_balancing_transform`).
+    balancing: str = "lapack"
 
 
 #: The stage-name suffix of the solves in exactly balanced coordinates (:func:`exact_balancing_transform`).
@@ -756,7 +762,8 @@ def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL"
     failed_bounds: list[tuple[str, float]] = []
     for solver in solvers:
         stages, problems = [], []
-        for suffix, dp_base in bases[:1] if solver == STRUCTURED_SOLVER else bases:
+        both = options.exact_balancing and solver != STRUCTURED_SOLVER
+        for suffix, dp_base in bases if both else bases[:1]:
             stage = _gamma_stage(dp_base, solver, options, time_limit, suffix, reports, failed_bounds)
             (problems if isinstance(stage, str) else stages).append(stage)
         if not stages:
@@ -764,6 +771,7 @@ def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL"
             continue
         best = min(stages, key=lambda s: s.checked)  # min keeps the first of equal values
         gamma, checked, R, S, dp, bound, report = best
+        balancing = "exact" if report.stage.endswith(EXACT_BALANCING) else "lapack"
         log.info("γ_opt = %.6g with %s (%s), verified %.6g", gamma, solver, report.status, checked)
         gamma_b, t = checked, 1.0
         if options.backoff > 0.0:
@@ -781,7 +789,7 @@ def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL"
         T3, sigma = balancing_similarity(R, S)
         dp_final = dp.transformed(T3)
         return LmiSolution(gamma, checked, gamma_b, t, np.diag(sigma), np.diag(sigma), dp_final,
-                           tuple(reports), solver, bound, report.status)
+                           tuple(reports), solver, bound, report.status, balancing)
     raise LmiFailedError("no verified solution of the synthesis LMIs (" + "; ".join(failures)
                          + "); relax the weights or the period range, or try another synthesis.solver",
                          tuple(failed_bounds))

@@ -88,3 +88,24 @@ def test_the_pendulum_keeps_lapacks_coordinates():
     stages = {r["stage"]: r for r in design.solver.reports}
     assert design.solver.name == "CLARABEL" and "gamma (exact balancing)" in stages
     assert design.gamma.optimal == stages["gamma"]["objective"]
+
+
+def test_a_controller_of_the_exact_coordinates_that_fails_the_certificate_falls_back_to_lapacks(monkeypatch):
+    """The maglev of tests/data/maglev_mm.toml at N = 2: the exactly balanced coordinates give the lower
+    γ_opt, but their controller has no exact-plant certificate; the design then solves again in LAPACK's
+    coordinates alone and certifies that controller (before, it stopped with "Taylor order N = 2 is too
+    low", which was not the reason)."""
+    from pathlib import Path
+
+    text = (Path(__file__).parent / "data" / "maglev_mm.toml").read_text().replace(
+        "taylor_order = 3", "taylor_order = 2")
+    from lpvgen.spec import parse_spec
+
+    spec = parse_spec(text)
+    result = lpvgen.design(spec)
+    reports = [r["stage"] for r in result.solver.reports]
+    assert "gamma (exact balancing)" not in reports  # the certified attempt ran in LAPACK's coordinates
+    monkeypatch.setattr(lmi, "exact_balancing_transform", lmi.balancing_transform)
+    alone = lpvgen.design(spec)
+    assert result.gamma.certified == pytest.approx(alone.gamma.certified, rel=1e-9)
+    assert result.gamma.lti_lower_bound <= result.gamma.certified

@@ -140,7 +140,11 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
             if isinstance(error, LmiFailedError) and solver not in INTERIOR_POINT:
                 # a first-order solver's inaccuracy does not depend on ρ (and each of its solves is slow)
                 attempts[attempt + 1:] = [a for a in attempts[attempt + 1:] if a[0] != solver]
-            if synthesised and retry_backoff is not None:
+            if synthesised and solution.balancing == "exact":  # the same attempt in LAPACK's coordinates
+                log.info("reconstruction of the exactly balanced solution failed: solved again in LAPACK's")
+                exact_balancing = False
+                attempts.insert(attempt + 1, (solver, factor, backoff))
+            elif synthesised and retry_backoff is not None:
                 log.info("reconstruction failed at back-off %g: retried at %g", backoff, RETRY_BACKOFF)
                 attempts.insert(attempt + 1, retry_backoff)
             continue

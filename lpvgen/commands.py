@@ -145,13 +145,14 @@ def run_verify(args: argparse.Namespace) -> int:
     behind = loaded.spec.sampling.schedule == "behind"
     # the certificate of the loop with the controller at the interval ahead; a "behind" design stores it in
     # certificate.gamma_certified and its class γ in gamma.certified (proved again below)
-    recomputed = {"certified": (cert.gamma_certified, loaded.certificate.gamma_certified if behind
-                                else loaded.gamma.certified),
-                  "taylor_vertices": (cert.gamma_taylor_vertices, loaded.gamma.taylor_vertices),
-                  "lti_lower_bound": (cert.lti_lower_bound, loaded.gamma.lti_lower_bound)}
+    certified = ("certificate.gamma_certified", loaded.certificate.gamma_certified) if behind else (
+        "gamma.certified", loaded.gamma.certified)
+    recomputed = {certified[0]: (cert.gamma_certified, certified[1]),
+                  "gamma.taylor_vertices": (cert.gamma_taylor_vertices, loaded.gamma.taylor_vertices),
+                  "gamma.lti_lower_bound": (cert.lti_lower_bound, loaded.gamma.lti_lower_bound)}
     for field, (proved, claimed) in recomputed.items():
         if not abs(proved - claimed) <= GAMMA_AGREEMENT * abs(claimed):
-            raise NotCertifiedError(f"{args.design}: gamma.{field}: the file claims {claimed:.9g}, the "
+            raise NotCertifiedError(f"{args.design}: {field}: the file claims {claimed:.9g}, the "
                                     f"certificate computes {proved:.9g}; re-run `lpvgen design`")
     emitted = prove_emitted(loaded, args.design)  # the vertices emit renders, proved themselves
     if behind:  # the class the design declares, proved again

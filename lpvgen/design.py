@@ -234,7 +234,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
             return _with_exact_grid(best, augmented, deadline)
         # an inexact γ minimisation is not taken for the optimum: the next interior-point solver of the
         # chain solves the same problem, and the lower certified γ of the two is kept
-        log.info("%s's γ minimisation ended %s: trying %s as well", solver, _gamma_status(solution), second)
+        log.info("%s's γ minimisation ended %s: trying %s as well", solver, solution.gamma_status, second)
         attempts[attempt + 1:] = [(second, 1.0, spec.synthesis.backoff)]
         looked_again = True
     if best is not None:
@@ -265,11 +265,6 @@ def _with_exact_grid(result: Design, augmented: AugmentedPlant, deadline: Deadli
     return replace(result, gamma=replace(result.gamma, exact_grid=grid), timings=timings)
 
 
-def _gamma_status(solution) -> str:
-    """The solver status of the γ minimisation that gave ``solution``'s γ_opt."""
-    return solution.gamma_status
-
-
 def _second_opinion(solution, chain: tuple[str, ...], solver: str) -> str | None:
     """The interior-point solver after ``solver`` in the chain, if the γ minimisation was inexact.
 
@@ -277,7 +272,7 @@ def _second_opinion(solution, chain: tuple[str, ...], solver: str) -> str | None
     near the optimum: on a magnetic-levitation plant Clarabel's inaccurate optimum was 4.75 where
     CVXOPT's optimal one was 2.08 (γ_certified 4.69 against 2.07).
     """
-    if _gamma_status(solution) == "optimal":
+    if solution.gamma_status == "optimal":
         return None
     later = chain[chain.index(solver) + 1:]
     return next((name for name in later if name in INTERIOR_POINT), None)

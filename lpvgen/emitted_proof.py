@@ -32,7 +32,7 @@ class EmittedProof:
     ----------
     gamma : float
         γ proved for the exact sampled plant with exactly the emitted vertices, under arbitrary
-        switching of h in [h_min, h_max] (the header's ``gamma_certified``).
+        switching of h in [h_min, h_max], with the controller given the interval ahead.
     frozen_gamma : float
         The largest frozen-period H∞ norm of that loop on a grid of h (slycot ab13dd): a lower bound
         of ``gamma``, checked against it.

@@ -195,7 +195,7 @@ def exact_balancing_transform(dp: DeltaPlant, max_steps: int = 100) -> np.ndarra
         np.fill_diagonal(H, 4.0 * (E.sum(axis=0) + E.sum(axis=1)))
         H = H[np.ix_(free, free)]
         step = -np.linalg.lstsq(H, gradient, rcond=None)[0]
-        here, length = cost(y), 1.0
+        here, length = float(E.sum()), 1.0  # cost(y)
         while length > 1e-12:  # backtracking: the cost must not grow
             trial = y.copy()
             trial[free] += length * step
@@ -755,15 +755,15 @@ def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL"
     # made in) and the exact one, which does not depend on the user's state units. The γ minimisation
     # runs in both and the lower verified γ_opt is kept (the first on a tie); CVXOPT-NE, for the large
     # plants, runs in the first only (its γ stage is most of a large design's time).
-    bases = [("", delta.transformed(balancing_transform(delta))),
-             (EXACT_BALANCING, delta.transformed(exact_balancing_transform(delta)))]
+    bases = [("", delta.transformed(balancing_transform(delta)))]
+    if options.exact_balancing:
+        bases.append((EXACT_BALANCING, delta.transformed(exact_balancing_transform(delta))))
     reports: list[SolverReport] = []
     failures = []
     failed_bounds: list[tuple[str, float]] = []
     for solver in solvers:
         stages, problems = [], []
-        both = options.exact_balancing and solver != STRUCTURED_SOLVER
-        for suffix, dp_base in bases if both else bases[:1]:
+        for suffix, dp_base in bases[:1] if solver == STRUCTURED_SOLVER else bases:
             stage = _gamma_stage(dp_base, solver, options, time_limit, suffix, reports, failed_bounds)
             (problems if isinstance(stage, str) else stages).append(stage)
         if not stages:

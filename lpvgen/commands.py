@@ -145,15 +145,14 @@ def run_verify(args: argparse.Namespace) -> int:
     behind = loaded.spec.sampling.schedule == "behind"
     # the certificate of the loop with the controller at the interval ahead; a "behind" design stores it in
     # certificate.gamma_certified and its class γ in gamma.certified (proved again below)
-    certified = ("certificate.gamma_certified", loaded.certificate.gamma_certified) if behind else (
+    # Only the guarantee is a claim to refuse on, as emit does: the Taylor-vertex γ and the frozen-period
+    # maximum are printed below as recomputed here, whatever the file says of them (a file that emit
+    # accepts is not refused by verify, and the other way round)
+    field, claimed = ("certificate.gamma_certified", loaded.certificate.gamma_certified) if behind else (
         "gamma.certified", loaded.gamma.certified)
-    recomputed = {certified[0]: (cert.gamma_certified, certified[1]),
-                  "gamma.taylor_vertices": (cert.gamma_taylor_vertices, loaded.gamma.taylor_vertices),
-                  "gamma.lti_lower_bound": (cert.lti_lower_bound, loaded.gamma.lti_lower_bound)}
-    for field, (proved, claimed) in recomputed.items():
-        if not abs(proved - claimed) <= GAMMA_AGREEMENT * abs(claimed):
-            raise NotCertifiedError(f"{args.design}: {field}: the file claims {claimed:.9g}, the "
-                                    f"certificate computes {proved:.9g}; re-run `lpvgen design`")
+    if not abs(cert.gamma_certified - claimed) <= GAMMA_AGREEMENT * abs(claimed):
+        raise NotCertifiedError(f"{args.design}: {field}: the file claims {claimed:.9g}, the certificate "
+                                f"computes {cert.gamma_certified:.9g}; re-run `lpvgen design`")
     emitted = prove_emitted(loaded, args.design)  # the vertices emit renders, proved themselves
     if behind:  # the class the design declares, proved again
         print(f"{args.design}: certified for the controller at the interval behind (any period of the "

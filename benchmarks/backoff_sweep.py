@@ -29,10 +29,10 @@ def with_backoff(spec_text: str, beta: float) -> str:
 
 def run(name: str, spec_text: str, beta: float) -> str:
     """One design; the printed line."""
-    from lpvgen.augment import build_augmented_plant
-    from lpvgen.design import design
-    from lpvgen.errors import LpvgenError
-    from lpvgen.spec import parse_spec
+    from lpvgen.pipeline.design import design
+    from lpvgen.runtime.errors import LpvgenError
+    from lpvgen.spec.document import parse_spec
+    from lpvgen.synthesis.augment import build_augmented_plant
 
     spec = parse_spec(with_backoff(spec_text, beta), f"{name}.toml")
     start = time.perf_counter()

@@ -1,8 +1,8 @@
 """The certificate's frozen-period H∞ norms: ab13dd at every period against ``largest_linf_norm``.
 
-``lpvgen.verify.certify`` keeps only the largest frozen-period norm of its grid (and of the Taylor
+``lpvgen.certificate.verify.certify`` keeps only the largest frozen-period norm of its grid (and of the Taylor
 spot checks and each channel). It used to run ``linf_norm_discrete`` (balanced ab13dd plus a
-sampled cross-check) at every period; ``lpvgen.norms.largest_linf_norm`` runs it only where a
+sampled cross-check) at every period; ``lpvgen.linear.norms.largest_linf_norm`` runs it only where a
 symplectic-pencil level test cannot put a period below the running maximum (docs/benchmarks.md
 §1.0e). This script synthesises one design, builds the exact-plant closed loops of its certificate
 grid, and times both on the same loops in one run (CPU time, best of ``--repeat``), with the
@@ -34,10 +34,10 @@ def _best(run, repeat: int):
 
 
 def main(argv: list[str] | None = None) -> int:
-    from lpvgen import norms
-    from lpvgen.realisation import implemented_controller
-    from lpvgen.reconstruct import reconstruct
-    from lpvgen.verify import _grid_loops, _spectral_radius, certificate_periods
+    from lpvgen.certificate.verify import _grid_loops, _spectral_radius, certificate_periods
+    from lpvgen.linear import norms
+    from lpvgen.synthesis.realisation import implemented_controller
+    from lpvgen.synthesis.reconstruct import reconstruct
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default="random n=16", help='design, e.g. "random n=16" (default)')

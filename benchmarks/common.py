@@ -112,7 +112,7 @@ class StagedDesign:
 
     ``*_solver`` is the time the solver itself reports; ``*_wall`` of a solve stage includes
     cvxpy's canonicalisation (compile) around it. ``synthesis_other`` is the rest of
-    :func:`lpvgen.lmi.synthesise`: building the cvxpy expressions, balancing and the eigenvalue
+    :func:`lpvgen.synthesis.lmi.synthesise`: building the cvxpy expressions, balancing and the eigenvalue
     checks of each returned pair. ``cpu`` is the process CPU time of the whole run (all
     threads), less sensitive than wall time to other load on the machine.
     """
@@ -144,7 +144,7 @@ class StagedDesign:
 
     @property
     def synthesis(self) -> float:
-        """All of :func:`lpvgen.lmi.synthesise` (s)."""
+        """All of :func:`lpvgen.synthesis.lmi.synthesise` (s)."""
         return self.presolve_wall + self.gamma_wall + self.backoff_wall + self.synthesis_other
 
     @property
@@ -170,17 +170,17 @@ class TimedSynthesis:
 
     def lyapunov(self):
         """The certificate's view of the solution's Lyapunov pair."""
-        from lpvgen.verify import LyapunovData
+        from lpvgen.certificate.verify import LyapunovData
 
         dp = self.solution.delta_plant
         return LyapunovData(dp.h_scale, dp.transform, self.solution.R_hat, self.solution.S_hat)
 
 
 def timed_synthesis(text: str, origin: str = "<benchmark>") -> TimedSynthesis:
-    """Parse, augment and solve the LMIs as :func:`lpvgen.design.design` does (its first solver)."""
-    from lpvgen.augment import build_augmented_plant
-    from lpvgen.lmi import LmiOptions, synthesise
-    from lpvgen.spec import parse_spec
+    """Parse, augment and solve the LMIs as :func:`lpvgen.pipeline.design.design` does (its first solver)."""
+    from lpvgen.spec.document import parse_spec
+    from lpvgen.synthesis.augment import build_augmented_plant
+    from lpvgen.synthesis.lmi import LmiOptions, synthesise
 
     cpu0 = time.process_time()
     t0 = time.perf_counter()
@@ -190,7 +190,7 @@ def timed_synthesis(text: str, origin: str = "<benchmark>") -> TimedSynthesis:
     t2 = time.perf_counter()
     options = LmiOptions(bound=spec.synthesis.lyapunov_bound, backoff=spec.synthesis.backoff)
     try:  # the chain's first solver (CVXOPT-NE above augmented order 13); an older tree: the spec's
-        from lpvgen.solver_chain import solver_order
+        from lpvgen.synthesis.solver_chain import solver_order
 
         first = solver_order(spec.synthesis, augmented.order)[0]
     except (ImportError, TypeError):
@@ -200,14 +200,14 @@ def timed_synthesis(text: str, origin: str = "<benchmark>") -> TimedSynthesis:
 
 
 def run_design_stages(text: str, origin: str = "<benchmark>") -> StagedDesign:
-    """Run the design pipeline of :func:`lpvgen.design.design` stage by stage, timing each.
+    """Run the design pipeline of :func:`lpvgen.pipeline.design.design` stage by stage, timing each.
 
     It calls the same library functions in the same order with the spec's primary solver (no
     fallback), and returns the times even when the certificate fails (``certified`` False).
     """
-    from lpvgen.realisation import implemented_controller
-    from lpvgen.reconstruct import reconstruct
-    from lpvgen.verify import certify
+    from lpvgen.certificate.verify import certify
+    from lpvgen.synthesis.realisation import implemented_controller
+    from lpvgen.synthesis.reconstruct import reconstruct
 
     run = timed_synthesis(text, origin)
     spec, augmented, solution, cpu0 = run.spec, run.augmented, run.solution, run.cpu_start

@@ -153,7 +153,7 @@ def _short(title: str) -> str:
 
 def measure(design, precision: str, folder: Path) -> Sizes:
     """Emit ``design`` in ``precision`` and measure it (see the module docstring)."""
-    from lpvgen.emit import emit
+    from lpvgen.codegen.emit import emit
 
     prefix, P = design.name, design.name.upper()
     emitted = emit(design, folder / f"emit-{precision}", precision=precision)
@@ -207,8 +207,8 @@ def main(argv: list[str] | None = None) -> int:
     if "arm-none-eabi-gcc" in run_pil.missing_tools():
         print("cortex_m4_size: arm-none-eabi-gcc is not installed", file=sys.stderr)
         return 2
-    from lpvgen.design import Design, design
-    from lpvgen.spec import parse_spec
+    from lpvgen.pipeline.design import Design, design
+    from lpvgen.spec.document import parse_spec
 
     made = Design.load(args.design) if args.design else design(parse_spec(pendulum_spec_text(), "pendulum"))
     folder = scratch_folder("m4-size")

@@ -32,10 +32,10 @@ def main() -> int:
         os.environ["OPENBLAS_NUM_THREADS"] = "1"
         os.execv(sys.executable, [sys.executable, *sys.argv])
 
-    from lpvgen.analysis.cosim_run import cosim
-    from lpvgen.analysis.cosim_scenario import load_scenario
-    from lpvgen.design import design
-    from lpvgen.spec import load_spec
+    from lpvgen.cosim.run import cosim
+    from lpvgen.cosim.scenario import load_scenario
+    from lpvgen.pipeline.design import design
+    from lpvgen.spec.document import load_spec
 
     print(f"load average {os.getloadavg()[0]:.2f}; {os.cpu_count()} CPUs")
     path = ROOT / "examples" / "t_pendulum" / "cosim.toml"

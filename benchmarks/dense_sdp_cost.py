@@ -1,11 +1,12 @@
-"""The SDPs ``lpvgen design`` gives lpvgen.dense_sdp, each solved again by it and by Clarabel, side by side.
+"""The SDPs ``lpvgen design`` gives lpvgen.solvers.dense_sdp, each solved again by it and by Clarabel, side
+by side.
 
 For each configuration it runs the design once, captures every problem that goes to
-:func:`lpvgen.dense_sdp.solve_or_clarabel` (the per-vertex reconstruction SDPs and the certificate's
+:func:`lpvgen.solvers.dense_sdp.solve_or_clarabel` (the per-vertex reconstruction SDPs and the certificate's
 fresh-Lyapunov SDP), then solves each problem ``--repeat`` times with the dense method and with
 Clarabel (lpvgen's settings of that stage), problem by problem, and prints the fastest wall time of each,
 the iterations, the objectives and the relative difference of the solutions. A faster solver for a
-problem whose optimum is a face returns another point of it (docs/benchmarks.md §1.0h), so the
+problem whose optimum is a face returns another point of it (docs/benchmarks.md), so the
 solutions are compared, not only the objectives. Run::
 
     PYTHONPATH=. OPENBLAS_NUM_THREADS=1 python benchmarks/dense_sdp_cost.py [--repeat 5] [--only NAME ...]
@@ -27,9 +28,9 @@ CONFIGS = {
 
 def captured_problems(text: str) -> list:
     """(problem, Clarabel settings) of every call of solve_or_clarabel in one design of ``text``."""
-    from lpvgen import dense_sdp
-    from lpvgen.design import design
-    from lpvgen.spec import parse_spec
+    from lpvgen.pipeline.design import design
+    from lpvgen.solvers import dense_sdp
+    from lpvgen.spec.document import parse_spec
 
     calls = captured_calls(dense_sdp, "solve_or_clarabel", lambda: design(parse_spec(text)))
     return [(args[0], args[1]) for args in calls]
@@ -48,8 +49,8 @@ def fastest(solve, repeat: int):
 
 
 def main(argv: list[str] | None = None) -> int:
-    from lpvgen import dense_sdp
-    from lpvgen.conic import solve as clarabel_solve
+    from lpvgen.solvers import dense_sdp
+    from lpvgen.solvers.conic import solve as clarabel_solve
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5, help="solves of each problem by each solver")

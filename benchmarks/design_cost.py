@@ -2,13 +2,13 @@
 
 Every design runs in a fresh Python process (``--child``), so that its wall time, CPU time
 (user + system, ``os.wait4``) and peak resident memory (``ru_maxrss``) are its own. The child
-times each library call of :func:`lpvgen.design.design` (spec, augment, presolve, γ, back-off,
+times each library call of :func:`lpvgen.pipeline.design.design` (spec, augment, presolve, γ, back-off,
 reconstruct, certificate) and sums the solve times the solvers themselves report (the exact
 certificate's fresh-Lyapunov SDP included: ``certificate.exact.solver_time``).
 
 Rows:
 
-1. targets of issue 14: ``lpvgen design`` on the pendulum end to end (N = 2, reduced) against
+1. targets: ``lpvgen design`` on the pendulum end to end (N = 2, reduced) against
    1.0 s and against 2.5 × its solver time + import time; ``lpvgen --version`` and ``import
    lpvgen``; ``lpvgen emit`` from design.json; full box N = 4 / 6; plant order 16 and 32;
    peak memory;
@@ -59,17 +59,19 @@ EMIT_TARGET_S = 0.5
 DESIGN_TARGETS = {"pendulum N=4 full": 3.0, "pendulum N=6 full": 6.0, "random n=16": 6.0, "random n=32": 60.0}
 MEMORY_TARGET_MB = 2048.0
 #: What ``lpvgen design`` imports (slycot and the solver are imported when the design runs).
-DESIGN_IMPORTS = ("import lpvgen.cli, lpvgen.commands, lpvgen.commands_analysis, lpvgen.design, "
-                  "lpvgen.spec, slycot, clarabel")
+DESIGN_IMPORTS = ("import lpvgen.cli.main, lpvgen.cli.commands, lpvgen.cli.commands_analysis, "
+                  "lpvgen.pipeline.design, lpvgen.spec.document, slycot, clarabel")
 
 
 def design_imports(tree: Path) -> str:
-    """:data:`DESIGN_IMPORTS`, with cvxpy for a tree that drives Clarabel through it (no lpvgen/conic.py).
+    """:data:`DESIGN_IMPORTS`, with cvxpy for a tree that drives Clarabel through it (no
+    lpvgen/solvers/conic.py).
 
     Since Clarabel is called directly, the pendulum's ``lpvgen design`` never imports cvxpy
     (tests/test_imports.py), so counting its ~0.6 s would loosen the 2.5 × solver + imports bound.
     """
-    return DESIGN_IMPORTS if (tree / "lpvgen" / "conic.py").exists() else DESIGN_IMPORTS + ", cvxpy"
+    direct = (tree / "lpvgen" / "solvers" / "conic.py").exists()
+    return DESIGN_IMPORTS if direct else DESIGN_IMPORTS + ", cvxpy"
 
 
 # ------------------------------------------------------------------------------------ child
@@ -86,18 +88,18 @@ def config_text(config: str) -> str:
 
 
 def run_child(config: str, compare_sdp: bool) -> dict:
-    """One design, stage by stage (the calls of ``lpvgen.design.design``, primary solver only)."""
+    """One design, stage by stage (the calls of ``lpvgen.pipeline.design.design``, primary solver only)."""
     import inspect
     import resource
 
-    from lpvgen import lmi
-    from lpvgen.realisation import implemented_controller
-    from lpvgen.reconstruct import reconstruct
+    from lpvgen.synthesis import lmi
+    from lpvgen.synthesis.realisation import implemented_controller
+    from lpvgen.synthesis.reconstruct import reconstruct
 
     if not getattr(lmi, "DIRECT_SOLVERS", ()):  # an older tree drives Clarabel through cvxpy
         import cvxpy  # noqa: F401  (imported before the clock starts: imports are measured apart)
     solver_calls = _count_direct_solves()
-    from lpvgen.verify import certify
+    from lpvgen.certificate.verify import certify
 
     has_methods = "method" in inspect.signature(reconstruct).parameters  # False on an older tree
     run = timed_synthesis(config_text(config), config)
@@ -144,14 +146,14 @@ def run_child(config: str, compare_sdp: bool) -> dict:
 
 
 def _count_direct_solves() -> list[float]:
-    """Wrap ``lpvgen.conic.solve`` (if this tree has it) to collect every solve time Clarabel reports.
+    """Wrap ``lpvgen.solvers.conic.solve`` (if this tree has it) to collect every solve time Clarabel reports.
 
     ``Design.timings["solver"]`` counts the synthesis and reconstruction solves; this also sees the
     fresh-Lyapunov SDP of the exact-plant certificate. An older tree (cvxpy) gives an empty list.
     """
     times: list[float] = []
     try:
-        from lpvgen import conic
+        from lpvgen.solvers import conic
     except ImportError:
         return times
     solve = conic.solve
@@ -240,7 +242,8 @@ def solver_time_of(design_json: Path) -> float:
 def warm_up(trees: dict[str, Path], folder: Path) -> None:
     """Fill each tree's bytecode and template caches (:func:`common.child_environment`) before anything
     is timed: a pendulum design and its emit through the CLI, and the modules only larger designs import."""
-    modules = ("cvxopt.solvers", "lpvgen.structured_synthesis", "lpvgen.congruence_sdp", "lpvgen.explicit")
+    modules = ("cvxopt.solvers", "lpvgen.solvers.structured_synthesis", "lpvgen.solvers.congruence_sdp",
+               "lpvgen.synthesis.explicit")
     statement = ("import importlib\nfor name in " + repr(modules) + ":\n    try:\n"
                  "        importlib.import_module(name)\n    except ImportError:\n        pass")
     for label, tree in trees.items():

@@ -1,7 +1,7 @@
-"""The exact-plant certificate per design, next to the independent switching falsifier (issue 11).
+"""The exact-plant certificate per design, next to the independent switching falsifier.
 
 For each pendulum configuration (and the general-kind servo of the tests) it runs the synthesis and
-the reconstruction, then the certificate (:func:`lpvgen.verify.certify`), and prints γ_opt, the
+the reconstruction, then the certificate (:func:`lpvgen.certificate.verify.certify`), and prints γ_opt, the
 Taylor-vertex γ, the exact-plant γ (γ_certified), the frozen-period lower bound, the worst switching
 gain the falsifier of ``tests/switching_falsifier.py`` finds, whether the design is certified, and the
 CPU time of the exact-plant certificate (with and without its fresh SDP).
@@ -20,13 +20,13 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-import switching_falsifier  # noqa: E402  (the falsifier of the test suite, independent of lpvgen.verify)
+import switching_falsifier  # noqa: E402  (the falsifier of the test suite, independent of lpvgen.certificate.verify)
 from common import machine_summary, pendulum_spec_text, table  # noqa: E402
 from conftest import candidate_design  # noqa: E402  (synthesis and reconstruction without the certificate)
 
-from lpvgen.brl import LyapunovData  # noqa: E402
-from lpvgen.exact_certificate import certify_exact  # noqa: E402
-from lpvgen.verify import certify  # noqa: E402
+from lpvgen.certificate.brl import LyapunovData  # noqa: E402
+from lpvgen.certificate.exact_certificate import certify_exact  # noqa: E402
+from lpvgen.certificate.verify import certify  # noqa: E402
 
 
 def pendulum(h_min: float, h_max: float, order: int, kind: str = "reduced") -> str:

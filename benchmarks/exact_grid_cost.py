@@ -28,8 +28,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("plants", nargs="*", default=["flex02", "flex00", "pendulum"])
     args = parser.parse_args()
-    from lpvgen.design import design
-    from lpvgen.spec import parse_spec
+    from lpvgen.pipeline.design import design
+    from lpvgen.spec.document import parse_spec
 
     specs = library_plants()
     specs["pendulum"] = (ROOT / "examples" / "t_pendulum" / "design.toml").read_text()

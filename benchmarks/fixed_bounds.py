@@ -1,17 +1,17 @@
-"""Fixed-point bounds (issue 17) measured on the bundled examples: how loose, how fast, how many bits.
+"""Fixed-point bounds measured on the bundled examples: how loose, how fast, how many bits.
 
 For the pendulum and the DC motor it prints
 
-* the proved signal bounds (:func:`lpvgen.fixedpoint.bounds.signal_bounds`) against the peaks that
+* the proved signal bounds (:func:`lpvgen.codegen.fixedpoint.bounds.signal_bounds`) against the peaks that
   admissible inputs and periodic switching patterns (length <= 2) reach, and the CPU time;
 * the exact-plant certificate of the controller with its tables ``[A − I, B; C, D]`` rounded to
-  ``b`` fractional bits (:func:`lpvgen.fixedpoint.bounds_certificate.quantised_certificate`);
-* the proved error bound (:func:`lpvgen.fixedpoint.bounds.error_bound`) for a *model* of a Q31
+  ``b`` fractional bits (:func:`lpvgen.certificate.quantised_certificate.quantised_certificate`);
+* the proved error bound (:func:`lpvgen.codegen.fixedpoint.bounds.error_bound`) for a *model* of a Q31
   controller (tables rounded to 2^-28, each state rounded to 2^-31 of its proved range per update,
   α to 2^-31, u to 2^-31 of its range), against the largest |u_fixed − u_exact| of a float64
   emulation of that model over random inputs in range and random periods, and against what the
   bound's own model reaches (the error system with d free in its box). The arithmetic of the
-  real generated code is i17a's (lpvgen.fixedpoint); this only measures the bound's looseness.
+  real generated code is i17a's (lpvgen.codegen.fixedpoint); this only measures the bound's looseness.
 
 The controller input ranges are assumptions (the spec has no output ranges yet): pendulum θ_ref
 ±0.1 rad, z ±0.1 m, θ ±0.2 rad; motor angle_ref and angle ±π rad, speed ±240 rad/s (the motor's
@@ -28,12 +28,12 @@ from pathlib import Path
 import numpy as np
 from common import ROOT, machine_summary, table
 
-from lpvgen.controller import VertexMatrices
-from lpvgen.design import design
-from lpvgen.fixedpoint.bounds import error_bound, signal_bounds
-from lpvgen.fixedpoint.bounds_certificate import quantised_certificate
-from lpvgen.fixedpoint.bounds_lower import achieved_peaks
-from lpvgen.spec import parse_spec
+from lpvgen.certificate.quantised_certificate import quantised_certificate
+from lpvgen.codegen.fixedpoint.bounds import error_bound, signal_bounds
+from lpvgen.codegen.fixedpoint.bounds_lower import achieved_peaks
+from lpvgen.pipeline.design import design
+from lpvgen.spec.document import parse_spec
+from lpvgen.synthesis.controller import VertexMatrices
 
 EXAMPLES = {
     "t_pendulum": (ROOT / "examples" / "t_pendulum" / "design.toml", np.array([0.1, 0.1, 0.2])),

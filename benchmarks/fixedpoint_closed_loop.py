@@ -1,4 +1,4 @@
-"""Nonlinear pendulum in closed loop: the q31 controller against the floating-point one (issue 17).
+"""Nonlinear pendulum in closed loop: the q31 controller against the floating-point one.
 
 The same closed loop (nonlinear plant, ±0.05 rad square θ reference of period 8 s, 20 s) runs with
 the design's float64 controller and with the q31 controller (its Python reference, which the C
@@ -24,13 +24,13 @@ def main() -> int:
     from test_fixed_point import fixed_spec_text
 
     from lpvgen import analysis as sim
-    from lpvgen.design import design
-    from lpvgen.errors import LpvgenError
-    from lpvgen.fixedpoint.adapter import RealValuedController
-    from lpvgen.fixedpoint.plan import plan_fixed_point
-    from lpvgen.fixedpoint.reference import FixedPointController
-    from lpvgen.models import t_pendulum
-    from lpvgen.spec import parse_spec
+    from lpvgen.analysis.plants import model_plant
+    from lpvgen.codegen.fixedpoint.adapter import RealValuedController
+    from lpvgen.codegen.fixedpoint.plan import plan_fixed_point
+    from lpvgen.codegen.fixedpoint.reference import FixedPointController
+    from lpvgen.pipeline.design import design
+    from lpvgen.runtime.errors import LpvgenError
+    from lpvgen.spec.document import parse_spec
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=20.0)
@@ -46,7 +46,7 @@ def main() -> int:
     for name, profile in profiles.items():
         runs = []
         for controller in (made.controller, RealValuedController(FixedPointController(plan), plan)):
-            runs.append(sim.run_loop(t_pendulum.simulation_plant(linear=False), controller, profile,
+            runs.append(sim.run_loop(model_plant("t_pendulum", linear=False), controller, profile,
                                      args.duration, reference))
         exact, fixed = runs
         count = min(len(exact.t), len(fixed.t))

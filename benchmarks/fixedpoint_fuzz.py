@@ -1,4 +1,4 @@
-"""Fixed-point fuzz: 10⁶ steps with inputs anywhere in range and random periods (issue 17).
+"""Fixed-point fuzz: 10⁶ steps with inputs anywhere in range and random periods.
 
 For the pendulum (q31; q15 is refused for it, see docs/fixedpoint.md) and a small well-scaled
 controller (q31 and q15): the emitted C (through cffi) and the integer Python reference run the same
@@ -22,12 +22,12 @@ sys.path.insert(0, str(ROOT / "tests"))  # the fixed-point spec and the small co
 def main() -> int:
     from test_fixed_point import fixed_spec_text, small_controller
 
-    from lpvgen.design import design
-    from lpvgen.fixedpoint.c_source import emit_fixed_c
-    from lpvgen.fixedpoint.cffi_build import build_fixed_controller
-    from lpvgen.fixedpoint.fuzz import fuzz_against_exact
-    from lpvgen.fixedpoint.plan import plan_fixed_point
-    from lpvgen.spec import parse_spec
+    from lpvgen.codegen.fixedpoint.c_source import emit_fixed_c
+    from lpvgen.codegen.fixedpoint.cffi_build import build_fixed_controller
+    from lpvgen.codegen.fixedpoint.fuzz import fuzz_against_exact
+    from lpvgen.codegen.fixedpoint.plan import plan_fixed_point
+    from lpvgen.pipeline.design import design
+    from lpvgen.spec.document import parse_spec
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=1_000_000)

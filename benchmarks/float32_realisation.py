@@ -107,8 +107,8 @@ class Float32Controller:
 
 def designed_basis(design):
     """The implemented controller's vertices in the designed coordinates (before balancing)."""
-    from lpvgen.augment import build_augmented_plant
-    from lpvgen.realisation import implemented_controller
+    from lpvgen.synthesis.augment import build_augmented_plant
+    from lpvgen.synthesis.realisation import implemented_controller
 
     return implemented_controller(design.synthesis_controller.vertices, build_augmented_plant(design.spec))
 
@@ -125,24 +125,23 @@ def replay(controller, recording) -> np.ndarray:
 
 def closed_loop(design, controller, steps: int):
     from lpvgen import analysis as sim
-    from lpvgen.models import t_pendulum
 
     poly = design.polytope
     profile = sim.square_period(poly.h_min, poly.h_max, run_pil.PERIOD_SWITCH_S)
-    run = sim.run_loop(t_pendulum.simulation_plant(), controller, profile, 1.05 * steps * poly.h_max,
+    run = sim.run_loop(sim.model_plant("t_pendulum"), controller, profile, 1.05 * steps * poly.h_max,
                        sim.square_reference(run_pil.REFERENCE_AMPLITUDE_RAD, run_pil.REFERENCE_PERIOD_S))
     return run.u[:steps, 0], run.y[:steps, 1]
 
 
 def main(argv: list[str] | None = None) -> int:
-    from lpvgen.design import Design, design
-    from lpvgen.emit import emit
+    from lpvgen.codegen.emit import emit
+    from lpvgen.pipeline.design import Design, design
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--design", help="design.json (default: design the pendulum now)")
     parser.add_argument("--steps", type=int, default=run_pil.STEPS)
     args = parser.parse_args(argv)
-    from lpvgen.spec import parse_spec
+    from lpvgen.spec.document import parse_spec
 
     made = Design.load(args.design) if args.design else design(parse_spec(pendulum_spec_text(), "pendulum"))
     c = made.controller

@@ -1,12 +1,13 @@
-"""The exact certificate's fresh-Lyapunov SDP alone, by each solver path, side by side (issue 14).
+"""The exact certificate's fresh-Lyapunov SDP alone, by each solver path, side by side.
 
 For one design configuration of ``design_cost.py`` it runs the synthesis and the reconstruction,
-then solves the fresh SDP of :mod:`lpvgen.exact_lyapunov` on the certificate's period grid once per
-method: ``congruence`` (CVXOPT on the structured normal equations, :mod:`lpvgen.congruence_sdp`),
+then solves the fresh SDP of :mod:`lpvgen.certificate.exact_lyapunov` on the certificate's period grid once
+per
+method: ``congruence`` (CVXOPT on the structured normal equations, :mod:`lpvgen.solvers.congruence_sdp`),
 ``clarabel-faer`` / ``clarabel-qdldl`` (Clarabel with that KKT factorisation) or ``cvxpy``. It
 prints the solves, their iterations, the solver's own time, the wall and process CPU time of the
 whole fresh SDP and the γ proved on the continuum of h with the X found
-(:func:`lpvgen.exact_certificate.prove_exact`).
+(:func:`lpvgen.certificate.exact_certificate.prove_exact`).
 
     PYTHONPATH=. python benchmarks/fresh_sdp_cost.py --config "pendulum N=2 reduced"
     PYTHONPATH=. python benchmarks/fresh_sdp_cost.py --config "random n=16" --methods congruence
@@ -26,11 +27,11 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from common import machine_summary, table, timed_synthesis  # noqa: E402
 from design_cost import config_text  # noqa: E402
 
-from lpvgen import exact_lyapunov  # noqa: E402
-from lpvgen.exact_certificate import FRESH_TRIGGER, prove_exact  # noqa: E402
-from lpvgen.realisation import implemented_controller  # noqa: E402
-from lpvgen.reconstruct import reconstruct  # noqa: E402
-from lpvgen.verify import certify  # noqa: E402
+from lpvgen.certificate import exact_lyapunov  # noqa: E402
+from lpvgen.certificate.exact_certificate import FRESH_TRIGGER, prove_exact  # noqa: E402
+from lpvgen.certificate.verify import certify  # noqa: E402
+from lpvgen.synthesis.realisation import implemented_controller  # noqa: E402
+from lpvgen.synthesis.reconstruct import reconstruct  # noqa: E402
 
 
 class _RecordedError(Exception):

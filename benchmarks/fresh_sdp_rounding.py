@@ -1,13 +1,13 @@
 """How much the certified γ of a random plant moves with the rounding of the fresh-Lyapunov SDP.
 
 The exact-plant certificate of the random plants of order ≥ 8 proves a fresh X found by CVXOPT on
-the structured normal equations (``lpvgen.congruence_sdp``). Its margin problem has no unique
+the structured normal equations (``lpvgen.solvers.congruence_sdp``). Its margin problem has no unique
 optimum, so any change of the solver's arithmetic (a different summation order in forming the
 normal matrix, another BLAS) can return a very different X, and the γ the numpy proof then
 certifies with it moves, while every such γ is proved. This script synthesises one design, then
 runs the certificate with the normal matrix as lpvgen forms it (seed 0) and multiplied entrywise by
 ``1 + ε`` (ε symmetric, uniform in ±2.2e-16, one draw per seed), and prints γ_certified, the
-fresh X's extreme eigenvalues for each (docs/benchmarks.md §1.0g)::
+fresh X's extreme eigenvalues for each (docs/benchmarks.md)::
 
     PYTHONPATH=. OPENBLAS_NUM_THREADS=1 python benchmarks/fresh_sdp_rounding.py \
         [--config "random n=24"] [--seeds 4]
@@ -25,10 +25,10 @@ ULP = 2.2e-16
 
 
 def main(argv: list[str] | None = None) -> int:
-    from lpvgen import congruence_sdp
-    from lpvgen.realisation import implemented_controller
-    from lpvgen.reconstruct import reconstruct
-    from lpvgen.verify import certify
+    from lpvgen.certificate.verify import certify
+    from lpvgen.solvers import congruence_sdp
+    from lpvgen.synthesis.realisation import implemented_controller
+    from lpvgen.synthesis.reconstruct import reconstruct
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default="random n=24")

@@ -1,6 +1,6 @@
 """Longer fuzz runs of the CLI than CI's: mutated specs (real synthesis) and mutated design.json files.
 
-The strategies and checks are those of tests/test_fuzz_inputs.py (exit code in {0, 2, 3}, one error
+The strategies and checks are those of tests/cli/test_fuzz_inputs.py (exit code in {0, 2, 3}, one error
 line, no traceback, nothing written outside the output path, nothing at all on failure). Here the
 synthesis is real (each spec's own ``time_limit``, capped by ``--time-limit``), design.json files go
 through both ``emit`` and ``verify``, and every emit that succeeds is checked again with ``verify``:

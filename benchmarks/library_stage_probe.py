@@ -8,8 +8,9 @@ then prints, without running the long stages:
 * per vertex, the projection of the change-of-variables LMI onto ker Γᵀ at γ_backoff (it does not
   depend on Θ: an SDP asking ``≺ −margin·I`` is infeasible at a γ where its largest eigenvalue is
   above −margin) and the
-  Jacobi-scaled margin of the explicit central controller at each γ step (docs/synthesis.md, third pass);
-* for the exact-plant proof of :mod:`lpvgen.exact_certificate`: its rounding allowance, the largest
+  Jacobi-scaled margin of the explicit central controller at each γ step (docs/synthesis.md);
+* for the exact-plant proof of :mod:`lpvgen.certificate.exact_certificate`: its rounding allowance, the
+largest
   eigenvalue of the state block of the exact BRL with the synthesis's P̂ at 5 periods (positive: that
   P̂ cannot prove the period), ‖Z‖₂ against the spectral radius of Z, ‖sym A‖₂, ‖[I 0]Z⁴‖₂, σ_G and
   the column-by-column factor (they scale its remainder bound).
@@ -27,14 +28,14 @@ from plant_library import load_library  # noqa: E402
 
 
 def main(name: str) -> None:
-    from lpvgen import exact_certificate as ec
-    from lpvgen.augment import build_augmented_plant
-    from lpvgen.explicit import affine_cov_lmi, central_controller
-    from lpvgen.lmi import LmiOptions, synthesise
-    from lpvgen.lyapunov import psd_sqrt, scaled_max_eigenvalue
-    from lpvgen.reconstruct import EXPLICIT_GAMMA_STEPS, reconstruct, sdp_unknowns
-    from lpvgen.spec import parse_spec
-    from lpvgen.verify import LyapunovData
+    from lpvgen.certificate import exact_certificate as ec
+    from lpvgen.certificate.verify import LyapunovData
+    from lpvgen.spec.document import parse_spec
+    from lpvgen.synthesis.augment import build_augmented_plant
+    from lpvgen.synthesis.explicit import affine_cov_lmi, central_controller
+    from lpvgen.synthesis.lmi import LmiOptions, synthesise
+    from lpvgen.synthesis.lyapunov import psd_sqrt, scaled_max_eigenvalue
+    from lpvgen.synthesis.reconstruct import EXPLICIT_GAMMA_STEPS, reconstruct, sdp_unknowns
 
     plant = next(p for p in load_library().library() if p.name == name)
     spec = parse_spec(plant.spec, f"{name}.toml")

@@ -4,9 +4,11 @@
         [--results build/plant_library.jsonl] [--table build/plant_library.md]
 
 Each plant runs in its own subprocess (``nice -n 10``, killed after ``--timeout`` s), ``--jobs`` at a
-time (default 1). Per plant it records the sb10dd LTI anchors at h_min and h_max (lpvgen.lti_bound; the
+time (default 1). Per plant it records the sb10dd LTI anchors at h_min and h_max
+(lpvgen.certificate.lti_bound; the
 largest is a lower bound of any LPV γ), the bound-free γ infimum estimate of the synthesis LMIs by a
-second solver (lpvgen.lti_bound.lpv_infimum_estimate: the gap split into "one Lyapunov function" and
+second solver (lpvgen.certificate.lti_bound.lpv_infimum_estimate: the gap split into "one Lyapunov function"
+and
 "numerics"; computed after the design and timed apart, ``infimum_time``), lpvgen's γ_opt and
 γ_certified, the wall time of the sb10dd anchors + design, the exit code and the first line of the
 error. The LMI anchors (below) run after the design, timed apart (``lmi_anchor_time``).
@@ -15,11 +17,11 @@ Results are appended to a JSON-lines file as they come, so a run can be split in
 totals are written at the end from everything recorded.
 
 Per period (h_min on the exact plant, h_max on the exact and the Taylor plant) the LTI optimum γ*(h)
-is bracketed three ways (lpvgen.lti_bound): sb10dd's and the one-period synthesis LMI's achieved γ
+is bracketed three ways (lpvgen.certificate.lti_bound): sb10dd's and the one-period synthesis LMI's achieved γ
 (upper bounds of γ*(h); the anchor is the smaller, ``lti_anchor``), the LMI's dual (an estimate from
 below, not proved) and the frequency-wise Parrott bound (a proved lower bound, usually loose). Every
 certified design is then checked directly: its LPV controller frozen at 5 periods from h_min to
-h_max, closed here with the exact ZOH plant, H∞ norm by a dense frequency sweep (lpvgen.lti_bound,
+h_max, closed here with the exact ZOH plant, H∞ norm by a dense frequency sweep (lpvgen.certificate.lti_bound,
 not ab13dd nor the certificate's code path).
 
 A **false certificate** (counted and printed as ``FALSE CERTIFICATE``) is a certified γ that an
@@ -49,7 +51,7 @@ ANCHOR_TOLERANCE = 1e-5
 #: A swept frozen gain above (1 + this)·γ_certified is a false certificate (the sweep's rounding is ~1e-12).
 FROZEN_TOLERANCE = 1e-6
 #: γ_certified below (1 − this)·(a dual estimate) is a false certificate. The dual is an estimate from
-#: below good to ~1e-6 relative (lpvgen.lti_bound.dual_estimate; unst02: 5e-7 above sb10dd).
+#: below good to ~1e-6 relative (lpvgen.certificate.lti_bound.dual_estimate; unst02: 5e-7 above sb10dd).
 DUAL_TOLERANCE = 1e-4
 #: Periods of the frozen-loop check, uniform on [h_min, h_max].
 FROZEN_PERIODS = 5
@@ -71,11 +73,11 @@ def run_one(name: str, emit=None) -> dict:
     """
     import logging
 
-    from lpvgen.augment import build_augmented_plant
-    from lpvgen.design import design
-    from lpvgen.errors import LpvgenError
-    from lpvgen.lti_bound import gamma_bracket, lmi_anchors, lpv_infimum_estimate
-    from lpvgen.spec import parse_spec
+    from lpvgen.certificate.lti_bound import gamma_bracket, lmi_anchors, lpv_infimum_estimate
+    from lpvgen.pipeline.design import design
+    from lpvgen.runtime.errors import LpvgenError
+    from lpvgen.spec.document import parse_spec
+    from lpvgen.synthesis.augment import build_augmented_plant
 
     # every stage on stderr (as `lpvgen -v` logs it): the last line says where a timed-out run was
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(relativeCreated).0f ms %(message)s")
@@ -151,7 +153,8 @@ def _json_ready(record: dict) -> dict:
 
 
 def frozen_loop(P, K) -> tuple:
-    """The discrete closed loop of the generalised plant P with u = K y, built here (not lpvgen.verify).
+    """The discrete closed loop of the generalised plant P with u = K y, built here (not
+    lpvgen.certificate.verify).
 
     ``u = C_K x_K + D_K y``, ``y = C_y x + D_yw w + D_yu u``, solved for u with ``(I − D_K D_yu)⁻¹``.
     """
@@ -173,13 +176,14 @@ def frozen_loop(P, K) -> tuple:
 def frozen_sweep(augmented, result) -> list[dict]:
     """The certified LPV controller frozen at FROZEN_PERIODS periods, closed with the exact ZOH plant.
 
-    Per period: the swept gain (lpvgen.lti_bound.swept_hinf_norm, a gain the loop attains, ``inf`` if
-    unstable), its frequency θ = ωh, and ab13dd's norm of the same loop (lpvgen.norms) beside it.
+    Per period: the swept gain (lpvgen.certificate.lti_bound.swept_hinf_norm, a gain the loop attains,
+    ``inf`` if
+    unstable), its frequency θ = ωh, and ab13dd's norm of the same loop (lpvgen.linear.norms) beside it.
     """
     import numpy as np
 
-    from lpvgen.lti_bound import swept_hinf_norm
-    from lpvgen.norms import linf_norm_discrete
+    from lpvgen.certificate.lti_bound import swept_hinf_norm
+    from lpvgen.linear.norms import linf_norm_discrete
 
     checks = []
     polytope = augmented.polytope
@@ -216,12 +220,14 @@ def anchor_summary(record: dict) -> dict:
 
 
 def reanchor(record: dict) -> dict:
-    """The record with its LTI anchors recomputed by the current lpvgen.lti_bound (design results kept)."""
+    """The record with its LTI anchors recomputed by the current lpvgen.certificate.lti_bound (design
+    results kept).
+    """
     import numpy as np
 
-    from lpvgen.augment import build_augmented_plant
-    from lpvgen.lti_bound import gamma_bracket, lmi_anchors
-    from lpvgen.spec import parse_spec
+    from lpvgen.certificate.lti_bound import gamma_bracket, lmi_anchors
+    from lpvgen.spec.document import parse_spec
+    from lpvgen.synthesis.augment import build_augmented_plant
 
     plant = next(p for p in load_library().library() if p.name == record["name"])
     augmented = build_augmented_plant(parse_spec(plant.spec))
@@ -234,10 +240,12 @@ def reanchor(record: dict) -> dict:
 
 
 def reestimate(record: dict) -> dict:
-    """The record with its LPV infimum estimate recomputed by the current lpvgen.lti_bound (design kept)."""
-    from lpvgen.augment import build_augmented_plant
-    from lpvgen.lti_bound import lpv_infimum_estimate
-    from lpvgen.spec import parse_spec
+    """The record with its LPV infimum estimate recomputed by the current lpvgen.certificate.lti_bound
+    (design kept).
+    """
+    from lpvgen.certificate.lti_bound import lpv_infimum_estimate
+    from lpvgen.spec.document import parse_spec
+    from lpvgen.synthesis.augment import build_augmented_plant
 
     plant = next(p for p in load_library().library() if p.name == record["name"])
     t0 = time.perf_counter()
@@ -316,7 +324,8 @@ def false_certificate(record: dict) -> bool:
 
 
 def infimum_estimate(record: dict) -> float:
-    """The bound-free γ infimum estimate of the synthesis LMIs (lpvgen.lti_bound), ``nan`` if none.
+    """The bound-free γ infimum estimate of the synthesis LMIs (lpvgen.certificate.lti_bound), ``nan`` if
+    none.
 
     Kept only if it is not below the LTI anchor beyond its accuracy (an estimate below a lower bound is
     a solver error, not an estimate).
@@ -405,10 +414,10 @@ def totals(records: list[dict]) -> str:
 
 def conditioning_table(names: list[str]) -> str:
     """Spread of the LMI data before/after the state scaling, for every plant (no solver: seconds)."""
-    from lpvgen.augment import build_augmented_plant
-    from lpvgen.conditioning import data_conditioning
-    from lpvgen.errors import LpvgenError
-    from lpvgen.spec import parse_spec
+    from lpvgen.runtime.errors import LpvgenError
+    from lpvgen.spec.document import parse_spec
+    from lpvgen.synthesis.augment import build_augmented_plant
+    from lpvgen.synthesis.conditioning import data_conditioning
 
     lines = ["| plant | spread before | spread after | cond Â₀ before | cond Â₀ after |",
              "|---|---|---|---|---|"]

@@ -5,13 +5,14 @@ The controller lpvgen emits is the point of that face the interior-point method 
 solves the three SDPs of ``examples/t_pendulum/design.toml`` (the very problems ``lpvgen design``
 solves, taken from the run) with
 
-* lpvgen's dense normal-equations method (:mod:`lpvgen.dense_sdp`), as lpvgen calls it (the reference),
-* Clarabel, as lpvgen called it before (docs/benchmarks.md §1.0i),
+* lpvgen's dense normal-equations method (:mod:`lpvgen.solvers.dense_sdp`), as lpvgen calls it (the
+reference),
+* Clarabel, as lpvgen called it before (docs/benchmarks.md),
 * Clarabel with a setting that should not matter (no chordal decomposition; no equilibration),
 * CVXOPT's dense ``solvers.sdp`` on the same LMI (the normal-equations method),
 
 and prints γ_i, the relative change ‖Θ − Θ_ref‖/‖Θ_ref‖, the iterations and the wall time of each.
-It is the evidence for docs/benchmarks.md §1.0h-1.0i: a faster solver for these SDPs is a different
+It is the evidence for docs/benchmarks.md-1.0i: a faster solver for these SDPs is a different
 controller, not the same one sooner. With ``--claims`` it also designs the pendulum with CVXOPT's Θ
 at every vertex (everything else as ``lpvgen design`` does it), prints its certificate and runs
 ``lpvgen report --check`` on it (the report's claims, Figs. 5-8). Run::
@@ -30,9 +31,9 @@ from common import PENDULUM_SPEC, captured_calls, machine_summary, scratch_folde
 
 def captured_vertex_lmis() -> list:
     """The (AffineLmi, margin) of every SDP ``lpvgen design`` solves for the pendulum's vertices."""
-    from lpvgen import reconstruct
-    from lpvgen.design import design
-    from lpvgen.spec import load_spec
+    from lpvgen.pipeline.design import design
+    from lpvgen.spec.document import load_spec
+    from lpvgen.synthesis import reconstruct
 
     calls = captured_calls(reconstruct, "_conic_vertex", lambda: design(load_spec(PENDULUM_SPEC)))
     return [(args[0], args[2]) for args in calls]
@@ -40,9 +41,9 @@ def captured_vertex_lmis() -> list:
 
 def clarabel(lmi, margin: float, changes: dict) -> tuple[np.ndarray, float, int, float]:
     """Θ, γ, iterations and wall time of lpvgen's own Clarabel problem, with settings changed."""
-    from lpvgen.conic import solve
-    from lpvgen.lmi import SOLVER_OPTIONS
-    from lpvgen.reconstruct import vertex_problem
+    from lpvgen.solvers.conic import solve
+    from lpvgen.synthesis.lmi import SOLVER_OPTIONS
+    from lpvgen.synthesis.reconstruct import vertex_problem
 
     problem, theta, gamma = vertex_problem(lmi, margin)
     result = solve(problem, {**SOLVER_OPTIONS["CLARABEL"], **changes})
@@ -50,9 +51,9 @@ def clarabel(lmi, margin: float, changes: dict) -> tuple[np.ndarray, float, int,
 
 
 def dense(lmi, margin: float) -> tuple[np.ndarray, float, int, float]:
-    """The same problem by :mod:`lpvgen.dense_sdp` (what ``lpvgen design`` uses)."""
-    from lpvgen import dense_sdp
-    from lpvgen.reconstruct import vertex_problem
+    """The same problem by :mod:`lpvgen.solvers.dense_sdp` (what ``lpvgen design`` uses)."""
+    from lpvgen.solvers import dense_sdp
+    from lpvgen.synthesis.reconstruct import vertex_problem
 
     problem, theta, gamma = vertex_problem(lmi, margin)
     result = dense_sdp.solve(problem)
@@ -82,10 +83,10 @@ def cvxopt_dense(lmi, margin: float) -> tuple[np.ndarray, float, int, float]:
 
 def design_with_cvxopt_vertices() -> int:
     """The pendulum designed with CVXOPT's Θ at each vertex, then ``lpvgen report --check`` on it."""
-    from lpvgen import reconstruct
-    from lpvgen.design import design
-    from lpvgen.lmi import SolverReport
-    from lpvgen.spec import load_spec
+    from lpvgen.pipeline.design import design
+    from lpvgen.spec.document import load_spec
+    from lpvgen.synthesis import reconstruct
+    from lpvgen.synthesis.lmi import SolverReport
 
     def vertex(lmi, i, margin, time_limit):
         theta, gamma, iterations, wall = cvxopt_dense(lmi, margin)

@@ -7,7 +7,7 @@ For the bundled pendulum and the quick subset of the plant library it designs th
 * the worst ℓ2 gain the falsifier of ``tests/switching_falsifier.py`` finds with the controller at the
   interval ahead (must not exceed γ_certified) and at the interval behind (a lower bound of the
   behind loop's gain), over the periodic patterns ``a^j b^k`` of a 5-point period grid, j, k <= 9;
-* the γ the any-period proof of ``lpvgen/schedule_certificate.py`` proves (what a
+* the γ the any-period proof of ``lpvgen/certificate/schedule_certificate.py`` proves (what a
   ``schedule = "behind"`` design would claim; inf: it proves none) and its wall time.
 
 With ``--mode-dependent`` it prints instead, for the pendulum given the interval behind and the
@@ -35,10 +35,10 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import switching_falsifier as sf  # noqa: E402  (independent of lpvgen's certificate)
 from plants.library import QUICK, library  # noqa: E402
 
-from lpvgen.augment import build_augmented_plant  # noqa: E402
-from lpvgen.design import design  # noqa: E402
-from lpvgen.schedule_certificate import certify_any_period  # noqa: E402
-from lpvgen.spec import parse_spec  # noqa: E402
+from lpvgen.certificate.schedule_certificate import certify_any_period  # noqa: E402
+from lpvgen.pipeline.design import design  # noqa: E402
+from lpvgen.spec.document import parse_spec  # noqa: E402
+from lpvgen.synthesis.augment import build_augmented_plant  # noqa: E402
 
 #: Repetitions j, k of the two-period patterns a^j b^k.
 REPEATS = range(1, 10)
@@ -87,14 +87,15 @@ def mode_dependent_gamma(result, augmented, points: int) -> float:
     """The smallest γ of a previous-period-dependent X on ``points`` periods (see the module doc).
 
     The δ-form BRL of step k with ``X_before = X(h_(k−1))`` and ``X_after = X(h_k)`` is the δ-BRL of
-    :func:`lpvgen.exact_lyapunov._delta_brl` with X_after plus ``(X_after − X_before)/h`` on its state
+    :func:`lpvgen.certificate.exact_lyapunov._delta_brl` with X_after plus ``(X_after − X_before)/h`` on its
+    state
     block (``h`` the δ scale): the discrete BRL with two matrices, divided by h.
     """
-    from lpvgen.brl import CongruentBrl, closed_loop
-    from lpvgen.conic import ConicBuilder, scalar_times, stacked_coefficients
-    from lpvgen.dense_sdp import solve_or_clarabel
-    from lpvgen.exact_certificate import jacobi_scale
-    from lpvgen.exact_lyapunov import _delta_brl, _options
+    from lpvgen.certificate.brl import CongruentBrl, closed_loop
+    from lpvgen.certificate.exact_certificate import jacobi_scale
+    from lpvgen.certificate.exact_lyapunov import _delta_brl, _options
+    from lpvgen.solvers.conic import ConicBuilder, scalar_times, stacked_coefficients
+    from lpvgen.solvers.dense_sdp import solve_or_clarabel
 
     raw = result.synthesis_controller.vertices
     base = CongruentBrl.from_lyapunov(result.lyapunov, raw[0].A.shape[0])

@@ -1,4 +1,4 @@
-"""The SDP size estimate of lpvgen/sdp_size.py against the measured peak memory, side by side.
+"""The SDP size estimate of lpvgen/solvers/sdp_size.py against the measured peak memory, side by side.
 
 Each case runs in its own subprocess: build the augmented plant, then one γ-minimisation SDP of
 the synthesis (cvxpy compile, Clarabel setup and ``--iterations`` iterations); the child reports
@@ -22,9 +22,10 @@ from common import machine_summary, pendulum_spec_text, random_plant_spec_text, 
 CHILD = r"""
 import json, resource, sys, time
 import cvxpy as cp
-from lpvgen import lmi, sdp_size
-from lpvgen.augment import build_augmented_plant
-from lpvgen.spec import parse_spec
+from lpvgen.synthesis import lmi
+from lpvgen.solvers import sdp_size
+from lpvgen.synthesis.augment import build_augmented_plant
+from lpvgen.spec.document import parse_spec
 augmented = build_augmented_plant(parse_spec(sys.stdin.read()))
 size = sdp_size.estimate_for(augmented)
 dp = lmi.delta_form(augmented)
@@ -62,7 +63,7 @@ def main() -> None:
                      f"{r['estimate'] / r['peak']:.2f}", f"{r['seconds']:.1f}"])
     print(table(["case", "vertices", "states", "estimate MB", "measured peak MB", "estimate/measured",
                  f"solve s ({args.iterations} it.)"], rows,
-                title="Peak memory of one γ SDP: estimate (lpvgen.sdp_size) vs measured (ru_maxrss)"))
+                title="Peak memory of one γ SDP: estimate (lpvgen.solvers.sdp_size) vs measured (ru_maxrss)"))
 
 
 if __name__ == "__main__":

@@ -1,11 +1,11 @@
 """Cost of a closed-loop simulation: the 60 s sine-profile run of ``lpvgen simulate``, before and after.
 
-Issue 14 measured ``lpvgen simulate``, 60 s sine, linear plant at 41 s on a loaded machine: one
+A first measurement of ``lpvgen simulate``, 60 s sine, linear plant at 41 s on a loaded machine: one
 ``scipy.linalg.expm`` per sample, since every period of a sine profile is distinct. The linear plant
 now uses :class:`lpvgen.analysis.plants.ExactZoh` (one ``expm`` per grid point of width ~0.2 ms, a
 degree-6 Taylor factor per sample). This script measures, in one run and side by side:
 
-* ``before``: the same loop with the plant's ZOH computed by ``lpvgen.sampling.zoh`` (``expm``) at
+* ``before``: the same loop with the plant's ZOH computed by ``lpvgen.synthesis.sampling.zoh`` (``expm``) at
   every distinct h, as the former ``LinearPlant`` did;
 * ``after``: the loop as ``lpvgen simulate`` runs it now;
 * the nonlinear pendulum (RK4) for comparison;
@@ -49,9 +49,9 @@ def _best(run, repeat: int):
 
 def main(argv: list[str] | None = None) -> int:
     from lpvgen import analysis
-    from lpvgen.design import Design, design
-    from lpvgen.sampling import zoh
-    from lpvgen.spec import load_spec
+    from lpvgen.pipeline.design import Design, design
+    from lpvgen.spec.document import load_spec
+    from lpvgen.synthesis.sampling import zoh
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("design", nargs="?", help="design.json (default: design the pendulum)")

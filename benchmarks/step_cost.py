@@ -200,8 +200,8 @@ def measure(controller, name: str, precision: str, folder: Path) -> Counts:
 
 def default_designs() -> list[tuple[str, object]]:
     """The pendulum (N = 2 reduced and N = 3 full) and a random plant of order 8, designed now."""
-    from lpvgen.design import design
-    from lpvgen.spec import parse_spec
+    from lpvgen.pipeline.design import design
+    from lpvgen.spec.document import parse_spec
 
     designs = []
     for name, text in (("pendulum N=2 reduced", pendulum_spec_text(2, "reduced")),
@@ -221,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"step_cost: {tool} is not installed", file=sys.stderr)
             return 2
     if args.designs:
-        from lpvgen.design import Design
+        from lpvgen.pipeline.design import Design
 
         designs = [(Path(p).name, Design.load(p).controller) for p in args.designs]
     else:

@@ -3,7 +3,8 @@
 Each config (``pendulum`` or ``random n=<order>``, the plants of design_cost.py) is brought to the
 coordinates the design uses (gebal, then the Lyapunov balancing of the vertex-0 presolve, solved by
 Clarabel once for both), then the γ minimisation at ρ = 1e5 is solved by each method. Printed per
-method: γ, the γ its pair verifies by eigenvalues (lpvgen.lmi.verified_gamma), the largest eigenvalue
+method: γ, the γ its pair verifies by eigenvalues (lpvgen.synthesis.lmi.verified_gamma), the largest
+eigenvalue
 of R̂ and Ŝ against the bound, the status, iterations and the wall time::
 
     PYTHONPATH=. OPENBLAS_NUM_THREADS=1 python benchmarks/synthesis_solvers.py pendulum "random n=8" \\
@@ -28,22 +29,22 @@ METHODS = {"clarabel": "CLARABEL", "cvxopt-ne": "CVXOPT-NE"}
 
 def delta_plant(config: str):
     """The δ-plant of a config in the design's coordinates, and its augmented order."""
-    from lpvgen import lmi
-    from lpvgen.augment import build_augmented_plant
-    from lpvgen.lyapunov import balancing_similarity
-    from lpvgen.spec import parse_spec
+    from lpvgen.spec.document import parse_spec
+    from lpvgen.synthesis import lmi
+    from lpvgen.synthesis.augment import build_augmented_plant
+    from lpvgen.synthesis.lyapunov import balancing_similarity
 
     text = pendulum_spec_text() if config == "pendulum" else random_plant_spec_text(int(config.split("=")[1]))
     options = lmi.LmiOptions()
     dp = lmi.delta_form(build_augmented_plant(parse_spec(text)))
     dp = dp.transformed(lmi.balancing_transform(dp))
-    _, R0, S0, _ = lmi._minimise_gamma(dp.vertex_subset([0]), options.presolve_bound, options.margin,
+    _, R0, S0, _ = lmi.minimise_gamma(dp.vertex_subset([0]), options.presolve_bound, options.margin,
                                         "CLARABEL", "presolve", None)
     return dp.transformed(balancing_similarity(R0, S0)[0])
 
 
 def main(argv: list[str] | None = None) -> int:
-    from lpvgen import lmi
+    from lpvgen.synthesis import lmi
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("configs", nargs="+", help='"pendulum" or "random n=<order>"')
@@ -56,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
         dp = delta_plant(config)
         for method in args.methods.split(","):
             start = time.perf_counter()
-            gamma, R, S, report = lmi._minimise_gamma(dp, 1e5, 1e-8, METHODS[method], "gamma", None)
+            gamma, R, S, report = lmi.minimise_gamma(dp, 1e5, 1e-8, METHODS[method], "gamma", None)
             wall = time.perf_counter() - start
             if R is None:
                 print(f"| {config} | {dp.n} | {method} | | | | {report.status} | {report.iterations} "

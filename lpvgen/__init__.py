@@ -7,31 +7,28 @@ The Python API (README, "Python API")::
     design = lpvgen.design(spec)            # a Spec, or the path of a TOML spec
     lpvgen.emit(design, "out/c")            # C99 sources
 
-``lpvgen.design`` and ``lpvgen.emit`` are the modules of those names, made callable (see
-:mod:`lpvgen.callable_module`); ``lpvgen.Design`` is the design class. The heavy modules (cvxpy)
-are imported on first use.
+``lpvgen.design`` (:func:`lpvgen.pipeline.design.design`) and ``lpvgen.emit``
+(:func:`lpvgen.codegen.emit.emit`) are functions; ``lpvgen.Design`` is the design class;
+``lpvgen.simulate`` is :func:`lpvgen.analysis.simulate`. The heavy modules (cvxpy) are imported on
+first use. The packages, in pipeline order (each imports only those before it): runtime, linear,
+spec, models, solvers, synthesis, certificate, artifact, pipeline, analysis, codegen, cosim, cli.
 """
 
 import importlib
-from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
-from .errors import InfeasibleError, LpvgenError, NotCertifiedError, SpecError
-from .signals import Signal, Signals
-from .spec import Spec, load_spec, parse_spec
-
-try:
-    __version__ = version("lpvgen")
-except PackageNotFoundError:  # pragma: no cover - running from a source tree without install
-    __version__ = "0.0.0+unknown"
+from lpvgen.runtime.errors import InfeasibleError, LpvgenError, NotCertifiedError, SpecError
+from lpvgen.runtime.version import __version__
+from lpvgen.spec.document import Spec, load_spec, parse_spec
+from lpvgen.spec.signals import Signal, Signals
 
 #: Names imported on first use: attribute -> (module, attribute in it, or None for the module itself).
 _LAZY = {
-    "design": ("lpvgen.design", None),
-    "emit": ("lpvgen.emit", None),
-    "Design": ("lpvgen.design_record", "Design"),
-    "LPVController": ("lpvgen.controller", "LPVController"),
-    "simulate": ("lpvgen.simulate", None),
+    "design": ("lpvgen.pipeline.design", "design"),
+    "emit": ("lpvgen.codegen.emit", "emit"),
+    "Design": ("lpvgen.artifact.design_record", "Design"),
+    "LPVController": ("lpvgen.synthesis.controller", "LPVController"),
+    "simulate": ("lpvgen.analysis.closed_loop", "simulate"),
     "analysis": ("lpvgen.analysis", None),
 }
 

@@ -2,6 +2,6 @@
 
 import sys
 
-from lpvgen.cli import main
+from lpvgen.cli.main import main
 
 sys.exit(main())

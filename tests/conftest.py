@@ -1,5 +1,18 @@
+"""Shared fixtures and helpers. tests/ mirrors lpvgen/: one folder per package (tests/<package>/test_*.py).
+
+Test modules of one folder import helpers from another (``from test_codegen_c import CASES``): every
+test folder is on ``sys.path`` from the start, so such an import does not depend on collection order.
+"""
+
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
+
+TESTS = Path(__file__).resolve().parent
+sys.path[:0] = [str(folder) for folder in sorted(TESTS.iterdir())
+                if folder.is_dir() and any(folder.glob("test_*.py")) and str(folder) not in sys.path]
 
 
 def pendulum_closed_form() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -42,8 +55,8 @@ def pendulum_spec_text(order: int = 2, polytope: str = "reduced") -> str:
 
 def cached_design(text: str):
     """Design once per test session for each spec text (designs take seconds)."""
-    from lpvgen.design import design
-    from lpvgen.spec import parse_spec
+    from lpvgen.pipeline.design import design
+    from lpvgen.spec.document import parse_spec
 
     if text not in _DESIGNS:
         _DESIGNS[text] = design(parse_spec(text))
@@ -90,13 +103,13 @@ def candidate_design(text: str):
     ``synthesis_controller``, ``implemented``, ``lyapunov``, ``vertex_gammas`` and ``gamma_opt``."""
     from types import SimpleNamespace
 
-    from lpvgen.augment import build_augmented_plant
-    from lpvgen.brl import LyapunovData
-    from lpvgen.controller import LPVController
-    from lpvgen.lmi import LmiOptions, synthesise
-    from lpvgen.realisation import implemented_controller
-    from lpvgen.reconstruct import reconstruct
-    from lpvgen.spec import parse_spec
+    from lpvgen.certificate.brl import LyapunovData
+    from lpvgen.spec.document import parse_spec
+    from lpvgen.synthesis.augment import build_augmented_plant
+    from lpvgen.synthesis.controller import LPVController
+    from lpvgen.synthesis.lmi import LmiOptions, synthesise
+    from lpvgen.synthesis.realisation import implemented_controller
+    from lpvgen.synthesis.reconstruct import reconstruct
 
     if text not in _CANDIDATES:
         spec = parse_spec(text)
@@ -126,7 +139,7 @@ def rehashed(data: dict) -> dict:
     """A copy of design.json's content with its integrity hash recomputed, as someone editing it would."""
     import copy
 
-    from lpvgen.design_record import integrity_hash
+    from lpvgen.artifact.design_record import integrity_hash
 
     data = copy.deepcopy(data)
     data["integrity"] = integrity_hash(data)

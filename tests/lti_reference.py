@@ -3,8 +3,8 @@
 import numpy as np
 import slycot
 
-from lpvgen.controller import VertexMatrices
-from lpvgen.norms import linf_norm_discrete
+from lpvgen.linear.norms import linf_norm_discrete
+from lpvgen.synthesis.controller import VertexMatrices
 
 
 def closed_loop_matrices(P, K):

@@ -1,6 +1,6 @@
-"""A worst-case switching search, independent of lpvgen's certificate (issue 11).
+"""A worst-case switching search, independent of lpvgen's certificate.
 
-Nothing here imports lpvgen.verify, lpvgen.brl or lpvgen.exact_certificate. It takes a design's
+Nothing here imports lpvgen.certificate.verify, lpvgen.certificate.brl or lpvgen.certificate.exact_certificate. It takes a design's
 blended controller (``LPVController.matrices_at``, the implementation's blend) and the augmented
 plant's weights, discretises the plant itself (scipy ``expm`` of the ZOH block matrix), and looks for
 a switching signal h_k in [h_min, h_max] whose ℓ2 gain from w to z is large:

@@ -1,4 +1,4 @@
-"""Every ```python block of README.md runs as written (issue 13 §4), in order, in one namespace.
+"""Every ```python block of README.md runs as written, in order, in one namespace.
 
 The blocks are a session: later blocks use what earlier ones defined, as in a notebook. They run in
 a temporary folder (the README writes under ``build/``), once per test session; the motor design in
@@ -40,7 +40,7 @@ def test_every_readme_python_block_runs_as_written(tmp_path, monkeypatch):
 
 
 def test_nothing_in_the_repository_points_outside_it():
-    """docs/numerics.md replaced the notes outside the repository (issue 13 §6)."""
+    """docs/numerics.md replaced the notes outside the repository."""
     pattern = re.compile(r"\.\./shared|/work/|NUMERICS\b|ARCHITECTURE\.md|STYLE\.md|paper\.txt")
     offenders = []
     for folder, _, files in os.walk(ROOT):

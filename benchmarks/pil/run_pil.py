@@ -1,7 +1,7 @@
 """Processor-in-the-loop under QEMU: the generated controller, bare metal on a Cortex-M4F.
 
 1. Record a closed loop in Python: the nonlinear pendulum
-   (``lpvgen.models.t_pendulum.simulation_plant``) with the design's Python reference controller,
+   (``lpvgen.analysis.model_plant("t_pendulum")``) with the design's Python reference controller,
    under the square period profile (h_min ↔ h_max every 0.25 s) and
    a ±0.05 rad square θ reference (period 2 s); keep the first ``steps`` samples (h_k, v_k).
 2. Write them, rounded to the controller's precision, to ``pil_input.bin``.
@@ -104,12 +104,11 @@ class Recording:
 def record_closed_loop(design, steps: int = STEPS) -> Recording:
     """Run the Python closed loop of the module docstring and keep its first ``steps`` samples."""
     from lpvgen import analysis as sim
-    from lpvgen.models import t_pendulum
 
     poly = design.polytope
     profile = sim.square_period(poly.h_min, poly.h_max, PERIOD_SWITCH_S)
     duration = 1.05 * steps * poly.h_max  # enough for `steps` samples at any period of the profile
-    run = sim.run_loop(t_pendulum.simulation_plant(), design.controller, profile, duration,
+    run = sim.run_loop(sim.model_plant("t_pendulum"), design.controller, profile, duration,
                        sim.square_reference(REFERENCE_AMPLITUDE_RAD, REFERENCE_PERIOD_S))
     if run.diverged or len(run.t) < steps:
         raise RuntimeError(f"the recorded closed loop gave {len(run.t)} samples (diverged: {run.diverged})")
@@ -305,7 +304,7 @@ def run_pil(design, folder: Path, precision: str = "single", recording: Recordin
 
     ``recording`` (unrounded, from :func:`record_closed_loop`) is recorded now if not given.
     """
-    from lpvgen.emit import emit
+    from lpvgen.codegen.emit import emit
 
     folder.mkdir(parents=True, exist_ok=True)
     prefix = design.name
@@ -336,8 +335,8 @@ def main(argv: list[str] | None = None) -> int:
     sys.path.insert(0, str(HARNESS.parent))
     from common import machine_summary, pendulum_spec_text, scratch_folder, table, tool_version
 
-    from lpvgen.design import Design, design
-    from lpvgen.spec import parse_spec
+    from lpvgen.pipeline.design import Design, design
+    from lpvgen.spec.document import parse_spec
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=STEPS)

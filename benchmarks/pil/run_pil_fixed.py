@@ -53,9 +53,9 @@ class Build:
 def record(plan, design, steps: int):
     """(ticks (K,), y words (K, ny)) of the closed loop of the module docstring."""
     from lpvgen import analysis as sim
-    from lpvgen.fixedpoint.adapter import RealValuedController
-    from lpvgen.fixedpoint.reference import FixedPointController
-    from lpvgen.models import t_pendulum
+    from lpvgen.analysis.plants import model_plant
+    from lpvgen.codegen.fixedpoint.adapter import RealValuedController
+    from lpvgen.codegen.fixedpoint.reference import FixedPointController
 
     adapter = RealValuedController(FixedPointController(plan), plan)
     words = []
@@ -68,7 +68,7 @@ def record(plan, design, steps: int):
     recorder = Recording(adapter.words, plan)
     poly = design.polytope
     profile = sim.square_period(poly.h_min, poly.h_max, run_pil.PERIOD_SWITCH_S)
-    run = sim.run_loop(t_pendulum.simulation_plant(), recorder, profile, 1.05 * steps * poly.h_max,
+    run = sim.run_loop(model_plant("t_pendulum"), recorder, profile, 1.05 * steps * poly.h_max,
                        sim.square_reference(run_pil.REFERENCE_AMPLITUDE_RAD, run_pil.REFERENCE_PERIOD_S))
     if run.diverged or len(run.t) < steps:
         raise RuntimeError(f"the recorded loop gave {len(run.t)} samples (diverged: {run.diverged})")
@@ -143,8 +143,8 @@ def count_instructions(elf: Path, work: Path, qemu: tuple[str, ...]) -> int:
 
 def replay_matches(plan, emitted: Path, prefix: str, ticks, y, u, x, flags) -> tuple[bool, bool]:
     """Whether the target's words equal the Python reference's and the host C build's, bit for bit."""
-    from lpvgen.fixedpoint.cffi_build import build_fixed_controller
-    from lpvgen.fixedpoint.reference import FixedPointController
+    from lpvgen.codegen.fixedpoint.cffi_build import build_fixed_controller
+    from lpvgen.codegen.fixedpoint.reference import FixedPointController
 
     reference = FixedPointController(plan)
     host = build_fixed_controller(emitted, prefix)
@@ -163,7 +163,7 @@ def replay_matches(plan, emitted: Path, prefix: str, ticks, y, u, x, flags) -> t
 
 def run_m3(plan, made, steps: int, root: Path):
     """Record, emit, cross-build for the M3 and run on mps2-an385: ``(ticks, y, u, x, flags, build, s)``."""
-    from lpvgen.fixedpoint.c_source import emit_fixed_c
+    from lpvgen.codegen.fixedpoint.c_source import emit_fixed_c
 
     ticks, y = record(plan, made, steps)
     emitted = root / "q31"
@@ -185,9 +185,9 @@ def main(argv: list[str] | None = None) -> int:
     from test_fixed_point import fixed_spec_text
 
     from lpvgen.codegen import emit_c
-    from lpvgen.design import design
-    from lpvgen.fixedpoint.plan import plan_fixed_point
-    from lpvgen.spec import parse_spec
+    from lpvgen.codegen.fixedpoint.plan import plan_fixed_point
+    from lpvgen.pipeline.design import design
+    from lpvgen.spec.document import parse_spec
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=run_pil.STEPS)

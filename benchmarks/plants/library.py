@@ -1,4 +1,4 @@
-"""A library of badly scaled plants for the synthesis (issue 18), generated deterministically.
+"""A library of badly scaled plants for the synthesis, generated deterministically.
 
 Every plant is a continuous generalised plant of the *general* kind (full H∞ data w → z, no extra
 weights) built from a physical-looking core ``ẋ = Ax + Bu``, ``y = Cx``:
@@ -274,7 +274,7 @@ def _singular(rng: np.random.Generator) -> list[BenchmarkPlant]:
 
 
 def property_reproducer() -> BenchmarkPlant:
-    """The 4-state unstable plant of tests/test_properties.py that was reported infeasible (γ* ≈ 172).
+    """The 4-state unstable plant of tests/pipeline/test_properties.py that was reported infeasible (γ* ≈ 172).
 
     Case(kind='general', n=4, m=1, p=1, stable=False, h_min=0.001, ratio=1.0, order=1,
     polytope='reduced', seed=0, feedthrough=False, input_disturbance=False, weighted=False),
@@ -293,7 +293,7 @@ def property_reproducer() -> BenchmarkPlant:
     Dyw = np.hstack([np.zeros((p, m)), 0.1 * np.eye(p)])
     text = spec_text("prop", A, Bw, B, Cz, Dzu, C, Dyw, order=1, h_min=0.001, ratio=1.0,
                      filter_bandwidth=100.0, certificate_periods=20)
-    return BenchmarkPlant("prop4", "property test", text, n, m, p, "tests/test_properties.py reproducer")
+    return BenchmarkPlant("prop4", "property test", text, n, m, p, "tests/pipeline/test_properties.py reproducer")
 
 
 def library() -> list[BenchmarkPlant]:
@@ -305,5 +305,5 @@ def library() -> list[BenchmarkPlant]:
     return plants + [property_reproducer()]
 
 
-#: The quick subset run by tests/test_plant_library.py (< 60 s on a quiet machine).
+#: The quick subset run by tests/pipeline/test_plant_library.py (< 60 s on a quiet machine).
 QUICK = ("prop4", "flex00", "flex01", "unst02", "units00", "sing00")

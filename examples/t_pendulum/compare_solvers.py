@@ -9,9 +9,9 @@ from pathlib import Path
 
 import cvxpy as cp
 
-from lpvgen.design import design
-from lpvgen.errors import LpvgenError
-from lpvgen.spec import parse_spec
+from lpvgen.pipeline.design import design
+from lpvgen.runtime.errors import LpvgenError
+from lpvgen.spec.document import parse_spec
 
 SPEC = (Path(__file__).parent / "design.toml").read_text()
 

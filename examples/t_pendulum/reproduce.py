@@ -23,10 +23,10 @@ from pathlib import Path
 
 from lpvgen import analysis
 from lpvgen.analysis.report import check_output_folder as check_report_folder
-from lpvgen.design import design
-from lpvgen.errors import LpvgenError
-from lpvgen.outputs import check_output_folder, write_folder
-from lpvgen.spec import load_spec, parse_spec
+from lpvgen.pipeline.design import design
+from lpvgen.runtime.errors import LpvgenError
+from lpvgen.runtime.outputs import check_output_folder, write_folder
+from lpvgen.spec.document import load_spec, parse_spec
 
 HERE = Path(__file__).resolve().parent
 BASE_SPEC = HERE / "design.toml"
@@ -50,7 +50,7 @@ def design_variants() -> tuple[list[dict], object]:
     """Design every variant; return the table rows and the design that matches design.toml.
 
     The variant specs and their designs are written together into ``build/`` under lpvgen's
-    output-folder rule (:func:`lpvgen.outputs.write_folder`: only files it wrote are replaced).
+    output-folder rule (:func:`lpvgen.runtime.outputs.write_folder`: only files it wrote are replaced).
     """
     base = BASE_SPEC.read_text(encoding="utf-8")
     base_spec = load_spec(BASE_SPEC)

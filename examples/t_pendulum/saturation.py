@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-import lpvgen.simulate as sim
-from lpvgen.design import design
-from lpvgen.spec import load_spec
+import lpvgen.analysis as sim
+from lpvgen.pipeline.design import design
+from lpvgen.spec.document import load_spec
 
 HERE = Path(__file__).resolve().parent
 AMPLITUDE, PERIOD, STEP_AT = 0.05, 20.0, 10.0
@@ -25,8 +25,9 @@ LIMITS = (None, 0.2, 0.15, 0.12, 0.1)  # N
 
 
 def step_response(controller, h: float) -> dict:
-    plant = sim.t_pendulum_plant(linear=False)
-    run = sim.simulate(plant, controller, sim.constant(h), PERIOD, sim.square_reference(AMPLITUDE, PERIOD),
+    plant = sim.model_plant("t_pendulum", linear=False)
+    reference = sim.square_reference(AMPLITUDE, PERIOD)
+    run = sim.run_loop(plant, controller, sim.constant_period(h), PERIOD, reference,
                        state_limit=1e3)
     after = run.t >= STEP_AT
     theta = run.x[after, 2]

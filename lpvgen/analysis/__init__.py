@@ -14,8 +14,8 @@ sampled-data loop of any plant and controller), :mod:`~lpvgen.analysis.result`,
 :mod:`~lpvgen.analysis.closed_loop` (the loop of a design), :mod:`~lpvgen.analysis.metrics`,
 :mod:`~lpvgen.analysis.frequency` (Fig. 6), :mod:`~lpvgen.analysis.settings`,
 :mod:`~lpvgen.analysis.scenarios`, :mod:`~lpvgen.analysis.claims`, :mod:`~lpvgen.analysis.figures`,
-:mod:`~lpvgen.analysis.summary` and :mod:`~lpvgen.analysis.report` (``lpvgen report``); ``cosim_*``
-(``lpvgen cosim``: the generated C under a scheduled, loaded CPU; :func:`cosim`).
+:mod:`~lpvgen.analysis.summary` and :mod:`~lpvgen.analysis.report` (``lpvgen report``). The co-simulation
+(``lpvgen cosim``) is the package :mod:`lpvgen.cosim`, above this one (it runs the generated C).
 
 Importing this package is cheap: every name below is loaded from its module on first use.
 """
@@ -33,6 +33,7 @@ _EXPORTS = {
     # plants
     "LinearPlant": "plants", "NonlinearPlant": "plants", "RungeKuttaPlant": "plants",
     "linear_plant": "plants", "nonlinear_plant": "plants", "plant_for": "plants",
+    "model_plant": "plants",
     # the loop
     "Quantisation": "loop", "run_loop": "loop", "SimulationResult": "result",
     "simulate": "closed_loop", "ScheduleOnChange": "closed_loop",
@@ -42,8 +43,6 @@ _EXPORTS = {
     "ScenarioSettings": "settings", "run_scenarios": "scenarios",
     "measure_claims": "claims", "claims_hold": "claims", "failed_claims": "claims",
     "response_figure": "figures", "write_report": "report",
-    # the scheduler in the loop (lpvgen cosim)
-    "cosim": "cosim_run",
 }
 
 __all__ = sorted(_EXPORTS)

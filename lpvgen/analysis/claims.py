@@ -11,11 +11,11 @@ from dataclasses import asdict
 
 import numpy as np
 
-from .frequency import frozen_loop, sensitivity_bandwidth
-from .metrics import settling_time
-from .result import SimulationResult
-from .scenarios import Scenarios, run_scenarios
-from .settings import ScenarioSettings
+from lpvgen.analysis.frequency import frozen_loop, sensitivity_bandwidth
+from lpvgen.analysis.metrics import settling_time
+from lpvgen.analysis.result import SimulationResult
+from lpvgen.analysis.scenarios import Scenarios, run_scenarios
+from lpvgen.analysis.settings import ScenarioSettings
 
 
 def claim_units(design) -> dict[str, str]:

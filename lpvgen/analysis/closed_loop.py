@@ -10,13 +10,13 @@ import os
 
 import numpy as np
 
-from ..errors import SpecError
-from .loop import Quantisation, run_loop
-from .plants import plant_for
-from .profiles import PeriodProfile, profile_by_name
-from .references import square_reference
-from .result import SimulationResult
-from .settings import ScenarioSettings
+from lpvgen.analysis.loop import Quantisation, run_loop
+from lpvgen.analysis.plants import plant_for
+from lpvgen.analysis.profiles import PeriodProfile, profile_by_name
+from lpvgen.analysis.references import square_reference
+from lpvgen.analysis.result import SimulationResult
+from lpvgen.analysis.settings import ScenarioSettings
+from lpvgen.runtime.errors import SpecError
 
 
 def require_tracking(design, what: str) -> None:
@@ -27,7 +27,7 @@ def require_tracking(design, what: str) -> None:
 
 
 class ScheduleOnChange:
-    """Forwards to an :class:`~lpvgen.controller.LPVController`, calling ``set_period`` only when h changes.
+    """Forwards to an LPVController (:mod:`lpvgen.synthesis.controller`), calling ``set_period`` on a change.
 
     ``set_period`` is a pure function of h (α(h), then the blend), so skipping a repeat leaves the
     controller bit-for-bit as calling it would. A non-zero flag from either call disables the skip
@@ -66,7 +66,7 @@ class ScheduleOnChange:
 
 def _load(design):
     if isinstance(design, str | os.PathLike):
-        from ..design import Design
+        from lpvgen.pipeline.design import Design
 
         return Design.load(design)
     return design
@@ -110,7 +110,7 @@ def simulate(design, profile: str | PeriodProfile = "sine", duration: float = 60
         Saturate u at the actuator limits of ``spec.signals.inputs`` (when given).
     fast : bool
         RK4 for a nonlinear plant given by kind and :class:`ScheduleOnChange` around the controller
-        (both exact to rounding; ``tests/test_report.py``); False uses ``solve_ivp`` and the bare
+        (both exact to rounding; ``tests/analysis/test_report.py``); False uses ``solve_ivp`` and the bare
         controller.
     state_limit : float or None
         The run stops early (``diverged``) when ``max|x|`` exceeds it.

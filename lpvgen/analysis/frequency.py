@@ -10,9 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from ..norms import gain_db
-from ..sampling import zoh
-from .closed_loop import require_tracking
+from lpvgen.analysis.closed_loop import require_tracking
+from lpvgen.linear.norms import gain_db
+from lpvgen.synthesis.sampling import zoh
 
 #: Half-power level of the sensitivity bandwidth: ``|S_e| = 1/√2`` (−3 dB).
 HALF_POWER = 1.0 / math.sqrt(2.0)
@@ -103,7 +103,7 @@ def sensitivities(design, h: float, frequencies: np.ndarray | None = None,
     augmented : AugmentedPlant, optional
         The design's augmented plant (for the W_e template); built if not given.
     """
-    from ..augment import build_augmented_plant
+    from lpvgen.synthesis.augment import build_augmented_plant
 
     if frequencies is None:
         frequencies = np.logspace(-3, math.log10(math.pi / h), 600)

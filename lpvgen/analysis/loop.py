@@ -13,7 +13,7 @@ told each sampling interval. At sample ``k`` (time ``t_k``):
 
 The computation delay is zero: ``u_k`` acts from ``t_k``. The controller is duck-typed (any object
 with ``set_period``, ``output`` and ``update``, and optionally ``reset``), so a C-backed controller
-drops in for :class:`lpvgen.controller.LPVController`.
+drops in for :class:`lpvgen.synthesis.controller.LPVController`.
 """
 
 import logging
@@ -23,9 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import SpecError
-from .profiles import PeriodProfile
-from .result import SimulationResult
+from lpvgen.analysis.profiles import PeriodProfile
+from lpvgen.analysis.result import SimulationResult
+from lpvgen.runtime.errors import SpecError
 
 log = logging.getLogger(__name__)
 

@@ -11,13 +11,13 @@
 
 import importlib
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.linalg import expm
 
-from ..errors import SpecError
+from lpvgen.runtime.errors import SpecError
 
 #: Largest number of discretisations a :class:`LinearPlant` keeps per cache (distinct h, grid points).
 ZOH_CACHE_SIZE = 4096
@@ -43,8 +43,8 @@ class ExactZoh:
     ``h = g·Δ + δ`` with ``g`` an integer and ``|δ| <= Δ/2``: ``e^{Mh} = e^{M g Δ} · e^{M δ}``. The
     first factor is one ``expm`` per grid point ``g`` (cached); the second is the Taylor polynomial
     of degree 6. ``Δ = 2τ/‖M‖₁`` with τ = :attr:`THETA`, so ``‖M δ‖₁ <= τ`` and the
-    truncation error is below ``τ^7/7!·e^τ ≈ 2e-18``: exact to rounding. ``tests/test_simulate.py``
-    compares it with :func:`lpvgen.sampling.zoh` at random periods.
+    truncation error is below ``τ^7/7!·e^τ ≈ 2e-18``: exact to rounding. ``tests/analysis/test_simulate.py``
+    compares it with :func:`lpvgen.synthesis.sampling.zoh` at random periods.
     """
 
     #: Bound τ on ‖M δ‖₁ of the remainder step.
@@ -226,7 +226,7 @@ class RungeKuttaPlant:
     The same ``measure``/``advance`` interface (and labels) as the :class:`NonlinearPlant` it wraps,
     whose ``solve_ivp`` call per sample costs ~0.2 ms; this costs ~0.02 ms, which makes the 60 s runs
     of the report affordable. The local error is ~(λ·max_step)^5/120 per step for a mode λ (3e-14
-    relative for a 5 rad/s mode at 1 ms); ``tests/test_report.py`` compares it with the
+    relative for a 5 rad/s mode at 1 ms); ``tests/analysis/test_report.py`` compares it with the
     ``solve_ivp`` plant.
 
     Attributes
@@ -273,7 +273,7 @@ def _signal_labels(spec) -> dict[str, tuple[str, ...]]:
             "output_labels": tuple(s.label() for s in signals.outputs)}
 
 
-def _model_module(spec):
+def model_module(spec):
     """The module of ``spec.plant.model`` (``lpvgen.models.<name>``), or None for a matrix plant."""
     name = spec.plant.model if spec.plant is not None else None
     return importlib.import_module(f"lpvgen.models.{name}") if name else None
@@ -291,7 +291,7 @@ def linear_plant(design) -> LinearPlant:
     A named model (``plant.model``) labels the states too (its ``STATE_LABELS``).
     """
     _require_plant(design)
-    plant, module = design.spec.plant, _model_module(design.spec)
+    plant, module = design.spec.plant, model_module(design.spec)
     states = getattr(module, "STATE_LABELS", None) if module is not None else None
     return LinearPlant(plant.A, plant.B, plant.C, plant.D, state_labels=states, **_signal_labels(design.spec))
 
@@ -312,7 +312,7 @@ def nonlinear_plant(design, fast: bool = True) -> "RungeKuttaPlant | NonlinearPl
         The spec's plant is given by matrices (no nonlinear model exists).
     """
     _require_plant(design)
-    module = _model_module(design.spec)
+    module = model_module(design.spec)
     if module is None or not hasattr(module, "nonlinear_model"):
         raise SpecError("--plant nonlinear: the spec's plant is given by matrices, so only the linear "
                         "plant exists; use --plant linear or a plant.model with a nonlinear form")
@@ -325,7 +325,7 @@ def nonlinear_plant(design, fast: bool = True) -> "RungeKuttaPlant | NonlinearPl
 
 def default_plant_kind(design) -> str:
     """``"nonlinear"`` if the spec's model has a nonlinear form, else ``"linear"``."""
-    module = _model_module(design.spec) if design.spec.plant is not None else None
+    module = model_module(design.spec) if design.spec.plant is not None else None
     return "nonlinear" if module is not None and hasattr(module, "nonlinear_model") else "linear"
 
 
@@ -335,3 +335,26 @@ def plant_for(design, kind: str | None = None, fast: bool = True):
     if kind not in PLANTS:
         raise SpecError(f"--plant {kind!r}: use one of {', '.join(PLANTS)}")
     return linear_plant(design) if kind == "linear" else nonlinear_plant(design, fast)
+
+
+def model_plant(name: str, overrides: Mapping[str, object] | None = None, linear: bool = False):
+    """A built-in model (``lpvgen.models.<name>``) as a simulation plant, labelled by the model.
+
+    Parameters
+    ----------
+    name : str
+        The model's name, as in ``plant.model``.
+    overrides : mapping, optional
+        Parameter overrides, as in ``[plant.params]``.
+    linear : bool
+        The :class:`LinearPlant` of the model's linearisation (``linear_model``) instead of the
+        :class:`NonlinearPlant` of its ``nonlinear_model`` (``solve_ivp``).
+    """
+    module = importlib.import_module(f"lpvgen.models.{name}")
+    A, B, C, D = module.linear_model(overrides)
+    labels = dict(state_labels=module.STATE_LABELS, input_labels=module.INPUT_LABELS,
+                  output_labels=module.OUTPUT_LABELS)
+    if linear:
+        return LinearPlant(A, B, C, D, **labels)
+    dynamics, outputs, _ = module.nonlinear_model(overrides)
+    return NonlinearPlant(dynamics, outputs, nx=A.shape[0], nu=B.shape[1], **labels)

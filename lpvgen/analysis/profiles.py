@@ -12,7 +12,7 @@ from typing import Protocol
 
 import numpy as np
 
-from ..errors import SpecError
+from lpvgen.runtime.errors import SpecError
 
 
 class PeriodProfile(Protocol):

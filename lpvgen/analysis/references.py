@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import SpecError
+from lpvgen.runtime.errors import SpecError
 
 
 @dataclass(frozen=True)

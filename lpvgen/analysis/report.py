@@ -1,6 +1,6 @@
 """``lpvgen report``: the report folder of a design (paper §V, Figs. 5-8, summary.md, claims.json).
 
-The files are written by :func:`lpvgen.outputs.write_folder`, under the rule of every lpvgen
+The files are written by :func:`lpvgen.runtime.outputs.write_folder`, under the rule of every lpvgen
 output folder: lpvgen replaces only the files its manifest says it wrote (and that are
 unchanged), refuses a folder with other files unless ``force`` (and even then touches none of
 them), and never deletes anything.
@@ -13,15 +13,15 @@ import os
 import time
 from pathlib import Path
 
-from .. import progress
-from ..outputs import check_output_folder as check_folder
-from ..outputs import write_folder
-from .claims import measure_claims
-from .closed_loop import require_tracking, untracked_outputs
-from .figures import reference_text, response_figure, sensitivity_figure, taylor_error_figure
-from .frequency import frequency_table
-from .scenarios import Scenarios, run_scenarios
-from .summary import summary_markdown
+from lpvgen.analysis.claims import measure_claims
+from lpvgen.analysis.closed_loop import require_tracking, untracked_outputs
+from lpvgen.analysis.figures import reference_text, response_figure, sensitivity_figure, taylor_error_figure
+from lpvgen.analysis.frequency import frequency_table
+from lpvgen.analysis.scenarios import Scenarios, run_scenarios
+from lpvgen.analysis.summary import summary_markdown
+from lpvgen.runtime import progress
+from lpvgen.runtime.outputs import check_output_folder as check_folder
+from lpvgen.runtime.outputs import write_folder
 
 log = logging.getLogger(__name__)
 
@@ -33,7 +33,7 @@ REPORT_FILES = ("fig5_taylor_error.png", "fig6_sensitivities.png", "fig7_sine_pe
 def check_output_folder(outdir: str | os.PathLike, force: bool = False) -> Path:
     """Raise SpecError unless a report can be written into ``outdir`` (checked before the runs).
 
-    See :func:`lpvgen.outputs.check_output_folder`.
+    See :func:`lpvgen.runtime.outputs.check_output_folder`.
     """
     return check_folder(outdir, REPORT_FILES, force=force)
 
@@ -49,7 +49,7 @@ def write_report(design, outdir: str | os.PathLike, scenarios: Scenarios | None 
                  force: bool = False) -> dict:
     """Write the report folder: Figs. 5-8, ``summary.md`` and ``claims.json``, atomically.
 
-    Through :func:`lpvgen.outputs.write_folder`: the folder is checked before the runs and
+    Through :func:`lpvgen.runtime.outputs.write_folder`: the folder is checked before the runs and
     written once everything is drawn; files that are not lpvgen's are never touched.
 
     Parameters
@@ -74,7 +74,7 @@ def write_report(design, outdir: str | os.PathLike, scenarios: Scenarios | None 
     dict
         The measured claims.
     """
-    from ..augment import build_augmented_plant
+    from lpvgen.synthesis.augment import build_augmented_plant
 
     require_tracking(design, "the report")
     outdir = Path(outdir)

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..outputs import write_text_atomic
+from lpvgen.analysis.plotting import response_figure, write_png
+from lpvgen.runtime.outputs import write_text_atomic
 
 #: Column groups of the CSV, in order: prefix and attribute.
 _GROUPS = (("r", "r", "reference_labels"), ("y", "y", "output_labels"), ("u", "u", "input_labels"),
@@ -69,7 +70,7 @@ class SimulationResult:
         return float(self.t[-1] + self.h[-1]) if self.t.size else 0.0
 
     def to_csv(self, path: str | os.PathLike) -> None:
-        """Write the run as CSV, one header row of labels, atomically (:mod:`lpvgen.outputs`).
+        """Write the run as CSV, one header row of labels, atomically (:mod:`lpvgen.runtime.outputs`).
 
         Columns: ``t (s)``, ``h (s)``, then ``r:``, ``y:``, ``u:``, ``x:`` and ``tracked:`` columns with
         their labels, then ``flags``. Floats are written with ``repr`` (shortest round-trip form), so
@@ -109,7 +110,5 @@ class SimulationResult:
         return cls(t=data[:, 0], h=data[:, 1], flags=data[:, -1].astype(int), **values, **names)
 
     def plot(self, path: str | os.PathLike, title: str = "") -> None:
-        """Draw the run (:func:`lpvgen.analysis.figures.response_figure`) to a PNG, atomically."""
-        from .figures import response_figure, write_png
-
+        """Draw the run (:func:`lpvgen.analysis.plotting.response_figure`) to a PNG, atomically."""
         write_png(response_figure(self, title), path)

@@ -3,7 +3,7 @@
 All runs use the square reference of :class:`ScenarioSettings` on every tracked signal and the
 design's plant (the nonlinear model when the spec names one, by :class:`RungeKuttaPlant`), with the
 controller wrapped in :class:`ScheduleOnChange`; both are checked against the plain simulator in
-``tests/test_report.py``.
+``tests/analysis/test_report.py``.
 """
 
 import logging
@@ -11,10 +11,10 @@ import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
-from .closed_loop import require_tracking, simulate
-from .plants import default_plant_kind
-from .result import SimulationResult
-from .settings import ScenarioSettings
+from lpvgen.analysis.closed_loop import require_tracking, simulate
+from lpvgen.analysis.plants import default_plant_kind
+from lpvgen.analysis.result import SimulationResult
+from lpvgen.analysis.settings import ScenarioSettings
 
 log = logging.getLogger(__name__)
 

@@ -7,8 +7,8 @@ one paragraph under the frequency table (``REPORT_NOTE`` of ``lpvgen.models.<nam
 import importlib
 import math
 
-from .claims import failed_claims
-from .figures import ms as _ms
+from lpvgen.analysis.claims import failed_claims
+from lpvgen.analysis.figures import ms as _ms
 
 
 def _unit(unit: str) -> str:

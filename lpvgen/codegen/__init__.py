@@ -1,5 +1,5 @@
 """Code generators: one module per target language (only C99 so far)."""
 
-from .c import emit_c
+from lpvgen.codegen.c import emit_c
 
 __all__ = ["emit_c"]

@@ -12,7 +12,7 @@ The compile step of the package (as CVXPYgen has one): the tests, the benchmarks
 The folder is compiled exactly as shipped (``{prefix}.c`` and ``lpv_runtime.c`` as separate
 translation units, ``-DLPV_USE_FLOAT`` for single precision). Builds are cached per process by
 content. ``cffi`` and a C compiler are needed only here: cffi is imported when a build is asked for,
-and a missing cffi or a failing compiler is one :class:`~lpvgen.errors.LpvgenError` line.
+and a missing cffi or a failing compiler is one :class:`~lpvgen.runtime.errors.LpvgenError` line.
 """
 
 import contextlib
@@ -30,8 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from ..controller import VertexMatrices
-from ..errors import LpvgenError, SpecError
+from lpvgen.runtime.errors import LpvgenError, SpecError
+from lpvgen.synthesis.controller import VertexMatrices
 
 log = logging.getLogger(__name__)
 
@@ -205,7 +205,7 @@ def compile_module(folder: Path, prefix: str, *, sources: Sequence[str], compile
     """Compile ``compiled`` (of the ``sources`` copied from ``folder``) with cffi and import the module.
 
     Cached per process by the content of ``sources``, the flags, the macros and the compiler; used by
-    :func:`build` and by the fixed-point target (:mod:`lpvgen.fixedpoint.cffi_build`).
+    :func:`build` and by the fixed-point target (:mod:`lpvgen.codegen.fixedpoint.cffi_build`).
     """
     folder = Path(folder)
     digest = hashlib.sha256()
@@ -359,7 +359,7 @@ class CompiledController:
 
 
 class CController(CompiledController):
-    """A compiled C controller with the reference API of :class:`lpvgen.controller.LPVController`.
+    """A compiled C controller with the reference API of :class:`lpvgen.synthesis.controller.LPVController`.
 
     ``reset``, ``set_period``, ``output``, ``update``, ``step``, ``state`` and ``period`` as the
     reference; and what only C has: ``flags``, ``coordinates(h)`` (the generated α(h)), ``theta``

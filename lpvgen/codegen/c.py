@@ -1,8 +1,8 @@
-"""Emit an :class:`~lpvgen.controller.LPVController` as C99 sources.
+"""Emit an :class:`~lpvgen.synthesis.controller.LPVController` as C99 sources.
 
 The pipeline is three small stages: :func:`template_context` turns the controller into plain
 strings (exact C literals, sanitised comments), :func:`render_files` renders ``templates/c/*.j2``
-with it and adds the hand-written ``c_runtime/`` files, and :func:`lpvgen.outputs.write_folder`
+with it and adds the hand-written ``c_runtime/`` files, and :func:`lpvgen.runtime.outputs.write_folder`
 puts the result in place (only lpvgen's own files, listed in a manifest, are ever replaced).
 :func:`emit_c` runs the three. The output depends on nothing but the arguments: no timestamps,
 no paths, no dictionary order.
@@ -19,13 +19,18 @@ from typing import Any, Literal
 import jinja2
 import numpy as np
 
-from ..controller import PERIOD_END_TOLERANCE, SINGLE_END_ULPS, LPVController, period_end_tolerance
-from ..errors import SpecError
-from ..identifiers import prefix_problem
-from ..outputs import write_folder
-from ..resources import data_folder
-from ..signals import Signals, controller_inputs
-from .template_cache import template_cache
+from lpvgen.codegen.template_cache import template_cache
+from lpvgen.runtime.errors import SpecError
+from lpvgen.runtime.outputs import write_folder
+from lpvgen.runtime.resources import data_folder
+from lpvgen.spec.identifiers import prefix_problem
+from lpvgen.spec.signals import Signals, controller_inputs
+from lpvgen.synthesis.controller import (
+    PERIOD_END_TOLERANCE,
+    SINGLE_END_ULPS,
+    LPVController,
+    period_end_tolerance,
+)
 
 log = logging.getLogger(__name__)
 
@@ -145,7 +150,7 @@ safe_comment = _comment
 def check_prefix(prefix: str) -> str:
     """Return ``prefix`` if it can name the generated C files, CMake targets and identifiers.
 
-    The rule is the one the spec reader applies (:mod:`lpvgen.identifiers`), so a prefix that a
+    The rule is the one the spec reader applies (:mod:`lpvgen.spec.identifiers`), so a prefix that a
     spec accepts is never refused here, and the reverse.
 
     Parameters
@@ -161,7 +166,7 @@ def check_prefix(prefix: str) -> str:
     Raises
     ------
     SpecError
-        If :func:`lpvgen.identifiers.prefix_problem` finds a problem (not a C identifier, a
+        If :func:`lpvgen.spec.identifiers.prefix_problem` finds a problem (not a C identifier, a
         runtime name, a system header, a CMake reserved target, too long).
 
     """
@@ -483,7 +488,7 @@ def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
     outdir : str or Path
         Output folder, created if needed. lpvgen owns the files listed in its manifest
         ``lpvgen-manifest.json`` and replaces only those; every other file stays
-        (:func:`lpvgen.outputs.write_folder`).
+        (:func:`lpvgen.runtime.outputs.write_folder`).
     prefix : str
         C identifier that prefixes every generated name (``{prefix}_step``, ``{PREFIX}_NX``, ...).
     precision : {"double", "single"}, default "double"
@@ -492,7 +497,7 @@ def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
         Key-value pairs written sorted into the header comments, e.g. ``lpvgen`` version,
         design name, spec sha256, γ.
     force : bool, default False
-        Passed to :func:`lpvgen.outputs.write_folder`: also write into a folder that has foreign
+        Passed to :func:`lpvgen.runtime.outputs.write_folder`: also write into a folder that has foreign
         files and no manifest.
     signals : Signals, optional
         Names, units and limits of the signals (``spec.signals``), see :func:`template_context`.

@@ -32,10 +32,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..controller import FLAG_STATE_OVERFLOW, FLAG_U_SATURATED
-from ..errors import NotCertifiedError, SpecError
-from .build import build_controller, emitted_prefix, header_precision
-from .rounding_bound import local_bounds, one_step_run, reference_run, rounding_bound
+from lpvgen.codegen.build import build_controller, emitted_prefix, header_precision
+from lpvgen.codegen.rounding_bound import local_bounds, one_step_run, reference_run, rounding_bound
+from lpvgen.runtime.errors import NotCertifiedError, SpecError
+from lpvgen.synthesis.controller import FLAG_STATE_OVERFLOW, FLAG_U_SATURATED
 
 log = logging.getLogger(__name__)
 
@@ -356,8 +356,8 @@ class _StateRecorder:
 def replay_record(design, folder: str | Path, steps: int = REPLAY_STEPS,
                   compiler: str | None = None) -> ReplayRecord:
     """The closed-loop replay of :func:`replay`, recorded, without its verdict (same parameters)."""
-    from ..analysis import linear_plant, run_loop, square_reference
-    from ..analysis.settings import ScenarioSettings
+    from lpvgen.analysis import linear_plant, run_loop, square_reference
+    from lpvgen.analysis.settings import ScenarioSettings
 
     try:
         c_controller = build_controller(folder, compiler=compiler)
@@ -373,7 +373,7 @@ def replay_record(design, folder: str | Path, steps: int = REPLAY_STEPS,
         reference = square_reference(settings.amplitude, settings.reference_period_s,
                                      design.spec.problem.tracked.shape[0])
     else:  # general kind: the generalised plant's (A, Bu, Cy, Dyu), excited by its initial state
-        from ..analysis import LinearPlant
+        from lpvgen.analysis import LinearPlant
 
         general = design.spec.problem.plant
         plant = LinearPlant(general.A, general.Bu, general.Cy, general.Dyu)
@@ -396,7 +396,7 @@ def replay(design, folder: str | Path, steps: int = REPLAY_STEPS,
 
     At every step ``|u_C − u_Py|`` must be at most :data:`SAFETY_FACTOR` times the rounding bound
     of :func:`~lpvgen.codegen.rounding_bound.rounding_bound` (per output, in u's units), and the
-    flags equal, except :data:`~lpvgen.controller.FLAG_U_SATURATED` where the reference's u before
+    flags equal, except :data:`~lpvgen.synthesis.controller.FLAG_U_SATURATED` where the reference's u before
     the clamp is within that band of a limit (either side may then clamp).
 
     Parameters

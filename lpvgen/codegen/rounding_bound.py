@@ -1,7 +1,7 @@
 """A rounding-error bound of the generated C controller against its Python reference, along one run.
 
 ``lpvgen emit --check`` replays the same ``(h_k, v_k)`` into the compiled C and into the Python
-reference (:class:`lpvgen.controller.LPVController`, double precision). Both compute the same
+reference (:class:`lpvgen.synthesis.controller.LPVController`, double precision). Both compute the same
 real-valued controller; they differ only by rounding. :func:`rounding_bound` bounds that
 difference at every step, from a first-order forward error analysis of what the C does
 (``templates/c/{prefix}.c.j2``, ``c_runtime/lpv_runtime.h``) and of what the reference does, with
@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..controller import (
+from lpvgen.synthesis.controller import (
     FLAG_STATE_OVERFLOW,
     FLAG_U_SATURATED,
     FLAG_Y_NOT_FINITE,

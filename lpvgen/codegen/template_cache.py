@@ -1,7 +1,7 @@
 """A cache of the compiled C templates, so that ``lpvgen emit`` does not compile them on every run.
 
 Jinja compiles a template's text to Python code before it renders it: about 40 ms for the five
-templates of a floating-point target, on every ``lpvgen emit`` (docs/benchmarks.md §1.0h). Jinja's
+templates of a floating-point target, on every ``lpvgen emit`` (docs/benchmarks.md). Jinja's
 own :class:`jinja2.FileSystemBytecodeCache` keeps that code between runs, the way Python keeps
 ``.pyc`` files. This module gives it a place of its own and makes it harmless:
 
@@ -23,7 +23,7 @@ from pathlib import Path
 import jinja2
 from jinja2.bccache import Bucket
 
-from .. import __version__
+from lpvgen.runtime.version import __version__
 
 log = logging.getLogger(__name__)
 

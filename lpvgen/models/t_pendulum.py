@@ -18,7 +18,7 @@ from numbers import Real
 
 import numpy as np
 
-from ..errors import SpecError
+from lpvgen.runtime.errors import SpecError
 
 #: Labels ``name (unit)`` of the state, input and output entries, in order (as ``Signal.label()``).
 STATE_LABELS = ("z (m)", "z_dot (m/s)", "theta (rad)", "theta_dot (rad/s)")
@@ -200,27 +200,13 @@ def nonlinear_model(overrides: Mapping[str, object] | None = None):
     return partial(_dynamics_of, params=TPendulumParameters.from_overrides(overrides)), outputs, STATE_LABELS
 
 
+def linear_model(overrides: Mapping[str, object] | None = None):
+    """The linearisation at the upright equilibrium with the spec's ``[plant.params]``: ``(A, B, C, D)``."""
+    return linearise(TPendulumParameters.from_overrides(overrides))
+
+
 def _dynamics_of(x: np.ndarray, u: np.ndarray, params: TPendulumParameters) -> np.ndarray:
     return dynamics(x, u, params)
-
-
-def simulation_plant(params: TPendulumParameters | None = None, linear: bool = False):
-    """The T-pendulum as a simulation plant: nonlinear (eq. 41 corrected, ``solve_ivp``) or linearised at 0.
-
-    Parameters
-    ----------
-    params : TPendulumParameters, optional
-        Physical parameters, default docs/numerics.md §1.
-    linear : bool
-        Return the ``LinearPlant`` of :func:`linearise` instead of the ``NonlinearPlant``.
-    """
-    from ..analysis.plants import LinearPlant, NonlinearPlant
-
-    params = TPendulumParameters() if params is None else params
-    labels = dict(state_labels=STATE_LABELS, input_labels=INPUT_LABELS, output_labels=OUTPUT_LABELS)
-    if linear:
-        return LinearPlant(*linearise(params), **labels)
-    return NonlinearPlant(partial(_dynamics_of, params=params), outputs, nx=4, nu=1, **labels)
 
 
 def linearise(params: TPendulumParameters | None = None
@@ -296,18 +282,10 @@ def mechanical_energy(x: np.ndarray, params: TPendulumParameters) -> float:
 FORCE_LIMIT = 1.0
 
 
-def signals():
-    """The named signals of the model: force (N) with its limits; measured z (m) and θ (rad).
-
-    Returns
-    -------
-    lpvgen.signals.Signals
-        Without the tracked rows: a tracked row equal to a row of C takes that output's name.
-    """
-    from ..signals import Signal, Signals
-
-    return Signals(inputs=(Signal("force", "N", -FORCE_LIMIT, FORCE_LIMIT),),
-                   outputs=(Signal("z", "m"), Signal("theta", "rad")))
+#: The named signals of the model as (name, unit, min, max): the force (N) with its limits; the
+#: measured z (m) and θ (rad). A tracked row equal to a row of C takes that output's name.
+INPUT_SIGNALS = (("force", "N", -FORCE_LIMIT, FORCE_LIMIT),)
+OUTPUT_SIGNALS = (("z", "m", None, None), ("theta", "rad", None, None))
 
 
 def lost(x: np.ndarray) -> bool:

@@ -1,7 +1,7 @@
 /*
  * fuzz_driver.c - random-input stress driver for a controller emitted by lpvgen.
  *
- * Built by tests/test_c_hardening.py together with the emitted {prefix}.c and lpv_runtime.c
+ * Built by tests/codegen/test_c_hardening.py together with the emitted {prefix}.c and lpv_runtime.c
  * (under AddressSanitizer + UndefinedBehaviorSanitizer, or plainly for valgrind):
  *
  *     cc -std=c99 -I<emitted> -DFUZZ_HEADER='"t_pendulum.h"' -DFUZZ_PREFIX=t_pendulum_ \

@@ -1,0 +1,344 @@
+"""Reading ``design.json``: size cap, integrity hash, and a range check of every field where it is read.
+
+A design file decides the C that ``lpvgen emit`` writes, so nothing in it is trusted:
+
+* at most a fixed number of bytes is read, from a regular file (not ``/dev/zero``);
+* JSON too deeply nested is refused (no RecursionError);
+* the ``integrity`` sha256 (canonical JSON of everything else, :func:`lpvgen.pipeline.design.integrity_hash`)
+  and the spec's sha256 must match: an edited file is refused;
+* the polytope and the period range are rebuilt from the embedded spec, never from a copy;
+* every count, matrix shape, number and name is checked against the spec's augmented plant.
+
+Each failure is one :class:`~lpvgen.runtime.errors.SpecError` naming the file and the field.
+"""
+
+import collections.abc
+import dataclasses
+import hashlib
+import json
+import math
+import types
+import typing
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lpvgen.certificate.results import CertificateSummary, GammaResult, SolverRecord
+from lpvgen.certificate.verify import LyapunovData
+from lpvgen.runtime.errors import SpecError
+from lpvgen.spec.document import MAX_TAYLOR_ORDER, parse_spec
+from lpvgen.synthesis.augment import build_augmented_plant
+from lpvgen.synthesis.controller import LPVController, VertexMatrices
+from lpvgen.synthesis.polytope import Polytope
+
+#: Longest name or version string accepted from a design file (they reach C comments).
+MAX_TEXT_LENGTH = 256
+#: Largest magnitude of a matrix entry or a γ: far above any design lpvgen makes (the pendulum's
+#: largest entry is 3.5e4), and small enough that products of a few matrices stay finite in the
+#: certificate (1e308 entries made verify overflow into a traceback).
+MAX_MAGNITUDE = 1e15
+#: Range of the δ scale of the Lyapunov pair (the certificate divides by it).
+H_SCALE_RANGE = (1e-12, 1e6)
+#: Largest condition number accepted for the similarity T and the Lyapunov pair R̂, Ŝ (the
+#: pendulum's are ~1e3; the certificate inverts T and takes square roots of R̂ and Ŝ).
+MAX_CONDITION = 1e12
+_RERUN = "re-run `lpvgen design`"
+
+
+#: Version of the design.json format.
+FORMAT_VERSION = 1
+
+
+def integrity_hash(data: dict) -> str:
+    """sha256 of everything in ``data`` but ``integrity``, as canonical JSON (sorted keys, no spaces)."""
+    body = {key: value for key, value in data.items() if key != "integrity"}
+    canonical = json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=True, ensure_ascii=True)
+    return hashlib.sha256(canonical.encode("ascii")).hexdigest()
+
+
+def read_capped(path: Path, max_bytes: int, what: str) -> str:
+    """The UTF-8 text of the regular file ``path``, refusing more than ``max_bytes`` bytes.
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+    max_bytes : int
+        The cap; at most ``max_bytes + 1`` bytes are ever read.
+    what : str
+        What the file is (``"design"``, ``"spec"``), for the messages.
+
+    Returns
+    -------
+    str
+        The text.
+
+    Raises
+    ------
+    SpecError
+        If the file is missing, not a regular file, larger than the cap, unreadable or not UTF-8.
+
+    """
+    try:
+        if not path.is_file():
+            if not path.exists():
+                raise SpecError(f"{path}: no such {what} file")
+            raise SpecError(f"{path}: not a regular file; give the path of a {what} file")
+        with path.open("rb") as handle:
+            raw = handle.read(max_bytes + 1)
+    except OSError as error:
+        raise SpecError(f"{path}: cannot read the {what} ({error.strerror or error})") from None
+    if len(raw) > max_bytes:
+        raise SpecError(f"{path}: larger than {max_bytes} bytes, not a {what} file lpvgen wrote")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise SpecError(f"{path}: not UTF-8 text ({error.reason} at byte {error.start}); "
+                        f"give a {what} file") from None
+
+
+class _Fields:
+    """Typed, range-checked access to one JSON object of a design file."""
+
+    def __init__(self, data: Any, path: str, origin: str):
+        self.origin, self.path = origin, path
+        if not isinstance(data, dict):
+            raise self.error(path, f"expected a JSON object, got {type(data).__name__}")
+        self.data = data
+
+    def error(self, field: str, what: str) -> SpecError:
+        return SpecError(f"{self.origin}: {field}: {what}; {_RERUN}")
+
+    def field(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def get(self, key: str) -> Any:
+        if key not in self.data:
+            raise self.error(self.field(key), "missing")
+        return self.data[key]
+
+    def object(self, key: str) -> "_Fields":
+        return _Fields(self.get(key), self.field(key), self.origin)
+
+    def integer(self, key: str, low: int, high: int) -> int:
+        value = self.get(key)
+        if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+            raise self.error(self.field(key), f"{_short(value)} is not an integer in [{low}, {high}]")
+        return value
+
+    def number(self, key: str, positive: bool = False,
+               bounds: tuple[float, float] = (-MAX_MAGNITUDE, MAX_MAGNITUDE)) -> float:
+        return _number(self.get(key), self.field(key), self, positive, bounds)
+
+    def text(self, key: str) -> str:
+        value = self.get(key)
+        if not isinstance(value, str) or len(value) > MAX_TEXT_LENGTH:
+            raise self.error(self.field(key), f"{_short(value)} is not a string of at most "
+                             f"{MAX_TEXT_LENGTH} characters")
+        return value
+
+    def texts(self, key: str, count: int) -> tuple[str, ...]:
+        value = self.get(key)
+        if not isinstance(value, list) or len(value) != count or not all(
+                isinstance(v, str) and len(v) <= MAX_TEXT_LENGTH for v in value):
+            raise self.error(self.field(key), f"must be a list of {count} names")
+        return tuple(value)
+
+    def matrix(self, key: str, shape: tuple[int, int]) -> np.ndarray:
+        value, field = self.get(key), self.field(key)
+        try:
+            array = np.array(value)
+        except (ValueError, TypeError):  # ragged nesting
+            raise self.error(field, f"is not a {shape[0]}x{shape[1]} matrix") from None
+        if array.shape != shape or array.dtype.kind not in "iuf":
+            raise self.error(field, f"is not a {shape[0]}x{shape[1]} matrix of numbers "
+                             f"(shape {array.shape}, {array.dtype.kind!r} entries)")
+        array = array.astype(float)
+        if not np.all(np.isfinite(array)):
+            raise self.error(field, "has NaN or inf entries")
+        if np.any(np.abs(array) > MAX_MAGNITUDE):
+            raise self.error(field, f"has entries beyond ±{MAX_MAGNITUDE:g}, which no lpvgen design has")
+        return array
+
+
+def _well_conditioned(fields: _Fields, key: str, n: int, positive_definite: bool) -> np.ndarray:
+    """An n x n matrix, invertible (or symmetric positive definite) within :data:`MAX_CONDITION`."""
+    matrix, field = fields.matrix(key, (n, n)), fields.field(key)
+    if positive_definite:
+        if np.max(np.abs(matrix - matrix.T)) > 1e-9 * np.max(np.abs(matrix)):
+            raise fields.error(field, "is not symmetric")
+        eigenvalues = np.linalg.eigvalsh(matrix)
+        if not eigenvalues[0] > eigenvalues[-1] / MAX_CONDITION:
+            low, high = eigenvalues[0], eigenvalues[-1]
+            raise fields.error(field, f"is not positive definite within a condition number of "
+                               f"{MAX_CONDITION:g} (eigenvalues {low:.3g} to {high:.3g})")
+    else:
+        singular = np.linalg.svd(matrix, compute_uv=False)
+        if not singular[-1] > singular[0] / MAX_CONDITION:
+            raise fields.error(field, f"is singular or has a condition number above {MAX_CONDITION:g}")
+    return matrix
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _number(value: Any, field: str, fields: _Fields, positive: bool = False,
+            bounds: tuple[float, float] = (-MAX_MAGNITUDE, MAX_MAGNITUDE)) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) \
+            or (positive and value <= 0):
+        raise fields.error(field, f"{_short(value)} is not a finite{' positive' if positive else ''} number")
+    if not bounds[0] <= value <= bounds[1]:
+        raise fields.error(field, f"{_short(value)} is outside [{bounds[0]:g}, {bounds[1]:g}]")
+    return float(value)
+
+
+def _parse_json(text: str, origin: str) -> dict:
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise SpecError(f"{origin}: not valid JSON ({error.msg} at line {error.lineno}); {_RERUN}") from None
+    except RecursionError:
+        raise SpecError(f"{origin}: JSON nested too deeply, not a design file; {_RERUN}") from None
+    except ValueError as error:  # e.g. an integer of more digits than Python converts
+        raise SpecError(f"{origin}: not valid JSON ({error}); {_RERUN}") from None
+    if not isinstance(data, dict):
+        raise SpecError(f"{origin}: not a design file (expected a JSON object)")
+    return data
+
+
+def _controller(fields: _Fields, key: str, polytope: Polytope, shape: tuple[int, int, int]) -> LPVController:
+    block = fields.object(key)
+    dims = {}
+    for name, expected in zip(("nx", "ny", "nu"), shape, strict=True):
+        dims[name] = block.integer(name, 1, 100_000)
+        if dims[name] != expected:
+            raise block.error(block.field(name), f"is {dims[name]}, but the spec's augmented plant needs "
+                              f"{expected}")
+    nx, ny, nu = shape
+    vertices_value = block.get("vertices")
+    if not isinstance(vertices_value, list) or len(vertices_value) != polytope.num_vertices:
+        count = len(vertices_value) if isinstance(vertices_value, list) else _short(vertices_value)
+        raise block.error(block.field("vertices"), f"has {count} vertices, the spec's polytope "
+                          f"{polytope.num_vertices}")
+    vertices = []
+    for i, vertex in enumerate(vertices_value):
+        matrices = _Fields(vertex, block.field(f"vertices[{i}]"), fields.origin)
+        shapes = (("A", (nx, nx)), ("B", (nx, ny)), ("C", (nu, nx)), ("D", (nu, ny)))
+        vertices.append(VertexMatrices(*(matrices.matrix(name, size) for name, size in shapes)))
+    return LPVController(polytope, tuple(vertices), block.texts("inputs", ny), block.texts("outputs", nu))
+
+
+def read_design(cls: type, text: str, origin: str):
+    """The :class:`~lpvgen.pipeline.design.Design` in ``text`` (``cls`` is that class); see the module doc."""
+    data = _parse_json(text, origin)
+    version = data.get("format")
+    if version != FORMAT_VERSION or isinstance(version, bool):
+        raise SpecError(f"{origin}: format {_short(version)} is not supported (this lpvgen reads format "
+                        f"{FORMAT_VERSION}); re-run `lpvgen design` on its spec")
+    stored = data.get("integrity")
+    if not isinstance(stored, str):
+        raise SpecError(f"{origin}: no integrity hash (written by an older lpvgen, or edited); {_RERUN}")
+    if stored != integrity_hash(data):
+        raise SpecError(f"{origin}: integrity hash does not match the content (the file was edited); "
+                        f"{_RERUN}")
+    top = _Fields(data, "", origin)
+    source = top.get("spec")
+    if not isinstance(source, str):
+        raise top.error("spec", "is not the spec text")
+    if hashlib.sha256(source.encode("utf-8")).hexdigest() != top.get("spec_sha256"):
+        raise SpecError(f"{origin}: spec_sha256 does not match the embedded spec (the file was edited); "
+                        f"{_RERUN}")
+    spec = parse_spec(source, f"{origin}:spec")
+    if spec.sampling.auto_order:  # taylor_order = "auto": the order the design chose
+        order = top.integer("auto_taylor_order", 1, MAX_TAYLOR_ORDER)
+        spec = replace(spec, sampling=replace(spec.sampling, taylor_order=order))
+    if top.text("name") != spec.name:
+        raise top.error("name", f"{_short(data['name'])} differs from the spec's name {spec.name!r}")
+    augmented = build_augmented_plant(spec)
+    polytope = augmented.polytope
+    n, ny, nu = augmented.order, len(augmented.y_names), len(augmented.u_names)
+    controller = _controller(top, "controller", polytope, (n + augmented.input_filter.order, ny, nu))
+    controller = controller.with_output_limits(spec.signals.input_limits)  # the spec's actuator limits
+    synthesis = _controller(top, "synthesis_controller", polytope, (n, ny, nu))
+    gamma = _gamma(top.object("gamma"))
+    lyapunov = top.object("lyapunov")
+    exact = None
+    if lyapunov.data.get("exact") is not None:  # the fresh matrix of the exact-plant certificate
+        exact = _well_conditioned(lyapunov, "exact", 2 * n, positive_definite=True)
+    lyap = LyapunovData(lyapunov.number("h_scale", positive=True, bounds=H_SCALE_RANGE),
+                        _well_conditioned(lyapunov, "transform", n, positive_definite=False),
+                        _well_conditioned(lyapunov, "R_hat", n, positive_definite=True),
+                        _well_conditioned(lyapunov, "S_hat", n, positive_definite=True), exact)
+    solver_fields = top.object("solver")
+    solver_fields.text("name")  # it reaches the C comments: a bounded string
+    solver = _result(solver_fields, SolverRecord)
+    certificate = _result(top.object("certificate"), CertificateSummary)
+    timings = top.object("timings") if "timings" in data else _Fields({}, "timings", origin)
+    return cls(spec=spec, controller=controller, synthesis_controller=synthesis, gamma=gamma,
+               lyapunov=lyap, solver=solver, certificate=certificate, timings=timings.data,
+               lpvgen_version=top.text("lpvgen_version"))
+
+
+def _gamma(fields: _Fields) -> GammaResult:
+    """``gamma``: every value a finite number (unknown keys too), ``backoff`` and ``certified`` positive."""
+    values = {str(key): _number(value, fields.field(str(key)), fields) for key, value in fields.data.items()}
+    for key in ("backoff", "certified"):
+        values[key] = fields.number(key, positive=True)
+    known = GammaResult.known_keys()
+    return GammaResult(**{key: value for key, value in values.items() if key in known},
+                       extra={key: value for key, value in values.items() if key not in known})
+
+
+def _result(fields: _Fields, cls: type) -> Any:
+    """A result dataclass of :mod:`lpvgen.certificate.results` from its JSON object.
+
+    Each known key is checked against its field's type; absent keys stay None; unknown keys are
+    kept as read in ``extra``.
+    """
+    hints = typing.get_type_hints(cls)
+    known, values, extra = cls.known_keys(), {}, {}
+    for key, value in fields.data.items():
+        if key in known and value is None and key not in cls._NULLABLE:
+            # None stands for an absent key, which is not written again: a null is refused
+            raise fields.error(fields.field(key), "is null")
+        if key in known:
+            values[key] = _typed(value, hints[key], fields.field(key), fields)
+        else:
+            extra[key] = value
+    try:
+        return cls(**values, extra=extra)
+    except TypeError:  # a required key is absent
+        missing = [key for key in known if key not in values]
+        raise fields.error(fields.field(missing[0]), "missing") from None
+
+
+def _typed(value: Any, hint: Any, field: str, fields: _Fields) -> Any:
+    """``value`` read as the type ``hint`` of a result field (JSON lists become tuples)."""
+    options = typing.get_args(hint) if typing.get_origin(hint) in (types.UnionType, typing.Union) else (hint,)
+    kinds = [option for option in options if option is not type(None)]
+    if value is None and len(kinds) < len(options):
+        return None
+    kind = kinds[0]
+    if typing.get_origin(kind) is tuple:
+        item = typing.get_args(kind)[0]
+        if not isinstance(value, list):
+            raise fields.error(field, f"{_short(value)} is not a list")
+        return tuple(_typed(v, item, f"{field}[{i}]", fields) for i, v in enumerate(value))
+    if typing.get_origin(kind) is collections.abc.Mapping:
+        kind = dict
+    if dataclasses.is_dataclass(kind):
+        return _result(_Fields(value, field, fields.origin), kind)
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise fields.error(field, f"{_short(value)} is not a number")
+        return value  # an int stays an int, so that the file re-dumps byte-identically
+    if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+        raise fields.error(field, f"{_short(value)} is not {_KIND_NAMES[kind]}")
+    return value
+
+
+_KIND_NAMES = {bool: "true or false", int: "an integer", str: "a string", dict: "a JSON object"}

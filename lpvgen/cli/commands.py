@@ -1,0 +1,237 @@
+"""The subcommands of the CLI (registered in :mod:`lpvgen.cli.registry`). Each is a thin wrapper."""
+
+import argparse
+import logging
+from pathlib import Path
+
+from lpvgen.cli.registry import command
+from lpvgen.runtime.errors import NotCertifiedError, SpecError
+from lpvgen.runtime.outputs import check_output_folder, output_file_target, require_output_folder
+
+log = logging.getLogger("lpvgen")
+
+
+def _load_design_or_spec(path: str, before_design=None):
+    """A Design from ``design.json``, or by designing from a ``.toml`` spec.
+
+    ``before_design(name)``, if given, runs once the design's name is known and before any synthesis
+    (a check of the output folder, so that a refused folder costs no design).
+    """
+    from lpvgen.artifact.design_record import Design
+
+    file = Path(path)
+    if file.suffix.lower() == ".toml":
+        from lpvgen.pipeline.design import design  # the synthesis, imported only to run it
+        from lpvgen.spec.document import load_spec
+
+        spec = load_spec(file)
+        if before_design is not None:
+            before_design(spec.name)
+        log.info("designing %s from %s", spec.name, file)
+        result = design(spec)
+        for line in gamma_lines(result):
+            print(line)
+        return result
+    loaded = Design.load(file)
+    if before_design is not None:
+        before_design(loaded.name)
+    return loaded
+
+
+def design_output_path(value: str) -> Path:
+    """The design file of ``-o``: an existing folder or a path ending in ``/`` gets ``design.json`` inside."""
+    path = Path(value)
+    if value.endswith(("/", "\\")) or path.is_dir():
+        if not path.is_dir():
+            raise SpecError(f"-o {value}: the folder does not exist; create it, or give a file name such "
+                            "as design.json")
+        inside = path / "design.json"
+        output_file_target(inside, "-o")  # a FIFO or device of that name: refused before the design
+        return inside
+    return require_output_folder(value, "-o")
+
+
+def gamma_lines(result) -> list[str]:
+    """What a design guarantees, in words: γ_opt, γ_certified, the frozen-period lower bound, the gap.
+
+    A second line says when ``γ_certified > 1`` that the weighted specs are not met, naming the output
+    with the largest frozen gain and the period where it peaks.
+    """
+    from lpvgen.synthesis.exact_grid import GRID_PERIODS
+
+    g = result.gamma
+    lines = [f"{result.name}: γ_opt = {g.optimal:.6g}, γ_certified = {g.certified:.6g} (exact sampled "
+             f"plant, arbitrary switching of h, {_schedule_words(result)}; Taylor vertices "
+             f"{g.taylor_vertices:.6g}), frozen-period lower bound {g.lti_lower_bound:.6g} (conservatism gap "
+             f"{100 * g.conservatism_gap:.3g} %)"]
+    if g.exact_grid is not None:
+        lines[0] += (f"; the same LMIs on the exact plant at {GRID_PERIODS} periods reach {g.exact_grid:.6g} "
+                     f"(polytope cost ×{g.certified / g.exact_grid:.3g})")
+    worst = result.certificate.worst_channel
+    if g.certified > 1.0 and worst:
+        lines.append(f"{result.name}: γ_certified = {g.certified:.6g} > 1: the weighted specs are not "
+                     f"met; the largest frozen gain is {_z_name(result, worst.index)} = "
+                     f"{worst.gain:.4g} at h = {1e3 * worst.period:.6g} ms")
+    return lines
+
+
+def _schedule_words(result) -> str:
+    """Which period the certified loop gives the C (``sampling.schedule``), in words."""
+    if result.spec.sampling.schedule == "behind":
+        ahead = (result.certificate.schedule or {}).get("gamma_ahead", float("nan"))
+        return f"controller at the interval behind, any period of the range (ahead: {ahead:.6g})"
+    return "controller at the interval ahead"
+
+
+def _z_name(result, index: int) -> str:
+    """The name of performance output ``index``: from spec.signals.z, else the augmented plant's."""
+    signals = result.spec.signals
+    if signals is not None and len(signals.z) > index:
+        return signals.z[index].label()
+    if signals is not None and result.spec.kind == "tracking":  # z = [W_e·e (tracked rows); W_u·u]
+        tracked = len(signals.tracked)
+        if index < tracked:
+            return f"W_e·(tracking error of {signals.tracked[index].label()})"
+        if index - tracked < len(signals.inputs):
+            return f"W_u·{signals.inputs[index - tracked].label()}"
+    from lpvgen.synthesis.augment import build_augmented_plant
+
+    return build_augmented_plant(result.spec).z_names[index]
+
+
+def _design_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("spec", help="design specification (TOML)")
+    parser.add_argument("-o", "--output", default="design.json",
+                        help="design file to write (default: design.json)")
+
+
+@command("design", "design a certified LPV controller from a spec and write design.json", _design_args)
+def run_design(args: argparse.Namespace) -> int:
+    """``lpvgen design SPEC -o design.json``."""
+    from lpvgen.pipeline.design import design
+    from lpvgen.spec.document import load_spec
+
+    output = design_output_path(args.output)
+    spec = load_spec(args.spec)
+    result = design(spec)
+    result.save(output)
+    print(f"{result.name}: {result.polytope.kind} polytope, N = {result.polytope.order}, "
+          f"{result.polytope.num_vertices} vertices ({result.solver.name}); wrote {output}")
+    for line in gamma_lines(result):
+        print(line)
+    return 0
+
+
+def _verify_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("design", help="design.json to check")
+
+
+@command("verify", "re-run the independent certificate of a design.json", _verify_args)
+def run_verify(args: argparse.Namespace) -> int:
+    """``lpvgen verify DESIGN``: exit 0 if certified, 3 if not."""
+    from lpvgen.artifact.design_record import Design
+    from lpvgen.certificate.emitted_proof import GAMMA_AGREEMENT, prove_emitted
+    from lpvgen.certificate.verify import certify
+    from lpvgen.synthesis.augment import build_augmented_plant
+    from lpvgen.synthesis.lmi import sdp_solver_for
+
+    loaded = Design.load(args.design)
+    augmented = build_augmented_plant(loaded.spec)
+    cert = certify(augmented, loaded.synthesis_controller.vertices, loaded.controller.vertices,
+                   loaded.lyapunov, loaded.gamma.backoff, loaded.spec.synthesis.certificate_periods,
+                   solver=sdp_solver_for(loaded.solver.name))
+    if not cert.passed:
+        raise NotCertifiedError(f"{args.design}: {cert.failures[0]}")
+    behind = loaded.spec.sampling.schedule == "behind"
+    # the certificate of the loop with the controller at the interval ahead; a "behind" design stores it in
+    # certificate.gamma_certified and its class γ in gamma.certified (proved again below)
+    # Only the guarantee is a claim to refuse on, as emit does: the Taylor-vertex γ and the frozen-period
+    # maximum are printed below as recomputed here, whatever the file says of them (a file that emit
+    # accepts is not refused by verify, and the other way round)
+    field, claimed = ("certificate.gamma_certified", loaded.certificate.gamma_certified) if behind else (
+        "gamma.certified", loaded.gamma.certified)
+    if not abs(cert.gamma_certified - claimed) <= GAMMA_AGREEMENT * abs(claimed):
+        raise NotCertifiedError(f"{args.design}: {field}: the file claims {claimed:.9g}, the certificate "
+                                f"computes {cert.gamma_certified:.9g}; re-run `lpvgen design`")
+    emitted = prove_emitted(loaded, args.design)  # the vertices emit renders, proved themselves
+    if behind:  # the class the design declares, proved again
+        print(f"{args.design}: certified for the controller at the interval behind (any period of the "
+              f"range), γ = {emitted.class_gamma:.6g}")
+    proof = cert.exact
+    radius = max(cert.grid_spectral_radius, cert.implemented_spectral_radius)
+    print(f"{args.design}: certified, γ = {emitted.gamma:.6g} for the emitted controller on the exact "
+          f"sampled plant under arbitrary switching ({emitted.lyapunov} Lyapunov matrix, "
+          f"{emitted.seconds:.2g} s; synthesis controllers {cert.gamma_certified:.6g}, "
+          f"{proof['lyapunov']} matrix); Taylor vertices {cert.gamma_taylor_vertices:.6g}; frozen-period "
+          f"H∞ max {cert.hinf_exact_max:.6g} over {cert.num_periods} periods (gap "
+          f"{100 * cert.conservatism_gap:.3g} %); closed-loop spectral radius <= {radius:.9f}")
+    return 0
+
+
+def _emit_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("source", help="design.json, or a spec (.toml) to design first")
+    parser.add_argument("--target", choices=["c"], default="c", help="output language (default: c)")
+    parser.add_argument("-o", "--output", help="output folder (default: build/<prefix>)")
+    parser.add_argument("--precision", choices=["double", "single", "q31", "q15"], default="double",
+                        help="C floating-point type, or fixed point q31 / q15 for MCUs without an FPU (needs "
+                             "output ranges and sampling.tick_hz; docs/fixedpoint.md) (default: double)")
+    parser.add_argument("--prefix", help="C identifier prefix (default: the spec's name)")
+    parser.add_argument("--force", action="store_true",
+                        help="write into a folder that holds other files and no lpvgen-manifest.json "
+                             "(they are left alone; lpvgen never replaces a file it did not write)")
+    parser.add_argument("--check", action="store_true",
+                        help="after writing, with every compiler found ($CC, gcc, clang): compile the "
+                             "folder with the strict warning flags (-Werror) and replay a closed loop of the "
+                             "C against the Python reference (needs cffi); exit 3 if it fails, the folder "
+                             "stays written")
+
+
+@command("emit", "emit the controller as C99 sources (tables, α(h), runtime, CMake, example)", _emit_args)
+def run_emit(args: argparse.Namespace) -> int:
+    """``lpvgen emit --target c (SPEC|DESIGN) [-o DIR] [--precision ...] [--prefix ...] [--force]``."""
+    prefix = args.prefix
+    if prefix is not None and not prefix:
+        raise SpecError("--prefix: must not be empty")
+    def output_folder(name: str) -> Path:
+        return Path(args.output) if args.output else Path("build") / (prefix or name)
+
+    def check_folder_first(name: str) -> None:  # a refused folder costs no design and no proof
+        check_output_folder(output_folder(name), (), force=args.force)
+
+    loaded = _load_design_or_spec(args.source, check_folder_first)
+    outdir = output_folder(loaded.name)
+    if args.check and args.precision in ("q31", "q15"):
+        raise SpecError(f"--check: not available with --precision {args.precision} (the fixed-point C is "
+                        "checked bit for bit by lpvgen's tests, docs/fixedpoint.md); drop --check")
+    if args.check:
+        from lpvgen.codegen.check import require_tools
+
+        compilers = require_tools()  # before writing: a missing tool is bad input (exit 2), nothing written
+    if args.precision in ("q31", "q15"):
+        from lpvgen.codegen.emit import emit_fixed_point
+
+        for line in emit_fixed_point(loaded, outdir, precision=args.precision, prefix=prefix,
+                                     force=args.force).summary():
+            print(f"{loaded.name}: {line}")
+        print(f"{loaded.name}: wrote {args.target.upper()} ({args.precision}) to {outdir}")
+    else:
+        from lpvgen.codegen.emit import emit_floating_point
+
+        _, proof = emit_floating_point(loaded, outdir, target=args.target, precision=args.precision,
+                                       prefix=prefix, force=args.force)
+        behind = "" if loaded.spec.sampling.schedule == "ahead" else (
+            f" (controller at the interval ahead; at the interval behind, the design's class: "
+            f"{proof.class_gamma:.6g})")
+        print(f"{loaded.name}: wrote {args.target.upper()} ({args.precision}) to {outdir}; γ_certified = "
+              f"{proof.gamma:.6g}, proved for the emitted vertex matrices on the exact sampled plant{behind}")
+    if args.check:
+        from lpvgen.codegen.check import check_folder
+
+        try:
+            results = check_folder(loaded, outdir, compilers=compilers)
+        except NotCertifiedError as error:
+            raise NotCertifiedError(f"{outdir}: written but failed the check: {error}") from None
+        for result in results:
+            print(result.summary())
+    return 0
+

@@ -1,0 +1,1 @@
+"""Linear-systems numerics with no lpvgen dependency: state-space blocks, diagonal balancing, H∞ norms."""

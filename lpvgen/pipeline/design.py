@@ -1,0 +1,281 @@
+"""The design pipeline and its artifact ``design.json``.
+
+spec → augmented plant → LMIs (γ_opt, back-off) → vertex controllers → certificate → :class:`Design`.
+A design that fails its certificate is never returned: :class:`NotCertifiedError` is raised instead.
+"""
+
+import functools
+import logging
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from lpvgen.artifact.design_record import FORMAT_VERSION, MAX_DESIGN_BYTES, Design, integrity_hash  # noqa: F401 (re-exported)
+from lpvgen.certificate.lti_bound import gamma_bracket
+from lpvgen.certificate.results import GammaResult, SolverRecord
+from lpvgen.certificate.verify import EXACT_TOLERANCE, Certificate, LyapunovData, certify
+from lpvgen.pipeline.failure import lmi_infeasibility, synthesis_failure
+from lpvgen.runtime import progress
+from lpvgen.runtime.deadline import Deadline
+from lpvgen.runtime.errors import InfeasibleError, LmiFailedError, NotCertifiedError
+from lpvgen.solvers import sdp_size
+from lpvgen.spec.document import RETRY_BACKOFF, Spec, load_spec
+from lpvgen.synthesis.augment import AugmentedPlant, build_augmented_plant
+from lpvgen.synthesis.conditioning import data_conditioning
+from lpvgen.synthesis.controller import LPVController
+from lpvgen.synthesis.exact_grid import exact_grid_gamma, polytope_cost_warning
+from lpvgen.synthesis.gamma_bisection import bisect_after_failure
+from lpvgen.synthesis.lmi import STRUCTURED_SOLVER, LmiOptions, sdp_solver_for, synthesise
+from lpvgen.synthesis.realisation import balanced_realisation, implemented_controller
+from lpvgen.synthesis.solver_chain import INTERIOR_POINT, reconstruct_with_fallbacks, solver_order
+
+log = logging.getLogger(__name__)
+
+#: ``taylor_order = "auto"`` stops at the first N whose exact-plant γ is within this fraction of the
+#: Taylor-vertex γ (at AUTO_MAX_ORDER the ordinary EXACT_TOLERANCE applies).
+AUTO_TOLERANCE = 0.01
+#: Largest N that ``taylor_order = "auto"`` tries.
+AUTO_MAX_ORDER = 5
+
+def design(spec: "Spec | str | Path", augmented: AugmentedPlant | None = None) -> Design:
+    """Run the whole pipeline on a spec and return the certified design.
+
+    Each solver (``synthesis.solver``, then ``synthesis.fallback_solvers``) is tried in turn; the
+    first whose controller passes the certificate is used (a fallback is logged), unless its γ
+    minimisation ended with a status other than ``optimal``: then the next interior-point solver of
+    the chain solves the same problem too, and the lower certified γ is kept. With
+    ``taylor_order = "auto"`` the pipeline runs for N = 1, 2, ... until the exact-plant γ is within
+    ``AUTO_TOLERANCE`` of the Taylor-vertex γ (``EXACT_TOLERANCE`` at ``AUTO_MAX_ORDER``).
+
+    Parameters
+    ----------
+    spec : Spec, str or Path
+        A validated specification, or the path of a TOML spec (read by
+        :func:`~lpvgen.spec.document.load_spec`).
+    augmented : AugmentedPlant, optional
+        A prebuilt augmented plant of this spec.
+
+    Raises
+    ------
+    InfeasibleError
+        No solver found a solution.
+    NotCertifiedError
+        Controllers were found but none passed the certificate.
+    """
+    if not isinstance(spec, Spec):
+        spec = load_spec(spec)
+    if not spec.sampling.auto_order:
+        return _design_at_order(spec, augmented, EXACT_TOLERANCE)
+    last = AUTO_MAX_ORDER if spec.sampling.polytope == "reduced" else min(AUTO_MAX_ORDER, 4)
+    for order in range(spec.sampling.taylor_order, last + 1):
+        fixed = replace(spec, sampling=replace(spec.sampling, taylor_order=order))
+        try:
+            result = _design_at_order(fixed, None, AUTO_TOLERANCE if order < last else EXACT_TOLERANCE)
+        except NotCertifiedError as error:
+            if order == last or not getattr(error, "order_too_low", False):
+                raise
+            log.info("taylor_order = auto: N = %d not enough (%s)", order, error)
+            continue
+        log.info("taylor_order = auto: N = %d", order)
+        return result
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_tolerance: float) -> Design:
+    """:func:`design` at the spec's Taylor order."""
+    timings: dict[str, float] = {}
+    deadline = Deadline.after(spec.synthesis.time_limit)  # one budget for every solve of the design
+    start = time.perf_counter()
+    augmented = augmented or build_augmented_plant(spec)
+    timings["augment"] = time.perf_counter() - start
+    progress.stage_done("augmented plant", timings["augment"])
+    sdp_size.check(sdp_size.estimate_for(augmented), spec.synthesis.max_memory)
+    bracket = functools.cache(lambda: gamma_bracket(augmented))  # LTI anchors, computed only if needed
+    problems = []
+    not_certified = None
+    bound = spec.synthesis.lyapunov_bound
+    # Each solver, at the spec's bound ρ, then 10ρ and ρ/10 if the reconstruction or the certificate
+    # fails (a bound can be too tight for the reconstruction or too loose for the solver). Such a failure
+    # at a back-off β below RETRY_BACKOFF first retries the same solver and bound at RETRY_BACKOFF.
+    chain = solver_order(spec.synthesis, augmented.order)
+    attempts = [(solver, factor, spec.synthesis.backoff) for solver in chain for factor in (1.0, 10.0, 0.1)]
+    failed_bounds: tuple[tuple[str, float], ...] = ()  # γ minimisations that failed: not solved again
+    best: Design | None = None  # the lowest γ_certified so far, once a second solver is consulted
+    looked_again = False
+    # The γ stage also runs in exactly balanced coordinates; once a controller from them fails the
+    # certificate, this design goes on in LAPACK's alone (the same attempt first)
+    exact_balancing = True
+    attempt = -1
+    while attempt + 1 < len(attempts):
+        attempt += 1
+        solver, factor, backoff = attempts[attempt]
+        retry_backoff = (solver, factor, RETRY_BACKOFF) if backoff < RETRY_BACKOFF else None
+        if deadline.expired():
+            problems.append(f"time limit reached before the {solver} attempt (synthesis.time_limit = "
+                            f"{deadline.limit:g} s covers the whole design); raise synthesis.time_limit")
+            break
+        options = LmiOptions(bound=bound * factor, backoff=backoff, failed_bounds=failed_bounds,
+                             exact_balancing=exact_balancing)
+        synthesised = False
+        try:
+            t0 = time.perf_counter()
+            with progress.heartbeat(f"synthesis ({solver})"):
+                try:
+                    solution = synthesise(augmented, (solver,), options, deadline)
+                except LmiFailedError as failure:  # no γ-minimisation result verified at this bound
+                    failed_bounds += failure.failed_bounds
+                    later = any(a[0] == solver for a in attempts[attempt + 1:])
+                    if solver == STRUCTURED_SOLVER or (solver in INTERIOR_POINT and later):
+                        raise  # the other bounds first (flex02 verifies at ρ/10), the bisection after them
+                    solution = bisect_after_failure(failure, augmented, (solver,),
+                                                    replace(options, bound=bound), deadline,
+                                                    lambda: bracket().lower)
+            t1 = time.perf_counter()
+            progress.stage_done(f"synthesis ({solver})", t1 - t0)
+            synthesised = True
+            with progress.heartbeat("reconstruction"):
+                recon = reconstruct_with_fallbacks(solution, chain, deadline)
+            t2 = time.perf_counter()
+            progress.stage_done("reconstruction", t2 - t1)
+        except InfeasibleError as error:
+            problems.append(str(error))
+            log.info("%s (bound ×%g): %s", solver, factor, error)
+            if isinstance(error, LmiFailedError) and solver not in INTERIOR_POINT:
+                # a first-order solver's inaccuracy does not depend on ρ (and each of its solves is slow)
+                attempts[attempt + 1:] = [a for a in attempts[attempt + 1:] if a[0] != solver]
+            if synthesised and solution.balancing == "exact":  # the same attempt in LAPACK's coordinates
+                log.info("reconstruction of the exactly balanced solution failed: solved again in LAPACK's")
+                exact_balancing = False
+                attempts.insert(attempt + 1, (solver, factor, backoff))
+            elif synthesised and retry_backoff is not None:
+                log.info("reconstruction failed at back-off %g: retried at %g", backoff, RETRY_BACKOFF)
+                attempts.insert(attempt + 1, retry_backoff)
+            continue
+        implemented, _ = balanced_realisation(implemented_controller(recon.vertex_controllers, augmented))
+        lyapunov = LyapunovData(solution.delta_plant.h_scale, solution.delta_plant.transform,
+                                solution.R_hat, solution.S_hat)
+        with progress.heartbeat("certificate"):
+            cert: Certificate = certify(augmented, recon.vertex_controllers, implemented, lyapunov,
+                                        max(recon.vertex_gammas), spec.synthesis.certificate_periods,
+                                        solver=sdp_solver_for(solver), exact_tolerance=exact_tolerance)
+        t3 = time.perf_counter()
+        progress.stage_done("certificate", t3 - t2)
+        if (cert.exact_failure is not None or not cert.passed) and solution.balancing == "exact":
+            log.info("%s: the controller of the exactly balanced coordinates is not certified (%s); "
+                     "solved again in LAPACK's", solver, (cert.exact_failure or cert.failures[0]))
+            exact_balancing = False
+            attempts.insert(attempt + 1, (solver, factor, backoff))
+            continue
+        if cert.exact_failure is not None:
+            if best is not None:  # the second look at an inexact optimum found nothing better
+                log.info("%s: %s; keeping %s's design", solver, cert.exact_failure, best.solver.name)
+                break
+            # the Taylor order is too low for the range: another bound or solver will not fix that
+            error = NotCertifiedError(cert.exact_failure)
+            error.order_too_low = True
+            raise error
+        if not cert.passed:
+            not_certified = f"{solver}: {cert.failures[0]}"
+            problems.append(not_certified)
+            log.info("design with %s not certified: %s", solver, "; ".join(cert.failures))
+            if retry_backoff is not None:
+                log.info("not certified at back-off %g: retried at %g", backoff, RETRY_BACKOFF)
+                attempts.insert(attempt + 1, retry_backoff)
+            continue
+        if best is not None:
+            log.info("%s certified γ = %.6g (%s: %.6g)", solver, cert.gamma_certified, best.solver.name,
+                     best.gamma.certified)
+        elif solver != chain[0]:
+            log.warning("primary solver %s failed; fallback %s certified", chain[0], solver)
+        elif factor != 1.0:
+            log.warning("certified with the Lyapunov bound %.3g instead of %.3g", options.bound, bound)
+        stage_time = {r.stage: r.wall_time for r in solution.reports}
+        lmi_time = sum(r.wall_time for r in solution.reports
+                       if r.stage.split(" ")[0] in ("presolve", "gamma"))
+        timings.update({"lmi": lmi_time,
+                        "backoff": stage_time.get("backoff", 0.0),
+                        "synthesis_total": t1 - t0, "reconstruct": t2 - t1, "certificate": t3 - t2,
+                        "exact_certificate": cert.exact.get("seconds", 0.0),
+                        "solver": sum(r.solve_time or 0.0 for r in solution.reports + recon.reports)
+                        + cert.exact.get("solver_time", 0.0),
+                        "total": time.perf_counter() - start})
+        lyapunov = replace(lyapunov, exact=cert.exact_lyapunov)
+        gamma_certified, summary = cert.gamma_certified, cert.summary()
+        if spec.sampling.schedule == "behind":  # the controller is given the interval behind: prove that loop
+            from lpvgen.certificate.schedule_certificate import certify_schedule
+
+            gamma_certified, record = certify_schedule(augmented, recon.vertex_controllers, lyapunov,
+                                                       cert.gamma_certified, sdp_solver_for(solver))
+            summary = replace(summary, schedule=record)
+        candidate = Design(
+            spec=spec,
+            controller=LPVController(augmented.polytope, implemented, augmented.y_names, augmented.u_names,
+                                     spec.signals.input_limits),
+            synthesis_controller=LPVController(
+                augmented.polytope, recon.vertex_controllers, augmented.y_names,
+                tuple(f"{u}_cmd" for u in augmented.u_names)),
+            gamma=GammaResult(optimal=solution.gamma_opt, optimal_verified=solution.gamma_opt_verified,
+                              backoff=solution.gamma_backoff, taylor_vertices=cert.gamma_taylor_vertices,
+                              certified=gamma_certified, lti_lower_bound=cert.lti_lower_bound,
+                              conservatism_gap=cert.conservatism_gap if summary.schedule is None
+                              else gamma_certified / cert.lti_lower_bound - 1.0),
+            lyapunov=lyapunov,
+            solver=SolverRecord(
+                name=solver, fallback_used=solver != chain[0],
+                options={"lyapunov_bound": options.bound, "lyapunov_bound_used": solution.bound,
+                         "presolve_bound": options.presolve_bound,
+                         "backoff": options.backoff, "margin": options.margin},
+                coupling_margin=solution.coupling_margin, vertex_gammas=tuple(recon.vertex_gammas),
+                reconstruction=tuple(recon.methods),
+                reports=tuple(r.as_dict() for r in solution.reports + recon.reports)),
+            certificate=summary, timings=timings,
+        )
+        if best is None or candidate.gamma.certified < best.gamma.certified:
+            best = candidate
+        second = None if looked_again else _second_opinion(solution, chain, solver)
+        if second is None:
+            return _with_exact_grid(best, augmented, deadline)
+        # an inexact γ minimisation is not taken for the optimum: the next interior-point solver of the
+        # chain solves the same problem, and the lower certified γ of the two is kept
+        log.info("%s's γ minimisation ended %s: trying %s as well", solver, solution.gamma_status, second)
+        attempts[attempt + 1:] = [(second, 1.0, spec.synthesis.backoff)]
+        looked_again = True
+    if best is not None:
+        return _with_exact_grid(best, augmented, deadline)
+    if not_certified is not None:
+        raise NotCertifiedError(f"no certified controller ({not_certified}); raise sampling.taylor_order "
+                                "or narrow the period range")
+    raise synthesis_failure(problems, bracket(), data_conditioning(augmented), chain,
+                            tuple(bound * f for f in (10.0, 1.0, 0.1, 0.01, 0.001)),
+                            lmi_infeasibility(augmented, deadline))
+
+
+def _with_exact_grid(result: Design, augmented: AugmentedPlant, deadline: Deadline) -> Design:
+    """``result`` with ``gamma.exact_grid``, and the one-line warning when the polytope costs > 25 %."""
+    start = time.perf_counter()
+    # at most about half the design's own time again (the grid has GRID_PERIODS vertices, the reduced
+    # simplex N + 1): a grid that would take longer is skipped, and the design says nothing of it
+    budget = min(deadline.remaining(), 1.0 + 0.5 * result.timings.get("total", 0.0))
+    grid = exact_grid_gamma(augmented, result.solver.name, result.solver.options["lyapunov_bound_used"],
+                            time_limit=budget)
+    seconds = time.perf_counter() - start
+    progress.stage_done("exact-plant grid", seconds)
+    warning = polytope_cost_warning(result.name, result.gamma.certified, grid)
+    if warning:
+        log.warning("%s", warning)
+    timings = {**result.timings, "exact_grid": seconds,
+               "total": result.timings.get("total", 0.0) + seconds}  # the whole design(), the grid included
+    return replace(result, gamma=replace(result.gamma, exact_grid=grid), timings=timings)
+
+
+def _second_opinion(solution, chain: tuple[str, ...], solver: str) -> str | None:
+    """The interior-point solver after ``solver`` in the chain, if the γ minimisation was inexact.
+
+    A status other than ``optimal`` (``optimal_inaccurate``) is a verified γ, but not necessarily
+    near the optimum: on a magnetic-levitation plant Clarabel's inaccurate optimum was 4.75 where
+    CVXOPT's optimal one was 2.08 (γ_certified 4.69 against 2.07).
+    """
+    if solution.gamma_status == "optimal":
+        return None
+    later = chain[chain.index(solver) + 1:]
+    return next((name for name in later if name in INTERIOR_POINT), None)

@@ -1,0 +1,1 @@
+"""The problem as the user writes it: TOML reading, signals, limits, identifiers and the Python builder."""

@@ -63,7 +63,7 @@ def _large_plant(n: int = 60) -> str:
     return _plant(fmt(A), fmt(B), fmt(C), fmt(np.ones((1, n))))
 
 
-ISSUE_12B_CASES = [
+LIMIT_CASES = [
     Case("big_integer_period", "design", r("h_max = 0.003", f"h_max = {BIG}"), 2, "sampling.h_max = 999999999999…(400 digits)"),
     Case("big_integer_weight", "design", r("M_S = 2.0", f"M_S = {BIG}"), 2, "weights.error.M_S = 999999999999…(400 digits)"),
     Case("big_integer_tracked", "design", r("tracked = [[0, 0, 1, 0]]", f"tracked = [[0, 0, {BIG}, 0]]"), 2,
@@ -182,7 +182,7 @@ CASES = [
     Case("design_output_folder_missing", "design", BASE, 2, "does not exist", extra_args=("-o", "{tmp}/no/such/d.json")),
     Case("spec_file_missing", "design", None, 2, "no such spec file"),
     Case("design_file_missing", "emit", None, 2, "no such design file", design_edit="missing"),
-] + ISSUE_12B_CASES
+] + LIMIT_CASES
 
 
 @pytest.fixture(scope="module")

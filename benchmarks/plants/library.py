@@ -274,7 +274,7 @@ def _singular(rng: np.random.Generator) -> list[BenchmarkPlant]:
 
 
 def property_reproducer() -> BenchmarkPlant:
-    """The 4-state unstable plant of tests/pipeline/test_properties.py that was reported infeasible (γ* ≈ 172).
+    """The 4-state unstable plant of tests/pipeline/test_properties.py once reported infeasible (γ* ≈ 172).
 
     Case(kind='general', n=4, m=1, p=1, stable=False, h_min=0.001, ratio=1.0, order=1,
     polytope='reduced', seed=0, feedthrough=False, input_disturbance=False, weighted=False),
@@ -293,7 +293,8 @@ def property_reproducer() -> BenchmarkPlant:
     Dyw = np.hstack([np.zeros((p, m)), 0.1 * np.eye(p)])
     text = spec_text("prop", A, Bw, B, Cz, Dzu, C, Dyw, order=1, h_min=0.001, ratio=1.0,
                      filter_bandwidth=100.0, certificate_periods=20)
-    return BenchmarkPlant("prop4", "property test", text, n, m, p, "tests/pipeline/test_properties.py reproducer")
+    return BenchmarkPlant("prop4", "property test", text, n, m, p,
+                          "tests/pipeline/test_properties.py reproducer")
 
 
 def library() -> list[BenchmarkPlant]:

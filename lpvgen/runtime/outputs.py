@@ -115,6 +115,22 @@ def _existing_ancestor(path: Path) -> Path:
     return path
 
 
+def _status(path: Path, shown: str, other: str, missing: tuple[type[OSError], ...]) -> os.stat_result | None:
+    """``os.stat(path)``; None if missing; a SpecError for a symlink to nothing or an unreadable path.
+
+    ``shown`` names the output in the message and ``other`` is what to choose instead.
+    """
+    try:
+        return os.stat(path)
+    except missing:
+        if os.path.islink(path):
+            raise SpecError(f"{shown}: is a symlink to nothing ({os.readlink(path)}); remove it or choose "
+                            f"{other}") from None
+        return None
+    except OSError as error:
+        raise SpecError(f"{shown}: cannot be examined ({error.strerror}); choose {other}") from None
+
+
 def output_file_target(path: str | os.PathLike, option: str | None = None) -> Path:
     """The regular file that an output path names: the path, or the file a symlink points to.
 
@@ -140,16 +156,9 @@ def output_file_target(path: str | os.PathLike, option: str | None = None) -> Pa
 
     """
     path = Path(path)
-    try:
-        status = os.stat(path)
-    except FileNotFoundError:
-        if os.path.islink(path):
-            raise SpecError(f"{_shown(path, option)}: is a symlink to nothing ({os.readlink(path)}); "
-                            f"remove it or choose another {option or 'output'}") from None
+    status = _status(path, _shown(path, option), f"another {option or 'output'}", (FileNotFoundError,))
+    if status is None:
         return path
-    except OSError as error:
-        raise SpecError(f"{_shown(path, option)}: cannot be examined ({error.strerror}); choose "
-                        f"another {option or 'output'}") from None
     if not stat.S_ISREG(status.st_mode) and not stat.S_ISDIR(status.st_mode):
         through = " (through a symlink)" if os.path.islink(path) else ""
         raise SpecError(f"{_shown(path, option)}: is a {_kind(status.st_mode)}{through}, not a regular "
@@ -487,20 +496,14 @@ def output_folder_target(outdir: str | os.PathLike, option: str = "-o") -> Path:
 
     """
     outdir = Path(outdir)
-    try:
-        status = os.stat(outdir)
-    except (FileNotFoundError, NotADirectoryError):
-        if os.path.islink(outdir):
-            raise SpecError(f"output folder '{outdir}' is a symlink to nothing ({os.readlink(outdir)}); "
-                            f"remove it or choose another folder ({option} DIR)") from None
+    status = _status(outdir, f"output folder '{outdir}'", f"another folder ({option} DIR)",
+                     (FileNotFoundError, NotADirectoryError))
+    if status is None:
         ancestor = _existing_ancestor(outdir)
         if not ancestor.is_dir():
             raise SpecError(f"output folder '{outdir}': {ancestor} is not a folder; choose another "
-                            f"folder ({option} DIR)") from None
+                            f"folder ({option} DIR)")
         return outdir
-    except OSError as error:
-        raise SpecError(f"output folder '{outdir}' cannot be examined ({error.strerror}); choose another "
-                        f"folder ({option} DIR)") from None
     if not stat.S_ISDIR(status.st_mode):
         what = "a file" if stat.S_ISREG(status.st_mode) else f"a {_kind(status.st_mode)}"
         through = " (through a symlink)" if os.path.islink(outdir) else ""

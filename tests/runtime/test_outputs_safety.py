@@ -189,6 +189,15 @@ def test_a_dangling_symlink_as_output_is_refused_and_kept(tmp_path, capsys, monk
     assert link.is_symlink() and os.readlink(link) == "nowhere"
 
 
+def test_a_dangling_symlink_as_output_folder_is_refused_in_one_line_and_kept(tmp_path):
+    link = tmp_path / "out"
+    link.symlink_to("nowhere")
+    with pytest.raises(SpecError, match=r"^output folder '.*out': is a symlink to nothing \(nowhere\); remove it "
+                                        r"or choose another folder \(-o DIR\)$"):
+        outputs.output_folder_target(link)
+    assert link.is_symlink() and os.readlink(link) == "nowhere"
+
+
 @pytest.mark.skipif(os.geteuid() != 0, reason="only root could replace /dev/null")
 def test_design_o_dev_null_as_root_leaves_dev_null_a_device(tmp_path, instant_design, capsys):
     (tmp_path / "spec.toml").write_text(pendulum_spec_text())

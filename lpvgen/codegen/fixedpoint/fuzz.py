@@ -5,9 +5,9 @@ arithmetic, the exact α(h) of h = ticks / tick_hz, no actuator clamp) with the 
 input words in range and random tick counts in range (held for 1 to 49 samples), and measures
 ``max |u_fixed − u_exact|`` per output against the plan's proved bound, u_fixed being the output
 words before the actuator clamp (the accumulator rounded; the bound is on it, and the clamp is
-1-Lipschitz). Every fixed-point controller
-given must agree bit for bit with the first (the Python reference). Used by tests/codegen/test_fixed_point_c.py
-(10⁴ steps) and benchmarks/fixedpoint_fuzz.py (10⁶).
+1-Lipschitz). Every fixed-point controller given must agree bit for bit with the first (the Python
+reference). Used by tests/codegen/test_fixed_point_c.py (10⁴ steps) and benchmarks/fixedpoint_fuzz.py
+(10⁶).
 """
 
 from dataclasses import dataclass

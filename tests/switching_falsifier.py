@@ -33,20 +33,22 @@ class SwitchingWitness:
     spectral_radius: float
 
 
-#: The information patterns: which period the controller at sample k is blended at.
-#: ``"ahead"``: h_k, the interval that starts at sample k; ``"behind"``: h_{k−1}, the measured one.
-SCHEDULES = ("ahead", "behind")
+#: The information patterns: which period the controller's step k (its output and its update) is blended at.
+#: ``"ahead"``: h_k, the interval that starts at sample k; ``"lagged"``: h_{k−1}, the interval that ended
+#: at it (what ``set_period(h_last)`` then ``step`` does). ``step_behind`` of a ``schedule = "behind"``
+#: design runs each update a sample late, over its own interval: the ``"ahead"`` pattern.
+SCHEDULES = ("ahead", "lagged")
 
 
 def controller_periods(pattern, schedule: str) -> tuple[float, ...]:
     """The period the controller is given at each step of a periodic ``pattern`` of plant periods.
 
-    With ``"behind"`` step k gets h_{k−1}, cyclically (the pattern repeats, so the first step gets
+    With ``"lagged"`` step k gets h_{k−1}, cyclically (the pattern repeats, so the first step gets
     the last period of the previous repetition).
     """
     if schedule == "ahead":
         return tuple(pattern)
-    if schedule == "behind":
+    if schedule == "lagged":
         return tuple(pattern[-1:]) + tuple(pattern[:-1])
     raise ValueError(f"schedule {schedule!r}: use one of {SCHEDULES}")
 
@@ -125,9 +127,9 @@ REPEATS = ((1, 1), (1, 2), (1, 3), (1, 4), (2, 1), (3, 1), (4, 1))
 
 
 def design_schedule(design) -> str:
-    """The information pattern a design claims (``sampling.schedule``; ``"ahead"`` if it says none)."""
-    spec = getattr(design, "spec", None)
-    return getattr(getattr(spec, "sampling", None), "schedule", "ahead")
+    """The information pattern of a design's C: ``"ahead"`` for ``sampling.schedule`` ``"ahead"`` and
+    ``"behind"`` alike (``step_behind`` updates over the interval it has measured)."""
+    return "ahead"
 
 
 def periodic_search(design, augmented, grid_size: int = 5) -> SwitchingWitness:

@@ -32,23 +32,18 @@ class EmittedProof:
     ----------
     gamma : float
         γ proved for the exact sampled plant with exactly the emitted vertices, under arbitrary
-        switching of h in [h_min, h_max], with the controller given the interval ahead.
+        switching of h in [h_min, h_max], with the controller given the interval ahead of each sample;
+        with ``sampling.schedule = "behind"``, ``{prefix}_step_behind`` runs this same loop. The
+        header's ``gamma_certified``.
     frozen_gamma : float
         The largest frozen-period H∞ norm of that loop on a grid of h (slycot ab13dd): a lower bound
         of ``gamma``, checked against it.
     stored_gamma : float
-        The design file's ``gamma.certified`` (``certificate.gamma_certified`` for a design whose
-        controller is given the interval behind), which agrees with ``gamma`` to :data:`GAMMA_AGREEMENT`.
+        The design file's ``gamma.certified``, which agrees with ``gamma`` to :data:`GAMMA_AGREEMENT`.
     lyapunov : str
         ``"stored"`` (the design file's matrix proved it) or ``"fresh"`` (a fresh matrix from an SDP).
     seconds : float
         Wall time of the proof.
-    class_gamma : float
-        γ for the period class the design declares (``sampling.schedule``): ``gamma`` for the interval
-        ahead; for the interval behind, the class proof re-run in numpy on the synthesis controllers
-        (which the emitted vertices match), :func:`lpvgen.certificate.schedule_certificate.verify_schedule`.
-        The
-        header's ``gamma_certified``.
     """
 
     gamma: float
@@ -56,7 +51,6 @@ class EmittedProof:
     stored_gamma: float
     lyapunov: str
     seconds: float
-    class_gamma: float
 
 
 def prove_emitted(design, origin: str | None = None) -> EmittedProof:
@@ -90,12 +84,12 @@ def prove_emitted(design, origin: str | None = None) -> EmittedProof:
     except ValueError as error:  # the emitted structure (D = 0, one output map C) is not the filter's
         raise NotCertifiedError(f"{where}: controller: {_reason(error)}; the file was edited: re-run "
                                 "`lpvgen design`") from None
-    # the emitted proof is of the loop with the controller at the interval ahead; a "behind" design keeps
-    # that γ in certificate.gamma_certified and its class γ in gamma.certified
-    # (lpvgen.certificate.schedule_certificate)
-    behind = design.spec.sampling.schedule == "behind"
-    stored = float(design.certificate.gamma_certified if behind else design.gamma.certified)
-    field = "certificate.gamma_certified" if behind else "gamma.certified"
+    # the proof is of the loop with the controller at the interval ahead of each sample; with
+    # sampling.schedule = "behind" the C's step_behind runs that same loop (the update of each sample a
+    # sample late, over the measured interval), which needs u = C x with one C: the quantised
+    # certificate above refuses any other output map
+    stored = float(design.gamma.certified)
+    field = "gamma.certified"
     if not np.isfinite(result.gamma):
         raise NotCertifiedError(f"{where}: controller: the emitted vertex matrices have no common quadratic "
                                 "certificate on the exact sampled plant; re-run `lpvgen design`")
@@ -103,14 +97,8 @@ def prove_emitted(design, origin: str | None = None) -> EmittedProof:
         raise NotCertifiedError(f"{where}: {field}: the file claims {stored:.9g}, the proof of the "
                                 f"emitted controller gives {result.gamma:.9g}; re-run `lpvgen design`")
     lyapunov = "fresh" if result.exact.fresh_lyapunov is not None else "stored"
-    class_gamma = float(result.gamma)
-    if behind:
-        from lpvgen.certificate.schedule_certificate import verify_schedule
-        from lpvgen.synthesis.augment import build_augmented_plant
-
-        class_gamma = verify_schedule(where, design, build_augmented_plant(design.spec), stored)
     return EmittedProof(float(result.gamma), float(result.frozen_gamma), stored, lyapunov,
-                        time.perf_counter() - start, class_gamma)
+                        time.perf_counter() - start)
 
 
 def _reason(error: ValueError) -> str:

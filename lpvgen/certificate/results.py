@@ -219,10 +219,9 @@ class CertificateSummary(_JsonObject):
         The exact-plant proof (:meth:`lpvgen.certificate.exact_certificate.ExactCertificate.as_dict`), as
         JSON data.
     schedule : mapping or None
-        With ``sampling.schedule = "behind"``: the proof for the controller blended at any period
-        (:meth:`lpvgen.certificate.schedule_certificate.AnyPeriodProof.as_dict`, ``gamma_ahead`` and its
-        Lyapunov
-        matrix); absent for ``"ahead"``.
+        Only in files of earlier versions with ``sampling.schedule = "behind"``: their proof for the
+        controller blended at the interval behind, kept as read. No design needs it now: the C's
+        ``step_behind`` runs the loop this certificate proves.
     worst_channel : WorstChannel or None
         The output with the largest frozen gain.
     """

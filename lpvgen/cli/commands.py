@@ -78,8 +78,7 @@ def gamma_lines(result) -> list[str]:
 def _schedule_words(result) -> str:
     """Which period the certified loop gives the C (``sampling.schedule``), in words."""
     if result.spec.sampling.schedule == "behind":
-        ahead = (result.certificate.schedule or {}).get("gamma_ahead", float("nan"))
-        return f"controller at the interval behind, any period of the range (ahead: {ahead:.6g})"
+        return "the interval behind, each update a sample late (step_behind)"
     return "controller at the interval ahead"
 
 
@@ -142,21 +141,17 @@ def run_verify(args: argparse.Namespace) -> int:
                    solver=sdp_solver_for(loaded.solver.name))
     if not cert.passed:
         raise NotCertifiedError(f"{args.design}: {cert.failures[0]}")
-    behind = loaded.spec.sampling.schedule == "behind"
-    # the certificate of the loop with the controller at the interval ahead; a "behind" design stores it in
-    # certificate.gamma_certified and its class γ in gamma.certified (proved again below)
     # Only the guarantee is a claim to refuse on, as emit does: the Taylor-vertex γ and the frozen-period
     # maximum are printed below as recomputed here, whatever the file says of them (a file that emit
     # accepts is not refused by verify, and the other way round)
-    field, claimed = ("certificate.gamma_certified", loaded.certificate.gamma_certified) if behind else (
-        "gamma.certified", loaded.gamma.certified)
+    field, claimed = "gamma.certified", loaded.gamma.certified
     if not abs(cert.gamma_certified - claimed) <= GAMMA_AGREEMENT * abs(claimed):
         raise NotCertifiedError(f"{args.design}: {field}: the file claims {claimed:.9g}, the certificate "
                                 f"computes {cert.gamma_certified:.9g}; re-run `lpvgen design`")
     emitted = prove_emitted(loaded, args.design)  # the vertices emit renders, proved themselves
-    if behind:  # the class the design declares, proved again
-        print(f"{args.design}: certified for the controller at the interval behind (any period of the "
-              f"range), γ = {emitted.class_gamma:.6g}")
+    if loaded.spec.sampling.schedule == "behind":
+        print(f"{args.design}: the interval behind: {loaded.name}_step_behind runs the update of each sample "
+              "a sample late, over the measured interval; that is the loop proved below")
     proof = cert.exact
     radius = max(cert.grid_spectral_radius, cert.implemented_spectral_radius)
     print(f"{args.design}: certified, γ = {emitted.gamma:.6g} for the emitted controller on the exact "
@@ -220,8 +215,7 @@ def run_emit(args: argparse.Namespace) -> int:
         _, proof = emit_floating_point(loaded, outdir, target=args.target, precision=args.precision,
                                        prefix=prefix, force=args.force)
         behind = "" if loaded.spec.sampling.schedule == "ahead" else (
-            f" (controller at the interval ahead; at the interval behind, the design's class: "
-            f"{proof.class_gamma:.6g})")
+            f", for {prefix or loaded.name}_step_behind given the interval behind")
         print(f"{loaded.name}: wrote {args.target.upper()} ({args.precision}) to {outdir}; γ_certified = "
               f"{proof.gamma:.6g}, proved for the emitted vertex matrices on the exact sampled plant{behind}")
     if args.check:

@@ -126,14 +126,20 @@ def controller_cdef(prefix: str, number: str, number_type: str, *, period_field:
     return "\n".join(declarations) + "\n"
 
 
-def cdef(prefix: str, real: str) -> str:
-    """The declarations cffi needs of a generated floating-point header (see :func:`controller_cdef`)."""
+def cdef(prefix: str, real: str, behind: bool = False) -> str:
+    """The declarations cffi needs of a generated floating-point header (see :func:`controller_cdef`).
+
+    ``behind``: the header declares ``{prefix}_step_behind`` (``sampling.schedule = "behind"``).
+    """
     P = prefix.upper()
+    step_behind = "int {p}_step_behind({p}_state_t *s, {n} h_last, const {n} y[], {n} u[]);"
+    step_behind = (step_behind,) if behind else ()
     return controller_cdef(
         prefix, "real", real, period_field="h",
         macros=(f"{P}_TAYLOR_ORDER", f"{P}_HAS_FEEDTHROUGH", "LPV_FLAG_H_BELOW_RANGE",
                 "LPV_FLAG_H_ABOVE_RANGE", "LPV_FLAG_H_NOT_A_NUMBER", "LPV_FLAG_Y_NOT_FINITE"),
-        functions=("int {p}_set_period({p}_state_t *s, {n} h);", "void {p}_coordinates({n} h, {n} alpha[]);"))
+        functions=("int {p}_set_period({p}_state_t *s, {n} h);", "void {p}_coordinates({n} h, {n} alpha[]);",
+                   *step_behind))
 
 
 def _import_cffi():
@@ -192,7 +198,7 @@ def build(folder: str | Path, prefix: str | None = None, precision: str | None =
                         f"--precision {precision}")
     names = [name.format(p=prefix) for name in _SOURCES]
     return compile_module(folder, prefix, sources=names, compiled=(names[1], names[3]),
-                          cdef=cdef(prefix, real),
+                          cdef=cdef(prefix, real, f"{prefix}_step_behind(" in header),
                           define_macros=[("LPV_USE_FLOAT", "1")] if real == "float" else [],
                           extra_compile_args=extra_compile_args, build_dir=build_dir, what=real,
                           compiler=compiler)
@@ -373,6 +379,7 @@ class CController(CompiledController):
         super().__init__(module, prefix, "real", np.float32 if single else np.float64)
         self._c_set_period = self._function("set_period")
         self._c_coordinates = self._function("coordinates")
+        self._c_step_behind = getattr(module.lib, f"{prefix}_step_behind", None)
         self._alpha = np.zeros(self.num_vertices, self.dtype)
         self._alpha_c = self._pointer(self._alpha)
 
@@ -396,6 +403,17 @@ class CController(CompiledController):
         """``{prefix}_set_period(h)`` then ``{prefix}_step`` (output and update); returns u."""
         self.set_period(h)
         return self._step(y)
+
+    def step_behind(self, y: np.ndarray, h_last: float) -> np.ndarray:
+        """``{prefix}_step_behind(h_last, y)``: the previous update over h_last, then u = C x; returns u.
+
+        Only in a folder emitted with ``sampling.schedule = "behind"``.
+        """
+        if self._c_step_behind is None:
+            raise AttributeError(f"{self.prefix}_step_behind: emitted with sampling.schedule = \"ahead\"")
+        self._load(y)
+        self._c_step_behind(self._s, float(h_last), self._y_c, self._u_c)
+        return self._u.astype(self.result_type)
 
     @property
     def state(self) -> np.ndarray:

@@ -29,6 +29,7 @@ from lpvgen.synthesis.controller import (
     PERIOD_END_TOLERANCE,
     SINGLE_END_ULPS,
     LPVController,
+    has_one_output_map,
     period_end_tolerance,
 )
 
@@ -378,7 +379,9 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
         ``{PREFIX}_U_MIN_<name>``/``_MAX_`` and the clamp of u. Without it the table uses the
         controller's names and there are no macros and no clamp.
     schedule : {"ahead", "behind"}
-        ``sampling.schedule``: the header says which period to pass to ``*_set_period``.
+        ``sampling.schedule``: the header says which period to pass to ``*_set_period``; with
+        ``"behind"`` the C also has ``{prefix}_step_behind`` (the update a sample late, over the
+        measured interval), which needs one output map (``has_one_output_map``).
 
     Returns
     -------
@@ -389,6 +392,10 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
     check_prefix(prefix)
     _check_precision(precision)
     nx, ny, nu = _check_controller(controller)
+    if schedule == "behind" and not has_one_output_map(controller.vertices):
+        raise SpecError("sampling.schedule = \"behind\": the controller's output map differs between "
+                        "vertices (or D != 0), so u would need the interval ahead; use schedule = "
+                        "\"ahead\"")
 
     def lit(value: float, what: str) -> str:
         return c_literal(value, precision, what)
@@ -418,6 +425,7 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
         "has_feedthrough": any(bool(np.any(np.asarray(v.D) != 0.0)) for v in controller.vertices),
         "vertices": _vertex_context(controller, lit),
         "period_to_pass": PERIOD_TO_PASS[schedule],
+        "behind": schedule == "behind",
     }
     context.update(_signal_context(controller, signals, prefix.upper(), lit, precision))
     context.update(_coordinate_context(controller, lit))

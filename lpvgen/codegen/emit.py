@@ -144,7 +144,7 @@ def _checked_provenance(design: Design, target: str, prefix: str | None) -> "tup
         "spec_sha256": design.spec.sha256,
         "polytope": design.polytope.kind,
         "taylor_order": design.polytope.order,
-        "gamma_certified": proof.class_gamma,
+        "gamma_certified": proof.gamma,
         "solver": design.solver.name,
     }, proof
 

@@ -3,13 +3,13 @@
 The control task (task order 0) at its release ``r_k``:
 
 1. the plant is sampled, ``y_k``, and the controller input is ``v_k = [r(r_k); y_k]``;
-2. the controller is told the period its design's ``sampling.schedule`` certifies, by
-   ``set_period(h)``, and computes ``u_k`` by ``step`` (output, then update): with ``"ahead"`` the
-   interval ahead, ``h`` commanded at ``r_k`` (the next release is ``r_k + h`` unless job k is
-   late); with ``"behind"`` the interval behind, ``r_k − r_(k−1)`` (the commanded period for the
-   first job; an on-time period is passed as the commanded number itself, not as a difference of
-   rounded times). A step outside the class the design certifies (:func:`off_schedule_steps`)
-   is counted; out-of-range periods passed show up in the returned flags;
+2. the controller computes ``u_k`` as its design's ``sampling.schedule`` says: with ``"ahead"``,
+   ``set_period(h)`` with the interval ahead, ``h`` commanded at ``r_k`` (the next release is
+   ``r_k + h`` unless job k is late), then ``step`` (output, then update); with ``"behind"``,
+   ``step_behind(v_k, r_k − r_(k−1))``: the previous job's update over the interval measured now,
+   then the output (an on-time period is passed as the commanded number itself, not as a
+   difference of rounded times). A step outside the loop the design certifies
+   (:func:`off_schedule_steps`) is counted; out-of-range periods passed show up in the flags;
 3. a job of its execution time runs on the core; ``u_k`` is applied at the job's completion (or at
    ``r_k`` with ``latency = "zero"``);
 4. the next release is ``r_k + h`` with ``h`` the period commanded at ``r_k``, or the completion of
@@ -163,8 +163,12 @@ def _control_task(env: simpy.Environment, cpu: Cpu, setup: LoopSetup, controller
         y = clock.measure()
         r = np.atleast_1d(np.asarray(reference(release), dtype=float))
         h_commanded = command[0]
-        h = h_commanded if interval is None or setup.schedule == "ahead" else interval
-        u = np.atleast_1d(controller.step(np.concatenate([r, y]), h))
+        if setup.schedule == "ahead":
+            h = h_commanded
+            u = np.atleast_1d(controller.step(np.concatenate([r, y]), h))
+        else:  # the measured interval that just ended: the previous sample's update runs over it now
+            h = h_commanded if interval is None else interval
+            u = np.atleast_1d(controller.step_behind(np.concatenate([r, y]), h))
         flags = int(controller.flags)
         if setup.zero_latency:
             clock.actuate(u)
@@ -230,8 +234,9 @@ def off_schedule_steps(jobs: Sequence[ControlJob], schedule: str, h_min: float, 
     A step leaves it when its real interval (to the next release) or the period passed to the C lies
     outside [h_min, h_max], and, with ``schedule = "ahead"``, when the real interval differs from the
     period passed (the step of a late job: its next sample came later than programmed). With
-    ``"behind"`` the certificate holds for any pair of periods of the range, so a change of period is
-    not counted. The last job has no next release and is not counted.
+    ``"behind"`` each update runs over the interval measured when it has ended (``step_behind``), so
+    a late job or a change of period stays in the certified loop. The last job has no next release
+    and is not counted.
     """
     low, high = h_min * (1 - OFF_SCHEDULE_TOLERANCE), h_max * (1 + OFF_SCHEDULE_TOLERANCE)
 

@@ -22,7 +22,7 @@ from lpvgen.solvers import sdp_size
 from lpvgen.spec.document import RETRY_BACKOFF, Spec, load_spec
 from lpvgen.synthesis.augment import AugmentedPlant, build_augmented_plant
 from lpvgen.synthesis.conditioning import data_conditioning
-from lpvgen.synthesis.controller import LPVController
+from lpvgen.synthesis.controller import LPVController, has_one_output_map
 from lpvgen.synthesis.exact_grid import exact_grid_gamma, polytope_cost_warning
 from lpvgen.synthesis.gamma_bisection import bisect_after_failure
 from lpvgen.synthesis.lmi import STRUCTURED_SOLVER, LmiOptions, sdp_solver_for, synthesise
@@ -201,12 +201,10 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                         "total": time.perf_counter() - start})
         lyapunov = replace(lyapunov, exact=cert.exact_lyapunov)
         gamma_certified, summary = cert.gamma_certified, cert.summary()
-        if spec.sampling.schedule == "behind":  # the controller is given the interval behind: prove that loop
-            from lpvgen.certificate.schedule_certificate import certify_schedule
-
-            gamma_certified, record = certify_schedule(augmented, recon.vertex_controllers, lyapunov,
-                                                       cert.gamma_certified, sdp_solver_for(solver))
-            summary = replace(summary, schedule=record)
+        if spec.sampling.schedule == "behind" and not has_one_output_map(implemented):
+            # step_behind runs the certified loop only if u needs no period (always so: u = C_f x_f)
+            raise NotCertifiedError("sampling.schedule = \"behind\": the implemented controller's output "
+                                    "map depends on the period; use schedule = \"ahead\"")
         candidate = Design(
             spec=spec,
             controller=LPVController(augmented.polytope, implemented, augmented.y_names, augmented.u_names,
@@ -217,8 +215,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
             gamma=GammaResult(optimal=solution.gamma_opt, optimal_verified=solution.gamma_opt_verified,
                               backoff=solution.gamma_backoff, taylor_vertices=cert.gamma_taylor_vertices,
                               certified=gamma_certified, lti_lower_bound=cert.lti_lower_bound,
-                              conservatism_gap=cert.conservatism_gap if summary.schedule is None
-                              else gamma_certified / cert.lti_lower_bound - 1.0),
+                              conservatism_gap=cert.conservatism_gap),
             lyapunov=lyapunov,
             solver=SolverRecord(
                 name=solver, fallback_used=solver != chain[0],

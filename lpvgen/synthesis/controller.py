@@ -17,6 +17,7 @@ bound the difference in closed loop.
 """
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -187,6 +188,7 @@ class LPVController:
         self._state["flags"] = FLAG_OK
         self._state["end_tolerance"] = period_end_tolerance(self.polytope.h_max, self.precision)
         self._state["theta"] = self.blend(self.polytope.coordinates(self.polytope.h_min), increment=True)
+        self._state["y_last"] = None
 
     @property
     def state(self) -> np.ndarray:
@@ -273,3 +275,31 @@ class LPVController:
         u = self.output(y)
         self.update(y)
         return u
+
+    def step_behind(self, y: np.ndarray, h_last: float) -> np.ndarray:
+        """One sampling instant given the interval behind it (``sampling.schedule = "behind"``). Returns u.
+
+        ``h_last`` is the measured length (s) of the interval that has just ended (ignored at the
+        first call after :meth:`reset`). The state update of the previous sample runs now, over that
+        interval: :meth:`set_period` ``(h_last)``, then :meth:`update` with the y kept from then;
+        then :meth:`output` ``(y)``, and y is kept. The output map of lpvgen's controllers is the
+        input filter's (C the same at every vertex, D = 0: :func:`has_one_output_map`), so u needs no
+        period, and the loop is, sample for sample, the loop with the interval ahead that the
+        certificate proves. The order of ``p_step_behind`` in the C.
+        """
+        if self._state["y_last"] is not None:
+            self.set_period(h_last)
+            self.update(self._state["y_last"])
+        u = self.output(y)
+        self._state["y_last"] = np.array(y, dtype=float)
+        return u
+
+
+def has_one_output_map(vertices: Sequence[VertexMatrices]) -> bool:
+    """Whether every vertex has the same C and D = 0, so that ``u = C x`` does not depend on the period.
+
+    True of every controller lpvgen implements (the output is the input filter's state); the
+    ``"behind"`` schedule (:meth:`LPVController.step_behind`) relies on it.
+    """
+    first = vertices[0]
+    return all(np.array_equal(v.C, first.C) and not np.any(v.D) for v in vertices)

@@ -1,11 +1,15 @@
-"""``sampling.schedule``: which period the C is given, and the proof for the interval behind.
+"""``sampling.schedule``: which period the C is given, and why both classes are the certified loop.
 
-The Bernstein form of the blended controller is checked against the implementation's blend
-(``LPVController.matrices_at``); the class proof against the falsifier's behind patterns
-(tests/switching_falsifier.py, code independent of the certificate).
+"ahead": the C is given the interval ahead of each sample and runs set_period, output, update.
+"behind": the C is given the measured interval that has just ended; ``{prefix}_step_behind`` runs the
+previous sample's update over it, then the output. The output map of every implemented controller is
+the input filter's (one C for every period, D = 0), so the behind run is the ahead run, sample for
+sample: checked here on the Python reference and on the compiled C against independent runs, and the
+loop's gain on the audit's pattern against γ_certified by the falsifier (tests/switching_falsifier.py,
+code independent of the certificate). What the lagged use (set_period(h_last), then step) would cost is
+measured too: it is not a loop the certificate covers.
 """
 
-import json
 import subprocess
 import sys
 from pathlib import Path
@@ -13,19 +17,48 @@ from pathlib import Path
 import numpy as np
 import pytest
 import switching_falsifier as sf
-from conftest import cached_design, pendulum_spec_text
+from conftest import cached_design, pendulum_spec_text, rehashed
 
 from lpvgen.artifact.design_record import Design
-from lpvgen.certificate.schedule_certificate import bernstein_controllers, reprove_schedule
+from lpvgen.codegen.build import build_controller
+from lpvgen.codegen.emit import emit
 from lpvgen.runtime.errors import SpecError
 from lpvgen.spec.document import parse_spec
 from lpvgen.synthesis.augment import build_augmented_plant
+from lpvgen.synthesis.controller import has_one_output_map
 
 ROOT = Path(__file__).resolve().parents[2]
+#: The pattern of the audit (s): two slow intervals, then three fast ones, repeated.
+AUDIT_PATTERN = (3e-3, 3e-3, 1e-3, 1e-3, 1e-3)
 
 
 def with_schedule(text: str, schedule: str) -> str:
     return text.replace('polytope = "reduced"', f'polytope = "reduced"\nschedule = "{schedule}"', 1)
+
+
+@pytest.fixture(scope="module")
+def behind_design():
+    return cached_design(with_schedule(pendulum_spec_text(), "behind"))
+
+
+def periods_and_inputs(design, steps: int = 400, seed: int = 3):
+    """The audit's pattern repeated, and random controller inputs v_k = [r; y] (an open-loop replay)."""
+    rng = np.random.default_rng(seed)
+    periods = np.array([AUDIT_PATTERN[k % len(AUDIT_PATTERN)] for k in range(steps)])
+    return periods, rng.standard_normal((steps, design.controller.ny))
+
+
+def ahead_run(controller, periods, inputs) -> np.ndarray:
+    """u_k with the controller given h_k, the interval ahead (set_period, output, update)."""
+    controller.reset()
+    return np.array([controller.step(v, h) for h, v in zip(periods, inputs, strict=True)])
+
+
+def behind_run(controller, periods, inputs) -> np.ndarray:
+    """u_k with the controller given h_(k-1), the interval that ended at sample k (step_behind)."""
+    controller.reset()
+    last = np.concatenate([[periods[0]], periods[:-1]])  # the first is ignored
+    return np.array([controller.step_behind(v, h) for h, v in zip(last, inputs, strict=True)])
 
 
 def test_schedule_defaults_to_ahead_and_refuses_other_values():
@@ -35,116 +68,100 @@ def test_schedule_defaults_to_ahead_and_refuses_other_values():
         parse_spec(with_schedule(pendulum_spec_text(), "late"))
 
 
-@pytest.mark.parametrize("order, kind", [(2, "reduced"), (2, "full"), (3, "full")])
-def test_bernstein_controllers_reproduce_the_blend_on_each_cell(order, kind):
-    """``Σ_j B_j(u)K̃_j`` is the implementation's K(θ) on the cell (B_j the Bernstein basis)."""
-    from math import comb
-
-    design = cached_design(pendulum_spec_text(order, kind))
-    controller = design.synthesis_controller
-    polytope = design.polytope
-    span = polytope.h_max - polytope.h_min
-    for low, high in ((0.0, 1.0), (0.25, 0.5), (0.9, 1.0)):
-        coefficients = bernstein_controllers(controller.vertices, polytope, low, high)
-        degree = len(coefficients) - 1
-        for u in (0.0, 0.3, 0.77, 1.0):
-            basis = [comb(degree, j) * u**j * (1 - u) ** (degree - j) for j in range(degree + 1)]
-            direct = controller.matrices_at(polytope.h_min + span * (low + (high - low) * u))
-            for key in "ABCD":
-                blended = sum(b * getattr(k, key) for b, k in zip(basis, coefficients, strict=True))
-                np.testing.assert_allclose(blended, getattr(direct, key), rtol=0,
-                                           atol=1e-10 * (1 + np.max(np.abs(getattr(direct, key)))))
+def test_every_implemented_controller_has_one_output_map():
+    """u = C x with one C for every period and D = 0 (the input filter's state): what step_behind needs."""
+    design = cached_design(pendulum_spec_text())
+    assert has_one_output_map(design.controller.vertices)
+    first = design.controller.vertices[0]
+    edited = [first, type(first)(first.A, first.B, first.C * (1 + 1e-12), first.D)]
+    assert not has_one_output_map(edited)
 
 
-def test_a_fixed_period_behind_design_is_certified_stored_and_reproved(tmp_path):
-    """With h_min = h_max the interval behind is the interval ahead: the class γ is proved, stored in
-    design.json, re-proved by verify, and the falsifier's behind search stays below it."""
-    from lpvgen.pipeline.design import design as run_design
+def test_a_behind_design_is_the_ahead_design(behind_design):
+    """The schedule changes how the C is called, not the synthesis: the same controller and γ."""
+    ahead = cached_design(pendulum_spec_text())
+    assert behind_design.gamma.certified == ahead.gamma.certified
+    for mine, theirs in zip(behind_design.controller.vertices, ahead.controller.vertices, strict=True):
+        np.testing.assert_array_equal(mine.stacked(), theirs.stacked())
 
-    text = with_schedule(pendulum_spec_text(), "behind").replace("h_max = 0.003", "h_max = 0.001")
-    result = run_design(parse_spec(text))
-    record = result.certificate.schedule
-    assert record is not None and record["gamma"] == result.gamma.certified
-    assert np.isfinite(result.gamma.certified)
-    path = result.save(tmp_path / "design.json")
-    loaded = Design.load(path)
-    assert json.loads(path.read_text())["certificate"]["schedule"]["gamma"] == result.gamma.certified
-    augmented = build_augmented_plant(loaded.spec)
-    again = reprove_schedule(augmented, loaded.synthesis_controller.vertices, loaded.lyapunov,
-                             loaded.certificate.schedule, record["gamma_ahead"])
-    assert again == pytest.approx(result.gamma.certified, rel=1e-9)
-    witness = sf.check_design(loaded, augmented)
-    assert witness.gain <= loaded.gamma.certified
+
+def test_step_behind_gives_the_u_of_the_interval_ahead_in_python(behind_design):
+    """The reference's step_behind(v_k, h_(k-1)) against step(v_k, h_k) of a second controller: the same u
+    to rounding (the output's blend of one C is at another period: |Δu| ≤ 1e-12 (1 + |u|))."""
+    periods, inputs = periods_and_inputs(behind_design)
+    ahead = ahead_run(behind_design.controller.with_output_limits(()), periods, inputs)
+    behind = behind_run(behind_design.controller.with_output_limits(()), periods, inputs)
+    assert np.all(np.abs(behind - ahead) <= 1e-12 * (1 + np.abs(ahead)))
+    assert np.max(np.abs(ahead)) > 1.0  # a run that moves
+
+
+def test_the_lagged_use_gives_other_u_than_the_interval_ahead(behind_design):
+    """set_period(h_(k-1)) then step: the update over the wrong interval changes u by far more than rounding."""
+    periods, inputs = periods_and_inputs(behind_design)
+    controller = behind_design.controller.with_output_limits(())
+    ahead = ahead_run(controller, periods, inputs)
+    last = np.concatenate([[periods[0]], periods[:-1]])
+    lagged = ahead_run(controller, last, inputs)
+    assert np.max(np.abs(lagged - ahead)) > 1e-3 * np.max(np.abs(ahead))
+
+
+def test_the_emitted_step_behind_equals_the_c_given_the_interval_ahead(behind_design, tmp_path):
+    """The compiled C: t_pendulum_step_behind(h_(k-1)) against set_period(h_k) + step, and against Python."""
+    folder = emit(behind_design, tmp_path / "c")
+    header = (folder / "t_pendulum.h").read_text()
+    assert "t_pendulum_step_behind(&s, h_last, y, u)" in header and 'sampling.schedule = "behind"' in header
+    c = build_controller(folder)
+    periods, inputs = periods_and_inputs(behind_design)
+    ahead = ahead_run(c, periods, inputs)
+    behind = behind_run(c, periods, inputs)
+    python = behind_run(behind_design.controller, periods, inputs)
+    assert np.all(np.abs(behind - ahead) <= 1e-12 * (1 + np.abs(ahead)))
+    assert np.all(np.abs(behind - python) <= 1e-12 * (1 + np.abs(python)))
+
+
+def test_the_ahead_header_has_no_step_behind(tmp_path):
+    header = (emit(cached_design(pendulum_spec_text()), tmp_path / "c") / "t_pendulum.h").read_text()
+    assert "step_behind" not in header and "pass h = the interval ahead" in header
+
+
+def test_the_audit_pattern_stays_below_gamma_certified_for_step_behind_and_not_for_the_lagged_use(
+        behind_design):
+    """The audit's 2.78: (3, 3, 1, 1, 1) ms with the controller lagged one sample. step_behind runs the
+    "ahead" pattern (the two runs above are equal), whose lifted gain must be ≤ γ_certified."""
+    augmented = build_augmented_plant(behind_design.spec)
+    gains = {}
+    for schedule in sf.SCHEDULES:
+        loops = sf.exact_loops(behind_design, augmented, AUDIT_PATTERN,
+                               sf.controller_periods(AUDIT_PATTERN, schedule))
+        gains[schedule] = sf.hinf_sweep(*sf.lifted(loops), points=2000)
+    assert gains["ahead"] <= behind_design.gamma.certified, gains
+    assert gains["lagged"] > 2.0 * behind_design.gamma.certified, gains
+    assert sf.check_design(behind_design, augmented).gain <= behind_design.gamma.certified
+
+
+def test_verify_and_emit_name_the_behind_call(behind_design, tmp_path):
+    path = behind_design.save(tmp_path / "design.json")
     run = subprocess.run([sys.executable, "-m", "lpvgen", "verify", str(path)], capture_output=True,
                          text=True, cwd=ROOT)
     assert run.returncode == 0, run.stderr
-    assert "interval behind" in run.stdout
-    from lpvgen.codegen.emit import emit
-
-    header = (emit(loaded, tmp_path / "c") / "t_pendulum.h").read_text()
-    assert "pass h = the interval behind" in header and "interval ahead" not in header
-    ahead_header = (emit(cached_design(pendulum_spec_text()), tmp_path / "ahead") / "t_pendulum.h").read_text()
-    assert "pass h = the interval ahead" in ahead_header and 'schedule = "ahead"' in ahead_header
-
-
-def test_the_ahead_design_file_has_no_schedule_record():
-    design = cached_design(pendulum_spec_text())
-    assert "schedule" not in design.to_dict()["certificate"]
+    assert "t_pendulum_step_behind runs the update of each sample a sample late" in run.stdout
+    run = subprocess.run([sys.executable, "-m", "lpvgen", "emit", str(path), "-o", str(tmp_path / "c")],
+                         capture_output=True, text=True, cwd=ROOT)
+    assert run.returncode == 0, run.stderr
+    assert "for t_pendulum_step_behind given the interval behind" in run.stdout
+    assert Design.load(path).spec.sampling.schedule == "behind"
 
 
-def test_the_screened_pair_is_unstable_by_the_falsifiers_own_loop():
-    """The pendulum with the plant over one period and the controller blended at another is not stable
-    for some pairs of [1, 3] ms; the screen's pair is one, by the falsifier's independent closed loop."""
-    from lpvgen.certificate.schedule_certificate import unstable_frozen_pair
+def test_a_behind_file_whose_output_map_was_edited_is_refused(behind_design, tmp_path):
+    """step_behind is the certified loop only with one output map: an edited C at one vertex is refused
+    before any proof (the emitted proof's structure check, for every design)."""
+    import json
 
-    design = cached_design(pendulum_spec_text())
-    augmented = build_augmented_plant(design.spec)
-    h, theta, radius = unstable_frozen_pair(augmented, design.synthesis_controller.vertices)
-    assert h != theta
-    A = sf.exact_loops(design, augmented, (h,), (theta,))[0][0]
-    independent = float(np.max(np.abs(np.linalg.eigvals(A))))
-    assert independent >= 1.0 and independent == pytest.approx(radius, rel=1e-9)
-    matched = sf.exact_loops(design, augmented, (h,), (h,))[0][0]
-    assert np.max(np.abs(np.linalg.eigvals(matched))) < 1.0
-
-
-def library_spec(name: str) -> str:
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    from plants.library import library
-
-    return next(p.spec for p in library() if p.name == name)
-
-
-def test_a_behind_design_of_an_unstable_plant_bounds_the_falsifiers_behind_patterns(tmp_path, monkeypatch):
-    """unst02 of the plant library given the interval behind: the pattern 16.6, 33.2 ms reaches far more
-    than the ahead γ_certified, and the design that declares "behind" proves a γ above every behind
-    pattern the falsifier finds; `lpvgen verify` re-proves it from the file.
-
-    The any-period proof is conservative enough to depend on the controller: it holds for the controller
-    of the synthesis in LAPACK's coordinates (γ_certified 0.48129 ahead) and for no γ with the one in the
-    exactly balanced coordinates, which the synthesis now prefers (0.48128 ahead). The test designs in
-    the first (docs/synthesis.md, "Which period the controller is given").
-    """
-    from lpvgen.pipeline.design import design as run_design
-    from lpvgen.synthesis import lmi
-
-    monkeypatch.setattr(lmi, "exact_balancing_transform", lmi.balancing_transform)
-
-    ahead = run_design(parse_spec(library_spec("unst02")))
-    behind = run_design(parse_spec(with_schedule(library_spec("unst02"), "behind")))
-    augmented = build_augmented_plant(behind.spec)
-    assert behind.certificate.schedule["gamma_ahead"] == pytest.approx(ahead.gamma.certified, rel=1e-9)
-    gap = behind.gamma.certified / behind.gamma.lti_lower_bound - 1
-    assert behind.gamma.conservatism_gap == pytest.approx(gap, rel=1e-12) and gap > 1.0
-    pattern = (behind.polytope.h_min, behind.polytope.h_max)
-    loops = sf.exact_loops(behind, augmented, pattern, sf.controller_periods(pattern, "behind"))
-    behind_gain = sf.hinf_sweep(*sf.lifted(loops))
-    assert behind_gain > 2 * ahead.gamma.certified
-    witness = sf.check_design(behind, augmented)         # the behind patterns (the design's schedule)
-    assert witness.spectral_radius < 1.0
-    assert max(witness.gain, behind_gain) <= behind.gamma.certified, (witness, behind.gamma.certified)
-    path = behind.save(tmp_path / "design.json")
+    data = json.loads(behind_design.dumps())
+    data["controller"]["vertices"][1]["C"][0][0] *= 1 + 1e-9
+    path = tmp_path / "design.json"
+    path.write_text(json.dumps(rehashed(data)))
     run = subprocess.run([sys.executable, "-m", "lpvgen", "verify", str(path)], capture_output=True,
                          text=True, cwd=ROOT)
-    assert run.returncode == 0, run.stderr
-    assert f"γ = {behind.gamma.certified:.6g}" in run.stdout.splitlines()[0]
+    assert run.returncode == 3 and "Traceback" not in run.stderr
+    assert "(it is the input filter's, the same at every vertex); the file was edited" in run.stderr

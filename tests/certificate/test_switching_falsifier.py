@@ -85,17 +85,17 @@ def test_certified_general_kind_design_passes_the_falsifier():
 AUDIT_PATTERN = (3e-3, 3e-3, 1e-3, 1e-3, 1e-3)
 
 
-def test_behind_pattern_gives_each_step_the_previous_interval():
+def test_lagged_pattern_gives_each_step_the_previous_interval():
     assert sf.controller_periods((1.0, 2.0, 3.0), "ahead") == (1.0, 2.0, 3.0)
-    assert sf.controller_periods((1.0, 2.0, 3.0), "behind") == (3.0, 1.0, 2.0)
+    assert sf.controller_periods((1.0, 2.0, 3.0), "lagged") == (3.0, 1.0, 2.0)
     with pytest.raises(ValueError):
         sf.controller_periods((1.0,), "late")
 
 
-def test_pendulum_certificate_covers_the_interval_ahead_and_not_the_interval_behind():
-    """The bundled design (schedule = "ahead"): the C given the interval ahead stays below γ_certified on
-    the audit's pattern; given the interval behind, the same pattern is more than twice γ_certified,
-    so a design that declares "behind" must prove its own γ (lpvgen/certificate/schedule_certificate.py)."""
+def test_pendulum_certificate_covers_the_interval_ahead_and_not_the_lagged_controller():
+    """The bundled design: the C given the interval ahead stays below γ_certified on the audit's pattern;
+    with the controller lagged one sample (set_period(h_last), then step) the same pattern is more than
+    twice γ_certified. step_behind (schedule = "behind") runs the first (tests/certificate/test_schedule.py)."""
     design = cached_design(pendulum_spec_text())
     assert design.spec.sampling.schedule == "ahead"
     augmented = build_augmented_plant(design.spec)
@@ -107,4 +107,4 @@ def test_pendulum_certificate_covers_the_interval_ahead_and_not_the_interval_beh
         # the time-domain lower bound agrees with the lifting from below
         assert sf.finite_horizon_gain(horizon) <= gains[schedule] * (1 + 1e-3)
     assert gains["ahead"] <= design.gamma.certified
-    assert gains["behind"] > 2.0 * design.gamma.certified, gains
+    assert gains["lagged"] > 2.0 * design.gamma.certified, gains

@@ -133,8 +133,6 @@ CASES = [
     Case("h_min_not_positive", "design", r("h_min = 0.001", "h_min = 0.0"), 2, "sampling.h_min = 0.0: must be > 0"),
     Case("schedule_unknown", "design", r("taylor_order = 2", 'taylor_order = 2\nschedule = "late"'), 2,
          "sampling.schedule = 'late': use one of 'ahead', 'behind'"),
-    Case("schedule_behind_not_certified", "design", r("taylor_order = 2", 'taylor_order = 2\nschedule = "behind"'), 3,
-         'sampling.schedule = "behind": no γ is proved for the controller blended at the interval behind'),
     Case("h_max_below_h_min", "design", r("h_max = 0.003", "h_max = 0.0005"), 2, "sampling.h_max = 0.0005 < h_min"),
     Case("order_below_one", "design", r("taylor_order = 2", "taylor_order = 0"), 2, "sampling.taylor_order = 0: must be >= 1"),
     Case("order_too_large", "design", r("taylor_order = 2", "taylor_order = 25"), 2, "sampling.taylor_order = 25: at most 20"),

@@ -278,3 +278,32 @@ def test_set_period_in_seconds_words_is_bit_exact_and_alpha_within_its_bound(tmp
         h = min(max(count / float(base.rate), controller.polytope.h_min), controller.polytope.h_max)
         worst = max(worst, float(np.max(np.abs(np.array(alpha) / one - controller.polytope.coordinates(h)))))
     assert worst <= alpha_error_bound(base, word, controller.polytope)
+
+
+def test_q31_step_behind_ticks_is_bit_exact_and_gives_the_interval_ahead_run_within_its_bound(
+        fixed_design, pendulum_plan, tmp_path):
+    """sampling.schedule = "behind" in fixed point: the C's step_behind_ticks equals the reference's bit for
+    bit, and its u differs from the run given the interval ahead by at most twice the proved error bound
+    (both runs are within the bound of one exact loop: the output map is the same at every period)."""
+    plan = pendulum_plan
+    folder = tmp_path / "behind"
+    emit_fixed_c(plan, fixed_design.controller, folder, prefix="t_pendulum", signals=fixed_design.spec.signals,
+                 schedule="behind")
+    assert "t_pendulum_step_behind_ticks(&s, ticks_last, y, u)" in (folder / "t_pendulum.h").read_text()
+    c_words = build_fixed_controller(folder, "t_pendulum")
+    behind, ahead = FixedPointController(plan), FixedPointController(plan)
+    rng = np.random.default_rng(5)
+    low, high = plan.ticks.lowest, plan.ticks.highest
+    ticks = [(high, high, low, low, low)[k % 5] for k in range(600)]
+    words = np.array([[rng.integers(f.low, f.high + 1) for f in plan.y_formats] for _ in ticks])
+    u_behind, u_ahead = [], []
+    for k, (tick, y) in enumerate(zip(ticks, words, strict=True)):
+        last = ticks[k - 1] if k else tick
+        u_c = c_words.step_behind_ticks(y, last)
+        u_behind.append(behind.step_behind_ticks(y, last))
+        assert np.array_equal(u_c, u_behind[-1]) and c_words.flags == behind.flags, k
+        ahead.set_period_ticks(tick)
+        u_ahead.append(ahead.step(y))
+    difference = np.abs(np.array([behind.to_values(u) for u in u_behind])
+                        - np.array([ahead.to_values(u) for u in u_ahead]))
+    assert np.all(difference <= 2 * plan.error_output[None, :]), (difference.max(axis=0), plan.error_output)

@@ -225,13 +225,9 @@ def test_a_late_control_job_delays_the_next_sample_and_leaves_the_certified_loop
     assert m["off_schedule_steps"] == len(jobs) - 1
 
 
-def test_a_behind_design_is_given_the_measured_interval_and_flags_the_long_period(design, monkeypatch):
-    # The pendulum's controller relabelled "behind": what is tested is the period cosim passes. The C it
-    # compiles is proved first, and the pendulum has no proof for the interval behind (docs/synthesis.md),
-    # so the class proof is replaced by the ahead γ here.
-    import lpvgen.certificate.schedule_certificate
-
-    monkeypatch.setattr(lpvgen.certificate.schedule_certificate, "verify_schedule", lambda origin, d, augmented, gamma: gamma)
+def test_a_behind_design_is_given_the_measured_interval_and_flags_the_long_period(design):
+    # The pendulum's design declared "behind" (the same controller): cosim calls step_behind with the
+    # measured interval, here the overrun's 3.5 ms, beyond h_max
     sampling = replace(design.spec.sampling, schedule="behind")
     behind = replace(design, spec=replace(design.spec, sampling=sampling))
     result = cosim(parsed(OVERRUN), behind)
@@ -398,8 +394,8 @@ def test_a_starved_feedback_scheduler_keeps_being_released_and_measures_late(des
 
 def test_off_schedule_steps_count_what_the_design_does_not_certify():
     """Ahead: a real interval other than the period passed (a late job), or out of range; behind: only
-    out of range (its certificate holds for any pair of periods of the range). The last job is not
-    counted (it has no next release)."""
+    out of range (step_behind updates over the measured interval). The last job is not counted (it has
+    no next release)."""
     from lpvgen.cosim.loop import ControlJob, off_schedule_steps
 
     def jobs(pairs):  # (period passed, real interval)

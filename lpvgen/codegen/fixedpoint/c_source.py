@@ -157,6 +157,7 @@ def fixed_template_context(plan: FixedPointPlan, controller: LPVController, *, p
         "methods": safe_comment("; ".join(plan.methods)),
         "vertices": _vertex_rows(plan, controller),
         "period_to_pass": PERIOD_TO_PASS[schedule],
+        "behind": schedule == "behind",
     }
     context.update(_signal_rows(plan, controller, signals, PREFIX))
     return context

@@ -21,12 +21,17 @@ from lpvgen.codegen.build import (
 )
 
 
-def fixed_cdef(prefix: str, word: str) -> str:
-    """The declarations cffi needs of a generated fixed-point header (see :func:`controller_cdef`)."""
+def fixed_cdef(prefix: str, word: str, behind: bool = False) -> str:
+    """The declarations cffi needs of a generated fixed-point header (see :func:`controller_cdef`).
+
+    ``behind``: the header declares ``{prefix}_step_behind_ticks`` (``sampling.schedule = "behind"``).
+    """
+    step_behind = "int {p}_step_behind_ticks({p}_state_t *s, uint32_t ticks_last, const {n} y[], {n} u[]);"
     return controller_cdef(
         prefix, "q", word, period_field="fraction",
         functions=("int {p}_set_period_ticks({p}_state_t *s, uint32_t ticks);",
-                   "int {p}_set_period({p}_state_t *s, uint32_t h_word);"))
+                   "int {p}_set_period({p}_state_t *s, uint32_t h_word);",
+                   *((step_behind,) if behind else ())))
 
 
 def header_word(header: str, prefix: str) -> str:
@@ -41,8 +46,9 @@ def build_fixed(folder: str | Path, prefix: str, *, extra_compile_args: Sequence
     header = (folder / f"{prefix}.h").read_text(encoding="utf-8")
     word = header_word(header, prefix)
     sources = (f"{prefix}.h", f"{prefix}.c", "lpv_fixed.h", "lpv_fixed.c")
+    behind = f"{prefix}_step_behind_ticks(" in header
     return compile_module(folder, prefix, sources=sources,
-                          compiled=(f"{prefix}.c", "lpv_fixed.c"), cdef=fixed_cdef(prefix, word),
+                          compiled=(f"{prefix}.c", "lpv_fixed.c"), cdef=fixed_cdef(prefix, word, behind),
                           define_macros=[("LPV_FIXED_Q15", "1")] if word == "int16_t" else [],
                           extra_compile_args=extra_compile_args)
 
@@ -60,6 +66,16 @@ class FixedCController(CompiledController):
         super().__init__(module, prefix, "q", dtype)
         self._c_set_period_ticks = self._function("set_period_ticks")
         self._c_set_period = self._function("set_period")
+        self._c_step_behind_ticks = getattr(module.lib, f"{prefix}_step_behind_ticks", None)
+
+    def step_behind_ticks(self, y: np.ndarray, ticks_last: int) -> np.ndarray:
+        """``{prefix}_step_behind_ticks`` (only in a folder emitted with ``sampling.schedule = "behind"``)."""
+        if self._c_step_behind_ticks is None:
+            raise AttributeError(f"{self.prefix}_step_behind_ticks: emitted with "
+                                 "sampling.schedule = \"ahead\"")
+        self._load(y)
+        self._c_step_behind_ticks(self._s, int(ticks_last), self._y_c, self._u_c)
+        return self._u.astype(self.result_type)
 
     def set_period_ticks(self, ticks: int) -> int:
         """``{prefix}_set_period_ticks``."""

@@ -59,6 +59,7 @@ class FixedPointController:
         self._blend(0)  # h_min
         self.flags = FLAG_OK
         self.u_unclamped = np.zeros(self.plan.nu, dtype=np.int64)
+        self._y_last: np.ndarray | None = None
 
     def _blend(self, fraction: int) -> None:
         self.fraction = fraction
@@ -126,6 +127,19 @@ class FixedPointController:
         z = self._inputs(y)
         u = self._output_rows(z)
         self._update_rows(z)
+        return u
+
+    def step_behind_ticks(self, y: np.ndarray, ticks_last: int) -> np.ndarray:
+        """``{prefix}_step_behind_ticks``: the previous update over ``ticks_last``, then the output.
+
+        As :meth:`lpvgen.synthesis.controller.LPVController.step_behind` (``ticks_last`` is ignored
+        at the first call after :meth:`reset`); returns the u words.
+        """
+        if self._y_last is not None:
+            self.set_period_ticks(ticks_last)
+            self.update(self._y_last)
+        u = self.output(y)
+        self._y_last = np.asarray(y, dtype=np.int64).reshape(-1).copy()
         return u
 
     # ------------------------------------------------------------------ conversions

@@ -30,6 +30,7 @@ import numpy as np
 
 from lpvgen.certificate.brl import CongruentBrl, LyapunovData, closed_loop
 from lpvgen.certificate.exact_certificate import certify_exact
+from lpvgen.certificate.exact_failure import ExactFailure, classify_exact_failure, order_hint
 from lpvgen.certificate.results import CertificateSummary, WorstChannel
 from lpvgen.linear.norms import largest_linf_norm
 from lpvgen.linear.statespace import block_matrix
@@ -47,7 +48,7 @@ TAYLOR_CHECK_STRIDE = 10
 
 
 #: The exact-plant γ may exceed the Taylor-vertex γ by this fraction; beyond it the design fails
-#: (the Taylor order is too low for the period range).
+#: (for the measured cause of :mod:`lpvgen.certificate.exact_failure`).
 EXACT_TOLERANCE = 0.10
 
 
@@ -78,8 +79,9 @@ class Certificate:
     exact_lyapunov: np.ndarray | None = None
     worst_channel: tuple[int, float, float] | None = None
     failures: tuple[str, ...] = field(default_factory=tuple)
-    #: The exact-plant failure, if that is what failed (the Taylor order is too low for the range).
-    exact_failure: str | None = None
+    #: The exact-plant failure and its measured cause, if that is all that failed
+    #: (:mod:`lpvgen.certificate.exact_failure`).
+    exact_failure: ExactFailure | None = None
 
     @property
     def passed(self) -> bool:
@@ -241,15 +243,15 @@ def certify(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
     gamma_cert = exact.gamma
     polytope = augmented.polytope
     vertex_failures = len(failures)
-    if not np.isfinite(gamma_cert):
-        failures.append(f"{_order_hint(polytope)}: no common quadratic certificate of the exact sampled "
+    cause = None
+    if np.isfinite(gamma_taylor):
+        cause = classify_exact_failure(augmented, exact, gamma_taylor, exact_tolerance)
+    elif not np.isfinite(gamma_cert):
+        failures.append(f"{order_hint(polytope)}: no common quadratic certificate of the exact sampled "
                         "loop under switching was found; raise sampling.taylor_order (or set it to \"auto\")")
-    elif np.isfinite(gamma_taylor) and gamma_cert > gamma_taylor * (1 + exact_tolerance):
-        failures.append(f"{_order_hint(polytope)}: the exact sampled plant is certified only for γ = "
-                        f"{gamma_cert:.4g} under switching (Taylor vertices: {gamma_taylor:.4g}; accepted: "
-                        f"+{100 * exact_tolerance:.3g} %); raise sampling.taylor_order "
-                        "(or set it to \"auto\")")
-    exact_failure = failures[-1] if len(failures) > vertex_failures and not vertex_failures else None
+    if cause is not None:
+        failures.append(cause.message)
+    exact_failure = cause if cause is not None and not vertex_failures else None
     periods = certificate_periods(augmented, num_periods)
     loops = _grid_loops(augmented, raw, implemented, periods)
     grid_radii = [_spectral_radius(loop[0]) for _, loop, _ in loops]
@@ -291,12 +293,6 @@ def certify(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
         num_periods=len(periods), exact=exact.as_dict(), exact_lyapunov=exact.fresh_lyapunov,
         worst_channel=worst_channel, failures=tuple(failures), exact_failure=exact_failure,
     )
-
-
-def _order_hint(polytope) -> str:
-    """"Taylor order N = 1 is too low for [1, 20] ms"."""
-    return (f"Taylor order N = {polytope.order} is too low for [{1e3 * polytope.h_min:.6g}, "
-            f"{1e3 * polytope.h_max:.6g}] ms")
 
 
 def _grid_loops(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],

@@ -72,7 +72,7 @@ def design(spec: "Spec | str | Path", augmented: AugmentedPlant | None = None) -
         try:
             result = _design_at_order(fixed, None, AUTO_TOLERANCE if order < last else EXACT_TOLERANCE)
         except NotCertifiedError as error:
-            if order == last or not getattr(error, "order_too_low", False):
+            if order == last or not getattr(error, "exact_plant", False):
                 raise
             log.info("taylor_order = auto: N = %d not enough (%s)", order, error)
             continue
@@ -93,6 +93,8 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
     bracket = functools.cache(lambda: gamma_bracket(augmented))  # LTI anchors, computed only if needed
     problems = []
     not_certified = None
+    exact_failure = None  # the last exact-plant failure (lpvgen.certificate.exact_failure) and its bounds ρ
+    exact_bounds: tuple[float, ...] = ()
     bound = spec.synthesis.lyapunov_bound
     # Each solver, at the spec's bound ρ, then 10ρ and ρ/10 if the reconstruction or the certificate
     # fails (a bound can be too tight for the reconstruction or too loose for the solver). Such a failure
@@ -162,18 +164,24 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
         progress.stage_done("certificate", t3 - t2)
         if (cert.exact_failure is not None or not cert.passed) and solution.balancing == "exact":
             log.info("%s: the controller of the exactly balanced coordinates is not certified (%s); "
-                     "solved again in LAPACK's", solver, (cert.exact_failure or cert.failures[0]))
+                     "solved again in LAPACK's", solver, cert.failures[0])
             exact_balancing = False
             attempts.insert(attempt + 1, (solver, factor, backoff))
             continue
         if cert.exact_failure is not None:
             if best is not None:  # the second look at an inexact optimum found nothing better
-                log.info("%s: %s; keeping %s's design", solver, cert.exact_failure, best.solver.name)
+                log.info("%s: %s; keeping %s's design", solver, cert.exact_failure.message, best.solver.name)
                 break
-            # the Taylor order is too low for the range: another bound or solver will not fix that
-            error = NotCertifiedError(cert.exact_failure)
-            error.order_too_low = True
-            raise error
+            exact_failure = cert.exact_failure
+            exact_bounds += (options.bound,)
+            log.info("%s (bound ×%g): %s", solver, factor, exact_failure.message)
+            if exact_failure.order_too_low:
+                # the measured Taylor remainder: another solver will not change the model, another
+                # Lyapunov bound of this one may absorb it
+                attempts[attempt + 1:] = [a for a in attempts[attempt + 1:] if a[0] == solver]
+            if spec.sampling.auto_order or not attempts[attempt + 1:]:  # "auto": the next N first
+                raise _exact_error(exact_failure, exact_bounds)
+            continue  # the Lyapunov matrix's margin or the proof's conditioning: another bound or solver
         if not cert.passed:
             not_certified = f"{solver}: {cert.failures[0]}"
             problems.append(not_certified)
@@ -242,12 +250,23 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
         looked_again = True
     if best is not None:
         return _with_exact_grid(best, augmented, deadline)
+    if exact_failure is not None:
+        raise _exact_error(exact_failure, exact_bounds)
     if not_certified is not None:
         raise NotCertifiedError(f"no certified controller ({not_certified}); raise sampling.taylor_order "
                                 "or narrow the period range")
     raise synthesis_failure(problems, bracket(), data_conditioning(augmented), chain,
                             tuple(bound * f for f in (10.0, 1.0, 0.1, 0.01, 0.001)),
                             lmi_infeasibility(augmented, deadline))
+
+
+def _exact_error(failure, bounds: tuple[float, ...]) -> NotCertifiedError:
+    """The error of an exact-plant failure (its measured cause) after the Lyapunov bounds ρ ``bounds``."""
+    tried = ", ".join(f"{b:.3g}" for b in dict.fromkeys(bounds))
+    cause, _, fix = failure.message.rpartition("; ")
+    error = NotCertifiedError(f"{cause} (synthesis.lyapunov_bound tried: {tried}); {fix}")
+    error.exact_plant = True  # taylor_order = "auto" tries the next N
+    return error
 
 
 def _with_exact_grid(result: Design, augmented: AugmentedPlant, deadline: Deadline) -> Design:

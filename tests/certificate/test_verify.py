@@ -123,10 +123,16 @@ def test_one_to_twenty_ms_with_n_1_is_refused_with_the_exact_plant_gamma():
     # within 0.5 % of the back-off level (1.7411)
     assert backoff_level * (1 - 1e-3) <= cert.gamma_taylor_vertices <= max(c.vertex_gammas) * (1 + 1e-9)
     assert max(c.vertex_gammas) <= 1.005 * backoff_level
-    assert not cert.passed and cert.exact_failure == cert.failures[0]
-    assert cert.exact_failure.startswith("Taylor order N = 1 is too low for [1, 20] ms: the exact sampled "
-                                         "plant is certified only for γ = ")
-    assert "raise sampling.taylor_order" in cert.exact_failure
+    failure = cert.exact_failure
+    assert not cert.passed and failure.message == cert.failures[0]
+    # the measured cause: the exact plant needs more than the Taylor vertices at the grid periods, and
+    # the Taylor remainder of [A_d, B_d] over [1, 20] ms at N = 1 is far above rounding level
+    assert failure.cause == "taylor_remainder" and failure.order_too_low
+    assert failure.grid_gamma > 1.10 * cert.gamma_taylor_vertices
+    assert failure.remainder > 1e-3
+    assert failure.message.startswith("Taylor order N = 1 is too low for [1, 20] ms (Taylor remainder ")
+    assert "the exact sampled plant is certified only for γ = " in failure.message
+    assert "raise sampling.taylor_order" in failure.message
     # above the accepted +10 % of the Taylor-vertex γ. How far depends on the controller, which is
     # the reconstruction SDP's point of a face of optimal Θ: 6.07 for the controller the cvxpy-built
     # SDPs gave (the audit's best common P), 3.79 with Clarabel on lpvgen's conic data, 2.027 with the

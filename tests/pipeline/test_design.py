@@ -142,6 +142,6 @@ def test_cli_uncertifiable_spec_exits_3(tmp_path):
     assert result.returncode == 3
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("lpvgen design: error: Taylor order N = 1 is too low for "
-                                                   "[1, 50] ms:"), result.stderr
+                                                   "[1, 50] ms (Taylor remainder "), result.stderr
     assert "raise sampling.taylor_order" in lines[0]
     assert not (tmp_path / "d.json").exists()

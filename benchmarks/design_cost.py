@@ -50,6 +50,7 @@ from common import (
     table,
     timed_synthesis,
 )
+from item_progress import item
 
 END_TO_END_TARGET_S = 1.0
 SOLVER_FACTOR_TARGET = 2.5
@@ -490,8 +491,8 @@ def main(argv: list[str] | None = None) -> int:
     folder = Path(tempfile.mkdtemp(prefix="lpvgen-design-cost-"))
     print(machine_summary(), file=sys.stderr)
     print(f"scratch folder {folder}", file=sys.stderr)
-    print("CLI rows ...", file=sys.stderr, flush=True)
-    cli, facts = cli_rows(trees, args.runs, folder)
+    with item("CLI rows"):
+        cli, facts = cli_rows(trees, args.runs, folder)
     orders, vertices = configurations(args.quick)
     if args.only:
         orders = [c for c in args.only if c.startswith("random")]
@@ -503,11 +504,10 @@ def main(argv: list[str] | None = None) -> int:
                     config.startswith("pendulum") and config not in BEFORE_PENDULUM and not args.only)):
                 continue
             compare = label == "after" and order_of(config) <= args.sdp_max_order and not args.no_compare
-            start = time.perf_counter()
-            result = median_design(config, tree, compare, args.design_runs)
+            with item(f"{config} ({label})"):
+                result = median_design(config, tree, compare, args.design_runs)
             result["label"] = label
             results.append(result)
-            print(f"  {config} ({label}): {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
 
     failed = [r for r in results if "error" in r]
     results = [r for r in results if "error" not in r]

@@ -12,6 +12,8 @@ import sys
 import time
 from pathlib import Path
 
+from item_progress import item
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -36,7 +38,8 @@ def main() -> None:
     print("| plant | γ_certified | exact grid | cost | design (s) |\n|---|---|---|---|---|")
     for name in args.plants:
         start = time.perf_counter()
-        result = design(parse_spec(specs[name]))
+        with item(name):
+            result = design(parse_spec(specs[name]))
         grid = result.gamma.exact_grid
         cost = f"{result.gamma.certified / grid:.3g}×" if grid else "not verified"
         shown = "none" if grid is None else f"{grid:.5g}"

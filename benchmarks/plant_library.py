@@ -476,12 +476,15 @@ def main(argv: list[str] | None = None) -> int:
         names = [n for n in names if n in recorded and "anchors" in recorded[n]]
     todo = [name for name in names if not (args.resume and name in recorded)]
 
+    from item_progress import item  # benchmarks/ is on sys.path when this file runs as a script
+
     def measure(name):
-        if args.reanchor:
-            return reanchor(recorded[name])
-        if args.reestimate:
-            return reestimate(recorded[name])
-        return run_subprocess(name, args.timeout)
+        with item(name):
+            if args.reanchor:
+                return reanchor(recorded[name])
+            if args.reestimate:
+                return reestimate(recorded[name])
+            return run_subprocess(name, args.timeout)
 
     with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         for record in pool.map(measure, todo):

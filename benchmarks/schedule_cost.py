@@ -33,6 +33,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import switching_falsifier as sf  # noqa: E402  (independent of lpvgen's certificate)
+from item_progress import item  # noqa: E402
 from plants.library import QUICK, library  # noqa: E402
 
 from lpvgen.certificate.schedule_certificate import certify_any_period  # noqa: E402
@@ -140,6 +141,21 @@ def mode_dependent_gamma(result, augmented, points: int) -> float:
     return float(gamma.value(solved.x)[0, 0])
 
 
+def _mode_dependent_row(result, augmented, points: int) -> str:
+    """The table row of ``points`` periods: the mode-dependent γ and the falsifier's, behind."""
+    edges = np.linspace(result.polytope.h_min, result.polytope.h_max, points + 1)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    lower = 0.0
+    for a, b in combinations(centres, 2):
+        for j in REPEATS:
+            for k in REPEATS:
+                pattern = (a,) * j + (b,) * k
+                given = sf.controller_periods(pattern, "behind")
+                loops = sf.exact_loops(result, augmented, pattern, given)
+                lower = max(lower, sf.hinf_sweep(*sf.lifted(loops)))
+    return f"| {points} | {mode_dependent_gamma(result, augmented, points):.4g} | {lower:.4g} |"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pendulum-only", action="store_true")
@@ -151,28 +167,23 @@ def main() -> None:
         print("| periods M | mode-dependent γ (behind, M periods) | falsifier, behind (same M periods) |")
         print("|---|---|---|")
         for points in (2, 3, 5, 9):
-            edges = np.linspace(result.polytope.h_min, result.polytope.h_max, points + 1)
-            centres = 0.5 * (edges[1:] + edges[:-1])
-            lower = 0.0
-            for a, b in combinations(centres, 2):
-                for j in REPEATS:
-                    for k in REPEATS:
-                        pattern = (a,) * j + (b,) * k
-                        given = sf.controller_periods(pattern, "behind")
-                        lower = max(lower, sf.hinf_sweep(*sf.lifted(sf.exact_loops(result, augmented, pattern,
-                                                                                  given))))
-            print(f"| {points} | {mode_dependent_gamma(result, augmented, points):.4g} | {lower:.4g} |",
-                  flush=True)
+            with item(f"mode-dependent, {points} periods"):
+                line = _mode_dependent_row(result, augmented, points)
+            print(line, flush=True)
         return
     print("| plant | range | γ_certified (ahead) | falsifier, ahead | falsifier, behind (pattern, ms) | "
           "any-period proof γ | proof (s) |")
     print("|---|---|---|---|---|---|---|")
-    print(row("t_pendulum (bundled)", (ROOT / "examples/t_pendulum/design.toml").read_text()), flush=True)
+    with item("t_pendulum"):
+        line = row("t_pendulum (bundled)", (ROOT / "examples/t_pendulum/design.toml").read_text())
+    print(line, flush=True)
     if args.pendulum_only:
         return
     for plant in library():
         if plant.name in QUICK:
-            print(row(plant.name, plant.spec), flush=True)
+            with item(plant.name):
+                line = row(plant.name, plant.spec)
+            print(line, flush=True)
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
+from item_progress import item  # noqa: E402
 from test_exact_balancing import UNITS, maglev  # noqa: E402
 
 import lpvgen  # noqa: E402
@@ -22,7 +23,8 @@ def main() -> None:
     print("|---|---|---|---|---|")
     for units in UNITS:
         start = time.perf_counter()
-        result = lpvgen.design(maglev(units))
+        with item(f"units {', '.join(f'{u:g}' for u in units)}"):
+            result = lpvgen.design(maglev(units))
         print(f"| {', '.join(f'{u:g}' for u in units)} | {result.gamma.optimal:.5g} | "
               f"{result.gamma.certified:.5g} | {result.solver.name} | {time.perf_counter() - start:.1f} |",
               flush=True)

@@ -28,7 +28,8 @@ units07 ‖Z‖₂ = 3.45e6 from B while ‖sym A‖₂ = 100, so e^{‖Z‖r} w
 margin in its own directions: the synthesis's LMI is nearly singular, and an unweighted ``r‖F̃'‖``
 bound would need ~1e5 cells. γ is fixed per pass at ``(1 + rtol)`` times the largest γ a cell centre
 needs (a Schur complement on the γ-free blocks gives it without bisection); failing cells are split
-in three until every cell holds.
+in three until every cell holds. A single period (``h_min = h_max``) is one cell of radius 0,
+evaluated directly (the expansion is not used).
 
 What it rests on: exact arithmetic on the computed matrices, with a margin covering the rounding of
 expm, the products and the eigenvalues: 1e-9 on the scaled matrix (whose diagonal is ~1) plus ten
@@ -398,6 +399,19 @@ def _taylor_terms(ex: _Expansion, polytope: Polytope, n: int, centres: np.ndarra
     return F, np.array(derivatives), norms
 
 
+def _direct_terms(ex: _Expansion, augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
+                  brl: CongruentBrl, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_taylor_terms` of the one cell (radius 0) of a single period, by the direct route.
+
+    ``F̃(h)`` from the exact ZOH and the controller (:func:`_direct`), scaled; no derivative or
+    remainder is needed at radius 0, so the proof rests on no expansion, and a single-period design
+    cannot end in the self-check's internal error (:func:`_self_check`).
+    """
+    d = ex.scale
+    F = (_direct(augmented, raw, brl, h) * d[:, None] * d[None, :])[None]
+    return F, np.zeros((ORDER, *F.shape)), np.ones((1, 2))
+
+
 def _falling(q: int, p: int) -> float:
     """q(q−1)…(q−p+1)."""
     return float(np.prod(np.arange(q - p + 1, q + 1))) if p <= q else 0.0
@@ -517,11 +531,13 @@ def prove_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
                  "(%.3f s)", failing, proof.seconds)
         return proof
     ex = _expand(augmented, raw, brl, gamma_scale, scale)
-    margin = _self_check(ex, augmented, raw, brl, n)
+    single = h_max == h_min  # one period, one cell of radius 0: the BRL there, evaluated directly
+    margin = ROUNDING_MARGIN if single else _self_check(ex, augmented, raw, brl, n)
     evaluations, rounds, attempts, proven = 0, 0, 0, 0
     grid_best, grid_period = 0.0, h_min
     gamma = 0.0
-    terms = _taylor_terms(ex, polytope, n, centres)
+    terms = (_direct_terms(ex, augmented, raw, brl, h_min) if single
+             else _taylor_terms(ex, polytope, n, centres))
     fresh = True
     while True:
         F, derivatives, phi_norms = terms
@@ -534,8 +550,8 @@ def prove_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
             if not np.isfinite(grid_best):
                 break
             gamma = max(gamma, grid_best * (1.0 + rtol))
-        holds = _cells_hold(ex, F, derivatives, _remainder_bound(ex, polytope, phi_norms, radii) + margin,
-                            radii, gamma)
+        remainder = 0.0 if single else _remainder_bound(ex, polytope, phi_norms, radii)
+        holds = _cells_hold(ex, F, derivatives, remainder + margin, radii, gamma)
         proven += int(np.sum(holds))
         centres, radii = centres[~holds], radii[~holds]
         terms = (F[~holds], derivatives[:, ~holds], phi_norms[~holds])

@@ -102,7 +102,8 @@ def _z_name(result, index: int) -> str:
 def _design_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("spec", help="design specification (TOML)")
     parser.add_argument("-o", "--output", default="design.json",
-                        help="design file to write (default: design.json)")
+                        help="design file to write, or a folder to write design.json into (default: "
+                             "design.json in the current folder)")
 
 
 @command("design", "design a certified LPV controller from a spec and write design.json", _design_args)
@@ -171,7 +172,7 @@ def run_verify(args: argparse.Namespace) -> int:
 def _emit_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("source", help="design.json, or a spec (.toml) to design first")
     parser.add_argument("--target", choices=["c"], default="c", help="output language (default: c)")
-    parser.add_argument("-o", "--output", help="output folder (default: build/<prefix>)")
+    parser.add_argument("-o", "--output", help="output folder (default: <prefix>/ in the current folder)")
     parser.add_argument("--precision", choices=["double", "single", "q31", "q15"], default="double",
                         help="C floating-point type, or fixed point q31 / q15 for MCUs without an FPU (needs "
                              "output ranges and sampling.tick_hz; docs/fixedpoint.md) (default: double)")
@@ -193,7 +194,7 @@ def run_emit(args: argparse.Namespace) -> int:
     if prefix is not None and not prefix:
         raise SpecError("--prefix: must not be empty")
     def output_folder(name: str) -> Path:
-        return Path(args.output) if args.output else Path("build") / (prefix or name)
+        return Path(args.output) if args.output else Path(prefix or name)  # docs: README, "Output places"
 
     def check_folder_first(name: str) -> None:  # a refused folder costs no design and no proof
         check_output_folder(output_folder(name), (), force=args.force)

@@ -74,7 +74,8 @@ def _simulate_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--reference-period", default="20",
                         help="period of the square reference in s (default: 20)")
     parser.add_argument("--seed", default=None, help="seed of the random and jitter profiles (default: 0)")
-    parser.add_argument("-o", "--output", help="CSV file of the run (one row per sample)")
+    parser.add_argument("-o", "--output", help="CSV file of the run (one row per sample; default: none, "
+                                               "give -o and/or --plot)")
     parser.add_argument("--plot", help="PNG of the run (reference and outputs, u, h against time)")
 
 
@@ -147,7 +148,7 @@ def run_simulate(args: argparse.Namespace) -> int:
 def _report_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("design", help="design.json to report on")
     parser.add_argument("-o", "--output", default="report",
-                        help="report folder, written atomically (default: report)")
+                        help="report folder, written atomically (default: report/ in the current folder)")
     parser.add_argument("--workers", default=None,
                         help="processes for the closed-loop runs (default: one per CPU)")
     parser.add_argument("--dpi", default="100", help="resolution of the PNG figures (default: 100)")

@@ -10,7 +10,7 @@ from lpvgen.runtime.errors import SpecError
 def _cosim_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario TOML (see docs/cosim.md)")
     parser.add_argument("-o", "--output", default="cosim",
-                        help="output folder, written atomically (default: cosim)")
+                        help="output folder, written atomically (default: cosim/ in the current folder)")
     parser.add_argument("--dpi", default="100", help="resolution of the PNG figures (default: 100)")
     parser.add_argument("--force", action="store_true",
                         help="write into a folder that holds other files and no lpvgen-manifest.json "

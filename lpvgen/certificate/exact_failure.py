@@ -133,16 +133,18 @@ def classify_exact_failure(augmented: AugmentedPlant, exact, gamma_taylor: float
     fix = ("raise synthesis.backoff (more LMI margin) or try another synthesis.lyapunov_bound or "
            "synthesis.solver")
     where = f"Taylor remainder ‖Φ − Φ_N‖/‖Φ‖ = {remainder:.2g}"
+    order_fix, fresh = "raise sampling.taylor_order (or set it to \"auto\")", ""
+    if exact.fresh is None and exact.fresh_method is not None:  # the solver failed: no matrix to prove
+        fresh = f" (the fresh Lyapunov SDP on the exact loop, {exact.fresh_method}, returned no matrix)"
+        order_fix += " or try another synthesis.solver"
     if grid > accepted and remainder > NEGLIGIBLE_REMAINDER:
         if not np.isfinite(exact.gamma):
             message = (f"{order_hint(polytope)} ({where}): no common quadratic certificate of the exact "
-                       "sampled loop under switching was found; raise sampling.taylor_order (or set it to "
-                       "\"auto\")")
+                       f"sampled loop under switching was found{fresh}; {order_fix}")
         else:
             message = (f"{order_hint(polytope)} ({where}): the exact sampled plant is certified only for "
                        f"γ = {exact.gamma:.4g} under switching (Taylor vertices: {gamma_taylor:.4g}; "
-                       f"accepted: +{100 * tolerance:.3g} %); raise sampling.taylor_order (or set it to "
-                       "\"auto\")")
+                       f"accepted: +{100 * tolerance:.3g} %){fresh}; {order_fix}")
         return ExactFailure("taylor_remainder", message, grid, remainder)
     need = "is not stable" if not np.isfinite(grid) else f"needs γ = {grid:.4g}"
     span = _range(polytope)
@@ -150,12 +152,12 @@ def classify_exact_failure(augmented: AugmentedPlant, exact, gamma_taylor: float
         message = (f"exact-plant certificate: the exact sampled loop {need} at h = {1e3 * period:.6g} ms "
                    f"with the Lyapunov matrices tried (Taylor vertices: γ = {gamma_taylor:.4g}), although "
                    f"the {where} over {span} is at rounding level (<= {NEGLIGIBLE_REMAINDER:g}), so "
-                   f"N = {polytope.order} is not the cause: the Lyapunov matrix has no margin; {fix}")
+                   f"N = {polytope.order} is not the cause: the Lyapunov matrix has no margin{fresh}; {fix}")
         return ExactFailure("lyapunov_margin", message, grid, remainder)
     proved = "no γ" if not np.isfinite(exact.gamma) else f"only γ = {exact.gamma:.4g}"
     message = (f"exact-plant certificate: the exact sampled loop needs γ = {grid:.4g} at its grid periods "
                f"over {span} (Taylor vertices: {gamma_taylor:.4g}; {where}), but the proof on the continuum "
                f"between them reached {proved} within its cell budget ({best.num_evaluations} cell "
                "evaluations): the bounded-real LMI is too close to singular for its derivative bounds "
-               f"(conditioning), not the Taylor order; {fix}")
+               f"(conditioning), not the Taylor order{fresh}; {fix}")
     return ExactFailure("proof_not_closed", message, grid, remainder)

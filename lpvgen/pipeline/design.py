@@ -251,7 +251,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
     if best is not None:
         return _with_exact_grid(best, augmented, deadline)
     if exact_failure is not None:
-        raise _exact_error(exact_failure, exact_bounds)
+        raise _exact_error(exact_failure, exact_bounds, deadline.limit if deadline.expired() else None)
     if not_certified is not None:
         raise NotCertifiedError(f"no certified controller ({not_certified}); raise sampling.taylor_order "
                                 "or narrow the period range")
@@ -260,10 +260,16 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                             lmi_infeasibility(augmented, deadline))
 
 
-def _exact_error(failure, bounds: tuple[float, ...]) -> NotCertifiedError:
-    """The error of an exact-plant failure (its measured cause) after the Lyapunov bounds ρ ``bounds``."""
+def _exact_error(failure, bounds: tuple[float, ...], time_limit: float | None = None) -> NotCertifiedError:
+    """The error of an exact-plant failure (its measured cause) after the Lyapunov bounds ρ ``bounds``.
+
+    ``time_limit`` is ``synthesis.time_limit`` when it ran out before the other attempts did.
+    """
     tried = ", ".join(f"{b:.3g}" for b in dict.fromkeys(bounds))
     cause, _, fix = failure.message.rpartition("; ")
+    if time_limit is not None:
+        fix += (f", or raise synthesis.time_limit (its {time_limit:g} s ran out before the other Lyapunov "
+                "bounds and solvers were tried)")
     error = NotCertifiedError(f"{cause} (synthesis.lyapunov_bound tried: {tried}); {fix}")
     error.exact_plant = True  # taylor_order = "auto" tries the next N
     return error

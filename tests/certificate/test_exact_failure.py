@@ -111,3 +111,38 @@ def test_a_proof_that_does_not_close_is_not_called_a_taylor_order_failure(monkey
     assert proofs and all(not np.isfinite(p.gamma) for p in proofs)
     assert np.isfinite(min(p.gamma_grid for p in proofs))
     assert getattr(raised.value, "exact_plant", False)
+
+
+def test_a_time_limit_that_ends_the_other_attempts_is_named(monkeypatch):
+    """The same starved proof, with synthesis.time_limit running out once the first certificate ran."""
+    from lpvgen.runtime.deadline import Deadline
+
+    proofs = []
+    starved = functools.partial(exact_certificate.prove_exact, max_evaluations=1)
+
+    def recording(*args, **kwargs):
+        proofs.append(starved(*args, **kwargs))
+        return proofs[-1]
+
+    monkeypatch.setattr(exact_certificate, "prove_exact", recording)
+    monkeypatch.setattr(exact_certificate, "MAX_GAMMA_RAISES", 0)
+    monkeypatch.setattr(Deadline, "expired", lambda self: bool(proofs))
+    spec = parse_spec(pendulum_spec_text().replace('solver = "CLARABEL"',
+                                                   'solver = "CLARABEL"\ntime_limit = 600.0'))
+    with pytest.raises(NotCertifiedError) as raised:
+        design(spec)
+    message = str(raised.value)
+    assert message.startswith("exact-plant certificate: ") and "(conditioning)" in message, message
+    assert message.endswith("or raise synthesis.time_limit (its 600 s ran out before the other Lyapunov "
+                            "bounds and solvers were tried)"), message
+    assert "synthesis.lyapunov_bound tried: 1e+05)" in message  # one attempt only
+
+
+def test_a_fresh_sdp_that_returned_no_matrix_is_named_with_another_solver_as_a_fix(augmented):
+    exact = ExactCertificate(float("inf"), _proof(float("inf"), float("inf")), None, None, 0.1,
+                             fresh_method="congruence")
+    failure = classify_exact_failure(augmented, exact, 1.0, 0.10, remainder=1e-3)
+    assert failure.cause == "taylor_remainder"
+    assert "(the fresh Lyapunov SDP on the exact loop, congruence, returned no matrix)" in failure.message
+    assert failure.message.endswith('raise sampling.taylor_order (or set it to "auto") or try another '
+                                    "synthesis.solver")

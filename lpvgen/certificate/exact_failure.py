@@ -16,7 +16,10 @@ Then:
 ``taylor_remainder``
     ``grid`` exceeds the accepted γ and the remainder is above rounding level
     (:data:`NEGLIGIBLE_REMAINDER`): the exact plant itself, at the grid periods, needs more than the
-    Taylor model. Raising the Taylor order is the fix (the only cause for which it is).
+    Taylor model, whose BRL holds there at γ_taylor with the same Lyapunov matrix (a convex combination
+    of the vertices), so the remainder is larger than that matrix's margin. Raising the Taylor order
+    (a smaller remainder) is the fix, or a larger ``synthesis.backoff`` (more margin); it is the only
+    cause for which raising N is.
 ``lyapunov_margin``
     ``grid`` exceeds the accepted γ although the remainder is at rounding level: the Lyapunov matrix
     has no margin to absorb differences that small; a higher order would not change the model. The
@@ -133,7 +136,7 @@ def classify_exact_failure(augmented: AugmentedPlant, exact, gamma_taylor: float
     fix = ("raise synthesis.backoff (more LMI margin) or try another synthesis.lyapunov_bound or "
            "synthesis.solver")
     where = f"Taylor remainder ‖Φ − Φ_N‖/‖Φ‖ = {remainder:.2g}"
-    order_fix, fresh = "raise sampling.taylor_order (or set it to \"auto\")", ""
+    order_fix, fresh = "raise sampling.taylor_order (or set it to \"auto\") or synthesis.backoff", ""
     if exact.fresh is None and exact.fresh_method is not None:  # the solver failed: no matrix to prove
         fresh = f" (the fresh Lyapunov SDP on the exact loop, {exact.fresh_method}, returned no matrix)"
         order_fix += " or try another synthesis.solver"

@@ -144,5 +144,5 @@ def test_a_fresh_sdp_that_returned_no_matrix_is_named_with_another_solver_as_a_f
     failure = classify_exact_failure(augmented, exact, 1.0, 0.10, remainder=1e-3)
     assert failure.cause == "taylor_remainder"
     assert "(the fresh Lyapunov SDP on the exact loop, congruence, returned no matrix)" in failure.message
-    assert failure.message.endswith('raise sampling.taylor_order (or set it to "auto") or try another '
-                                    "synthesis.solver")
+    assert failure.message.endswith('raise sampling.taylor_order (or set it to "auto") or synthesis.backoff '
+                                    "or try another synthesis.solver")

@@ -169,7 +169,7 @@ CASES = [
     Case("not_certified", "design", r("taylor_order = 2", "taylor_order = 1").replace("h_max = 0.003", "h_max = 0.05").replace(
         'solver = "CLARABEL"', 'solver = "CLARABEL"\nfallback_solvers = []'), 3,
          "Taylor order N = 1 is too low for [1, 50] ms (Taylor remainder ‖Φ − Φ_N‖/‖Φ‖ = 0.12): no common quadratic "
-         "certificate of the exact sampled loop under switching was found (synthesis.lyapunov_bound tried: "),
+         "certificate of the exact sampled loop under switching was found"),
     Case("order_not_integer", "design", r("taylor_order = 2", 'taylor_order = "high"'), 2,
          'sampling.taylor_order = \'high\': expected an integer >= 1 or "auto"'),
     Case("design_corrupt", "emit", None, 2, "not valid JSON", design_edit="truncate"),

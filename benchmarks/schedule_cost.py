@@ -27,6 +27,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import switching_falsifier as sf  # noqa: E402  (independent of lpvgen's certificate)
+from item_progress import item  # noqa: E402
 from plants.library import QUICK, library  # noqa: E402
 
 from lpvgen.pipeline.design import design  # noqa: E402
@@ -92,12 +93,14 @@ def main() -> None:
     print("| plant | range | γ_certified (ahead and behind) | step_behind vs ahead, max |Δu|/(1+|u|) | "
           "falsifier, ahead | falsifier, lagged (pattern, ms) |")
     print("|---|---|---|---|---|---|")
-    print(row("t_pendulum (bundled)", (ROOT / "examples/t_pendulum/design.toml").read_text()), flush=True)
+    with item("t_pendulum"):
+        print(row("t_pendulum (bundled)", (ROOT / "examples/t_pendulum/design.toml").read_text()), flush=True)
     if args.pendulum_only:
         return
     for plant in library():
         if plant.name in QUICK:
-            print(row(plant.name, plant.spec), flush=True)
+            with item(plant.name):
+                print(row(plant.name, plant.spec), flush=True)
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 
 For each pendulum configuration (and the general-kind servo of the tests) it runs the synthesis and
 the reconstruction, then the certificate (:func:`lpvgen.certificate.verify.certify`), and prints γ_opt, the
-Taylor-vertex γ, the exact-plant γ (γ_certified), the frozen-period lower bound, the worst switching
+Taylor-vertex γ, the exact-plant γ (γ_certified), the frozen-period norm of the loop, the worst switching
 gain the falsifier of ``tests/switching_falsifier.py`` finds, whether the design is certified, and the
 CPU time of the exact-plant certificate (with and without its fresh SDP).
 
@@ -53,7 +53,7 @@ def row(label: str, text: str) -> list:
     cpu_verify = time.process_time() - cpu
     witness = switching_falsifier.check_design(candidate, augmented)
     return [label, f"{candidate.gamma_opt:.6g}", f"{cert.gamma_taylor_vertices:.6g}",
-            f"{cert.gamma_certified:.6g}", f"{cert.lti_lower_bound:.6g}", f"{witness.gain:.4g}",
+            f"{cert.gamma_certified:.6g}", f"{cert.frozen_loop_norm:.6g}", f"{witness.gain:.4g}",
             "yes" if cert.passed else "**no**", first.as_dict()["lyapunov"], f"{cpu_design:.2f}",
             f"{cpu_verify:.2f}"]
 
@@ -78,7 +78,7 @@ def main() -> None:
         rows.append(row(label, text))
         print(" | ".join(rows[-1]), flush=True)
     print(table(["pendulum", "γ_opt", "Taylor-vertex γ", "exact-plant γ (γ_certified)",
-                 "frozen lower bound", "worst switching gain found", "certified", "Lyapunov matrix",
+                 "frozen-period norm of the loop", "worst switching gain found", "certified", "Lyapunov matrix",
                  "exact cert. CPU s (design)", "exact cert. CPU s (verify)"], rows,
                 title="Exact-plant certificate and switching falsifier"))
 

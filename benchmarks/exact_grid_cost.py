@@ -1,9 +1,11 @@
-"""What the Taylor polytope costs: γ_certified against gamma.exact_grid (docs/synthesis.md).
+"""What the gap is made of: γ_certified against gamma.exact_grid and gamma.lti_optimum (docs/synthesis.md).
 
     PYTHONPATH=. python benchmarks/exact_grid_cost.py [PLANT ...]   # default: flex02 flex00 pendulum
 
 Designs each plant of benchmarks/plants/library.py (the library's sampling rule) or the bundled
-pendulum with default settings and prints one table row per plant.
+pendulum with default settings and prints one table row per plant: the polytope's factor
+(γ_certified / exact grid), the best LTI controller at the worst period γ*_LTI and its period, one
+Lyapunov function's factor (exact grid / γ*_LTI) and the total (γ_certified / γ*_LTI).
 """
 
 import argparse
@@ -33,15 +35,21 @@ def main() -> None:
 
     specs = library_plants()
     specs["pendulum"] = (ROOT / "examples" / "t_pendulum" / "design.toml").read_text()
-    print("| plant | γ_certified | exact grid | cost | design (s) |\n|---|---|---|---|---|")
+    print("| plant | γ_certified | exact grid | polytope | γ*_LTI (h) | 1 Lyapunov | total | design (s) | "
+          "γ*_LTI (s) |\n|---|---|---|---|---|---|---|---|---|")
     for name in args.plants:
         start = time.perf_counter()
         result = design(parse_spec(specs[name]))
-        grid = result.gamma.exact_grid
-        cost = f"{result.gamma.certified / grid:.3g}×" if grid else "not verified"
-        shown = "none" if grid is None else f"{grid:.5g}"
-        print(f"| {name} | {result.gamma.certified:.5g} | {shown} | {cost} | "
-              f"{time.perf_counter() - start:.1f} |", flush=True)
+        g = result.gamma
+        grid, lti = g.exact_grid, g.lti_optimum
+
+        def ratio(top, bottom):
+            return "-" if top is None or bottom is None else f"{top / bottom:.3g}×"
+        grid_text = "none" if grid is None else f"{grid:.5g}"
+        lti_text = "none" if lti is None else f"{lti:.5g} ({1e3 * g.lti_optimum_period:.4g} ms)"
+        print(f"| {name} | {g.certified:.5g} | {grid_text} | {ratio(g.certified, grid)} | {lti_text} | "
+              f"{ratio(grid, lti)} | {ratio(g.certified, lti)} | {time.perf_counter() - start:.1f} | "
+              f"{result.timings.get('lti_optimum', float('nan')):.2f} |", flush=True)
 
 
 if __name__ == "__main__":

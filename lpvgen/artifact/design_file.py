@@ -7,7 +7,10 @@ A design file decides the C that ``lpvgen emit`` writes, so nothing in it is tru
 * the ``integrity`` sha256 (canonical JSON of everything else, :func:`lpvgen.pipeline.design.integrity_hash`)
   and the spec's sha256 must match: an edited file is refused;
 * the polytope and the period range are rebuilt from the embedded spec, never from a copy;
-* every count, matrix shape, number and name is checked against the spec's augmented plant.
+* every count, matrix shape, number and name is checked against the spec's augmented plant;
+* keys renamed since a file was written (``gamma.lti_lower_bound`` → ``gamma.frozen_loop_norm``, ...,
+  the ``_RENAMED`` of :mod:`lpvgen.certificate.results`) are read under their new name, after the
+  integrity check (the hash is over the file as written).
 
 Each failure is one :class:`~lpvgen.runtime.errors.SpecError` naming the file and the field.
 """
@@ -283,8 +286,23 @@ def read_design(cls: type, text: str, origin: str):
                lpvgen_version=top.text("lpvgen_version"))
 
 
+def _renamed(fields: _Fields, cls: type) -> _Fields:
+    """``fields`` with the keys of an older file under their new names (``cls._RENAMED``), in place.
+
+    A file with both names of one key is refused (an edit, or a merge of two files).
+    """
+    renamed = {}
+    for key, value in fields.data.items():
+        new = cls._RENAMED.get(key, key)
+        if new in renamed or (new != key and new in fields.data):
+            raise fields.error(fields.field(new), f"given twice (also as {key!r}, its older name)")
+        renamed[new] = value
+    return _Fields(renamed, fields.path, fields.origin)
+
+
 def _gamma(fields: _Fields) -> GammaResult:
     """``gamma``: every value a finite number (unknown keys too), ``backoff`` and ``certified`` positive."""
+    fields = _renamed(fields, GammaResult)
     values = {str(key): _number(value, fields.field(str(key)), fields) for key, value in fields.data.items()}
     for key in ("backoff", "certified"):
         values[key] = fields.number(key, positive=True)
@@ -299,6 +317,7 @@ def _result(fields: _Fields, cls: type) -> Any:
     Each known key is checked against its field's type; absent keys stay None; unknown keys are
     kept as read in ``extra``.
     """
+    fields = _renamed(fields, cls)
     hints = typing.get_type_hints(cls)
     known, values, extra = cls.known_keys(), {}, {}
     for key, value in fields.data.items():

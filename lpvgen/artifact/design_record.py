@@ -36,8 +36,10 @@ class Design:
     gamma : GammaResult
         ``optimal`` (solver), ``optimal_verified``, ``backoff``, ``taylor_vertices`` (the LMI at the
         Taylor vertices), ``certified`` (the exact sampled plant under arbitrary switching, the
-        guarantee), ``lti_lower_bound`` (the largest frozen-period H∞ norm: no certificate can be
-        below it) and ``conservatism_gap`` (``certified / lti_lower_bound − 1``).
+        guarantee), ``frozen_loop_norm`` (the largest frozen-period H∞ norm of the designed loop: no
+        certificate of this controller can be below it), ``frozen_loop_gap``
+        (``certified / frozen_loop_norm − 1``), ``exact_grid`` and ``lti_optimum`` (the best LTI
+        controller at the worst period; see :class:`~lpvgen.certificate.results.GammaResult`).
     lyapunov : LyapunovData
         The Lyapunov pair the certificate uses.
     solver : SolverRecord

@@ -195,8 +195,13 @@ def lti_optimal_gamma(P: GeneralizedPlant, h: float, gamma_start: float = 1.0,
     return high, evaluations
 
 
-def lti_anchor(P: GeneralizedPlant, h: float, model: str, relative_tolerance: float = 1e-6) -> LtiAnchor:
-    """The LTI optimum of P at h, regularising a singular problem (see the module docstring)."""
+def lti_anchor(P: GeneralizedPlant, h: float, model: str, relative_tolerance: float = 1e-6,
+               given_coordinates: bool = True, gamma_start: float = 1.0) -> LtiAnchor:
+    """The LTI optimum of P at h, regularising a singular problem (see the module docstring).
+
+    ``given_coordinates=False`` bisects in balanced coordinates only (half the sb10dd calls);
+    ``gamma_start`` is the first γ tried (raised ×4 until achieved).
+    """
     singular = is_singular(P)
     if singular:
         scale = max(np.linalg.norm(np.hstack([P.Cz, P.Dzu])), np.linalg.norm(np.vstack([P.Bw, P.Dyw])),
@@ -205,8 +210,9 @@ def lti_anchor(P: GeneralizedPlant, h: float, model: str, relative_tolerance: fl
     # sb10dd is sensitive to the state scaling: bisect in the given and in balanced coordinates (a
     # similarity leaves γ* unchanged), independently (sb10dd can fail at large γ and pass at small ones),
     # and keep the smaller achieved γ (both are checked closed loops).
-    gamma, evaluations = lti_optimal_gamma(P, h, relative_tolerance=relative_tolerance)
-    gamma_balanced, more = lti_optimal_gamma(balanced(P), h, relative_tolerance=relative_tolerance)
+    gamma, evaluations = (lti_optimal_gamma(P, h, gamma_start, relative_tolerance) if given_coordinates
+                          else (float("inf"), 0))
+    gamma_balanced, more = lti_optimal_gamma(balanced(P), h, gamma_start, relative_tolerance)
     return LtiAnchor(float(h), model, float(min(gamma, gamma_balanced)), singular, evaluations + more)
 
 
@@ -452,7 +458,7 @@ def swept_hinf_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray) 
 PARROTT_ACCURACY = 1e-6
 
 
-def frequency_lower_bound(P: GeneralizedPlant) -> float:
+def frequency_lower_bound(P: GeneralizedPlant, points: int = GRID_POINTS) -> float:
     """A lower bound of γ* of the discrete LTI plant P: the frequency-wise Parrott bound.
 
     For any controller, ``T_zw = P11 + P12·Q·P21`` at each frequency (Q the controller's response
@@ -465,7 +471,8 @@ def frequency_lower_bound(P: GeneralizedPlant) -> float:
     projection's rounding error, ``ε‖P11‖‖P12‖/σ_min(P12)``, is larger than the value itself, and the
     computed "bound" was 1.26 where a frozen loop has norm 0.177. So a side counts only if that
     estimate, plus the resolvent's ``ε·cond(e^{iθ}I − A)·‖P11‖``, is below
-    :data:`PARROTT_ACCURACY` of its value.
+    :data:`PARROTT_ACCURACY` of its value. ``points``: the log-spaced part of the grid (fewer points
+    can only lower the bound; 500 and 2000 agree to 1e-15 on the pendulum, flex00 and flex02).
     """
     mw, pz = P.Bw.shape[1], P.Cz.shape[0]
     B, C = np.hstack([P.Bw, P.Bu]), np.vstack([P.Cz, P.Cy])
@@ -482,7 +489,7 @@ def frequency_lower_bound(P: GeneralizedPlant) -> float:
             conditions = np.ones(len(thetas))
         return np.array([_parrott_at(g[:pz, :mw], g[:pz, mw:], g[pz:, :mw], cond)
                          for g, cond in zip(G, conditions, strict=True)])
-    return _refined_peak(parrott, frequency_grid(P.A))[0]
+    return _refined_peak(parrott, frequency_grid(P.A, points))[0]
 
 
 def _parrott_at(P11: np.ndarray, P12: np.ndarray, P21: np.ndarray, resolvent_condition: float = 1.0) -> float:
@@ -639,17 +646,18 @@ def dual_estimate(dp, solvers: tuple[str, ...] = ("CVXOPT", "CLARABEL"),
 CVXOPT_MAX_ORDER = 12
 
 
-def lmi_upper_bound(dp, margin: float = 1e-8, time_limit: float | None = None) -> tuple[float, str]:
+def lmi_upper_bound(dp, margin: float = 1e-8, time_limit: float | None = None,
+                    solvers: tuple[str, ...] = ("CLARABEL", "CVXOPT")) -> tuple[float, str]:
     """The smallest γ verified for the pair of the γ minimisation of dp's LMIs (no ρ bound).
 
     CLARABEL, and CVXOPT as well up to :data:`CVXOPT_MAX_ORDER` (or when CLARABEL's pair fails the
     eigenvalue check); the smaller verified γ counts. Returns ``(γ, solver)``; ``(inf, statuses)``
-    if no pair checks out.
+    if no pair checks out. ``solvers`` restricts the list (in that order).
     """
     from lpvgen.synthesis.infeasibility import synthesis_lmi_problem
 
     statuses, best = [], (float("inf"), "")
-    for solver in ("CLARABEL", "CVXOPT"):
+    for solver in solvers:
         if solver == "CVXOPT" and np.isfinite(best[0]) and dp.n > CVXOPT_MAX_ORDER:
             break
         report, value, checked = _solve_and_verify(dp, synthesis_lmi_problem(dp, None, margin), solver,

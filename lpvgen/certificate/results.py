@@ -6,7 +6,8 @@ exactly the JSON form they had as plain dicts:
 * a key keeps its place: :meth:`to_dict` writes the fields in their declared order, which is the
   order ``design()`` has always written them in, then any key this lpvgen does not know, in the
   file's order (:attr:`extra`), so a file written before these types existed re-dumps
-  byte-identically;
+  byte-identically, but for the keys renamed since (``_RENAMED``, old name → new): they are read under
+  either name and written under the new one, in the old one's place;
 * a field whose key an older format-1 file may lack is ``None`` when the key is absent, and it
   stays absent when the design is written again (``certificate.worst_channel`` is the one key
   whose ``null`` is a value, and it is always written).
@@ -66,6 +67,8 @@ class _JsonObject:
 
     #: Keys written even when their field is None (their ``null`` is a value, not an absence).
     _NULLABLE: ClassVar[frozenset[str]] = frozenset()
+    #: Keys of older files under their new names (old → new), mapped where the file is read.
+    _RENAMED: ClassVar[Mapping[str, str]] = MappingProxyType({})
 
     extra: Mapping[str, Any] = field(default_factory=dict)
 
@@ -114,26 +117,46 @@ class GammaResult(_JsonObject):
         γ_opt re-checked in numpy.
     taylor_vertices : float or None
         The γ of the bounded-real LMI at the Taylor vertices.
-    lti_lower_bound : float or None
-        The largest frozen-period H∞ norm: no certificate can be below it.
-    conservatism_gap : float or None
-        ``certified / lti_lower_bound − 1``.
+    frozen_loop_norm : float or None
+        The largest frozen-period H∞ norm of the designed loop (exact plant, K blended at h) over the
+        certificate's period grid: no certificate of this controller can be below it. It is not the
+        LTI optimum (``lti_optimum``). Files before it was renamed call it ``lti_lower_bound``.
+    frozen_loop_gap : float or None
+        ``certified / frozen_loop_norm − 1`` (formerly ``conservatism_gap``).
     exact_grid : float or None
         γ of the same synthesis LMIs on the exact sampled plant at a grid of periods
         (:func:`lpvgen.synthesis.exact_grid.exact_grid_gamma`): what the Taylor polytope costs is
         ``certified / exact_grid``. None when not computed (older files) or not verified.
+    lti_optimum : float or None
+        γ*_LTI, the best LTI controller at the worst period: the largest, over a grid of periods of
+        [h_min, h_max], of an H∞ norm that an LTI controller achieves on the exact plant frozen at that
+        period (:func:`lpvgen.certificate.lti_optimum.lti_optimum`). An upper bound of the grid's
+        largest LTI optimum, so ``certified / lti_optimum`` understates what the common Lyapunov
+        function and the polytope cost. None when not computed (older files, a solver failure, the
+        time cap).
+    lti_optimum_lower : float or None
+        A proved lower bound of the same maximum (the frequency-wise Parrott bound at the worst
+        period), hence of the γ of any controller, LPV or LTI. None when not computed.
+    lti_optimum_period : float or None
+        The grid period (s) where ``lti_optimum`` is reached.
 
     Keys this lpvgen does not know are all numbers, kept as read in ``extra``.
     """
+
+    _RENAMED: ClassVar[Mapping[str, str]] = MappingProxyType(
+        {"lti_lower_bound": "frozen_loop_norm", "conservatism_gap": "frozen_loop_gap"})
 
     optimal: float | None = None
     optimal_verified: float | None = None
     backoff: float
     taylor_vertices: float | None = None
     certified: float
-    lti_lower_bound: float | None = None
-    conservatism_gap: float | None = None
+    frozen_loop_norm: float | None = None
+    frozen_loop_gap: float | None = None
     exact_grid: float | None = None
+    lti_optimum: float | None = None
+    lti_optimum_lower: float | None = None
+    lti_optimum_period: float | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -209,8 +232,9 @@ class CertificateSummary(_JsonObject):
         The largest exact-ZOH closed-loop spectral radius on the grid, weighted and implemented loop.
     hinf_exact_max, hinf_exact_worst_period : float or None
         The largest frozen-period H∞ norm on the grid and its period (s).
-    lti_lower_bound, conservatism_gap : float or None
-        ``hinf_exact_max`` and ``gamma_certified / lti_lower_bound − 1``.
+    frozen_loop_norm, frozen_loop_gap : float or None
+        ``hinf_exact_max`` (the designed loop's, not an LTI optimum) and
+        ``gamma_certified / frozen_loop_norm − 1`` (formerly ``lti_lower_bound``, ``conservatism_gap``).
     hinf_taylor_max, excess : float or None
         The Taylor-model H∞ spot check and its excess over the claimed γ.
     num_periods : int or None
@@ -227,6 +251,7 @@ class CertificateSummary(_JsonObject):
     """
 
     _NULLABLE: ClassVar[frozenset[str]] = frozenset({"worst_channel"})
+    _RENAMED: ClassVar[Mapping[str, str]] = GammaResult._RENAMED
 
     passed: bool | None = None
     failures: tuple[str, ...] | None = None
@@ -240,8 +265,8 @@ class CertificateSummary(_JsonObject):
     implemented_spectral_radius: float | None = None
     hinf_exact_max: float | None = None
     hinf_exact_worst_period: float | None = None
-    lti_lower_bound: float | None = None
-    conservatism_gap: float | None = None
+    frozen_loop_norm: float | None = None
+    frozen_loop_gap: float | None = None
     hinf_taylor_max: float | None = None
     excess: float | None = None
     num_periods: int | None = None

@@ -18,7 +18,7 @@ ZOH
 3. the closed-loop spectral radius at every vertex, and on a grid of h with the exact ZOH plant,
    both for the weighted loop and for the implemented loop (plant + K + filter);
 4. the frozen-h closed-loop H∞ norm (weights included) on that grid with the exact plant, by slycot
-   ``ab13dd``: its maximum is a lower bound of the switching gain (``lti_lower_bound``), and the
+   ``ab13dd``: its maximum is a lower bound of the switching gain (``frozen_loop_norm``), and the
    certificate is inconsistent if it exceeds ``γ_certified``. Only the maximum is kept, so
    :func:`lpvgen.linear.norms.largest_linf_norm` runs ab13dd only at periods a level test cannot put below
    the running maximum (the same maximum, period and tolerance as ab13dd at every period).
@@ -56,9 +56,9 @@ class Certificate:
     """What the certificate found. ``passed`` is False if any check failed (see ``failures``).
 
     ``gamma_certified`` is the exact-plant γ (the guarantee); ``gamma_taylor_vertices`` the γ of the
-    Taylor-vertex LMI; ``hinf_exact_max`` (= ``lti_lower_bound``) the largest frozen-h H∞ norm on
-    the grid, a lower bound of the switching gain; ``worst_channel`` the output z with the largest
-    frozen gain (its index, gain and period; only computed when ``gamma_certified > 1``).
+    Taylor-vertex LMI; ``hinf_exact_max`` (= ``frozen_loop_norm``) the largest frozen-h H∞ norm of
+    this loop on the grid, a lower bound of its switching gain; ``worst_channel`` the output z with the
+    largest frozen gain (its index, gain and period; only computed when ``gamma_certified > 1``).
     """
 
     gamma_certified: float
@@ -87,13 +87,13 @@ class Certificate:
         return not self.failures
 
     @property
-    def lti_lower_bound(self) -> float:
-        """The largest frozen-period γ_LTI on the grid: no certificate can prove less."""
+    def frozen_loop_norm(self) -> float:
+        """The largest frozen-period H∞ norm of this loop on the grid: no certificate of it can prove less."""
         return self.hinf_exact_max
 
     @property
-    def conservatism_gap(self) -> float:
-        """``γ_certified / lti_lower_bound − 1``."""
+    def frozen_loop_gap(self) -> float:
+        """``γ_certified / frozen_loop_norm − 1``."""
         if not (np.isfinite(self.gamma_certified) and self.hinf_exact_max > 0):
             return float("inf")
         return self.gamma_certified / self.hinf_exact_max - 1.0
@@ -110,7 +110,7 @@ class Certificate:
             vertex_spectral_radii=self.vertex_spectral_radii, grid_spectral_radius=self.grid_spectral_radius,
             implemented_spectral_radius=self.implemented_spectral_radius,
             hinf_exact_max=self.hinf_exact_max, hinf_exact_worst_period=self.hinf_exact_worst_period,
-            lti_lower_bound=self.lti_lower_bound, conservatism_gap=self.conservatism_gap,
+            frozen_loop_norm=self.frozen_loop_norm, frozen_loop_gap=self.frozen_loop_gap,
             hinf_taylor_max=self.hinf_taylor_max, excess=self.excess,
             num_periods=self.num_periods, exact=self.exact, worst_channel=worst)
 

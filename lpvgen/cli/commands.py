@@ -52,27 +52,45 @@ def design_output_path(value: str) -> Path:
 
 
 def gamma_lines(result) -> list[str]:
-    """What a design guarantees, in words: γ_opt, γ_certified, the frozen-period lower bound, the gap.
+    """What a design guarantees, in words: γ_opt, γ_certified and the numbers to judge it by.
 
-    A second line says when ``γ_certified > 1`` that the weighted specs are not met, naming the output
-    with the largest frozen gain and the period where it peaks.
+    Those are the frozen-period norm of this loop, the exact-grid γ and the best LTI controller at the
+    worst period. A second line says when ``γ_certified > 1`` that the weighted specs are not met,
+    naming the output with the largest frozen gain and the period where it peaks. (When γ_certified is
+    far above the best LTI controller, the design has already warned, once, what that costs and what to
+    try.)
     """
     from lpvgen.synthesis.exact_grid import GRID_PERIODS
 
     g = result.gamma
     lines = [f"{result.name}: γ_opt = {g.optimal:.6g}, γ_certified = {g.certified:.6g} (exact sampled "
              f"plant, arbitrary switching of h, {_schedule_words(result)}; Taylor vertices "
-             f"{g.taylor_vertices:.6g}), frozen-period lower bound {g.lti_lower_bound:.6g} (conservatism gap "
-             f"{100 * g.conservatism_gap:.3g} %)"]
+             f"{g.taylor_vertices:.6g}); {frozen_loop_words(g.frozen_loop_norm, g.frozen_loop_gap)}"]
     if g.exact_grid is not None:
         lines[0] += (f"; the same LMIs on the exact plant at {GRID_PERIODS} periods reach {g.exact_grid:.6g} "
                      f"(polytope cost ×{g.certified / g.exact_grid:.3g})")
+    lines[0] += "; " + lti_optimum_words(g.certified, g.lti_optimum, g.lti_optimum_period)
     worst = result.certificate.worst_channel
     if g.certified > 1.0 and worst:
         lines.append(f"{result.name}: γ_certified = {g.certified:.6g} > 1: the weighted specs are not "
                      f"met; the largest frozen gain is {_z_name(result, worst.index)} = "
                      f"{worst.gain:.4g} at h = {1e3 * worst.period:.6g} ms")
     return lines
+
+
+def frozen_loop_words(norm: float, gap: float) -> str:
+    """"frozen-period norm of this loop 1.13426 (gap 2.92 %)"."""
+    return f"frozen-period norm of this loop {norm:.6g} (gap {100 * gap:.3g} %)"
+
+
+def lti_optimum_words(certified: float, optimum: float | None, period: float | None,
+                      failure: str = "not computed, see the warning") -> str:
+    """"best LTI controller at the worst period 1.05988 (h = 1 ms; γ_certified is 1.1× it)"."""
+    if optimum is None:
+        return f"best LTI controller at the worst period: {failure}"
+    where = f"h = {1e3 * period:.6g} ms; " if period is not None else ""
+    return (f"best LTI controller at the worst period {optimum:.6g} ({where}γ_certified is "
+            f"{certified / optimum:.3g}× it)")
 
 
 def _schedule_words(result) -> str:
@@ -130,6 +148,7 @@ def run_verify(args: argparse.Namespace) -> int:
     """``lpvgen verify DESIGN``: exit 0 if certified, 3 if not."""
     from lpvgen.artifact.design_record import Design
     from lpvgen.certificate.emitted_proof import GAMMA_AGREEMENT, prove_emitted
+    from lpvgen.certificate.lti_optimum import lti_optimum
     from lpvgen.certificate.verify import certify
     from lpvgen.synthesis.augment import build_augmented_plant
     from lpvgen.synthesis.lmi import sdp_solver_for
@@ -154,12 +173,16 @@ def run_verify(args: argparse.Namespace) -> int:
               "a sample late, over the measured interval; that is the loop proved below")
     proof = cert.exact
     radius = max(cert.grid_spectral_radius, cert.implemented_spectral_radius)
+    bound = (loaded.solver.options or {}).get("lyapunov_bound_used", loaded.spec.synthesis.lyapunov_bound)
+    optimum = lti_optimum(augmented, loaded.solver.name, bound)  # recomputed, like every number printed here
+    best_lti = lti_optimum_words(cert.gamma_certified, optimum.upper, optimum.period, optimum.failure)
     print(f"{args.design}: certified, γ = {emitted.gamma:.6g} for the emitted controller on the exact "
           f"sampled plant under arbitrary switching ({emitted.lyapunov} Lyapunov matrix, "
           f"{emitted.seconds:.2g} s; synthesis controllers {cert.gamma_certified:.6g}, "
-          f"{proof['lyapunov']} matrix); Taylor vertices {cert.gamma_taylor_vertices:.6g}; frozen-period "
-          f"H∞ max {cert.hinf_exact_max:.6g} over {cert.num_periods} periods (gap "
-          f"{100 * cert.conservatism_gap:.3g} %); closed-loop spectral radius <= {radius:.9f}")
+          f"{proof['lyapunov']} matrix); Taylor vertices {cert.gamma_taylor_vertices:.6g}; "
+          f"{frozen_loop_words(cert.frozen_loop_norm, cert.frozen_loop_gap)} over {cert.num_periods} "
+          f"periods; {best_lti}; "
+          f"closed-loop spectral radius <= {radius:.9f}")
     return 0
 
 

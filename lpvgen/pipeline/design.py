@@ -12,6 +12,7 @@ from pathlib import Path
 
 from lpvgen.artifact.design_record import FORMAT_VERSION, MAX_DESIGN_BYTES, Design, integrity_hash  # noqa: F401 (re-exported)
 from lpvgen.certificate.lti_bound import gamma_bracket
+from lpvgen.certificate.lti_optimum import gap_warning, lti_optimum
 from lpvgen.certificate.results import GammaResult, SolverRecord
 from lpvgen.certificate.verify import EXACT_TOLERANCE, Certificate, LyapunovData, certify
 from lpvgen.pipeline.failure import lmi_infeasibility, synthesis_failure
@@ -23,7 +24,7 @@ from lpvgen.spec.document import RETRY_BACKOFF, Spec, load_spec
 from lpvgen.synthesis.augment import AugmentedPlant, build_augmented_plant
 from lpvgen.synthesis.conditioning import data_conditioning
 from lpvgen.synthesis.controller import LPVController, has_one_output_map
-from lpvgen.synthesis.exact_grid import exact_grid_gamma, polytope_cost_warning
+from lpvgen.synthesis.exact_grid import exact_grid_gamma
 from lpvgen.synthesis.gamma_bisection import bisect_after_failure
 from lpvgen.synthesis.lmi import STRUCTURED_SOLVER, LmiOptions, sdp_solver_for, synthesise
 from lpvgen.synthesis.realisation import balanced_realisation, implemented_controller
@@ -36,6 +37,9 @@ log = logging.getLogger(__name__)
 AUTO_TOLERANCE = 0.01
 #: Largest N that ``taylor_order = "auto"`` tries.
 AUTO_MAX_ORDER = 5
+#: The best LTI controller at the worst period may take this many seconds plus half the design's own
+#: time (the pendulum's takes ~0.2 s of its ~1 s), as the exact-plant grid.
+LTI_OPTIMUM_SECONDS = 1.0
 
 def design(spec: "Spec | str | Path", augmented: AugmentedPlant | None = None) -> Design:
     """Run the whole pipeline on a spec and return the certified design.
@@ -214,8 +218,8 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                 tuple(f"{u}_cmd" for u in augmented.u_names)),
             gamma=GammaResult(optimal=solution.gamma_opt, optimal_verified=solution.gamma_opt_verified,
                               backoff=solution.gamma_backoff, taylor_vertices=cert.gamma_taylor_vertices,
-                              certified=gamma_certified, lti_lower_bound=cert.lti_lower_bound,
-                              conservatism_gap=cert.conservatism_gap),
+                              certified=gamma_certified, frozen_loop_norm=cert.frozen_loop_norm,
+                              frozen_loop_gap=cert.frozen_loop_gap),
             lyapunov=lyapunov,
             solver=SolverRecord(
                 name=solver, fallback_used=solver != chain[0],
@@ -231,14 +235,14 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
             best = candidate
         second = None if looked_again else _second_opinion(solution, chain, solver)
         if second is None:
-            return _with_exact_grid(best, augmented, deadline)
+            return _with_lti_optimum(_with_exact_grid(best, augmented, deadline), augmented, deadline)
         # an inexact γ minimisation is not taken for the optimum: the next interior-point solver of the
         # chain solves the same problem, and the lower certified γ of the two is kept
         log.info("%s's γ minimisation ended %s: trying %s as well", solver, solution.gamma_status, second)
         attempts[attempt + 1:] = [(second, 1.0, spec.synthesis.backoff)]
         looked_again = True
     if best is not None:
-        return _with_exact_grid(best, augmented, deadline)
+        return _with_lti_optimum(_with_exact_grid(best, augmented, deadline), augmented, deadline)
     if not_certified is not None:
         raise NotCertifiedError(f"no certified controller ({not_certified}); raise sampling.taylor_order "
                                 "or narrow the period range")
@@ -248,7 +252,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
 
 
 def _with_exact_grid(result: Design, augmented: AugmentedPlant, deadline: Deadline) -> Design:
-    """``result`` with ``gamma.exact_grid``, and the one-line warning when the polytope costs > 25 %."""
+    """``result`` with ``gamma.exact_grid``."""
     start = time.perf_counter()
     # at most about half the design's own time again (the grid has GRID_PERIODS vertices, the reduced
     # simplex N + 1): a grid that would take longer is skipped, and the design says nothing of it
@@ -257,12 +261,34 @@ def _with_exact_grid(result: Design, augmented: AugmentedPlant, deadline: Deadli
                             time_limit=budget)
     seconds = time.perf_counter() - start
     progress.stage_done("exact-plant grid", seconds)
-    warning = polytope_cost_warning(result.name, result.gamma.certified, grid)
-    if warning:
-        log.warning("%s", warning)
     timings = {**result.timings, "exact_grid": seconds,
                "total": result.timings.get("total", 0.0) + seconds}  # the whole design(), the grid included
     return replace(result, gamma=replace(result.gamma, exact_grid=grid), timings=timings)
+
+
+def _with_lti_optimum(result: Design, augmented: AugmentedPlant, deadline: Deadline) -> Design:
+    """``result`` with ``gamma.lti_optimum``, its lower bound and period (γ*_LTI).
+
+    With the one-line warning when γ_certified is more than 1.25× it or the exact-grid γ
+    (:func:`gap_warning`).
+    """
+    start = time.perf_counter()
+    budget = min(deadline.remaining(), LTI_OPTIMUM_SECONDS + 0.5 * result.timings.get("total", 0.0))
+    optimum = lti_optimum(augmented, result.solver.name, result.solver.options["lyapunov_bound_used"],
+                          time_limit=budget)
+    seconds = time.perf_counter() - start
+    progress.stage_done("best LTI controller", seconds)
+    if optimum.failure:
+        log.warning("%s: the best LTI controller at the worst period is not known: %s", result.name,
+                    optimum.failure)
+    warning = gap_warning(result.name, result.gamma.certified, result.gamma.exact_grid, optimum.upper,
+                          optimum.period)
+    if warning:
+        log.warning("%s", warning)
+    gamma = replace(result.gamma, lti_optimum=optimum.upper, lti_optimum_lower=optimum.lower,
+                    lti_optimum_period=optimum.period)
+    timings = {**result.timings, "lti_optimum": seconds, "total": result.timings.get("total", 0.0) + seconds}
+    return replace(result, gamma=gamma, timings=timings)
 
 
 def _second_opinion(solution, chain: tuple[str, ...], solver: str) -> str | None:

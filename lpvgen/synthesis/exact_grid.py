@@ -7,7 +7,8 @@ weakly actuated modes that the polytopic controller must also stabilise. The sam
 :data:`GRID_PERIODS` periods of [h_min, h_max], measure that cost: their γ is what a common
 Lyapunov function could reach if the plant were only those periods (a relaxation of the continuum,
 at the same Lyapunov bound). ``lpvgen design`` reports it beside γ_certified and warns when the
-design is more than :data:`WARN_RATIO` times above it.
+design is more than :data:`WARN_RATIO` times above it or above the best LTI controller at the worst
+period (:func:`lpvgen.certificate.lti_optimum.gap_warning`, one line for both).
 """
 
 import logging
@@ -24,7 +25,7 @@ log = logging.getLogger(__name__)
 #: Periods of the exact-plant grid (uniform in [h_min, h_max]); 5 and 9 agree to 1e-5 on the
 #: pendulum and flex00-flex03 of benchmarks/plants/library.py.
 GRID_PERIODS = 9
-#: ``lpvgen design`` warns when γ_certified exceeds the exact-grid γ by this factor.
+#: ``lpvgen design`` warns when γ_certified exceeds the exact-grid γ (or γ*_LTI) by this factor.
 WARN_RATIO = 1.25
 
 
@@ -61,13 +62,3 @@ def exact_grid_gamma(augmented: AugmentedPlant, solver: str, bound: float,
         log.info("exact-plant grid: no verified γ (%s)", error)
         return None
     return float(solution.gamma_opt_verified)
-
-
-def polytope_cost_warning(name: str, gamma_certified: float, gamma_grid: float | None) -> str | None:
-    """The one-line warning when γ_certified is more than :data:`WARN_RATIO` × the exact-grid γ."""
-    if gamma_grid is None or not gamma_certified > WARN_RATIO * gamma_grid:
-        return None
-    return (f"{name}: γ_certified = {gamma_certified:.6g} is {gamma_certified / gamma_grid:.3g}× the "
-            f"{gamma_grid:.6g} that the same LMIs reach on the exact plant at {GRID_PERIODS} periods: the "
-            "Taylor polytope costs this (its first-order vertex is off the curve of e^(Ah), at every "
-            "Taylor order); narrow [h_min, h_max], or split it into sub-ranges with a design each")

@@ -98,7 +98,7 @@ CASES = {
     "gamma.certified 0.5": (set_gammas(("certified",), 0.5), "gamma.certified: the file claims 0.5"),
     "gamma.certified 1e-12": (set_gammas(("certified",), 1e-12), "gamma.certified: the file claims 1e-12"),
     "every gamma 0.1": (set_gammas(("optimal", "optimal_verified", "backoff", "taylor_vertices", "certified",
-                                    "lti_lower_bound"), 0.1), " 0.1"),
+                                    "frozen_loop_norm"), 0.1), " 0.1"),
 }
 
 
@@ -179,14 +179,14 @@ def header_gamma(header: str) -> float:
 
 
 def test_an_edited_diagnostic_gamma_gets_the_same_answer_from_emit_and_verify(tmp_path, design_data):
-    """gamma.lti_lower_bound × 1.05 (found by the property test below): emit accepted it (the header and
+    """gamma.frozen_loop_norm × 1.05 (found by the property test below): emit accepted it (the header and
     the proof do not use it) while verify refused it. Both accept it now, and verify prints its own
     frozen-period maximum, not the file's."""
     data = copy.deepcopy(design_data)
-    data["gamma"]["lti_lower_bound"] *= 1.05
+    data["gamma"]["frozen_loop_norm"] *= 1.05
     results = emit_and_verify(tmp_path, rehashed(data))
     assert results["emit"][0] == 0 and results["verify"][0] == 0, (results["emit"], results["verify"])
-    assert f"frozen-period H∞ max {design_data['gamma']['lti_lower_bound']:.6g}" in results["verify"][1]
+    assert f"frozen-period norm of this loop {design_data['gamma']['frozen_loop_norm']:.6g}" in results["verify"][1]
 
 
 def test_the_header_gamma_is_the_proof_of_the_emitted_controller(tmp_path, design_data):

@@ -143,7 +143,7 @@ def test_fresh_sdp_by_cvxopt_on_the_normal_equations_proves_the_gamma_of_clarabe
     assert fresh_method(brl.calP.shape[0]) == "clarabel"
     # the design's own fresh SDP (the dense method first) proves the same γ to that resolution
     assert proved["clarabel"] == pytest.approx(pendulum_design.gamma.certified, rel=2e-4)
-    assert pendulum_design.gamma.lti_lower_bound <= min(proved.values())
+    assert pendulum_design.gamma.frozen_loop_norm <= min(proved.values())
 
 
 def test_design_timings_solver_counts_the_fresh_sdp(pendulum_design):

@@ -49,7 +49,7 @@ def test_a_fresh_matrix_no_better_than_the_synthesis_one_is_sought_again_with_a_
     assert bounds == [exact_lyapunov.BOUND,
                       pytest.approx(exact_lyapunov.RETRY_BOUND * np.linalg.eigvalsh(calP)[-1], rel=1e-12)]
     assert certificate.fresh_lyapunov is not None and certificate.gamma < certificate.synthesis.gamma
-    assert design.gamma.lti_lower_bound <= certificate.gamma
+    assert design.gamma.frozen_loop_norm <= certificate.gamma
     assert np.linalg.eigvalsh(certificate.fresh_lyapunov)[-1] <= bounds[1] * (1 + 1e-6)
 
 
@@ -62,4 +62,4 @@ def test_the_pendulum_needs_no_second_solve(pendulum_design, bounds):
     # the certificate of the design, computed again from scratch in this process: the same fresh SDP
     # and proof, so the same γ to rounding (its digits depend on the BLAS kernel, not on this path)
     assert certificate.gamma == pytest.approx(design.gamma.certified, rel=1e-9)
-    assert design.gamma.lti_lower_bound <= certificate.gamma < certificate.synthesis.gamma
+    assert design.gamma.frozen_loop_norm <= certificate.gamma < certificate.synthesis.gamma

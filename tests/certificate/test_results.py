@@ -2,7 +2,8 @@
 
 The two fixtures were written by ``lpvgen design`` at main 3f9fefe, before these types existed
 (``tests/data/``: the pendulum, N = 2 reduced, and the general-kind servo with
-``taylor_order = "auto"``, whose γ_certified < 1 leaves ``worst_channel`` null).
+``taylor_order = "auto"``, whose γ_certified < 1 leaves ``worst_channel`` null). They also carry the
+names ``lti_lower_bound`` and ``conservatism_gap``, read as ``frozen_loop_norm`` and ``frozen_loop_gap``.
 """
 
 import copy
@@ -20,20 +21,38 @@ DATA = Path(__file__).resolve().parents[1] / "data"
 FIXTURES = ["t_pendulum_3f9fefe.design.json", "servo_auto_3f9fefe.design.json"]
 
 
+#: The keys renamed since the fixtures were written (old → new), in gamma and in certificate.
+RENAMED = {"lti_lower_bound": "frozen_loop_norm", "conservatism_gap": "frozen_loop_gap"}
+
+
 def _rehashed(data: dict) -> str:
     data = copy.deepcopy(data)
     data["integrity"] = integrity_hash(data)
     return json.dumps(data, indent=1, allow_nan=True) + "\n"
 
 
+def _with_new_names(data: dict) -> dict:
+    """``data`` with the keys of RENAMED renamed in gamma and certificate, each in its place."""
+    data = copy.deepcopy(data)
+    for block in ("gamma", "certificate"):
+        data[block] = {RENAMED.get(key, key): value for key, value in data[block].items()}
+    return data
+
+
 @pytest.mark.parametrize("name", FIXTURES)
 def test_a_design_file_written_before_the_types_loads_and_redumps_byte_identically(name):
+    """But for the renamed keys: the same file with the new names in the old places, hashed again."""
     text = (DATA / name).read_text()
     design = Design.loads(text, name)
-    assert design.dumps() == text
     raw = json.loads(text)
+    assert "lti_lower_bound" in raw["gamma"] and "conservatism_gap" in raw["certificate"]
+    assert design.dumps() == _rehashed(_with_new_names(raw))
     assert isinstance(design.gamma, GammaResult) and design.gamma.certified == raw["gamma"]["certified"]
-    assert design.gamma.to_dict() == raw["gamma"] and design.gamma.extra == {}
+    assert design.gamma.to_dict() == _with_new_names(raw)["gamma"] and design.gamma.extra == {}
+    assert design.gamma.frozen_loop_norm == raw["gamma"]["lti_lower_bound"]
+    assert design.gamma.frozen_loop_gap == raw["gamma"]["conservatism_gap"]
+    assert design.certificate.frozen_loop_norm == raw["certificate"]["lti_lower_bound"]
+    assert design.gamma.lti_optimum is None  # not in a file of that time
     assert isinstance(design.solver, SolverRecord) and design.solver.name == raw["solver"]["name"] == "CLARABEL"
     assert design.solver.vertex_gammas == tuple(raw["solver"]["vertex_gammas"])
     assert [r["stage"] for r in design.solver.reports] == [r["stage"] for r in raw["solver"]["reports"]]
@@ -80,9 +99,9 @@ def test_unknown_keys_are_kept_and_absent_keys_stay_absent():
     data["solver"]["note"] = {"any": ["json"]}
     data["certificate"]["extra_check"] = [1, 2]
     del data["gamma"]["lti_lower_bound"], data["solver"]["reconstruction"], data["certificate"]["exact"]
-    text = _rehashed(data)
+    text = _rehashed(_with_new_names(data))
     design = Design.loads(text)
-    assert design.gamma.extra == {"from_a_newer_lpvgen": 2.5} and design.gamma.lti_lower_bound is None
+    assert design.gamma.extra == {"from_a_newer_lpvgen": 2.5} and design.gamma.frozen_loop_norm is None
     assert design.solver.extra == {"note": {"any": ("json",)}} and design.solver.reconstruction is None
     assert design.certificate.extra == {"extra_check": (1, 2)} and design.certificate.exact is None
     assert design.dumps() == text
@@ -120,12 +139,41 @@ def test_a_missing_worst_channel_field_is_named():
 
 def test_a_fresh_design_writes_the_same_keys_in_the_same_order(pendulum_design):
     """design() builds the types; design.json keeps the order of the file main wrote."""
-    fresh, old = json.loads(pendulum_design.dumps()), json.loads((DATA / FIXTURES[0]).read_text())
+    fresh = json.loads(pendulum_design.dumps())
+    old = _with_new_names(json.loads((DATA / FIXTURES[0]).read_text()))
     for key in ("gamma", "solver", "certificate"):
-        # keys added since that file are written after the old ones (gamma.exact_grid)
+        # keys added since that file are written after the old ones (gamma.exact_grid, ...); renamed
+        # keys keep their place
         assert list(fresh[key])[:len(old[key])] == list(old[key]), key
-    assert list(fresh["gamma"])[len(old["gamma"]):] == ["exact_grid"]
+    assert list(fresh["gamma"])[len(old["gamma"]):] == ["exact_grid", "lti_optimum", "lti_optimum_lower",
+                                                        "lti_optimum_period"]
     assert list(fresh["certificate"]["worst_channel"]) == ["index", "gain", "period"]
+
+
+def test_a_fresh_design_under_the_old_names_loads_with_the_same_values(pendulum_design):
+    """A file of an lpvgen before the rename: the fresh design's JSON with lti_lower_bound and
+    conservatism_gap (gamma and certificate, each in its place), hashed again, gives the same values
+    under the new names and re-dumps as the fresh file."""
+    fresh = json.loads(pendulum_design.dumps())
+    old_names = {new: old for old, new in RENAMED.items()}
+    data = copy.deepcopy(fresh)
+    for block in ("gamma", "certificate"):
+        data[block] = {old_names.get(key, key): value for key, value in data[block].items()}
+    assert "frozen_loop_norm" not in data["gamma"] and "lti_lower_bound" in data["certificate"]
+    old = Design.loads(_rehashed(data), "old.json")
+    for block in ("gamma", "certificate"):
+        for name in ("frozen_loop_norm", "frozen_loop_gap"):
+            assert getattr(getattr(old, block), name) == fresh[block][name], (block, name)
+    assert old.gamma == pendulum_design.gamma and old.certificate == pendulum_design.certificate
+    assert old.dumps() == _rehashed(fresh)
+
+
+def test_a_key_under_both_its_names_is_one_named_error():
+    data = _with_new_names(json.loads((DATA / FIXTURES[0]).read_text()))
+    data["gamma"]["lti_lower_bound"] = data["gamma"]["frozen_loop_norm"]
+    with pytest.raises(SpecError, match=r"^d\.json: gamma\.frozen_loop_norm: given twice \(also as "
+                       r"'lti_lower_bound', its older name\); re-run `lpvgen design`$"):
+        Design.loads(_rehashed(data), "d.json")
 
 
 def test_verify_of_a_result_of_the_wrong_type_is_one_line_and_exit_2(tmp_path, capsys):

@@ -88,9 +88,9 @@ def test_exact_certificate_holds_at_random_periods_between_its_cells(pendulum_de
 
 def test_exact_gamma_is_between_the_frozen_lower_bound_and_the_taylor_vertex_gamma(pendulum_design):
     g = pendulum_design.gamma
-    assert g.lti_lower_bound <= g.certified
+    assert g.frozen_loop_norm <= g.certified
     assert g.certified <= g.taylor_vertices * 1.001  # measured: +0.003 % on the pendulum
-    assert g.conservatism_gap == pytest.approx(g.certified / g.lti_lower_bound - 1, rel=1e-12)
+    assert g.frozen_loop_gap == pytest.approx(g.certified / g.frozen_loop_norm - 1, rel=1e-12)
 
 
 @pytest.mark.parametrize("kind, order", [("reduced", 1), ("reduced", 3), ("full", 2), ("full", 3)])

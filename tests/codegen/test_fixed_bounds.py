@@ -228,7 +228,7 @@ def test_unperturbed_quantisation_keeps_the_design_gamma(pendulum_design):
     # the restricted loop is the design's loop up to rounding of the similarity: measured 8e-7
     assert result.gamma == pytest.approx(pendulum_design.gamma.certified, rel=1e-5)
     # its frozen-period check is the design's lower bound, on 9 periods instead of 200
-    lower = pendulum_design.gamma.lti_lower_bound
+    lower = pendulum_design.gamma.frozen_loop_norm
     assert lower * 0.99 <= result.frozen_gamma <= lower * (1 + 1e-6) and result.frozen_gamma < result.gamma
 
 
@@ -252,7 +252,7 @@ def test_fine_quantisation_keeps_the_certificate_and_coarse_loses_it(pendulum_de
     # kernel, above 1.179 with its SkylakeX kernel): the property is only that the proof gives up, and
     # that the frozen norm it reports is at least the unquantised loop's frozen maximum on its grid.
     print(f"16 fractional bits: frozen-period γ = {coarse.frozen_gamma:.6g}")
-    assert coarse.frozen_gamma >= pendulum_design.gamma.lti_lower_bound * 0.99
+    assert coarse.frozen_gamma >= pendulum_design.gamma.frozen_loop_norm * 0.99
 
 
 def test_the_quantised_loop_certificate_agrees_with_its_spectral_radius(pendulum_design):

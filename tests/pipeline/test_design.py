@@ -109,10 +109,14 @@ def test_cli_design_then_verify(tmp_path):
     result = run_cli("design", str(spec), "-o", str(out))
     assert result.returncode == 0, result.stderr
     assert "γ_certified" in result.stdout and out.exists()
-    # the lower bound, the gap, and (γ_certified > 1) the channel that misses its spec
+    # the loop's frozen norm, its gap, the best LTI controller, and (γ_certified > 1) the channel that
+    # misses its spec
     saved = json.loads(out.read_text())["gamma"]
-    assert f"frozen-period lower bound {saved['lti_lower_bound']:.6g}" in result.stdout
-    assert f"conservatism gap {100 * saved['conservatism_gap']:.3g} %" in result.stdout
+    assert (f"frozen-period norm of this loop {saved['frozen_loop_norm']:.6g} "
+            f"(gap {100 * saved['frozen_loop_gap']:.3g} %)") in result.stdout
+    assert (f"best LTI controller at the worst period {saved['lti_optimum']:.6g} (h = "
+            f"{1e3 * saved['lti_optimum_period']:.6g} ms; γ_certified is "
+            f"{saved['certified'] / saved['lti_optimum']:.3g}× it)") in result.stdout
     assert "the weighted specs are not met; the largest frozen gain is W_e·(tracking error of theta (rad))" \
         in result.stdout
     verify = run_cli("verify", str(out))

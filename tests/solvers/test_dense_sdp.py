@@ -177,7 +177,7 @@ def test_the_pendulum_design_uses_the_dense_method_and_certifies_without_it(monk
     assert second.gamma.optimal == first.gamma.optimal and second.gamma.backoff == first.gamma.backoff
     for result in (first, second):
         g = result.gamma
-        assert g.lti_lower_bound <= g.certified <= g.taylor_vertices * (1 + EXACT_TOLERANCE)
+        assert g.frozen_loop_norm <= g.certified <= g.taylor_vertices * (1 + EXACT_TOLERANCE)
     assert second.gamma.certified == pytest.approx(first.gamma.certified, rel=1e-2)
 
 

@@ -108,4 +108,4 @@ def test_a_controller_of_the_exact_coordinates_that_fails_the_certificate_falls_
     monkeypatch.setattr(lmi, "exact_balancing_transform", lmi.balancing_transform)
     alone = lpvgen.design(spec)
     assert result.gamma.certified == pytest.approx(alone.gamma.certified, rel=1e-9)
-    assert result.gamma.lti_lower_bound <= result.gamma.certified
+    assert result.gamma.frozen_loop_norm <= result.gamma.certified

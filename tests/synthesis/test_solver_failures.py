@@ -89,8 +89,11 @@ def test_a_gamma_minimisation_that_failed_is_not_solved_again(monkeypatch):
 
     monkeypatch.setattr(lmi, "minimise_gamma", lying)
     import lpvgen.pipeline.design
+    from lpvgen.certificate.lti_optimum import LtiOptimum
 
     monkeypatch.setattr(lpvgen.pipeline.design, "exact_grid_gamma", lambda *args, **kwargs: None)  # its own solves
+    monkeypatch.setattr(lpvgen.pipeline.design, "lti_optimum",  # its one-period LMIs too
+                        lambda *args, **kwargs: LtiOptimum(None, None, None, (), (), (), 0.0, "not computed"))
     spec = parse_spec(SERVO.format(solver="CLARABEL", fallback="[]"))
     design(spec)
     rho = spec.synthesis.lyapunov_bound

@@ -39,4 +39,4 @@ def test_an_inexact_optimum_gets_a_second_solver_and_the_better_design_is_kept(d
     assert chosen <= best_configured * 1.02, (chosen, best_configured)
     assert chosen <= alone.gamma.certified
     # the kept design's own certificate: at or above its frozen-period H∞ maximum (ab13dd on the exact plant)
-    assert designs["default"].gamma.lti_lower_bound <= chosen
+    assert designs["default"].gamma.frozen_loop_norm <= chosen

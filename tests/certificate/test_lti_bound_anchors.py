@@ -17,9 +17,13 @@ import pytest
 from lti_reference import closed_loop_matrices
 
 from lpvgen.certificate.lti_bound import (
+    _parrott_at,
+    frequency_grid,
     frequency_lower_bound,
+    frequency_response,
     gamma_bracket,
     lmi_anchors,
+    parrott_values,
     single_period_delta,
     swept_hinf_norm,
 )
@@ -67,6 +71,26 @@ def test_the_parrott_bound_is_the_optimum_when_the_controller_cannot_act():
     truth = linf_norm_discrete(P.A, P.Bw, P.Cz, P.Dzw, 0.01)
     assert frequency_lower_bound(P) == pytest.approx(truth, rel=1e-6)
     assert frequency_lower_bound(P) <= truth * (1 + 1e-9)       # ab13dd's own tolerance is 1e-10
+
+
+@pytest.mark.parametrize("acts", [True, False])
+def test_the_batched_parrott_values_are_the_one_frequency_ones(acts):
+    """parrott_values (what the bound uses) against _parrott_at frequency by frequency, with P12 of full
+    rank and of rank 0 (B_u = D_zu = 0), and resolvent conditions that make some sides fail the
+    accuracy test."""
+    rng = np.random.default_rng(11)
+    P = _random_plant(rng, n=5, mw=3, mu=2, pz=3, py=2)
+    if not acts:
+        P = GeneralizedPlant(P.A, P.Bw, 0 * P.Bu, P.Cz, P.Dzw, 0 * P.Dzu, P.Cy, P.Dyw, P.Dyu)
+    thetas = frequency_grid(P.A, 300)
+    G = frequency_response(P.A, np.hstack([P.Bw, P.Bu]), np.vstack([P.Cz, P.Cy]),
+                           np.block([[P.Dzw, P.Dzu], [P.Dyw, P.Dyu]]), thetas)
+    conditions = 10.0 ** rng.uniform(0, 12, len(thetas))
+    mw, pz = 3, 3
+    one = [_parrott_at(g[:pz, :mw], g[:pz, mw:], g[pz:, :mw], c) for g, c in zip(G, conditions, strict=True)]
+    batched = parrott_values(G[:, :pz, :mw], G[:, :pz, mw:], G[:, pz:, :mw], conditions)
+    assert 0 < np.count_nonzero(batched) < len(thetas)   # both outcomes of the accuracy test occur
+    np.testing.assert_allclose(batched, one, rtol=1e-13, atol=0)
 
 
 def test_the_parrott_bound_lies_below_a_controller_that_sb10dd_designed():

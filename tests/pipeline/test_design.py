@@ -122,6 +122,9 @@ def test_cli_design_then_verify(tmp_path):
     verify = run_cli("verify", str(out))
     assert verify.returncode == 0, verify.stderr
     assert "certified" in verify.stdout
+    # the same names, recomputed (the same computation: the same digits on the same machine)
+    assert f"frozen-period norm of this loop {saved['frozen_loop_norm']:.6g}" in verify.stdout
+    assert f"best LTI controller at the worst period {saved['lti_optimum']:.6g} (h = " in verify.stdout
 
 
 def test_cli_infeasible_spec_exits_3_with_one_line_and_writes_nothing(tmp_path):

@@ -11,12 +11,11 @@ optimum γ*(h), and no controller of any kind, LPV or LTI, can be certified belo
   decide the maximum, the synthesis LMIs with the exact plant at that one period as the only vertex
   (:func:`lpvgen.synthesis.lmi.synthesise`, the design's solver and bound ρ, its pair checked by
   eigenvalues; a bound can only raise the γ an LMI proves achievable). sb10dd is not accurate on
-  singular or badly scaled plants: on the pendulum at 1 ms it achieves 1.0954 where the LMI verifies
-  1.05236. The largest over the grid is
-  ``upper``: ``max_grid γ*(h) <= upper``. The LMI is solved first at the largest value, then at the
-  next largest while that is more than the screen's tolerance above the refined one, so ``upper`` is
-  within that tolerance of what refining every period would give; a time cap that ends this early
-  leaves a larger, still achieved, value.
+  singular or badly scaled plants: on the pendulum at 1 ms it achieves 1.095 where the LMI verifies
+  1.05236. The largest over the grid is ``upper``: ``max_grid γ*(h) <= upper``. The LMI is solved
+  first at the largest value, then at the next largest while that is more than the screen's tolerance
+  above the refined one, so ``upper`` is within that tolerance of what refining every period would
+  give; a time cap that ends this early leaves a larger, still achieved, value.
 * ``lower``: the frequency-wise Parrott bound at the worst period (**proved**, ``γ*(h) >= lower``,
   usually loose: 0.505 against 1.06 on the pendulum, 0.09999 against 0.10712 on flex02).
 

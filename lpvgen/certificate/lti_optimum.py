@@ -164,10 +164,14 @@ def _lti_optimum(augmented: AugmentedPlant, solver: str, bound: float, num_perio
 
 def _one_period_lmi(augmented: AugmentedPlant, plant, solver: str, bound: float,
                     deadline: Deadline | None) -> float:
-    """The verified γ of the synthesis LMIs with ``plant`` as the only vertex (``inf`` if none verified)."""
+    """The verified γ of the synthesis LMIs with ``plant`` as the only vertex (``inf`` if none verified).
+
+    In LAPACK's balancing only (the exact one as well doubles the cost and gave the same γ to 6 digits
+    on the pendulum).
+    """
     try:
         solution = synthesise(replace(augmented, vertices=(plant,)), (solver,),
-                              LmiOptions(bound=bound, backoff=0.0), deadline)
+                              LmiOptions(bound=bound, backoff=0.0, exact_balancing=False), deadline)
     except InfeasibleError as error:
         log.info("one-period LMI: no verified γ (%s)", error)
         return float("inf")

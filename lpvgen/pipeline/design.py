@@ -38,7 +38,7 @@ AUTO_TOLERANCE = 0.01
 #: Largest N that ``taylor_order = "auto"`` tries.
 AUTO_MAX_ORDER = 5
 #: The best LTI controller at the worst period may take this many seconds plus half the design's own
-#: time (the pendulum's takes 0.1 s of its 0.9 s), as the exact-plant grid.
+#: time (the pendulum's takes 0.08 s of its 0.87 s), as the exact-plant grid.
 LTI_OPTIMUM_SECONDS = 1.0
 
 def design(spec: "Spec | str | Path", augmented: AugmentedPlant | None = None) -> Design:

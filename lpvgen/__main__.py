@@ -1,7 +1,5 @@
 """``python -m lpvgen``: the CLI."""
 
-import sys
+from lpvgen.cli.main import run
 
-from lpvgen.cli.main import main
-
-sys.exit(main())
+run()

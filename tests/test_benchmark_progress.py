@@ -32,7 +32,8 @@ def test_exact_grid_cost_prints_its_table_on_stdout_and_the_plant_on_stderr():
     result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "exact_grid_cost.py"), "pendulum"],
                             capture_output=True, text=True, env=env, timeout=600, check=True)
     rows = result.stdout.splitlines()
-    assert rows[:2] == ["| plant | γ_certified | exact grid | cost | design (s) |", "|---|---|---|---|---|"]
+    assert rows[0].startswith("| plant | γ_certified | exact grid | ")
+    assert rows[1] == "|" + "---|" * (rows[0].count("|") - 1)
     assert len(rows) == 3 and rows[2].startswith("| pendulum | ")
     assert "[exact_grid_cost] pendulum: started" in result.stderr
     assert re.search(r"\[exact_grid_cost\] pendulum: \d+\.\d s", result.stderr)

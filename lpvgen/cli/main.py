@@ -103,6 +103,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         return error.exit_code
 
 
+def run() -> None:
+    """The ``lpvgen`` command: :func:`main`, then the end of the process with its exit code.
+
+    After SIGINT or SIGTERM (exit 130 or 143, the line already printed) the process ends at once
+    (``os._exit``): the interpreter's own shutdown would join the threads of an interrupted process
+    pool (``lpvgen report``'s runs), and a join interrupted there printed a traceback.
+    """
+    code = main()
+    if code in interrupts.HANDLED.values():
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):  # a closed or broken stream: nothing more to say
+                pass
+        os._exit(code)
+    sys.exit(code)
+
+
 def _main(argv: Sequence[str] | None) -> int:
     mpl_config.ensure_config_dir()
     parser = build_parser()

@@ -84,12 +84,8 @@ def test_one_to_fifty_ms_with_n_1_stays_a_taylor_order_failure():
     assert 1e-2 < failure.remainder < 1.0
 
 
-def test_a_proof_that_does_not_close_is_not_called_a_taylor_order_failure(monkeypatch):
-    """The pendulum's own spec (certified at N = 2), with the continuum proof given no cell budget.
-
-    The exact loop meets the Taylor-vertex γ at the grid periods (the certified design shows it), so
-    the failure is the proof's: the error must say so, after every Lyapunov bound and solver was tried.
-    """
+def starved_proofs(monkeypatch) -> list:
+    """Give the continuum proof a budget of one evaluation and no γ raise; returns the proofs it makes."""
     proofs = []
     starved = functools.partial(exact_certificate.prove_exact, max_evaluations=1)
 
@@ -99,6 +95,16 @@ def test_a_proof_that_does_not_close_is_not_called_a_taylor_order_failure(monkey
 
     monkeypatch.setattr(exact_certificate, "prove_exact", recording)
     monkeypatch.setattr(exact_certificate, "MAX_GAMMA_RAISES", 0)
+    return proofs
+
+
+def test_a_proof_that_does_not_close_is_not_called_a_taylor_order_failure(monkeypatch):
+    """The pendulum's own spec (certified at N = 2), with the continuum proof given no cell budget.
+
+    The exact loop meets the Taylor-vertex γ at the grid periods (the certified design shows it), so
+    the failure is the proof's: the error must say so, after every Lyapunov bound and solver was tried.
+    """
+    proofs = starved_proofs(monkeypatch)
     spec = parse_spec(pendulum_spec_text().replace('solver = "CLARABEL"',
                                                    'solver = "CLARABEL"\nfallback_solvers = []'))
     with pytest.raises(NotCertifiedError) as raised:
@@ -117,15 +123,7 @@ def test_a_time_limit_that_ends_the_other_attempts_is_named(monkeypatch):
     """The same starved proof, with synthesis.time_limit running out once the first certificate ran."""
     from lpvgen.runtime.deadline import Deadline
 
-    proofs = []
-    starved = functools.partial(exact_certificate.prove_exact, max_evaluations=1)
-
-    def recording(*args, **kwargs):
-        proofs.append(starved(*args, **kwargs))
-        return proofs[-1]
-
-    monkeypatch.setattr(exact_certificate, "prove_exact", recording)
-    monkeypatch.setattr(exact_certificate, "MAX_GAMMA_RAISES", 0)
+    proofs = starved_proofs(monkeypatch)
     monkeypatch.setattr(Deadline, "expired", lambda self: bool(proofs))
     spec = parse_spec(pendulum_spec_text().replace('solver = "CLARABEL"',
                                                    'solver = "CLARABEL"\ntime_limit = 600.0'))

@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))  # the fixed-point pendulum spec of the tests
+# the fixed-point pendulum spec of the tests
+sys.path[:0] = [str(ROOT / "tests"), str(ROOT / "tests" / "codegen")]
 
 
 def main() -> int:

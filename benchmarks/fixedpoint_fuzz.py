@@ -16,7 +16,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))  # the fixed-point spec and the small controller of the tests
+# the tests' fixed-point spec and small controller
+sys.path[:0] = [str(ROOT / "tests"), str(ROOT / "tests" / "codegen")]
 
 
 def main() -> int:

@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path[:0] = [str(Path(__file__).resolve().parents[1] / "tests" / folder) for folder in ("", "cli")]
 
 import test_fuzz_inputs as fuzz  # noqa: E402
 from conftest import cached_design, pendulum_spec_text  # noqa: E402

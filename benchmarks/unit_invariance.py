@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+sys.path[:0] = [str(Path(__file__).resolve().parents[1] / "tests" / folder) for folder in ("", "synthesis")]
 
 from item_progress import item  # noqa: E402
 from test_exact_balancing import UNITS, maglev  # noqa: E402

@@ -33,7 +33,7 @@ import numpy as np
 HARNESS = Path(__file__).resolve().parent
 ROOT = HARNESS.parents[1]
 sys.path.insert(0, str(HARNESS))
-sys.path.insert(0, str(ROOT / "tests"))
+sys.path[:0] = [str(ROOT / "tests"), str(ROOT / "tests" / "codegen")]
 import run_pil  # noqa: E402
 
 M3_FLAGS = ("-std=c99", "-DNDEBUG", "-mcpu=cortex-m3", "-mthumb", "-mfloat-abi=soft", "-Os")

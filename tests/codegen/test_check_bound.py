@@ -5,7 +5,7 @@ levitation in mm (tests/data/maglev_mm.toml), on which the fixed 1e-12 / 1e-4 to
 certified designs. A planted defect is a change of the emitted C the check must catch: a table
 entry off by 1e-9 relative (double; 1e-5 in single, where the table itself is rounded to 6e-8: caught
 by 4.4 (DC motor) to 11 (maglev) x its one-step bound), and two entries of a table row swapped. Before the bound, the fixed tolerances refused the certified maglev design in both precisions:
-at N = 2 (certified before the any-period proof) 3.5e-12 > 1e-12 and 0.00174 > 1e-4; at N = 3,
+at N = 2, 3.5e-12 > 1e-12 and 0.00174 > 1e-4; at N = 3,
 max |u_C − u_Py| / (1 + |u_Py|) = 1.85 in both, its controller, run open loop by the C's inputs,
 drifting from the C (the check now compares that part of the run only while its bound is below u's
 size, and every step from the C's own state).

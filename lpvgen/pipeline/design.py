@@ -23,7 +23,7 @@ from lpvgen.solvers import sdp_size
 from lpvgen.spec.document import RETRY_BACKOFF, Spec, load_spec
 from lpvgen.synthesis.augment import AugmentedPlant, build_augmented_plant
 from lpvgen.synthesis.conditioning import data_conditioning
-from lpvgen.synthesis.controller import LPVController, has_one_output_map
+from lpvgen.synthesis.controller import LPVController
 from lpvgen.synthesis.exact_grid import exact_grid_gamma
 from lpvgen.synthesis.gamma_bisection import bisect_after_failure
 from lpvgen.synthesis.lmi import STRUCTURED_SOLVER, LmiOptions, sdp_solver_for, synthesise
@@ -213,10 +213,6 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                         "total": time.perf_counter() - start})
         lyapunov = replace(lyapunov, exact=cert.exact_lyapunov)
         gamma_certified, summary = cert.gamma_certified, cert.summary()
-        if spec.sampling.schedule == "behind" and not has_one_output_map(implemented):
-            # step_behind runs the certified loop only if u needs no period (always so: u = C_f x_f)
-            raise NotCertifiedError("sampling.schedule = \"behind\": the implemented controller's output "
-                                    "map depends on the period; use schedule = \"ahead\"")
         candidate = Design(
             spec=spec,
             controller=LPVController(augmented.polytope, implemented, augmented.y_names, augmented.u_names,

@@ -48,6 +48,9 @@ H_SCALE_RANGE = (1e-12, 1e6)
 #: pendulum's are ~1e3; the certificate inverts T and takes square roots of R̂ and Ŝ).
 MAX_CONDITION = 1e12
 _RERUN = "re-run `lpvgen design`"
+#: ``lyapunov.plant_states`` of design.json: its transform maps the unit-free plant states
+#: (:func:`lpvgen.synthesis.augment.unit_free`). A file without the key maps the user's states.
+UNIT_FREE_STATES = "unit_free"
 
 
 #: Version of the design.json format.
@@ -273,7 +276,7 @@ def read_design(cls: type, text: str, origin: str):
     if lyapunov.data.get("exact") is not None:  # the fresh matrix of the exact-plant certificate
         exact = _well_conditioned(lyapunov, "exact", 2 * n, positive_definite=True)
     lyap = LyapunovData(lyapunov.number("h_scale", positive=True, bounds=H_SCALE_RANGE),
-                        _well_conditioned(lyapunov, "transform", n, positive_definite=False),
+                        _unit_free_transform(lyapunov, augmented),
                         _well_conditioned(lyapunov, "R_hat", n, positive_definite=True),
                         _well_conditioned(lyapunov, "S_hat", n, positive_definite=True), exact)
     solver_fields = top.object("solver")
@@ -284,6 +287,26 @@ def read_design(cls: type, text: str, origin: str):
     return cls(spec=spec, controller=controller, synthesis_controller=synthesis, gamma=gamma,
                lyapunov=lyap, solver=solver, certificate=certificate, timings=timings.data,
                lpvgen_version=top.text("lpvgen_version"))
+
+
+def _unit_free_transform(lyapunov: "_Fields", augmented) -> np.ndarray:
+    """The stored transform, mapping the unit-free plant states the synthesis now works in.
+
+    A file written before the plant's states were made unit-free (no ``plant_states`` key) maps the
+    user's states ``x_user = diag(d) x``: its transform is ``blkdiag(diag(1/d), I)`` times the
+    stored one, in the same Lyapunov coordinates.
+    """
+    n = augmented.order
+    transform = _well_conditioned(lyapunov, "transform", n, positive_definite=False)
+    marker = lyapunov.data.get("plant_states")
+    if marker == UNIT_FREE_STATES:
+        return transform
+    if marker is not None:
+        raise lyapunov.error("plant_states", f"is {_short(marker)}; this lpvgen writes {UNIT_FREE_STATES!r}")
+    d = augmented.state_scaling
+    moved = transform.copy()
+    moved[:d.size] /= d[:, None]
+    return moved
 
 
 def _renamed(fields: _Fields, cls: type) -> _Fields:

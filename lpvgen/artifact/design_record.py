@@ -8,7 +8,13 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lpvgen.artifact.design_file import FORMAT_VERSION, integrity_hash, read_capped, read_design
+from lpvgen.artifact.design_file import (
+    FORMAT_VERSION,
+    UNIT_FREE_STATES,
+    integrity_hash,
+    read_capped,
+    read_design,
+)
 from lpvgen.certificate.results import CertificateSummary, GammaResult, SolverRecord
 from lpvgen.certificate.verify import LyapunovData
 from lpvgen.runtime.outputs import write_text_atomic
@@ -93,7 +99,8 @@ class Design:
             "gamma": self.gamma.to_dict(),
             "lyapunov": {"h_scale": self.lyapunov.h_scale, "transform": self.lyapunov.transform.tolist(),
                          "R_hat": self.lyapunov.R_hat.tolist(), "S_hat": self.lyapunov.S_hat.tolist(),
-                         "exact": None if self.lyapunov.exact is None else self.lyapunov.exact.tolist()},
+                         "exact": None if self.lyapunov.exact is None else self.lyapunov.exact.tolist(),
+                         "plant_states": UNIT_FREE_STATES},
             "solver": self.solver.to_dict(),
             "certificate": self.certificate.to_dict(),
             "timings": self.timings,

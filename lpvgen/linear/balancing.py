@@ -17,3 +17,59 @@ def diagonally_balanced(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> tuple[np
     _, (scale, _) = matrix_balance(M, permute=False, separate=True)
     d = scale[:n]
     return (A * d[None, :]) / d[:, None], B / d[:, None], C * d[None, :]
+
+
+def two_norm_scaling(A: np.ndarray, B: np.ndarray, C: np.ndarray, max_steps: int = 100) -> np.ndarray:
+    """The diagonal d of the similarity ``(D⁻¹AD, D⁻¹B, CD)`` that balances ``[[A, B], [C, 0]]`` exactly.
+
+    LAPACK's gebal (:func:`diagonally_balanced`) stops when no power-of-2 step improves a row by 5 %, so
+    its result depends on where it starts: the same plant in other state units gets other coordinates.
+    Here ``log d`` minimises ``Σ_ij M_ij² d_j²/d_i²`` over the state entries (M = [[A, B], [C, 0]]
+    without its diagonal; the inputs' and outputs' d fixed at 1), a strictly convex function whose
+    minimum balances every state's row and column 2-norms, by Newton's method to rounding. A diagonal
+    change of the state units x' = Sx moves the minimiser by −log S and leaves the balanced triple
+    unchanged (to rounding). A state with no other entry in its row or its column cannot be balanced
+    and keeps d = 1.
+
+    Parameters
+    ----------
+    A, B, C : ndarray
+        The state-space triple (n × n, n × m, p × n).
+    max_steps : int
+        Newton steps at most.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The positive scaling d (not rounded to powers of 2).
+    """
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    W = np.zeros((n + m + p,) * 2)  # states, then inputs (columns), then outputs (rows)
+    W[:n, :n] = A ** 2
+    W[:n, n:n + m] = B ** 2
+    W[n + m:, :n] = C ** 2
+    np.fill_diagonal(W, 0.0)
+    free = np.flatnonzero((W[:n].sum(axis=1) > 0) & (W[:, :n].sum(axis=0) > 0))
+    y = np.zeros(W.shape[0])
+
+    def cost(values: np.ndarray) -> float:
+        return float(np.sum(W * np.exp(2.0 * (values[None, :] - values[:, None]))))
+
+    for _ in range(max_steps):
+        E = W * np.exp(2.0 * (y[None, :] - y[:, None]))  # the balanced entries, squared
+        gradient = 2.0 * (E.sum(axis=0) - E.sum(axis=1))[free]
+        H = -4.0 * (E + E.T)
+        np.fill_diagonal(H, 4.0 * (E.sum(axis=0) + E.sum(axis=1)))
+        H = H[np.ix_(free, free)]
+        step = -np.linalg.lstsq(H, gradient, rcond=None)[0]
+        here, length = float(E.sum()), 1.0  # cost(y)
+        while length > 1e-12:  # backtracking: the cost must not grow
+            trial = y.copy()
+            trial[free] += length * step
+            if cost(trial) <= here:
+                break
+            length *= 0.5
+        y = trial
+        if np.max(np.abs(length * step), initial=0.0) < 1e-13:
+            break
+    return np.exp(y[:n])

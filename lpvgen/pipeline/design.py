@@ -121,7 +121,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                             f"{deadline.limit:g} s covers the whole design); raise synthesis.time_limit")
             break
         options = LmiOptions(bound=bound * factor, backoff=backoff, failed_bounds=failed_bounds,
-                             exact_balancing=exact_balancing)
+                             exact_balancing=exact_balancing, consult=_consulted(solver, chain))
         synthesised = False
         try:
             t0 = time.perf_counter()
@@ -226,7 +226,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                               frozen_loop_gap=cert.frozen_loop_gap),
             lyapunov=lyapunov,
             solver=SolverRecord(
-                name=solver, fallback_used=solver != chain[0],
+                name=solution.solver, fallback_used=solver != chain[0],
                 options={"lyapunov_bound": options.bound, "lyapunov_bound_used": solution.bound,
                          "presolve_bound": options.presolve_bound,
                          "backoff": options.backoff, "margin": options.margin},
@@ -237,7 +237,7 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
         )
         if best is None or candidate.gamma.certified < best.gamma.certified:
             best = candidate
-        second = None if looked_again else _second_opinion(solution, chain, solver)
+        second = None if looked_again or options.consult else _second_opinion(solution, chain, solver)
         if second is None:
             return _with_lti_optimum(_with_exact_grid(best, augmented, deadline), augmented, deadline)
         # an inexact γ minimisation is not taken for the optimum: the next interior-point solver of the
@@ -310,6 +310,20 @@ def _with_lti_optimum(result: Design, augmented: AugmentedPlant, deadline: Deadl
                     lti_optimum_period=optimum.period)
     timings = {**result.timings, "lti_optimum": seconds, "total": result.timings.get("total", 0.0) + seconds}
     return replace(result, gamma=gamma, timings=timings)
+
+
+def _consulted(solver: str, chain: tuple[str, ...]) -> tuple[str, ...]:
+    """The solvers whose γ minimisation competes with ``solver``'s, in the unit-free coordinates.
+
+    CVXOPT-NE beside Clarabel (when CVXOPT is in the chain and CVXOPT-NE is not already):
+    Clarabel's "optimal" γ of a singular, badly conditioned problem can be far above the optimum (a
+    magnetic-levitation plant: 0.926 against CVXOPT-NE's 0.722 on the same LMIs at the same ρ), and
+    which of its answers is near the optimum changes with the user's state units. Costs one more γ
+    minimisation (0.3 s on the pendulum, docs/benchmarks.md).
+    """
+    if solver != "CLARABEL" or STRUCTURED_SOLVER in chain or "CVXOPT" not in chain:
+        return ()
+    return (STRUCTURED_SOLVER,)
 
 
 def _second_opinion(solution, chain: tuple[str, ...], solver: str) -> str | None:

@@ -13,8 +13,10 @@ from lpvgen.runtime.errors import SpecError
 #: Largest magnitude of a gain or a model parameter.
 MAX_MAGNITUDE = 1e9
 #: Largest magnitude of a plant matrix entry: wider than MAX_MAGNITUDE, because states in mixed units
-#: (µm beside km, mrad beside rad) legitimately give entries of 1e9 and more (benchmarks/plants, units03).
-MAX_MATRIX_ENTRY = 1e12
+#: (µm beside km, mrad beside rad) legitimately give entries of 1e9 and more (benchmarks/plants, units03),
+#: and states in units 10^±6 apart scale an entry of A by up to 1e12 (the synthesis works in unit-free
+#: states, lpvgen.synthesis.augment.unit_free, and tests/pipeline/test_unit_invariance.py designs them).
+MAX_MATRIX_ENTRY = 1e20
 #: Smallest magnitude of a non-zero model parameter or a positive weight bound.
 MIN_MAGNITUDE = 1e-9
 #: Largest |frequency| of a weight pole/zero or a bandwidth (rad/s at h_min).

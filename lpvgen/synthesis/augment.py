@@ -15,11 +15,11 @@ Conventions (documented choices):
   and, since ``|F| <= 1``, bounds the plant input too.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from lpvgen.linear.balancing import diagonally_balanced
+from lpvgen.linear.balancing import diagonally_balanced, two_norm_scaling
 from lpvgen.linear.statespace import GeneralizedPlant, StateSpaceMatrices, block_diagonal, block_matrix
 from lpvgen.runtime.errors import SpecError
 from lpvgen.spec.document import GeneralProblem, Spec, TrackingProblem
@@ -51,6 +51,9 @@ class AugmentedPlant:
         Signal names of P'.
     state_blocks : dict
         Sizes of the state partition ``plant, input_weights, output_weights, filter``.
+    state_scaling : ndarray
+        The states of ``continuous`` are the user's divided by these (``x_user = diag(d) x``, eq. 24's
+        plant states; :func:`lpvgen.linear.balancing.two_norm_scaling`): the same in every unit set.
     """
 
     continuous: GeneralizedPlant
@@ -65,6 +68,7 @@ class AugmentedPlant:
     y_names: tuple[str, ...]
     u_names: tuple[str, ...]
     state_blocks: dict[str, int]
+    state_scaling: np.ndarray | None = None
 
     @property
     def order(self) -> int:
@@ -254,6 +258,7 @@ def build_augmented_plant(spec: Spec) -> AugmentedPlant:
     """
     builder = tracking_plant if spec.kind == "tracking" else general_plant
     plant, input_weight, output_weight, names = builder(spec)
+    plant, scaling = unit_free(plant)
     sampling = spec.sampling
     polytope = Polytope.build(sampling.polytope, sampling.taylor_order, sampling.h_min, sampling.h_max,
                               sampling.expansion_point)
@@ -262,11 +267,26 @@ def build_augmented_plant(spec: Spec) -> AugmentedPlant:
     partial = AugmentedPlant(plant, input_weight, output_weight, filt, taylor, polytope, (), names["w"],
                              names["z"], names["y"], names["u"],
                              {"plant": plant.A.shape[0], "input_weights": input_weight.order,
-                              "output_weights": output_weight.order, "filter": filt.order})
+                              "output_weights": output_weight.order, "filter": filt.order}, scaling)
     vertices = tuple(partial.at_parameters(omega) for omega in polytope.vertices)
     augmented = AugmentedPlant(**{**partial.__dict__, "vertices": vertices})
     check_assumptions(augmented.vertices)
     return augmented
+
+
+def unit_free(plant: GeneralizedPlant) -> tuple[GeneralizedPlant, np.ndarray]:
+    """The continuous plant in states that do not depend on the user's units, and their scaling d.
+
+    ``x_user = diag(d) x`` with d from :func:`lpvgen.linear.balancing.two_norm_scaling` of
+    ``[[A, Bw Bu], [Cz; Cy, 0]]``: a change of state units moves d and nothing else, so the
+    discretisation, the LMIs, the reconstruction and the certificate see the same matrices (to
+    rounding) in every unit set. Without it, the exact ZOH of a plant with states in 10⁻⁶ beside 10⁶
+    lost the small entries (a stabilisable plant failed A3) and γ_certified moved by 2.6×.
+    """
+    d = two_norm_scaling(plant.A, np.hstack([plant.Bw, plant.Bu]), np.vstack([plant.Cz, plant.Cy]))
+    scaled = replace(plant, A=plant.A * d[None, :] / d[:, None], Bw=plant.Bw / d[:, None],
+                     Bu=plant.Bu / d[:, None], Cz=plant.Cz * d[None, :], Cy=plant.Cy * d[None, :])
+    return scaled, d
 
 
 def _uncontrollable_modes(A: np.ndarray, B: np.ndarray) -> list[complex]:

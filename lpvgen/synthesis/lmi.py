@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.linalg import matrix_balance, null_space
 
+from lpvgen.linear.balancing import two_norm_scaling
 from lpvgen.runtime import interrupts
 from lpvgen.runtime.deadline import Deadline, seconds_left
 from lpvgen.runtime.errors import LmiFailedError
@@ -163,49 +164,14 @@ def balancing_transform(dp: DeltaPlant) -> np.ndarray:
 def exact_balancing_transform(dp: DeltaPlant, max_steps: int = 100) -> np.ndarray:
     """Diagonal T that balances ``[[Â, B̂], [C, 0]]`` of vertex 0 exactly, the inputs and outputs fixed.
 
-    :func:`balancing_transform` (LAPACK gebal) stops when no power-of-2 step improves a row by 5 %, so
-    its result depends on where it starts: the same plant in other state units gets other coordinates,
-    and the Lyapunov bound ρ, imposed in them, another γ (a magnetic-levitation plant: γ_opt 4.75 in SI,
-    22.6 with position and velocity in mm). Here ``log d`` minimises ``Σ_ij M_ij² d_j²/d_i²`` over the
-    state entries (M = |[[Â, B̂], [C, 0]]| without its diagonal; the inputs' and outputs' d fixed at 1),
-    a strictly convex function whose minimum balances every state's row and column 2-norms, by Newton's
-    method to rounding. A diagonal change of the state units x' = Sx moves the minimiser by −log S and
-    leaves the balanced plant unchanged. A state with no other entry in its row or its column cannot be
-    balanced and keeps d = 1.
+    :func:`lpvgen.linear.balancing.two_norm_scaling` of the δ-plant: it does not depend on the
+    coordinates the δ-plant is given in, where LAPACK's gebal (:func:`balancing_transform`) does, and
+    the Lyapunov bound ρ, imposed in them, moved γ with them (a magnetic-levitation plant: γ_opt 4.75
+    in SI, 22.6 with position and velocity in mm).
     """
-    A = dp.A[0]
     B = np.hstack([dp.B1[0], dp.B2])
     C = np.vstack([dp.C1[0], dp.C2])
-    n, m, p = A.shape[0], B.shape[1], C.shape[0]
-    W = np.zeros((n + m + p,) * 2)  # states, then inputs (columns), then outputs (rows)
-    W[:n, :n] = A ** 2
-    W[:n, n:n + m] = B ** 2
-    W[n + m:, :n] = C ** 2
-    np.fill_diagonal(W, 0.0)
-    free = np.flatnonzero((W[:n].sum(axis=1) > 0) & (W[:, :n].sum(axis=0) > 0))
-    y = np.zeros(W.shape[0])
-
-    def cost(values: np.ndarray) -> float:
-        return float(np.sum(W * np.exp(2.0 * (values[None, :] - values[:, None]))))
-
-    for _ in range(max_steps):
-        E = W * np.exp(2.0 * (y[None, :] - y[:, None]))  # the balanced entries, squared
-        gradient = 2.0 * (E.sum(axis=0) - E.sum(axis=1))[free]
-        H = -4.0 * (E + E.T)
-        np.fill_diagonal(H, 4.0 * (E.sum(axis=0) + E.sum(axis=1)))
-        H = H[np.ix_(free, free)]
-        step = -np.linalg.lstsq(H, gradient, rcond=None)[0]
-        here, length = float(E.sum()), 1.0  # cost(y)
-        while length > 1e-12:  # backtracking: the cost must not grow
-            trial = y.copy()
-            trial[free] += length * step
-            if cost(trial) <= here:
-                break
-            length *= 0.5
-        y = trial
-        if np.max(np.abs(length * step), initial=0.0) < 1e-13:
-            break
-    return np.diag(np.exp(y[:n]))
+    return np.diag(two_norm_scaling(dp.A[0], B, C, max_steps))
 
 
 @dataclass(frozen=True, eq=False)
@@ -327,6 +293,10 @@ class LmiOptions:
         design loop's retries at 10ρ and ρ/10 overlap the ρ, ρ/10, ρ/100 of its first call.
     exact_balancing : bool
         Also solve in the exactly balanced coordinates and keep the lower verified γ_opt.
+    consult : tuple of str
+        Other solvers whose γ minimisation in the exactly balanced coordinates competes with the
+        chain's: a solver's "optimal" is not the optimum on an ill-conditioned singular problem
+        (Clarabel's 0.926 against CVXOPT's 0.731 on the same magnetic-levitation LMIs, docs/synthesis.md).
     """
 
     bound: float = 1e5
@@ -337,6 +307,9 @@ class LmiOptions:
     failed_bounds: tuple[tuple[str, float], ...] = ()
     #: Also solve in the exactly balanced coordinates (:func:`exact_balancing_transform`).
     exact_balancing: bool = True
+    #: Solvers that also run the γ minimisation, in the exactly balanced coordinates only, beside each
+    #: solver of the chain; the lowest verified γ_opt of all is kept (:func:`synthesise`).
+    consult: tuple[str, ...] = ()
 
 
 def _sym(expr: "cp.Expression") -> "cp.Expression":
@@ -677,6 +650,8 @@ class LmiSolution:
 
 #: The stage-name suffix of the solves in exactly balanced coordinates (:func:`exact_balancing_transform`).
 EXACT_BALANCING = " (exact balancing)"
+#: The stage-name suffix of the γ stages after a second presolve round (:func:`_gamma_stage`).
+SECOND_PRESOLVE = " (second presolve)"
 
 
 @dataclass(frozen=True)
@@ -690,18 +665,15 @@ class _GammaStage:
     dp: DeltaPlant
     bound: float
     report: SolverReport
+    solver: str = ""
 
     def __iter__(self):
         return iter((self.gamma, self.checked, self.R, self.S, self.dp, self.bound, self.report))
 
 
-def _gamma_stage(dp_base: DeltaPlant, solver: str, options: LmiOptions, time_limit, suffix: str,
-                 reports: list, failed_bounds: list) -> "_GammaStage | str":
-    """Presolve, its balancing, then the γ minimisation at ρ, ρ/10, ρ/100 in ``dp_base``'s coordinates.
-
-    Appends every report (stages ``presolve`` and ``gamma``, with ``suffix``) and every failed
-    ``(solver, ρ)``; returns the first verified result, or why there is none.
-    """
+def _presolved(dp_base: DeltaPlant, solver: str, options: LmiOptions, time_limit, suffix: str,
+               reports: list) -> "DeltaPlant | str":
+    """``dp_base`` in the coordinates that balance the presolve's Lyapunov pair, or why there is none."""
     # The presolve uses vertex 0 (h = h0) only: it is common to the full and the reduced polytope,
     # so both get the same coordinates and the same bound set (reduced γ <= full γ structurally).
     # If its bound is too tight (large γ needs large R̂, Ŝ), it is relaxed ×100, twice at most.
@@ -718,7 +690,23 @@ def _gamma_stage(dp_base: DeltaPlant, solver: str, options: LmiOptions, time_lim
         log.info("synthesis presolve%s with %s failed (%s)", suffix, solver, report.status)
         return f"{solver} {describe_status(report.status)}"
     T, _ = balancing_similarity(R0, S0)
-    dp = dp_base.transformed(T)
+    return dp_base.transformed(T)
+
+
+def _gamma_stage(dp_base: DeltaPlant, solver: str, options: LmiOptions, time_limit, suffix: str,
+                 reports: list, failed_bounds: list, rounds: int = 1) -> "_GammaStage | str":
+    """Presolve, its balancing, then the γ minimisation at ρ, ρ/10, ρ/100 in ``dp_base``'s coordinates.
+
+    With ``rounds = 2`` the presolve runs again in the coordinates of the first one: they then depend
+    less on ``dp_base`` (the pendulum: γ_opt 1.15690 after one round, 1.15589 after two). Appends every
+    report (stages ``presolve`` and ``gamma``, with ``suffix``) and every failed ``(solver, ρ)``;
+    returns the first verified result, or why there is none.
+    """
+    dp = dp_base
+    for _ in range(rounds):
+        dp = _presolved(dp, solver, options, time_limit, suffix, reports)
+        if isinstance(dp, str):
+            return dp
     # The largest bound whose result verifies: ρ, then ρ/10, ρ/100.
     status = "not solved again (failed before at these bounds)"
     for bound in (options.bound, options.bound / 10.0, options.bound / 100.0):
@@ -730,12 +718,30 @@ def _gamma_stage(dp_base: DeltaPlant, solver: str, options: LmiOptions, time_lim
         reports.append(report)
         checked = verified_gamma(dp, R, S, gamma) if R is not None else float("inf")
         if _verifies(checked, gamma):
-            return _GammaStage(gamma, checked, R, S, dp, bound, report)
+            return _GammaStage(gamma, checked, R, S, dp, bound, report, solver)
         status = describe_status(report.status)
         failed_bounds.append((solver, bound))
         log.info("γ minimisation%s with %s at bound %.3g not verified (%s, γ=%s, verified %s)", suffix,
                  solver, bound, report.status, gamma, checked)
     return f"{solver} {status}"
+
+
+def _consulted_stages(base: tuple[str, DeltaPlant], solver: str, options: LmiOptions, time_limit,
+                      reports: list, failed_bounds: list) -> list[_GammaStage]:
+    """A consulted solver's verified γ stages, after one presolve round and after two.
+
+    Both always run, so that which one wins does not depend on a solver's luck in one unit set: on the
+    magnetic-levitation plant CVXOPT-NE reached 0.722 after one round and 0.689 after two in every
+    unit set, but in one unit set it stopped with "float division by zero" at ρ after one round.
+    """
+    suffix, dp = base
+    stages = []
+    for rounds in (1, 2):
+        name = suffix + (SECOND_PRESOLVE if rounds == 2 else "")
+        stage = _gamma_stage(dp, solver, options, time_limit, name, reports, failed_bounds, rounds)
+        if not isinstance(stage, str):
+            stages.append(stage)
+    return stages
 
 
 def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL",),
@@ -757,38 +763,56 @@ def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL"
     # Two diagonal balancings of the same plant: LAPACK's (the coordinates the published numbers were
     # made in) and the exact one, which does not depend on the user's state units. The γ minimisation
     # runs in both and the lower verified γ_opt is kept (the first on a tie); CVXOPT-NE, for the large
-    # plants, runs in the first only (its γ stage is most of a large design's time).
+    # plants, runs in the exact one only (its γ stage is most of a large design's time), and so does
+    # every consulted solver.
     bases = [("", delta.transformed(balancing_transform(delta)))]
     if options.exact_balancing:
         bases.append((EXACT_BALANCING, delta.transformed(exact_balancing_transform(delta))))
     reports: list[SolverReport] = []
     failures = []
     failed_bounds: list[tuple[str, float]] = []
+    consulted = None
     for solver in solvers:
         stages, problems = [], []
-        for suffix, dp_base in bases[:1] if solver == STRUCTURED_SOLVER else bases:
-            stage = _gamma_stage(dp_base, solver, options, time_limit, suffix, reports, failed_bounds)
-            (problems if isinstance(stage, str) else stages).append(stage)
+        # Clarabel's γ stages are cheap (0.07 s on the pendulum): also after a second presolve round
+        rounds = (1, 2) if solver in DIRECT_SOLVERS else (1,)
+        for suffix, dp_base in bases[-1:] if solver == STRUCTURED_SOLVER else bases:
+            for count in rounds:
+                stage = _gamma_stage(dp_base, solver, options, time_limit,
+                                     suffix + (SECOND_PRESOLVE if count == 2 else ""), reports, failed_bounds,
+                                     count)
+                (problems if isinstance(stage, str) else stages).append(stage)
+        if consulted is None:  # once: the same problem in coordinates that do not depend on the units
+            consulted = [stage for other in options.consult if other not in solvers[:1]
+                         for stage in _consulted_stages(bases[-1], other, options, time_limit, reports,
+                                                        failed_bounds)]
+        stages += consulted
         if not stages:
             failures.append(problems[0])
             continue
         best = min(stages, key=lambda s: s.checked)  # min keeps the first of equal values
         gamma, checked, R, S, dp, bound, report = best
-        balancing = "exact" if report.stage.endswith(EXACT_BALANCING) else "lapack"
+        solver = best.solver
+        balancing = "exact" if EXACT_BALANCING in report.stage else "lapack"
         log.info("γ_opt = %.6g with %s (%s), verified %.6g", gamma, solver, report.status, checked)
         gamma_b, t = checked, 1.0
         if options.backoff > 0.0:
             target = max(gamma, checked) * (1.0 + options.backoff)
-            R_b, S_b, t_b, report_b = backoff_solve(dp, target, bound, options.margin, solver, time_limit)
-            reports.append(report_b)
-            checked_b = verified_gamma(dp, R_b, S_b, target) if R_b is not None else float("inf")
-            # the γ minimisation's tolerance: CVXOPT-NE's back-off pair of the order-16 random plant
-            # verified above target·(1 + 1e-6), the former test, and below target·(1 + 1e-3)
-            if _verifies(checked_b, target):
-                R, S, gamma_b, t = R_b, S_b, checked_b, t_b
+            # the back-off is a feasibility problem at a larger γ: when the γ minimisation's solver fails
+            # it (CVXOPT-NE stops "unknown" on the magnetic-levitation plant), the other solvers try
+            for backoff_solver in dict.fromkeys((solver, *solvers[:1], *options.consult)):
+                R_b, S_b, t_b, report_b = backoff_solve(dp, target, bound, options.margin, backoff_solver,
+                                                        time_limit)
+                reports.append(report_b)
+                checked_b = verified_gamma(dp, R_b, S_b, target) if R_b is not None else float("inf")
+                # the γ minimisation's tolerance: CVXOPT-NE's back-off pair of the order-16 random plant
+                # verified above target·(1 + 1e-6), the former test, and below target·(1 + 1e-3)
+                if _verifies(checked_b, target):
+                    R, S, gamma_b, t = R_b, S_b, checked_b, t_b
+                    break
+                log.info("back-off with %s not verified (%s)", backoff_solver, report_b.status)
             else:
-                log.info("back-off with %s not verified (%s); keeping the γ_opt pair", solver,
-                            report_b.status)
+                log.info("no back-off verified; keeping the γ_opt pair")
         T3, sigma = balancing_similarity(R, S)
         dp_final = dp.transformed(T3)
         return LmiSolution(gamma, checked, gamma_b, t, np.diag(sigma), np.diag(sigma), dp_final,

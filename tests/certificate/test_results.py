@@ -3,7 +3,8 @@
 The two fixtures were written by ``lpvgen design`` at main 3f9fefe, before these types existed
 (``tests/data/``: the pendulum, N = 2 reduced, and the general-kind servo with
 ``taylor_order = "auto"``, whose γ_certified < 1 leaves ``worst_channel`` null). They also carry the
-names ``lti_lower_bound`` and ``conservatism_gap``, read as ``frozen_loop_norm`` and ``frozen_loop_gap``.
+names ``lti_lower_bound`` and ``conservatism_gap``, read as ``frozen_loop_norm`` and ``frozen_loop_gap``,
+and a Lyapunov transform of the user's plant states, read as one of the unit-free states.
 """
 
 import copy
@@ -11,11 +12,14 @@ import dataclasses
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from lpvgen.certificate.results import CertificateSummary, GammaResult, SolverRecord, WorstChannel
 from lpvgen.pipeline.design import Design, integrity_hash
 from lpvgen.runtime.errors import SpecError
+from lpvgen.spec.document import parse_spec
+from lpvgen.synthesis.augment import build_augmented_plant
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 FIXTURES = ["t_pendulum_3f9fefe.design.json", "servo_auto_3f9fefe.design.json"]
@@ -32,10 +36,16 @@ def _rehashed(data: dict) -> str:
 
 
 def _with_new_names(data: dict) -> dict:
-    """``data`` with the keys of RENAMED renamed in gamma and certificate, each in its place."""
+    """``data`` with the keys of RENAMED renamed in gamma and certificate, each in its place, and its
+    Lyapunov transform moved to the unit-free plant states (``plant_states`` added)."""
     data = copy.deepcopy(data)
     for block in ("gamma", "certificate"):
         data[block] = {RENAMED.get(key, key): value for key, value in data[block].items()}
+    if "plant_states" not in data["lyapunov"]:
+        d = build_augmented_plant(parse_spec(data["spec"])).state_scaling
+        transform = np.array(data["lyapunov"]["transform"])
+        transform[:d.size] /= d[:, None]  # x_user = diag(d) x: T_new = blkdiag(diag(1/d), I)·T_old
+        data["lyapunov"] = {**data["lyapunov"], "transform": transform.tolist(), "plant_states": "unit_free"}
     return data
 
 

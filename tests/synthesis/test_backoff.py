@@ -50,4 +50,6 @@ def test_a_reconstruction_failure_at_a_small_backoff_is_retried_at_the_larger_on
     assert ratio_1 == pytest.approx(1.0 + DEFAULT_BACKOFF, rel=1e-4)
     assert ratio_2 == pytest.approx(1.0 + RETRY_BACKOFF, rel=1e-4)
     assert result.solver.options["backoff"] == RETRY_BACKOFF
-    assert result.gamma.certified >= result.gamma.optimal * (1.0 + RETRY_BACKOFF) * (1.0 - 1e-3)
+    # the design kept is the β = 0.01 one (its γ_certified is a fresh Lyapunov matrix's, which may lie
+    # below the synthesis pair's γ_backoff, so it does not identify the attempt)
+    assert result.gamma.backoff == pytest.approx(result.gamma.optimal_verified * (1.0 + RETRY_BACKOFF), rel=1e-4)

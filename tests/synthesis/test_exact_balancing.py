@@ -1,9 +1,11 @@
-"""The exact diagonal balancing before the synthesis LMIs (lpvgen.synthesis.lmi.exact_balancing_transform).
+"""The exact diagonal balancing (lpvgen.linear.balancing.two_norm_scaling) of the plant and of the δ-plant.
 
-LAPACK's balancing stops at a power-of-2 step that no longer helps by 5 %, so the coordinates the
-Lyapunov bound ρ is imposed in depend on the user's state units; the exact one minimises a strictly
-convex function of log d whose minimiser moves by −log S under x' = Sx, so the balanced plant does not
-depend on the units. The synthesis solves in both and keeps the lower verified γ_opt.
+LAPACK's balancing stops at a power-of-2 step that no longer helps by 5 %, so the coordinates it gives
+depend on the user's state units; the exact one minimises a strictly convex function of log d whose
+minimiser moves by −log S under x' = Sx, so the balanced plant does not depend on the units. The
+augmented plant is built from the unit-free continuous plant (lpvgen.synthesis.augment.unit_free), and
+the γ minimisation also runs in the exactly balanced δ-plant's coordinates. The design-level property is
+tests/pipeline/test_unit_invariance.py.
 """
 
 import control
@@ -11,6 +13,7 @@ import numpy as np
 import pytest
 
 import lpvgen
+from lpvgen.linear.balancing import diagonally_balanced
 from lpvgen.synthesis import lmi
 from lpvgen.synthesis.augment import build_augmented_plant
 
@@ -34,23 +37,30 @@ def maglev(units: tuple[float, float, float], **synthesis) -> lpvgen.Spec:
 UNITS = [(1.0, 1.0, 1.0), (1e3, 1e3, 1.0), (1e6, 1e6, 1.0), (1e-2, 1e2, 1e3), (1.0, 1.0, 1e3)]
 
 
-def test_the_exactly_balanced_plant_does_not_depend_on_the_state_units():
+def test_the_unit_free_plant_does_not_depend_on_the_state_units():
+    """The continuous plant the synthesis sees, and its exactly balanced δ-form, are the same (to
+    rounding) for states in units 10^k, k in [-6, 6]; LAPACK's balancing of the user's plant is not."""
     rng = np.random.default_rng(7)
-    # random units 10^k, k in [-3, 3] (wider ones put plant entries outside the spec's range of 1e12)
-    units = UNITS + [tuple(10.0 ** rng.uniform(-3, 3, 3)) for _ in range(3)]
+    units = UNITS + [tuple(10.0 ** rng.uniform(-6, 6, 3)) for _ in range(3)]
+    augmented = [build_augmented_plant(maglev(u)) for u in units]
+    for other in augmented[1:]:
+        for name in ("A", "Bw", "Bu", "Cz", "Cy"):
+            ref, got = getattr(augmented[0].continuous, name), getattr(other.continuous, name)
+            assert np.max(np.abs(got - ref)) <= 1e-12 * np.max(np.abs(ref)), name
     balanced = []
-    for u in units:
-        dp = lmi.delta_form(build_augmented_plant(maglev(u)))
+    for a in augmented:
+        dp = lmi.delta_form(a)
         balanced.append(dp.transformed(lmi.exact_balancing_transform(dp)))
     for other in balanced[1:]:
         for name in ("A", "B1", "B2", "C1", "C2"):
             ref, got = getattr(balanced[0], name), getattr(other, name)
-            assert np.max(np.abs(got - ref)) <= 1e-12 * max(1.0, np.max(np.abs(ref))), name
-    # LAPACK's balancing does depend on them (the reason for the exact one)
-    gebal = []
-    for u in units[:2]:
-        dp = lmi.delta_form(build_augmented_plant(maglev(u)))
-        gebal.append(dp.transformed(lmi.balancing_transform(dp)).A)
+            assert np.max(np.abs(got - ref)) <= 1e-9 * max(1.0, np.max(np.abs(ref))), name
+    # the scaling d itself carries the units: x_user = diag(d) x
+    ratio = augmented[1].state_scaling / augmented[0].state_scaling
+    assert ratio == pytest.approx(np.array(units[1]), rel=1e-9)
+    # LAPACK's balancing of the user's plant does depend on them (the reason for the unit-free states)
+    gebal = [diagonally_balanced(S @ MAGLEV_A @ np.linalg.inv(S), S @ MAGLEV_B, MAGLEV_C @ np.linalg.inv(S))[0]
+             for S in (np.diag(units[0]), np.diag(units[1]))]
     assert np.max(np.abs(gebal[1] - gebal[0])) > 1e-3 * np.max(np.abs(gebal[0]))
 
 
@@ -66,46 +76,3 @@ def test_the_balancing_is_the_minimiser_it_claims():
     rows = np.sqrt(np.sum(A ** 2, axis=1) + np.sum(B ** 2, axis=1))
     columns = np.sqrt(np.sum(A ** 2, axis=0) + np.sum(C ** 2, axis=0))
     assert n == 5 and rows == pytest.approx(columns, rel=1e-9)
-
-
-def test_the_design_keeps_the_better_balancing(monkeypatch):
-    """With position and velocity in mm, LAPACK's coordinates alone certified 21.53 (the report's number);
-    with both balancings the design can only be better, and here it is by an order of magnitude."""
-    spec = maglev((1e3, 1e3, 1.0), fallback_solvers=[])
-    both = lpvgen.design(spec)
-    monkeypatch.setattr(lmi, "exact_balancing_transform", lambda dp: np.diag(np.diag(lmi.balancing_transform(dp))))
-    alone = lpvgen.design(spec)
-    assert both.gamma.optimal <= alone.gamma.optimal
-    assert both.gamma.certified < alone.gamma.certified / 10, (both.gamma.certified, alone.gamma.certified)
-
-
-def test_the_pendulum_keeps_lapacks_coordinates():
-    """On a tie or a loss the first (LAPACK) coordinates are kept: the pendulum's γ_opt is the γ stage's
-    in them (the exact coordinates give a higher verified γ_opt there), so its published design stands."""
-    from conftest import cached_design, pendulum_spec_text
-
-    design = cached_design(pendulum_spec_text())
-    stages = {r["stage"]: r for r in design.solver.reports}
-    assert design.solver.name == "CLARABEL" and "gamma (exact balancing)" in stages
-    assert design.gamma.optimal == stages["gamma"]["objective"]
-
-
-def test_a_controller_of_the_exact_coordinates_that_fails_the_certificate_falls_back_to_lapacks(monkeypatch):
-    """The maglev of tests/data/maglev_mm.toml at N = 2: the exactly balanced coordinates give the lower
-    γ_opt, but their controller has no exact-plant certificate; the design then solves again in LAPACK's
-    coordinates alone and certifies that controller (before, it stopped with "Taylor order N = 2 is too
-    low", which was not the reason)."""
-    from pathlib import Path
-
-    text = (Path(__file__).resolve().parents[1] / "data" / "maglev_mm.toml").read_text().replace(
-        "taylor_order = 3", "taylor_order = 2")
-    from lpvgen.spec.document import parse_spec
-
-    spec = parse_spec(text)
-    result = lpvgen.design(spec)
-    reports = [r["stage"] for r in result.solver.reports]
-    assert "gamma (exact balancing)" not in reports  # the certified attempt ran in LAPACK's coordinates
-    monkeypatch.setattr(lmi, "exact_balancing_transform", lmi.balancing_transform)
-    alone = lpvgen.design(spec)
-    assert result.gamma.certified == pytest.approx(alone.gamma.certified, rel=1e-9)
-    assert result.gamma.frozen_loop_norm <= result.gamma.certified

@@ -75,7 +75,7 @@ def test_a_status_that_lies_is_caught_by_the_eigenvalue_check(monkeypatch):
 def test_a_gamma_minimisation_that_failed_is_not_solved_again(monkeypatch):
     """The design's retries at 10ρ and ρ/10 overlap the ρ, ρ/10, ρ/100 of its first synthesis: a
     bound whose γ minimisation failed the check is not solved again (9 solves before, 5 now), in each
-    of the two balancings' coordinates."""
+    of the two balancings' coordinates, after one presolve round and after two."""
     real = lmi.minimise_gamma
     solved = []
 
@@ -97,8 +97,9 @@ def test_a_gamma_minimisation_that_failed_is_not_solved_again(monkeypatch):
     spec = parse_spec(SERVO.format(solver="CLARABEL", fallback="[]"))
     design(spec)
     rho = spec.synthesis.lyapunov_bound
-    assert len(solved) == len(set(solved)) == 10
-    for stage in ("gamma", "gamma" + lmi.EXACT_BALANCING):
+    assert len(solved) == len(set(solved)) == 20
+    for stage in [f"gamma{balancing}{rounds}" for balancing in ("", lmi.EXACT_BALANCING)
+                  for rounds in ("", lmi.SECOND_PRESOLVE)]:
         bounds = sorted(b / rho for s, _, b in solved if s == stage)
         assert bounds == pytest.approx([1e-3, 1e-2, 1e-1, 1.0, 10.0]), stage
 

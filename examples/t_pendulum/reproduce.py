@@ -46,15 +46,10 @@ def variant_text(base: str, order: int, kind: str) -> str:
     return text
 
 
-def design_variants() -> tuple[list[dict], object]:
-    """Design every variant; return the table rows and the design that matches design.toml.
-
-    The variant specs and their designs are written together into ``build/`` under lpvgen's
-    output-folder rule (:func:`lpvgen.runtime.outputs.write_folder`: only files it wrote are replaced).
-    """
+def variant_designs() -> tuple[list[dict], dict]:
+    """Design every variant, writing nothing: the table rows and ``{file name: bytes}`` to write."""
     base = BASE_SPEC.read_text(encoding="utf-8")
-    base_spec = load_spec(BASE_SPEC)
-    rows, chosen, files = [], None, {}
+    rows, files = [], {}
     for order, kind, paper in VARIANTS:
         path = BUILD / f"design_N{order}_{kind}.toml"
         text = variant_text(base, order, kind)
@@ -67,13 +62,35 @@ def design_variants() -> tuple[list[dict], object]:
         files[path.with_suffix(".json").name] = result.dumps().encode("utf-8")
         rows.append({"polytope": kind, "N": order, "vertices": result.polytope.num_vertices,
                      "gamma_opt": result.gamma.optimal, "gamma_taylor": result.gamma.taylor_vertices,
-                     "gamma_certified": result.gamma.certified, "paper": paper, "time_s": elapsed})
-        if (order, kind) == (base_spec.sampling.taylor_order, base_spec.sampling.polytope):
-            chosen = result
+                     "gamma_certified": result.gamma.certified, "paper": paper, "time_s": elapsed,
+                     "design": result})
+    return rows, files
+
+
+def design_variants() -> tuple[list[dict], object]:
+    """Design every variant; return the table rows and the design that matches design.toml.
+
+    The variant specs and their designs are written together into ``build/`` under lpvgen's
+    output-folder rule (:func:`lpvgen.runtime.outputs.write_folder`: only files it wrote are replaced).
+    """
+    base_spec = load_spec(BASE_SPEC)
+    rows, files = variant_designs()
+    wanted = (base_spec.sampling.taylor_order, base_spec.sampling.polytope)
+    chosen = next((r["design"] for r in rows if (r["N"], r["polytope"]) == wanted), None)
     if chosen is None:
         raise SystemExit(f"{BASE_SPEC}: its (taylor_order, polytope) is not one of the table's rows")
     write_folder(files, BUILD)
     return rows, chosen
+
+
+def markdown_table(rows: list[dict]) -> str:
+    """The γ table as README.md prints it (one line per row, the header first)."""
+    lines = ["| polytope | N | vertices | γ_opt | Taylor vertices | γ_certified | paper γ_opt | solve (s) |",
+             "|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {r['polytope']} | {r['N']} | {r['vertices']} | {r['gamma_opt']:.5f} | "
+              f"{r['gamma_taylor']:.5f} | {r['gamma_certified']:.5f} | {r['paper']:.4f} | {r['time_s']:.2f} |"
+              for r in rows]
+    return "\n".join(lines)
 
 
 def print_table(rows: list[dict]) -> None:
@@ -128,11 +145,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dpi", type=int, default=100, help="resolution of the figures (default 100)")
     parser.add_argument("--workers", type=int, default=None, help="processes for the simulations")
     parser.add_argument("-v", "--verbose", action="store_true", help="show progress")
+    parser.add_argument("--table", action="store_true",
+                        help="only design the variants and print README.md's γ table (nothing written)")
     parser.add_argument("--figures", type=Path, default=FIGURES,
                         help=f"report folder (default {FIGURES.relative_to(HERE.parents[1])})")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(name)s: %(message)s")
+    if args.table:
+        print(markdown_table(variant_designs()[0]))
+        return 0
     names = [f"design_N{order}_{kind}.{ext}" for order, kind, _ in VARIANTS for ext in ("toml", "json")]
     check_output_folder(BUILD, names)  # both folders checked before minutes of work
     check_report_folder(args.figures)

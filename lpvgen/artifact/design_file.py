@@ -302,7 +302,8 @@ def _unit_free_transform(lyapunov: "_Fields", augmented) -> np.ndarray:
     if marker == UNIT_FREE_STATES:
         return transform
     if marker is not None:
-        raise lyapunov.error("plant_states", f"is {_short(marker)}; this lpvgen writes {UNIT_FREE_STATES!r}")
+        raise lyapunov.error(lyapunov.field("plant_states"),
+                             f"is {_short(marker)}; this lpvgen writes {UNIT_FREE_STATES!r}")
     d = augmented.state_scaling
     moved = transform.copy()
     moved[:d.size] /= d[:, None]

@@ -197,3 +197,29 @@ def test_verify_of_a_result_of_the_wrong_type_is_one_line_and_exit_2(tmp_path, c
     assert main(["verify", str(path)]) == 2
     err = capsys.readouterr().err.splitlines()
     assert err == [f"lpvgen verify: error: {path}: solver.vertex_gammas: 'x' is not a list; re-run `lpvgen design`"]
+
+
+def test_an_older_file_s_lyapunov_transform_is_read_in_the_unit_free_states_and_still_verifies():
+    """The fixture's transform maps the user's plant states; read as one of the unit-free states, its
+    stored Lyapunov matrix proves the stored γ again (an independent check of the move)."""
+    from lpvgen.certificate.verify import certify
+
+    design = Design.loads((DATA / FIXTURES[0]).read_text())
+    cert = certify(build_augmented_plant(design.spec), design.synthesis_controller.vertices,
+                   design.controller.vertices, design.lyapunov, design.gamma.backoff,
+                   design.spec.synthesis.certificate_periods)
+    assert cert.passed and cert.gamma_certified == pytest.approx(design.gamma.certified, rel=1e-6)
+    # the same proof with the transform left as stored fails: the move is what makes it hold
+    raw = dataclasses.replace(design.lyapunov, transform=np.array(json.loads(
+        (DATA / FIXTURES[0]).read_text())["lyapunov"]["transform"]))
+    stale = certify(build_augmented_plant(design.spec), design.synthesis_controller.vertices,
+                    design.controller.vertices, raw, design.gamma.backoff, design.spec.synthesis.certificate_periods)
+    assert not (stale.passed and stale.gamma_certified == pytest.approx(design.gamma.certified, rel=1e-6))
+
+
+def test_an_unknown_plant_states_marker_is_one_named_error():
+    data = json.loads((DATA / FIXTURES[0]).read_text())
+    data["lyapunov"]["plant_states"] = "user"
+    with pytest.raises(SpecError, match=r"^d\.json: lyapunov\.plant_states: is 'user'; this lpvgen writes "
+                                        r"'unit_free'; re-run `lpvgen design`$"):
+        Design.loads(_rehashed(data), "d.json")

@@ -28,7 +28,8 @@ def _reproduce():
 
 
 def _cells(line: str) -> list[str]:
-    return [cell.strip() for cell in line.strip().strip("|").split("|")]
+    """A markdown table line's cells (an escaped ``\\|`` stays inside its cell)."""
+    return [cell.strip() for cell in re.split(r"(?<!\\)\|", line.strip()[1:-1])]
 
 
 def readme_table() -> list[list[str]]:
@@ -81,3 +82,32 @@ def test_the_readme_reduced_against_full_line_is_the_scripts_output(rows):
             assert f"{readme:+.3f}" == f"{change:+.3f}", order
         else:  # a difference of two γ_opt, each within the kernel spread
             assert readme == pytest.approx(change, abs=200 * KERNEL_SPREAD), order
+
+
+def _claims_row(claim: str) -> list[float]:
+    """The numbers of the README claims table's row that starts with ``claim``."""
+    line = next(line for line in README.splitlines() if line.startswith(f"| {claim} |"))
+    return [float(x) for x in re.findall(r"\d+\.\d+|\d+", _cells(line)[1])]
+
+
+def test_the_readme_claims_table_is_the_committed_report_of_the_current_design():
+    """The claims table is ``reproduce.py``'s examples/t_pendulum/figures/claims.json (rounded as printed),
+    and that report is of the design the γ table shows (its summary.md names the same γ_certified)."""
+    import json
+
+    figures = ROOT / "examples" / "t_pendulum" / "figures"
+    claims = json.loads((figures / "claims.json").read_text())["claims"]
+    st, bw, sw, stab = claims["settling"], claims["bandwidth"], claims["switching"], claims["stability"]
+    settling = _claims_row("settling time grows with h")
+    assert settling == [round(st["at_h_min_s"], 2), 1, round(st["at_h_max_s"], 2), 3, round(st["ratio"], 2), 3,
+                        round(st["linear_ratio"], 2)]
+    bandwidth = _claims_row("S_e bandwidth ∝ 1/h")
+    assert bandwidth[:5] == [round(bw["at_h_min_rad_s"], 3), 1, round(bw["at_h_max_rad_s"], 3), 3,
+                             round(bw["ratio"], 2)]
+    switching = _claims_row("no abrupt transient at 1 → 3 → 1 ms switches")
+    assert switching[-2:] == [round(sw["max_du_at_switch"], 4), round(sw["max_du_elsewhere"], 4)]
+    stable = _claims_row("stable for 60 s under sine / square / random periods")
+    assert stable == [round(stab[p]["max_abs_tracked"], 3) for p in ("sine", "square", "random")] + [
+        round(stab[p]["max_abs_u"], 2) for p in ("sine", "square", "random")]
+    reduced_2 = next(row for row in readme_table() if row[:2] == ["reduced", "2"])
+    assert f"γ_certified = {reduced_2[5]} " in (figures / "summary.md").read_text()

@@ -43,7 +43,7 @@ def test_taylor_remainder_is_the_relative_gap_of_the_exact_and_taylor_discretisa
     measured = taylor_remainder(augmented)
     # the grid includes h_max, and the remainder grows with δ = h − h_min: the end is the maximum
     assert measured == pytest.approx(direct, rel=1e-6)
-    assert measured > 1e3 * NEGLIGIBLE_REMAINDER  # N = 2 over [1, 3] ms: not rounding level
+    assert measured > 1e2 * NEGLIGIBLE_REMAINDER  # N = 2 over [1, 3] ms: not rounding level (9.3e-7)
 
 
 def test_an_exact_gamma_within_the_tolerance_is_no_failure(augmented):
@@ -85,9 +85,13 @@ def test_one_to_fifty_ms_with_n_1_stays_a_taylor_order_failure():
 
 
 def starved_proofs(monkeypatch) -> list:
-    """Give the continuum proof a budget of one evaluation and no γ raise; returns the proofs it makes."""
+    """Give the continuum proof one cell, a budget of one evaluation and no γ raise; returns its proofs.
+
+    (With 16 first cells the unit-free pendulum is proved without a refinement, so the budget alone
+    would not starve it.)
+    """
     proofs = []
-    starved = functools.partial(exact_certificate.prove_exact, max_evaluations=1)
+    starved = functools.partial(exact_certificate.prove_exact, initial_cells=1, max_evaluations=1)
 
     def recording(*args, **kwargs):
         proofs.append(starved(*args, **kwargs))

@@ -1,6 +1,6 @@
 """The remainder bound of the exact-plant proof (lpvgen.certificate.exact_certificate) on a plant whose B is huge.
 
-The library plant units07 (states in mixed units) has, in the proof's balanced coordinates,
+The library plant units07 (states in mixed units) has, in the user's states and the proof's balanced coordinates,
 ‖A‖₂ = 100 but ‖B‖₂ = 3.45e6. The proof bounds the fourth derivative of ``Φ(h) = [I 0]e^{Zh}`` on
 a cell ``|h − h_k| <= r``. It used ``‖Φ(h_k)‖_F e^{‖Z‖r}‖Z⁴‖₂``, which is e^{54} too large on its
 first cells (r = (h_max − h_min)/32), so the proof held on no cell and units07 timed out. The bound is now
@@ -30,9 +30,12 @@ PLANTS = {p.name: p for p in library.library()}
 
 
 def _generator(name: str) -> tuple[np.ndarray, int, float, float]:
+    """The proof's generator of the plant *in the user's states* (x_user = diag(d) x): the synthesis now
+    works in unit-free states, where units07's B is no longer huge, but the bound must hold for any Z."""
     augmented = build_augmented_plant(parse_spec(PLANTS[name].spec))
-    plant = augmented.continuous
-    Z, _ = balanced_generator(plant.A, np.hstack([plant.Bw, plant.Bu]))
+    plant, d = augmented.continuous, augmented.state_scaling
+    A, B = d[:, None] * plant.A / d[None, :], d[:, None] * np.hstack([plant.Bw, plant.Bu])
+    Z, _ = balanced_generator(A, B)
     return Z, plant.A.shape[0], augmented.polytope.h_min, augmented.polytope.h_max
 
 

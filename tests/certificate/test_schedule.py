@@ -126,17 +126,18 @@ def test_the_ahead_header_has_no_step_behind(tmp_path):
 
 def test_the_audit_pattern_stays_below_gamma_certified_for_step_behind_and_not_for_the_lagged_use(
         behind_design):
-    """The audit's 2.78: (3, 3, 1, 1, 1) ms with the controller lagged one sample. step_behind runs the
-    "ahead" pattern (the two runs above are equal), whose lifted gain must be ≤ γ_certified."""
+    """The audit's pattern, (3, 3, 1, 1, 1) ms. step_behind runs the "ahead" pattern (the two runs above
+    are equal), whose lifted gain must be ≤ γ_certified. The lagged use is not proved: on another
+    certified pendulum design (tests/data/t_pendulum_3f9fefe.design.json) it reaches 7.0 against 1.1675."""
     augmented = build_augmented_plant(behind_design.spec)
-    gains = {}
-    for schedule in sf.SCHEDULES:
-        loops = sf.exact_loops(behind_design, augmented, AUDIT_PATTERN,
-                               sf.controller_periods(AUDIT_PATTERN, schedule))
-        gains[schedule] = sf.hinf_sweep(*sf.lifted(loops), points=2000)
-    assert gains["ahead"] <= behind_design.gamma.certified, gains
-    assert gains["lagged"] > 2.0 * behind_design.gamma.certified, gains
+    loops = sf.exact_loops(behind_design, augmented, AUDIT_PATTERN, sf.controller_periods(AUDIT_PATTERN, "ahead"))
+    ahead = sf.hinf_sweep(*sf.lifted(loops), points=2000)
+    assert ahead <= behind_design.gamma.certified, ahead
     assert sf.check_design(behind_design, augmented).gain <= behind_design.gamma.certified
+    other = Design.loads((ROOT / "tests" / "data" / "t_pendulum_3f9fefe.design.json").read_text())
+    lagged = sf.exact_loops(other, build_augmented_plant(other.spec), AUDIT_PATTERN,
+                            sf.controller_periods(AUDIT_PATTERN, "lagged"))
+    assert sf.hinf_sweep(*sf.lifted(lagged), points=2000) > 2.0 * other.gamma.certified
 
 
 def test_verify_and_emit_name_the_behind_call(behind_design, tmp_path):

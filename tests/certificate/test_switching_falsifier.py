@@ -5,12 +5,15 @@ switching signal attains, so it must never exceed γ_certified of a certified de
 the γ lpvgen used to certify on [1, 20] ms with N = 1.
 """
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import switching_falsifier as sf
 from conftest import cached_design, candidate_design, pendulum_range_text, pendulum_spec_text
 from test_codegen_closed_loop import SERVO
 
+from lpvgen.artifact.design_record import Design
 from lpvgen.synthesis.augment import build_augmented_plant
 
 CONFIGS = [(2, "full"), (2, "reduced"), (4, "full"), (4, "reduced")]
@@ -43,10 +46,12 @@ def test_the_old_certificate_of_1_to_20_ms_with_n_1_is_beaten_by_a_switching_seq
     """
     import conftest
 
-    from lpvgen.synthesis import lmi
+    from lpvgen.synthesis import augment, lmi
     from lpvgen.synthesis import reconstruct as reconstruct_module
 
     text = pendulum_range_text(0.02, 1)
+    # and in the user's plant states, as then (in the unit-free ones this search finds only 1.495)
+    monkeypatch.setattr(augment, "unit_free", lambda plant: (plant, np.ones(plant.A.shape[0])))
     monkeypatch.setattr(lmi, "DIRECT_SOLVERS", ())
     monkeypatch.setattr(reconstruct_module, "DIRECT_SOLVERS", ())
     saved = conftest._CANDIDATES.pop(text, None)  # the session's cached candidate is the direct one
@@ -81,6 +86,8 @@ def test_certified_general_kind_design_passes_the_falsifier():
     assert witness.gain <= design.gamma.certified, witness
 
 
+ROOT = Path(__file__).resolve().parents[2]
+
 #: The pattern of the audit (ms): two slow intervals, then three fast ones, repeated.
 AUDIT_PATTERN = (3e-3, 3e-3, 1e-3, 1e-3, 1e-3)
 
@@ -93,18 +100,24 @@ def test_lagged_pattern_gives_each_step_the_previous_interval():
 
 
 def test_pendulum_certificate_covers_the_interval_ahead_and_not_the_lagged_controller():
-    """The bundled design: the C given the interval ahead stays below γ_certified on the audit's pattern;
-    with the controller lagged one sample (set_period(h_last), then step) the same pattern is more than
-    twice γ_certified. step_behind (schedule = "behind") runs the first (tests/certificate/test_schedule.py)."""
+    """The bundled design: the C given the interval ahead stays below γ_certified on the audit's pattern.
+    With the controller lagged one sample (set_period(h_last), then step) nothing is proved: another
+    certified pendulum design (tests/data/t_pendulum_3f9fefe.design.json, γ_certified 1.1675) reaches
+    7.0 on the same pattern. (The bundled controller's own lagged gain there is 1.04, and the patterns
+    of docs/synthesis.md find at most 1.13: not falsified, still not proved.) step_behind
+    (schedule = "behind") runs the first (tests/certificate/test_schedule.py)."""
     design = cached_design(pendulum_spec_text())
     assert design.spec.sampling.schedule == "ahead"
     augmented = build_augmented_plant(design.spec)
-    gains = {}
-    for schedule in sf.SCHEDULES:
-        loops = sf.exact_loops(design, augmented, AUDIT_PATTERN, sf.controller_periods(AUDIT_PATTERN, schedule))
-        gains[schedule] = sf.hinf_sweep(*sf.lifted(loops), points=2000)
-        horizon = [loops[k % len(loops)] for k in range(400)]
-        # the time-domain lower bound agrees with the lifting from below
-        assert sf.finite_horizon_gain(horizon) <= gains[schedule] * (1 + 1e-3)
-    assert gains["ahead"] <= design.gamma.certified
-    assert gains["lagged"] > 2.0 * design.gamma.certified, gains
+    loops = sf.exact_loops(design, augmented, AUDIT_PATTERN, sf.controller_periods(AUDIT_PATTERN, "ahead"))
+    ahead = sf.hinf_sweep(*sf.lifted(loops), points=2000)
+    horizon = [loops[k % len(loops)] for k in range(400)]
+    # the time-domain lower bound agrees with the lifting from below
+    assert sf.finite_horizon_gain(horizon) <= ahead * (1 + 1e-3)
+    assert ahead <= design.gamma.certified
+    other = Design.loads((ROOT / "tests" / "data" / "t_pendulum_3f9fefe.design.json").read_text())
+    lagged = sf.exact_loops(other, build_augmented_plant(other.spec), AUDIT_PATTERN, sf.controller_periods(AUDIT_PATTERN, "lagged"))
+    gain = sf.hinf_sweep(*sf.lifted(lagged), points=2000)
+    horizon = [lagged[k % len(lagged)] for k in range(400)]
+    assert sf.finite_horizon_gain(horizon) <= gain * (1 + 1e-3)
+    assert gain > 2.0 * other.gamma.certified, (gain, other.gamma.certified)

@@ -327,10 +327,11 @@ def test_design_passes_one_deadline_to_every_solve(monkeypatch):
     from lpvgen.runtime.errors import InfeasibleError
     from lpvgen.spec.document import parse_spec
 
-    seen = []
+    seen, left = [], []
 
     def failing_synthesise(augmented, solvers, options, time_limit):
         seen.append(time_limit)
+        left.append(time_limit.remaining())  # when the solve is handed the clock, not after the design
         raise InfeasibleError("presolve failed")
     monkeypatch.setattr(lpvgen.pipeline.design, "synthesise", failing_synthesise)
     spec = parse_spec(r('solver = "CLARABEL"', 'solver = "CLARABEL"\ntime_limit = 7.5'))
@@ -338,7 +339,8 @@ def test_design_passes_one_deadline_to_every_solve(monkeypatch):
         lpvgen.pipeline.design.design(spec)
     solvers = lpvgen.synthesis.solver_chain.solver_order(spec.synthesis)  # CLARABEL, then the fallbacks CVXOPT, SCS
     assert len(seen) == 3 * len(solvers) and all(t is seen[0] for t in seen)  # each solver × 3 bounds, one clock
-    assert isinstance(seen[0], Deadline) and seen[0].limit == 7.5 and 0 < seen[0].remaining() <= 7.5
+    assert isinstance(seen[0], Deadline) and seen[0].limit == 7.5 and 0 < left[0] <= 7.5
+    assert left == sorted(left, reverse=True)  # one clock, running down
 
 
 def test_run_solver_starts_no_solve_once_the_deadline_has_passed(monkeypatch):

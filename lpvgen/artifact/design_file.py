@@ -29,9 +29,11 @@ from typing import Any
 import numpy as np
 
 from lpvgen.certificate.results import CertificateSummary, GammaResult, SolverRecord
+from lpvgen.certificate.saturation_certificate import SaturationCheck
 from lpvgen.certificate.verify import LyapunovData
 from lpvgen.runtime.errors import SpecError
 from lpvgen.spec.document import MAX_TAYLOR_ORDER, parse_spec
+from lpvgen.synthesis.antiwindup import AntiWindup
 from lpvgen.synthesis.augment import build_augmented_plant
 from lpvgen.synthesis.controller import LPVController, VertexMatrices
 from lpvgen.synthesis.polytope import Polytope
@@ -281,9 +283,51 @@ def read_design(cls: type, text: str, origin: str):
     solver = _result(solver_fields, SolverRecord)
     certificate = _result(top.object("certificate"), CertificateSummary)
     timings = top.object("timings") if "timings" in data else _Fields({}, "timings", origin)
+    anti_windup, saturation = None, None
+    if spec.problem.anti_windup == "static":
+        anti_windup, saturation = _anti_windup(top.object("anti_windup"), spec.plant.A.shape[0],
+                                               controller.nx, controller.nu)
+        controller = controller.with_anti_windup(anti_windup.E)
+    elif "anti_windup" in data:
+        raise top.error("anti_windup", "is present, but the spec's problem.anti_windup is \"none\"")
     return cls(spec=spec, controller=controller, synthesis_controller=synthesis, gamma=gamma,
                lyapunov=lyap, solver=solver, certificate=certificate, timings=timings.data,
-               lpvgen_version=top.text("lpvgen_version"))
+               lpvgen_version=top.text("lpvgen_version"), anti_windup=anti_windup, saturation=saturation)
+
+
+def _anti_windup(fields: _Fields, n: int, nc: int, nu: int) -> tuple[AntiWindup, SaturationCheck | None]:
+    """The ``anti_windup`` object: E, the region P, G, T and its check, shapes and ranges checked."""
+    if fields.text("kind") != "static":
+        raise fields.error(fields.field("kind"), "is not \"static\"")
+    N = n + nc
+    P = _well_conditioned(fields, "P", N, positive_definite=True)
+    periods = fields.get("periods")
+    if not isinstance(periods, list) or not 1 <= len(periods) <= 10_000:
+        raise fields.error(fields.field("periods"), "is not a list of periods")
+    aw = AntiWindup(E=fields.matrix("E", (nc, nu)), P=P, G=fields.matrix("G", (nu, N)),
+                    T=_vector(fields, "T", nu, positive=True),
+                    limits=_vector(fields, "limits", nu, positive=True),
+                    direction=_vector(fields, "direction", N),
+                    periods=np.array([_number(v, fields.field("periods"), fields, positive=True)
+                                      for v in periods]))
+    check = fields.get("check")
+    if check is None:
+        return aw, None
+    c = _Fields(check, fields.field("check"), fields.origin)
+    holds = c.get("holds")
+    if not isinstance(holds, bool):
+        raise c.error(c.field("holds"), "is not true or false")
+    return aw, SaturationCheck(holds, c.number("decrease_margin"), c.number("region_margin"),
+                               c.integer("periods", 1, 10_000_000), c.number("radius", positive=True),
+                               c.number("reference_step", positive=True))
+
+
+def _vector(fields: _Fields, key: str, size: int, positive: bool = False) -> np.ndarray:
+    """A list of ``size`` numbers (each > 0 if ``positive``)."""
+    values = fields.get(key)
+    if not isinstance(values, list) or len(values) != size:
+        raise fields.error(fields.field(key), f"is not a list of {size} numbers")
+    return np.array([_number(v, fields.field(key), fields, positive) for v in values])
 
 
 def _renamed(fields: _Fields, cls: type) -> _Fields:

@@ -10,10 +10,12 @@ from pathlib import Path
 
 from lpvgen.artifact.design_file import FORMAT_VERSION, integrity_hash, read_capped, read_design
 from lpvgen.certificate.results import CertificateSummary, GammaResult, SolverRecord
+from lpvgen.certificate.saturation_certificate import SaturationCheck
 from lpvgen.certificate.verify import LyapunovData
 from lpvgen.runtime.outputs import write_text_atomic
 from lpvgen.runtime.version import __version__
 from lpvgen.spec.document import Spec
+from lpvgen.synthesis.antiwindup import AntiWindup
 from lpvgen.synthesis.controller import LPVController
 from lpvgen.synthesis.polytope import Polytope
 
@@ -52,6 +54,11 @@ class Design:
         ``total`` the wall time of the whole ``design()``.
     lpvgen_version : str
         Version that made the design.
+    anti_windup : AntiWindup or None
+        With ``problem.anti_windup = "static"``: the gain E (also in ``controller``) and the region ℰ
+        it is proved with (docs/antiwindup.md).
+    saturation : SaturationCheck or None
+        The numpy re-check of that region, with what it certifies.
     """
 
     spec: Spec
@@ -63,6 +70,8 @@ class Design:
     certificate: CertificateSummary
     timings: dict = field(default_factory=dict)
     lpvgen_version: str = __version__
+    anti_windup: AntiWindup | None = None
+    saturation: SaturationCheck | None = None
 
     @property
     def name(self) -> str:
@@ -100,6 +109,9 @@ class Design:
         }
         if self.spec.sampling.auto_order:  # taylor_order = "auto" in the spec: the N it chose
             data["auto_taylor_order"] = self.polytope.order
+        if self.anti_windup is not None:  # absent without anti-windup: those files are as before
+            data["anti_windup"] = {**self.anti_windup.to_dict(),
+                                   "check": None if self.saturation is None else self.saturation.to_dict()}
         data["integrity"] = integrity_hash(json.loads(json.dumps(data, allow_nan=True)))
         return data
 

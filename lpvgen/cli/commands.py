@@ -75,6 +75,8 @@ def gamma_lines(result) -> list[str]:
         lines.append(f"{result.name}: γ_certified = {g.certified:.6g} > 1: the weighted specs are not "
                      f"met; the largest frozen gain is {_z_name(result, worst.index)} = "
                      f"{worst.gain:.4g} at h = {1e3 * worst.period:.6g} ms")
+    if getattr(result, "saturation", None) is not None:
+        lines.append(f"{result.name}: {result.saturation.summary()}")
     return lines
 
 
@@ -184,7 +186,28 @@ def run_verify(args: argparse.Namespace) -> int:
           f"{frozen_loop_words(cert.frozen_loop_norm, cert.frozen_loop_gap)} over {cert.num_periods} "
           f"periods; {best_lti}; "
           f"closed-loop spectral radius <= {radius:.9f}")
+    if loaded.anti_windup is not None:
+        _verify_saturation(loaded, args.design)
     return 0
+
+
+def _verify_saturation(loaded, origin: str) -> None:
+    """Re-check the anti-windup region in numpy; NotCertifiedError if it fails or the file claims more."""
+    from lpvgen.certificate.saturation_certificate import check_saturation
+    from lpvgen.synthesis.antiwindup import saturated_plant
+
+    check = check_saturation(saturated_plant(loaded.spec), loaded.controller, loaded.anti_windup)
+    if not check.holds:
+        raise NotCertifiedError(f"{origin}: anti_windup: the region fails its numpy check (decrease margin "
+                                f"{check.decrease_margin:.3g}, region margin {check.region_margin:.3g})")
+    claimed = loaded.saturation
+    if claimed is not None and (claimed.radius > check.radius * (1 + 1e-9)
+                                or claimed.reference_step > check.reference_step * (1 + 1e-9)):
+        raise NotCertifiedError(f"{origin}: anti_windup.check: the file claims a region of "
+                                f"{claimed.radius:.9g} and a step of {claimed.reference_step:.9g}, the check "
+                                f"computes {check.radius:.9g} and {check.reference_step:.9g}; "
+                                "re-run `lpvgen design`")
+    print(f"{origin}: {check.summary()}")
 
 
 def _emit_args(parser: argparse.ArgumentParser) -> None:

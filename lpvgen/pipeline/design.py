@@ -14,6 +14,7 @@ from lpvgen.artifact.design_record import FORMAT_VERSION, MAX_DESIGN_BYTES, Desi
 from lpvgen.certificate.lti_bound import gamma_bracket
 from lpvgen.certificate.lti_optimum import gap_warning, lti_optimum
 from lpvgen.certificate.results import GammaResult, SolverRecord
+from lpvgen.certificate.saturation_certificate import check_saturation
 from lpvgen.certificate.verify import EXACT_TOLERANCE, Certificate, LyapunovData, certify
 from lpvgen.pipeline.failure import lmi_infeasibility, synthesis_failure
 from lpvgen.runtime import progress
@@ -21,6 +22,12 @@ from lpvgen.runtime.deadline import Deadline
 from lpvgen.runtime.errors import InfeasibleError, LmiFailedError, NotCertifiedError
 from lpvgen.solvers import sdp_size
 from lpvgen.spec.document import RETRY_BACKOFF, Spec, load_spec
+from lpvgen.synthesis.antiwindup import (
+    design_antiwindup,
+    reference_direction,
+    saturated_plant,
+    symmetric_limits,
+)
 from lpvgen.synthesis.augment import AugmentedPlant, build_augmented_plant
 from lpvgen.synthesis.conditioning import data_conditioning
 from lpvgen.synthesis.controller import LPVController
@@ -239,14 +246,16 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
             best = candidate
         second = None if looked_again else _second_opinion(solution, chain, solver)
         if second is None:
-            return _with_lti_optimum(_with_exact_grid(best, augmented, deadline), augmented, deadline)
+            return _with_anti_windup(_with_lti_optimum(_with_exact_grid(best, augmented, deadline), augmented,
+                                                       deadline))
         # an inexact γ minimisation is not taken for the optimum: the next interior-point solver of the
         # chain solves the same problem, and the lower certified γ of the two is kept
         log.info("%s's γ minimisation ended %s: trying %s as well", solver, solution.gamma_status, second)
         attempts[attempt + 1:] = [(second, 1.0, spec.synthesis.backoff)]
         looked_again = True
     if best is not None:
-        return _with_lti_optimum(_with_exact_grid(best, augmented, deadline), augmented, deadline)
+        return _with_anti_windup(_with_lti_optimum(_with_exact_grid(best, augmented, deadline), augmented,
+                                                   deadline))
     if exact_failure is not None:
         raise _exact_error(exact_failure, exact_bounds, deadline.limit if deadline.expired() else None)
     if not_certified is not None:
@@ -310,6 +319,31 @@ def _with_lti_optimum(result: Design, augmented: AugmentedPlant, deadline: Deadl
                     lti_optimum_period=optimum.period)
     timings = {**result.timings, "lti_optimum": seconds, "total": result.timings.get("total", 0.0) + seconds}
     return replace(result, gamma=gamma, timings=timings)
+
+
+def _with_anti_windup(result: Design) -> Design:
+    """With ``problem.anti_windup = "static"``: ``result`` with the gain E, its region and the region's check.
+
+    The linear design is unchanged (E acts only while u saturates). Raises :class:`InfeasibleError`
+    if the anti-windup LMI has no solution and :class:`NotCertifiedError` if its numpy re-check fails.
+    """
+    if result.spec.problem.anti_windup != "static":
+        return result
+    start = time.perf_counter()
+    plant = saturated_plant(result.spec)
+    controller = result.controller
+    aw = design_antiwindup(plant, controller, reference_direction(result.spec, controller.nx),
+                           symmetric_limits(controller))
+    controller = controller.with_anti_windup(aw.E)
+    check = check_saturation(plant, controller, aw)
+    if not check.holds:
+        raise NotCertifiedError(f"problem.anti_windup: the region of the anti-windup loop fails its numpy "
+                                f"check (decrease margin {check.decrease_margin:.3g}, region margin "
+                                f"{check.region_margin:.3g}); use anti_windup = \"none\"")
+    seconds = time.perf_counter() - start
+    progress.stage_done("anti-windup", seconds)
+    timings = {**result.timings, "anti_windup": seconds, "total": result.timings.get("total", 0.0) + seconds}
+    return replace(result, controller=controller, anti_windup=aw, saturation=check, timings=timings)
 
 
 def _second_opinion(solution, chain: tuple[str, ...], solver: str) -> str | None:

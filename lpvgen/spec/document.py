@@ -132,6 +132,8 @@ class TrackingProblem:
     filter_bandwidth: float
     error_weights: tuple[SensitivityWeightSpec, ...]
     M_U: float
+    #: ``"none"`` or ``"static"``: the anti-windup of the controller (docs/antiwindup.md).
+    anti_windup: str = "none"
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,7 +144,11 @@ class GeneralProblem:
     filter_bandwidth: float
     input_weights: tuple[WeightSpec, ...]
     output_weights: tuple[WeightSpec, ...]
+    anti_windup: str = "none"
 
+
+#: The values of ``problem.anti_windup``.
+ANTI_WINDUP_KINDS = ("none", "static")
 
 #: Default β of ``synthesis.backoff``: the back-off solve runs at (1 + β)·γ_opt. 0.1 %, not the 1 % of
 #: LMI Lab's ``hinfgs``: on the benchmark library the 1 % back-off raised the coupling margin t (λ_min(R̂Ŝ)
@@ -469,6 +475,7 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
                             f"{n} states; each row selects a tracked signal from x (eq. 44)")
         disturbance = problem_table.boolean("input_disturbance", True)
         bandwidth = _input_filter(problem_table)
+        anti_windup = problem_table.string("anti_windup", "none", ANTI_WINDUP_KINDS)
         problem_table.finish()
         error_weights = _error_weights(weights, tracked.shape[0])
         control = weights.table("control")
@@ -476,10 +483,14 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
         control.finish()
         weights.finish()
         problem: TrackingProblem | GeneralProblem = TrackingProblem(
-            tracked, disturbance, bandwidth, error_weights, M_U)
+            tracked, disturbance, bandwidth, error_weights, M_U, anti_windup)
     else:
         general = _general_plant(plant_table)
         bandwidth = _input_filter(problem_table)
+        if problem_table.string("anti_windup", "none") != "none":
+            raise SpecError("problem.anti_windup: only \"none\" with kind = \"general\" (the region of "
+                            "the static anti-windup is maximised along the reference step of kind = "
+                            "\"tracking\"); remove the key")
         problem_table.finish()
         inputs = _weight_list(weights.take("input", None), "weights.input", general.Bw.shape[1])
         outputs = _weight_list(weights.take("output", None), "weights.output", general.Cz.shape[0])
@@ -497,7 +508,17 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
     else:
         signals = signals_from_tables(signal_tables, kind, general.Bu.shape[1], general.Cy.shape[0],
                                       num_w=general.Bw.shape[1], num_z=general.Cz.shape[0])
+    if problem.anti_windup == "static":
+        _check_anti_windup_limits(signals.input_limits)
     return Spec(name, kind, plant, sampling, problem, synthesis, text, signals)
+
+
+def _check_anti_windup_limits(input_limits: tuple[tuple[float, float] | None, ...]) -> None:
+    """Static anti-windup needs every input limited, with 0 strictly inside its limits."""
+    for i, pair in enumerate(input_limits):
+        if pair is None or not pair[0] < 0.0 < pair[1]:
+            raise SpecError(f"problem.anti_windup = \"static\": plant input {i} needs actuator limits with "
+                            "min < 0 < max; set min and max in its [[plant.inputs]] table")
 
 
 def _read_regular_file(path: Path, limit: int) -> bytes:

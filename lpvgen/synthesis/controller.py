@@ -104,6 +104,9 @@ class LPVController:
     precision : str
         The arithmetic of the C this is the reference of, ``"double"`` or ``"single"``: it sets the
         period end tolerance (:func:`period_end_tolerance`); the arithmetic here is always double.
+    anti_windup : ndarray, shape (nx, nu), or None
+        The static anti-windup gain E: the state update adds ``E (sat(u) − u)`` with ``u = C x``
+        (lpvgen.synthesis.antiwindup); None: no anti-windup.
     """
 
     polytope: Polytope
@@ -112,6 +115,7 @@ class LPVController:
     output_names: tuple[str, ...]
     output_limits: tuple[tuple[float, float] | None, ...] = ()
     precision: str = "double"
+    anti_windup: np.ndarray | None = None
     _state: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -122,17 +126,29 @@ class LPVController:
                              f"{self.polytope.num_vertices} polytope vertices")
         if self.output_limits and len(self.output_limits) != self.nu:
             raise ValueError(f"{len(self.output_limits)} output limits for {self.nu} outputs")
+        if self.anti_windup is not None:
+            if np.shape(self.anti_windup) != (self.nx, self.nu):
+                raise ValueError(f"anti-windup gain of shape {np.shape(self.anti_windup)}, not "
+                                 f"({self.nx}, {self.nu})")
+            if not has_one_output_map(self.vertices):
+                raise ValueError("anti-windup needs one output map u = C x (D = 0) at every vertex")
         self.reset()
 
     def with_output_limits(self, output_limits: tuple[tuple[float, float] | None, ...]) -> "LPVController":
         """The same controller with other actuator limits (a fresh state)."""
         return LPVController(self.polytope, self.vertices, self.input_names, self.output_names,
-                             tuple(output_limits), self.precision)
+                             tuple(output_limits), self.precision, self.anti_windup)
 
     def for_precision(self, precision: str) -> "LPVController":
         """The same controller as the reference of a C in ``precision`` (a fresh state)."""
         return LPVController(self.polytope, self.vertices, self.input_names, self.output_names,
-                             self.output_limits, precision)
+                             self.output_limits, precision, self.anti_windup)
+
+    def with_anti_windup(self, E: np.ndarray | None) -> "LPVController":
+        """The same controller with the static anti-windup gain ``E`` (None: none), a fresh state."""
+        return LPVController(self.polytope, self.vertices, self.input_names, self.output_names,
+                             self.output_limits, self.precision,
+                             None if E is None else np.array(E, dtype=float))
 
     @property
     def nx(self) -> int:
@@ -235,26 +251,39 @@ class LPVController:
     def output(self, y: np.ndarray) -> np.ndarray:
         """u = C x + D y with the current blended matrices (non-finite y entries count as 0).
 
-        Each u with limits is clamped to them; a clamp sets ``FLAG_U_SATURATED``. There is no
-        anti-windup: the state update does not see the clamp.
+        Each u with limits is clamped to them; a clamp sets ``FLAG_U_SATURATED``. Without
+        ``anti_windup`` the state update does not see the clamp.
         """
         y = np.asarray(y, dtype=float)
         y_used = y if np.isfinite(y).all() else np.where(np.isfinite(y), y, 0.0)
         theta, nx = self._state["theta"], self.nx
         u = theta[nx:, :nx] @ self._state["x"] + theta[nx:, nx:] @ y_used
+        u, saturated = self._saturate(u)
+        if saturated:
+            self._state["flags"] |= FLAG_U_SATURATED
+        return u
+
+    def _saturate(self, u: np.ndarray) -> tuple[np.ndarray, bool]:
+        """u clamped to the output limits, and whether one was clamped."""
+        saturated = False
         for i, limits in enumerate(self.output_limits):
             if limits is None:
                 continue
             if u[i] < limits[0]:
                 u[i] = limits[0]
-                self._state["flags"] |= FLAG_U_SATURATED
+                saturated = True
             elif u[i] > limits[1]:
                 u[i] = limits[1]
-                self._state["flags"] |= FLAG_U_SATURATED
-        return u
+                saturated = True
+        return u, saturated
 
     def update(self, y: np.ndarray) -> int:
-        """x ← x + ((A − I) x + B y); skipped (state unchanged) if any y is NaN or ±inf. Returns the flags."""
+        """x ← x + ((A − I) x + B y) [+ E (sat(u) − u)]; skipped if any y is NaN or ±inf. Returns the flags.
+
+        The state is unchanged when skipped. With ``anti_windup`` the output u = C x of the state
+        before the update (the u of this sample: D = 0) is computed again and clamped, and
+        ``E (sat(u) − u)`` is added after the increment, as the C does.
+        """
         y = np.asarray(y, dtype=float)
         if not np.isfinite(y).all():
             self._state["flags"] |= FLAG_Y_NOT_FINITE
@@ -263,6 +292,10 @@ class LPVController:
         x = self._state["x"]
         with np.errstate(over="ignore", invalid="ignore"):
             x_new = x + (theta[:nx, :nx] @ x + theta[:nx, nx:] @ y)
+            if self.anti_windup is not None:
+                u = theta[nx:, :nx] @ x
+                excess = self._saturate(u.copy())[0] - u
+                x_new = x_new + self.anti_windup @ excess
         if not np.isfinite(x_new).all():
             self._state["flags"] |= FLAG_STATE_OVERFLOW
             return self._state["flags"]

@@ -1,0 +1,109 @@
+"""What is certified under actuator saturation: the region ℰ of the anti-windup loop, re-checked in numpy.
+
+:mod:`lpvgen.synthesis.antiwindup` finds E, P, G, T with an SDP on a grid of periods. Nothing the
+solver returns is trusted: :func:`check_saturation` evaluates, without a solver,
+
+* the Lyapunov decrease (D) of the saturated loop at :data:`CHECK_PERIODS` uniformly spaced periods
+  of [h_min, h_max] (ends included), with the exact ZOH plant at each;
+* that ℰ lies in the polyhedron where the sector condition holds.
+
+This is a **grid check**: between the checked periods the decrease is not proved (no remainder bound
+on the period derivative of (D) is taken; the smallest margin found is reported). From a state in
+ℰ, with references at 0, the loop converges to 0 for every sequence of periods at which (D) holds.
+
+It also gives the largest reference step the region certifies at a constant period: after a step r
+from rest the error to the new equilibrium is −ξ_eq(r, h), the deadzone about u_eq is in the sector
+of the limits ``u_j − |u_eq,j|``, and by homogeneity of (D) in (P, T) the region for those limits is
+``ℰ·(u_j − |u_eq,j|)/u_j``. The equilibrium moves with h, so this is a frozen-period claim.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lpvgen.synthesis.antiwindup import (
+    CHECK_TOLERANCE,
+    AntiWindup,
+    SaturatedPlant,
+    closed_loops,
+    decrease_margins,
+    region_margins,
+)
+from lpvgen.synthesis.controller import LPVController
+
+#: Periods of the numpy re-check of the decrease condition.
+CHECK_PERIODS = 1001
+
+
+@dataclass(frozen=True)
+class SaturationCheck:
+    """The numpy re-check of the anti-windup region.
+
+    Attributes
+    ----------
+    holds : bool
+        (D) negative definite at every checked period and ℰ inside the polyhedron.
+    decrease_margin : float
+        The largest (least negative) Jacobi-scaled eigenvalue of (D)/h over the checked periods.
+    region_margin : float
+        The smallest ``1 − (K_u − G)_j P⁻¹ (K_u − G)_jᵀ / u_j²`` over the outputs.
+    periods : int
+        How many periods were checked.
+    radius : float
+        ℰ's extent along its design direction (for tracking: the tracked signal, rad for the pendulum).
+    reference_step : float
+        The largest reference step certified at every checked constant period (see module doc).
+    """
+
+    holds: bool
+    decrease_margin: float
+    region_margin: float
+    periods: int
+    radius: float
+    reference_step: float
+
+    def summary(self) -> str:
+        """One line for ``lpvgen design``/``verify``."""
+        verdict = "holds" if self.holds else "FAILS"
+        return (f"saturation: region {verdict} on a {self.periods}-period grid (margin "
+                f"{self.decrease_margin:.2e}); initial tracked-signal offset ≤ {self.radius:.4g}, reference "
+                f"step ≤ {self.reference_step:.4g} (frozen period) recover under the actuator limits")
+
+    def to_dict(self) -> dict:
+        """JSON-ready (``design.json``'s ``anti_windup.check``)."""
+        return {"holds": self.holds, "decrease_margin": self.decrease_margin,
+                "region_margin": self.region_margin, "periods": self.periods, "radius": self.radius,
+                "reference_step": self.reference_step}
+
+
+def equilibrium_per_reference(plant: SaturatedPlant, controller: LPVController, h: float) -> np.ndarray:
+    """ξ_eq(r, h) of the unsaturated loop for r = 1 (every reference at 1)."""
+    (Ah, _), = closed_loops(plant, controller, np.array([h]), np.zeros((controller.nx, controller.nu)))
+    m = controller.matrices_at(h)
+    k = plant.num_references
+    drive = np.concatenate([np.zeros(plant.order), m.B[:, :k] @ np.ones(k)])
+    return np.linalg.solve(-h * Ah, drive)
+
+
+def certified_reference_step(plant: SaturatedPlant, controller: LPVController, aw: AntiWindup,
+                             periods: np.ndarray) -> float:
+    """The smallest over ``periods`` of ``1/(√(ξ_eqᵀPξ_eq) + max_j |u_eq,j|/u_j)`` (per unit r)."""
+    Ku = np.hstack([np.zeros((controller.nu, plant.order)), controller.vertices[0].C])
+    steps = []
+    for h in periods:
+        xi = equilibrium_per_reference(plant, controller, float(h))
+        u_eq = Ku @ xi
+        steps.append(1.0 / (np.sqrt(xi @ aw.P @ xi) + np.max(np.abs(u_eq) / aw.limits)))
+    return float(min(steps))
+
+
+def check_saturation(plant: SaturatedPlant, controller: LPVController, aw: AntiWindup,
+                     periods: int = CHECK_PERIODS) -> SaturationCheck:
+    """Re-check the anti-windup region in numpy (see the module doc)."""
+    h_min, h_max = controller.polytope.h_min, controller.polytope.h_max
+    grid = np.linspace(h_min, h_max, periods)
+    margins = decrease_margins(plant, controller, aw, grid)
+    region = region_margins(controller, aw, plant.order)
+    holds = bool(np.all(margins < -CHECK_TOLERANCE) and np.all(region >= 0.0))
+    reference = certified_reference_step(plant, controller, aw, np.linspace(h_min, h_max, 9))
+    return SaturationCheck(holds, float(margins.max()), float(region.min()), periods, aw.radius, reference)

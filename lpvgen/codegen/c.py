@@ -426,10 +426,25 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
         "vertices": _vertex_context(controller, lit),
         "period_to_pass": PERIOD_TO_PASS[schedule],
         "behind": schedule == "behind",
+        "anti_windup": _anti_windup_context(controller, lit),
     }
     context.update(_signal_context(controller, signals, prefix.upper(), lit, precision))
+    if context["anti_windup"] is not None and len(context["limited_outputs"]) != nu:
+        raise SpecError("problem.anti_windup = \"static\": every output needs actuator limits in the C "
+                        "(pass the spec's signals)")
     context.update(_coordinate_context(controller, lit))
     return context
+
+
+def _anti_windup_context(controller: LPVController, lit) -> list[dict[str, Any]] | None:
+    """The rows of the static anti-windup gain E as literals (one per state), or None without it."""
+    if controller.anti_windup is None:
+        return None
+    if not has_one_output_map(controller.vertices):  # u = C x is what the update recomputes
+        raise SpecError("problem.anti_windup: the controller's output map differs between vertices")
+    E = np.asarray(controller.anti_windup, dtype=float)
+    return [{"label": f"x[{i}]", "entries": [lit(float(v), f"E[{i}][{j}]") for j, v in enumerate(row)]}
+            for i, row in enumerate(E)]
 
 
 # ------------------------------------------------------------------------------------ rendering

@@ -42,6 +42,9 @@ log = logging.getLogger(__name__)
 #: The flags every generated file must compile warning-free with (the project's C standard).
 STRICT_FLAGS: tuple[str, ...] = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion",
                                  "-Wdouble-promotion", "-Wshadow", "-Werror", "-O2")
+#: The saturated replay (designs with anti-windup) scales the reference so that the unclamped u
+#: would reach this many times its limits.
+SATURATION_REACH = 3.0
 #: Steps of the closed-loop replay.
 REPLAY_STEPS = 2000
 #: |u_C − u_Py| may be this many times its first-order rounding bound (lpvgen.codegen.rounding_bound):
@@ -81,6 +84,7 @@ class CheckResult:
     flags: tuple[str, ...]
     steps: int
     measure: "ReplayMeasure"
+    saturated: "ReplayMeasure | None" = None
 
     @property
     def precision(self) -> str:
@@ -104,7 +108,15 @@ class CheckResult:
         return (f"check: {self.version}: compiled warning-free ({name} {' '.join(self.flags)}); closed loop "
                 f"{self.steps} steps ({self.precision}){horizon}, max |u_C - u_Python| = {m.max_error:.3g} "
                 f"(rounding bound there {m.bound:.3g}), at most {m.ratio:.3g} x the bound over the run, "
-                f"{m.one_step_ratio:.3g} x per step (allowed {SAFETY_FACTOR:g} x)")
+                f"{m.one_step_ratio:.3g} x per step (allowed {SAFETY_FACTOR:g} x)" + self._saturated_words())
+
+    def _saturated_words(self) -> str:
+        s = self.saturated
+        if s is None:
+            return ""
+        return (f"; saturated replay (anti-windup, reference scaled to drive u to {SATURATION_REACH:g} x its "
+                f"limits): {s.clamped} of {s.compared} steps clamped, max |u_C - u_Python| = "
+                f"{s.max_error:.3g}, at most {s.ratio:.3g} x the bound, {s.one_step_ratio:.3g} x per step")
 
 
 def find_compilers() -> tuple[str, ...]:
@@ -257,6 +269,8 @@ class ReplayMeasure:
         Steps compared (all but those after the loop diverged, :func:`compared_steps`).
     trajectory_steps : int
         Steps of the comparison along the run (fewer if the reference's own state overflowed).
+    clamped : int
+        Compared steps where the reference clamped a u to its limits.
     """
 
     max_error: float
@@ -266,6 +280,7 @@ class ReplayMeasure:
     precision: str
     compared: int
     trajectory_steps: int
+    clamped: int = 0
 
 
 def _ratio(error: np.ndarray, bound: np.ndarray) -> np.ndarray:
@@ -353,9 +368,36 @@ class _StateRecorder:
         return self.controller.update(v)
 
 
+def saturating_scale(design, steps: int = REPLAY_STEPS) -> float:
+    """The factor on the replay's reference that drives u to :data:`SATURATION_REACH` times its limits.
+
+    From a run of the Python reference without limits on the replay's periods; 1 if u has no limits.
+    """
+    from lpvgen.analysis import linear_plant, run_loop, square_reference
+    from lpvgen.analysis.settings import ScenarioSettings
+
+    limits = [min(-pair[0], pair[1]) for pair in design.controller.output_limits if pair is not None]
+    if not limits or design.spec.plant is None:
+        return 1.0
+    poly = design.polytope
+    schedule = _PeriodSequence(poly.h_min, poly.h_max, steps)
+    duration = float(np.sum(schedule.values[:steps])) - 0.5 * float(schedule.values[steps - 1])
+    settings = ScenarioSettings.for_design(design)
+    reference = square_reference(settings.amplitude, settings.reference_period_s,
+                                 design.spec.problem.tracked.shape[0])
+    free = design.controller.with_output_limits(())
+    run = run_loop(linear_plant(design), free, schedule, duration, reference, state_limit=None)
+    peak = float(np.max(np.abs(run.u[np.all(np.isfinite(run.u), axis=1)]), initial=0.0))
+    return SATURATION_REACH * min(limits) / peak if peak > 0.0 else 1.0
+
+
 def replay_record(design, folder: str | Path, steps: int = REPLAY_STEPS,
-                  compiler: str | None = None) -> ReplayRecord:
-    """The closed-loop replay of :func:`replay`, recorded, without its verdict (same parameters)."""
+                  compiler: str | None = None, reference_scale: float = 1.0) -> ReplayRecord:
+    """The closed-loop replay of :func:`replay`, recorded, without its verdict (same parameters).
+
+    ``reference_scale`` multiplies the square reference (:func:`saturating_scale`: a replay with u
+    clamped).
+    """
     from lpvgen.analysis import linear_plant, run_loop, square_reference
     from lpvgen.analysis.settings import ScenarioSettings
 
@@ -370,7 +412,7 @@ def replay_record(design, folder: str | Path, steps: int = REPLAY_STEPS,
     if design.spec.plant is not None:
         plant, x0 = linear_plant(design), None
         settings = ScenarioSettings.for_design(design)
-        reference = square_reference(settings.amplitude, settings.reference_period_s,
+        reference = square_reference(settings.amplitude * reference_scale, settings.reference_period_s,
                                      design.spec.problem.tracked.shape[0])
     else:  # general kind: the generalised plant's (A, Bu, Cy, Dyu), excited by its initial state
         from lpvgen.analysis import LinearPlant
@@ -391,7 +433,7 @@ def replay_record(design, folder: str | Path, steps: int = REPLAY_STEPS,
 
 
 def replay(design, folder: str | Path, steps: int = REPLAY_STEPS,
-           compiler: str | None = None) -> ReplayMeasure:
+           compiler: str | None = None, reference_scale: float = 1.0) -> ReplayMeasure:
     """Run the C of ``folder`` in closed loop and the Python reference on the same ``(h_k, v_k)``.
 
     At every step ``|u_C − u_Py|`` must be at most :data:`SAFETY_FACTOR` times the rounding bound
@@ -409,6 +451,8 @@ def replay(design, folder: str | Path, steps: int = REPLAY_STEPS,
         Replay length.
     compiler : str, optional
         The compiler that builds the C (default the platform's).
+    reference_scale : float
+        Factor on the square reference (:func:`saturating_scale` for a replay with u clamped).
 
     Returns
     -------
@@ -419,7 +463,7 @@ def replay(design, folder: str | Path, steps: int = REPLAY_STEPS,
     NotCertifiedError
         u departs from the reference by more than the band, or the flags differ, at some step.
     """
-    replayed = replay_record(design, folder, steps, compiler)
+    replayed = replay_record(design, folder, steps, compiler, reference_scale)
     run, record, bound, precision = replayed.run, replayed.reference, replayed.bound, replayed.precision
     compared = compared_steps(replayed, steps)
     if compared == 0:
@@ -441,8 +485,9 @@ def replay(design, folder: str | Path, steps: int = REPLAY_STEPS,
             f"(h = {float(run.h[k])!r} s) |u_C - u_Python| = {float(error[k, i]):.3g} for {names[i]}, "
             f"{float(ratio[k, i]):.3g} x its rounding bound {float(bound[k, i]):.3g} ({precision}; "
             f"allowed {SAFETY_FACTOR:g} x)")
+    clamped = int(np.sum(np.any(record.u[:compared] != record.u_raw[:compared], axis=1)))
     return ReplayMeasure(float(error[largest]), float(bound[largest]), float(ratio[worst]), one_step,
-                         precision, compared, along)
+                         precision, compared, along, clamped)
 
 
 def _trajectory_steps(run, record, bound: np.ndarray, compared: int, in_range: int) -> int:
@@ -549,5 +594,13 @@ def check_folder(design, folder: str | Path, steps: int = REPLAY_STEPS,
             measure = replay(design, folder, steps, compiler)
         except NotCertifiedError as error:
             raise NotCertifiedError(f"built with {compiler_name(compiler)}: {error}") from None
-        results.append(CheckResult(compiler, compiler_version(compiler), STRICT_FLAGS, steps, measure))
+        saturated = None
+        if design.controller.anti_windup is not None:  # a second replay with u clamped
+            try:
+                saturated = replay(design, folder, steps, compiler, saturating_scale(design, steps))
+            except NotCertifiedError as error:
+                raise NotCertifiedError(f"built with {compiler_name(compiler)}, saturated replay: "
+                                        f"{error}") from None
+        results.append(CheckResult(compiler, compiler_version(compiler), STRICT_FLAGS, steps, measure,
+                                   saturated))
     return tuple(results)

@@ -138,7 +138,7 @@ def _checked_provenance(design: Design, target: str, prefix: str | None) -> "tup
     except NotCertifiedError as error:
         raise NotCertifiedError(f"{error}; no C written") from None
     check_stability(design)
-    return {
+    provenance = {
         "lpvgen_version": design.lpvgen_version,
         "design": design.name,
         "spec_sha256": design.spec.sha256,
@@ -146,5 +146,12 @@ def _checked_provenance(design: Design, target: str, prefix: str | None) -> "tup
         "taylor_order": design.polytope.order,
         "gamma_certified": proof.gamma,
         "solver": design.solver.name,
-    }, proof
+    }
+    if design.saturation is not None:  # only with anti-windup: other designs' C is unchanged
+        check = design.saturation
+        provenance["anti_windup"] = (
+            f"static; region x'Px <= 1 in (plant, controller) states (design.json anti_windup.P), "
+            f"{check.periods}-period grid check; initial tracked offset <= {check.radius:.4g}, reference "
+            f"step <= {check.reference_step:.4g} (constant period) recover under the limits")
+    return provenance, proof
 

@@ -113,19 +113,16 @@ def reference_run(controller: LPVController, h: np.ndarray, v: np.ndarray) -> Re
     ReferenceRun
     """
     controller.reset()
-    free = controller.with_output_limits(())  # the same state recursion, u not clamped
     record = {name: [] for name in ("h", "alpha", "z", "x_next", "updated", "u_raw", "u", "flags")}
     for k in range(len(h)):
         flags = int(controller.set_period(float(h[k])) or 0)
-        free.set_period(float(h[k]))
         x = controller.state
         record["h"].append(controller.period)
         record["alpha"].append(controller.polytope.coordinates(controller.period))
         record["z"].append(np.concatenate((x, v[k])))
-        record["u_raw"].append(free.output(v[k]))
+        record["u_raw"].append(controller.output_unclamped(v[k]))
         record["u"].append(controller.output(v[k]))
         update_flags = int(controller.update(v[k]) or 0)
-        free.update(v[k])
         record["flags"].append(flags | update_flags)
         record["x_next"].append(controller.state)
         record["updated"].append(not update_flags & (FLAG_Y_NOT_FINITE | FLAG_STATE_OVERFLOW))
@@ -323,9 +320,39 @@ def local_bounds(controller: LPVController, run: ReferenceRun, precision: str) -
         local = np.einsum("krc,kc->kr", product, z) + np.einsum("krc,kc->kr", np.abs(theta), d_input)
         local += m * (eta_c + eta_d)  # each row's m products may underflow
         update = local[:, :nx] + (u_c + u_d) * np.abs(run.x_next) + eta_c + eta_d
+    A = np.eye(nx)[None, :, :] + theta[:, :nx, :nx]
+    if controller.anti_windup is not None:
+        update, A = _anti_windup_terms(controller, run, local[:, nx:], update, A, u_c, u_d, u_table,
+                                       eta_c + eta_d)
     update = np.where(run.updated[:, None], update, 0.0)
-    A = np.eye(nx)[None, :, :] + np.where(run.updated[:, None, None], theta[:, :nx, :nx], 0.0)
+    A = np.where(run.updated[:, None, None], A, np.eye(nx)[None, :, :])
     return LocalBounds(output=local[:, nx:], update=update, A=A, C=theta[:, nx:, :nx])
+
+
+def _anti_windup_terms(controller: LPVController, run: ReferenceRun, output: np.ndarray, update: np.ndarray,
+                       A: np.ndarray, u_c: float, u_d: float, u_table: float, eta: float
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """The update bound and error map with ``x ← x + E (sat(u) − u)`` (the static anti-windup).
+
+    The excess ``sat(u) − u`` is 1-Lipschitz in u, so the output's local error c_k enters as
+    ``|E| c_k``; its subtraction, the products of ``E·excess`` (summed over n_u, then added to x: one
+    more rounding of x⁺) and, in single precision, E's rounding to float add to b_k. A state error
+    passes the deadzone as ``−E C e`` where u is clamped (slope −1), not at all where it is not: the
+    error map is ``A − E S_k C``, S_k the clamped outputs (first order: at a step whose u is within
+    rounding of a limit either branch may be taken, by an amount within that rounding).
+    """
+    E = np.abs(np.asarray(controller.anti_windup, dtype=float))
+    nu = E.shape[1]
+    excess = np.abs(run.u - run.u_raw)
+    products = (gamma(nu + 1, u_c) + gamma(nu + 1, u_d) + u_table) * (excess @ E.T)
+    subtraction = (u_c + u_d) * (excess @ E.T)
+    with np.errstate(over="ignore", invalid="ignore"):
+        update = (update + output @ E.T + products + subtraction + (u_c + u_d) * np.abs(run.x_next)
+                  + nu * eta)
+    clamped = (run.u != run.u_raw).astype(float)  # (K, n_u)
+    C = np.stack([v.C for v in controller.vertices])[0]
+    A = A - np.einsum("iu,ku,uc->kic", np.asarray(controller.anti_windup, dtype=float), clamped, C)
+    return update, A
 
 
 def propagate(local: LocalBounds) -> np.ndarray:
@@ -416,6 +443,10 @@ def one_step_run(controller: LPVController, h: np.ndarray, v: np.ndarray,
         if limits is not None:
             u[:, i] = np.clip(u[:, i], limits[0], limits[1])
             flags = flags | np.where(u[:, i] != u_raw[:, i], FLAG_U_SATURATED, 0)
+    if controller.anti_windup is not None:  # x⁺ += E (sat(u) − u), u = C x of the state before
+        with np.errstate(over="ignore", invalid="ignore"):
+            x_next = np.where(finite[:, None], x_next + (u - u_raw) @ np.asarray(controller.anti_windup).T,
+                              x_next)
     overflow = finite & ~np.all(np.isfinite(x_next), axis=1)
     flags = flags | np.where(~finite, FLAG_Y_NOT_FINITE, 0) | np.where(overflow, FLAG_STATE_OVERFLOW, 0)
     x_next = np.where(overflow[:, None], x_before, x_next)

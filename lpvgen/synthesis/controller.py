@@ -263,6 +263,13 @@ class LPVController:
             self._state["flags"] |= FLAG_U_SATURATED
         return u
 
+    def output_unclamped(self, y: np.ndarray) -> np.ndarray:
+        """u = C x + D y as :meth:`output` computes it, before the clamp (no flags set)."""
+        y = np.asarray(y, dtype=float)
+        y_used = y if np.isfinite(y).all() else np.where(np.isfinite(y), y, 0.0)
+        theta, nx = self._state["theta"], self.nx
+        return theta[nx:, :nx] @ self._state["x"] + theta[nx:, nx:] @ y_used
+
     def _saturate(self, u: np.ndarray) -> tuple[np.ndarray, bool]:
         """u clamped to the output limits, and whether one was clamped."""
         saturated = False

@@ -69,6 +69,20 @@ def pendulum_design():
     return cached_design(pendulum_spec_text())
 
 
+def pendulum_antiwindup_text() -> str:
+    """The bundled pendulum spec with ``problem.anti_windup = "static"``."""
+    text = pendulum_spec_text()
+    marker = "input_disturbance = true"
+    assert marker in text
+    return text.replace(marker, marker + '\nanti_windup = "static"', 1)
+
+
+@pytest.fixture
+def pendulum_antiwindup_design():
+    """The paper's design with the static anti-windup (E and its region)."""
+    return cached_design(pendulum_antiwindup_text())
+
+
 #: The general-kind servo 1/(s(s+1)) with a disturbance and sensor noise, as a [plant] TOML table.
 SERVO_PLANT = """[plant]
 A = [[0.0, 1.0], [0.0, -1.0]]

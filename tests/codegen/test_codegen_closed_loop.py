@@ -189,3 +189,37 @@ def test_general_kind_design_closed_loop_c_equals_python(tmp_path, precision, to
 def test_pendulum_design_spec_is_the_bundled_example(pendulum_design):
     assert pendulum_design.spec.source == pendulum_spec_text()
     assert parse_spec(pendulum_spec_text()).name == "t_pendulum"
+
+
+@pytest.mark.parametrize("precision, tolerance", [("double", 1e-12), ("single", 1e-4)])
+def test_antiwindup_saturated_closed_loop_c_equals_python(pendulum_antiwindup_design, tmp_path, precision,
+                                                          tolerance):
+    # θ steps of 0.1 rad ask for up to 0.17 N; clamped at ±0.12 N (E does not depend on the size of
+    # the limits: the LMIs are homogeneous in it) the clamp and the anti-windup term act on many steps
+    design = pendulum_antiwindup_design
+    assert design.controller.anti_windup is not None
+    plant = model_plant("t_pendulum", linear=True)
+    steps = 2000
+    limit = 0.12
+    run_c, run_py, _ = _compare(design, plant, sim.square_reference(0.05, 4.0), precision, tmp_path,
+                                _duration(design, steps), tolerance, force_limit=limit, steps=steps)
+    saturated = (run_py.flags & FLAG_U_SATURATED) != 0
+    assert saturated.mean() > 0.02, saturated.mean()
+    assert np.abs(run_c.u).max() == pytest.approx(limit, rel=1e-7)
+
+
+def test_antiwindup_changes_the_c_state_only_while_saturated(pendulum_design, pendulum_antiwindup_design,
+                                                             tmp_path):
+    # the same linear design: without a clamp the two C controllers are the same controller
+    h = pendulum_design.polytope.h_min
+    outputs = []
+    for name, design in (("plain", pendulum_design), ("aw", pendulum_antiwindup_design)):
+        out = tmp_path / name
+        emit_c(design.controller, out, prefix="t_pendulum", signals=design.spec.signals)
+        c_controller = build_c_controller(out, "t_pendulum")
+        small = [c_controller.step(np.array([1e-4 * math.sin(k / 50), 0.0, 0.0]), h)[0] for k in range(300)]
+        large = [c_controller.step(np.array([0.0, 0.0, 2.0]), h)[0] for _ in range(50)]
+        outputs.append((np.array(small), c_controller.state))
+        assert max(abs(u) for u in large) == 1.0
+    np.testing.assert_allclose(outputs[0][0], outputs[1][0], rtol=0, atol=1e-13)
+    assert np.abs(outputs[0][1] - outputs[1][1]).max() > 1e-3  # the clamp changed the AW state

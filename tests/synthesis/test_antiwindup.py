@@ -1,0 +1,175 @@
+"""The static anti-windup: its region ℰ falsified by simulation, its numpy check, the spec and the file.
+
+The saturated loop is simulated here from the matrices (exact ZOH of the plant, the controller's
+blended matrices, the clamp and E), not through LPVController, except where the reference step itself
+is the subject.
+"""
+
+import json
+
+import numpy as np
+import pytest
+from conftest import pendulum_antiwindup_text, rehashed
+
+from lpvgen.artifact.design_record import Design
+from lpvgen.certificate.saturation_certificate import check_saturation
+from lpvgen.runtime.errors import SpecError
+from lpvgen.spec.document import parse_spec
+from lpvgen.synthesis.antiwindup import (
+    AntiWindup,
+    decrease_margins,
+    region_margins,
+    saturated_plant,
+)
+from lpvgen.synthesis.sampling import zoh
+
+
+class SaturatedLoop:
+    """ξ = (x_plant, x_controller) of the regulation loop, r = 0, u clamped to ±limit, with E."""
+
+    def __init__(self, design):
+        self.design, self.controller = design, design.controller
+        self.plant = saturated_plant(design.spec)
+        self.E = design.controller.anti_windup
+        self.limit = design.anti_windup.limits
+        self.n = self.plant.order
+        self.cache = {}
+
+    def matrices(self, h):
+        if h not in self.cache:
+            A_p, B_p = zoh(self.plant.A, self.plant.B, h)
+            self.cache[h] = (A_p, B_p, self.controller.matrices_at(h))
+        return self.cache[h]
+
+    def step(self, xi, h):
+        A_p, B_p, m = self.matrices(h)
+        x_p, x_c = xi[:self.n], xi[self.n:]
+        u = m.C @ x_c
+        u_sat = np.clip(u, -self.limit, self.limit)
+        y = self.plant.Cy @ x_p + self.plant.Dy @ u_sat
+        x_c = m.A @ x_c + m.B @ y + self.E @ (u_sat - u)
+        x_p = A_p @ x_p + B_p @ u_sat
+        return np.concatenate([x_p, x_c])
+
+
+def _periods(rng, design, count):
+    poly = design.polytope
+    return rng.uniform(poly.h_min, poly.h_max, count)
+
+
+def test_lyapunov_function_decreases_from_the_boundary_of_the_region(pendulum_antiwindup_design):
+    # from points just inside ℰ, at periods drawn from the continuum (not the synthesis grid), V must
+    # fall at every step: the property the certificate claims, tested on trajectories
+    design = pendulum_antiwindup_design
+    loop, P = SaturatedLoop(design), design.anti_windup.P
+    rng = np.random.default_rng(3)
+    L = np.linalg.cholesky(np.linalg.inv(P))
+    saturating = 0
+    for _ in range(12):
+        xi = L @ rng.standard_normal(P.shape[0])
+        xi *= 0.999 / np.sqrt(xi @ P @ xi)
+        V = xi @ P @ xi
+        for h in _periods(rng, design, 300):
+            saturating += bool(np.any(np.abs(loop.controller.vertices[0].C @ xi[loop.n:]) > loop.limit))
+            xi = loop.step(xi, h)
+            V_next = xi @ P @ xi
+            assert V_next < V, (V, V_next)
+            V = V_next
+    assert saturating > 0  # the boundary of ℰ reaches into the deadzone: the sector part is exercised
+
+
+def test_divergence_under_switching_starts_outside_the_region(pendulum_antiwindup_design):
+    # initial θ (controller at rest) from well inside ℰ to past the physical limit 0.0286 rad of ±1 N
+    # (unstable mode 4.96 rad/s: no controller recovers more)
+    design = pendulum_antiwindup_design
+    loop, P = SaturatedLoop(design), design.anti_windup.P
+    rng = np.random.default_rng(5)
+    periods = _periods(rng, design, 6000)
+    outcome = {}
+    for theta in (0.5 * design.anti_windup.radius, 0.99 * design.anti_windup.radius, 0.02, 0.031):
+        xi = np.zeros(P.shape[0])
+        xi[2] = theta
+        inside = xi @ P @ xi <= 1.0
+        for h in periods:
+            xi = loop.step(xi, h)
+            if np.abs(xi).max() > 1e3:
+                break
+        diverged = np.abs(xi).max() > 1e3
+        outcome[theta] = diverged
+        assert not (diverged and inside), theta
+        if inside:
+            assert np.abs(xi[:loop.n]).max() < 0.2 * theta  # converging (slowly: near-integrators)
+    assert outcome[0.031]  # the run can diverge at all
+
+
+def test_numpy_check_refuses_a_gain_or_region_it_was_not_proved_for(pendulum_antiwindup_design):
+    design = pendulum_antiwindup_design
+    plant, aw = saturated_plant(design.spec), design.anti_windup
+    periods = np.linspace(design.polytope.h_min, design.polytope.h_max, 21)
+    assert decrease_margins(plant, design.controller, aw, periods).max() < 0.0
+    assert region_margins(design.controller, aw, plant.order).min() >= 0.0
+    wrong_E = AntiWindup(-aw.E, aw.P, aw.G, aw.T, aw.limits, aw.direction, aw.periods)
+    assert decrease_margins(plant, design.controller, wrong_E, periods).max() > 0.0
+    too_large = AntiWindup(aw.E, aw.P / 1.5, aw.G, aw.T / 1.5, aw.limits, aw.direction, aw.periods)
+    assert region_margins(design.controller, too_large, plant.order).min() < 0.0
+
+
+def test_reference_update_adds_e_times_the_clamped_excess(pendulum_antiwindup_design):
+    design = pendulum_antiwindup_design
+    controller = design.controller
+    controller.reset()
+    h = 0.5 * (design.polytope.h_min + design.polytope.h_max)
+    y = np.array([0.0, 0.0, 0.4])  # a θ error that drives u past 1 N within a few steps
+    m = controller.matrices_at(h)
+    x = np.zeros(controller.nx)
+    for _ in range(40):
+        u_python = controller.step(y, h)
+        u = m.C @ x
+        u_sat = np.clip(u, -1.0, 1.0)
+        np.testing.assert_allclose(u_python, u_sat, rtol=1e-12, atol=1e-15)
+        x = m.A @ x + m.B @ y + controller.anti_windup @ (u_sat - u)
+        np.testing.assert_allclose(controller.state, x, rtol=1e-10, atol=1e-12 * np.abs(x).max())
+    assert np.abs(u).max() > 1.0  # it saturated
+    controller.reset()
+
+
+def test_pendulum_region_numbers(pendulum_antiwindup_design):
+    design = pendulum_antiwindup_design
+    check = design.saturation
+    assert check.holds
+    assert check.radius == pytest.approx(design.anti_windup.radius)
+    # the E = 0 region on the same LMIs is 0.0032 rad (docs/antiwindup.md): the designed E must beat it
+    assert 0.005 < check.radius < 0.0286
+    again = check_saturation(saturated_plant(design.spec), design.controller, design.anti_windup, periods=301)
+    assert again.holds and again.reference_step == pytest.approx(check.reference_step)
+
+
+def test_design_file_round_trip_and_spec_consistency(pendulum_antiwindup_design, pendulum_design):
+    text = pendulum_antiwindup_design.dumps()
+    loaded = Design.loads(text)
+    np.testing.assert_array_equal(loaded.controller.anti_windup, pendulum_antiwindup_design.controller.anti_windup)
+    assert loaded.saturation == pendulum_antiwindup_design.saturation
+    plain = json.loads(pendulum_design.dumps())
+    assert "anti_windup" not in plain
+    plain["anti_windup"] = json.loads(text)["anti_windup"]
+    with pytest.raises(SpecError, match="anti_windup"):
+        Design.loads(json.dumps(rehashed(plain)))
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda t: t.replace('anti_windup = "static"', 'anti_windup = "dynamic"'), "use one of 'none', 'static'"),
+    (lambda t: t.replace('model = "t_pendulum"', 'model = "t_pendulum"\n[[plant.inputs]]\nname = "force"'),
+     "needs actuator limits"),
+])
+def test_spec_errors(edit, message):
+    with pytest.raises(SpecError, match=message):
+        parse_spec(edit(pendulum_antiwindup_text()))
+
+
+def test_general_kind_refuses_static_anti_windup():
+    from conftest import SERVO_PLANT
+
+    text = (f'name = "servo"\n{SERVO_PLANT}\n[sampling]\nh_min = 0.01\nh_max = 0.03\n[problem]\n'
+            'kind = "general"\nanti_windup = "static"\n')
+    with pytest.raises(SpecError, match="only \"none\" with kind = \"general\""):
+        parse_spec(text)

@@ -36,6 +36,7 @@ grid of periods; :func:`decrease_margins` evaluates (D) in numpy at any period, 
 fails are added to the grid (at most :data:`CUTTING_ROUNDS` times).
 """
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -293,7 +294,9 @@ def _solve_in(plant: SaturatedPlant, controller: LPVController, periods: np.ndar
     options = ({"max_iter": 400, "tol_gap_rel": 1e-6, "tol_feas": 1e-7, "tol_gap_abs": 1e-9,
                 "tol_ktratio": 1e-5} if solver == "CLARABEL" else {})
     try:
-        problem.solve(solver=solver, **options)
+        with warnings.catch_warnings():  # an inaccurate first solve is expected: the next is polished
+            warnings.simplefilter("ignore", UserWarning)
+            problem.solve(solver=solver, **options)
     except cp.error.SolverError:
         return None
     if problem.status not in ("optimal", "optimal_inaccurate") or mu.value is None or mu.value <= 0:

@@ -168,6 +168,13 @@ CASES = [
         'solver = "CLARABEL"', 'solver = "CLARABEL"\nfallback_solvers = []'), 3,
          "Taylor order N = 1 is too low for [1, 50] ms (Taylor remainder ‖Φ − Φ_N‖/‖Φ‖ = 0.12): no common quadratic "
          "certificate of the exact sampled loop under switching was found"),
+    Case("anti_windup_unknown", "design", r("input_disturbance = true", 'input_disturbance = true\nanti_windup = "dynamic"'),
+         2, "problem.anti_windup = 'dynamic': use one of 'none', 'static'"),
+    Case("anti_windup_general", "design", _servo("-0.03").replace('kind = "general"', 'kind = "general"\nanti_windup = "static"'),
+         2, 'problem.anti_windup: only "none" with kind = "general"'),
+    Case("anti_windup_no_limits", "design", r("input_disturbance = true", 'input_disturbance = true\nanti_windup = "static"').replace(
+        'model = "t_pendulum"', 'model = "t_pendulum"\n[[plant.inputs]]\nname = "force"'), 2,
+         'problem.anti_windup = "static": plant input 0 needs actuator limits with min < 0 < max'),
     Case("order_not_integer", "design", r("taylor_order = 2", 'taylor_order = "high"'), 2,
          'sampling.taylor_order = \'high\': expected an integer >= 1 or "auto"'),
     Case("design_corrupt", "emit", None, 2, "not valid JSON", design_edit="truncate"),

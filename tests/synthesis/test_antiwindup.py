@@ -173,3 +173,12 @@ def test_general_kind_refuses_static_anti_windup():
             'kind = "general"\nanti_windup = "static"\n')
     with pytest.raises(SpecError, match="only \"none\" with kind = \"general\""):
         parse_spec(text)
+
+
+def test_fixed_point_emit_refuses_a_design_with_anti_windup(pendulum_antiwindup_design, tmp_path):
+    from lpvgen.codegen.emit import emit_fixed_point
+
+    out = tmp_path / "q31"
+    with pytest.raises(SpecError, match="the fixed-point C has no anti-windup term"):
+        emit_fixed_point(pendulum_antiwindup_design, out, precision="q31")
+    assert not out.exists()

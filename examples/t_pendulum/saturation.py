@@ -28,6 +28,7 @@ import lpvgen.analysis as sim
 from lpvgen.analysis.plotting import new_figure, write_png
 from lpvgen.pipeline.design import design
 from lpvgen.spec.document import parse_spec
+from lpvgen.synthesis.antiwindup import design_antiwindup, observer_gain, saturated_plant
 
 HERE = Path(__file__).resolve().parent
 LIMITS = (0.15, 1.0)  # N
@@ -94,6 +95,7 @@ def main() -> int:
     check = static.saturation
     print(f"certified (anti-windup, any switching): initial θ ≤ {check.radius:.4g} rad × F_max/1 N; "
           f"reference step ≤ {check.reference_step:.4g} rad × F_max/1 N (constant period)")
+    _certified_regions(static)
     print("| F_max (N) | h | initial θ, none (rad) | initial θ, static (rad) | step, none (rad) "
           "| step, static (rad) | physical limit of initial θ (rad) |")
     print("|---|---|---|---|---|---|---|")
@@ -116,6 +118,17 @@ def main() -> int:
                   f"| {bound:.4f} |", flush=True)
     _figure(plain, static, schedules["switching"], rows, HERE / "saturation.png")
     return 0
+
+
+def _certified_regions(static) -> None:
+    """The region of the same LMIs with E fixed at 0 and at the observer baseline, against the designed E."""
+    plant, controller, aw = saturated_plant(static.spec), static.controller, static.anti_windup
+    radii = {"designed E": aw.radius}
+    for name, gain in (("E = 0", np.zeros_like(aw.E)), ("observer E", observer_gain(controller))):
+        radii[name] = design_antiwindup(plant, controller.with_anti_windup(gain), aw.direction, aw.limits,
+                                        E_fixed=gain, start=aw.P).radius
+    print("certified initial θ at ±1 N, any switching: "
+          + ", ".join(f"{name} {value:.4g} rad" for name, value in radii.items()))
 
 
 def _figure(plain, static, schedule, rows, path: Path) -> None:

@@ -182,3 +182,42 @@ def test_fixed_point_emit_refuses_a_design_with_anti_windup(pendulum_antiwindup_
     with pytest.raises(SpecError, match="the fixed-point C has no anti-windup term"):
         emit_fixed_point(pendulum_antiwindup_design, out, precision="q31")
     assert not out.exists()
+
+
+def test_verify_rechecks_the_region_and_emit_check_replays_saturated_steps(pendulum_antiwindup_design,
+                                                                           tmp_path, capsys):
+    from lpvgen.cli.main import main
+    from lpvgen.codegen import emit_c
+    from lpvgen.codegen.check import check_folder, find_compilers
+
+    path = tmp_path / "design.json"
+    pendulum_antiwindup_design.save(path)
+    assert main(["verify", str(path)]) == 0
+    assert "saturation: region holds on a 1001-period grid" in capsys.readouterr().out
+    compilers = find_compilers()
+    if not compilers:
+        pytest.skip("no C compiler")
+    out = tmp_path / "c"
+    emit_c(pendulum_antiwindup_design.controller, out, prefix="t_pendulum",
+           signals=pendulum_antiwindup_design.spec.signals)
+    result, = check_folder(pendulum_antiwindup_design, out, steps=600, compilers=compilers[:1])
+    assert result.saturated is not None and result.saturated.clamped > 100
+    assert result.saturated.ratio <= 2.0 and result.saturated.one_step_ratio <= 2.0
+    assert "saturated replay (anti-windup" in result.summary()
+
+
+def test_emit_check_refuses_a_c_without_the_anti_windup_term(pendulum_antiwindup_design, tmp_path):
+    # the C of the same controller without E: identical while u is inside its limits, so only the
+    # saturated replay can tell
+    from lpvgen.codegen import emit_c
+    from lpvgen.codegen.check import check_folder, find_compilers
+    from lpvgen.runtime.errors import NotCertifiedError
+
+    compilers = find_compilers()
+    if not compilers:
+        pytest.skip("no C compiler")
+    out = tmp_path / "c"
+    emit_c(pendulum_antiwindup_design.controller.with_anti_windup(None), out, prefix="t_pendulum",
+           signals=pendulum_antiwindup_design.spec.signals)
+    with pytest.raises(NotCertifiedError, match="saturated replay: .*departs from the Python reference"):
+        check_folder(pendulum_antiwindup_design, out, steps=600, compilers=compilers[:1])

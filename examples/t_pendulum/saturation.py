@@ -2,21 +2,22 @@
 
 Designs the bundled example (examples/t_pendulum/design.toml) twice: as it is (``anti_windup =
 "none"``) and with ``problem.anti_windup = "static"`` (the same linear controller plus the gain E of
-docs/antiwindup.md). Then, on the nonlinear plant with the force clamped to ±F_max by the controller,
-it finds by bisection
+docs/antiwindup.md). Then, on the linear plant (exact ZOH; the plant the design and its region are
+for) with the force clamped to ±F_max by the controller, it finds by bisection
 
 * the largest initial θ (rad; everything else at rest, reference 0) the loop recovers from, and
 * the largest θ reference step (rad, from rest) it follows,
 
 for F_max = 0.15 N and 1 N, at h = 1 ms, at 3 ms and under switching (a new period, uniform in
-[1, 3] ms, at every sample; seeded). Recovered: no state beyond 1e3 and, after SETTLE_S seconds,
-|θ − r| within 5 % of the step (or 1e-3 rad for an initial θ). Next to them: what no controller can
+[1, 3] ms, at every sample; seeded). Recovered: no state beyond 1e3 and, after SETTLE_S = 20 s,
+|θ − r| within 5 % of the step or of the initial θ (the anti-windup loop unwinds its slow states
+slowly: from θ(0) = 0.02 rad at ±1 N it is at 5 % of it after 12 s on the nonlinear plant). Next to them: what no controller can
 beat (the null-controllable bound of the plant's unstable mode, |w·x₀| < |w·B| F_max / λ) and what
 the anti-windup design certifies (its region ℰ: an initial θ and, at a constant period, a
 reference step). It prints a Markdown table and writes saturation.png (θ(t) from one initial θ under
 switching, with and without anti-windup, and the recoverable initial θ of every case).
 
-    python examples/t_pendulum/saturation.py            # ~3 min on one core
+    python examples/t_pendulum/saturation.py            # ~10 min on one core
 """
 
 import sys
@@ -32,7 +33,7 @@ from lpvgen.synthesis.antiwindup import design_antiwindup, observer_gain, satura
 
 HERE = Path(__file__).resolve().parent
 LIMITS = (0.15, 1.0)  # N
-SETTLE_S = 12.0
+SETTLE_S = 20.0
 BISECTIONS = 10
 SEED = 7
 
@@ -49,14 +50,13 @@ class EverySamplePeriod:
 
 
 def recovers(controller, schedule, theta0: float = 0.0, step: float = 0.0) -> bool:
-    plant = sim.model_plant("t_pendulum", linear=False)
+    plant = sim.model_plant("t_pendulum", linear=True)
     x0 = np.array([0.0, 0.0, theta0, 0.0])
     run = sim.run_loop(plant, controller, schedule, SETTLE_S, lambda t: np.array([step]), x0=x0,
                        state_limit=1e3, warn_on_divergence=False)
     if run.diverged or not np.all(np.isfinite(run.x)):
         return False
-    tolerance = 0.05 * step if step else 1e-3
-    return bool(abs(run.x[-1, 2] - step) <= tolerance)
+    return bool(abs(run.x[-1, 2] - step) <= 0.05 * max(abs(step), abs(theta0)))
 
 
 def largest(test, high: float) -> float:
@@ -135,7 +135,7 @@ def _figure(plain, static, schedule, rows, path: Path) -> None:
     figure = new_figure(9.0, 3.4)
     left, right = figure.subplots(1, 2)
     theta0 = 0.5 * (rows[(1.0, "switching")][0] + rows[(1.0, "switching")][1])
-    plant = sim.model_plant("t_pendulum", linear=False)
+    plant = sim.model_plant("t_pendulum", linear=True)
     for result, name in ((plain, "none"), (static, "static")):
         run = sim.run_loop(plant, result.controller.with_output_limits(((-1.0, 1.0),)), schedule, 6.0,
                            lambda t: np.array([0.0]), x0=np.array([0.0, 0.0, theta0, 0.0]), state_limit=1e1,

@@ -221,5 +221,15 @@ def test_antiwindup_changes_the_c_state_only_while_saturated(pendulum_design, pe
         large = [c_controller.step(np.array([0.0, 0.0, 2.0]), h)[0] for _ in range(50)]
         outputs.append((np.array(small), c_controller.state))
         assert max(abs(u) for u in large) == 1.0
+        # the single-pass {prefix}_step against the reference's step, through the saturation
+        python = design.controller
+        python.reset()
+        for k in range(300):
+            python.step(np.array([1e-4 * math.sin(k / 50), 0.0, 0.0]), h)
+        for _ in range(50):
+            python.step(np.array([0.0, 0.0, 2.0]), h)
+        scale = np.abs(python.state).max()
+        np.testing.assert_allclose(c_controller.state, python.state, rtol=0, atol=1e-12 * scale)
+        python.reset()
     np.testing.assert_allclose(outputs[0][0], outputs[1][0], rtol=0, atol=1e-13)
     assert np.abs(outputs[0][1] - outputs[1][1]).max() > 1e-3  # the clamp changed the AW state

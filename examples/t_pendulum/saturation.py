@@ -8,14 +8,14 @@ for) with the force clamped to ±F_max by the controller, it finds by bisection
 * the largest initial θ (rad; everything else at rest, reference 0) the loop recovers from, and
 * the largest θ reference step (rad, from rest) it follows,
 
-for F_max = 0.15 N and 1 N, at h = 1 ms, at 3 ms and under switching (a new period, uniform in
-[1, 3] ms, at every sample; seeded). Recovered: no state beyond 1e3 and, after SETTLE_S = 20 s,
-|θ − r| within 5 % of the step or of the initial θ (the anti-windup loop unwinds its slow states
-slowly: from θ(0) = 0.02 rad at ±1 N it is at 5 % of it after 12 s on the nonlinear plant). Next to them: what no controller can
-beat (the null-controllable bound of the plant's unstable mode, |w·x₀| < |w·B| F_max / λ) and what
-the anti-windup design certifies (its region ℰ: an initial θ and, at a constant period, a
-reference step). It prints a Markdown table and writes saturation.png (θ(t) from one initial θ under
-switching, with and without anti-windup, and the recoverable initial θ of every case).
+for F_max = 0.15 N and 1 N, at h = 1 ms, at 3 ms and under switching (a new period, uniform in [1, 3]
+ms, at every sample; seeded). Recovered: no state beyond 1e3 and, after SETTLE_S = 20 s, |θ − r| within
+5 % of the step or of the initial θ (the anti-windup loop unwinds its slow states slowly: from θ(0) =
+0.02 rad at ±1 N it is at 5 % of it after 12 s on the nonlinear plant). Next to them: what no controller
+can beat (the null-controllable bound of the plant's unstable mode, |w·x₀| < |w·B| F_max / λ) and what
+the anti-windup design certifies (its region ℰ: an initial θ and, at a constant period, a reference
+step). It prints a Markdown table and writes saturation.png (θ(t) from one initial θ under switching,
+with and without anti-windup, and the recoverable initial θ of every case).
 
     python examples/t_pendulum/saturation.py            # ~10 min on one core
 """

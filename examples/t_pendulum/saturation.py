@@ -141,7 +141,7 @@ def _figure(plain, static, schedule, rows, path: Path) -> None:
                            lambda t: np.array([0.0]), x0=np.array([0.0, 0.0, theta0, 0.0]), state_limit=1e1,
                            warn_on_divergence=False)
         left.plot(run.t, run.x[:, 2], label=f"anti_windup = {name}")
-    left.set_ylim(-0.1, 0.1)
+    left.set_ylim(-0.3, 0.3)
     left.set_xlabel("t (s)")
     left.set_ylabel("θ (rad)")
     left.set_title(f"±1 N, switching, θ(0) = {theta0:.4f} rad")

@@ -52,7 +52,7 @@ class SaturationCheck:
     radius : float
         ℰ's extent along its design direction (for tracking: the tracked signal, rad for the pendulum).
     reference_step : float
-        The largest reference step certified at every checked constant period (see module doc).
+        The largest reference step certified at each checked period held constant (see module doc).
     """
 
     holds: bool
@@ -105,5 +105,5 @@ def check_saturation(plant: SaturatedPlant, controller: LPVController, aw: AntiW
     margins = decrease_margins(plant, controller, aw, grid)
     region = region_margins(controller, aw, plant.order)
     holds = bool(np.all(margins < -CHECK_TOLERANCE) and np.all(region >= 0.0))
-    reference = certified_reference_step(plant, controller, aw, np.linspace(h_min, h_max, 9))
+    reference = certified_reference_step(plant, controller, aw, grid)
     return SaturationCheck(holds, float(margins.max()), float(region.min()), periods, aw.radius, reference)

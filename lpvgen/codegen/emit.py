@@ -121,6 +121,10 @@ def emit_fixed_point(design: Design, outdir: str | Path, target: Literal["c"] = 
     """
     from lpvgen.codegen.fixedpoint.emit import emit_fixed
 
+    if design.controller.anti_windup is not None:  # the fixed-point step has no E term: never drop E
+        raise SpecError(f"--precision {precision}: the fixed-point C has no anti-windup term, and this "
+                        "design has problem.anti_windup = \"static\"; emit --precision double or single, or "
+                        "design with anti_windup = \"none\" (docs/antiwindup.md)")
     provenance, _ = _checked_provenance(design, target, prefix)
     return emit_fixed(design, outdir, precision, prefix=prefix or design.name, provenance=provenance,
                       force=force)
@@ -138,7 +142,7 @@ def _checked_provenance(design: Design, target: str, prefix: str | None) -> "tup
     except NotCertifiedError as error:
         raise NotCertifiedError(f"{error}; no C written") from None
     check_stability(design)
-    return {
+    provenance = {
         "lpvgen_version": design.lpvgen_version,
         "design": design.name,
         "spec_sha256": design.spec.sha256,
@@ -146,5 +150,12 @@ def _checked_provenance(design: Design, target: str, prefix: str | None) -> "tup
         "taylor_order": design.polytope.order,
         "gamma_certified": proof.gamma,
         "solver": design.solver.name,
-    }, proof
+    }
+    if design.saturation is not None:  # only with anti-windup: other designs' C is unchanged
+        check = design.saturation
+        provenance["anti_windup"] = (
+            f"static; region x'Px <= 1 in (plant, controller) states (design.json anti_windup.P), "
+            f"{check.periods}-period grid check; initial tracked offset <= {check.radius:.4g}, reference "
+            f"step <= {check.reference_step:.4g} (constant period) recover under the limits")
+    return provenance, proof
 

@@ -247,8 +247,8 @@ def _solve(plant: SaturatedPlant, controller: LPVController, periods: np.ndarray
     best = None
     for margin in LMI_MARGINS:
         found = _solve_in(plant, controller, periods, limits, direction, E_fixed, solver, loops, R, margin)
-        if found is None:
-            break
+        if found is None:  # the next margin from the same coordinates (the unit-free pendulum's first
+            continue       # solve at 1e-7 fails, the one at 1e-6 gives the region)
         best = found
         try:
             R = np.linalg.cholesky(found.P).T * found.radius

@@ -40,7 +40,7 @@ times the largest disagreement of the expansion with a direct evaluation at five
 import functools
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from math import factorial
 
 import numpy as np
@@ -509,8 +509,10 @@ def prove_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
     -------
     ExactProof
     """
-    start = time.perf_counter()
     polytope = augmented.polytope
+    if polytope.kind == "grid" and polytope.num_vertices > 1:
+        return _prove_grid(augmented, raw, brl, gamma_scale, initial_cells, rtol, max_evaluations)
+    start = time.perf_counter()
     n = augmented.continuous.A.shape[0]
     h_min, h_max = polytope.h_min, polytope.h_max
     if h_max == h_min:
@@ -580,6 +582,51 @@ def prove_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
         refinements=rounds, seconds=time.perf_counter() - start)
     log.info("exact-plant proof: γ = %.9g (grid %.9g) on %d cells, %d rounds, %.3f s", proof.gamma,
              proof.gamma_grid, proof.num_cells, rounds, proof.seconds)
+    return proof
+
+
+def grid_intervals(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...]
+                   ) -> list[tuple[AugmentedPlant, tuple[VertexMatrices, ...]]]:
+    """The grid kind, interval by interval: each ``[h_i, h_(i+1)]`` as a two-vertex simplex of its own.
+
+    On ``[h_i, h_(i+1)]`` the hat coordinates are ``α_i = 1 − t``, ``α_(i+1) = t`` with
+    ``t = (h − h_i)/(h_(i+1) − h_i)``, the others 0: the coordinates of the reduced simplex of order 1
+    on that interval, whose α is linear in t. So the proof on the continuum is the proof of each
+    interval (cells aligned with the breakpoints, α expanded per interval) with the same Lyapunov
+    matrix; the BRL at every h of every interval with one matrix is the arbitrary-switching bound on
+    the whole range.
+    """
+    periods = augmented.polytope.periods
+    parts = []
+    for i in range(len(periods) - 1):
+        local = Polytope.build("reduced", 1, float(periods[i]), float(periods[i + 1]))
+        parts.append((replace(augmented, polytope=local, vertices=augmented.vertices[i:i + 2]), raw[i:i + 2]))
+    return parts
+
+
+def _prove_grid(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
+                gamma_scale: float, initial_cells: int, rtol: float, max_evaluations: int) -> ExactProof:
+    """:func:`prove_exact` for the grid kind: every interval of :func:`grid_intervals`, one P̂.
+
+    Every γ above the largest interval's γ holds on every interval, hence on the range.
+    """
+    start = time.perf_counter()
+    parts = grid_intervals(augmented, raw)
+    cells = max(2, -(-initial_cells // len(parts)))
+    proofs = []
+    for local, local_raw in parts:
+        proof = prove_exact(local, local_raw, brl, gamma_scale, cells, rtol, max_evaluations)
+        proofs.append(proof)
+        if not np.isfinite(proof.gamma):
+            break  # the range is not proved: the later intervals cannot change that
+    worst = max(proofs, key=lambda p: p.gamma_grid)
+    gamma = max(p.gamma for p in proofs)
+    proof = ExactProof(gamma=float(gamma), gamma_grid=worst.gamma_grid, stable=all(p.stable for p in proofs),
+                       worst_period=worst.worst_period, num_cells=sum(p.num_cells for p in proofs),
+                       num_evaluations=sum(p.num_evaluations for p in proofs),
+                       refinements=sum(p.refinements for p in proofs), seconds=time.perf_counter() - start)
+    log.info("exact-plant proof on %d grid intervals: γ = %.9g (worst interval at %.6g s), %.3f s",
+             len(parts), proof.gamma, proof.worst_period, proof.seconds)
     return proof
 
 
@@ -692,6 +739,17 @@ FRESH_TRIGGER = 1e-3
 FRESH_PERIODS = 9
 
 
+def fresh_periods(polytope: Polytope) -> int:
+    """Periods of the fresh SDP: :data:`FRESH_PERIODS`, or for a grid its periods and the midpoints between.
+
+    The grid's vertex LMI already holds at its own periods; the loop between them (K interpolated) is
+    where a common matrix must be found, so every interval has a period of the SDP inside it.
+    """
+    if polytope.kind == "grid":
+        return max(FRESH_PERIODS, 2 * polytope.num_vertices - 1)
+    return FRESH_PERIODS
+
+
 def certify_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], lyapunov: LyapunovData,
                   gamma_taylor: float, solver: str = "CLARABEL",
                   coordinates: CongruentBrl | None = None) -> ExactCertificate:
@@ -733,7 +791,7 @@ def certify_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], ly
             fresh, X = _prove_candidate(augmented, raw, brl.with_lyapunov(lyapunov.exact), scale_gamma)
         else:
             polytope = augmented.polytope
-            periods = np.linspace(polytope.h_min, polytope.h_max, FRESH_PERIODS)
+            periods = np.linspace(polytope.h_min, polytope.h_max, fresh_periods(polytope))
             scale = jacobi_scale(augmented, raw, brl, scale_gamma)
             # X ⪯ BOUND·I first; if its X proves no better than P̂, once more with X ⪯ c·λ_max(𝒫)·I
             for bound in (BOUND, RETRY_BOUND * float(np.linalg.eigvalsh(brl.calP)[-1])):

@@ -29,8 +29,14 @@ Then:
     close within its cell budget: the bounded-real LMI is too close to singular for the derivative
     bounds (conditioning). Same fix as ``lyapunov_margin``.
 
-Only ``taylor_remainder`` makes ``taylor_order = "auto"`` go on to the next N, and only it stops the
-design's other Lyapunov bounds and solvers from being tried.
+``grid_too_coarse``
+    (``polytope = "grid"``) ``grid`` exceeds the accepted γ: the vertex LMI holds at the grid periods
+    themselves (their plants are exact), so the periods between them, with the controller interpolated
+    linearly, need more than the grid's margin. More periods (``sampling.grid_periods``) are the fix,
+    as raising N is for the Taylor polytopes.
+
+Only ``taylor_remainder`` (``grid_too_coarse``) makes ``taylor_order = "auto"`` go on to the next N (the
+grid to more periods), and only it stops the design's other Lyapunov bounds and solvers from being tried.
 """
 
 from dataclasses import dataclass
@@ -49,7 +55,7 @@ NEGLIGIBLE_REMAINDER = 1e-9
 REMAINDER_PERIODS = 21
 
 #: The causes, in the words of the module docstring.
-CAUSES = ("taylor_remainder", "lyapunov_margin", "proof_not_closed")
+CAUSES = ("taylor_remainder", "lyapunov_margin", "proof_not_closed", "grid_too_coarse")
 
 
 @dataclass(frozen=True)
@@ -75,8 +81,8 @@ class ExactFailure:
 
     @property
     def order_too_low(self) -> bool:
-        """True when raising the Taylor order is the fix."""
-        return self.cause == "taylor_remainder"
+        """True when a finer model is the fix: a higher Taylor order, or more grid periods."""
+        return self.cause in ("taylor_remainder", "grid_too_coarse")
 
 
 def taylor_remainder(augmented: AugmentedPlant, num_periods: int = REMAINDER_PERIODS) -> float:
@@ -99,7 +105,9 @@ def taylor_remainder(augmented: AugmentedPlant, num_periods: int = REMAINDER_PER
 
 
 def order_hint(polytope) -> str:
-    """"Taylor order N = 1 is too low for [1, 20] ms"."""
+    """"Taylor order N = 1 is too low for [1, 20] ms" (a grid: "a grid of 5 periods is too coarse ...")."""
+    if polytope.kind == "grid":
+        return f"a grid of {polytope.num_vertices} periods is too coarse for {_range(polytope)}"
     return (f"Taylor order N = {polytope.order} is too low for [{1e3 * polytope.h_min:.6g}, "
             f"{1e3 * polytope.h_max:.6g}] ms")
 
@@ -132,6 +140,12 @@ def classify_exact_failure(augmented: AugmentedPlant, exact, gamma_taylor: float
     proofs = [p for p in (exact.synthesis, exact.fresh) if p is not None]
     best = min(proofs, key=lambda p: p.gamma_grid)
     grid, period = best.gamma_grid, best.worst_period
+    if polytope.kind == "grid" and grid > accepted:
+        need = "is not stable" if not np.isfinite(grid) else f"needs γ = {grid:.4g}"
+        message = (f"{order_hint(polytope)}: between its periods the exact sampled loop {need} at h = "
+                   f"{1e3 * period:.6g} ms with K(h) interpolated (grid periods: γ = {gamma_taylor:.4g}; "
+                   f"accepted: +{100 * tolerance:.3g} %); raise sampling.grid_periods or synthesis.backoff")
+        return ExactFailure("grid_too_coarse", message, grid, 0.0)
     remainder = taylor_remainder(augmented) if remainder is None else remainder
     fix = ("raise synthesis.backoff (more LMI margin) or try another synthesis.lyapunov_bound or "
            "synthesis.solver")

@@ -179,23 +179,29 @@ def _one_period_lmi(augmented: AugmentedPlant, plant, solver: str, bound: float,
 
 
 def gap_warning(name: str, gamma_certified: float, gamma_grid: float | None, gamma_lti: float | None,
-                period: float | None = None) -> str | None:
+                period: float | None = None, kind: str = "reduced") -> str | None:
     """The one-line warning when γ_certified is far above γ*_LTI (``gamma_lti``) or the exact-grid γ.
 
     Far above: more than :data:`~lpvgen.synthesis.exact_grid.WARN_RATIO` times. It splits
     ``γ_certified / γ*_LTI`` into what the Taylor polytope costs (``γ_certified / exact grid``) and what
     one Lyapunov function for every period costs (``exact grid / γ*_LTI``); both shrink with the period
-    range, which is what it says to try. None when neither ratio exceeds WARN_RATIO.
+    range, which is what it says to try. None when neither ratio exceeds WARN_RATIO. ``kind`` is the
+    design's polytope kind: a grid design's first factor is its interpolation between the grid periods.
     """
     over_lti = gamma_lti is not None and gamma_certified > WARN_RATIO * gamma_lti
     over_grid = gamma_grid is not None and gamma_certified > WARN_RATIO * gamma_grid
     if not (over_lti or over_grid):
         return None
     parts = []
-    if gamma_grid is not None:
+    if gamma_grid is not None and kind == "grid":
+        parts.append(f"the grid design costs {gamma_certified / gamma_grid:.3g}× (against the "
+                     f"{gamma_grid:.6g} that the same LMIs reach on the exact plant at {GRID_PERIODS} "
+                     "periods)")
+    elif gamma_grid is not None:
         parts.append(f"the Taylor polytope costs {gamma_certified / gamma_grid:.3g}× (against the "
                      f"{gamma_grid:.6g} that the same LMIs reach on the exact plant at {GRID_PERIODS} "
-                     "periods; its first-order vertex is off the curve of e^(Ah), at every Taylor order)")
+                     "periods; its first-order vertex is off the curve of e^(Ah), at every Taylor order; "
+                     "try polytope = \"grid\")")
         if gamma_lti is not None:
             parts.append(f"one Lyapunov function for every period {gamma_grid / gamma_lti:.3g}×")
     where = f" at h = {1e3 * period:.6g} ms" if period is not None else ""

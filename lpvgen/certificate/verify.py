@@ -266,11 +266,17 @@ def certify(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
         stable_spots = [k for k in spots if grid_radii[k] < 1.0]
         worst_channel = _worst_channel([loops[k][1] for k in stable_spots], periods[stable_spots],
                                        augmented.vertices[0].Cz.shape[0], float(periods[0]))
-    # covered by the LMI: a spot check
-    taylor = [closed_loop(augmented.taylor_at_period(periods[k]), loops[k][0]) for k in spots]
+    # covered by the LMI: a spot check (the grid kind's LMI covers its vertex plants, the exact plant at
+    # the grid periods, and nothing between them)
+    if polytope.kind == "grid":
+        taylor = [closed_loop(vertex, K) for vertex, K in zip(augmented.vertices, raw, strict=True)]
+        taylor_periods = polytope.periods if polytope.num_vertices > 1 else np.array([polytope.h_min])
+    else:
+        taylor = [closed_loop(augmented.taylor_at_period(periods[k]), loops[k][0]) for k in spots]
+        taylor_periods = periods[spots]
     stable_taylor = [j for j, loop in enumerate(taylor) if _spectral_radius(loop[0]) < 1.0]
     hinf_taylor = max(0.0, largest_linf_norm([taylor[j] for j in stable_taylor],
-                                             periods[[spots[j] for j in stable_taylor]])[0])
+                                             taylor_periods[stable_taylor])[0])
     if grid_radius >= 1.0:
         failures.append(f"closed loop with the exact ZOH plant unstable on the grid (ρ = {grid_radius:.9g})")
     if impl_radius >= 1.0:

@@ -37,6 +37,8 @@ log = logging.getLogger(__name__)
 AUTO_TOLERANCE = 0.01
 #: Largest N that ``taylor_order = "auto"`` tries.
 AUTO_MAX_ORDER = 5
+#: ``polytope = "grid"`` doubles its intervals (5 → 9 → 17 → 33 periods) up to this many periods.
+MAX_REFINED_GRID_PERIODS = 33
 #: The best LTI controller at the worst period may take this many seconds plus half the design's own
 #: time (the pendulum's takes 0.08 s of its 0.87 s), as the exact-plant grid.
 LTI_OPTIMUM_SECONDS = 1.0
@@ -68,6 +70,11 @@ def design(spec: "Spec | str | Path", augmented: AugmentedPlant | None = None) -
     """
     if not isinstance(spec, Spec):
         spec = load_spec(spec)
+    kind = spec.sampling.polytope
+    if kind == "grid":
+        return _with_gaps(_design_on_grid(spec, augmented))
+    if kind == "auto":
+        return _with_gaps(_design_auto(spec))
     if not spec.sampling.auto_order:
         return _design_at_order(spec, augmented, EXACT_TOLERANCE)
     last = AUTO_MAX_ORDER if spec.sampling.polytope == "reduced" else min(AUTO_MAX_ORDER, 4)
@@ -85,8 +92,77 @@ def design(spec: "Spec | str | Path", augmented: AugmentedPlant | None = None) -
     raise AssertionError("unreachable")  # pragma: no cover
 
 
-def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_tolerance: float) -> Design:
-    """:func:`design` at the spec's Taylor order."""
+def _with_gaps(result: "tuple[Design, AugmentedPlant, Deadline]") -> Design:
+    """The design with ``gamma.exact_grid`` and ``gamma.lti_optimum`` (and the gap warning)."""
+    best, augmented, deadline = result
+    return _with_lti_optimum(_with_exact_grid(best, augmented, deadline), augmented, deadline)
+
+
+def _design_on_grid(spec: Spec, augmented: AugmentedPlant | None = None
+                    ) -> "tuple[Design, AugmentedPlant, Deadline]":
+    """``polytope = "grid"``: the design on ``grid_periods`` exact plants, the intervals doubled as needed.
+
+    A grid whose design is not certified on the continuum (the cause ``grid_too_coarse``), or whose
+    exact-plant γ is more than ``AUTO_TOLERANCE`` above its grid-vertex γ (a thin margin between the
+    grid periods), is designed again with twice the intervals (still uniform; logged), up to
+    :data:`MAX_REFINED_GRID_PERIODS` periods; the lowest certified γ is kept.
+    """
+    periods = spec.sampling.grid_periods
+    best = None
+    while True:
+        fixed = replace(spec, sampling=replace(spec.sampling, polytope="grid", grid_periods=periods))
+        try:
+            result = _design_at_order(fixed, augmented, EXACT_TOLERANCE, with_gaps=False)
+        except NotCertifiedError as error:
+            if best is not None:
+                log.info("polytope = grid: %d periods not certified (%s); keeping %d", periods, error,
+                         best[0].polytope.num_vertices)
+                return best
+            if periods >= MAX_REFINED_GRID_PERIODS or not getattr(error, "exact_plant", False):
+                raise
+            result = None
+            log.info("polytope = grid: %d periods are too coarse (%s)", periods, error)
+        if result is not None:
+            if best is None or result[0].gamma.certified < best[0].gamma.certified:
+                best = result
+            design_ = result[0]
+            thin = design_.gamma.certified > (1 + AUTO_TOLERANCE) * design_.gamma.taylor_vertices
+            if not thin or periods >= MAX_REFINED_GRID_PERIODS:
+                return best
+            log.info("polytope = grid: %d periods certify γ = %.6g against %.6g at the grid periods",
+                     periods, design_.gamma.certified, design_.gamma.taylor_vertices)
+        finer = min(2 * periods - 1, MAX_REFINED_GRID_PERIODS)
+        log.info("polytope = grid: refined to %d periods", finer)
+        periods, augmented = finer, None
+
+
+def _design_auto(spec: Spec) -> "tuple[Design, AugmentedPlant, Deadline]":
+    """``polytope = "auto"``: the reduced simplex and the grid both designed, the lower certified γ kept."""
+    results, errors = [], []
+    for kind in ("reduced", "grid"):
+        fixed = replace(spec, sampling=replace(spec.sampling, polytope=kind))
+        try:
+            if kind == "grid":
+                results.append(_design_on_grid(fixed))
+            else:
+                results.append(_design_at_order(fixed, None, EXACT_TOLERANCE, with_gaps=False))
+        except (InfeasibleError, NotCertifiedError) as error:
+            log.info("polytope = auto: the %s design failed (%s)", kind, error)
+            errors.append(error)
+    if not results:
+        raise errors[-1]
+    best = min(results, key=lambda r: r[0].gamma.certified)
+    gammas = ", ".join(f"{r[0].polytope.kind} {r[0].gamma.certified:.6g}" for r in results)
+    log.info("polytope = auto: %s (certified γ: %s)", best[0].polytope.kind, gammas)
+    return best
+
+
+def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_tolerance: float,
+                     with_gaps: bool = True):
+    """:func:`design` at the spec's Taylor order.
+
+    Without ``with_gaps``: ``(design, augmented plant, deadline)``, with neither γ*_LTI nor the exact grid.
+    """
     timings: dict[str, float] = {}
     deadline = Deadline.after(spec.synthesis.time_limit)  # one budget for every solve of the design
     start = time.perf_counter()
@@ -183,7 +259,10 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
                 # the measured Taylor remainder: another solver will not change the model, another
                 # Lyapunov bound of this one may absorb it
                 attempts[attempt + 1:] = [a for a in attempts[attempt + 1:] if a[0] == solver]
-            if spec.sampling.auto_order or not attempts[attempt + 1:]:  # "auto": the next N first
+            coarse = exact_failure.cause == "grid_too_coarse"
+            refinable = spec.sampling.auto_order or (
+                coarse and spec.sampling.grid_periods < MAX_REFINED_GRID_PERIODS)
+            if refinable or not attempts[attempt + 1:]:  # "auto": the next N first; a grid: more periods
                 raise _exact_error(exact_failure, exact_bounds)
             continue  # the Lyapunov matrix's margin or the proof's conditioning: another bound or solver
         if not cert.passed:
@@ -239,14 +318,14 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
             best = candidate
         second = None if looked_again else _second_opinion(solution, chain, solver)
         if second is None:
-            return _with_lti_optimum(_with_exact_grid(best, augmented, deadline), augmented, deadline)
+            return _with_gaps((best, augmented, deadline)) if with_gaps else (best, augmented, deadline)
         # an inexact γ minimisation is not taken for the optimum: the next interior-point solver of the
         # chain solves the same problem, and the lower certified γ of the two is kept
         log.info("%s's γ minimisation ended %s: trying %s as well", solver, solution.gamma_status, second)
         attempts[attempt + 1:] = [(second, 1.0, spec.synthesis.backoff)]
         looked_again = True
     if best is not None:
-        return _with_lti_optimum(_with_exact_grid(best, augmented, deadline), augmented, deadline)
+        return _with_gaps((best, augmented, deadline)) if with_gaps else (best, augmented, deadline)
     if exact_failure is not None:
         raise _exact_error(exact_failure, exact_bounds, deadline.limit if deadline.expired() else None)
     if not_certified is not None:
@@ -303,7 +382,7 @@ def _with_lti_optimum(result: Design, augmented: AugmentedPlant, deadline: Deadl
         log.warning("%s: the best LTI controller at the worst period is not known: %s", result.name,
                     optimum.failure)
     warning = gap_warning(result.name, result.gamma.certified, result.gamma.exact_grid, optimum.upper,
-                          optimum.period)
+                          optimum.period, result.polytope.kind)
     if warning:
         log.warning("%s", warning)
     gamma = replace(result.gamma, lti_optimum=optimum.upper, lti_optimum_lower=optimum.lower,

@@ -26,7 +26,7 @@ from lpvgen.runtime.errors import SpecError
 from lpvgen.spec import limits
 from lpvgen.spec.builder import general_toml, tracking_toml
 from lpvgen.spec.identifiers import is_c_identifier, prefix_problem  # noqa: F401  (is_c_identifier: one rule)
-from lpvgen.spec.limits import FREQUENCY, PERIOD, POSITIVE_BOUND, Range
+from lpvgen.spec.limits import FREQUENCY, PERIOD, POSITIVE_BOUND, Range, check_grid_periods
 from lpvgen.spec.signals import Signal, Signals, signals_from_tables, take_signal_tables
 from lpvgen.spec.tables import Table
 
@@ -74,6 +74,13 @@ class PlantSpec:
 GeneralPlantSpec = GeneralizedPlant
 
 
+#: Kinds of ``sampling.polytope``: the paper's two polytopes of H, the grid of exact plants, and
+#: ``"auto"`` (the lower certified γ of ``"reduced"`` and ``"grid"``).
+POLYTOPE_KINDS = ("reduced", "full", "grid", "auto")
+#: Default of ``sampling.grid_periods``.
+DEFAULT_GRID_PERIODS = 5
+
+
 @dataclass(frozen=True)
 class SamplingSpec:
     """Period range (s), Taylor order and polytope kind (§II)."""
@@ -93,6 +100,9 @@ class SamplingSpec:
     #: covers: ``"ahead"``, the interval that sample starts (h_k, the period the scheduler programs
     #: for the next release), or ``"behind"``, the measured interval that ended at it (h_(k−1)).
     schedule: str = "ahead"
+    #: ``polytope = "grid"`` (and ``"auto"``): the number of grid periods the design starts from (it
+    #: doubles the intervals while the exact-plant certificate's margin is thin).
+    grid_periods: int = DEFAULT_GRID_PERIODS
 
     @property
     def expansion_point(self) -> float:
@@ -236,7 +246,17 @@ def _sampling(table: Table) -> SamplingSpec:
     if order > MAX_TAYLOR_ORDER:
         raise SpecError(f"sampling.taylor_order = {order}: at most {MAX_TAYLOR_ORDER}; J_N is at "
                         "rounding level long before (see `lpvgen report`, Fig. 5)")
-    polytope = table.string("polytope", "reduced", ("reduced", "full"))
+    polytope = table.string("polytope", "reduced", POLYTOPE_KINDS)
+    grid_periods = DEFAULT_GRID_PERIODS
+    if "grid_periods" in table.data:
+        if polytope not in ("grid", "auto"):
+            raise SpecError(f"sampling.grid_periods: only used with polytope = \"grid\" or \"auto\" (here "
+                            f"{polytope!r}); remove it or set polytope = \"grid\"")
+        grid_periods = check_grid_periods(table.take("grid_periods"))
+    if auto and polytope in ("grid", "auto"):
+        raise SpecError(f"sampling.taylor_order = \"auto\": it chooses the order of a Taylor polytope, and "
+                        f"polytope = {polytope!r} designs on the exact plant; give an integer taylor_order "
+                        "or polytope = \"reduced\"")
     if polytope == "full" and FULL_BOX_WARNING_ORDER <= order <= MAX_FULL_BOX_ORDER:
         log.warning("sampling.taylor_order = %d with polytope = \"full\": 2^%d = %d vertices (LMIs, "
                     "reconstruction and the C tables grow as 2^N); polytope = \"reduced\" has %d",
@@ -249,13 +269,13 @@ def _sampling(table: Table) -> SamplingSpec:
         h0 = table.number("h0", positive=True, allowed=PERIOD)
         if not h_min <= h0 <= h_max:
             raise SpecError(f"sampling.h0 = {h0!r}: must lie in [h_min, h_max]")
-        if polytope == "reduced" and h0 != h_min:
-            raise SpecError(f"sampling.h0 = {h0!r}: the reduced polytope needs h0 = h_min; remove h0 or "
+        if polytope in ("reduced", "grid", "auto") and h0 != h_min:
+            raise SpecError(f"sampling.h0 = {h0!r}: polytope = {polytope!r} needs h0 = h_min; remove h0 or "
                             "use polytope = \"full\"")
     tick_hz = _tick_rate(table, h_min, h_max) if "tick_hz" in table.data else None
     schedule = table.string("schedule", "ahead", SCHEDULES)
     table.finish()
-    return SamplingSpec(h_min, h_max, order, polytope, h0, auto, tick_hz, schedule)
+    return SamplingSpec(h_min, h_max, order, polytope, h0, auto, tick_hz, schedule, grid_periods)
 
 
 #: ``sampling.schedule``: the period passed to the C at sample k is the interval ahead of it or behind it.

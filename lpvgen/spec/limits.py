@@ -94,3 +94,19 @@ def short_int(value: int) -> str:
     """An integer for a message, shortened if it has many digits."""
     text = str(value)
     return text if len(text) <= 24 else f"{text[:12]}…({len(text)} digits)"
+
+
+#: Fewest and most periods of a grid (``sampling.grid_periods``).
+MIN_GRID_PERIODS = 2
+MAX_GRID_PERIODS = 129
+
+
+def check_grid_periods(grid_periods: object) -> int:
+    """``sampling.grid_periods`` as an int, or a :class:`SpecError` naming the field and the fix."""
+    if isinstance(grid_periods, bool) or not isinstance(grid_periods, int):
+        raise SpecError(f"sampling.grid_periods = {grid_periods!r}: expected an integer number of periods "
+                        f"(>= {MIN_GRID_PERIODS}), e.g. 5")
+    if not MIN_GRID_PERIODS <= grid_periods <= MAX_GRID_PERIODS:
+        raise SpecError(f"sampling.grid_periods = {grid_periods}: must be between {MIN_GRID_PERIODS} and "
+                        f"{MAX_GRID_PERIODS} (the C holds one table per period)")
+    return int(grid_periods)

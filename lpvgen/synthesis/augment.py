@@ -46,7 +46,7 @@ class AugmentedPlant:
     polytope : Polytope
         The parameter polytope.
     vertices : tuple of GeneralizedPlant
-        P'_i at each vertex ω_i.
+        P'_i at each vertex ω_i (the grid kind: the exact ZOH plant at each grid period).
     w_names, z_names, y_names, u_names : tuple of str
         Signal names of P'.
     state_blocks : dict
@@ -255,15 +255,21 @@ def build_augmented_plant(spec: Spec) -> AugmentedPlant:
     builder = tracking_plant if spec.kind == "tracking" else general_plant
     plant, input_weight, output_weight, names = builder(spec)
     sampling = spec.sampling
+    if sampling.polytope == "auto":
+        raise ValueError("polytope = \"auto\" is resolved by the design pipeline: build the augmented plant "
+                         "of \"reduced\" or \"grid\"")
     polytope = Polytope.build(sampling.polytope, sampling.taylor_order, sampling.h_min, sampling.h_max,
-                              sampling.expansion_point)
+                              sampling.expansion_point, sampling.grid_periods)
     taylor = TaylorModel.build(plant.A, np.hstack([plant.Bw, plant.Bu]), polytope.h0, polytope.order)
     filt = input_filter(spec.problem.filter_bandwidth, sampling.h_min, plant.Bu.shape[1])
     partial = AugmentedPlant(plant, input_weight, output_weight, filt, taylor, polytope, (), names["w"],
                              names["z"], names["y"], names["u"],
                              {"plant": plant.A.shape[0], "input_weights": input_weight.order,
                               "output_weights": output_weight.order, "filter": filt.order})
-    vertices = tuple(partial.at_parameters(omega) for omega in polytope.vertices)
+    if polytope.kind == "grid" and polytope.num_vertices > 1:  # the exact ZOH plant at each grid period
+        vertices = tuple(partial.exact_at_period(float(h)) for h in polytope.periods)
+    else:
+        vertices = tuple(partial.at_parameters(omega) for omega in polytope.vertices)
     augmented = AugmentedPlant(**{**partial.__dict__, "vertices": vertices})
     check_assumptions(augmented.vertices)
     return augmented

@@ -32,6 +32,7 @@ from lpvgen.certificate.results import CertificateSummary, GammaResult, SolverRe
 from lpvgen.certificate.verify import LyapunovData
 from lpvgen.runtime.errors import SpecError
 from lpvgen.spec.document import MAX_TAYLOR_ORDER, parse_spec
+from lpvgen.spec.limits import MAX_GRID_PERIODS, MIN_GRID_PERIODS
 from lpvgen.synthesis.augment import build_augmented_plant
 from lpvgen.synthesis.controller import LPVController, VertexMatrices
 from lpvgen.synthesis.polytope import Polytope
@@ -259,6 +260,8 @@ def read_design(cls: type, text: str, origin: str):
     if spec.sampling.auto_order:  # taylor_order = "auto": the order the design chose
         order = top.integer("auto_taylor_order", 1, MAX_TAYLOR_ORDER)
         spec = replace(spec, sampling=replace(spec.sampling, taylor_order=order))
+    if spec.sampling.polytope in ("grid", "auto"):  # the kind kept and the grid's periods
+        spec = _chosen_polytope(top, spec)
     if top.text("name") != spec.name:
         raise top.error("name", f"{_short(data['name'])} differs from the spec's name {spec.name!r}")
     augmented = build_augmented_plant(spec)
@@ -284,6 +287,20 @@ def read_design(cls: type, text: str, origin: str):
     return cls(spec=spec, controller=controller, synthesis_controller=synthesis, gamma=gamma,
                lyapunov=lyap, solver=solver, certificate=certificate, timings=timings.data,
                lpvgen_version=top.text("lpvgen_version"))
+
+
+def _chosen_polytope(top: "_Fields", spec):
+    """The spec with the polytope its design kept (``polytope``: ``kind``, for a grid ``grid_periods``)."""
+    block = top.object("polytope")
+    allowed = ("reduced", "grid") if spec.sampling.polytope == "auto" else ("grid",)
+    kind = block.text("kind")
+    if kind not in allowed:
+        raise block.error(block.field("kind"), f"is {_short(kind)}; the spec's polytope = "
+                          f"{spec.sampling.polytope!r} gives {' or '.join(map(repr, allowed))}")
+    periods = spec.sampling.grid_periods
+    if kind == "grid":
+        periods = block.integer("grid_periods", MIN_GRID_PERIODS, MAX_GRID_PERIODS)
+    return replace(spec, sampling=replace(spec.sampling, polytope=kind, grid_periods=periods))
 
 
 def _renamed(fields: _Fields, cls: type) -> _Fields:

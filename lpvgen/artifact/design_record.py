@@ -80,7 +80,9 @@ class Design:
 
         The period range, Taylor order and polytope are not stored: they are read from the
         embedded spec, their one source (:meth:`loads` rebuilds the polytope from it); only with
-        ``taylor_order = "auto"`` is the order chosen stored, as ``auto_taylor_order``.
+        ``taylor_order = "auto"`` is the order chosen stored, as ``auto_taylor_order``, and with
+        ``polytope = "grid"`` or ``"auto"`` the kind kept and the grid's periods (it may have been
+        refined), as ``polytope = {"kind": …, "grid_periods": …}``.
         """
         data = {
             "format": FORMAT_VERSION,
@@ -100,6 +102,11 @@ class Design:
         }
         if self.spec.sampling.auto_order:  # taylor_order = "auto" in the spec: the N it chose
             data["auto_taylor_order"] = self.polytope.order
+        sampling = self.spec.sampling
+        if sampling.auto_polytope or sampling.polytope == "grid":  # the kind "auto" kept, the grid refined
+            data["polytope"] = {"kind": self.polytope.kind}
+            if self.polytope.kind == "grid":
+                data["polytope"]["grid_periods"] = self.polytope.num_vertices
         data["integrity"] = integrity_hash(json.loads(json.dumps(data, allow_nan=True)))
         return data
 

@@ -139,6 +139,9 @@ class GammaResult(_JsonObject):
         period), hence of the γ of any controller, LPV or LTI. None when not computed.
     lti_optimum_period : float or None
         The grid period (s) where ``lti_optimum`` is reached.
+    certified_reduced, certified_grid : float or None
+        With ``polytope = "auto"``: the certified γ of the reduced-simplex design and of the grid design
+        (the lower one is ``certified``); None when that design failed, or for the other kinds.
 
     Keys this lpvgen does not know are all numbers, kept as read in ``extra``.
     """
@@ -157,6 +160,8 @@ class GammaResult(_JsonObject):
     lti_optimum: float | None = None
     lti_optimum_lower: float | None = None
     lti_optimum_period: float | None = None
+    certified_reduced: float | None = None
+    certified_grid: float | None = None
 
 
 @dataclass(frozen=True, kw_only=True)

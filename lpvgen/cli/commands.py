@@ -51,6 +51,11 @@ def design_output_path(value: str) -> Path:
     return require_output_folder(value, "-o")
 
 
+def vertex_words(polytope) -> str:
+    """What the vertex LMI's γ covers: "Taylor vertices", or "grid periods" (the exact plant there)."""
+    return "grid periods" if polytope.kind == "grid" else "Taylor vertices"
+
+
 def gamma_lines(result) -> list[str]:
     """What a design guarantees, in words: γ_opt, γ_certified and the numbers to judge it by.
 
@@ -64,11 +69,16 @@ def gamma_lines(result) -> list[str]:
 
     g = result.gamma
     lines = [f"{result.name}: γ_opt = {g.optimal:.6g}, γ_certified = {g.certified:.6g} (exact sampled "
-             f"plant, arbitrary switching of h, {_schedule_words(result)}; Taylor vertices "
+             f"plant, arbitrary switching of h, {_schedule_words(result)}; {vertex_words(result.polytope)} "
              f"{g.taylor_vertices:.6g}); {frozen_loop_words(g.frozen_loop_norm, g.frozen_loop_gap)}"]
     if g.exact_grid is not None:
+        cost = "grid" if result.polytope.kind == "grid" else "polytope"
         lines[0] += (f"; the same LMIs on the exact plant at {GRID_PERIODS} periods reach {g.exact_grid:.6g} "
-                     f"(polytope cost ×{g.certified / g.exact_grid:.3g})")
+                     f"({cost} cost ×{g.certified / g.exact_grid:.3g})")
+    if g.certified_reduced is not None or g.certified_grid is not None:
+        kept = (("reduced", g.certified_reduced), ("grid", g.certified_grid))
+        lines[0] += "; polytope = auto kept the lowest of " + ", ".join(
+            f"{kind} {value:.6g}" for kind, value in kept if value is not None)
     lines[0] += "; " + lti_optimum_words(g.certified, g.lti_optimum, g.lti_optimum_period)
     worst = result.certificate.worst_channel
     if g.certified > 1.0 and worst:
@@ -133,8 +143,12 @@ def run_design(args: argparse.Namespace) -> int:
     spec = load_spec(args.spec)
     result = design(spec)
     result.save(output)
-    print(f"{result.name}: {result.polytope.kind} polytope, N = {result.polytope.order}, "
-          f"{result.polytope.num_vertices} vertices ({result.solver.name}); wrote {output}")
+    polytope = result.polytope
+    structure = (f"grid of {polytope.num_vertices} exact-plant periods" if polytope.kind == "grid" else
+                 f"{polytope.kind} polytope, N = {polytope.order}, {polytope.num_vertices} vertices")
+    if spec.sampling.auto_polytope:
+        structure += " (polytope = auto)"
+    print(f"{result.name}: {structure} ({result.solver.name}); wrote {output}")
     for line in gamma_lines(result):
         print(line)
     return 0
@@ -180,7 +194,7 @@ def run_verify(args: argparse.Namespace) -> int:
     print(f"{args.design}: certified, γ = {emitted.gamma:.6g} for the emitted controller on the exact "
           f"sampled plant under arbitrary switching ({emitted.lyapunov} Lyapunov matrix, "
           f"{emitted.seconds:.2g} s; synthesis controllers {cert.gamma_certified:.6g}, "
-          f"{proof['lyapunov']} matrix); Taylor vertices {cert.gamma_taylor_vertices:.6g}; "
+          f"{proof['lyapunov']} matrix); {vertex_words(loaded.polytope)} {cert.gamma_taylor_vertices:.6g}; "
           f"{frozen_loop_words(cert.frozen_loop_norm, cert.frozen_loop_gap)} over {cert.num_periods} "
           f"periods; {best_lti}; "
           f"closed-loop spectral radius <= {radius:.9f}")

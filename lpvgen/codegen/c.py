@@ -209,6 +209,19 @@ def _coordinate_context(controller: LPVController, lit: Callable[[float, str], s
     poly = controller.polytope
     if poly.num_vertices == 1:
         return {"kind": "single", "kind_description": "single vertex (h_min = h_max)"}
+    if poly.kind == "grid":
+        delta_max = poly.h_max - poly.h_min
+        intervals = poly.num_vertices - 1
+        return {
+            "kind": "grid",
+            "kind_description": (f"grid of {poly.num_vertices} periods (the exact sampled plant at each in "
+                                 "the synthesis; K(h) linear between neighbours)"),
+            "delta_max_repr": repr(delta_max),
+            "inv_delta_max": lit(1.0 / delta_max, "1/delta_max"),
+            "intervals": intervals,
+            "intervals_literal": lit(float(intervals), "the number of grid intervals"),
+            "periods_repr": ", ".join(repr(float(h)) for h in poly.periods),
+        }
     if poly.kind == "reduced":
         delta_max = poly.h_max - poly.h_min
         return {

@@ -138,12 +138,14 @@ def _checked_provenance(design: Design, target: str, prefix: str | None) -> "tup
     except NotCertifiedError as error:
         raise NotCertifiedError(f"{error}; no C written") from None
     check_stability(design)
+    structure = ({"grid_periods": design.polytope.num_vertices} if design.polytope.kind == "grid"
+                 else {"taylor_order": design.polytope.order})
     return {
         "lpvgen_version": design.lpvgen_version,
         "design": design.name,
         "spec_sha256": design.spec.sha256,
         "polytope": design.polytope.kind,
-        "taylor_order": design.polytope.order,
+        **structure,
         "gamma_certified": proof.gamma,
         "solver": design.solver.name,
     }, proof

@@ -10,8 +10,8 @@ unit roundoff ``u = 2^-53`` (double) or ``2^-24`` (single) and ``γ_n = n u / (1
 * **inputs** (single precision only): ``h`` and ``v`` are rounded to float, ``|δh| ≤ u|h|``,
   ``|δv| ≤ u|v|``; near an end of the range the two may snap h differently, by at most the end
   tolerance (added there);
-* **coordinates** α(h): the error of ``s = (h − h_min)·(1/δ_max)`` (reduced) or of
-  ``s_j = ((h − h0)^j − lo_j)·(1/span_j)`` (full box), from the rounded h and literals, the
+* **coordinates** α(h): the error of ``s = (h − h_min)·(1/δ_max)`` (reduced; the grid's ``M`` times it)
+  or of ``s_j = ((h − h0)^j − lo_j)·(1/span_j)`` (full box), from the rounded h and literals, the
   subtraction, the running power and the product; that error moves α along the curve, to first
   order ``δα_i = Σ_j (∂α_i/∂s_j) δs_j``, plus the rounding ``ρ_i`` of α's own products (``γ_{2N}``
   relative to α_i or to the powers of s);
@@ -197,6 +197,8 @@ def coordinate_error(controller: LPVController, h: np.ndarray, u: float, u_h: fl
     if r == 1:
         return CoordinateError(np.zeros((steps, 1)), np.zeros((steps, 1, 1)), np.zeros((steps, 1)))
     dh = _snap_error(controller, h, u, u_h)
+    if poly.kind == "grid":
+        return _grid_coordinate_error(poly, h, dh, u)
     if poly.kind == "reduced":
         delta_max = poly.h_max - poly.h_min
         s = np.clip((h - poly.h_min) / delta_max, 0.0, 1.0)
@@ -235,6 +237,42 @@ def coordinate_error(controller: LPVController, h: np.ndarray, u: float, u_h: fl
         slope[:, :, j] = np.where(bits[None, :, j] == 1, others, -others)
     rounding = gamma(2 * order, u) * np.prod(factors, axis=2)
     return CoordinateError(np.stack(ds_all, axis=1), slope, rounding)
+
+
+def _grid_coordinate_error(poly, h: np.ndarray, dh: np.ndarray, u: float) -> CoordinateError:
+    """:func:`coordinate_error` of the grid's hat functions (``templates/c/{prefix}.c.j2``).
+
+    The C computes ``s = clamp((h − h_min)·(1/δ_max))·M`` (one more rounding than the reduced
+    simplex's s, and M times its error), ``i = (int)s`` capped at M − 1 and ``t = s − i`` (exact: s and i
+    are within a factor 2), ``α_i = 1 − t`` (one rounding), ``α_(i+1) = t``. The hat functions are
+    continuous, so an error of s moves α along the interval of s, or, within that error of a
+    breakpoint, along the neighbouring interval: both directions are columns of ``slope`` (their sum
+    bounds either).
+    """
+    steps, r = len(h), poly.num_vertices
+    intervals = r - 1
+    delta_max = poly.h_max - poly.h_min
+    unit = np.clip((h - poly.h_min) / delta_max, 0.0, 1.0)
+    d_unit = (dh + u * abs(poly.h_min) + u * np.abs(h - poly.h_min)) / delta_max + 3.0 * u * unit
+    scaled = unit * intervals
+    d_scaled = intervals * d_unit + u * scaled
+    index = np.minimum(scaled.astype(int), intervals - 1)
+    t = scaled - index
+    rows = np.arange(steps)
+    slope = np.zeros((steps, r, 2))
+    slope[rows, index, 0], slope[rows, index + 1, 0] = -1.0, 1.0
+    below = (t <= d_scaled) & (index >= 1)                      # the interval i − 1 is within reach
+    above = (1.0 - t <= d_scaled) & (index + 1 <= intervals - 1)  # the interval i + 1 is
+    neighbour = np.where(below, index - 1, np.where(above, index + 1, -1))
+    near = neighbour >= 0
+    slope[rows[near], neighbour[near], 1] = -1.0
+    slope[rows[near], neighbour[near] + 1, 1] = 1.0
+    rounding = np.zeros((steps, r))
+    rounding[rows, index] = u * (1.0 - t)
+    if np.any(near):  # the neighbour's α_k = 1 − t' may be the one rounded
+        rounding[rows[near], neighbour[near]] = np.maximum(rounding[rows[near], neighbour[near]], u)
+        rounding[rows[near], index[near]] = np.maximum(rounding[rows[near], index[near]], u)
+    return CoordinateError(np.stack([d_scaled, d_scaled], axis=1), slope, rounding)
 
 
 def _summation_weights(terms: int, u: float) -> np.ndarray:

@@ -138,9 +138,10 @@ def _design_on_grid(spec: Spec, augmented: AugmentedPlant | None = None
 
 def _design_auto(spec: Spec) -> "tuple[Design, AugmentedPlant, Deadline]":
     """``polytope = "auto"``: the reduced simplex and the grid both designed, the lower certified γ kept."""
-    results, errors = [], []
+    results, errors, seconds = [], [], {}
     for kind in ("reduced", "grid"):
         fixed = replace(spec, sampling=replace(spec.sampling, polytope=kind))
+        start = time.perf_counter()
         try:
             if kind == "grid":
                 results.append(_design_on_grid(fixed))
@@ -149,12 +150,18 @@ def _design_auto(spec: Spec) -> "tuple[Design, AugmentedPlant, Deadline]":
         except (InfeasibleError, NotCertifiedError) as error:
             log.info("polytope = auto: the %s design failed (%s)", kind, error)
             errors.append(error)
+        seconds[kind] = time.perf_counter() - start
     if not results:
         raise errors[-1]
-    best = min(results, key=lambda r: r[0].gamma.certified)
-    gammas = ", ".join(f"{r[0].polytope.kind} {r[0].gamma.certified:.6g}" for r in results)
-    log.info("polytope = auto: %s (certified γ: %s)", best[0].polytope.kind, gammas)
-    return best
+    certified = {r[0].polytope.kind: r[0].gamma.certified for r in results}
+    best, augmented, deadline = min(results, key=lambda r: r[0].gamma.certified)
+    log.info("polytope = auto: %s (certified γ: %s)", best.polytope.kind,
+             ", ".join(f"{kind} {gamma:.6g}" for kind, gamma in certified.items()))
+    gamma = replace(best.gamma, certified_reduced=certified.get("reduced"),
+                    certified_grid=certified.get("grid"))
+    timings = {**best.timings, "design_reduced": seconds["reduced"], "design_grid": seconds["grid"],
+               "total": seconds["reduced"] + seconds["grid"]}
+    return replace(best, gamma=gamma, timings=timings), augmented, deadline
 
 
 def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_tolerance: float,

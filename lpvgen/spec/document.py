@@ -103,6 +103,8 @@ class SamplingSpec:
     #: ``polytope = "grid"`` (and ``"auto"``): the number of grid periods the design starts from (it
     #: doubles the intervals while the exact-plant certificate's margin is thin).
     grid_periods: int = DEFAULT_GRID_PERIODS
+    #: ``polytope = "auto"`` was given: the design replaces ``polytope`` by the kind it kept.
+    auto_polytope: bool = False
 
     @property
     def expansion_point(self) -> float:
@@ -275,7 +277,8 @@ def _sampling(table: Table) -> SamplingSpec:
     tick_hz = _tick_rate(table, h_min, h_max) if "tick_hz" in table.data else None
     schedule = table.string("schedule", "ahead", SCHEDULES)
     table.finish()
-    return SamplingSpec(h_min, h_max, order, polytope, h0, auto, tick_hz, schedule, grid_periods)
+    return SamplingSpec(h_min, h_max, order, polytope, h0, auto, tick_hz, schedule, grid_periods,
+                        polytope == "auto")
 
 
 #: ``sampling.schedule``: the period passed to the C at sample k is the interval ahead of it or behind it.

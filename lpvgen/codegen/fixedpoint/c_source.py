@@ -147,7 +147,11 @@ def fixed_template_context(plan: FixedPointPlan, controller: LPVController, *, p
         "nx": plan.nx, "ny": plan.ny, "nu": plan.nu, "num_vertices": poly.num_vertices, "order": poly.order,
         "h_min_repr": repr(poly.h_min), "h_max_repr": repr(poly.h_max),
         "kind_description": ("single vertex (h_min = h_max)" if poly.num_vertices == 1
+                             else f"grid of {poly.num_vertices} periods (the exact sampled plant at each in "
+                                  "the synthesis; K(h) linear between neighbours)" if poly.kind == "grid"
                              else "reduced simplex (eq. 19)"),
+        "kind": "single" if poly.num_vertices == 1 else poly.kind,
+        "intervals": poly.num_vertices - 1,
         "tick_hz": (f"{int(tick_hz)}u" if tick_hz.is_integer() and tick_hz < 2**32
                     else safe_comment(repr(tick_hz))),
         "ticks_min": f"{plan.ticks.lowest}u", "ticks_max": f"{plan.ticks.highest}u",

@@ -93,6 +93,9 @@ class FixedPointPlan:
     methods : tuple of str
         How the bounds were proved.
     polytope_order, num_vertices : int
+        Taylor order N and vertex count r of the design's polytope.
+    polytope_kind : str
+        Its kind (``"reduced"`` or ``"grid"``): which α̃ the C computes.
     """
 
     word: WordSize
@@ -114,6 +117,7 @@ class FixedPointPlan:
     methods: tuple[str, ...]
     polytope_order: int
     num_vertices: int
+    polytope_kind: str = "reduced"
 
     @property
     def nx(self) -> int:
@@ -305,4 +309,4 @@ def plan_fixed_point(controller: LPVController, signals: Signals | None, tick_hz
                           np.asarray(signal.output, float), state_rounding, output_rounding,
                           np.asarray(error.state, float), np.asarray(error.output, float),
                           (signal.method, error.method), controller.polytope.order,
-                          controller.polytope.num_vertices)
+                          controller.polytope.num_vertices, controller.polytope.kind)

@@ -27,7 +27,7 @@ class _Polytope:
     def __init__(self, plan: FixedPointPlan) -> None:
         self.num_vertices = plan.num_vertices
         self.order = plan.polytope_order
-        self.kind = "reduced"
+        self.kind = plan.polytope_kind
 
 
 class FixedPointController:

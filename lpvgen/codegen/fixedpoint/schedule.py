@@ -10,6 +10,9 @@ precisions) and clamped to [0, 2^A], A = W − 2. Then, with p_0 = 2^A, p_1 = s�
 they are non-negative and sum to exactly 2^A (a telescoping sum), so the blended controller is a
 convex combination of the vertex tables before the blend's own rounding, and every bound that holds
 on the simplex holds for it. Their distance to the exact α(h) is bounded by :func:`alpha_error_bound`.
+The grid of periods (``polytope = "grid"``, M + 1 periods) takes the same s̃: ``σ = s̃·M``,
+``i = min(σ >> A, M − 1)``, ``t̃ = σ − i·2^A``, ``α̃_i = 2^A − t̃``, ``α̃_(i+1) = t̃`` (every other 0): exactly
+the hat functions at s̃/2^A, non-negative and summing to 2^A, so their error is M times the error of s̃.
 The full box (eq. 14) is not implemented in fixed point.
 """
 
@@ -134,11 +137,24 @@ def reduced_alpha(fraction: int, order: int, word: WordSize) -> list[int]:
     return [powers[n] - powers[n + 1] for n in range(order)] + [powers[order]]
 
 
+def grid_alpha(fraction: int, num_periods: int, word: WordSize) -> list[int]:
+    """α̃ of the grid of ``num_periods`` periods (each ≥ 0, summing to 2^A) from s̃: the hat functions."""
+    bits, intervals = word.alpha_bits, num_periods - 1
+    scaled = fraction * intervals
+    i = min(scaled >> bits, intervals - 1)
+    t = scaled - (i << bits)
+    alpha = [0] * num_periods
+    alpha[i], alpha[i + 1] = (1 << bits) - t, t
+    return alpha
+
+
 def alpha_of_fraction(fraction: int, polytope: Polytope, word: WordSize) -> list[int]:
     """α̃ (integers summing to 2^A, vertex order of the design) for the fraction s̃."""
     check_polytope(polytope)
     if polytope.num_vertices == 1:
         return [1 << word.alpha_bits]
+    if polytope.kind == "grid":
+        return grid_alpha(fraction, polytope.num_vertices, word)
     return reduced_alpha(fraction, polytope.order, word)
 
 
@@ -150,9 +166,10 @@ def integer_alpha(count: int, base: TimeBase, polytope: Polytope, word: WordSize
 
 def check_polytope(polytope: Polytope) -> None:
     """Refuse a polytope the fixed-point α(h) does not implement (the full box with more than one vertex)."""
-    if polytope.num_vertices > 1 and polytope.kind != "reduced":
+    if polytope.num_vertices > 1 and polytope.kind not in ("reduced", "grid"):
         raise SpecError("sampling.polytope = \"full\": the fixed-point emit implements the reduced simplex "
-                        "only; use polytope = \"reduced\" or a floating-point --precision")
+                        "and the grid only; use polytope = \"reduced\" or \"grid\", or a floating-point "
+                        "--precision")
 
 
 def fraction_error_bound(base: TimeBase, word: WordSize, polytope: Polytope) -> Fraction:
@@ -178,6 +195,8 @@ def alpha_error_bound(base: TimeBase, word: WordSize, polytope: Polytope) -> flo
     if polytope.num_vertices == 1:
         return 0.0
     fraction_error = fraction_error_bound(base, word, polytope)
+    if polytope.kind == "grid":  # α̃/2^A is the hat function at s̃/2^A, M-Lipschitz in s
+        return float(fraction_error * (polytope.num_vertices - 1)) * (1 + 1e-15)
     rounding = Fraction(1, 1 << (word.alpha_bits + 1))
     errors = [Fraction(0), fraction_error]
     for _ in range(2, polytope.order + 1):

@@ -271,9 +271,12 @@ def _sampling(table: Table) -> SamplingSpec:
         h0 = table.number("h0", positive=True, allowed=PERIOD)
         if not h_min <= h0 <= h_max:
             raise SpecError(f"sampling.h0 = {h0!r}: must lie in [h_min, h_max]")
-        if polytope in ("reduced", "grid", "auto") and h0 != h_min:
-            raise SpecError(f"sampling.h0 = {h0!r}: polytope = {polytope!r} needs h0 = h_min; remove h0 or "
+        if polytope == "reduced" and h0 != h_min:
+            raise SpecError(f"sampling.h0 = {h0!r}: the reduced polytope needs h0 = h_min; remove h0 or "
                             "use polytope = \"full\"")
+        if polytope in ("grid", "auto") and h0 != h_min:
+            raise SpecError(f"sampling.h0 = {h0!r}: polytope = {polytope!r} needs h0 = h_min (h0 is the "
+                            "expansion point of a Taylor polytope); remove h0")
     tick_hz = _tick_rate(table, h_min, h_max) if "tick_hz" in table.data else None
     schedule = table.string("schedule", "ahead", SCHEDULES)
     table.finish()

@@ -144,3 +144,17 @@ def test_a_fresh_sdp_that_returned_no_matrix_is_named_with_another_solver_as_a_f
     assert "(the fresh Lyapunov SDP on the exact loop, congruence, returned no matrix)" in failure.message
     assert failure.message.endswith('raise sampling.taylor_order (or set it to "auto") or synthesis.backoff '
                                     "or try another synthesis.solver")
+
+
+def test_a_grid_design_that_needs_more_between_its_periods_names_the_grid():
+    """polytope = "grid": the vertex LMI holds at the grid periods themselves (exact plants), so a loop that
+    needs more between them is the grid's coarseness, whatever the Taylor remainder of the unused model."""
+    grid = build_augmented_plant(parse_spec(pendulum_spec_text(polytope="grid")))
+    failure = classify_exact_failure(grid, _exact(1.5, 1.4), 1.0, 0.10, remainder=1e-12)
+    assert failure.cause == "grid_too_coarse" and failure.order_too_low
+    assert failure.message == ("a grid of 5 periods is too coarse for [1, 3] ms: between its periods the exact "
+                               "sampled loop needs γ = 1.4 at h = 2 ms with K(h) interpolated (grid periods: "
+                               "γ = 1; accepted: +10 %); raise sampling.grid_periods or synthesis.backoff")
+    unstable = classify_exact_failure(grid, _exact(float("inf"), float("inf")), 1.0, 0.10)
+    assert unstable.cause == "grid_too_coarse" and "loop is not stable at h = 2 ms" in unstable.message
+    assert classify_exact_failure(grid, _exact(1.05, 1.04), 1.0, 0.10) is None

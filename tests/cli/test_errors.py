@@ -168,6 +168,20 @@ CASES = [
         'solver = "CLARABEL"', 'solver = "CLARABEL"\nfallback_solvers = []'), 3,
          "Taylor order N = 1 is too low for [1, 50] ms (Taylor remainder ‖Φ − Φ_N‖/‖Φ‖ = 0.12): no common quadratic "
          "certificate of the exact sampled loop under switching was found"),
+    Case("grid_periods_out_of_range", "design", r('polytope = "reduced"', 'polytope = "grid"\ngrid_periods = 1'), 2,
+         "sampling.grid_periods = 1: must be between 2 and 129 (the C holds one table per period)"),
+    Case("grid_periods_not_integer", "design", r('polytope = "reduced"', 'polytope = "grid"\ngrid_periods = 4.5'), 2,
+         "sampling.grid_periods = 4.5: expected an integer number of periods (>= 2), e.g. 5"),
+    Case("grid_periods_without_grid", "design", r('polytope = "reduced"', 'polytope = "reduced"\ngrid_periods = 9'),
+         2, 'sampling.grid_periods: only used with polytope = "grid" or "auto" (here \'reduced\'); remove it or set '
+         'polytope = "grid"'),
+    Case("grid_needs_h0_min", "design", r('polytope = "reduced"', 'polytope = "grid"\nh0 = 0.002'), 2,
+         "sampling.h0 = 0.002: polytope = 'grid' needs h0 = h_min (h0 is the expansion point of a Taylor polytope); "
+         "remove h0"),
+    Case("grid_auto_order", "design", r('polytope = "reduced"', 'polytope = "grid"').replace(
+        "taylor_order = 2", 'taylor_order = "auto"'), 2,
+         'sampling.taylor_order = "auto": it chooses the order of a Taylor polytope, and polytope = \'grid\' designs '
+         'on the exact plant; give an integer taylor_order or polytope = "reduced"'),
     Case("order_not_integer", "design", r("taylor_order = 2", 'taylor_order = "high"'), 2,
          'sampling.taylor_order = \'high\': expected an integer >= 1 or "auto"'),
     Case("design_corrupt", "emit", None, 2, "not valid JSON", design_edit="truncate"),

@@ -27,6 +27,8 @@ from scipy.linalg import eigvalsh, matrix_balance, null_space
 PERIODS = 9
 #: ``R, S ⪯ BOUND·I`` in the balanced coordinates.
 BOUND = 1e6
+#: The back-off: the pair is re-solved for the widest margin at (1 + BACKOFF) times the minimal γ.
+BACKOFF = 1e-3
 #: The verified LMIs hold with this margin on their largest eigenvalue (relative to γ).
 MARGIN = 1e-9
 
@@ -84,11 +86,80 @@ def independent_exact_grid_gamma(augmented, num_periods: int = PERIODS, bound: f
                                  solvers: tuple[str, ...] = SOLVERS) -> float | None:
     """The lowest verified γ of the LMIs of the module docstring over ``solvers`` (None: no usable pair)."""
     found = [g for g in (_solve(augmented, num_periods, bound, s) for s in solvers) if g is not None]
+    if not found:  # no solver's minimisation gave a pair that verifies: bisect on γ with margin solves
+        found = [g for g in (_bisect(augmented, num_periods, bound, s) for s in solvers) if g is not None]
     return min(found) if found else None
 
 
+#: Relative width at which :func:`_bisect` stops.
+BISECTION_TOLERANCE = 1e-3
+
+
+def _bisect(augmented, num_periods: int, bound: float, solver: str) -> float | None:
+    """The verified γ by bisection: at each γ the widest-margin pair, kept if it verifies."""
+    setup = _setup(augmented, num_periods, bound)
+
+    def proves(gamma: float) -> float | None:
+        margin = cp.Variable()
+        try:
+            cp.Problem(cp.Maximize(margin), setup.constraints(gamma, margin) + [margin <= gamma]).solve(
+                solver=solver)
+        except (cp.error.SolverError, ArithmeticError, ValueError):
+            return None
+        if setup.R.value is None or margin.value is None or margin.value <= 0:
+            return None
+        return setup.verify(setup.R.value, setup.S.value, gamma)
+
+    high = 1e-3
+    while proves(high) is None:
+        high *= 4.0
+        if high > 1e6:
+            return None
+    low = high / 4.0
+    while high - low > BISECTION_TOLERANCE * high:
+        mid = 0.5 * (low + high)
+        proved = proves(mid)
+        if proved is None:
+            low = mid
+        else:
+            high = min(mid, proved) if proved <= mid * (1 + BISECTION_TOLERANCE) else mid
+    return high
+
+
+class _Setup:
+    """The grid's plants, kernels and balancing, the scaled variables and their constraints."""
+
+    def __init__(self, augmented, num_periods: int, bound: float) -> None:
+        poly = augmented.polytope
+        self.plants = [augmented.exact_at_period(float(h))
+                       for h in np.linspace(poly.h_min, poly.h_max, num_periods)]
+        self.scale = _balance(self.plants)
+        self.N_R, self.N_S = _kernels(self.plants[0], self.scale)
+        self.n = n = self.plants[0].A.shape[0]
+        # R = τR̃, S = S̃/τ (τ = h_min): at a fast sampling rate R is O(τγ) and S O(γ/τ); R̃, S̃ are O(γ)
+        self.tau = poly.h_min
+        self.R, self.S = cp.Variable((n, n), symmetric=True), cp.Variable((n, n), symmetric=True)
+        self.bound = bound
+
+    def constraints(self, gamma, slack) -> list:
+        n, R, S = self.n, self.tau * self.R, self.S / self.tau
+        found = [cp.bmat([[self.R, np.eye(n)], [np.eye(n), self.S]]) >> 0,
+                 self.R << self.bound * np.eye(n), self.S << self.bound * np.eye(n)]
+        for plant in self.plants:
+            for M in _lmis(plant, R, S, gamma, self.N_R, self.N_S, self.scale):
+                found.append((M + M.T) / 2 << -slack * np.eye(M.shape[0]))
+        return found
+
+    def verify(self, R_scaled, S_scaled, low: float) -> float | None:
+        return _verified(self.plants, R_scaled, S_scaled, low, self.tau, self.N_R, self.N_S, self.scale)
+
+
+def _setup(augmented, num_periods: int, bound: float) -> _Setup:
+    return _Setup(augmented, num_periods, bound)
+
+
 def _solve(augmented, num_periods: int, bound: float, solver: str) -> float | None:
-    """The verified γ with one solver, or None."""
+    """The verified γ with one solver, or None: the γ minimisation, then a back-off solve for margin."""
     poly = augmented.polytope
     plants = [augmented.exact_at_period(float(h)) for h in np.linspace(poly.h_min, poly.h_max, num_periods)]
     scale = _balance(plants)
@@ -98,35 +169,55 @@ def _solve(augmented, num_periods: int, bound: float, solver: str) -> float | No
     tau = poly.h_min
     R_scaled, S_scaled = cp.Variable((n, n), symmetric=True), cp.Variable((n, n), symmetric=True)
     R, S = tau * R_scaled, S_scaled / tau
+
+    def constraints(gamma, slack):
+        found = [cp.bmat([[R_scaled, np.eye(n)], [np.eye(n), S_scaled]]) >> 0,
+                 R_scaled << bound * np.eye(n), S_scaled << bound * np.eye(n)]
+        for plant in plants:
+            for M in _lmis(plant, R, S, gamma, N_R, N_S, scale):
+                found.append((M + M.T) / 2 << -slack * np.eye(M.shape[0]))
+        return found
+
     gamma = cp.Variable()
-    constraints = [cp.bmat([[R_scaled, np.eye(n)], [np.eye(n), S_scaled]]) >> 0,
-                   R_scaled << bound * np.eye(n), S_scaled << bound * np.eye(n)]
-    for plant in plants:
-        for M in _lmis(plant, R, S, gamma, N_R, N_S, scale):
-            constraints.append((M + M.T) / 2 << -1e-9 * np.eye(M.shape[0]))
-    problem = cp.Problem(cp.Minimize(gamma), constraints)
+    pairs = []
     try:
-        problem.solve(solver=solver)
+        cp.Problem(cp.Minimize(gamma), constraints(gamma, 1e-9)).solve(solver=solver)
+        if gamma.value is None or R_scaled.value is None:
+            return None
+        low = max(float(gamma.value), 1e-12)
+        pairs.append((R_scaled.value.copy(), S_scaled.value.copy()))
+        # back-off: at (1 + BACKOFF)γ the widest margin (an optimum is on the boundary, where the solver's
+        # rounding can leave an LMI a little indefinite); both pairs are verified, the lower γ kept
+        margin = cp.Variable()
+        backed = (1.0 + BACKOFF) * low
+        cp.Problem(cp.Maximize(margin), constraints(backed, margin) + [margin <= backed]).solve(solver=solver)
+        if R_scaled.value is not None:
+            pairs.append((R_scaled.value.copy(), S_scaled.value.copy()))
     except (cp.error.SolverError, ArithmeticError, ValueError):
-        return None
-    if R_scaled.value is None or gamma.value is None:
-        return None
-    R_tilde = (R_scaled.value + R_scaled.value.T) / 2
-    S_tilde = (S_scaled.value + S_scaled.value.T) / 2
+        if not pairs:
+            return None
+    proved = [_verified(plants, R_pair, S_pair, low, tau, N_R, N_S, scale) for R_pair, S_pair in pairs]
+    proved = [g for g in proved if g is not None]
+    return min(proved) if proved else None
+
+
+def _verified(plants, R_scaled, S_scaled, low, tau, N_R, N_S, scale) -> float | None:
+    """The smallest γ ≥ ``low`` (to bisection resolution) the scaled pair proves, or None."""
+    n = R_scaled.shape[0]
+    R_tilde, S_tilde = (R_scaled + R_scaled.T) / 2, (S_scaled + S_scaled.T) / 2
     R_val, S_val = tau * R_tilde, S_tilde / tau
     coupling = np.block([[R_tilde, np.eye(n)], [np.eye(n), S_tilde]])
     if np.min(eigvalsh(coupling)) < -1e-8 * max(1.0, np.max(np.abs(coupling))):
         return None  # the pair is not a coupled (R, S): no controller of this order
-    low = max(float(gamma.value), 1e-12)
-    if _largest(plants, R_val, S_val, low, N_R, N_S, scale) <= -MARGIN * low:
-        return low
     high = low
-    for _ in range(60):  # the solver's γ does not verify: raise it until the pair proves one
-        high *= 1.01
+    for _ in range(60):  # the smallest γ above the solver's that the pair proves
         if _largest(plants, R_val, S_val, high, N_R, N_S, scale) <= -MARGIN * high:
             break
+        high *= 1.01
     else:
         return None
+    if high == low:
+        return low
     for _ in range(40):
         mid = 0.5 * (low + high)
         if _largest(plants, R_val, S_val, mid, N_R, N_S, scale) <= -MARGIN * mid:

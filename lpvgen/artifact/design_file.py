@@ -260,8 +260,10 @@ def read_design(cls: type, text: str, origin: str):
     if spec.sampling.auto_order:  # taylor_order = "auto": the order the design chose
         order = top.integer("auto_taylor_order", 1, MAX_TAYLOR_ORDER)
         spec = replace(spec, sampling=replace(spec.sampling, taylor_order=order))
-    if spec.sampling.polytope in ("grid", "auto"):  # the kind kept and the grid's periods
+    if "polytope" in data or spec.sampling.polytope in ("grid", "auto"):  # the kind kept, the grid's periods
         spec = _chosen_polytope(top, spec)
+    elif not spec.sampling.polytope_given:  # written when the default polytope was the reduced simplex
+        spec = replace(spec, sampling=replace(spec.sampling, polytope="reduced"))
     if top.text("name") != spec.name:
         raise top.error("name", f"{_short(data['name'])} differs from the spec's name {spec.name!r}")
     augmented = build_augmented_plant(spec)
@@ -292,7 +294,7 @@ def read_design(cls: type, text: str, origin: str):
 def _chosen_polytope(top: "_Fields", spec):
     """The spec with the polytope its design kept (``polytope``: ``kind``, for a grid ``grid_periods``)."""
     block = top.object("polytope")
-    allowed = ("reduced", "grid") if spec.sampling.polytope == "auto" else ("grid",)
+    allowed = ("reduced", "grid") if spec.sampling.polytope == "auto" else (spec.sampling.polytope,)
     kind = block.text("kind")
     if kind not in allowed:
         raise block.error(block.field("kind"), f"is {_short(kind)}; the spec's polytope = "

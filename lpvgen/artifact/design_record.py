@@ -103,7 +103,8 @@ class Design:
         if self.spec.sampling.auto_order:  # taylor_order = "auto" in the spec: the N it chose
             data["auto_taylor_order"] = self.polytope.order
         sampling = self.spec.sampling
-        if sampling.auto_polytope or sampling.polytope == "grid":  # the kind "auto" kept, the grid refined
+        if sampling.auto_polytope or sampling.polytope == "grid" or not sampling.polytope_given:
+            # the kind "auto" kept, the grid refined, or the default's kind
             data["polytope"] = {"kind": self.polytope.kind}
             if self.polytope.kind == "grid":
                 data["polytope"]["grid_periods"] = self.polytope.num_vertices

@@ -79,6 +79,8 @@ GeneralPlantSpec = GeneralizedPlant
 POLYTOPE_KINDS = ("reduced", "full", "grid", "auto")
 #: Default of ``sampling.grid_periods``.
 DEFAULT_GRID_PERIODS = 5
+#: Default of ``sampling.polytope`` ("reduced" when the spec sets ``taylor_order = "auto"`` or ``h0``).
+DEFAULT_POLYTOPE = "grid"
 
 
 @dataclass(frozen=True)
@@ -105,6 +107,8 @@ class SamplingSpec:
     grid_periods: int = DEFAULT_GRID_PERIODS
     #: ``polytope = "auto"`` was given: the design replaces ``polytope`` by the kind it kept.
     auto_polytope: bool = False
+    #: The spec names its polytope (without it, files written when the default was "reduced" read so).
+    polytope_given: bool = True
 
     @property
     def expansion_point(self) -> float:
@@ -248,7 +252,10 @@ def _sampling(table: Table) -> SamplingSpec:
     if order > MAX_TAYLOR_ORDER:
         raise SpecError(f"sampling.taylor_order = {order}: at most {MAX_TAYLOR_ORDER}; J_N is at "
                         "rounding level long before (see `lpvgen report`, Fig. 5)")
-    polytope = table.string("polytope", "reduced", POLYTOPE_KINDS)
+    given = "polytope" in table.data
+    # the default designs on the exact plant, unless the spec chose a Taylor polytope's own settings
+    default = "reduced" if auto or "h0" in table.data else DEFAULT_POLYTOPE
+    polytope = table.string("polytope", default, POLYTOPE_KINDS)
     grid_periods = DEFAULT_GRID_PERIODS
     if "grid_periods" in table.data:
         if polytope not in ("grid", "auto"):
@@ -281,7 +288,7 @@ def _sampling(table: Table) -> SamplingSpec:
     schedule = table.string("schedule", "ahead", SCHEDULES)
     table.finish()
     return SamplingSpec(h_min, h_max, order, polytope, h0, auto, tick_hz, schedule, grid_periods,
-                        polytope == "auto")
+                        polytope == "auto", given)
 
 
 #: ``sampling.schedule``: the period passed to the C at sample k is the interval ahead of it or behind it.

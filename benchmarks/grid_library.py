@@ -6,10 +6,13 @@ independent exact-grid γ.
 For each plant of benchmarks/plants/library.py (the library's sampling rule: h_max = 2·h_min, N = 2) it
 designs the spec with ``polytope = "auto"`` (which designs both the reduced simplex and the grid and keeps
 the lower certified γ: ``gamma.certified_reduced``, ``gamma.certified_grid``, their times in
-``timings.design_reduced``/``design_grid``), and computes the common-Lyapunov γ on the exact ZOH plant at
+``timings.design_reduced``/``design_grid``; the grid's is the default's, ``polytope = "grid"``), and
+computes the common-Lyapunov γ on the exact ZOH plant at
 9 periods with the benchmark's own LMIs (:mod:`exact_grid_reference`, not lpvgen's synthesis code). One
-row per plant: the three certified γ, the independent γ, the ratios the done-when of the exact-plant
-synthesis asks for (default / independent <= 1.25, default / reduced <= 1.25) and the design times.
+row per plant: the default's (the grid's) and the reduced simplex's certified γ, the independent γ, the
+ratios the done-when of the exact-plant synthesis asks for (default / independent <= 1.25, default /
+reduced <= 1.25), against γ*_LTI, and the two design times. ``--table FILE`` prints the table of a
+``--json`` file.
 """
 
 import argparse
@@ -18,6 +21,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 from exact_grid_cost import library_plants
 from exact_grid_reference import independent_exact_grid_gamma
 from item_progress import item
@@ -64,29 +68,53 @@ def _ratio(top, bottom) -> str:
 
 
 def row(record: dict) -> str:
-    """One markdown row."""
+    """One markdown row: the default (the grid) against the independent γ and the reduced simplex."""
     if "failed" in record:
-        return (f"| {record['plant']} | not certified | – | – | {_number(record['independent'])} | – | – | "
-                f"{record['seconds']:.0f} | – | – |")
-    periods = f" ({record['periods']})" if record.get("periods") else ""
-    grid = _number(record["grid"]) + (periods if record["kind"] == "grid" else "")
-    return (f"| {record['plant']} | {_number(record['default'])} | {_number(record['reduced'])} | {grid} | "
-            f"{_number(record['independent'])} | {_ratio(record['default'], record['independent'])} | "
-            f"{_ratio(record['default'], record['reduced'])} | {record['seconds']:.0f} | "
-            f"{_number(record['reduced_seconds'])} | {_number(record['grid_seconds'])} |")
+        return (f"| {record['plant']} | not certified | – | {_number(record['independent'])} | – | – | – | "
+                f"– | {record['seconds']:.0f} |")
+    periods = record["periods"] if record["kind"] == "grid" else "–"
+    grid = record["grid"]
+    return (f"| {record['plant']} | {_number(grid)} ({periods}) | {_number(record['reduced'])} | "
+            f"{_number(record['independent'])} | {_ratio(grid, record['independent'])} | "
+            f"{_ratio(grid, record['reduced'])} | {_ratio(grid, record.get('lti_optimum'))} | "
+            f"{_number(record['grid_seconds'])} | {_number(record['reduced_seconds'])} |")
 
 
-HEADER = ("| plant | γ default (auto) | γ reduced | γ grid (periods) | independent exact grid | default / "
-          "independent | default / reduced | design (s) | reduced (s) | grid (s) |\n"
-          "|---|---|---|---|---|---|---|---|---|---|")
+HEADER = ("| plant | γ default = grid (periods) | γ reduced | independent exact grid | default / "
+          "independent | default / reduced | default / γ*_LTI | grid (s) | reduced (s) |\n"
+          "|---|---|---|---|---|---|---|---|---|")
+
+
+def summary(records: list[dict]) -> str:
+    """The done-when numbers over the records: certified count and the largest ratios."""
+    done = [r for r in records if "failed" not in r and r.get("grid") is not None]
+    nan = float("nan")
+    independent = [r["grid"] / r["independent"] for r in done if r.get("independent")]
+    reduced = [r["grid"] / r["reduced"] for r in done if r.get("reduced")]
+    lti = [r["grid"] / r["lti_optimum"] for r in done if r.get("lti_optimum")]
+    times = [r["grid_seconds"] / r["reduced_seconds"] for r in done]
+    return (f"{len(done)}/{len(records)} certified by the default; default / independent exact grid: largest "
+            f"{max(independent, default=nan):.3g} over the {len(independent)} plants with an independent γ; "
+            f"default / reduced: largest {max(reduced, default=nan):.3g}; default / γ*_LTI: median "
+            f"{np.median(lti) if lti else nan:.3g}, largest {max(lti, default=nan):.3g}; design time "
+            f"grid / reduced: median {np.median(times):.2g}")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("plants", nargs="*")
     parser.add_argument("--json", type=Path, help="append one JSON line per plant to this file")
+    parser.add_argument("--table", type=Path, help="print the table of a --json file and stop")
     args = parser.parse_args(argv)
     specs = library_plants()
+    if args.table:
+        records = {r["plant"]: r for r in map(json.loads, args.table.read_text().splitlines())}
+        ordered = [records[name] for name in specs if name in records]
+        print(HEADER)
+        for record in ordered:
+            print(row(record))
+        print("\n" + summary(ordered))
+        return 0
     print(HEADER, flush=True)
     for name in args.plants or list(specs):
         with item(name):

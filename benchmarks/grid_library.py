@@ -51,7 +51,7 @@ def run_plant(name: str, text: str) -> dict:
                       grid=g.certified_grid, seconds=time.perf_counter() - start,
                       reduced_seconds=t.get("design_reduced"), grid_seconds=t.get("design_grid"),
                       periods=result.polytope.num_vertices if result.polytope.kind == "grid" else None,
-                      lti_optimum=g.lti_optimum)
+                      lti_optimum=g.lti_optimum, exact_grid=g.exact_grid)
     reduced_spec = parse_spec(text)
     start = time.perf_counter()
     record["independent"] = independent_exact_grid_gamma(build_augmented_plant(reduced_spec))

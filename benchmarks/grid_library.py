@@ -31,14 +31,15 @@ def _auto(text: str) -> str:
     return text.replace('polytope = "reduced"', 'polytope = "auto"')
 
 
-def run_plant(name: str, text: str) -> dict:
-    """Design one plant with polytope = "auto" and compute its independent exact-grid γ."""
+def run_plant(name: str, text: str, kind: str = "auto") -> dict:
+    """Design one plant with polytope = ``kind`` ("auto" or "grid") and compute its independent γ."""
     from lpvgen.pipeline.design import design
     from lpvgen.runtime.errors import InfeasibleError, NotCertifiedError
     from lpvgen.spec.document import parse_spec
     from lpvgen.synthesis.augment import build_augmented_plant
 
-    spec = parse_spec(_auto(text))
+    grid_text = text.replace('polytope = "reduced"', 'polytope = "grid"')
+    spec = parse_spec(_auto(text) if kind == "auto" else grid_text)
     record = {"plant": name}
     start = time.perf_counter()
     try:
@@ -47,9 +48,11 @@ def run_plant(name: str, text: str) -> dict:
         record.update(failed=str(error)[:200], seconds=time.perf_counter() - start)
     else:
         g, t = result.gamma, result.timings
+        seconds = time.perf_counter() - start
+        grid = g.certified_grid if kind == "auto" else g.certified
         record.update(default=g.certified, kind=result.polytope.kind, reduced=g.certified_reduced,
-                      grid=g.certified_grid, seconds=time.perf_counter() - start,
-                      reduced_seconds=t.get("design_reduced"), grid_seconds=t.get("design_grid"),
+                      grid=grid, seconds=seconds, reduced_seconds=t.get("design_reduced"),
+                      grid_seconds=t.get("design_grid", seconds if kind == "grid" else None),
                       periods=result.polytope.num_vertices if result.polytope.kind == "grid" else None,
                       lti_optimum=g.lti_optimum, exact_grid=g.exact_grid)
     reduced_spec = parse_spec(text)
@@ -57,6 +60,21 @@ def run_plant(name: str, text: str) -> dict:
     record["independent"] = independent_exact_grid_gamma(build_augmented_plant(reduced_spec))
     record["independent_seconds"] = time.perf_counter() - start
     return record
+
+
+def documented_reduced() -> dict[str, float]:
+    """γ_certified of the reduced simplex per plant from the library table of docs/synthesis.md."""
+    text = (Path(__file__).resolve().parents[1] / "docs" / "synthesis.md").read_text()
+    found = {}
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 11 and cells[1] and cells[0] not in ("plant", "---"):
+            value = cells[7].replace("†", "").replace("≈", "").strip()
+            try:
+                found[cells[0]] = float(value)
+            except ValueError:
+                continue
+    return found
 
 
 def _number(value) -> str:
@@ -74,7 +92,8 @@ def row(record: dict) -> str:
                 f"– | {record['seconds']:.0f} |")
     periods = record["periods"] if record["kind"] == "grid" else "–"
     grid = record["grid"]
-    return (f"| {record['plant']} | {_number(grid)} ({periods}) | {_number(record['reduced'])} | "
+    mark = " ‡" if record.get("reduced_documented") else ""
+    return (f"| {record['plant']} | {_number(grid)} ({periods}) | {_number(record['reduced'])}{mark} | "
             f"{_number(record['independent'])} | {_ratio(grid, record['independent'])} | "
             f"{_ratio(grid, record['reduced'])} | {_ratio(grid, record.get('lti_optimum'))} | "
             f"{_number(record['grid_seconds'])} | {_number(record['reduced_seconds'])} |")
@@ -105,10 +124,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("plants", nargs="*")
     parser.add_argument("--json", type=Path, help="append one JSON line per plant to this file")
     parser.add_argument("--table", type=Path, help="print the table of a --json file and stop")
+    parser.add_argument("--kind", choices=("auto", "grid"), default="auto",
+                        help="grid: the grid design only (the reduced γ from docs/synthesis.md's table)")
     args = parser.parse_args(argv)
     specs = library_plants()
     if args.table:
         records = {r["plant"]: r for r in map(json.loads, args.table.read_text().splitlines())}
+        documented = documented_reduced()
+        for record in records.values():
+            if record.get("reduced") is None and record["plant"] in documented and "failed" not in record:
+                record["reduced"], record["reduced_documented"] = documented[record["plant"]], True
         ordered = [records[name] for name in specs if name in records]
         print(HEADER)
         for record in ordered:
@@ -118,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     print(HEADER, flush=True)
     for name in args.plants or list(specs):
         with item(name):
-            record = run_plant(name, specs[name])
+            record = run_plant(name, specs[name], args.kind)
         print(row(record), flush=True)
         if args.json:
             with args.json.open("a") as out:

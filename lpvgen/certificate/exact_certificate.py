@@ -29,7 +29,9 @@ margin in its own directions: the synthesis's LMI is nearly singular, and an unw
 bound would need ~1e5 cells. γ is fixed per pass at ``(1 + rtol)`` times the largest γ a cell centre
 needs (a Schur complement on the γ-free blocks gives it without bisection); failing cells are split
 in three until every cell holds. A single period (``h_min = h_max``) is one cell of radius 0,
-evaluated directly (the expansion is not used).
+evaluated directly (the expansion is not used). The grid kind's α is linear on each interval between
+grid periods and not a polynomial over the range: each interval is proved on its own, as a two-vertex
+simplex, with the same Lyapunov matrix (:func:`grid_intervals`).
 
 What it rests on: exact arithmetic on the computed matrices, with a margin covering the rounding of
 expm, the products and the eigenvalues: 1e-9 on the scaled matrix (whose diagonal is ~1) plus ten
@@ -101,6 +103,8 @@ def alpha_polynomials(polytope: Polytope) -> np.ndarray:
     """
     r, N = polytope.num_vertices, polytope.order
     span = polytope.h_max - polytope.h_min
+    if polytope.kind == "grid" and r > 1:
+        raise ValueError("the grid's α(h) is piecewise linear: expand it per interval (grid_intervals)")
     if r == 1 or span == 0.0:
         return np.ones((r, 1)) / r
     if polytope.kind == "reduced":

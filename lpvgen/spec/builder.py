@@ -99,10 +99,11 @@ def _plant_matrices(plant: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.
 def _sampling_lines(h: Sequence[float], sampling: Mapping[str, Any]) -> list[str]:
     if not isinstance(h, tuple | list) or len(h) != 2:
         raise SpecError(f"h = {h!r}: give the period range as (h_min, h_max) in s")
-    unknown = sorted(set(sampling) - {"taylor_order", "polytope", "grid_periods", "h0", "tick_hz", "schedule"})
+    known = {"taylor_order", "polytope", "grid_periods", "h0", "tick_hz", "schedule"}
+    unknown = sorted(set(sampling) - known)
     if unknown:
-        raise SpecError(f"{unknown[0]}: unknown sampling option; use taylor_order, polytope, grid_periods, h0, "
-                        "tick_hz or schedule")
+        raise SpecError(f"{unknown[0]}: unknown sampling option; use taylor_order, polytope, grid_periods, "
+                        "h0, tick_hz or schedule")
     return _table("[sampling]", {"h_min": h[0], "h_max": h[1], **sampling}, "sampling")
 
 

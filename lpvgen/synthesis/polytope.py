@@ -171,7 +171,8 @@ class Polytope:
         Returns
         -------
         ndarray, shape (r,)
-            ``α_i >= 0``, ``Σ α_i = 1`` and ``Σ α_i ω_i = H(h)``.
+            ``α_i >= 0``, ``Σ α_i = 1`` and ``Σ α_i ω_i = H(h)`` (the grid kind: the hat functions,
+            at most two non-zero, ``Σ α_i h_i = h``).
 
         """
         h = self._check_period(float(h))

@@ -24,7 +24,7 @@ from lpvgen.spec.document import RETRY_BACKOFF, Spec, load_spec
 from lpvgen.synthesis.augment import AugmentedPlant, build_augmented_plant
 from lpvgen.synthesis.conditioning import data_conditioning
 from lpvgen.synthesis.controller import LPVController
-from lpvgen.synthesis.exact_grid import exact_grid_gamma
+from lpvgen.synthesis.exact_grid import GRID_PERIODS, exact_grid_gamma
 from lpvgen.synthesis.gamma_bisection import bisect_after_failure
 from lpvgen.synthesis.lmi import STRUCTURED_SOLVER, LmiOptions, sdp_solver_for, synthesise
 from lpvgen.synthesis.realisation import balanced_realisation, implemented_controller
@@ -364,8 +364,11 @@ def _with_exact_grid(result: Design, augmented: AugmentedPlant, deadline: Deadli
     # at most about half the design's own time again (the grid has GRID_PERIODS vertices, the reduced
     # simplex N + 1): a grid that would take longer is skipped, and the design says nothing of it
     budget = min(deadline.remaining(), 1.0 + 0.5 * result.timings.get("total", 0.0))
-    grid = exact_grid_gamma(augmented, result.solver.name, result.solver.options["lyapunov_bound_used"],
-                            time_limit=budget)
+    if result.polytope.kind == "grid" and result.polytope.num_vertices == GRID_PERIODS:
+        grid = result.gamma.optimal_verified  # the design's own γ minimisation is these LMIs
+    else:
+        grid = exact_grid_gamma(augmented, result.solver.name, result.solver.options["lyapunov_bound_used"],
+                                time_limit=budget)
     seconds = time.perf_counter() - start
     progress.stage_done("exact-plant grid", seconds)
     timings = {**result.timings, "exact_grid": seconds,

@@ -40,8 +40,22 @@ def _balance(plants):
     return scale
 
 
-def _lmis(plant, R, S, gamma, N_R, N_S, scale):
-    """The two projected matrices at one period, for numpy or cvxpy R, S, γ (balanced by ``scale``)."""
+def _lmis(plant, R, S, gamma, N_R, N_S, scale, tau=None):
+    """The two projected matrices at one period, for numpy or cvxpy R, S, γ (balanced by ``scale``).
+
+    With ``tau``, each is Jacobi-scaled by a fixed diagonal congruence (which keeps its sign): the
+    inverse square roots of its diagonal at R = τI, S = I/τ, γ = 1, so that rows of size τ² and of size 1
+    reach the solver alike.
+    """
+    if tau is not None:
+        n = plant.A.shape[0]
+        references = _lmis(plant, tau * np.eye(n), np.eye(n) / tau, 1.0, N_R, N_S, scale)
+        scaled = []
+        for M, M_ref in zip(_lmis(plant, R, S, gamma, N_R, N_S, scale), references, strict=True):
+            diagonal = np.abs(np.diag(M_ref))
+            d = 1.0 / np.sqrt(np.maximum(diagonal, 1e-12 * diagonal.max()))
+            scaled.append(np.diag(d) @ M @ np.diag(d))
+        return scaled
     n = plant.A.shape[0]
     A = plant.A / scale[:, None] * scale[None, :]
     Bw = plant.Bw / scale[:, None]
@@ -69,11 +83,11 @@ def _kernels(plant, scale):
     return null_space(np.hstack([Bu.T, Dzu.T])), null_space(np.hstack([Cy, Dyw]))
 
 
-def _largest(plants, R, S, gamma, N_R, N_S, scale) -> float:
+def _largest(plants, R, S, gamma, N_R, N_S, scale, tau=None) -> float:
     """The largest eigenvalue of the projected LMIs at γ over the grid."""
     top = -np.inf
     for plant in plants:
-        for M in _lmis(plant, R, S, gamma, N_R, N_S, scale):
+        for M in _lmis(plant, R, S, gamma, N_R, N_S, scale, tau):
             top = max(top, float(eigvalsh((M + M.T) / 2)[-1]))
     return top
 
@@ -146,7 +160,7 @@ class _Setup:
         found = [cp.bmat([[self.R, np.eye(n)], [np.eye(n), self.S]]) >> 0,
                  self.R << self.bound * np.eye(n), self.S << self.bound * np.eye(n)]
         for plant in self.plants:
-            for M in _lmis(plant, R, S, gamma, self.N_R, self.N_S, self.scale):
+            for M in _lmis(plant, R, S, gamma, self.N_R, self.N_S, self.scale, self.tau):
                 found.append((M + M.T) / 2 << -slack * np.eye(M.shape[0]))
         return found
 
@@ -174,7 +188,7 @@ def _solve(augmented, num_periods: int, bound: float, solver: str) -> float | No
         found = [cp.bmat([[R_scaled, np.eye(n)], [np.eye(n), S_scaled]]) >> 0,
                  R_scaled << bound * np.eye(n), S_scaled << bound * np.eye(n)]
         for plant in plants:
-            for M in _lmis(plant, R, S, gamma, N_R, N_S, scale):
+            for M in _lmis(plant, R, S, gamma, N_R, N_S, scale, tau):
                 found.append((M + M.T) / 2 << -slack * np.eye(M.shape[0]))
         return found
 
@@ -211,7 +225,7 @@ def _verified(plants, R_scaled, S_scaled, low, tau, N_R, N_S, scale) -> float | 
         return None  # the pair is not a coupled (R, S): no controller of this order
     high = low
     for _ in range(60):  # the smallest γ above the solver's that the pair proves
-        if _largest(plants, R_val, S_val, high, N_R, N_S, scale) <= -MARGIN * high:
+        if _largest(plants, R_val, S_val, high, N_R, N_S, scale, tau) <= -MARGIN * high:
             break
         high *= 1.01
     else:
@@ -220,7 +234,7 @@ def _verified(plants, R_scaled, S_scaled, low, tau, N_R, N_S, scale) -> float | 
         return low
     for _ in range(40):
         mid = 0.5 * (low + high)
-        if _largest(plants, R_val, S_val, mid, N_R, N_S, scale) <= -MARGIN * mid:
+        if _largest(plants, R_val, S_val, mid, N_R, N_S, scale, tau) <= -MARGIN * mid:
             high = mid
         else:
             low = mid

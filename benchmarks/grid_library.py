@@ -12,7 +12,7 @@ computes the common-Lyapunov γ on the exact ZOH plant at
 row per plant: the default's (the grid's) and the reduced simplex's certified γ, the independent γ, the
 ratios the done-when of the exact-plant synthesis asks for (default / independent <= 1.25, default /
 reduced <= 1.25), against γ*_LTI, and the two design times. ``--table FILE`` prints the table of a
-``--json`` file.
+``--json`` file (``--merge`` adds ``--independent`` runs: the independent γ alone, no design).
 """
 
 import argparse
@@ -124,12 +124,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("plants", nargs="*")
     parser.add_argument("--json", type=Path, help="append one JSON line per plant to this file")
     parser.add_argument("--table", type=Path, help="print the table of a --json file and stop")
+    parser.add_argument("--independent", action="store_true",
+                        help="only the independent exact-grid γ (JSON lines merged into --table's by plant)")
+    parser.add_argument("--merge", type=Path, action="append", default=[],
+                        help="with --table: JSON lines whose keys replace the records' (--independent's)")
     parser.add_argument("--kind", choices=("auto", "grid"), default="auto",
                         help="grid: the grid design only (the reduced γ from docs/synthesis.md's table)")
     args = parser.parse_args(argv)
     specs = library_plants()
     if args.table:
         records = {r["plant"]: r for r in map(json.loads, args.table.read_text().splitlines())}
+        for extra in args.merge:
+            for update in map(json.loads, extra.read_text().splitlines()):
+                if update["plant"] in records:
+                    records[update["plant"]].update(update)
         documented = documented_reduced()
         for record in records.values():
             if record.get("reduced") is None and record["plant"] in documented and "failed" not in record:
@@ -139,6 +147,21 @@ def main(argv: list[str] | None = None) -> int:
         for record in ordered:
             print(row(record))
         print("\n" + summary(ordered))
+        return 0
+    if args.independent:
+        from lpvgen.spec.document import parse_spec
+        from lpvgen.synthesis.augment import build_augmented_plant
+
+        for name in args.plants or list(specs):
+            with item(name):
+                start = time.perf_counter()
+                gamma = independent_exact_grid_gamma(build_augmented_plant(parse_spec(specs[name])))
+                seconds = time.perf_counter() - start
+                record = {"plant": name, "independent": gamma, "independent_seconds": seconds}
+            print(json.dumps(record), flush=True)
+            if args.json:
+                with args.json.open("a") as out:
+                    out.write(json.dumps(record) + "\n")
         return 0
     print(HEADER, flush=True)
     for name in args.plants or list(specs):

@@ -260,10 +260,11 @@ def read_design(cls: type, text: str, origin: str):
     if spec.sampling.auto_order:  # taylor_order = "auto": the order the design chose
         order = top.integer("auto_taylor_order", 1, MAX_TAYLOR_ORDER)
         spec = replace(spec, sampling=replace(spec.sampling, taylor_order=order))
-    if "polytope" in data or spec.sampling.polytope in ("grid", "auto"):  # the kind kept, the grid's periods
-        spec = _chosen_polytope(top, spec)
-    elif not spec.sampling.polytope_given:  # written when the default polytope was the reduced simplex
+    if "polytope" not in data and not spec.sampling.polytope_given:
+        # written when the default polytope was the reduced simplex, which it then is
         spec = replace(spec, sampling=replace(spec.sampling, polytope="reduced"))
+    elif "polytope" in data or spec.sampling.polytope in ("grid", "auto"):  # the kind kept, its periods
+        spec = _chosen_polytope(top, spec)
     if top.text("name") != spec.name:
         raise top.error("name", f"{_short(data['name'])} differs from the spec's name {spec.name!r}")
     augmented = build_augmented_plant(spec)

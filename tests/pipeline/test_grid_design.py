@@ -116,3 +116,20 @@ def test_cosim_runs_the_grid_c_and_equals_the_python_reference(grid_design):
     assert np.max(np.abs(u_c)) > 1e-3
     assert np.max(np.abs(u_c - u_python)) <= 1e-12 * np.max(np.abs(u_python))
     assert run.metrics["controllers"]["lpv"]["bounded"] is True
+
+
+def test_an_older_file_whose_spec_names_no_polytope_reads_as_the_reduced_simplex():
+    """Files written when the default was "reduced" have no polytope record: they read as what they are."""
+    import hashlib
+
+    reduced = cached_design(pendulum_spec_text())
+    data = json.loads(reduced.dumps())
+    line = next(t for t in data["spec"].splitlines() if t.startswith("polytope"))
+    data["spec"] = data["spec"].replace(line + "\n", "")  # the spec as an older lpvgen took it: no polytope
+    data["spec_sha256"] = hashlib.sha256(data["spec"].encode("utf-8")).hexdigest()
+    assert not parse_spec(data["spec"]).sampling.polytope_given
+    assert parse_spec(data["spec"]).sampling.polytope == "grid"  # what it would design today
+    loaded = Design.loads(json.dumps(rehashed(data)))
+    assert loaded.polytope.kind == "reduced" and loaded.polytope.num_vertices == 3
+    assert loaded.controller.vertices[1].A.tolist() == reduced.controller.vertices[1].A.tolist()
+    assert "polytope" in json.loads(loaded.dumps())  # written again, it records the kind

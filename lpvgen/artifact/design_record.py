@@ -103,8 +103,9 @@ class Design:
         if self.spec.sampling.auto_order:  # taylor_order = "auto" in the spec: the N it chose
             data["auto_taylor_order"] = self.polytope.order
         sampling = self.spec.sampling
-        if sampling.auto_polytope or sampling.polytope == "grid" or not sampling.polytope_given:
-            # the kind "auto" kept, the grid refined, or the default's kind
+        # the kind "auto" kept, the grid's (refined) periods; a reduced simplex of a spec that names no
+        # polytope is written without it, as before the default was the grid (and read so)
+        if sampling.auto_polytope or self.polytope.kind == "grid":
             data["polytope"] = {"kind": self.polytope.kind}
             if self.polytope.kind == "grid":
                 data["polytope"]["grid_periods"] = self.polytope.num_vertices

@@ -99,6 +99,8 @@ def test_design_file_stores_the_grid_and_refuses_an_edit(grid_design):
         Design.loads(json.dumps(missing))
     # a file of the paper's polytope has no such key and reads as before
     assert "polytope" not in json.loads(cached_design(pendulum_spec_text()).dumps())
+    default = json.loads(cached_design(pendulum_spec_text().replace('polytope = "reduced"', "")).dumps())
+    assert default["polytope"] == {"kind": "grid", "grid_periods": 5}  # the default's kind is recorded
 
 
 def test_cosim_runs_the_grid_c_and_equals_the_python_reference(grid_design):
@@ -132,4 +134,4 @@ def test_an_older_file_whose_spec_names_no_polytope_reads_as_the_reduced_simplex
     loaded = Design.loads(json.dumps(rehashed(data)))
     assert loaded.polytope.kind == "reduced" and loaded.polytope.num_vertices == 3
     assert loaded.controller.vertices[1].A.tolist() == reduced.controller.vertices[1].A.tolist()
-    assert "polytope" in json.loads(loaded.dumps())  # written again, it records the kind
+    assert "polytope" not in json.loads(loaded.dumps())  # written again, byte for byte as before

@@ -109,7 +109,15 @@ def _design_on_grid(spec: Spec, augmented: AugmentedPlant | None = None
     """
     periods = spec.sampling.grid_periods
     best = None
+    start, tried = time.perf_counter(), 0
+
+    def kept(result):  # every grid tried counts in the design's time
+        design_, plant, deadline = result
+        timings = {**design_.timings, "total": time.perf_counter() - start, "grids_tried": tried}
+        return replace(design_, timings=timings), plant, deadline
+
     while True:
+        tried += 1
         fixed = replace(spec, sampling=replace(spec.sampling, polytope="grid", grid_periods=periods))
         try:
             result = _design_at_order(fixed, augmented, EXACT_TOLERANCE, with_gaps=False)
@@ -117,7 +125,7 @@ def _design_on_grid(spec: Spec, augmented: AugmentedPlant | None = None
             if best is not None:
                 log.info("polytope = grid: %d periods not certified (%s); keeping %d", periods, error,
                          best[0].polytope.num_vertices)
-                return best
+                return kept(best)
             if periods >= MAX_REFINED_GRID_PERIODS or not getattr(error, "exact_plant", False):
                 raise
             result = None
@@ -128,7 +136,7 @@ def _design_on_grid(spec: Spec, augmented: AugmentedPlant | None = None
             design_ = result[0]
             thin = design_.gamma.certified > (1 + AUTO_TOLERANCE) * design_.gamma.taylor_vertices
             if not thin or periods >= MAX_REFINED_GRID_PERIODS:
-                return best
+                return kept(best)
             log.info("polytope = grid: %d periods certify γ = %.6g against %.6g at the grid periods",
                      periods, design_.gamma.certified, design_.gamma.taylor_vertices)
         finer = min(2 * periods - 1, MAX_REFINED_GRID_PERIODS)

@@ -55,13 +55,14 @@ def test_grid_intervals_carry_the_hat_coordinates(grid_design):
             assert np.all(np.delete(glob, [i, i + 1]) == 0.0)
 
 
-def test_thin_margin_doubles_the_grid_and_keeps_the_lower_gamma(monkeypatch, caplog):
+def test_thin_margin_doubles_the_grid_and_keeps_the_lower_gamma(grid_design, monkeypatch, caplog):
+    coarse = grid_design  # designed before the patch (the session caches designs by spec text)
     monkeypatch.setattr(pipeline, "AUTO_TOLERANCE", -1.0)  # every margin is thin
     monkeypatch.setattr(pipeline, "MAX_REFINED_GRID_PERIODS", 9)
     with caplog.at_level(logging.INFO, logger="lpvgen.pipeline.design"):
         result = pipeline.design(parse_spec(pendulum_spec_text(polytope="grid")))
     assert "polytope = grid: refined to 9 periods" in caplog.text
-    coarse = cached_design(pendulum_spec_text(polytope="grid"))
+    assert result.timings["grids_tried"] == 2
     assert result.gamma.certified <= coarse.gamma.certified
     data = json.loads(result.dumps())
     assert data["polytope"] == {"kind": "grid", "grid_periods": result.polytope.num_vertices}

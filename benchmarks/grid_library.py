@@ -111,7 +111,7 @@ def summary(records: list[dict]) -> str:
     independent = [r["grid"] / r["independent"] for r in done if r.get("independent")]
     reduced = [r["grid"] / r["reduced"] for r in done if r.get("reduced")]
     lti = [r["grid"] / r["lti_optimum"] for r in done if r.get("lti_optimum")]
-    times = [r["grid_seconds"] / r["reduced_seconds"] for r in done]
+    times = [r["grid_seconds"] / r["reduced_seconds"] for r in done if r.get("reduced_seconds")]
     return (f"{len(done)}/{len(records)} certified by the default; default / independent exact grid: largest "
             f"{max(independent, default=nan):.3g} over the {len(independent)} plants with an independent γ; "
             f"default / reduced: largest {max(reduced, default=nan):.3g}; default / γ*_LTI: median "

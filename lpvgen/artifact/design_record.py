@@ -95,7 +95,9 @@ class Design:
 
         The period range, Taylor order and polytope are not stored: they are read from the
         embedded spec, their one source (:meth:`loads` rebuilds the polytope from it); only with
-        ``taylor_order = "auto"`` is the order chosen stored, as ``auto_taylor_order``.
+        ``taylor_order = "auto"`` is the order chosen stored, as ``auto_taylor_order``, and with
+        ``polytope = "grid"`` or ``"auto"`` the kind kept and the grid's periods (it may have been
+        refined), as ``polytope = {"kind": …, "grid_periods": …}``.
         """
         data = {
             "format": FORMAT_VERSION,
@@ -119,6 +121,13 @@ class Design:
         if self.anti_windup is not None:  # absent without anti-windup: those files are as before
             data["anti_windup"] = {**self.anti_windup.to_dict(),
                                    "check": None if self.saturation is None else self.saturation.to_dict()}
+        sampling = self.spec.sampling
+        # the kind "auto" kept, the grid's (refined) periods; a reduced simplex of a spec that names no
+        # polytope is written without it, as before the default was the grid (and read so)
+        if sampling.auto_polytope or self.polytope.kind == "grid":
+            data["polytope"] = {"kind": self.polytope.kind}
+            if self.polytope.kind == "grid":
+                data["polytope"]["grid_periods"] = self.polytope.num_vertices
         data["integrity"] = integrity_hash(json.loads(json.dumps(data, allow_nan=True)))
         return data
 

@@ -166,7 +166,7 @@ CASES = [
          "synthesis: numerical failure, not a proof of infeasibility: the LTI optimum at the frozen periods is finite"),
     Case("not_certified", "design", r("taylor_order = 2", "taylor_order = 1").replace("h_max = 0.003", "h_max = 0.05").replace(
         'solver = "CLARABEL"', 'solver = "CLARABEL"\nfallback_solvers = []'), 3,
-         "Taylor order N = 1 is too low for [1, 50] ms (Taylor remainder ‖Φ − Φ_N‖/‖Φ‖ = 0.12): no common quadratic "
+         "Taylor order N = 1 is too low for [1, 50] ms (Taylor remainder ‖Φ − Φ_N‖/‖Φ‖ = 0.093): no common quadratic "
          "certificate of the exact sampled loop under switching was found"),
     Case("anti_windup_unknown", "design", r("input_disturbance = true", 'input_disturbance = true\nanti_windup = "dynamic"'),
          2, "problem.anti_windup = 'dynamic': use one of 'none', 'static'"),

@@ -256,23 +256,27 @@ def test_fine_quantisation_keeps_the_certificate_and_coarse_loses_it(pendulum_de
 
 
 def test_the_quantised_loop_certificate_agrees_with_its_spectral_radius(pendulum_design):
-    """Where the certificate fails, the quantised loop is unstable at some frozen period (12 bits)."""
+    """Where the quantised loop is unstable at some frozen period, the certificate fails (the fewest
+    fractional bits, from 12 down, that make it unstable: 12 for an earlier controller)."""
     from lpvgen.certificate.verify import _implemented_loop
     from lpvgen.synthesis.augment import build_augmented_plant
     from lpvgen.synthesis.sampling import zoh
 
     augmented = build_augmented_plant(pendulum_design.spec)
     plant = augmented.continuous
-    quantised = quantise(pendulum_design.controller.vertices, 12)
-    radius = 0.0
-    for h in np.linspace(pendulum_design.polytope.h_min, pendulum_design.polytope.h_max, 11):
-        alpha = pendulum_design.polytope.coordinates(h)
-        K = VertexMatrices(*(sum(a * getattr(q, k) for a, q in zip(alpha, quantised, strict=True))
-                             for k in "ABCD"))
-        A_d, B_d = zoh(plant.A, np.hstack([plant.Bw, plant.Bu]), h)
-        loop = _implemented_loop(augmented, K, A_d, B_d[:, plant.Bw.shape[1]:])
-        radius = max(radius, float(np.max(np.abs(np.linalg.eigvals(loop)))))
-    assert radius > 1.0
+    for bits in range(12, 3, -1):
+        quantised = quantise(pendulum_design.controller.vertices, bits)
+        radius = 0.0
+        for h in np.linspace(pendulum_design.polytope.h_min, pendulum_design.polytope.h_max, 11):
+            alpha = pendulum_design.polytope.coordinates(h)
+            K = VertexMatrices(*(sum(a * getattr(q, k) for a, q in zip(alpha, quantised, strict=True))
+                                 for k in "ABCD"))
+            A_d, B_d = zoh(plant.A, np.hstack([plant.Bw, plant.Bu]), h)
+            loop = _implemented_loop(augmented, K, A_d, B_d[:, plant.Bw.shape[1]:])
+            radius = max(radius, float(np.max(np.abs(np.linalg.eigvals(loop)))))
+        if radius > 1.0:
+            break
+    assert radius > 1.0, "no word length from 12 bits down made the quantised loop unstable"
     assert not quantised_certificate(pendulum_design, quantised).passed
 
 

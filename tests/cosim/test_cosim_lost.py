@@ -70,7 +70,9 @@ def test_a_lost_run_says_when_and_which_signal_and_is_compared_over_the_common_h
     assert lost["bounded"] is False and 0.0 < lost["lost_at"] < 1.5
     assert lost["lost_reason"].startswith("position (mm) is ")
     assert lost["lost_reason"].endswith("from its reference, beyond 150 (100 x the reference amplitude 1.5)")
-    horizon = lost["lost_at"]
+    # the common horizon is the earliest loss (fixed_hmax, the LTI design at h_max, is lost too)
+    horizon = min(run["lost_at"] for run in controllers.values() if run["lost_at"] is not None)
+    assert horizon <= lost["lost_at"]
     for run in controllers.values():
         assert run["common_horizon"] == horizon
     lpv = maglev_result.runs["lpv"]
@@ -80,7 +82,7 @@ def test_a_lost_run_says_when_and_which_signal_and_is_compared_over_the_common_h
     assert controllers["lpv"]["ise_common"] == pytest.approx(expected, rel=1e-9)
     assert controllers["lpv"]["ise_common"] < controllers["lpv"]["ise"]
     summary = summary_markdown(maglev_result)
-    assert f"- `fixed_hmin` LOST the plant at t = {horizon:.4g} s: position (mm) is" in summary
+    assert f"- `fixed_hmin` LOST the plant at t = {lost['lost_at']:.4g} s: position (mm) is" in summary
     assert f"ISE over the first {horizon:.4g} s (every run reached it)" in summary
 
 

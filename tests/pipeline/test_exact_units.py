@@ -43,7 +43,8 @@ def test_the_exact_proof_holds_for_states_in_mixed_units_without_overflow():
         result = design(mixed)
     plain = design(parse_spec(_servo_in_units(np.array([1.0, 1.0]))))
     augmented = build_augmented_plant(mixed)
-    assert np.linalg.norm(augmented.continuous.A, 2) > 1e7
+    # the user's A is that badly scaled; the synthesis and the proof work in its unit-free states
+    assert np.linalg.norm(mixed.problem.plant.A, 2) > 1e7 > 1e6 * np.linalg.norm(augmented.continuous.A, 2)
     gamma = result.gamma.certified
     proof = result.certificate.exact["synthesis"]
     assert np.isfinite(gamma) and proof["stable"] and proof["gamma"] == gamma

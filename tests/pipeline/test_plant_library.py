@@ -45,10 +45,15 @@ def test_the_library_has_the_issue_s_families_and_sizes():
     assert [p.spec for p in library.library()] == [p.spec for p in plants]
 
 
-def test_library_plants_are_as_badly_scaled_as_claimed():
+def test_library_plants_are_as_badly_scaled_as_claimed(monkeypatch):
+    """In the user's states (the synthesis works in unit-free ones, where the same plants are not)."""
+    from lpvgen.synthesis import augment
+
     units = [p for p in PLANTS.values() if p.family == "mixed units"]
+    unit_free = [data_conditioning(build_augmented_plant(parse_spec(p.spec))).spread_before for p in units[:3]]
+    monkeypatch.setattr(augment, "unit_free", lambda plant: (plant, np.ones(plant.A.shape[0])))
     spreads = [data_conditioning(build_augmented_plant(parse_spec(p.spec))).spread_before for p in units[:3]]
-    assert min(spreads) > 1e6
+    assert min(spreads) > 1e6 > max(unit_free)
     zetas = []
     for p in PLANTS.values():
         if p.family == "flexible":
@@ -80,8 +85,8 @@ def test_quick_subset_certifies_above_the_lti_anchor(name):
     if name == "prop4":  # the property-test reproducer: γ* ≈ 172, no longer "infeasible"
         assert bracket.lower == pytest.approx(172.0, rel=3e-3)
         assert certified <= bracket.lower * 1.03
-        # its γ minimisation does not verify: the fixed-γ bisection from the anchor certified it
-        assert any(r["stage"].startswith("bisection") for r in result.solver.reports)
+        # (in the user's states its γ minimisation did not verify and the fixed-γ bisection from the anchor
+        # certified it; in the unit-free states the γ minimisation verifies)
 
 
 def test_a_plant_in_other_units_passes_a3_like_the_original():

@@ -1,9 +1,11 @@
 """An inexact γ minimisation is not taken for the optimum (issue: same problem, same controller).
 
-The magnetic-levitation plant of the report (3 states, open-loop unstable, SI units): Clarabel's γ
-minimisation ends ``optimal_inaccurate`` at γ_opt 4.75 (γ_certified 4.69), CVXOPT's ends ``optimal``
-at 2.08 (2.07). With the default chain the design now consults CVXOPT as well and keeps the lower
-certified γ: within 2 % of the best that any configured solver certifies, the issue's target.
+The magnetic-levitation plant of the report (3 states, open-loop unstable, SI units): in the user's
+states Clarabel's γ minimisation ended ``optimal_inaccurate`` at γ_opt 4.75 (γ_certified 4.69),
+CVXOPT's ``optimal`` at 2.08 (2.07). In the unit-free states Clarabel alone still certifies only 1.94,
+its γ stages "optimal" or not: its status does not say it stopped far from the optimum. With the default
+chain CVXOPT-NE competes in every γ stage (0.690): within 2 % of the best that any configured solver
+certifies, the issue's target.
 """
 
 import control
@@ -33,7 +35,7 @@ def designs() -> dict:
 
 def test_an_inexact_optimum_gets_a_second_solver_and_the_better_design_is_kept(designs):
     alone = designs["clarabel only"]
-    assert any(r["stage"] == "gamma" and r["status"] != "optimal" for r in alone.solver.reports)
+    assert not any(r["solver"] == "CVXOPT-NE" for r in alone.solver.reports)  # Clarabel alone, as configured
     best_configured = min(designs["clarabel only"].gamma.certified, designs["cvxopt only"].gamma.certified)
     chosen = designs["default"].gamma.certified
     assert chosen <= best_configured * 1.02, (chosen, best_configured)

@@ -25,9 +25,12 @@ library = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(library)
 PLANTS = {p.name: p.spec for p in library.library()}
 
-#: (plant, number of random unit sets): the maglev plant with the issue's five, three library plants
-#: of other families (a flexible structure, an unstable plant, a plant written in mixed units) with two.
-CASES = [("maglev", 5), ("flex01", 2), ("unst02", 2), ("units00", 2)]
+#: (plant, number of random unit sets, solvers run alone): the maglev plant with the issue's five unit
+#: sets and both solvers; three library plants of other families (a flexible structure, an unstable
+#: plant, a plant written in mixed units) with one unit set and CVXOPT alone (CI time;
+#: benchmarks/unit_invariance.py runs five and both on ten plants).
+CASES = [("maglev", 5, ("CLARABEL", "CVXOPT")), ("flex01", 1, ("CVXOPT",)), ("unst02", 1, ("CVXOPT",)),
+         ("units00", 1, ("CVXOPT",))]
 
 
 def _text(name: str) -> str:
@@ -38,8 +41,8 @@ def _certified(text: str) -> float:
     return float(design(parse_spec(text)).gamma.certified)
 
 
-@pytest.mark.parametrize(("name", "scalings"), CASES)
-def test_gamma_certified_does_not_depend_on_the_state_units_or_on_the_solver(name, scalings):
+@pytest.mark.parametrize(("name", "scalings", "solvers"), CASES)
+def test_gamma_certified_does_not_depend_on_the_state_units_or_on_the_solver(name, scalings, solvers):
     text = _text(name)
     own = design(parse_spec(text))
     n = len(own.spec.plant.A) if own.spec.kind == "tracking" else own.spec.problem.plant.A.shape[0]
@@ -48,7 +51,7 @@ def test_gamma_certified_does_not_depend_on_the_state_units_or_on_the_solver(nam
         exponents = rng.uniform(-6.0, 6.0, n)
         scaled = _certified(in_units(text, exponents))
         assert scaled == pytest.approx(own.gamma.certified, rel=0.01), exponents
-    alone = [_certified(with_solver(text, solver)) for solver in ("CLARABEL", "CVXOPT")]
+    alone = [_certified(with_solver(text, solver)) for solver in solvers]
     assert own.gamma.certified <= 1.02 * min(alone), alone
     # and no certificate below what any LTI controller can do at one period
     assert own.gamma.certified >= own.gamma.lti_optimum_lower

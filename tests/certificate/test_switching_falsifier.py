@@ -103,8 +103,8 @@ def test_pendulum_certificate_covers_the_interval_ahead_and_not_the_lagged_contr
     """The bundled design: the C given the interval ahead stays below γ_certified on the audit's pattern.
     With the controller lagged one sample (set_period(h_last), then step) nothing is proved: another
     certified pendulum design (tests/data/t_pendulum_3f9fefe.design.json, γ_certified 1.1675) reaches
-    7.0 on the same pattern. (The bundled controller's own lagged gain there is 1.04, and the patterns
-    of docs/synthesis.md find at most 1.13: not falsified, still not proved.) step_behind
+    7.0 on the same pattern. (The bundled controller's own lagged gain there is 1.04; benchmarks/schedule_cost.py
+    finds 1.667 against its 1.166 on 1 ms ×9, 3 ms ×3.) step_behind
     (schedule = "behind") runs the first (tests/certificate/test_schedule.py)."""
     design = cached_design(pendulum_spec_text())
     assert design.spec.sampling.schedule == "ahead"

@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from lpvgen.spec.builder import toml_matrix
+
 ROOT = Path(__file__).resolve().parents[1]
 
 PENDULUM_SPEC = ROOT / "examples" / "t_pendulum" / "design.toml"
@@ -79,9 +81,6 @@ def random_plant(n: int, seed: int = PLANT_SEED) -> tuple[np.ndarray, np.ndarray
     return A, rng.standard_normal((n, 1)), rng.standard_normal((2, n))
 
 
-def _toml_matrix(matrix: np.ndarray) -> str:
-    return "[" + ", ".join("[" + ", ".join(repr(float(v)) for v in row) + "]" for row in matrix) + "]"
-
 
 def random_plant_spec_text(n: int, order: int = 2, polytope: str = "reduced", seed: int = PLANT_SEED) -> str:
     """The pendulum's spec (:func:`pendulum_spec_text`: its sampling, weights and solver) for
@@ -95,8 +94,8 @@ def random_plant_spec_text(n: int, order: int = 2, polytope: str = "reduced", se
         (r"\A(?:#[^\n]*\n)+", f"# A random plant of order {n} with the pendulum's sampling and weights.\n"),
         (r'(?m)^name = "t_pendulum".*$', f'name = "random_n{n}"'),
         (r"(?ms)^\[plant\]\n.*?(?=^\[sampling\])",
-         f"[plant]\nA = {_toml_matrix(A)}\nB = {_toml_matrix(B)}\nC = {_toml_matrix(C)}\n\n"),
-        (r"(?m)^tracked = .*$", f"tracked = {_toml_matrix(C[:1])}"),
+         f"[plant]\nA = {toml_matrix(A)}\nB = {toml_matrix(B)}\nC = {toml_matrix(C)}\n\n"),
+        (r"(?m)^tracked = .*$", f"tracked = {toml_matrix(C[:1])}"),
     ]
     for pattern, replacement in replacements:
         text, count = re.subn(pattern, lambda _, r=replacement: r, text)

@@ -9,12 +9,11 @@ import tomllib
 
 import numpy as np
 
+from lpvgen.spec.builder import toml_matrix
+
 #: Matrices a state change x' = Sx moves: S·M (inputs) or M·S⁻¹ (outputs, the tracked rows); and S·A·S⁻¹.
 LEFT, RIGHT = ("B", "Bw", "Bu"), ("C", "Cz", "Cy", "tracked")
 
-
-def _matrix(M: np.ndarray) -> str:
-    return "[" + ", ".join("[" + ", ".join(repr(float(v)) for v in row) + "]" for row in M) + "]"
 
 
 def _moved(name: str, M: np.ndarray, d: np.ndarray) -> str:
@@ -25,7 +24,7 @@ def _moved(name: str, M: np.ndarray, d: np.ndarray) -> str:
         M = d[:, None] * M
     else:  # C, Cz, Cy and the tracked rows e = r − Mx
         M = M / d[None, :]
-    return f"{name} = {_matrix(M)}"
+    return f"{name} = {toml_matrix(M)}"
 
 
 def in_units(text: str, exponents) -> str:

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lpvgen.spec.builder import toml_matrix
+
 
 @dataclass(frozen=True)
 class BenchmarkPlant:
@@ -34,9 +36,6 @@ class BenchmarkPlant:
     p: int
     note: str
 
-
-def _matrix(M: np.ndarray) -> str:
-    return "[" + ", ".join("[" + ", ".join(repr(float(v)) for v in row) + "]" for row in M) + "]"
 
 
 def fastest_pole(A: np.ndarray) -> float:
@@ -61,13 +60,13 @@ polytope = "{polytope}"
 [synthesis]
 certificate_periods = {certificate_periods}
 [plant]
-A = {_matrix(A)}
-Bw = {_matrix(Bw)}
-Bu = {_matrix(Bu)}
-Cz = {_matrix(Cz)}
-Dzu = {_matrix(Dzu)}
-Cy = {_matrix(Cy)}
-Dyw = {_matrix(Dyw)}
+A = {toml_matrix(A)}
+Bw = {toml_matrix(Bw)}
+Bu = {toml_matrix(Bu)}
+Cz = {toml_matrix(Cz)}
+Dzu = {toml_matrix(Dzu)}
+Cy = {toml_matrix(Cy)}
+Dyw = {toml_matrix(Dyw)}
 [problem]
 kind = "general"
 [problem.input_filter]

@@ -39,7 +39,26 @@ def _value(value: Any, what: str) -> str:
     raise SpecError(f"{what} = {value!r}: expected a number, a string or a list")
 
 
-def _matrix(value: Any, what: str) -> str:
+def toml_matrix(value: Any, what: str = "matrix") -> str:
+    """A matrix as a TOML array of rows, every entry exact (``repr`` of its float).
+
+    Parameters
+    ----------
+    value : array_like
+        A 2-D matrix of numbers (a vector is one row).
+    what : str
+        The field it is written for, named in the error of a bad value.
+
+    Returns
+    -------
+    str
+        ``[[a, b], [c, d]]``.
+
+    Raises
+    ------
+    SpecError
+        When ``value`` is not a finite 2-D matrix of numbers.
+    """
     try:
         matrix = np.atleast_2d(np.asarray(value, dtype=float))
     except (TypeError, ValueError):
@@ -118,8 +137,8 @@ def _tracked_rows(tracked: Any, C: np.ndarray, outputs: Sequence[SignalLike] | N
                 raise SpecError(f"tracked = {name!r}: not one of the outputs {names}; name the outputs "
                                 "(outputs=[…]) or give the rows of M over the state")
             rows.append(C[names.index(name)])
-        return _matrix(rows, "tracked")
-    return _matrix(tracked, "tracked")
+        return toml_matrix(rows, "tracked")
+    return toml_matrix(tracked, "tracked")
 
 
 def _synthesis_lines(synthesis: Mapping[str, Any] | None) -> list[str]:
@@ -176,10 +195,10 @@ def tracking_toml(plant: Any, h: Sequence[float], tracked: Any, *, name: str = "
     if unknown:
         raise SpecError(f"weights.{unknown[0]}: unknown weight; use M_S, eps_S, w_S_max, M_U")
     tracked_text = _tracked_rows(tracked, C, outputs)
-    lines = [f"name = {_value(name, 'name')}", "", "[plant]", f"A = {_matrix(A, 'plant.A')}",
-             f"B = {_matrix(B, 'plant.B')}", f"C = {_matrix(C, 'plant.C')}"]
+    lines = [f"name = {_value(name, 'name')}", "", "[plant]", f"A = {toml_matrix(A, 'plant.A')}",
+             f"B = {toml_matrix(B, 'plant.B')}", f"C = {toml_matrix(C, 'plant.C')}"]
     if np.any(D != 0.0):
-        lines.append(f"D = {_matrix(D, 'plant.D')}")
+        lines.append(f"D = {toml_matrix(D, 'plant.D')}")
     lines += _signal_tables("plant.inputs", inputs) + _signal_tables("plant.outputs", outputs)
     lines += [""] + _sampling_lines(h, sampling)
     lines += ["", "[problem]", 'kind = "tracking"', f"tracked = {tracked_text}",
@@ -234,8 +253,8 @@ def general_toml(plant: Any, h: Sequence[float], *, num_w: int, num_z: int, name
     blocks = {"Bw": B[:, :num_w], "Bu": B[:, num_w:], "Cz": C[:num_z], "Cy": C[num_z:],
               "Dzw": D[:num_z, :num_w], "Dzu": D[:num_z, num_w:], "Dyw": D[num_z:, :num_w],
               "Dyu": D[num_z:, num_w:]}
-    lines = [f"name = {_value(name, 'name')}", "", "[plant]", f"A = {_matrix(A, 'plant.A')}"]
-    lines += [f"{key} = {_matrix(value, f'plant.{key}')}" for key, value in blocks.items()
+    lines = [f"name = {_value(name, 'name')}", "", "[plant]", f"A = {toml_matrix(A, 'plant.A')}"]
+    lines += [f"{key} = {toml_matrix(value, f'plant.{key}')}" for key, value in blocks.items()
               if key in ("Bw", "Bu", "Cz", "Cy") or np.any(value != 0.0)]
     lines += _signal_tables("plant.inputs", inputs) + _signal_tables("plant.outputs", outputs)
     lines += [""] + _sampling_lines(h, sampling)

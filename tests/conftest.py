@@ -63,6 +63,24 @@ def cached_design(text: str):
     return _DESIGNS[text]
 
 
+_PLANS: dict = {}
+
+
+def cached_fixed_plan(text: str, precision: str = "q31", computed=None):
+    """The fixed-point plan of :func:`cached_design` (text) at ``tick_hz``, once per session (it proves
+    the signal and error bounds: tens of seconds for a grid design). ``computed``: the plan an emit of
+    that design already made, kept instead of planning again."""
+    from lpvgen.codegen.fixedpoint.plan import plan_fixed_point
+
+    key = (text, precision)
+    if computed is not None:
+        _PLANS.setdefault(key, computed)
+    if key not in _PLANS:
+        made = cached_design(text)
+        _PLANS[key] = plan_fixed_point(made.controller, made.spec.signals, made.spec.sampling.tick_hz, precision)
+    return _PLANS[key]
+
+
 @pytest.fixture
 def pendulum_design():
     """The paper's design: N = 2, reduced polytope, [1, 3] ms."""

@@ -36,13 +36,12 @@ def test_q31_on_the_cortex_m3_is_bit_identical_to_the_reference_and_the_host(tmp
 
 def test_q31_grid_design_on_the_cortex_m3_is_bit_identical_to_the_reference_and_the_host(tmp_path):
     """The same PIL for the pendulum designed on the exact plant (polytope = "grid": hat weights in integers)."""
-    from conftest import cached_design
+    from conftest import cached_design, cached_fixed_plan
 
-    from lpvgen.codegen.fixedpoint.plan import plan_fixed_point
-
-    made = cached_design(fixed_spec_text().replace('polytope = "reduced"', 'polytope = "grid"'))
+    text = fixed_spec_text().replace('polytope = "reduced"', 'polytope = "grid"')
+    made = cached_design(text)
     assert made.polytope.kind == "grid"
-    plan = plan_fixed_point(made.controller, made.spec.signals, 1e6, "q31")
+    plan = cached_fixed_plan(text)
     ticks, y, u, x, flags, build, _ = run_pil_fixed.run_m3(plan, made, 2000, tmp_path)
     assert len(u) == 2000 and np.any(u != 0) and len(set(ticks.tolist())) >= 2
     assert run_pil_fixed.replay_matches(plan, tmp_path / "q31", "t_pendulum", ticks, y, u, x, flags) == (True, True)

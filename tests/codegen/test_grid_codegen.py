@@ -8,7 +8,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 from cbuild import build_c_controller
-from conftest import cached_design, pendulum_spec_text
+from conftest import cached_design, cached_fixed_plan, pendulum_spec_text
 from test_codegen_closed_loop import _compare, _duration
 from test_fixed_point import small_controller
 from test_fixed_point_c import STRICT, _emitted, _fuzz
@@ -16,7 +16,7 @@ from test_fixed_point_c import STRICT, _emitted, _fuzz
 from lpvgen import analysis as sim
 from lpvgen.analysis.plants import model_plant
 from lpvgen.codegen import check, emit_c
-from lpvgen.codegen.emit import emit
+from lpvgen.codegen.emit import emit, emit_fixed_point
 from lpvgen.codegen.fixedpoint.plan import plan_fixed_point
 from lpvgen.codegen.fixedpoint.reference import FixedPointController
 from lpvgen.codegen.fixedpoint.schedule import alpha_error_bound, integer_alpha, period_fraction
@@ -144,12 +144,13 @@ def test_fixed_point_q31_grid_design_emits_with_the_quantised_certificate(tmp_pa
     """The pendulum's fixed-point spec on a grid: the quantised controller is proved on the exact plant."""
     from test_fixed_point import fixed_spec_text
 
-    design = cached_design(fixed_spec_text().replace('polytope = "reduced"', 'polytope = "grid"'))
+    text = fixed_spec_text().replace('polytope = "reduced"', 'polytope = "grid"')
+    design = cached_design(text)
     assert design.polytope.kind == "grid"
-    emit(design, tmp_path / "q31", precision="q31")
+    emitted = emit_fixed_point(design, tmp_path / "q31", precision="q31")
     header = (tmp_path / "q31" / "t_pendulum.h").read_text()
     assert "grid of" in header and "lpv_fx_alpha_reduced" not in (tmp_path / "q31" / "t_pendulum.c").read_text()
-    plan = plan_fixed_point(design.controller, design.spec.signals, 1e6, "q31")
+    plan = cached_fixed_plan(text, computed=emitted.plan)  # the emit's plan, kept for the PIL test
     c_words = _emitted(plan, design.controller, design.spec.signals, tmp_path / "cffi", "t_pendulum")
     worst = _fuzz(plan, design.controller, c_words, 3000, seed=2)
     assert np.all(worst <= plan.error_output)

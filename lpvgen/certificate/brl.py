@@ -6,7 +6,7 @@ same
 congruence by ``Π₁`` of the synthesis's Lyapunov pair, so that their γ values are comparable.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -132,6 +132,42 @@ class CongruentBrl:
         F = self.blocks(A, B, C, D)
         mask = self.gamma_mask(A.shape[0], B.shape[1], C.shape[0])
         return lambda gamma: F - gamma * np.diag(mask)
+
+
+@dataclass(frozen=True, eq=False)
+class PairBrl(CongruentBrl):
+    """The BRL of one step with a parameter-dependent Lyapunov matrix: 𝒫(h_k) now, 𝒬 = ``calP`` next.
+
+    The discrete BRL ``[[AᵀQ̂A − P̂, …]]`` of a step from h_k to h_(k+1) differs from the common one
+    (:class:`CongruentBrl` with ``𝒫 = 𝒬``) only in its first diagonal block, by ``(𝒬 − 𝒫(h_k))/h``
+    (``AᵀQ̂A − P̂ = (Q̂ − P̂) + h(ÂᵀQ̂ + Q̂Â + hÂᵀQ̂Â)``). ``current`` holds 𝒫_i per vertex of the
+    current period's blend: ``𝒫(h_k) = Σ α_i(h_k)𝒫_i`` with the controller's own coordinates α.
+    F is affine in 𝒬 and in the 𝒫_i, so for a P(h) affine between grid periods the condition for
+    every h_(k+1) of an interval holds when it holds with 𝒬 at the interval's two ends.
+    """
+
+    current: tuple[np.ndarray, ...] = ()
+
+    @classmethod
+    def of(cls, base: CongruentBrl, next_matrix: np.ndarray,
+           current: tuple[np.ndarray, ...]) -> "PairBrl":
+        """The coordinates of ``base`` with ``𝒬 = next_matrix`` and the current 𝒫_i."""
+        moved = base.with_lyapunov(next_matrix)
+        return cls(moved.h_scale, moved.Pi1, moved.left, moved.calP, moved.S_in, moved.S_out,
+                   tuple((P + P.T) / 2 for P in current))
+
+    def restricted(self, start: int, stop: int) -> "PairBrl":
+        """The same step with the current blend over the vertices ``start:stop`` (one grid interval)."""
+        return replace(self, current=self.current[start:stop])
+
+    def pair_term(self, weights: np.ndarray, size: int, with_next: bool = True) -> np.ndarray:
+        """``(𝒬·[with_next] − Σ_i w_i 𝒫_i)/h`` in the first diagonal block of a ``size``×``size`` matrix."""
+        n2 = self.calP.shape[0]
+        block = sum(w * P for w, P in zip(weights, self.current, strict=True))
+        block = (self.calP if with_next else 0.0) - block
+        out = np.zeros((size, size))
+        out[:n2, :n2] = block / self.h_scale
+        return out
 
 
 def _t(M: np.ndarray) -> np.ndarray:

@@ -49,7 +49,7 @@ import numpy as np
 from numpy.polynomial import polynomial as npoly
 from scipy.linalg import blas, eigh, expm, matrix_balance
 
-from lpvgen.certificate.brl import CongruentBrl, LyapunovData, closed_loop
+from lpvgen.certificate.brl import CongruentBrl, LyapunovData, PairBrl, closed_loop
 from lpvgen.synthesis.augment import AugmentedPlant
 from lpvgen.synthesis.controller import VertexMatrices
 from lpvgen.synthesis.polytope import Polytope
@@ -252,7 +252,11 @@ def _expand(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: Con
     for q in range(coeffs.shape[1]):
         Kq = VertexMatrices(*(sum(coeffs[i, q] * getattr(v, k) for i, v in enumerate(raw)) for k in "ABCD"))
         H.append(brl.blocks(*closed_loop(Pc, Kq), linear=True))
+        if isinstance(brl, PairBrl):  # −Σ_i a_iq 𝒫_i/h: the current Lyapunov matrix, a polynomial in t
+            H[-1] = H[-1] + brl.pair_term(coeffs[:, q], F0.shape[0], with_next=False)
     H = np.array(H)
+    if isinstance(brl, PairBrl):
+        F0 = F0 + brl.pair_term(np.zeros(len(raw)), F0.shape[0])  # 𝒬/h
     # Balanced coordinates of the expansion: with S = diag(s) balancing A (powers of 2, so exact) and
     # T = diag(S, I), Z = T Ẑ T⁻¹ and Φ(h) = S Φ̂(h) T⁻¹ with Φ̂ = [I 0]e^{Ẑh}; F̃ is unchanged if each
     # G_ab is weighted by s_a / t_b. States in mixed units (µm beside km) make ‖Z‖ huge while the
@@ -373,7 +377,10 @@ def _direct(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: Con
     """F (unscaled) at h by the direct route: exact ZOH, P', K(α(h)), closed loop."""
     alpha = augmented.polytope.coordinates(h)
     K = VertexMatrices(*(sum(a * getattr(v, k) for a, v in zip(alpha, raw, strict=True)) for k in "ABCD"))
-    return brl.blocks(*closed_loop(augmented.exact_at_period(h), K))
+    F = brl.blocks(*closed_loop(augmented.exact_at_period(h), K))
+    if isinstance(brl, PairBrl):
+        F = F + brl.pair_term(alpha, F.shape[0])
+    return F
 
 
 def _taylor_terms(ex: _Expansion, polytope: Polytope, n: int, centres: np.ndarray
@@ -618,8 +625,9 @@ def _prove_grid(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
     parts = grid_intervals(augmented, raw)
     cells = max(2, -(-initial_cells // len(parts)))
     proofs = []
-    for local, local_raw in parts:
-        proof = prove_exact(local, local_raw, brl, gamma_scale, cells, rtol, max_evaluations)
+    for index, (local, local_raw) in enumerate(parts):
+        local_brl = brl.restricted(index, index + 2) if isinstance(brl, PairBrl) else brl
+        proof = prove_exact(local, local_raw, local_brl, gamma_scale, cells, rtol, max_evaluations)
         proofs.append(proof)
         if not np.isfinite(proof.gamma):
             break  # the range is not proved: the later intervals cannot change that

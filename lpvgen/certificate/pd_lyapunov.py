@@ -149,24 +149,31 @@ def pd_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
         cons = [L << -t * np.eye(L.shape[0]) for L in lmis]
         problem = cp.Problem(cp.Maximize(t), cons + bounds + [gamma == level, t <= 1.0])
         status = _solve(problem, solver)
+        log.info("parameter-dependent Lyapunov SDP: margin at γ = %.9g: %s (%s)", level, status, t.value)
         if t.value is None or not status.startswith("optimal") or t.value <= MARGIN:
             return None
         return tuple(np.array(Xi.value) for Xi in X)
 
-    found, level = None, float("nan")
-    if target is not None:
-        found, level = margin_at(target), target
-    else:
+    # the widest margin at the common design's γ first (the γ minimisation alone can fail where it
+    # succeeds: Clarabel on a servo), then the smallest γ and the margin just above it
+    level = (1 + BACKOFFS[0]) * gamma_scale if target is None else target
+    found = margin_at(level)
+    if target is None:
         cons = [L << -MARGIN * np.eye(L.shape[0]) for L in lmis]
         problem = cp.Problem(cp.Minimize(gamma), cons + bounds)
         status = _solve(problem, solver)
+        log.info("parameter-dependent Lyapunov SDP: γ minimisation %s (γ = %s)", status, gamma.value)
         if gamma.value is not None and status.startswith("optimal"):
             gamma_min = float(gamma.value)
             for backoff in BACKOFFS:
-                level = (1 + backoff) * gamma_min
-                found = margin_at(level)
-                if found is not None:
+                if (1 + backoff) * gamma_min >= level:
                     break
+                lower = margin_at((1 + backoff) * gamma_min)
+                if lower is not None:
+                    found, level = lower, (1 + backoff) * gamma_min
+                    break
+    if found is None:
+        level = float("nan")
     seconds = time.perf_counter() - start
     log.info("parameter-dependent Lyapunov SDP: γ = %.9g on %d × %d pairs (%s, %.2f s)", level,
              len(loops), r, "found" if found is not None else "none", seconds)

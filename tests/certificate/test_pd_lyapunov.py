@@ -1,0 +1,104 @@
+"""The parameter-dependent Lyapunov certificate of a grid design, against independent computations.
+
+One small grid design (the servo, 3 grid periods, module-scoped); its controllers are proved with
+P(h) the hat blend of one matrix per grid period, for every pair (h_k, h_(k+1)) of the range.
+"""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import switching_falsifier as sf
+from conftest import cached_design, servo_spec_text, servo_weights
+
+from lpvgen.certificate.brl import CongruentBrl, closed_loop
+from lpvgen.certificate.exact_certificate import prove_exact
+from lpvgen.certificate.lti_optimum import lti_optimum
+from lpvgen.certificate.pd_lyapunov import prove_parameter_dependent
+from lpvgen.pipeline.parameter_dependent import improve
+from lpvgen.spec.document import parse_spec
+from lpvgen.synthesis.augment import build_augmented_plant
+from lpvgen.synthesis.polytope import grid_coordinates
+
+TEXT = servo_spec_text('h_min = 0.05\nh_max = 0.2\npolytope = "grid"\ngrid_periods = 3', servo_weights())
+
+
+@pytest.fixture(scope="module")
+def pd_case():
+    design = cached_design(TEXT)
+    spec = parse_spec(TEXT)
+    periods = design.polytope.num_vertices
+    augmented = build_augmented_plant(replace(spec, sampling=replace(spec.sampling, grid_periods=periods)))
+    raw = design.synthesis_controller.vertices
+    brl = CongruentBrl.from_lyapunov(design.lyapunov, raw[0].A.shape[0])
+    if design.lyapunov.exact is not None:
+        brl = brl.with_lyapunov(design.lyapunov.exact)
+    # the certificate of the design's own controllers (no alternation: the emitted controller)
+    result = improve(augmented, raw, brl, design.gamma.certified, iterations=0)
+    return design, augmented, raw, brl, result
+
+
+def test_the_pd_gamma_lies_between_the_lti_optimum_and_the_common_gamma(pd_case):
+    """P(h) contains the common matrix (all 𝒫_i equal), and a constant period is an admissible sequence:
+    the best LTI controller at any one period bounds every scheduled controller from below."""
+    design, augmented, _, _, result = pd_case
+    assert np.isfinite(result.gamma)
+    assert result.controllers == design.synthesis_controller.vertices
+    assert result.gamma <= design.gamma.certified * (1 + 1e-9)
+    optimum = lti_optimum(augmented, "CLARABEL", design.spec.synthesis.lyapunov_bound)
+    assert optimum.lower is not None
+    assert result.gamma >= optimum.lower
+
+
+def _discrete_brl(loop, P, Q, gamma):
+    """The textbook BRL of one step with V = xᵀPx now and xᵀQx next (largest eigenvalue)."""
+    A, B, C, D = loop
+    m, p = B.shape[1], C.shape[0]
+    M = np.block([[A.T @ Q @ A - P, A.T @ Q @ B, C.T], [B.T @ Q @ A, B.T @ Q @ B - gamma * np.eye(m), D.T],
+                  [C, D, -gamma * np.eye(p)]])
+    return np.linalg.eigvalsh((M + M.T) / 2)[-1]
+
+
+def test_the_discrete_brl_holds_at_random_pairs_of_periods(pd_case):
+    """The proved matrices, taken back to the loop's own coordinates, satisfy the plain discrete BRL
+    ``AᵀQA − P …`` (P at h_k, Q at h_(k+1), both blended) at random pairs: independent of PairBrl's
+    δ-form algebra. At a γ 5 % below the proved one some pair must fail (the bound is not loose)."""
+    design, augmented, raw, brl, result = pd_case
+    polytope = augmented.polytope
+    h = brl.h_scale
+    Pi1_inv = np.linalg.inv(brl.Pi1)
+    # 𝒫 = Π₁ᵀP̂Π₁ and the discrete Lyapunov matrix of ξ = S_in x is P̂/h
+    discrete = [brl.S_in.T @ Pi1_inv.T @ X @ Pi1_inv @ brl.S_in / h for X in result.matrices]
+
+    def lyapunov_at(period):
+        alpha = grid_coordinates(period, polytope.h_min, polytope.h_max, polytope.num_vertices)
+        return sum(a * P for a, P in zip(alpha, discrete, strict=True))
+
+    rng = np.random.default_rng(0)
+    pairs = np.concatenate([rng.uniform(polytope.h_min, polytope.h_max, (30, 2)),
+                            [[polytope.h_min, polytope.h_max], [polytope.h_max, polytope.h_min]]])
+    worst_at, worst_below = -np.inf, -np.inf
+    for now, ahead in pairs:
+        loop = closed_loop(augmented.exact_at_period(now), design.synthesis_controller.matrices_at(now))
+        P, Q = lyapunov_at(now), lyapunov_at(ahead)
+        worst_at = max(worst_at, _discrete_brl(loop, P, Q, result.gamma * (1 + 1e-6)))
+        worst_below = max(worst_below, _discrete_brl(loop, P, Q, 0.95 * result.gamma))
+    assert worst_at < 0.0
+    assert worst_below > 0.0
+
+
+def test_one_matrix_for_every_period_is_the_common_proof(pd_case):
+    """With 𝒫_i = 𝒫 at every grid period the pair term vanishes: the proof is the common one's."""
+    _, augmented, raw, brl, result = pd_case
+    scale = result.gamma
+    common = prove_exact(augmented, raw, brl, scale)
+    same = prove_parameter_dependent(augmented, raw, brl, (brl.calP,) * len(raw), scale)
+    assert same.gamma == pytest.approx(common.gamma, rel=1e-6)
+
+
+def test_no_periodic_switching_beats_the_pd_gamma(pd_case):
+    """The worst periodic switching among the grid's periods and the midpoints (lifting, no lpvgen
+    certificate code) attains a gain below the parameter-dependent γ."""
+    design, augmented, _, _, result = pd_case
+    witness = sf.periodic_search(design, augmented, grid_size=5)
+    assert 0.0 < witness.gain <= result.gamma

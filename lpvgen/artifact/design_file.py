@@ -190,6 +190,20 @@ def _well_conditioned(fields: _Fields, key: str, n: int, positive_definite: bool
     return matrix
 
 
+def _parameter_dependent(lyapunov: _Fields, polytope, size: int) -> tuple | None:
+    """``lyapunov.parameter_dependent``: one positive definite matrix per grid period, or None if absent."""
+    if "parameter_dependent" not in lyapunov.data:
+        return None
+    field, matrices = lyapunov.field("parameter_dependent"), lyapunov.data["parameter_dependent"]
+    count = polytope.num_vertices
+    if polytope.kind != "grid":
+        raise lyapunov.error(field, "is present, but the design is not a grid design")
+    if not isinstance(matrices, list) or len(matrices) != count:
+        raise lyapunov.error(field, f"expected a list of {count} matrices (one per grid period)")
+    items = _Fields({str(i): m for i, m in enumerate(matrices)}, field, lyapunov.origin)
+    return tuple(_well_conditioned(items, str(i), size, positive_definite=True) for i in range(count))
+
+
 def _short(value: Any) -> str:
     text = repr(value)
     return text if len(text) <= 40 else text[:37] + "..."
@@ -286,7 +300,8 @@ def read_design(cls: type, text: str, origin: str):
     lyap = LyapunovData(lyapunov.number("h_scale", positive=True, bounds=H_SCALE_RANGE),
                         _unit_free_transform(lyapunov, augmented),
                         _well_conditioned(lyapunov, "R_hat", n, positive_definite=True),
-                        _well_conditioned(lyapunov, "S_hat", n, positive_definite=True), exact)
+                        _well_conditioned(lyapunov, "S_hat", n, positive_definite=True), exact,
+                        _parameter_dependent(lyapunov, polytope, 2 * n))
     solver_fields = top.object("solver")
     solver_fields.text("name")  # it reaches the C comments: a bounded string
     solver = _result(solver_fields, SolverRecord)

@@ -116,6 +116,8 @@ class Design:
             "certificate": self.certificate.to_dict(),
             "timings": self.timings,
         }
+        if self.lyapunov.parameter_dependent is not None:  # absent otherwise: those files are as before
+            data["lyapunov"]["parameter_dependent"] = [X.tolist() for X in self.lyapunov.parameter_dependent]
         if self.spec.sampling.auto_order:  # taylor_order = "auto" in the spec: the N it chose
             data["auto_taylor_order"] = self.polytope.order
         if self.anti_windup is not None:  # absent without anti-windup: those files are as before

@@ -22,6 +22,8 @@ class LyapunovData:
     ``R = h_scale·T R̂ Tᵀ`` and ``S = T⁻ᵀ Ŝ T⁻¹ / h_scale`` are the pair of eqs. 33-35 in the
     coordinates of P'. ``exact`` is an optional fresh Lyapunov matrix of the exact-plant
     certificate, ``𝒫`` in the congruent coordinates of :class:`CongruentBrl` (None: the synthesis's).
+    ``parameter_dependent`` holds the matrices 𝒫_i (one per grid period, the same congruent
+    coordinates with ``exact`` as their first matrix) of the parameter-dependent proof, or None.
     """
 
     h_scale: float
@@ -29,6 +31,7 @@ class LyapunovData:
     R_hat: np.ndarray
     S_hat: np.ndarray
     exact: np.ndarray | None = None
+    parameter_dependent: tuple[np.ndarray, ...] | None = None
 
 
 def closed_loop(P: GeneralizedPlant, K: VertexMatrices) -> tuple[np.ndarray, ...]:

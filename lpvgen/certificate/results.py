@@ -142,6 +142,11 @@ class GammaResult(_JsonObject):
     certified_reduced, certified_grid : float or None
         With ``polytope = "auto"``: the certified γ of the reduced-simplex design and of the grid design
         (the lower one is ``certified``); None when that design failed, or for the other kinds.
+    parameter_dependent : float or None
+        With ``synthesis.lyapunov = "parameter_dependent"``: the γ proved for the same controllers on the
+        exact sampled plant under arbitrary switching with P(h) the hat blend of one matrix per grid
+        period (``lyapunov.parameter_dependent``, docs/lyapunov.md); ``certified`` stays the common
+        matrix's. None when not asked for or not proved below ``certified``.
 
     Keys this lpvgen does not know are all numbers, kept as read in ``extra``.
     """
@@ -162,6 +167,7 @@ class GammaResult(_JsonObject):
     lti_optimum_period: float | None = None
     certified_reduced: float | None = None
     certified_grid: float | None = None
+    parameter_dependent: float | None = None
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -79,6 +79,9 @@ def gamma_lines(result) -> list[str]:
         kept = (("reduced", g.certified_reduced), ("grid", g.certified_grid))
         lines[0] += "; polytope = auto kept the lowest of " + ", ".join(
             f"{kind} {value:.6g}" for kind, value in kept if value is not None)
+    if g.parameter_dependent is not None:
+        lines[0] += (f"; the same controller with a parameter-dependent Lyapunov matrix (one per grid "
+                     f"period, arbitrary switching): γ = {g.parameter_dependent:.6g}")
     lines[0] += "; " + lti_optimum_words(g.certified, g.lti_optimum, g.lti_optimum_period)
     worst = result.certificate.worst_channel
     if g.certified > 1.0 and worst:
@@ -185,6 +188,7 @@ def run_verify(args: argparse.Namespace) -> int:
         raise NotCertifiedError(f"{args.design}: {field}: the file claims {claimed:.9g}, the certificate "
                                 f"computes {cert.gamma_certified:.9g}; re-run `lpvgen design`")
     emitted = prove_emitted(loaded, args.design)  # the vertices emit renders, proved themselves
+    parameter_dependent = _verify_parameter_dependent(loaded, augmented, args.design)
     if loaded.spec.sampling.schedule == "behind":
         print(f"{args.design}: the interval behind: {loaded.name}_step_behind runs the update of each sample "
               "a sample late, over the measured interval; that is the loop proved below")
@@ -200,9 +204,34 @@ def run_verify(args: argparse.Namespace) -> int:
           f"{frozen_loop_words(cert.frozen_loop_norm, cert.frozen_loop_gap)} over {cert.num_periods} "
           f"periods; {best_lti}; "
           f"closed-loop spectral radius <= {radius:.9f}")
+    if parameter_dependent is not None:
+        print(f"{args.design}: the synthesis controllers with the stored parameter-dependent Lyapunov "
+              f"matrices (one per grid period, arbitrary switching): γ = {parameter_dependent:.6g}, "
+              "re-proved")
     if loaded.anti_windup is not None:
         _verify_saturation(loaded, args.design)
     return 0
+
+
+def _verify_parameter_dependent(loaded, augmented, origin: str) -> float | None:
+    """Re-prove ``gamma.parameter_dependent`` from ``lyapunov.parameter_dependent`` (numpy, no solver)."""
+    from lpvgen.certificate.brl import CongruentBrl
+    from lpvgen.certificate.emitted_proof import GAMMA_AGREEMENT
+    from lpvgen.certificate.pd_lyapunov import prove_parameter_dependent
+
+    matrices, claimed = loaded.lyapunov.parameter_dependent, loaded.gamma.parameter_dependent
+    if matrices is None and claimed is None:
+        return None
+    if matrices is None or claimed is None:
+        raise NotCertifiedError(f"{origin}: gamma.parameter_dependent and lyapunov.parameter_dependent come "
+                                "together; re-run `lpvgen design`")
+    raw = loaded.synthesis_controller.vertices
+    brl = CongruentBrl.from_lyapunov(loaded.lyapunov, raw[0].A.shape[0])
+    proof = prove_parameter_dependent(augmented, raw, brl, matrices, loaded.gamma.certified)
+    if not abs(proof.gamma - claimed) <= GAMMA_AGREEMENT * abs(claimed):
+        raise NotCertifiedError(f"{origin}: gamma.parameter_dependent: the file claims {claimed:.9g}, the "
+                                f"proof with its matrices computes {proof.gamma:.9g}; re-run `lpvgen design`")
+    return proof.gamma
 
 
 def _verify_saturation(loaded, origin: str) -> None:

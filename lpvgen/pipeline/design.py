@@ -11,12 +11,14 @@ from dataclasses import replace
 from pathlib import Path
 
 from lpvgen.artifact.design_record import FORMAT_VERSION, MAX_DESIGN_BYTES, Design, integrity_hash  # noqa: F401 (re-exported)
+from lpvgen.certificate.brl import CongruentBrl
 from lpvgen.certificate.lti_bound import gamma_bracket
 from lpvgen.certificate.lti_optimum import gap_warning, lti_optimum
 from lpvgen.certificate.results import GammaResult, SolverRecord
 from lpvgen.certificate.saturation_certificate import check_saturation
 from lpvgen.certificate.verify import EXACT_TOLERANCE, Certificate, LyapunovData, certify
 from lpvgen.pipeline.failure import lmi_infeasibility, synthesis_failure
+from lpvgen.pipeline.parameter_dependent import improve
 from lpvgen.runtime import progress
 from lpvgen.runtime.deadline import Deadline
 from lpvgen.runtime.errors import InfeasibleError, LmiFailedError, NotCertifiedError
@@ -79,7 +81,10 @@ def design(spec: "Spec | str | Path", augmented: AugmentedPlant | None = None) -
         spec = load_spec(spec)
     kind = spec.sampling.polytope
     if kind == "grid":
-        return _with_gaps(_design_on_grid(spec, augmented))
+        result = _with_gaps(_design_on_grid(spec, augmented))
+        if spec.synthesis.lyapunov == "parameter_dependent":
+            return _with_parameter_dependent(result)
+        return result
     if kind == "auto":
         return _with_gaps(_design_auto(spec))
     if not spec.sampling.auto_order:
@@ -97,6 +102,35 @@ def design(spec: "Spec | str | Path", augmented: AugmentedPlant | None = None) -
         log.info("taylor_order = auto: N = %d", order)
         return result
     raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _with_parameter_dependent(result: Design) -> Design:
+    """The grid design's controllers also proved with P(h), one matrix per grid period (docs/lyapunov.md).
+
+    The controllers, the emitted C and ``gamma.certified`` (the common matrix's) are unchanged; the
+    proved γ and its matrices are recorded when they are below ``gamma.certified``.
+    """
+    start = time.perf_counter()
+    spec = result.spec
+    periods = result.polytope.num_vertices
+    augmented = build_augmented_plant(replace(spec, sampling=replace(spec.sampling, grid_periods=periods)))
+    raw = result.synthesis_controller.vertices
+    brl = CongruentBrl.from_lyapunov(result.lyapunov, raw[0].A.shape[0])
+    if result.lyapunov.exact is not None:
+        brl = brl.with_lyapunov(result.lyapunov.exact)
+    pd = improve(augmented, raw, brl, result.gamma.certified, sdp_solver_for(result.solver.name),
+                 iterations=0)
+    seconds = time.perf_counter() - start
+    timings = {**result.timings, "parameter_dependent": seconds,
+               "total": result.timings.get("total", 0.0) + seconds}
+    if not pd.gamma < result.gamma.certified:
+        log.info("parameter-dependent Lyapunov matrices: nothing proved below γ = %.6g",
+                 result.gamma.certified)
+        return replace(result, timings=timings)
+    log.info("parameter-dependent Lyapunov matrices: γ = %.6g proved (common %.6g), %.2f s", pd.gamma,
+             result.gamma.certified, seconds)
+    return replace(result, gamma=replace(result.gamma, parameter_dependent=pd.gamma),
+                   lyapunov=replace(result.lyapunov, parameter_dependent=pd.matrices), timings=timings)
 
 
 def _with_gaps(result: "tuple[Design, AugmentedPlant, Deadline]") -> Design:

@@ -188,6 +188,12 @@ class SynthesisSpec:
     lyapunov_bound: float = 1e5
     #: Largest estimated memory of one synthesis SDP (GB); above it the design is refused (exit 3).
     max_memory: float = DEFAULT_MAX_MEMORY_GB
+    #: ``"common"`` or ``"parameter_dependent"`` (grid designs: also proved with P(h), docs/lyapunov.md).
+    lyapunov: str = "common"
+
+
+#: The values of ``synthesis.lyapunov``.
+LYAPUNOV_KINDS = ("common", "parameter_dependent")
 
 
 @dataclass(frozen=True, eq=False)
@@ -436,8 +442,12 @@ def _synthesis(table: Table) -> SynthesisSpec:
                         "see docs/synthesis.md)")
     limits.in_range(bound, "synthesis.lyapunov_bound", LYAPUNOV_BOUND)
     max_memory = table.number("max_memory", DEFAULT_MAX_MEMORY_GB, positive=True, allowed=MAX_MEMORY)
+    lyapunov = table.string("lyapunov", "common")
+    if lyapunov not in LYAPUNOV_KINDS:
+        raise SpecError(f"synthesis.lyapunov = {lyapunov!r}: use one of "
+                        + ", ".join(f'"{kind}"' for kind in LYAPUNOV_KINDS))
     table.finish()
-    return SynthesisSpec(solver, fallback, backoff, time_limit, periods, bound, max_memory)
+    return SynthesisSpec(solver, fallback, backoff, time_limit, periods, bound, max_memory, lyapunov)
 
 
 #: Largest Re(λ)·h_max of a plant mode: e^50 ≈ 5e21 growth per sample is beyond any controller, and
@@ -531,6 +541,9 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
         plant = None
         problem = GeneralProblem(general, bandwidth, inputs, outputs)
     synthesis = _synthesis(top.table("synthesis"))
+    if synthesis.lyapunov == "parameter_dependent" and sampling.polytope != "grid":
+        raise SpecError(f'synthesis.lyapunov = "parameter_dependent": only with polytope = "grid" (here '
+                        f'{sampling.polytope!r}); set sampling.polytope = "grid" or remove the key')
     top.finish()
     _check_growth(plant.A if kind == "tracking" else general.A, sampling.h_max)
     if kind == "tracking":

@@ -4,7 +4,9 @@ One small grid design (the servo, 3 grid periods, module-scoped); its controller
 P(h) the hat blend of one matrix per grid period, for every pair (h_k, h_(k+1)) of the range.
 """
 
+import json
 from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -15,26 +17,24 @@ from lpvgen.certificate.brl import CongruentBrl, closed_loop
 from lpvgen.certificate.exact_certificate import prove_exact
 from lpvgen.certificate.lti_optimum import lti_optimum
 from lpvgen.certificate.pd_lyapunov import prove_parameter_dependent
-from lpvgen.pipeline.parameter_dependent import improve
 from lpvgen.spec.document import parse_spec
 from lpvgen.synthesis.augment import build_augmented_plant
 from lpvgen.synthesis.polytope import grid_coordinates
 
-TEXT = servo_spec_text('h_min = 0.05\nh_max = 0.2\npolytope = "grid"\ngrid_periods = 3', servo_weights())
+TEXT = servo_spec_text('h_min = 0.05\nh_max = 0.2\npolytope = "grid"\ngrid_periods = 3',
+                       servo_weights() + '[synthesis]\nlyapunov = "parameter_dependent"\n')
 
 
 @pytest.fixture(scope="module")
 def pd_case():
+    """The design with ``synthesis.lyapunov = "parameter_dependent"``: its controllers, the proved 𝒫_i."""
     design = cached_design(TEXT)
     spec = parse_spec(TEXT)
     periods = design.polytope.num_vertices
     augmented = build_augmented_plant(replace(spec, sampling=replace(spec.sampling, grid_periods=periods)))
     raw = design.synthesis_controller.vertices
     brl = CongruentBrl.from_lyapunov(design.lyapunov, raw[0].A.shape[0])
-    if design.lyapunov.exact is not None:
-        brl = brl.with_lyapunov(design.lyapunov.exact)
-    # the certificate of the design's own controllers (no alternation: the emitted controller)
-    result = improve(augmented, raw, brl, design.gamma.certified, iterations=0)
+    result = SimpleNamespace(gamma=design.gamma.parameter_dependent, matrices=design.lyapunov.parameter_dependent)
     return design, augmented, raw, brl, result
 
 
@@ -42,9 +42,8 @@ def test_the_pd_gamma_lies_between_the_lti_optimum_and_the_common_gamma(pd_case)
     """P(h) contains the common matrix (all 𝒫_i equal), and a constant period is an admissible sequence:
     the best LTI controller at any one period bounds every scheduled controller from below."""
     design, augmented, _, _, result = pd_case
-    assert np.isfinite(result.gamma)
-    assert result.controllers == design.synthesis_controller.vertices
-    assert result.gamma <= design.gamma.certified * (1 + 1e-9)
+    assert result.gamma is not None and np.isfinite(result.gamma)
+    assert result.gamma < design.gamma.certified
     optimum = lti_optimum(augmented, "CLARABEL", design.spec.synthesis.lyapunov_bound)
     assert optimum.lower is not None
     assert result.gamma >= optimum.lower
@@ -89,7 +88,8 @@ def test_the_discrete_brl_holds_at_random_pairs_of_periods(pd_case):
 
 def test_one_matrix_for_every_period_is_the_common_proof(pd_case):
     """With 𝒫_i = 𝒫 at every grid period the pair term vanishes: the proof is the common one's."""
-    _, augmented, raw, brl, result = pd_case
+    design, augmented, raw, brl, result = pd_case
+    brl = brl.with_lyapunov(design.lyapunov.exact)
     scale = result.gamma
     common = prove_exact(augmented, raw, brl, scale)
     same = prove_parameter_dependent(augmented, raw, brl, (brl.calP,) * len(raw), scale)
@@ -102,3 +102,24 @@ def test_no_periodic_switching_beats_the_pd_gamma(pd_case):
     design, augmented, _, _, result = pd_case
     witness = sf.periodic_search(design, augmented, grid_size=5)
     assert 0.0 < witness.gain <= result.gamma
+
+
+def test_design_json_keeps_the_matrices_and_verify_re_proves_them(pd_case, tmp_path):
+    """The matrices survive design.json; the CLI's re-proof gives the stored γ, and refuses an edited one."""
+    from conftest import rehashed
+
+    from lpvgen.artifact.design_record import Design
+    from lpvgen.cli.commands import _verify_parameter_dependent
+    from lpvgen.runtime.errors import NotCertifiedError
+
+    design, augmented, _, _, result = pd_case
+    path = design.save(tmp_path / "design.json")
+    loaded = Design.load(path)
+    assert loaded.gamma.parameter_dependent == result.gamma
+    assert _verify_parameter_dependent(loaded, build_augmented_plant(loaded.spec), str(path)) == \
+        pytest.approx(result.gamma, rel=2e-4)
+    data = json.loads(path.read_text())
+    data["gamma"]["parameter_dependent"] = 0.99 * result.gamma
+    edited = Design.loads(json.dumps(rehashed(data)))
+    with pytest.raises(NotCertifiedError, match="gamma.parameter_dependent: the file claims"):
+        _verify_parameter_dependent(edited, build_augmented_plant(edited.spec), "edited.json")

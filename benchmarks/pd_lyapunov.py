@@ -1,6 +1,7 @@
 """γ with a common Lyapunov matrix against a parameter-dependent one (grid designs), beside γ*_LTI.
 
     PYTHONPATH=. nice python benchmarks/pd_lyapunov.py --json build/pd.jsonl pendulum flex00 unst02 …
+    PYTHONPATH=. nice python benchmarks/pd_lyapunov.py --iterations 0 --json build/pd0.jsonl pendulum …
     PYTHONPATH=. python benchmarks/pd_lyapunov.py --table build/pd.jsonl
 
 Per plant: the default grid design (common P, its time), then the parameter-dependent alternation
@@ -30,7 +31,7 @@ def spec_text(name: str) -> str:
     return text.replace('polytope = "reduced"', 'polytope = "grid"')
 
 
-def run_plant(name: str) -> dict:
+def run_plant(name: str, iterations: int = 2) -> dict:
     from lpvgen.certificate.brl import CongruentBrl
     from lpvgen.pipeline.design import design
     from lpvgen.pipeline.parameter_dependent import improve
@@ -48,10 +49,10 @@ def run_plant(name: str) -> dict:
     brl = CongruentBrl.from_lyapunov(result.lyapunov, raw[0].A.shape[0])
     if result.lyapunov.exact is not None:
         brl = brl.with_lyapunov(result.lyapunov.exact)
-    pd = improve(augmented, raw, brl, result.gamma.certified)
+    pd = improve(augmented, raw, brl, result.gamma.certified, iterations=iterations)
     return {"plant": name, "common": result.gamma.certified, "pd": pd.gamma, "pd_lmi": pd.gamma_lmi,
             "lti": result.gamma.lti_optimum, "periods": periods, "common_seconds": common_seconds,
-            "pd_seconds": pd.seconds, "history": list(pd.history)}
+            "pd_seconds": pd.seconds, "history": list(pd.history), "iterations": iterations}
 
 
 def table(records: list[dict]) -> str:
@@ -86,6 +87,8 @@ def main(argv=None) -> int:
     parser.add_argument("plants", nargs="*")
     parser.add_argument("--json", type=Path)
     parser.add_argument("--table", type=Path)
+    parser.add_argument("--iterations", type=int, default=2,
+                        help="rounds of the alternation (0: the certificate of the common controllers)")
     args = parser.parse_args(argv)
     if args.table:
         records = [json.loads(line) for line in args.table.read_text().splitlines() if line.strip()]
@@ -93,7 +96,7 @@ def main(argv=None) -> int:
         return 0
     for name in args.plants:
         try:
-            record = run_plant(name)
+            record = run_plant(name, args.iterations)
         except Exception as error:  # noqa: BLE001 - one plant's failure is recorded, the others run
             record = {"plant": name, "failed": f"{type(error).__name__}: {error}"[:300]}
         print(json.dumps(record), flush=True)

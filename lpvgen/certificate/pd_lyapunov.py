@@ -30,6 +30,7 @@ import numpy as np
 
 from lpvgen.certificate.brl import CongruentBrl, PairBrl, closed_loop
 from lpvgen.certificate.exact_certificate import ExactProof, prove_exact
+from lpvgen.certificate.exact_lyapunov import _delta_brl
 from lpvgen.synthesis.augment import AugmentedPlant
 from lpvgen.synthesis.controller import VertexMatrices
 from lpvgen.synthesis.polytope import grid_coordinates
@@ -125,24 +126,35 @@ def pd_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
         loops.append((alpha, _congruent(brl, closed_loop(augmented.exact_at_period(float(period)),
                                                           _blend(raw, alpha)))))
     n2, m, p = loops[0][1][0].shape[0], loops[0][1][1].shape[1], loops[0][1][2].shape[0]
+    size = n2 + m + p
     # the diagonal scaling: Jacobi of the common form at 𝒫 = 𝒫_common, 1/√γ_scale on w and z
     d = np.concatenate([np.ones(n2), np.full(m + p, 1.0 / np.sqrt(gamma_scale))])
     At, _, _, _ = loops[len(loops) // 2][1]
     diag = np.abs(np.diag(At.T @ brl.calP + brl.calP @ At))
     d[:n2] = 1.0 / np.sqrt(np.maximum(diag, 1e-12 * max(diag.max(), 1e-300)))
-    Dg = np.diag(d)
-    X = [cp.Variable((n2, n2), symmetric=True) for _ in range(r)]
+    outer = np.outer(d, d)
+    mask = np.diag(np.concatenate([np.zeros(n2), np.ones(m + p)]) * d**2)
+    # each 𝒫_i = Σ_b x_ib E_b (E_b the symmetric unit matrices); every LMI is one matrix product in x
+    rows, cols = np.triu_indices(n2)
+    basis = np.zeros((len(rows), n2, n2))
+    basis[np.arange(len(rows)), rows, cols] = 1.0
+    basis[np.arange(len(rows)), cols, rows] = 1.0
+    jump = np.zeros((len(rows), size, size))
+    jump[:, :n2, :n2] = basis / h
+    jump = (jump * outer[None]).reshape(len(rows), -1).T                # E_b/h in the first block
+    x = [cp.Variable(len(rows)) for _ in range(r)]
+    X = [cp.reshape(basis.reshape(len(rows), -1).T @ xi, (n2, n2), order="C") for xi in x]
     gamma, t = cp.Variable(), cp.Variable()
     eye = np.eye(n2)
     lmis = []
     for alpha, (At, Bt, Ct, Dd) in loops:
-        Xc = sum(a * Xi for a, Xi in zip(alpha, X, strict=True) if a != 0.0)
-        for Xn in X:
-            top = At.T @ Xn + Xn @ At + h * At.T @ Xn @ At + (Xn - Xc) / h
-            mid = (eye + h * At).T @ Xn @ Bt
-            lmi = cp.bmat([[top, mid, Ct.T], [mid.T, h * Bt.T @ Xn @ Bt - gamma * np.eye(m), Dd.T],
-                           [Ct, Dd, -gamma * np.eye(p)]])
-            lmis.append(Dg @ ((lmi + lmi.T) / 2) @ Dg)
+        constant = _delta_brl(np.zeros((n2, n2)), At, Bt, Ct, Dd, h) * outer
+        linear = np.array([_delta_brl(E, At, Bt, Ct, Dd, h) for E in basis]) * outer[None] - constant[None]
+        linear = linear.reshape(len(rows), -1).T
+        current = sum(a * xi for a, xi in zip(alpha, x, strict=True) if a != 0.0)
+        for xn in x:   # the period ahead at each grid period
+            form = constant + cp.reshape(linear @ xn + jump @ (xn - current), (size, size), order="C")
+            lmis.append(form - gamma * mask)
     bounds = [c for Xi in X for c in (Xi >> LOWER * eye, Xi << UPPER * eye)]
 
     def margin_at(level: float):
@@ -152,7 +164,7 @@ def pd_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
         log.info("parameter-dependent Lyapunov SDP: margin at γ = %.9g: %s (%s)", level, status, t.value)
         if t.value is None or not status.startswith("optimal") or t.value <= MARGIN:
             return None
-        return tuple(np.array(Xi.value) for Xi in X)
+        return tuple(np.tensordot(np.array(xi.value), basis, axes=1) for xi in x)
 
     # the widest margin at the common design's γ first (the γ minimisation alone can fail where it
     # succeeds: Clarabel on a servo), then the smallest γ and the margin just above it

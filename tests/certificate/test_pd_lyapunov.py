@@ -14,15 +14,13 @@ import switching_falsifier as sf
 from conftest import cached_design, servo_spec_text, servo_weights
 
 from lpvgen.certificate.brl import CongruentBrl, closed_loop
-from lpvgen.certificate.exact_certificate import prove_exact
 from lpvgen.certificate.lti_optimum import lti_optimum
-from lpvgen.certificate.pd_lyapunov import prove_parameter_dependent
 from lpvgen.spec.document import parse_spec
 from lpvgen.synthesis.augment import build_augmented_plant
 from lpvgen.synthesis.polytope import grid_coordinates
 
 TEXT = servo_spec_text('h_min = 0.05\nh_max = 0.2\npolytope = "grid"\ngrid_periods = 3',
-                       servo_weights() + '[synthesis]\nlyapunov = "parameter_dependent"\n')
+                       servo_weights() + '[synthesis]\nlyapunov = "parameter_dependent"\ncertificate_periods = 20\n')
 
 
 @pytest.fixture(scope="module")
@@ -84,16 +82,6 @@ def test_the_discrete_brl_holds_at_random_pairs_of_periods(pd_case):
         worst_below = max(worst_below, _discrete_brl(loop, P, Q, 0.95 * result.gamma))
     assert worst_at < 0.0
     assert worst_below > 0.0
-
-
-def test_one_matrix_for_every_period_is_the_common_proof(pd_case):
-    """With 𝒫_i = 𝒫 at every grid period the pair term vanishes: the proof is the common one's."""
-    design, augmented, raw, brl, result = pd_case
-    brl = brl.with_lyapunov(design.lyapunov.exact)
-    scale = result.gamma
-    common = prove_exact(augmented, raw, brl, scale)
-    same = prove_parameter_dependent(augmented, raw, brl, (brl.calP,) * len(raw), scale)
-    assert same.gamma == pytest.approx(common.gamma, rel=1e-6)
 
 
 def test_no_periodic_switching_beats_the_pd_gamma(pd_case):

@@ -2,7 +2,7 @@
 
     PYTHONPATH=. nice python benchmarks/pd_lyapunov.py --json build/pd.jsonl pendulum flex00 unst02 …
     PYTHONPATH=. nice python benchmarks/pd_lyapunov.py --iterations 0 --json build/pd0.jsonl pendulum …
-    PYTHONPATH=. python benchmarks/pd_lyapunov.py --table build/pd.jsonl
+    PYTHONPATH=. python benchmarks/pd_lyapunov.py --table build/pd0.jsonl --merge build/pd.jsonl
 
 Per plant: the default grid design (common P, its time), then the parameter-dependent alternation
 from it and its proof on the continuum of pairs (lpvgen.pipeline.parameter_dependent), both proved;
@@ -55,31 +55,50 @@ def run_plant(name: str, iterations: int = 2) -> dict:
             "pd_seconds": pd.seconds, "history": list(pd.history), "iterations": iterations}
 
 
-def table(records: list[dict]) -> str:
-    rows = ["| plant | γ common | γ PD (proved) | γ*_LTI | common/LTI − 1 | PD/LTI − 1 | PD/common | "
-            "common (s) | PD extra (s) |", "|---|---|---|---|---|---|---|---|---|"]
-    gaps_c, gaps_p, ratios = [], [], []
+def _gap(value: float, lti: float | None) -> str:
+    return f"{value / lti - 1:.1%}" if lti else "–"
+
+
+def table(records: list[dict], alternation: dict[str, dict] | None = None) -> str:
+    """The certificate run's table; with ``alternation`` (plant → an --iterations 2 record) its γ too."""
+    alternation = alternation or {}
+    rows = ["| plant | γ common | γ P(h), same K | γ alternation | γ*_LTI | common/LTI − 1 | P(h)/LTI − 1 | "
+            "alternation/LTI − 1 | common (s) | P(h) (s) | alternation (s) |", "|---" * 11 + "|"]
+    gaps = {"common": [], "pd": [], "alt": []}
+    ratios = []
     for r in records:
-        lti = r.get("lti")
-        best = min(r["common"], r["pd"])
-        gc = r["common"] / lti - 1 if lti else None
-        gp = best / lti - 1 if lti else None
+        if "failed" in r:
+            rows.append(f"| {r['plant']} | failed: {r['failed'][:60]} |" + " |" * 10)
+            continue
+        lti, alt = r.get("lti"), alternation.get(r["plant"])
+        pd = min(r["common"], r["pd"])
+        best_alt = min(r["common"], alt["pd"]) if alt and "failed" not in alt else None
         if lti:
-            gaps_c.append(gc)
-            gaps_p.append(gp)
+            gaps["common"].append(r["common"] / lti - 1)
+            gaps["pd"].append(pd / lti - 1)
+            if best_alt is not None:
+                gaps["alt"].append(best_alt / lti - 1)
         ratios.append((r["common_seconds"] + r["pd_seconds"]) / r["common_seconds"])
-        rows.append(f"| {r['plant']} | {r['common']:.5g} | {r['pd']:.5g} | "
-                    f"{lti:.5g} | {gc:.1%} | {gp:.1%} | {r['pd'] / r['common']:.4f} | "
-                    f"{r['common_seconds']:.1f} | {r['pd_seconds']:.1f} |" if lti else
-                    f"| {r['plant']} | {r['common']:.5g} | {r['pd']:.5g} | – | – | – | "
-                    f"{r['pd'] / r['common']:.4f} | {r['common_seconds']:.1f} | {r['pd_seconds']:.1f} |")
+        alt_text = f"{alt['pd']:.5g}" if best_alt is not None else "–"
+        alt_gap = _gap(best_alt, lti) if best_alt is not None else "–"
+        alt_time = f"{alt['pd_seconds']:.1f}" if best_alt is not None else "–"
+        rows.append(f"| {r['plant']} | {r['common']:.5g} | {r['pd']:.5g} | {alt_text} | "
+                    f"{lti:.5g} | {_gap(r['common'], lti)} | {_gap(pd, lti)} | {alt_gap} | "
+                    f"{r['common_seconds']:.1f} | {r['pd_seconds']:.1f} | {alt_time} |" if lti else
+                    f"| {r['plant']} | {r['common']:.5g} | {r['pd']:.5g} | {alt_text} | – | – | – | – | "
+                    f"{r['common_seconds']:.1f} | {r['pd_seconds']:.1f} | {alt_time} |")
     rows.append("")
-    if gaps_c:
-        rows.append(f"median γ/γ*_LTI − 1: common {statistics.median(gaps_c):.1%}, "
-                    f"parameter-dependent (the lower "
-                    f"proved) {statistics.median(gaps_p):.1%}; time (common + PD)/common: median "
-                    f"{statistics.median(ratios):.1f}, largest {max(ratios):.1f}")
+    summary = [f"{name} {statistics.median(values):.1%}" for name, values in
+               (("common", gaps["common"]), ("P(h) same K", gaps["pd"]), ("alternation", gaps["alt"]))
+               if values]
+    rows.append("median γ/γ*_LTI − 1 (the lower proved of each and the common): " + ", ".join(summary)
+                + f"; time (common + P(h))/common: median {statistics.median(ratios):.1f}, largest "
+                f"{max(ratios):.1f}")
     return "\n".join(rows)
+
+
+def _records(path: Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
 def main(argv=None) -> int:
@@ -87,12 +106,13 @@ def main(argv=None) -> int:
     parser.add_argument("plants", nargs="*")
     parser.add_argument("--json", type=Path)
     parser.add_argument("--table", type=Path)
+    parser.add_argument("--merge", type=Path, help="an --iterations 2 run's JSON lines, for --table")
     parser.add_argument("--iterations", type=int, default=2,
                         help="rounds of the alternation (0: the certificate of the common controllers)")
     args = parser.parse_args(argv)
     if args.table:
-        records = [json.loads(line) for line in args.table.read_text().splitlines() if line.strip()]
-        print(table(records))
+        merged = {r["plant"]: r for r in _records(args.merge)} if args.merge else None
+        print(table(_records(args.table), merged))
         return 0
     for name in args.plants:
         try:

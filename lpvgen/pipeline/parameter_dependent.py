@@ -36,8 +36,8 @@ log = logging.getLogger(__name__)
 ITERATIONS = 2
 #: The alternation stops when a round lowers γ by less than this fraction.
 STALL = 1e-3
-#: Current periods inside every grid interval in the certificate's SDP (with 1 the proof needed
-#: 1.191 on the pendulum where the SDP had 1.162 at its periods; with 3 it proves 1.1632).
+#: Current periods inside every grid interval in the certificate's SDP: the blend of P and of K
+#: between the grid periods needs room there (with one, the pendulum's proof ended well above the SDP's γ).
 CERTIFICATE_POINTS = 3
 
 

@@ -203,8 +203,8 @@ def _stacked_lmis(data: list[tuple[np.ndarray, ...]], h: float, scale: np.ndarra
     outer = scale[:, None] * scale[None, :]
     lmis = []
     for At, Bt, Ct, Dd in data:
-        constant = _delta_brl(np.zeros((n2, n2)), At, Bt, Ct, Dd, h) * outer
-        linear = np.array([_delta_brl(E, At, Bt, Ct, Dd, h) for E in basis]) * outer[None]
+        constant = delta_brl(np.zeros((n2, n2)), At, Bt, Ct, Dd, h) * outer
+        linear = np.array([delta_brl(E, At, Bt, Ct, Dd, h) for E in basis]) * outer[None]
         lmis.append((constant, linear - constant[None]))
     return lmis, basis
 
@@ -236,7 +236,7 @@ def _congruence_solver(data: list[tuple[np.ndarray, ...]], h: float, scale: np.n
     outer = scale[:, None] * scale[None, :]
     terms = []
     for At, Bt, Ct, Dd in data:
-        constant = _delta_brl(np.zeros((n2, n2)), At, Bt, Ct, Dd, h) * outer
+        constant = delta_brl(np.zeros((n2, n2)), At, Bt, Ct, Dd, h) * outer
         terms.append((constant, *congruence_factors(At, Bt, size, h, scale)))
     identity = np.eye(n2)[None]
 
@@ -353,7 +353,7 @@ def _cvxpy_solver(lmis: list[tuple[np.ndarray, np.ndarray]], basis: np.ndarray, 
     return run
 
 
-def _delta_brl(X: np.ndarray, At: np.ndarray, Bt: np.ndarray, Ct: np.ndarray, Dd: np.ndarray,
+def delta_brl(X: np.ndarray, At: np.ndarray, Bt: np.ndarray, Ct: np.ndarray, Dd: np.ndarray,
                h: float) -> np.ndarray:
     """The γ-free δ-BRL ``[[ÃᵀX + XÃ + hÃᵀXÃ, (I + hÃ)ᵀXB̃, C̃ᵀ], [·, hB̃ᵀXB̃, Dᵀ], [C̃, D, 0]]``.
 

@@ -30,7 +30,7 @@ import numpy as np
 
 from lpvgen.certificate.brl import CongruentBrl, PairBrl, closed_loop
 from lpvgen.certificate.exact_certificate import ExactProof, prove_exact
-from lpvgen.certificate.exact_lyapunov import _delta_brl
+from lpvgen.certificate.exact_lyapunov import delta_brl
 from lpvgen.synthesis.augment import AugmentedPlant
 from lpvgen.synthesis.controller import VertexMatrices
 from lpvgen.synthesis.polytope import grid_coordinates
@@ -148,8 +148,8 @@ def pd_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
     eye = np.eye(n2)
     lmis = []
     for alpha, (At, Bt, Ct, Dd) in loops:
-        constant = _delta_brl(np.zeros((n2, n2)), At, Bt, Ct, Dd, h) * outer
-        linear = np.array([_delta_brl(E, At, Bt, Ct, Dd, h) for E in basis]) * outer[None] - constant[None]
+        constant = delta_brl(np.zeros((n2, n2)), At, Bt, Ct, Dd, h) * outer
+        linear = np.array([delta_brl(E, At, Bt, Ct, Dd, h) for E in basis]) * outer[None] - constant[None]
         linear = linear.reshape(len(rows), -1).T
         current = sum(a * xi for a, xi in zip(alpha, x, strict=True) if a != 0.0)
         for xn in x:   # the period ahead at each grid period

@@ -100,7 +100,7 @@ def test_optimum_is_clarabels_through_cvxpy():
 
 
 def test_congruence_factors_are_the_x_part_of_the_scaled_delta_brl():
-    from lpvgen.certificate.exact_lyapunov import _delta_brl, congruence_factors
+    from lpvgen.certificate.exact_lyapunov import congruence_factors, delta_brl
 
     rng = np.random.default_rng(4)
     n, m, p, h = 5, 2, 3, 0.37
@@ -110,7 +110,7 @@ def test_congruence_factors_are_the_x_part_of_the_scaled_delta_brl():
     X = X + X.T
     factors, weights = congruence_factors(At, Bt, n + m + p, h, scale)
     lmi = CongruenceLmi(np.zeros((n + m + p,) * 2), factors, weights, np.zeros((0, n + m + p, n + m + p)))
-    expected = (_delta_brl(X, At, Bt, Ct, Dd, h) - _delta_brl(np.zeros((n, n)), At, Bt, Ct, Dd, h)) \
+    expected = (delta_brl(X, At, Bt, Ct, Dd, h) - delta_brl(np.zeros((n, n)), At, Bt, Ct, Dd, h)) \
         * np.outer(scale, scale)
     assert np.allclose(lmi.apply(X), expected, atol=1e-12)
 

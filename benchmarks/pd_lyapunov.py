@@ -1,0 +1,130 @@
+"""γ with a common Lyapunov matrix against a parameter-dependent one (grid designs), beside γ*_LTI.
+
+    PYTHONPATH=. nice python benchmarks/pd_lyapunov.py --json build/pd.jsonl pendulum flex00 unst02 …
+    PYTHONPATH=. nice python benchmarks/pd_lyapunov.py --iterations 0 --json build/pd0.jsonl pendulum …
+    PYTHONPATH=. python benchmarks/pd_lyapunov.py --table build/pd0.jsonl --merge build/pd.jsonl
+
+Per plant: the default grid design (common P, its time), then the parameter-dependent alternation
+from it and its proof on the continuum of pairs (lpvgen.pipeline.parameter_dependent), both proved;
+γ*_LTI is the design's ``gamma.lti_optimum``. "pendulum" is examples/t_pendulum/design.toml with
+polytope = "grid".
+"""
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+
+def spec_text(name: str) -> str:
+    if name == "pendulum":
+        text = (ROOT / "examples" / "t_pendulum" / "design.toml").read_text()
+    else:
+        from exact_grid_cost import library_plants
+        text = library_plants()[name]
+    return text.replace('polytope = "reduced"', 'polytope = "grid"')
+
+
+def run_plant(name: str, iterations: int = 2) -> dict:
+    from lpvgen.certificate.brl import CongruentBrl
+    from lpvgen.pipeline.design import design
+    from lpvgen.pipeline.parameter_dependent import improve
+    from lpvgen.spec.document import parse_spec
+    from lpvgen.synthesis.augment import build_augmented_plant
+
+    spec = parse_spec(spec_text(name))
+    start = time.perf_counter()
+    result = design(spec)
+    common_seconds = time.perf_counter() - start
+    periods = result.polytope.num_vertices
+    fixed = replace(spec, sampling=replace(spec.sampling, polytope="grid", grid_periods=periods))
+    augmented = build_augmented_plant(fixed)
+    raw = result.synthesis_controller.vertices
+    brl = CongruentBrl.from_lyapunov(result.lyapunov, raw[0].A.shape[0])
+    if result.lyapunov.exact is not None:
+        brl = brl.with_lyapunov(result.lyapunov.exact)
+    pd = improve(augmented, raw, brl, result.gamma.certified, iterations=iterations)
+    return {"plant": name, "common": result.gamma.certified, "pd": pd.gamma, "pd_lmi": pd.gamma_lmi,
+            "lti": result.gamma.lti_optimum, "periods": periods, "common_seconds": common_seconds,
+            "pd_seconds": pd.seconds, "history": list(pd.history), "iterations": iterations}
+
+
+def _gap(value: float, lti: float | None) -> str:
+    return f"{value / lti - 1:.1%}" if lti else "–"
+
+
+def table(records: list[dict], alternation: dict[str, dict] | None = None) -> str:
+    """The certificate run's table; with ``alternation`` (plant → an --iterations 2 record) its γ too."""
+    alternation = alternation or {}
+    rows = ["| plant | γ common | γ P(h), same K | γ alternation | γ*_LTI | common/LTI − 1 | P(h)/LTI − 1 | "
+            "alternation/LTI − 1 | common (s) | P(h) (s) | alternation (s) |", "|---" * 11 + "|"]
+    gaps = {"common": [], "pd": [], "alt": []}
+    ratios = []
+    for r in records:
+        if "failed" in r:
+            rows.append(f"| {r['plant']} | failed: {r['failed'][:60]} |" + " |" * 10)
+            continue
+        lti, alt = r.get("lti"), alternation.get(r["plant"])
+        pd = min(r["common"], r["pd"])
+        best_alt = min(r["common"], alt["pd"]) if alt and "failed" not in alt else None
+        if lti:
+            gaps["common"].append(r["common"] / lti - 1)
+            gaps["pd"].append(pd / lti - 1)
+            if best_alt is not None:
+                gaps["alt"].append(best_alt / lti - 1)
+        ratios.append((r["common_seconds"] + r["pd_seconds"]) / r["common_seconds"])
+        alt_text = f"{alt['pd']:.5g}" if best_alt is not None else "–"
+        alt_gap = _gap(best_alt, lti) if best_alt is not None else "–"
+        alt_time = f"{alt['pd_seconds']:.1f}" if best_alt is not None else "–"
+        rows.append(f"| {r['plant']} | {r['common']:.5g} | {r['pd']:.5g} | {alt_text} | "
+                    f"{lti:.5g} | {_gap(r['common'], lti)} | {_gap(pd, lti)} | {alt_gap} | "
+                    f"{r['common_seconds']:.1f} | {r['pd_seconds']:.1f} | {alt_time} |" if lti else
+                    f"| {r['plant']} | {r['common']:.5g} | {r['pd']:.5g} | {alt_text} | – | – | – | – | "
+                    f"{r['common_seconds']:.1f} | {r['pd_seconds']:.1f} | {alt_time} |")
+    rows.append("")
+    summary = [f"{name} {statistics.median(values):.1%}" for name, values in
+               (("common", gaps["common"]), ("P(h) same K", gaps["pd"]), ("alternation", gaps["alt"]))
+               if values]
+    rows.append("median γ/γ*_LTI − 1 (the lower proved of each and the common): " + ", ".join(summary)
+                + f"; time (common + P(h))/common: median {statistics.median(ratios):.1f}, largest "
+                f"{max(ratios):.1f}")
+    return "\n".join(rows)
+
+
+def _records(path: Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("plants", nargs="*")
+    parser.add_argument("--json", type=Path)
+    parser.add_argument("--table", type=Path)
+    parser.add_argument("--merge", type=Path, help="an --iterations 2 run's JSON lines, for --table")
+    parser.add_argument("--iterations", type=int, default=2,
+                        help="rounds of the alternation (0: the certificate of the common controllers)")
+    args = parser.parse_args(argv)
+    if args.table:
+        merged = {r["plant"]: r for r in _records(args.merge)} if args.merge else None
+        print(table(_records(args.table), merged))
+        return 0
+    for name in args.plants:
+        try:
+            record = run_plant(name, args.iterations)
+        except Exception as error:  # noqa: BLE001 - one plant's failure is recorded, the others run
+            record = {"plant": name, "failed": f"{type(error).__name__}: {error}"[:300]}
+        print(json.dumps(record), flush=True)
+        if args.json:
+            with args.json.open("a") as handle:
+                handle.write(json.dumps(record) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -111,4 +111,5 @@ def synthesis_failure(problems: list[str], bracket: GammaBracket | None,
         f"synthesis: numerical failure, not a proof of infeasibility: {_lower_bound(bracket)}, but no solver "
         f"returned a checked solution ({statuses}); {tried}; {_proof_phrase(proof)}; {seen}; "
         f"try another synthesis.solver or "
-        "synthesis.lyapunov_bound, narrow the period range, or rescale the plant states to comparable units")
+        "synthesis.lyapunov_bound, or narrow the period range (the plant's state units change nothing: its "
+        "states are balanced exactly before the synthesis)")

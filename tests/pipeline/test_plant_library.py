@@ -108,6 +108,8 @@ def test_a_numerical_failure_names_the_lti_bound_and_gives_no_weight_advice():
     text = str(error)
     assert "numerical failure, not a proof of infeasibility" in text and "sb10dd achieves γ = 171.97" in text and "γ* >=" not in text
     assert "relax the weights" not in text and "CLARABEL, SCS" in text
+    # the plant is balanced exactly before it is discretised: its state units change nothing to undo
+    assert "rescale the plant states" not in text and "state units" in text
 
 
 def test_never_infeasible_when_sb10dd_fails_and_plain_when_no_solver_ran():

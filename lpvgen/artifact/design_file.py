@@ -318,7 +318,7 @@ def _anti_windup(fields: _Fields, n: int, nc: int, nu: int) -> tuple[AntiWindup,
                     limits=_vector(fields, "limits", nu, positive=True),
                     direction=_vector(fields, "direction", N),
                     periods=np.array([_number(v, fields.field("periods"), fields, positive=True)
-                                      for v in periods]))
+                                      for v in periods]), **_contraction(fields, nc))
     check = fields.get("check")
     if check is None:
         return aw, None
@@ -326,9 +326,19 @@ def _anti_windup(fields: _Fields, n: int, nc: int, nu: int) -> tuple[AntiWindup,
     holds = c.get("holds")
     if not isinstance(holds, bool):
         raise c.error(c.field("holds"), "is not true or false")
+    contraction_margin = c.number("contraction_margin") if "contraction_margin" in c.data else None
     return aw, SaturationCheck(holds, c.number("decrease_margin"), c.number("region_margin"),
                                c.integer("periods", 1, 10_000_000), c.number("radius", positive=True),
-                               c.number("reference_step", positive=True))
+                               c.number("reference_step", positive=True), contraction_margin)
+
+
+def _contraction(fields: _Fields, nc: int) -> dict:
+    """``anti_windup.contraction`` (optional): the metric of the controller's contraction and its decay."""
+    if "contraction" not in fields.data:
+        return {}
+    c = fields.object("contraction")
+    return {"metric": _well_conditioned(c, "metric", nc, positive_definite=True),
+            "decay": c.number("decay", bounds=(0.0, 1.0))}
 
 
 def _vector(fields: _Fields, key: str, size: int, positive: bool = False) -> np.ndarray:

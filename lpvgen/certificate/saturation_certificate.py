@@ -5,7 +5,10 @@ solver returns is trusted: :func:`check_saturation` evaluates, without a solver,
 
 * the Lyapunov decrease (D) of the saturated loop at :data:`CHECK_PERIODS` uniformly spaced periods
   of [h_min, h_max] (ends included), with the exact ZOH plant at each;
-* that ℰ lies in the polyhedron where the sector condition holds.
+* that ℰ lies in the polyhedron where the sector condition holds;
+* with a contraction metric (a contractive design, :mod:`lpvgen.synthesis.antiwindup_joint`): that the
+  controller alone contracts it, (C) of :mod:`lpvgen.synthesis.antiwindup_contraction`, at every vertex
+  and clamp corner (a vertex check is a proof here: (C) is affine in the vertex matrices).
 
 This is a **grid check**: between the checked periods the decrease is not proved (no remainder bound
 on the period derivative of (D) is taken; the smallest margin found is reported). From a state in
@@ -29,6 +32,7 @@ from lpvgen.synthesis.antiwindup import (
     decrease_margins,
     region_margins,
 )
+from lpvgen.synthesis.antiwindup_contraction import CONTRACTION_TOLERANCE, contraction_margins
 from lpvgen.synthesis.controller import LPVController
 
 #: Periods of the numpy re-check of the decrease condition.
@@ -53,6 +57,10 @@ class SaturationCheck:
         ℰ's extent along its design direction (for tracking: the tracked signal, rad for the pendulum).
     reference_step : float
         The largest reference step certified at each checked period held constant (see module doc).
+    contraction_margin : float or None
+        With a contraction metric: the largest Jacobi-scaled eigenvalue of (C)
+        (:func:`lpvgen.synthesis.antiwindup_contraction.contraction_margins`) over the vertices and the
+        clamp corners, negative where it holds (part of ``holds``); None without one.
     """
 
     holds: bool
@@ -61,19 +69,26 @@ class SaturationCheck:
     periods: int
     radius: float
     reference_step: float
+    contraction_margin: float | None = None
 
     def summary(self) -> str:
         """One line for ``lpvgen design``/``verify``."""
         verdict = "holds" if self.holds else "FAILS"
+        contraction = ("" if self.contraction_margin is None else
+                       f"; the anti-windup controller contracts (margin {self.contraction_margin:.2e})")
         return (f"saturation: region {verdict} on a {self.periods}-period grid (margin "
                 f"{self.decrease_margin:.2e}); initial tracked-signal offset ≤ {self.radius:.4g}, reference "
-                f"step ≤ {self.reference_step:.4g} (frozen period) recover under the actuator limits")
+                f"step ≤ {self.reference_step:.4g} (frozen period) recover under the actuator limits"
+                f"{contraction}")
 
     def to_dict(self) -> dict:
         """JSON-ready (``design.json``'s ``anti_windup.check``)."""
-        return {"holds": self.holds, "decrease_margin": self.decrease_margin,
+        data = {"holds": self.holds, "decrease_margin": self.decrease_margin,
                 "region_margin": self.region_margin, "periods": self.periods, "radius": self.radius,
                 "reference_step": self.reference_step}
+        if self.contraction_margin is not None:
+            data["contraction_margin"] = self.contraction_margin
+        return data
 
 
 def equilibrium_per_reference(plant: SaturatedPlant, controller: LPVController, h: float) -> np.ndarray:
@@ -106,4 +121,10 @@ def check_saturation(plant: SaturatedPlant, controller: LPVController, aw: AntiW
     region = region_margins(controller, aw, plant.order)
     holds = bool(np.all(margins < -CHECK_TOLERANCE) and np.all(region >= 0.0))
     reference = certified_reference_step(plant, controller, aw, grid)
-    return SaturationCheck(holds, float(margins.max()), float(region.min()), periods, aw.radius, reference)
+    contraction = None
+    if aw.metric is not None:
+        contraction = float(np.max(contraction_margins([v.A for v in controller.vertices],
+                                                       controller.vertices[0].C, aw.E, aw.metric, aw.decay)))
+        holds = holds and contraction < -CONTRACTION_TOLERANCE
+    return SaturationCheck(holds, float(margins.max()), float(region.min()), periods, aw.radius, reference,
+                           contraction)

@@ -121,10 +121,6 @@ def emit_fixed_point(design: Design, outdir: str | Path, target: Literal["c"] = 
     """
     from lpvgen.codegen.fixedpoint.emit import emit_fixed
 
-    if design.controller.anti_windup is not None:  # the fixed-point step has no E term: never drop E
-        raise SpecError(f"--precision {precision}: the fixed-point C has no anti-windup term, and this "
-                        "design has problem.anti_windup = \"static\"; emit --precision double or single, or "
-                        "design with anti_windup = \"none\" (docs/antiwindup.md)")
     provenance, _ = _checked_provenance(design, target, prefix)
     return emit_fixed(design, outdir, precision, prefix=prefix or design.name, provenance=provenance,
                       force=force)

@@ -28,6 +28,7 @@ from lpvgen.synthesis.antiwindup import (
     saturated_plant,
     symmetric_limits,
 )
+from lpvgen.synthesis.antiwindup_joint import design_contractive
 from lpvgen.synthesis.augment import AugmentedPlant, build_augmented_plant
 from lpvgen.synthesis.conditioning import data_conditioning
 from lpvgen.synthesis.controller import LPVController
@@ -445,14 +446,17 @@ def _with_anti_windup(result: Design) -> Design:
     start = time.perf_counter()
     plant = saturated_plant(result.spec)
     controller = result.controller
-    aw = design_antiwindup(plant, controller, reference_direction(result.spec, controller.nx),
-                           symmetric_limits(controller))
+    direction, limits = reference_direction(result.spec, controller.nx), symmetric_limits(controller)
+    decay = result.spec.problem.anti_windup_decay
+    aw = (design_antiwindup(plant, controller, direction, limits) if decay is None
+          else design_contractive(plant, controller, direction, limits, decay))
     controller = controller.with_anti_windup(aw.E)
     check = check_saturation(plant, controller, aw)
     if not check.holds:
         raise NotCertifiedError(f"problem.anti_windup: the region of the anti-windup loop fails its numpy "
                                 f"check (decrease margin {check.decrease_margin:.3g}, region margin "
-                                f"{check.region_margin:.3g}); use anti_windup = \"none\"")
+                                f"{check.region_margin:.3g}, contraction margin {check.contraction_margin}); "
+                                "use anti_windup = \"none\"")
     seconds = time.perf_counter() - start
     progress.stage_done("anti-windup", seconds)
     timings = {**result.timings, "anti_windup": seconds, "total": result.timings.get("total", 0.0) + seconds}

@@ -150,6 +150,10 @@ class TrackingProblem:
     M_U: float
     #: ``"none"`` or ``"static"``: the anti-windup of the controller (docs/antiwindup.md).
     anti_windup: str = "none"
+    #: With ``"static"``: None, E designed for the region alone; a number in [0, 1), E designed also
+    #: to make the controller contractive, clamped or not, with this fraction of the largest decay
+    #: the clamped controller can be given (docs/antiwindup.md, "Contractive anti-windup").
+    anti_windup_decay: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -509,6 +513,7 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
         disturbance = problem_table.boolean("input_disturbance", True)
         bandwidth = _input_filter(problem_table)
         anti_windup = problem_table.string("anti_windup", "none", ANTI_WINDUP_KINDS)
+        decay = _anti_windup_decay(problem_table, anti_windup)
         problem_table.finish()
         error_weights = _error_weights(weights, tracked.shape[0])
         control = weights.table("control")
@@ -516,7 +521,7 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
         control.finish()
         weights.finish()
         problem: TrackingProblem | GeneralProblem = TrackingProblem(
-            tracked, disturbance, bandwidth, error_weights, M_U, anti_windup)
+            tracked, disturbance, bandwidth, error_weights, M_U, anti_windup, decay)
     else:
         general = _general_plant(plant_table)
         bandwidth = _input_filter(problem_table)
@@ -544,6 +549,19 @@ def parse_spec(text: str, origin: str = "<spec>") -> Spec:
     if problem.anti_windup == "static":
         _check_anti_windup_limits(signals.input_limits)
     return Spec(name, kind, plant, sampling, problem, synthesis, text, signals)
+
+
+def _anti_windup_decay(problem_table, anti_windup: str) -> float | None:
+    """``problem.anti_windup_decay``: in [0, 1), only with ``anti_windup = "static"`` (None: absent)."""
+    if "anti_windup_decay" not in problem_table.data:
+        return None
+    if anti_windup != "static":
+        raise SpecError("problem.anti_windup_decay: only with anti_windup = \"static\"; remove the key")
+    value = problem_table.number("anti_windup_decay")
+    if not 0.0 <= value < 1.0:
+        raise SpecError(f"problem.anti_windup_decay = {value!r}: must be in [0, 1) (the fraction of the "
+                        "largest decay of the clamped controller; docs/antiwindup.md)")
+    return value
 
 
 def _check_anti_windup_limits(input_limits: tuple[tuple[float, float] | None, ...]) -> None:

@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lpvgen.runtime.errors import InfeasibleError, SpecError
+from lpvgen.synthesis.antiwindup_contraction import contraction_constraints
 from lpvgen.synthesis.controller import LPVController
 from lpvgen.synthesis.sampling import zoh_periods
 
@@ -52,15 +53,29 @@ CHECK_GRID = 201
 #: Rounds of adding the failing periods of the dense check to the synthesis grid.
 CUTTING_ROUNDS = 3
 #: Strict margin of the δ-form decrease LMI in the coordinates of each solve: the first solve, then
-#: the solves in the coordinates of the region just found (see :func:`_solve`), where ℰ is about a
+#: the solves in the coordinates of the region just found (see :func:`solve_region`), where ℰ is about a
 #: unit ball and a margin of 1e-5 absorbs the solver's inaccuracy.
 LMI_MARGINS = (1e-7, 1e-6, 1e-5)
-#: W ⪯ this·|z₀|² I in the coordinates of the solve (see :func:`_solve`).
+#: W ⪯ this·|z₀|² I in the coordinates of the solve (see :func:`solve_region`).
 SHAPE_BOUND = 1e3
 #: ℰ is shrunk until ``1 − (K_u − G)P⁻¹(K_u − G)ᵀ/u²`` is at least this (rounding room).
 REGION_SLACK = 1e-9
 #: A Jacobi-scaled decrease matrix with largest eigenvalue above −this does not count as negative.
 CHECK_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class Contraction:
+    """What the E of a solve must also satisfy: (C) of :mod:`lpvgen.synthesis.antiwindup_contraction`.
+
+    ``metric`` is the fixed P of (C) and ``decay`` its τ; ``multipliers`` the fixed diagonal S = T⁻¹ of
+    the sector condition (raw solver scale, see :func:`_raw_multipliers`), which makes X = ES linear in E.
+    """
+
+    metric: np.ndarray
+    decay: float
+    multipliers: np.ndarray
+    margin: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,6 +117,12 @@ class AntiWindup:
         The direction ξ₀ the region was maximised along.
     periods : ndarray
         The synthesis grid of periods (s), the cutting-plane periods included.
+    metric : ndarray, shape (n_K, n_K), or None
+        P_c of the contraction (C) of the controller alone (:mod:`lpvgen.synthesis.antiwindup_contraction`):
+        ``‖(A(α) − EC)x‖²_P ≤ (1 − decay)‖x‖²_P`` and ``A(α) − EΛC`` non-expanding for the other
+        corners Λ; None for a gain designed for the region alone.
+    decay : float
+        τ of (C).
     """
 
     E: np.ndarray
@@ -111,6 +132,8 @@ class AntiWindup:
     limits: np.ndarray
     direction: np.ndarray
     periods: np.ndarray
+    metric: np.ndarray | None = None
+    decay: float = 0.0
 
     @property
     def radius(self) -> float:
@@ -119,9 +142,12 @@ class AntiWindup:
 
     def to_dict(self) -> dict:
         """JSON-ready content (``design.json``'s ``anti_windup``)."""
-        return {"kind": "static", "E": self.E.tolist(), "P": self.P.tolist(), "G": self.G.tolist(),
+        data = {"kind": "static", "E": self.E.tolist(), "P": self.P.tolist(), "G": self.G.tolist(),
                 "T": self.T.tolist(), "limits": self.limits.tolist(), "direction": self.direction.tolist(),
                 "periods": self.periods.tolist()}
+        if self.metric is not None:
+            data["contraction"] = {"metric": self.metric.tolist(), "decay": self.decay}
+        return data
 
 
 def saturated_plant(spec) -> SaturatedPlant:
@@ -232,10 +258,15 @@ def _scaling(loops: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
     return np.linalg.cholesky(X / np.linalg.norm(X, 2)).T
 
 
-def _solve(plant: SaturatedPlant, controller: LPVController, periods: np.ndarray, limits: np.ndarray,
-           direction: np.ndarray, E_fixed: np.ndarray | None, solver: str,
-           start: np.ndarray | None = None) -> AntiWindup | None:
-    """The LMIs in the coordinates of :func:`_scaling`, then again in the coordinates of the region found.
+def solve_region(plant: SaturatedPlant, controller: LPVController, periods: np.ndarray, limits: np.ndarray,
+                 direction: np.ndarray, E_fixed: np.ndarray | None, solver: str,
+                 start: np.ndarray | None = None,
+                 contraction: "Contraction | None" = None) -> AntiWindup | None:
+    """The LMIs on ``periods`` in the coordinates of :func:`_scaling`, then in those of the region found.
+
+    ``E_fixed``: the region of that gain (None: E designed too); ``start``: a P whose coordinates the
+    first solve uses; ``contraction``: E is also asked to satisfy (C) for a fixed metric, with fixed
+    sector multipliers (:class:`Contraction`). Returns None if no solve succeeded.
 
     The second and third solves (:data:`LMI_MARGINS`) are in ζ = Rξ with RᵀR ∝ the P just found: the
     optimal ℰ is thin (cond(P) ~ 1e10 on the pendulum) and the solver's absolute accuracy is then
@@ -246,7 +277,8 @@ def _solve(plant: SaturatedPlant, controller: LPVController, periods: np.ndarray
     R = _scaling(loops) if start is None else np.linalg.cholesky(start).T
     best = None
     for margin in LMI_MARGINS:
-        found = _solve_in(plant, controller, periods, limits, direction, E_fixed, solver, loops, R, margin)
+        found = _solve_in(plant, controller, periods, limits, direction, E_fixed, solver, loops, R, margin,
+                          contraction)
         if found is None:  # the next margin from the same coordinates (the unit-free pendulum's first
             continue       # solve at 1e-7 fails, the one at 1e-6 gives the region)
         best = found
@@ -259,7 +291,8 @@ def _solve(plant: SaturatedPlant, controller: LPVController, periods: np.ndarray
 
 def _solve_in(plant: SaturatedPlant, controller: LPVController, periods: np.ndarray, limits: np.ndarray,
               direction: np.ndarray, E_fixed: np.ndarray | None, solver: str,
-              loops: list[tuple[np.ndarray, np.ndarray]], R: np.ndarray, margin: float) -> AntiWindup | None:
+              loops: list[tuple[np.ndarray, np.ndarray]], R: np.ndarray, margin: float,
+              contraction: "Contraction | None" = None) -> AntiWindup | None:
     import cvxpy as cp
 
     n, nc, nu = plant.order, controller.nx, controller.nu
@@ -267,12 +300,21 @@ def _solve_in(plant: SaturatedPlant, controller: LPVController, periods: np.ndar
     R_inv = np.linalg.inv(R)
     W = cp.Variable((N, N), symmetric=True)
     Y = cp.Variable((nu, N))
-    s = cp.Variable(nu)
-    S = cp.diag(s)
     mu = cp.Variable()
-    X = cp.Variable((nc, nu)) if E_fixed is None else None
+    constraints = []
+    if contraction is None:
+        s = cp.Variable(nu)
+        S = cp.diag(s)
+        X = cp.Variable((nc, nu)) if E_fixed is None else None
+        constraints.append(s >= 1e-12)
+    else:  # S fixed (the sector multipliers of a region found before): X = E S is linear in E
+        s, S = contraction.multipliers, np.diag(contraction.multipliers)
+        E_var = cp.Variable((nc, nu))
+        X = E_var @ S
+        constraints += contraction_constraints([v.A for v in controller.vertices], controller.vertices[0].C,
+                                               E_var, contraction.metric, contraction.decay,
+                                               contraction.margin)
     Ku = np.hstack([np.zeros((nu, n)), controller.vertices[0].C]) @ R_inv
-    constraints = [s >= 1e-12]
     for h, (Ah, Bpsi) in zip(periods, loops, strict=True):
         Az = R @ Ah @ R_inv
         BS = R @ Bpsi @ S if X is None else R @ Bpsi @ S - R[:, n:] @ X
@@ -310,8 +352,10 @@ def _solve_in(plant: SaturatedPlant, controller: LPVController, periods: np.ndar
         return None
     P = 0.5 * (P + P.T)
     G = (Y.value / scale) @ R_inv.T @ P
-    T = 1.0 / np.maximum(s.value / scale, 1e-300)
-    E = E_fixed if X is None else X.value / (s.value[None, :])
+    s_value = np.asarray(s if contraction is not None else s.value, dtype=float)
+    T = 1.0 / np.maximum(s_value / scale, 1e-300)
+    E = (E_fixed if X is None else E_var.value if contraction is not None
+         else X.value / (s_value[None, :]))
     return AntiWindup(np.array(E, dtype=float), P, G, T, limits, direction, np.asarray(periods, dtype=float))
 
 
@@ -335,7 +379,7 @@ def design_antiwindup(plant: SaturatedPlant, controller: LPVController, directio
     periods = np.linspace(h_min, h_max, SYNTHESIS_GRID)
     check = np.linspace(h_min, h_max, CHECK_GRID)
     for _ in range(CUTTING_ROUNDS + 1):
-        aw = _solve(plant, controller, periods, limits, direction, E_fixed, solver, start)
+        aw = solve_region(plant, controller, periods, limits, direction, E_fixed, solver, start)
         if aw is None:
             raise InfeasibleError(f"problem.anti_windup: the anti-windup LMI ({solver}) found no solution on "
                                   f"{len(periods)} periods; use anti_windup = \"none\"")
@@ -345,7 +389,8 @@ def design_antiwindup(plant: SaturatedPlant, controller: LPVController, directio
             region = region_margins(controller, aw, plant.order)
             if np.any(region < REGION_SLACK):  # solver tolerance: shrink ℰ into the polyhedron
                 factor = float(1.0 - region.min() + REGION_SLACK)  # (D) is homogeneous in (P, T)
-                aw = AntiWindup(aw.E, aw.P * factor, aw.G, aw.T * factor, aw.limits, aw.direction, aw.periods)
+                aw = AntiWindup(aw.E, aw.P * factor, aw.G, aw.T * factor, aw.limits, aw.direction, aw.periods,
+                                aw.metric, aw.decay)
             return aw
         worst = failing[np.argsort(margins[margins >= -CHECK_TOLERANCE])[-4:]]
         periods = np.unique(np.concatenate([periods, worst]))

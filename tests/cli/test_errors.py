@@ -175,6 +175,10 @@ CASES = [
     Case("anti_windup_no_limits", "design", r("input_disturbance = true", 'input_disturbance = true\nanti_windup = "static"').replace(
         'model = "t_pendulum"', 'model = "t_pendulum"\n[[plant.inputs]]\nname = "force"'), 2,
          'problem.anti_windup = "static": plant input 0 needs actuator limits with min < 0 < max'),
+    Case("anti_windup_decay_range", "design", r("input_disturbance = true",
+         'input_disturbance = true\nanti_windup = "static"\nanti_windup_decay = 1.0'), 2,
+         "problem.anti_windup_decay = 1.0: must be in [0, 1) (the fraction of the largest decay of the clamped "
+         "controller; docs/antiwindup.md)"),
     Case("grid_periods_out_of_range", "design", r('polytope = "reduced"', 'polytope = "grid"\ngrid_periods = 1'), 2,
          "sampling.grid_periods = 1: must be between 2 and 129 (the C holds one table per period)"),
     Case("grid_periods_not_integer", "design", r('polytope = "reduced"', 'polytope = "grid"\ngrid_periods = 4.5'), 2,

@@ -175,13 +175,14 @@ def test_general_kind_refuses_static_anti_windup():
         parse_spec(text)
 
 
-def test_fixed_point_emit_refuses_a_design_with_anti_windup(pendulum_antiwindup_design, tmp_path):
-    from lpvgen.codegen.emit import emit_fixed_point
+def test_fixed_point_emit_of_an_anti_windup_design_keeps_E(pendulum_antiwindup_design):
+    # the fixed-point plan of an anti-windup design has the E columns (it used to be refused; E is
+    # never dropped): its tables read sat(u), whatever the ranges' outcome for the pendulum
+    from lpvgen.codegen.fixedpoint.plan import anti_windup_vertices
 
-    out = tmp_path / "q31"
-    with pytest.raises(SpecError, match="the fixed-point C has no anti-windup term"):
-        emit_fixed_point(pendulum_antiwindup_design, out, precision="q31")
-    assert not out.exists()
+    E = pendulum_antiwindup_design.controller.anti_windup
+    vertices = anti_windup_vertices(pendulum_antiwindup_design.controller)
+    assert all(np.array_equal(v.B[:, -E.shape[1]:], E) for v in vertices)
 
 
 def test_verify_rechecks_the_region_and_emit_check_replays_saturated_steps(pendulum_antiwindup_design,

@@ -249,7 +249,8 @@ def _perturbation(ellipsoid: Ellipsoid | None, exact: Sequence[np.ndarray],
 def error_bound(vertices: Sequence[VertexMatrices], quantised_vertices: Sequence[VertexMatrices],
                 y_max: np.ndarray, state_rounding: np.ndarray, output_rounding: np.ndarray,
                 alpha_error: float, input_rounding: np.ndarray | None = None,
-                signals: SignalBounds | None = None) -> ErrorBound:
+                signals: SignalBounds | None = None, saturation_gain: np.ndarray | None = None,
+                clamp_rounding: np.ndarray | None = None) -> ErrorBound:
     """Bound ``sup_k |u_fixed(k) − u_exact(k)|`` over all inputs in range and all period sequences.
 
     The exact controller runs ``vertices`` blended by α; the fixed-point one runs
@@ -280,6 +281,13 @@ def error_bound(vertices: Sequence[VertexMatrices], quantised_vertices: Sequence
         ``|y_fixed,j − y_j|`` bound per input (default 0).
     signals : SignalBounds, optional
         :func:`signal_bounds` of ``vertices`` with ``y_max``, if already computed.
+    saturation_gain : ndarray, shape (n, nu), optional
+        With the static anti-windup: Ẽ, the quantised gain of the clamped outputs. The last nu
+        inputs of the vertices are then sat(u) (``vertices`` are ``(A_i − EC, [B_i E], C, [D_i 0])``,
+        :func:`lpvgen.codegen.fixedpoint.plan.anti_windup_vertices`) and the fixed-point controller
+        feeds back its own clamped output; see :func:`saturation_error_system`.
+    clamp_rounding : ndarray, shape (nu,), optional
+        With ``saturation_gain``: how far inside the actuator limits the clamp words lie.
 
     Returns
     -------
@@ -323,7 +331,19 @@ def error_bound(vertices: Sequence[VertexMatrices], quantised_vertices: Sequence
         return ErrorBound(output_direct, np.zeros(n), "no state error (d = 0): coefficient and rounding "
                           "errors of the output only", output_rounding.copy())
     quantised_A = [q.A for q in quantised_vertices]
-    error_system = [VertexMatrices(q.A, np.eye(n), q.C, np.zeros((nu, n))) for q in quantised_vertices]
+    quantised_C = [q.C for q in quantised_vertices]
+    if saturation_gain is not None:
+        quantised_A, quantised_C, state_input = saturation_error_system(
+            quantised_vertices, saturation_gain, state_input, output_direct, clamp_rounding)
+        rho = max(spectral_radius(A) for A in quantised_A)
+        if not rho < 1.0:
+            raise NotCertifiedError(
+                f"error bound: the fixed-point anti-windup controller, with its outputs clamped or not, is "
+                f"not strictly stable (spectral radius {rho:.9g} at a corner of the clamp's slope): its "
+                "error is unbounded for some inputs in range; design E with problem.anti_windup_decay "
+                "(docs/antiwindup.md)")
+    error_system = [VertexMatrices(A, np.eye(n), C, np.zeros((nu, n)))
+                    for A, C in zip(quantised_A, quantised_C, strict=True)]
     model_peaks = achieved_peaks(error_system, state_input, max_pattern=SCALING_PATTERN)
     # two valid bounds of e, each may fail: the per-state minimum of those that hold is kept
     candidates = []
@@ -334,7 +354,7 @@ def error_bound(vertices: Sequence[VertexMatrices], quantised_vertices: Sequence
         drive = float(state_input @ unit_norms) * (1.0 + OUTWARD)
         peak = drive / (1.0 - np.sqrt(1.0 - rate)) * (1.0 + OUTWARD)
         candidates.append((np.sqrt(np.diag(exact_x.shape)) * peak * (1.0 + OUTWARD),
-                           np.max([exact_x.support(q.C) for q in quantised_vertices], axis=0) * peak,
+                           np.max([exact_x.support(C) for C in quantised_C], axis=0) * peak,
                            f"‖Ã_i‖ <= √(1 − {rate:.6g}) in the norm of ℰ (checked), "
                            "‖e‖ <= ‖d‖_max/(1 − √(1 − τ_e))"))
     try:
@@ -342,12 +362,16 @@ def error_bound(vertices: Sequence[VertexMatrices], quantised_vertices: Sequence
         shape = signals.state * (np.max(model_peaks.state) / np.max(signals.state))
         error_ellipsoid, state_sdp = box_ellipsoid(quantised_A, [np.eye(n)] * len(quantised_A), state_input,
                                                    [model_peaks.state, shape], refine=False)
-        error_output = np.max([error_ellipsoid.support(q.C) for q in quantised_vertices], axis=0)
+        error_output = np.max([error_ellipsoid.support(C) for C in quantised_C], axis=0)
         candidates.append((state_sdp, error_output,
                            f"invariant ellipsoid of the error system (τ = {error_ellipsoid.slack:.6g}, "
                            f"margin {error_ellipsoid.margin:.2g})"))
     except NotCertifiedError as error:
         log.info("error bound: %s", error)
+    if saturation_gain is not None:
+        found = _metric_error_ellipsoid(quantised_A, quantised_C, state_input, model_peaks.state)
+        if found is not None:
+            candidates.append(found)
     if not candidates:
         raise NotCertifiedError(
             "error bound: the quantised controller does not contract the exact controller's invariant "
@@ -359,6 +383,84 @@ def error_bound(vertices: Sequence[VertexMatrices], quantised_vertices: Sequence
     method = ("error system e⁺ = Ã(α̃)e + d, |d| bounded on the exact controller's invariant ellipsoid ℰ; "
               "per signal the smaller of: " + "; ".join(c[2] for c in candidates))
     return ErrorBound(output, state, method, model)
+
+
+def saturation_error_system(quantised_vertices: Sequence[VertexMatrices], gain: np.ndarray,
+                            state_input: np.ndarray, output_input: np.ndarray,
+                            clamp_rounding: np.ndarray | None) -> tuple[list, list, np.ndarray]:
+    """The error recursion of the anti-windup controller: its vertex matrices and the box of its drive.
+
+    Exact: ``x⁺ = A'(α)x + B(α)y + Eσ``, ``σ = sat(u)``, ``u = C(α)x``; fixed point:
+    ``x̃⁺ = Ã'(α̃)x̃ + B̃(α̃)ỹ + Ẽσ̃ + r``, ``σ̃ = sat̃(ũ)`` (the clamp to the words, which lie within
+    ``clamp_rounding`` inside the limits), ``ũ = C̃(α̃)x̃ + … + s``. With ``e = x̃ − x``:
+
+        e⁺ = Ã'(α̃)e + d + Ẽ(σ̃ − σ),
+
+    d the drive of the linear case with σ as one more input in the limits (bounded by
+    ``state_input``). Each sat_j is monotone and 1-Lipschitz, so ``sat_j(a) − sat_j(b) = θ_j(a − b)``
+    with θ_j ∈ [0, 1], and ``σ̃ − σ = Θ(ũ − u) + ρ``, Θ = diag(θ), |ρ| ≤ clamp_rounding;
+    ``ũ − u = C̃(α̃)e + d_u`` with |d_u| ≤ ``output_input`` (the output's coefficient, blend and
+    rounding errors). Hence
+
+        e⁺ = (Ã'(α̃) + ẼΘC̃(α̃))e + d + ẼΘd_u + Ẽρ,
+        |d + ẼΘd_u + Ẽρ| ≤ state_input + |Ẽ|(output_input + ρ_max).
+
+    Ẽ is one matrix at every vertex (it is checked), so for fixed Θ the matrix is affine in α̃ and for
+    fixed α̃ affine in Θ: it is a convex combination of ``Ã'_i + ẼΘ_cC̃_i`` over the vertices i and the
+    corners Θ_c ∈ {0, 1}^nu (weights α̃_i·w_c(Θ) with w the multilinear interpolation weights of Θ).
+    Θ may change at every step, so the error system is a switched polytopic system with
+    ``r·2^nu`` vertices: the corner Θ = 0 is the saturated controller Ã' = Ã − ẼC̃, the corner Θ = I
+    the unclamped linear controller Ã.
+
+    Returns the vertex matrices, their output maps C̃ (one per matrix) and the drive's box.
+    """
+    gain = np.asarray(gain, dtype=float)
+    n, nu = gain.shape
+    for q in quantised_vertices:
+        if not np.array_equal(q.B[:, -nu:], gain):
+            raise ValueError("error bound: the anti-windup gain differs between the quantised vertices")
+    rounding = np.zeros(nu) if clamp_rounding is None else np.asarray(clamp_rounding, dtype=float)
+    drive = state_input + np.abs(gain) @ (output_input + rounding) * (1.0 + OUTWARD)
+    matrices, outputs = [], []
+    for corner in range(1 << nu):
+        theta = np.diag([float(corner >> j & 1) for j in range(nu)])
+        for q in quantised_vertices:
+            matrices.append(q.A + gain @ theta @ q.C)
+            outputs.append(q.C)
+    return matrices, outputs, drive
+
+
+def _metric_error_ellipsoid(matrices: list, outputs: list, drive: np.ndarray, peaks: np.ndarray
+                            ) -> tuple[np.ndarray, np.ndarray, str] | None:
+    """The invariant ellipsoid of the error system in the coordinates of a common metric of its matrices.
+
+    The switched system of :func:`saturation_error_system` mixes the slow unclamped controller and the
+    fast clamped one; its ellipsoid SDP in the diagonal scalings of :func:`box_ellipsoid` does not solve
+    on the pendulum. A common metric P = LLᵀ of the matrices (an SDP, numpy-checked:
+    :func:`lpvgen.synthesis.antiwindup_contraction.common_metric`) gives coordinates ζ = Lᵀe in which
+    they are non-expanding; the ellipsoid is found and checked there (``ζ⁺ = LᵀML⁻ᵀζ + Lᵀd``, the
+    same box on d); a row r of e is bounded by the support of ``rL⁻ᵀ`` in ζ. Returns a candidate of
+    :func:`error_bound` or None.
+    """
+    from lpvgen.synthesis.antiwindup_contraction import common_metric
+
+    P = common_metric(matrices)
+    if P is None:
+        return None
+    L = np.linalg.cholesky(P)
+    T, T_inv = L.T, np.linalg.inv(L.T)
+    n = P.shape[0]
+    try:
+        found, _ = box_ellipsoid([T @ M @ T_inv for M in matrices], [T] * len(matrices), drive,
+                                 [np.full(n, float(np.max(peaks)))], refine=False)
+    except NotCertifiedError as error:
+        log.info("error bound in the metric's coordinates: %s", error)
+        return None
+    # |r e| = |r L⁻ᵀ ζ|: supports of the rows mapped into ζ (their rounding is within OUTWARD)
+    state = found.support(T_inv) * (1.0 + OUTWARD)
+    output = np.max([found.support(C @ T_inv) for C in outputs], axis=0) * (1.0 + OUTWARD)
+    return state, output, (f"invariant ellipsoid of the error system in the coordinates of its common metric "
+                           f"(τ = {found.slack:.6g}, margin {found.margin:.2g})")
 
 
 def _inverse(Q: np.ndarray) -> np.ndarray:

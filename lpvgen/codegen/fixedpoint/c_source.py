@@ -162,6 +162,8 @@ def fixed_template_context(plan: FixedPointPlan, controller: LPVController, *, p
         "vertices": _vertex_rows(plan, controller),
         "period_to_pass": PERIOD_TO_PASS[schedule],
         "behind": schedule == "behind",
+        "anti_windup": ("states bounded through x+ = (A - EC)x + B y + E sat(u), the error through the "
+                        "clamp's slope in [0, 1]" if plan.anti_windup else ""),
     }
     context.update(_signal_rows(plan, controller, signals, PREFIX))
     return context

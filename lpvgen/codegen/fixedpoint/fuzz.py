@@ -1,7 +1,8 @@
 """Random replay of a fixed-point controller against the exact one: inputs anywhere in range.
 
 :func:`fuzz_against_exact` drives the fixed-point controller(s) and the exact controller (float64
-arithmetic, the exact α(h) of h = ticks / tick_hz, no actuator clamp) with the same uniformly random
+arithmetic, the exact α(h) of h = ticks / tick_hz, no actuator clamp; with the static anti-windup its
+update sees the clamp, as the fixed-point one does) with the same uniformly random
 input words in range and random tick counts in range (held for 1 to 49 samples), and measures
 ``max |u_fixed − u_exact|`` per output against the plan's proved bound, u_fixed being the output
 words before the actuator clamp (the accumulator rounded; the bound is on it, and the clamp is
@@ -73,7 +74,9 @@ def fuzz_against_exact(plan: FixedPointPlan, controller: LPVController, others=(
     rng = np.random.default_rng(seed)
     reference = FixedPointController(plan)
     exact = LPVController(controller.polytope, controller.vertices, controller.input_names,
-                          controller.output_names)
+                          controller.output_names,
+                          controller.output_limits if controller.anti_windup is not None else (),
+                          anti_windup=controller.anti_windup)
     for other in others:
         other.reset()
     low = np.array([f.low for f in plan.y_formats])
@@ -99,7 +102,7 @@ def fuzz_against_exact(plan: FixedPointPlan, controller: LPVController, others=(
                                          and other.flags == reference.flags):
                 mismatch = k
         values = y * lsb_y
-        u_exact = exact.output(values)
+        u_exact = exact.output_unclamped(values)
         exact.update(values)
         worst = np.maximum(worst, np.abs(reference.u_unclamped * lsb_u - u_exact))
         if reference.flags & FLAG_STATE_OVERFLOW:

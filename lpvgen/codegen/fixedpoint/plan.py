@@ -96,6 +96,10 @@ class FixedPointPlan:
         Taylor order N and vertex count r of the design's polytope.
     polytope_kind : str
         Its kind (``"reduced"`` or ``"grid"``): which α̃ the C computes.
+    anti_windup : bool
+        The state rows read the clamped outputs too: the tables' columns are x, y, then sat(u) in
+        the outputs' formats, the state rows ``[A_i − I − EC, B_i, E]`` and the output rows
+        ``[C, D_i, 0]`` (``quantised`` is then the equivalent linear controller ``Ã_i + ẼC̃``).
     """
 
     word: WordSize
@@ -118,6 +122,7 @@ class FixedPointPlan:
     polytope_order: int
     num_vertices: int
     polytope_kind: str = "reduced"
+    anti_windup: bool = False
 
     @property
     def nx(self) -> int:
@@ -171,19 +176,63 @@ def _format(name: str, unit: str, magnitude: float, low: float, high: float, wor
     return QFormat(name, unit, frac, word.bits, low_int, high_int)
 
 
-def _rounding(tables: QuantisedTables, row_formats, word: WordSize, y_formats) -> np.ndarray:
+def _rounding(tables: QuantisedTables, row_formats, word: WordSize, y_formats,
+              constant_columns_exact: bool = False) -> np.ndarray:
     """Per row, the rounding added per update in the row's unit.
 
     1/2 LSB of the final shift plus the blend's 1/2 coefficient LSB times the largest word of each
-    column (the states are saturated to their words, the inputs in range to their ranges).
+    column (the states are saturated to their words, the inputs in range to their ranges, the
+    clamped outputs of the anti-windup columns to their clamps). With ``constant_columns_exact`` an
+    entry that is the same integer at every vertex adds no blend rounding: the α̃_i sum to exactly
+    2^A, so the blend is ``round_shift(Θ·2^A, A) = Θ`` (used for the anti-windup plans, whose output
+    rows C and gain columns E are the same at every vertex; the plans without E keep the bound they
+    were published with).
     """
-    column_max = [float(1 << (word.bits - 1))] * (tables.cols - len(y_formats)) + \
-        [float(max(abs(f.low), abs(f.high))) for f in y_formats]
+    column_max = np.array([float(1 << (word.bits - 1))] * (tables.cols - len(y_formats)) +
+                          [float(max(abs(f.low), abs(f.high))) for f in y_formats])
+    varying = np.ones((tables.rows, tables.cols), dtype=bool)
+    if constant_columns_exact and len(tables.tables) > 1:
+        stacked = np.array([tables.array(i) for i in range(len(tables.tables))])
+        varying = np.any(stacked != stacked[0], axis=0)
     result = []
     for r, fmt in enumerate(row_formats):
-        blend = 0.5 * sum(column_max) * 2.0 ** -tables.shifts[r]
+        blend = 0.5 * float(np.sum(column_max[varying[r]])) * 2.0 ** -tables.shifts[r]
         result.append((0.5 + blend) * fmt.lsb)
     return np.array(result)
+
+
+def anti_windup_vertices(controller: LPVController) -> tuple[VertexMatrices, ...]:
+    """The vertices of ``x⁺ = (A_i − EC)x + [B_i E][y; sat(u)]``, ``u = Cx + [D_i 0][y; sat(u)]``.
+
+    The controller with its static anti-windup as a linear system with two bounded inputs: y in
+    its range and sat(u) in the actuator limits. Without anti-windup, the controller's vertices.
+    """
+    E = controller.anti_windup
+    if E is None:
+        return controller.vertices
+    E = np.asarray(E, dtype=float)
+    zeros = np.zeros((controller.nu, controller.nu))
+    return tuple(VertexMatrices(v.A - E @ v.C, np.hstack([v.B, E]), v.C, np.hstack([v.D, zeros]))
+                 for v in controller.vertices)
+
+
+def clamp_formats(u_formats: list[QFormat]) -> tuple[QFormat, ...]:
+    """The anti-windup columns: sat(u) in the formats of the outputs, ranging over their clamps."""
+    return tuple(QFormat(f"sat({f.name})", f.unit, f.frac, f.bits, f.low, f.high) for f in u_formats)
+
+
+def clamp_rounding(u_formats: list[QFormat], limits_of) -> np.ndarray:
+    """How far inside the actuator limits the clamp words lie (0 for limits that are words)."""
+    out = []
+    for fmt, limits in zip(u_formats, limits_of, strict=True):
+        low, high = limits
+        out.append(max(fmt.to_value(fmt.low) - low, high - fmt.to_value(fmt.high), 0.0))
+    return np.array(out)
+
+
+def _linear_equivalent(quantised: tuple[VertexMatrices, ...], ny: int) -> tuple[VertexMatrices, ...]:
+    """``(Ã_i + ẼC̃_i, B̃_i, C̃_i, D̃_i)`` of anti-windup tables: the controller while u is not clamped."""
+    return tuple(VertexMatrices(q.A + q.B[:, ny:] @ q.C, q.B[:, :ny], q.C, q.D[:, :ny]) for q in quantised)
 
 
 def _quantise_coarsening_outputs(controller: LPVController, word: WordSize, u_formats: list[QFormat],
@@ -195,9 +244,12 @@ def _quantise_coarsening_outputs(controller: LPVController, word: WordSize, u_fo
     (the rounding of the states already makes u uncertain by more than its LSB): the output loses
     the fractional bits the shift lacks (``u_formats`` is updated in place, clamps included).
     """
+    vertices = anti_windup_vertices(controller)
     while True:
+        clamps = clamp_formats(u_formats) if controller.anti_windup is not None else ()
+        columns = x_formats + y_formats + clamps
         try:
-            return quantise(controller.vertices, word, tuple(u_formats) + x_formats, x_formats + y_formats)
+            return quantise(vertices, word, tuple(u_formats) + x_formats, columns)
         except RowGainTooLargeError as error:
             if error.row >= len(u_formats):
                 raise
@@ -240,13 +292,28 @@ def plan_fixed_point(controller: LPVController, signals: Signals | None, tick_hz
     y_formats = tuple(_format(f"y[{j}] {e.signal.name}", e.signal.unit, max(abs(lo), abs(hi)), lo, hi, word)
                       for j, (e, (lo, hi)) in enumerate(zip(entries, ranges, strict=True)))
     y_max = np.array([max(abs(lo), abs(hi)) for lo, hi in ranges])
-    signal = bounds.signal_bounds(controller.vertices, y_max)
+    limits_of = signals.input_limits if signals is not None else (None,) * controller.nu
+    anti_windup = controller.anti_windup is not None
+    exact = anti_windup_vertices(controller)
+    if anti_windup:  # the state is driven by y and by sat(u), both bounded
+        if any(limits is None for limits in limits_of):
+            raise SpecError("problem.anti_windup = \"static\": every plant input needs actuator limits "
+                            "(plant.inputs min/max) in the fixed-point C")
+        y_max = np.concatenate([y_max, [max(abs(lo), abs(hi)) for lo, hi in limits_of]])
+    try:
+        signal = bounds.signal_bounds(exact, y_max)
+    except NotCertifiedError as failure:
+        if not anti_windup:
+            raise
+        raise NotCertifiedError(f"--precision {precision}: the anti-windup controller with its outputs "
+                                f"clamped, x+ = (A - EC)x + B y + E sat(u), has no proved state bound "
+                                f"({failure}); no C written; design E with problem.anti_windup_decay "
+                                "(docs/antiwindup.md)") from None
     ticks = tick_time_base(controller.polytope, tick_hz, word)
     seconds = seconds_time_base(controller.polytope, word)
     alpha_error = max(alpha_error_bound(ticks, word, controller.polytope),
                       alpha_error_bound(seconds, word, controller.polytope))
     u_formats: list[QFormat] = []
-    limits_of = signals.input_limits if signals is not None else (None,) * controller.nu
     for i, (name, limits) in enumerate(zip(controller.output_names, limits_of, strict=True)):
         unit = signals.inputs[i].unit if signals is not None else ""
         label = signals.inputs[i].name if signals is not None else name
@@ -265,13 +332,17 @@ def plan_fixed_point(controller: LPVController, signals: Signals | None, tick_hz
                     word.bits, word.word_min, word.word_max) for k in range(controller.nx))
         tables = _quantise_coarsening_outputs(controller, word, u_formats, x_formats, y_formats)
         row_formats = tuple(u_formats) + x_formats
-        col_formats = x_formats + y_formats
+        input_formats = y_formats + (clamp_formats(u_formats) if anti_windup else ())
+        col_formats = x_formats + input_formats
         quantised = quantised_vertices(tables, row_formats, col_formats, controller.nx, controller.nu)
-        rounding = _rounding(tables, row_formats, word, y_formats)
+        rounding = _rounding(tables, row_formats, word, input_formats, constant_columns_exact=anti_windup)
         output_rounding, state_rounding = rounding[:controller.nu], rounding[controller.nu:]
+        feedback = {} if not anti_windup else {
+            "saturation_gain": quantised[0].B[:, len(y_formats):],
+            "clamp_rounding": clamp_rounding(u_formats, limits_of)}
         try:
-            error = bounds.error_bound(controller.vertices, quantised, y_max, state_rounding, output_rounding,
-                                       alpha_error, signals=signal)
+            error = bounds.error_bound(exact, quantised, y_max, state_rounding, output_rounding,
+                                       alpha_error, signals=signal, **feedback)
         except NotCertifiedError as failure:
             raise NotCertifiedError(f"--precision {precision}: {failure}; no C written") from None
         room = np.array([f.to_value(word.word_max) for f in x_formats])
@@ -304,9 +375,11 @@ def plan_fixed_point(controller: LPVController, signals: Signals | None, tick_hz
                 "input actuator limits (plant.inputs min/max) or use --precision q31")
     log.info("%s plan: x formats %s, u formats %s, error bound on u %s", precision,
              [f.describe() for f in x_formats], [f.describe() for f in u_formats], list(error.output))
+    if anti_windup:
+        quantised = _linear_equivalent(quantised, len(y_formats))
     return FixedPointPlan(word, y_formats, x_formats, tuple(u_formats), tables, quantised, tuple(u_clamps),
                           ticks, seconds, alpha_error, np.asarray(signal.state, float),
                           np.asarray(signal.output, float), state_rounding, output_rounding,
                           np.asarray(error.state, float), np.asarray(error.output, float),
                           (signal.method, error.method), controller.polytope.order,
-                          controller.polytope.num_vertices, controller.polytope.kind)
+                          controller.polytope.num_vertices, controller.polytope.kind, anti_windup)

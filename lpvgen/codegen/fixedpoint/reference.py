@@ -4,9 +4,12 @@ It does what the generated C does, operation for operation on integers, so the t
 (tests/codegen/test_fixed_point_c.py): the same clamping of the period count, the same α̃, the blend
 ``T_rj = round_shift(Σ_i α̃_i Θ_i,rj, A)``, the rows ``acc_r = Σ_j T_rj Z_j`` over ``Z = [X; Y]``, the
 output ``u_i = clamp(round_shift(acc_i, s_i))`` and the update ``X_k = clamp(X_k + round_shift(acc_k, s_k))``,
-the same flags. The products are numpy int64: with the tables of :mod:`lpvgen.codegen.fixedpoint.tables`
-every accumulator is below 2^(2W−2) in magnitude (≤ 2^62 for q31), so no int64 operation wraps, and
-an integer sum is exact in any order.
+the same flags. With the static anti-windup (``plan.anti_windup``) Z has nu more columns, the
+clamped outputs sat(u) of the state before the update (0 while the outputs are computed, whose rows
+have no coefficient there), which the state rows ``[A − I − EC, B, E]`` read. The products are numpy
+int64: with the tables of :mod:`lpvgen.codegen.fixedpoint.tables` every accumulator is below
+2^(2W−2) in magnitude (≤ 2^62 for q31), so no int64 operation wraps, and an integer sum is exact in
+any order.
 """
 
 import numpy as np
@@ -92,20 +95,26 @@ class FixedPointController:
             raise ValueError(f"y {y} is not a vector of {self.plan.word.word_type}")
         if np.any(y < self._y_low) or np.any(y > self._y_high):
             self.flags |= FLAG_Y_OUT_OF_RANGE
-        return np.concatenate([self.x, y])
+        clamped = np.zeros(self.plan.nu if self.plan.anti_windup else 0, dtype=np.int64)
+        return np.concatenate([self.x, y, clamped])
 
-    def _output_rows(self, z: np.ndarray) -> np.ndarray:
+    def _output_rows(self, z: np.ndarray, flags: bool = True) -> np.ndarray:
         nu = self.plan.nu
         u = _round_shift(self.theta[:nu] @ z, self._shifts[:nu])
-        self.u_unclamped = u.copy()  # the words before any clamp (int64: < 2^62 by construction)
+        if flags:
+            self.u_unclamped = u.copy()  # the words before any clamp (int64: < 2^62 by construction)
         for i in range(nu):
             if u[i] < self._u_low[i] or u[i] > self._u_high[i]:
                 u[i] = min(max(u[i], self._u_low[i]), self._u_high[i])
-                self.flags |= self._u_flag[i]
+                if flags:
+                    self.flags |= self._u_flag[i]
         return u
 
     def _update_rows(self, z: np.ndarray) -> None:
         nu, word = self.plan.nu, self.plan.word
+        if self.plan.anti_windup:  # sat(u) of this state, as the output computed it (no flags again)
+            z = z.copy()
+            z[self.plan.nx + self.plan.ny:] = self._output_rows(z, flags=False)
         increment = _round_shift(self.theta[nu:] @ z, self._shifts[nu:])
         x = self.x + increment
         clamped = np.clip(x, word.word_min, word.word_max)

@@ -1,0 +1,138 @@
+"""The static anti-windup in fixed point: the contraction check, the E term's error bound, C = Python.
+
+A small hand-made anti-windup controller (2 states, u = C x, one C at every vertex, clamped to ±0.15
+while its unclamped u reaches several times that) keeps these cheap: no synthesis, its plans solve in
+about a second.
+"""
+
+import numpy as np
+import pytest
+
+from lpvgen.codegen.fixedpoint.c_source import emit_fixed_c
+from lpvgen.codegen.fixedpoint.cffi_build import build_fixed_controller
+from lpvgen.codegen.fixedpoint.fuzz import fuzz_against_exact
+from lpvgen.codegen.fixedpoint.plan import anti_windup_vertices, plan_fixed_point
+from lpvgen.codegen.fixedpoint.reference import FixedPointController
+from lpvgen.runtime.errors import NotCertifiedError
+from lpvgen.spec.signals import Signal, Signals
+from lpvgen.synthesis.antiwindup_contraction import common_metric, contraction_margins
+from lpvgen.synthesis.controller import LPVController, VertexMatrices
+from lpvgen.synthesis.polytope import Polytope
+
+LIMIT = 0.15
+E = np.array([[0.25], [0.1]])
+
+
+def aw_controller(E: np.ndarray = E) -> tuple[LPVController, Signals]:
+    polytope = Polytope.build("reduced", 2, 0.001, 0.003)
+    vertices = []
+    for i in range(3):
+        A = np.array([[0.9 - 0.02 * i, 0.05], [-0.04, 0.8 + 0.03 * i]])
+        B = np.array([[0.10, -0.05 * (i + 1)], [0.02, 0.07]])
+        vertices.append(VertexMatrices(A, B, np.array([[1.5, -0.6]]), np.zeros((1, 2))))
+    controller = LPVController(polytope, tuple(vertices), ("r", "y"), ("u",), ((-LIMIT, LIMIT),), anti_windup=E)
+    signals = Signals(inputs=(Signal("u", "V", -LIMIT, LIMIT),), outputs=(Signal("y", "rad", -1.0, 1.0),),
+                      tracked=(Signal("y", "rad", -1.0, 1.0),))
+    return controller, signals
+
+
+@pytest.fixture(scope="module")
+def plans():
+    controller, signals = aw_controller()
+    return controller, {p: plan_fixed_point(controller, signals, 1e6, p) for p in ("q31", "q15")}
+
+
+# ------------------------------------------------------------------------------ the contraction check
+def test_contraction_margin_changes_sign_at_the_spectral_norm():
+    # P = I, one vertex: (C) says ‖A − EC‖₂² ≤ 1 − τ, and A (the unclamped corner) non-expanding
+    A = np.array([[0.7, 0.2], [0.0, 0.5]])
+    C = np.array([[1.0, 0.5]])
+    gain = np.array([[0.3], [0.1]])
+    assert np.linalg.norm(A, 2) < 1.0
+    edge = 1.0 - np.linalg.norm(A - gain @ C, 2) ** 2
+    assert np.max(contraction_margins([A], C, gain, np.eye(2), 0.99 * edge)) < 0
+    assert np.max(contraction_margins([A], C, gain, np.eye(2), 1.01 * edge)) > 0
+    # an expanding unclamped corner fails whatever the decay
+    assert np.max(contraction_margins([1.5 * A], C, gain, np.eye(2), 0.0)) > 0
+
+
+def test_common_metric_is_refused_for_matrices_without_one():
+    rotation = np.array([[0.0, -1.0], [1.0, 0.0]])
+    assert common_metric([0.5 * np.eye(2), 0.9 * rotation]) is not None
+    assert common_metric([np.diag([1.01, 0.5])]) is None
+
+
+# ------------------------------------------------------------------------------ the plan and its bounds
+def test_the_plan_sizes_the_states_by_the_anti_windup_controller(plans):
+    controller, by_precision = plans
+    plan = by_precision["q31"]
+    assert plan.anti_windup and plan.tables.cols == controller.nx + controller.ny + controller.nu
+    # E's column is the same integer at every vertex (the blend keeps it exact) and the output rows
+    # have no coefficient on sat(u)
+    tables = np.array([plan.tables.array(i) for i in range(plan.num_vertices)])
+    assert np.all(tables[:, plan.nu:, -1] == tables[0, plan.nu:, -1]) and np.all(tables[:, :plan.nu, -1] == 0)
+    # the quantised linear equivalent is A_i within the tables' rounding
+    for v, q in zip(controller.vertices, plan.quantised, strict=True):
+        assert np.max(np.abs(q.A - v.A)) < 1e-6
+    # an independent simulation of the anti-windup controller with y in range and sat(u) in the
+    # limits stays inside the proved state bound
+    aw = anti_windup_vertices(controller)
+    rng = np.random.default_rng(0)
+    x, peak = np.zeros(2), np.zeros(2)
+    for _ in range(20_000):
+        v = aw[int(rng.integers(3))]
+        x = v.A @ x + v.B @ np.concatenate([rng.choice([-1.0, 1.0], 2), [rng.choice([-LIMIT, LIMIT])]])
+        peak = np.maximum(peak, np.abs(x))
+    assert np.all(peak <= plan.state_bound)
+
+
+def test_an_expanding_clamp_corner_is_refused():
+    # E that makes the clamped controller A − EC unstable: no state bound, no plan
+    controller, signals = aw_controller(np.array([[-2.0], [1.5]]))
+    with pytest.raises(NotCertifiedError, match="anti-windup controller with its outputs clamped.*not strictly stable"):
+        plan_fixed_point(controller, signals, 1e6, "q31")
+
+
+@pytest.mark.parametrize("precision", ["q31", "q15"])
+def test_c_equals_python_and_the_error_bound_holds_with_saturation_active(plans, tmp_path, precision):
+    controller, by_precision = plans
+    plan = by_precision[precision]
+    emit_fixed_c(plan, controller, tmp_path / precision, prefix="aw", signals=aw_controller()[1])
+    c_words = build_fixed_controller(tmp_path / precision, "aw")
+    result = fuzz_against_exact(plan, controller, (c_words,), steps=4000, seed=3)
+    assert result.mismatch_step is None and result.overflow_steps == 0
+    assert np.all(result.worst <= result.bound)
+    # saturation was active: replay the reference alone and count the clamped samples
+    reference, rng = FixedPointController(plan), np.random.default_rng(3)
+    low, high = [f.low for f in plan.y_formats], [f.high for f in plan.y_formats]
+    clamped = sum(bool(np.any(reference.step(rng.integers(low, np.array(high) + 1)) != reference.u_unclamped))
+                  for _ in range(2000))
+    assert clamped > 200
+
+
+def test_error_bound_holds_in_a_saturating_closed_loop(plans):
+    # a plant that makes the controller saturate: x⁺ = 0.98x + 0.2 sat(u), y = x, a square reference of
+    # the whole range; the fixed-point controller drives it, the exact one reads the same words' values
+    controller, by_precision = plans
+    plan = by_precision["q31"]
+    fixed = FixedPointController(plan)
+    exact = LPVController(controller.polytope, controller.vertices, controller.input_names,
+                          controller.output_names, controller.output_limits, anti_windup=controller.anti_windup)
+    lsb_y, lsb_u = np.array([f.lsb for f in plan.y_formats]), plan.u_formats[0].lsb
+    rng = np.random.default_rng(1)
+    x, worst, clamped = 0.0, 0.0, 0
+    for k in range(6000):
+        ticks = int(rng.integers(plan.ticks.lowest, plan.ticks.highest + 1))
+        r = 0.9 if (k // 500) % 2 == 0 else -0.9
+        words = fixed.to_words(np.array([r, np.clip(x, -1.0, 1.0)]))
+        fixed.set_period_ticks(ticks)
+        exact.set_period(ticks / 1e6)
+        u_word = fixed.step(words)
+        values = words * lsb_y
+        worst = max(worst, abs(float(fixed.u_unclamped[0]) * lsb_u - float(exact.output_unclamped(values)[0])))
+        exact.output(values)
+        exact.update(values)
+        clamped += int(fixed.u_unclamped[0] != u_word[0])
+        x = 0.98 * x + 0.2 * float(u_word[0]) * lsb_u
+    assert clamped > 600
+    assert worst <= float(plan.error_output[0])

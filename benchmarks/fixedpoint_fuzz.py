@@ -6,7 +6,11 @@ random in-range input words and tick counts (held 1-49 samples); the exact contr
 exact α(h)) runs the same inputs. Printed per case: overflow steps (must be 0), whether C = Python bit
 for bit, the largest |u_fixed − u_exact| and the proved bound, their ratio, and the time.
 
-    PYTHONPATH=. python benchmarks/fixedpoint_fuzz.py [--steps 1000000]
+    PYTHONPATH=. python benchmarks/fixedpoint_fuzz.py [--steps 1000000] [--anti-windup]
+
+``--anti-windup``: instead, the controllers with the static anti-windup (E active: the clamp is hit at
+most steps): the thermal example (examples/thermal/design.toml, q31) and the 2-state controller of
+tests/codegen/test_fixed_point_antiwindup.py (q31 and q15).
 """
 
 import argparse
@@ -33,12 +37,23 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=1_000_000)
     parser.add_argument("--seed", type=int, default=17)
+    parser.add_argument("--anti-windup", action="store_true")
     args = parser.parse_args()
 
-    pendulum = design(parse_spec(fixed_spec_text()))
-    small, small_signals = small_controller()
-    cases = [("pendulum", pendulum.controller, pendulum.spec.signals, "q31"),
-             ("small", small, small_signals, "q31"), ("small", small, small_signals, "q15")]
+    if args.anti_windup:
+        from test_fixed_point_antiwindup import aw_controller
+
+        from lpvgen.spec.document import load_spec
+
+        thermal = design(load_spec(ROOT / "examples" / "thermal" / "design.toml"))
+        small, small_signals = aw_controller()
+        cases = [("thermal", thermal.controller, thermal.spec.signals, "q31"),
+                 ("small_aw", small, small_signals, "q31"), ("small_aw", small, small_signals, "q15")]
+    else:
+        pendulum = design(parse_spec(fixed_spec_text()))
+        small, small_signals = small_controller()
+        cases = [("pendulum", pendulum.controller, pendulum.spec.signals, "q31"),
+                 ("small", small, small_signals, "q31"), ("small", small, small_signals, "q15")]
     print(f"{'controller':10} {'prec':4} {'steps':>8} {'overflow':>8} {'C = Python':>10} "
           f"{'max |du|':>11} {'bound':>11} {'ratio':>9} {'seconds':>8}")
     with tempfile.TemporaryDirectory() as scratch:

@@ -136,3 +136,57 @@ def test_error_bound_holds_in_a_saturating_closed_loop(plans):
         x = 0.98 * x + 0.2 * float(u_word[0]) * lsb_u
     assert clamped > 600
     assert worst <= float(plan.error_output[0])
+
+
+def test_q31_anti_windup_on_the_cortex_m3_is_bit_identical_to_the_reference_and_the_host(plans, tmp_path):
+    # random in-range input words and tick counts (saturation active at most samples), replayed on
+    # QEMU's mps2-an385 (Cortex-M3, no FPU): every u, x and flag word as the Python reference's
+    import importlib.util
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    spec = importlib.util.spec_from_file_location("run_pil_fixed", root / "benchmarks" / "pil" / "run_pil_fixed.py")
+    run_pil_fixed = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("run_pil_fixed", run_pil_fixed)
+    spec.loader.exec_module(run_pil_fixed)
+    missing = run_pil_fixed.run_pil.missing_tools()
+    if missing:
+        pytest.skip(f"PIL needs {' and '.join(missing)} on PATH")
+    controller, by_precision = plans
+    plan = by_precision["q31"]
+    rng = np.random.default_rng(11)
+    steps = 1500
+    ticks = rng.integers(plan.ticks.lowest, plan.ticks.highest + 1, steps).astype(np.uint32)
+    y = np.column_stack([rng.integers(f.low, f.high + 1, steps) for f in plan.y_formats])
+    emitted = tmp_path / "q31"
+    emit_fixed_c(plan, controller, emitted, prefix="aw", signals=aw_controller()[1])
+    build = run_pil_fixed.cross_build(emitted, "aw", "lpv_fixed.c", run_pil_fixed.M3_FLAGS, ["-DPIL_FIXED"],
+                                      tmp_path / "build", run_pil_fixed.HARNESS / "mps2_an385.ld")
+    work = tmp_path / "run"
+    work.mkdir()
+    run_pil_fixed.write_input(work / "pil_input.bin", ticks, y, np.dtype("<i4"))
+    subprocess.run([*run_pil_fixed.M3_QEMU, "-kernel", str(build.elf)], cwd=work, check=True,
+                   capture_output=True, timeout=120, stdin=subprocess.DEVNULL)
+    u, x, flags = run_pil_fixed.read_output(work / "pil_output.bin", np.dtype("<i4"))
+    assert np.mean((flags & 32) != 0) > 0.1  # the clamp, hence the E term, was active
+    assert run_pil_fixed.replay_matches(plan, emitted, "aw", ticks, y, u, x, flags) == (True, True)
+
+
+def test_the_thermal_example_is_the_plant_its_comments_describe():
+    from pathlib import Path
+
+    from lpvgen.spec.document import load_spec
+
+    spec = load_spec(Path(__file__).resolve().parents[2] / "examples" / "thermal" / "design.toml")
+    assert spec.problem.anti_windup == "static" and spec.problem.anti_windup_decay == 0.5
+    assert spec.signals.input_limits == ((-40.0, 40.0),) and spec.signals.outputs[0].range == (-50.0, 50.0)
+    assert (spec.sampling.h_min, spec.sampling.h_max, spec.sampling.tick_hz) == (0.05, 0.2, 1e6)
+    # C1 = 20 J/K, C2 = 50 J/K, G12 = 1 W/K, G1 = 0.05 W/K, G2 = 0.4 W/K
+    C1, C2, G12, G1, G2 = 20.0, 50.0, 1.0, 0.05, 0.4
+    A = np.array([[-(G12 + G1) / C1, G12 / C1], [G12 / C2, -(G12 + G2) / C2]])
+    assert np.allclose(spec.plant.A, A) and np.allclose(spec.plant.B, [[1.0 / C1], [0.0]])
+    time_constants = np.sort(-1.0 / np.linalg.eigvals(A).real)
+    assert np.allclose(time_constants, [13.5, 157.0], rtol=0.01)
+    assert abs(float(-(spec.plant.C @ np.linalg.solve(A, spec.plant.B))[0, 0]) * 40.0 - 85.0) < 0.5

@@ -450,17 +450,42 @@ def _metric_error_ellipsoid(matrices: list, outputs: list, drive: np.ndarray, pe
     L = np.linalg.cholesky(P)
     T, T_inv = L.T, np.linalg.inv(L.T)
     n = P.shape[0]
+    transformed = [T @ M @ T_inv for M in matrices]
     try:
-        found, _ = box_ellipsoid([T @ M @ T_inv for M in matrices], [T] * len(matrices), drive,
-                                 [np.full(n, float(np.max(peaks)))], refine=False)
+        found, _ = box_ellipsoid(transformed, [T] * len(matrices), drive, [np.full(n, float(np.max(peaks)))],
+                                 refine=False)
     except NotCertifiedError as error:
         log.info("error bound in the metric's coordinates: %s", error)
-        return None
+        return _metric_norm_bound(transformed, T, T_inv, outputs, drive)
     # |r e| = |r L⁻ᵀ ζ|: supports of the rows mapped into ζ (their rounding is within OUTWARD)
     state = found.support(T_inv) * (1.0 + OUTWARD)
     output = np.max([found.support(C @ T_inv) for C in outputs], axis=0) * (1.0 + OUTWARD)
     return state, output, (f"invariant ellipsoid of the error system in the coordinates of its common metric "
                            f"(τ = {found.slack:.6g}, margin {found.margin:.2g})")
+
+
+#: Added to the spectral norms of the error system in the metric's coordinates: the rounding of
+#: ``LᵀML⁻ᵀ`` and of the singular values (cond(L) ≤ 1e3 as ``I ⪯ P ⪯ 1e6·I``, entries ≤ 1e-13 off).
+NORM_ROUNDING = 1e-10
+
+
+def _metric_norm_bound(transformed: list, T: np.ndarray, T_inv: np.ndarray, outputs: list, drive: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, str] | None:
+    """The norm bound of the error in ζ = Lᵀe, where every matrix is a contraction: ``‖M̂‖₂ ≤ ρ < 1``.
+
+    ``‖ζ⁺‖ ≤ ρ‖ζ‖ + ‖Lᵀd‖`` and ``‖Lᵀd‖ ≤ Σ_j |d_j|·‖Lᵀ_{:,j}‖``, so ``‖ζ‖ ≤ ‖Lᵀd‖_max/(1 − ρ)`` from
+    ζ(0) = 0; a row r of e is then bounded by ``‖rL⁻ᵀ‖·‖ζ‖``. ρ is the largest singular value plus
+    :data:`NORM_ROUNDING`. None if ρ ≥ 1.
+    """
+    rho = max(float(np.linalg.norm(M, 2)) for M in transformed) + NORM_ROUNDING
+    if not rho < 1.0:
+        return None
+    push = float(drive @ np.linalg.norm(T, axis=0)) * (1.0 + OUTWARD)
+    peak = push / (1.0 - rho) * (1.0 + OUTWARD)
+    state = np.linalg.norm(T_inv, axis=1) * peak * (1.0 + OUTWARD)
+    output = np.max([np.linalg.norm(C @ T_inv, axis=1) for C in outputs], axis=0) * peak * (1.0 + OUTWARD)
+    return state, output, (f"norm bound in the coordinates of the error system's common metric (every "
+                           f"corner contracts it by {rho:.9g})")
 
 
 def _inverse(Q: np.ndarray) -> np.ndarray:

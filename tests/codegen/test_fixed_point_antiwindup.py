@@ -190,3 +190,44 @@ def test_the_thermal_example_is_the_plant_its_comments_describe():
     time_constants = np.sort(-1.0 / np.linalg.eigvals(A).real)
     assert np.allclose(time_constants, [13.5, 157.0], rtol=0.01)
     assert abs(float(-(spec.plant.C @ np.linalg.solve(A, spec.plant.B))[0, 0]) * 40.0 - 85.0) < 0.5
+
+
+def test_error_bound_covers_the_clamp_feeding_back_the_fixed_point_error():
+    # The proof's model with errors large enough to matter: the "fixed-point" controller has perturbed
+    # matrices (a common E perturbed too) and adds a constant rounding push every step; it feeds back its
+    # own clamped output. Unclamped, its error follows the slow A (0.9), clamped the faster A − EC: a bound
+    # that left out the clamp's feedback (the corner Θ = I and the |Ẽ|·|Δu| drive) is exceeded here.
+    from lpvgen.codegen.fixedpoint import bounds
+
+    fast = np.array([[0.5], [0.5]])  # A − EC: spectral radius 0.65, A: 0.9
+    controller, _ = aw_controller(fast)
+    exact = anti_windup_vertices(controller)
+    rng = np.random.default_rng(5)
+    E_q = fast + 0.0005
+    quantised = []
+    for v in controller.vertices:
+        A_q, B_q = v.A + 0.0005 * rng.standard_normal((2, 2)), v.B + 0.0005 * rng.standard_normal((2, 2))
+        C_q = v.C + 0.0005
+        quantised.append(VertexMatrices(A_q - E_q @ C_q, np.hstack([B_q, E_q]), C_q, np.zeros((1, 3))))
+    y_max = np.array([1.0, 1.0, LIMIT])
+    r, s = np.array([4e-3, -4e-3]), np.array([2e-4])
+    proved = bounds.error_bound(exact, quantised, y_max, r, s, 0.0, saturation_gain=E_q)
+
+    def sat(u):
+        return np.clip(u, -LIMIT, LIMIT)
+
+    worst = 0.0
+    for seed in range(4):
+        rng = np.random.default_rng(seed)
+        x, xq = np.zeros(2), np.zeros(2)
+        level = rng.uniform(-1.0, 1.0, 2)
+        for k in range(3000):
+            if k % 300 == 0:
+                level = rng.uniform(-1.0, 1.0, 2) * (1.0 if k % 600 == 0 else 0.05)  # clamped, then not
+            i = int(rng.integers(3))
+            u, uq = exact[i].C @ x, quantised[i].C @ xq + s
+            worst = max(worst, float(abs(uq - u)[0]))
+            x = exact[i].A @ x + exact[i].B @ np.concatenate([level, sat(u)])
+            xq = quantised[i].A @ xq + quantised[i].B @ np.concatenate([level, sat(uq)]) + r
+    assert worst <= float(proved.output[0])
+    assert worst > 0.1 * float(proved.output[0])  # the model is close enough to the bound to test it

@@ -201,6 +201,11 @@ def _rounding(tables: QuantisedTables, row_formats, word: WordSize, y_formats,
     return np.array(result)
 
 
+def controller_has_metric_hint(message: str) -> bool:
+    """Whether an error message already tells the user about ``problem.anti_windup_decay``."""
+    return "anti_windup_decay" in message
+
+
 def anti_windup_vertices(controller: LPVController) -> tuple[VertexMatrices, ...]:
     """The vertices of ``x⁺ = (A_i − EC)x + [B_i E][y; sat(u)]``, ``u = Cx + [D_i 0][y; sat(u)]``.
 
@@ -344,7 +349,10 @@ def plan_fixed_point(controller: LPVController, signals: Signals | None, tick_hz
             error = bounds.error_bound(exact, quantised, y_max, state_rounding, output_rounding,
                                        alpha_error, signals=signal, **feedback)
         except NotCertifiedError as failure:
-            raise NotCertifiedError(f"--precision {precision}: {failure}; no C written") from None
+            hint = ("" if not anti_windup or controller_has_metric_hint(str(failure)) else
+                    "; an anti-windup gain E designed for the region alone need not allow one: design with "
+                    "problem.anti_windup_decay (docs/antiwindup.md)")
+            raise NotCertifiedError(f"--precision {precision}: {failure}{hint}; no C written") from None
         room = np.array([f.to_value(word.word_max) for f in x_formats])
         needed = np.asarray(signal.state) + np.asarray(error.state)
         short = needed > room

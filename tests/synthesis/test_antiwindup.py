@@ -222,3 +222,23 @@ def test_emit_check_refuses_a_c_without_the_anti_windup_term(pendulum_antiwindup
            signals=pendulum_antiwindup_design.spec.signals)
     with pytest.raises(NotCertifiedError, match="saturated replay: .*departs from the Python reference"):
         check_folder(pendulum_antiwindup_design, out, steps=600, compilers=compilers[:1])
+
+
+def test_verify_rechecks_the_contraction_of_the_anti_windup_controller(pendulum_antiwindup_design, tmp_path):
+    # a metric the clamped controller does not contract at the claimed decay fails the check (and
+    # verify) although the region holds; the metric and decay survive design.json
+    from dataclasses import replace
+
+    from lpvgen.cli.main import main
+
+    design = pendulum_antiwindup_design
+    plant = saturated_plant(design.spec)
+    bogus = replace(design.anti_windup, metric=np.eye(design.controller.nx), decay=0.5)
+    check = check_saturation(plant, design.controller, bogus)
+    assert check.decrease_margin < 0 and check.region_margin >= 0
+    assert check.contraction_margin > 0 and not check.holds
+    path = tmp_path / "design.json"
+    replace(design, anti_windup=bogus, saturation=check).save(path)
+    loaded = Design.load(path)
+    assert np.array_equal(loaded.anti_windup.metric, bogus.metric) and loaded.anti_windup.decay == 0.5
+    assert main(["verify", str(path)]) == 3

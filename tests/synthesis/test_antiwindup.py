@@ -226,19 +226,21 @@ def test_emit_check_refuses_a_c_without_the_anti_windup_term(pendulum_antiwindup
 
 def test_verify_rechecks_the_contraction_of_the_anti_windup_controller(pendulum_antiwindup_design, tmp_path):
     # a metric the clamped controller does not contract at the claimed decay fails the check (and
-    # verify) although the region holds; the metric and decay survive design.json
+    # verify's saturation check) although the region holds; the metric and decay survive design.json
     from dataclasses import replace
 
-    from lpvgen.cli.main import main
+    from lpvgen.cli.commands import _verify_saturation
+    from lpvgen.runtime.errors import NotCertifiedError
 
     design = pendulum_antiwindup_design
     plant = saturated_plant(design.spec)
     bogus = replace(design.anti_windup, metric=np.eye(design.controller.nx), decay=0.5)
-    check = check_saturation(plant, design.controller, bogus)
+    check = check_saturation(plant, design.controller, bogus, periods=21)
     assert check.decrease_margin < 0 and check.region_margin >= 0
     assert check.contraction_margin > 0 and not check.holds
     path = tmp_path / "design.json"
     replace(design, anti_windup=bogus, saturation=check).save(path)
     loaded = Design.load(path)
     assert np.array_equal(loaded.anti_windup.metric, bogus.metric) and loaded.anti_windup.decay == 0.5
-    assert main(["verify", str(path)]) == 3
+    with pytest.raises(NotCertifiedError, match="contraction margin"):
+        _verify_saturation(loaded, str(path))

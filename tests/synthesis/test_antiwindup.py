@@ -175,13 +175,14 @@ def test_general_kind_refuses_static_anti_windup():
         parse_spec(text)
 
 
-def test_fixed_point_emit_refuses_a_design_with_anti_windup(pendulum_antiwindup_design, tmp_path):
-    from lpvgen.codegen.emit import emit_fixed_point
+def test_fixed_point_emit_of_an_anti_windup_design_keeps_E(pendulum_antiwindup_design):
+    # the fixed-point plan of an anti-windup design has the E columns (it used to be refused; E is
+    # never dropped): its tables read sat(u), whatever the ranges' outcome for the pendulum
+    from lpvgen.codegen.fixedpoint.plan import anti_windup_vertices
 
-    out = tmp_path / "q31"
-    with pytest.raises(SpecError, match="the fixed-point C has no anti-windup term"):
-        emit_fixed_point(pendulum_antiwindup_design, out, precision="q31")
-    assert not out.exists()
+    E = pendulum_antiwindup_design.controller.anti_windup
+    vertices = anti_windup_vertices(pendulum_antiwindup_design.controller)
+    assert all(np.array_equal(v.B[:, -E.shape[1]:], E) for v in vertices)
 
 
 def test_verify_rechecks_the_region_and_emit_check_replays_saturated_steps(pendulum_antiwindup_design,
@@ -221,3 +222,25 @@ def test_emit_check_refuses_a_c_without_the_anti_windup_term(pendulum_antiwindup
            signals=pendulum_antiwindup_design.spec.signals)
     with pytest.raises(NotCertifiedError, match="saturated replay: .*departs from the Python reference"):
         check_folder(pendulum_antiwindup_design, out, steps=600, compilers=compilers[:1])
+
+
+def test_verify_rechecks_the_contraction_of_the_anti_windup_controller(pendulum_antiwindup_design, tmp_path):
+    # a metric the clamped controller does not contract at the claimed decay fails the check (and
+    # verify's saturation check) although the region holds; the metric and decay survive design.json
+    from dataclasses import replace
+
+    from lpvgen.cli.commands import _verify_saturation
+    from lpvgen.runtime.errors import NotCertifiedError
+
+    design = pendulum_antiwindup_design
+    plant = saturated_plant(design.spec)
+    bogus = replace(design.anti_windup, metric=np.eye(design.controller.nx), decay=0.5)
+    check = check_saturation(plant, design.controller, bogus, periods=21)
+    assert check.decrease_margin < 0 and check.region_margin >= 0
+    assert check.contraction_margin > 0 and not check.holds
+    path = tmp_path / "design.json"
+    replace(design, anti_windup=bogus, saturation=check).save(path)
+    loaded = Design.load(path)
+    assert np.array_equal(loaded.anti_windup.metric, bogus.metric) and loaded.anti_windup.decay == 0.5
+    with pytest.raises(NotCertifiedError, match="contraction margin"):
+        _verify_saturation(loaded, str(path))

@@ -1,4 +1,4 @@
-"""README.md's γ table and its reduced-vs-full line are what ``reproduce.py --table`` prints.
+"""The tables of README.md and docs/cosim.md are what the scripts print (γ table, claims, co-simulation).
 
 The README names the OpenBLAS kernel its table was made with. On that kernel, under the
 constraints.txt versions, every printed digit must agree (the property: the README shows the script's
@@ -20,11 +20,16 @@ HEADER = "| polytope | N | vertices | γ_opt | Taylor vertices | γ_certified | 
 KERNEL_SPREAD = 1e-3
 
 
-def _reproduce():
-    spec = importlib.util.spec_from_file_location("reproduce_table", ROOT / "examples" / "t_pendulum" / "reproduce.py")
+def _script(name: str):
+    """examples/t_pendulum/<name>.py, imported."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "examples" / "t_pendulum" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def _reproduce():
+    return _script("reproduce")
 
 
 def _cells(line: str) -> list[str]:
@@ -111,3 +116,22 @@ def test_the_readme_claims_table_is_the_committed_report_of_the_current_design()
         round(stab[p]["max_abs_u"], 2) for p in ("sine", "square", "random")]
     reduced_2 = next(row for row in readme_table() if row[:2] == ["reduced", "2"])
     assert f"γ_certified = {reduced_2[5]} " in (figures / "summary.md").read_text()
+
+
+def _table_at(text: str, header: str) -> list[str]:
+    """The markdown table of ``text`` whose header line is ``header``: its lines, header first."""
+    lines = text.splitlines()
+    start = lines.index(header)
+    end = next((i for i in range(start, len(lines)) if not lines[i].startswith("|")), len(lines))
+    return lines[start:end]
+
+
+def test_the_cosim_tables_are_the_committed_runs():
+    """README.md's and docs/cosim.md's co-simulation tables are ``cosim_table.py``'s print of the committed
+    metrics.json files (each an ``lpvgen cosim`` output byte for byte: ``cosim_table.py --run`` writes them)."""
+    tables = _script("cosim_table")
+    assert _table_at(README, tables.readme_table()[0]) == tables.readme_table()
+    docs = (ROOT / "docs" / "cosim.md").read_text(encoding="utf-8")
+    assert _table_at(docs, tables.docs_table()[0]) == tables.docs_table()
+    for seed in tables.SEEDS:
+        assert set(tables.controllers(seed)) == {"lpv", "fixed_hmin", "fixed_hmax"}

@@ -227,9 +227,8 @@ def summary_markdown(result: CosimResult, wall_seconds: float | None = None) -> 
         for name, run in controllers.items():
             if name != "lpv":
                 lines.append(_comparison(name, run, "lpv", controllers["lpv"], scenario.duration))
-    for name, run in result.runs.items():
-        late = sum(1 for j in run.schedule.jobs if j.task != CONTROL and j.missed)
-        lines.append(f"- `{name}` run: {late} background/scheduler deadline misses.")
+    for name, run in controllers.items():
+        lines.append(f"- `{name}` run: {run['background_misses']} background/scheduler deadline misses.")
     if wall_seconds is not None:
         simulated = result.scenario.duration * len(result.runs)
         designs = ", ".join(f"{k} {v:.3g} s" for k, v in result.design_seconds.items())

@@ -38,7 +38,7 @@ log = logging.getLogger(__name__)
 #: Metrics of each controller, in the order of metrics.json.
 METRIC_KEYS = ("ise", "iu2", "max_abs_error", "bounded", "lost_at", "lost_reason", "ise_common",
                "common_horizon", "deadline_misses", "jobs", "mean_period", "min_period", "max_period",
-               "utilisation", "c_flags", "controller_code", "off_schedule_steps")
+               "utilisation", "c_flags", "controller_code", "off_schedule_steps", "background_misses")
 
 _SINGLE_PERIOD_DESIGNS: dict[tuple[str, float], Design] = {}
 
@@ -238,6 +238,7 @@ def metrics_of(run: LoopRun, step: float, design: Design | None = None, lost_rea
         "controller_code": "c",
         "off_schedule_steps": None if design is None else off_schedule_steps(
             run.jobs, design.spec.sampling.schedule, design.polytope.h_min, design.polytope.h_max),
+        "background_misses": sum(1 for job in run.schedule.jobs if job.task != CONTROL and job.missed),
     }
 
 

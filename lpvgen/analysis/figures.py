@@ -56,12 +56,13 @@ def taylor_error_figure(design, orders: Sequence[int] = TAYLOR_ORDERS, num_perio
     plant, p = design.spec.plant, design.polytope
     figure = new_figure(7.0, 4.2)
     axis = figure.add_subplot()
+    designed = None if p.kind == "grid" else p.order  # a grid design has no Taylor model
     for order in orders:
         periods, errors = approximation_error(plant.A, plant.B, plant.C, plant.D, p.h_min, p.h_max, order,
                                               p.h0, num_periods)
         keep = errors > 0.0  # J_N = 0 at h = h0
-        style = dict(linewidth=2.4) if order == p.order else dict(linewidth=1.2)
-        label = f"N = {order}" + (" (design)" if order == p.order else "")
+        style = dict(linewidth=2.4) if order == designed else dict(linewidth=1.2)
+        label = f"N = {order}" + (" (design)" if order == designed else "")
         axis.plot(1e3 * periods[keep], gain_db(errors[keep]), marker=".", label=label, **style)
     axis.set_xlabel("sampling period h [ms]")
     axis.set_ylabel(r"$\|G_{exact}(h) - G_{Taylor,N}(h)\|_\infty$ [dB]")

@@ -36,6 +36,22 @@ def _seconds(value: float) -> str:
     return "not settled" if math.isinf(value) else f"{_fmt(value)} s"
 
 
+def structure_lines(p) -> list[str]:
+    """The section on the design's structure: the Taylor polytope's vertices ω_i, or the grid's periods."""
+    if p.kind == "grid":
+        return [f"## Grid: {p.num_vertices} periods of the exact ZOH plant (no Taylor model)", "",
+                f"h ∈ [{_ms(p.h_min)}, {_ms(p.h_max)}]; the vertex plants are the exact sampled plant at "
+                "h_i, K(h) linear in h between neighbouring periods.", "",
+                "| i | h_i |", "|---|---|"] + [f"| {i + 1} | {_ms(h)} |" for i, h in enumerate(p.periods)]
+    lines = [f"## Polytope: {p.kind}, Taylor order N = {p.order}, {p.num_vertices} vertices", "",
+             f"h ∈ [{_ms(p.h_min)}, {_ms(p.h_max)}], h0 = {_ms(p.h0)}; ω_i = (δ, δ², …, δ^N) with "
+             "δ = h − h0 (s^j).", "",
+             "| i | " + " | ".join(f"ω_i,{j + 1} (s^{j + 1})" for j in range(p.order)) + " |",
+             "|---|" + "---|" * p.order]
+    return lines + [f"| {i + 1} | " + " | ".join(f"{v:.6g}" for v in vertex) + " |"
+                    for i, vertex in enumerate(p.vertices)]
+
+
 def summary_markdown(design, claims: dict, frequency_rows: list[dict] | None = None) -> str:
     """``summary.md``: γ, the vertices ω_i, the certificate, Fig. 6 figures of merit and the claims."""
     p, g, c = design.polytope, design.gamma, design.certificate
@@ -47,6 +63,7 @@ def summary_markdown(design, claims: dict, frequency_rows: list[dict] | None = N
     tracked = ", ".join(sig.name for sig in signals.tracked)
     failures = failed_claims(claims)
     model_note = _model_note(design)
+    vertex_model = "at the grid periods" if p.kind == "grid" else "Taylor model"
     lines = [
         f"# {design.name}: design report",
         "",
@@ -64,17 +81,7 @@ def summary_markdown(design, claims: dict, frequency_rows: list[dict] | None = N
         f"| {g.optimal:.6g} | {verified:.6g} | {g.backoff:.6g} "
         f"| {g.certified:.6g} |",
         "",
-        f"## Polytope: {p.kind}, Taylor order N = {p.order}, {p.num_vertices} vertices",
-        "",
-        f"h ∈ [{_ms(p.h_min)}, {_ms(p.h_max)}], h0 = {_ms(p.h0)}; ω_i = (δ, δ², …, δ^N) with "
-        "δ = h − h0 (s^j).",
-        "",
-        "| i | " + " | ".join(f"ω_i,{j + 1} (s^{j + 1})" for j in range(p.order)) + " |",
-        "|---|" + "---|" * p.order,
-    ]
-    lines += [f"| {i + 1} | " + " | ".join(f"{v:.6g}" for v in vertex) + " |"
-              for i, vertex in enumerate(p.vertices)]
-    lines += [
+    ] + structure_lines(p) + [
         "",
         "## Certificate",
         "",
@@ -83,7 +90,7 @@ def summary_markdown(design, claims: dict, frequency_rows: list[dict] | None = N
         f"synthesis claimed {c.gamma_claimed:.6g})",
         f"- frozen-h H∞ norm with the exact ZOH plant: max {c.hinf_exact_max:.6g} at h = "
         f"{_ms(c.hinf_exact_worst_period)} over {c.num_periods} periods (excess over γ_certified "
-        f"{100 * c.excess:.3g} %); Taylor model max {c.hinf_taylor_max:.6g}",
+        f"{100 * c.excess:.3g} %); {vertex_model} max {c.hinf_taylor_max:.6g}",
         f"- spectral radius: vertices ≤ {max(c.vertex_spectral_radii):.9f}, exact-plant grid "
         f"{c.grid_spectral_radius:.9f}, implemented loop {c.implemented_spectral_radius:.9f}",
         f"- smallest eigenvalue of the (congruent) Lyapunov matrix: {c.lyapunov_min_eigenvalue:.3g}",
@@ -150,7 +157,8 @@ def summary_markdown(design, claims: dict, frequency_rows: list[dict] | None = N
         "",
         "## Figures",
         "",
-        "- `fig5_taylor_error.png`: J_N (eq. 12) over h for N = 1…5, in dB.",
+        "- `fig5_taylor_error.png`: J_N (eq. 12) over h for N = 1…5, in dB"
+        + (" (the grid design uses the exact plant, no Taylor model)." if p.kind == "grid" else "."),
         "- `fig6_sensitivities.png`: S_e, S_u·K1, M·S_y·G at h_min, mid-range, h_max (solid) with the "
         "bounds from γ (dashed).",
         f"- `fig7_sine_period.png`: the loop under the sinusoidal period ({s['sine_omega']:g} rad/s).",

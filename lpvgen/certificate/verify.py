@@ -247,8 +247,10 @@ def certify(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...],
     if np.isfinite(gamma_taylor):
         cause = classify_exact_failure(augmented, exact, gamma_taylor, exact_tolerance)
     elif not np.isfinite(gamma_cert):
+        finer = ("raise sampling.grid_periods" if polytope.kind == "grid" else
+                 "raise sampling.taylor_order (or set it to \"auto\")")
         failures.append(f"{order_hint(polytope)}: no common quadratic certificate of the exact sampled "
-                        "loop under switching was found; raise sampling.taylor_order (or set it to \"auto\")")
+                        f"loop under switching was found; {finer}")
     if cause is not None:
         failures.append(cause.message)
     exact_failure = cause if cause is not None and not vertex_failures else None

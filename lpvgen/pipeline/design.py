@@ -355,7 +355,8 @@ def _design_at_order(spec: Spec, augmented: AugmentedPlant | None, exact_toleran
     if exact_failure is not None:
         raise _exact_error(exact_failure, exact_bounds, deadline.limit if deadline.expired() else None)
     if not_certified is not None:
-        raise NotCertifiedError(f"no certified controller ({not_certified}); raise sampling.taylor_order "
+        finer = "sampling.grid_periods" if spec.sampling.polytope == "grid" else "sampling.taylor_order"
+        raise NotCertifiedError(f"no certified controller ({not_certified}); raise {finer} "
                                 "or narrow the period range")
     raise synthesis_failure(problems, bracket(), data_conditioning(augmented), chain,
                             tuple(bound * f for f in (10.0, 1.0, 0.1, 0.01, 0.001)),

@@ -31,8 +31,9 @@ def _auto(text: str) -> str:
     return text.replace('polytope = "reduced"', 'polytope = "auto"')
 
 
-def run_plant(name: str, text: str, kind: str = "auto") -> dict:
-    """Design one plant with polytope = ``kind`` ("auto" or "grid") and compute its independent γ."""
+def run_plant(name: str, text: str, kind: str = "auto", independent: bool = True) -> dict:
+    """Design one plant with polytope = ``kind`` ("auto" or "grid"), and with ``independent`` its
+    independent γ."""
     from lpvgen.pipeline.design import design
     from lpvgen.runtime.errors import InfeasibleError, NotCertifiedError
     from lpvgen.spec.document import parse_spec
@@ -55,6 +56,8 @@ def run_plant(name: str, text: str, kind: str = "auto") -> dict:
                       grid_seconds=t.get("design_grid", seconds if kind == "grid" else None),
                       periods=result.polytope.num_vertices if result.polytope.kind == "grid" else None,
                       lti_optimum=g.lti_optimum, exact_grid=g.exact_grid)
+    if not independent:
+        return record
     reduced_spec = parse_spec(text)
     start = time.perf_counter()
     record["independent"] = independent_exact_grid_gamma(build_augmented_plant(reduced_spec))
@@ -88,13 +91,14 @@ def _ratio(top, bottom) -> str:
 def row(record: dict) -> str:
     """One markdown row: the default (the grid) against the independent γ and the reduced simplex."""
     if "failed" in record:
-        return (f"| {record['plant']} | not certified | – | {_number(record['independent'])} | – | – | – | "
-                f"– | {record['seconds']:.0f} |")
+        independent = _number(record.get("independent"))
+        return (f"| {record['plant']} | not certified | – | {independent} | – | – | – | – | "
+                f"{record['seconds']:.0f} |")
     periods = record["periods"] if record["kind"] == "grid" else "–"
     grid = record["grid"]
     mark = " ‡" if record.get("reduced_documented") else ""
     return (f"| {record['plant']} | {_number(grid)} ({periods}) | {_number(record['reduced'])}{mark} | "
-            f"{_number(record['independent'])} | {_ratio(grid, record['independent'])} | "
+            f"{_number(record.get('independent'))} | {_ratio(grid, record.get('independent'))} | "
             f"{_ratio(grid, record['reduced'])} | {_ratio(grid, record.get('lti_optimum'))} | "
             f"{_number(record['grid_seconds'])} | {_number(record['reduced_seconds'])} |")
 
@@ -130,6 +134,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="with --table: JSON lines whose keys replace the records' (--independent's)")
     parser.add_argument("--kind", choices=("auto", "grid"), default="auto",
                         help="grid: the grid design only (the reduced γ from docs/synthesis.md's table)")
+    parser.add_argument("--no-independent", action="store_true",
+                        help="the designs only (the independent γ by a separate --independent run)")
     args = parser.parse_args(argv)
     specs = library_plants()
     if args.table:
@@ -166,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
     print(HEADER, flush=True)
     for name in args.plants or list(specs):
         with item(name):
-            record = run_plant(name, specs[name], args.kind)
+            record = run_plant(name, specs[name], args.kind, not args.no_independent)
         print(row(record), flush=True)
         if args.json:
             with args.json.open("a") as out:

@@ -17,6 +17,7 @@ reduced <= 1.25), against γ*_LTI, and the two design times. ``--table FILE`` pr
 
 import argparse
 import json
+import logging
 import sys
 import time
 from pathlib import Path
@@ -136,7 +137,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="grid: the grid design only (the reduced γ from docs/synthesis.md's table)")
     parser.add_argument("--no-independent", action="store_true",
                         help="the designs only (the independent γ by a separate --independent run)")
+    parser.add_argument("--stages", action="store_true",
+                        help="log lpvgen's stages and their seconds on stderr")
     args = parser.parse_args(argv)
+    if args.stages:
+        logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", stream=sys.stderr)
     specs = library_plants()
     if args.table:
         records = {r["plant"]: r for r in map(json.loads, args.table.read_text().splitlines())}

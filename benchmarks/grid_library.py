@@ -109,6 +109,10 @@ HEADER = ("| plant | γ default = grid (periods) | γ reduced | independent exac
           "|---|---|---|---|---|---|---|---|---|")
 
 
+#: The done-when of the exact-plant synthesis: the default within this factor of both references.
+DONE_WHEN_RATIO = 1.25
+
+
 def summary(records: list[dict]) -> str:
     """The done-when numbers over the records: certified count and the largest ratios."""
     done = [r for r in records if "failed" not in r and r.get("grid") is not None]
@@ -117,11 +121,14 @@ def summary(records: list[dict]) -> str:
     reduced = [r["grid"] / r["reduced"] for r in done if r.get("reduced")]
     lti = [r["grid"] / r["lti_optimum"] for r in done if r.get("lti_optimum")]
     times = [r["grid_seconds"] / r["reduced_seconds"] for r in done if r.get("reduced_seconds")]
+    above = [f"{r['plant']} ({r['grid'] / r[key]:.3g}× {key})" for r in done
+             for key in ("independent", "reduced") if r.get(key) and r["grid"] > DONE_WHEN_RATIO * r[key]]
     return (f"{len(done)}/{len(records)} certified by the default; default / independent exact grid: largest "
             f"{max(independent, default=nan):.3g} over the {len(independent)} plants with an independent γ; "
             f"default / reduced: largest {max(reduced, default=nan):.3g}; default / γ*_LTI: median "
             f"{np.median(lti) if lti else nan:.3g}, largest {max(lti, default=nan):.3g}; design time "
-            f"grid / reduced: median {np.median(times):.2g}")
+            f"grid / reduced: median {np.median(times) if times else nan:.2g}; above {DONE_WHEN_RATIO}×: "
+            f"{', '.join(above) or 'none'}")
 
 
 def main(argv: list[str] | None = None) -> int:

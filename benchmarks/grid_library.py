@@ -95,13 +95,15 @@ def row(record: dict) -> str:
         independent = _number(record.get("independent"))
         return (f"| {record['plant']} | not certified | – | {independent} | – | – | – | – | "
                 f"{record['seconds']:.0f} |")
-    periods = record["periods"] if record["kind"] == "grid" else "–"
+    periods = record["periods"] if record["kind"] == "grid" and record["periods"] else "–"
     grid = record["grid"]
     mark = " ‡" if record.get("reduced_documented") else ""
-    return (f"| {record['plant']} | {_number(grid)} ({periods}) | {_number(record['reduced'])}{mark} | "
+    before = " §" if record.get("previous") else ""
+    reduced = _number(record.get("reduced"))
+    return (f"| {record['plant']} | {_number(grid)} ({periods}){before} | {reduced}{mark} | "
             f"{_number(record.get('independent'))} | {_ratio(grid, record.get('independent'))} | "
-            f"{_ratio(grid, record['reduced'])} | {_ratio(grid, record.get('lti_optimum'))} | "
-            f"{_number(record['grid_seconds'])} | {_number(record['reduced_seconds'])} |")
+            f"{_ratio(grid, record.get('reduced'))} | {_ratio(grid, record.get('lti_optimum'))} | "
+            f"{_number(record['grid_seconds'])} | {_number(record.get('reduced_seconds'))} |")
 
 
 HEADER = ("| plant | γ default = grid (periods) | γ reduced | independent exact grid | default / "
@@ -124,7 +126,8 @@ def summary(records: list[dict]) -> str:
     above = [f"{r['plant']} ({r['grid'] / r[key]:.3g}× {key})" for r in done
              for key in ("independent", "reduced") if r.get(key) and r["grid"] > DONE_WHEN_RATIO * r[key]]
     return (f"{len(done)}/{len(records)} certified by the default; default / independent exact grid: largest "
-            f"{max(independent, default=nan):.3g} over the {len(independent)} plants with an independent γ; "
+            f"{max(independent, default=nan):.3g}, smallest {min(independent, default=nan):.3g}, over the "
+            f"{len(independent)} plants with an independent γ; "
             f"default / reduced: largest {max(reduced, default=nan):.3g}; default / γ*_LTI: median "
             f"{np.median(lti) if lti else nan:.3g}, largest {max(lti, default=nan):.3g}; design time "
             f"grid / reduced: median {np.median(times) if times else nan:.2g}; above {DONE_WHEN_RATIO}×: "
@@ -140,6 +143,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="only the independent exact-grid γ (JSON lines merged into --table's by plant)")
     parser.add_argument("--merge", type=Path, action="append", default=[],
                         help="with --table: JSON lines whose keys replace the records' (--independent's)")
+    parser.add_argument("--previous", type=Path,
+                        help="with --table: records for the plants the --table file lacks (marked §)")
     parser.add_argument("--kind", choices=("auto", "grid"), default="auto",
                         help="grid: the grid design only (the reduced γ from docs/synthesis.md's table)")
     parser.add_argument("--no-independent", action="store_true",
@@ -152,6 +157,9 @@ def main(argv: list[str] | None = None) -> int:
     specs = library_plants()
     if args.table:
         records = {r["plant"]: r for r in map(json.loads, args.table.read_text().splitlines())}
+        if args.previous:
+            for earlier in map(json.loads, args.previous.read_text().splitlines()):
+                records.setdefault(earlier["plant"], earlier)
         for extra in args.merge:
             for update in map(json.loads, extra.read_text().splitlines()):
                 if update["plant"] in records:

@@ -17,6 +17,7 @@ reduced <= 1.25), against γ*_LTI, and the two design times. ``--table FILE`` pr
 
 import argparse
 import json
+import logging
 import sys
 import time
 from pathlib import Path
@@ -31,8 +32,9 @@ def _auto(text: str) -> str:
     return text.replace('polytope = "reduced"', 'polytope = "auto"')
 
 
-def run_plant(name: str, text: str, kind: str = "auto") -> dict:
-    """Design one plant with polytope = ``kind`` ("auto" or "grid") and compute its independent γ."""
+def run_plant(name: str, text: str, kind: str = "auto", independent: bool = True) -> dict:
+    """Design one plant with polytope = ``kind`` ("auto" or "grid"), and with ``independent`` its
+    independent γ."""
     from lpvgen.pipeline.design import design
     from lpvgen.runtime.errors import InfeasibleError, NotCertifiedError
     from lpvgen.spec.document import parse_spec
@@ -55,6 +57,8 @@ def run_plant(name: str, text: str, kind: str = "auto") -> dict:
                       grid_seconds=t.get("design_grid", seconds if kind == "grid" else None),
                       periods=result.polytope.num_vertices if result.polytope.kind == "grid" else None,
                       lti_optimum=g.lti_optimum, exact_grid=g.exact_grid)
+    if not independent:
+        return record
     reduced_spec = parse_spec(text)
     start = time.perf_counter()
     record["independent"] = independent_exact_grid_gamma(build_augmented_plant(reduced_spec))
@@ -88,20 +92,27 @@ def _ratio(top, bottom) -> str:
 def row(record: dict) -> str:
     """One markdown row: the default (the grid) against the independent γ and the reduced simplex."""
     if "failed" in record:
-        return (f"| {record['plant']} | not certified | – | {_number(record['independent'])} | – | – | – | "
-                f"– | {record['seconds']:.0f} |")
-    periods = record["periods"] if record["kind"] == "grid" else "–"
+        independent = _number(record.get("independent"))
+        return (f"| {record['plant']} | not certified | – | {independent} | – | – | – | – | "
+                f"{record['seconds']:.0f} |")
+    periods = record["periods"] if record["kind"] == "grid" and record["periods"] else "–"
     grid = record["grid"]
     mark = " ‡" if record.get("reduced_documented") else ""
-    return (f"| {record['plant']} | {_number(grid)} ({periods}) | {_number(record['reduced'])}{mark} | "
-            f"{_number(record['independent'])} | {_ratio(grid, record['independent'])} | "
-            f"{_ratio(grid, record['reduced'])} | {_ratio(grid, record.get('lti_optimum'))} | "
-            f"{_number(record['grid_seconds'])} | {_number(record['reduced_seconds'])} |")
+    before = " §" if record.get("previous") else ""
+    reduced = _number(record.get("reduced"))
+    return (f"| {record['plant']} | {_number(grid)} ({periods}){before} | {reduced}{mark} | "
+            f"{_number(record.get('independent'))} | {_ratio(grid, record.get('independent'))} | "
+            f"{_ratio(grid, record.get('reduced'))} | {_ratio(grid, record.get('lti_optimum'))} | "
+            f"{_number(record['grid_seconds'])} | {_number(record.get('reduced_seconds'))} |")
 
 
 HEADER = ("| plant | γ default = grid (periods) | γ reduced | independent exact grid | default / "
           "independent | default / reduced | default / γ*_LTI | grid (s) | reduced (s) |\n"
           "|---|---|---|---|---|---|---|---|---|")
+
+
+#: The done-when of the exact-plant synthesis: the default within this factor of both references.
+DONE_WHEN_RATIO = 1.25
 
 
 def summary(records: list[dict]) -> str:
@@ -112,11 +123,15 @@ def summary(records: list[dict]) -> str:
     reduced = [r["grid"] / r["reduced"] for r in done if r.get("reduced")]
     lti = [r["grid"] / r["lti_optimum"] for r in done if r.get("lti_optimum")]
     times = [r["grid_seconds"] / r["reduced_seconds"] for r in done if r.get("reduced_seconds")]
+    above = [f"{r['plant']} ({r['grid'] / r[key]:.3g}× {key})" for r in done
+             for key in ("independent", "reduced") if r.get(key) and r["grid"] > DONE_WHEN_RATIO * r[key]]
     return (f"{len(done)}/{len(records)} certified by the default; default / independent exact grid: largest "
-            f"{max(independent, default=nan):.3g} over the {len(independent)} plants with an independent γ; "
+            f"{max(independent, default=nan):.3g}, smallest {min(independent, default=nan):.3g}, over the "
+            f"{len(independent)} plants with an independent γ; "
             f"default / reduced: largest {max(reduced, default=nan):.3g}; default / γ*_LTI: median "
             f"{np.median(lti) if lti else nan:.3g}, largest {max(lti, default=nan):.3g}; design time "
-            f"grid / reduced: median {np.median(times):.2g}")
+            f"grid / reduced: median {np.median(times) if times else nan:.2g}; above {DONE_WHEN_RATIO}×: "
+            f"{', '.join(above) or 'none'}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -128,12 +143,23 @@ def main(argv: list[str] | None = None) -> int:
                         help="only the independent exact-grid γ (JSON lines merged into --table's by plant)")
     parser.add_argument("--merge", type=Path, action="append", default=[],
                         help="with --table: JSON lines whose keys replace the records' (--independent's)")
+    parser.add_argument("--previous", type=Path,
+                        help="with --table: records for the plants the --table file lacks (marked §)")
     parser.add_argument("--kind", choices=("auto", "grid"), default="auto",
                         help="grid: the grid design only (the reduced γ from docs/synthesis.md's table)")
+    parser.add_argument("--no-independent", action="store_true",
+                        help="the designs only (the independent γ by a separate --independent run)")
+    parser.add_argument("--stages", action="store_true",
+                        help="log lpvgen's stages and their seconds on stderr")
     args = parser.parse_args(argv)
+    if args.stages:
+        logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", stream=sys.stderr)
     specs = library_plants()
     if args.table:
         records = {r["plant"]: r for r in map(json.loads, args.table.read_text().splitlines())}
+        if args.previous:
+            for earlier in map(json.loads, args.previous.read_text().splitlines()):
+                records.setdefault(earlier["plant"], earlier)
         for extra in args.merge:
             for update in map(json.loads, extra.read_text().splitlines()):
                 if update["plant"] in records:
@@ -166,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
     print(HEADER, flush=True)
     for name in args.plants or list(specs):
         with item(name):
-            record = run_plant(name, specs[name], args.kind)
+            record = run_plant(name, specs[name], args.kind, not args.no_independent)
         print(row(record), flush=True)
         if args.json:
             with args.json.open("a") as out:

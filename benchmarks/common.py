@@ -239,6 +239,16 @@ def run_design_stages(text: str, origin: str = "<benchmark>") -> StagedDesign:
 
 
 # ------------------------------------------------------------------------------------ output
+def append_json_line(path: Path | None, record: dict) -> None:
+    """Append ``record`` to ``path`` as one JSON line (nothing when ``path`` is None): the rows a long
+    benchmark has measured survive its interruption."""
+    if path is not None:
+        import json
+
+        with Path(path).open("a") as out:
+            out.write(json.dumps(record) + "\n")
+
+
 def table(headers: Sequence[str], rows: Sequence[Sequence[object]], title: str | None = None) -> str:
     """A GitHub-markdown table (it also reads well in a terminal)."""
     cells = [[str(h) for h in headers]] + [[_cell(v) for v in row] for row in rows]

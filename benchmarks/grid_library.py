@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from common import append_json_line
 from exact_grid_cost import library_plants
 from exact_grid_reference import independent_exact_grid_gamma
 from item_progress import item
@@ -185,18 +186,14 @@ def main(argv: list[str] | None = None) -> int:
                 seconds = time.perf_counter() - start
                 record = {"plant": name, "independent": gamma, "independent_seconds": seconds}
             print(json.dumps(record), flush=True)
-            if args.json:
-                with args.json.open("a") as out:
-                    out.write(json.dumps(record) + "\n")
+            append_json_line(args.json, record)
         return 0
     print(HEADER, flush=True)
     for name in args.plants or list(specs):
         with item(name):
             record = run_plant(name, specs[name], args.kind, not args.no_independent)
         print(row(record), flush=True)
-        if args.json:
-            with args.json.open("a") as out:
-                out.write(json.dumps(record) + "\n")
+        append_json_line(args.json, record)
     return 0
 
 

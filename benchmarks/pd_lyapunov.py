@@ -21,6 +21,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from common import append_json_line  # noqa: E402 - after the path it is found on
+
 
 def spec_text(name: str) -> str:
     if name == "pendulum":
@@ -120,9 +122,7 @@ def main(argv=None) -> int:
         except Exception as error:  # noqa: BLE001 - one plant's failure is recorded, the others run
             record = {"plant": name, "failed": f"{type(error).__name__}: {error}"[:300]}
         print(json.dumps(record), flush=True)
-        if args.json:
-            with args.json.open("a") as handle:
-                handle.write(json.dumps(record) + "\n")
+        append_json_line(args.json, record)
     return 0
 
 

@@ -128,6 +128,23 @@ def contractive_metric(A_list, C: np.ndarray, E_near: np.ndarray, decay: float, 
     return P_value, np.linalg.solve(P_value, Z.value)
 
 
+def _largest_margin_metric(constraints, P, s, solver: str) -> np.ndarray | None:
+    """Maximise the margin ``s`` under ``constraints``; the symmetrised P, or None (no solve, no margin)."""
+    import cvxpy as cp
+
+    problem = cp.Problem(cp.Maximize(s), constraints)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            problem.solve(solver=solver)
+    except cp.error.SolverError:
+        return None
+    if problem.status not in ("optimal", "optimal_inaccurate") or P.value is None or not s.value > 0:
+        return None
+    P_value = 0.5 * (P.value + P.value.T)
+    return P_value
+
+
 def central_metric(A_list, C: np.ndarray, decay: float, E: np.ndarray | None = None, solver: str = "CLARABEL"
                    ) -> tuple[np.ndarray, np.ndarray] | None:
     """P (and E, if not given) satisfying (C) with the largest margin, ``I ⪯ P ⪯ 1e6·I``; None if none.
@@ -147,16 +164,9 @@ def central_metric(A_list, C: np.ndarray, decay: float, E: np.ndarray | None = N
             PF = P @ (A - np.eye(n)) - (Z @ (lam @ C) if E is None else P @ E @ lam @ C)
             M = cp.bmat([[PF.T + PF + tau * P, PF.T], [PF, -P]])
             constraints.append(0.5 * (M + M.T) << -s * np.eye(2 * n))
-    problem = cp.Problem(cp.Maximize(s), constraints)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            problem.solve(solver=solver)
-    except cp.error.SolverError:
+    P_value = _largest_margin_metric(constraints, P, s, solver)
+    if P_value is None:
         return None
-    if problem.status not in ("optimal", "optimal_inaccurate") or P.value is None or not s.value > 0:
-        return None
-    P_value = 0.5 * (P.value + P.value.T)
     gain = np.linalg.solve(P_value, Z.value) if E is None else np.asarray(E, dtype=float)
     if np.max(contraction_margins(A_list, C, gain, P_value, decay)) >= -CONTRACTION_TOLERANCE:
         return None
@@ -196,16 +206,9 @@ def common_metric(matrices, solver: str = "CLARABEL") -> np.ndarray | None:
         PF = P @ (M - np.eye(n))
         block = cp.bmat([[PF.T + PF, PF.T], [PF, -P]])
         constraints.append(0.5 * (block + block.T) << -s * np.eye(2 * n))
-    problem = cp.Problem(cp.Maximize(s), constraints)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            problem.solve(solver=solver)
-    except cp.error.SolverError:
+    P_value = _largest_margin_metric(constraints, P, s, solver)
+    if P_value is None:
         return None
-    if problem.status not in ("optimal", "optimal_inaccurate") or P.value is None or not s.value > 0:
-        return None
-    P_value = 0.5 * (P.value + P.value.T)
     zero = np.zeros((n, 1))
     margins = contraction_margins(list(matrices), np.zeros((1, n)), zero, P_value, 0.0)
     return P_value if np.max(margins) < -CONTRACTION_TOLERANCE else None

@@ -115,7 +115,14 @@ def contractive_metric(A_list, C: np.ndarray, E_near: np.ndarray, decay: float, 
             constraints.append(0.5 * (M + M.T) << -margin * np.eye(2 * n))
     D = Z - P @ E_near
     constraints.append(cp.bmat([[t * np.eye(nu), D.T], [D, P]]) >> 0)
-    problem = cp.Problem(cp.Minimize(t), constraints)
+    P_value = _solved_metric(cp.Problem(cp.Minimize(t), constraints), P, solver)
+    return None if P_value is None else (P_value, np.linalg.solve(P_value, Z.value))
+
+
+def _solved_metric(problem, P, solver: str, margin=None) -> np.ndarray | None:
+    """Solve ``problem``; its symmetrised P, or None (no solve, or ``margin``'s value not positive)."""
+    import cvxpy as cp
+
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
@@ -124,25 +131,16 @@ def contractive_metric(A_list, C: np.ndarray, E_near: np.ndarray, decay: float, 
         return None
     if problem.status not in ("optimal", "optimal_inaccurate") or P.value is None:
         return None
-    P_value = 0.5 * (P.value + P.value.T)
-    return P_value, np.linalg.solve(P_value, Z.value)
+    if margin is not None and not margin.value > 0:
+        return None
+    return 0.5 * (P.value + P.value.T)
 
 
 def _largest_margin_metric(constraints, P, s, solver: str) -> np.ndarray | None:
     """Maximise the margin ``s`` under ``constraints``; the symmetrised P, or None (no solve, no margin)."""
     import cvxpy as cp
 
-    problem = cp.Problem(cp.Maximize(s), constraints)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            problem.solve(solver=solver)
-    except cp.error.SolverError:
-        return None
-    if problem.status not in ("optimal", "optimal_inaccurate") or P.value is None or not s.value > 0:
-        return None
-    P_value = 0.5 * (P.value + P.value.T)
-    return P_value
+    return _solved_metric(cp.Problem(cp.Maximize(s), constraints), P, solver, margin=s)
 
 
 def central_metric(A_list, C: np.ndarray, decay: float, E: np.ndarray | None = None, solver: str = "CLARABEL"

@@ -6,11 +6,10 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from conftest import cached_design, pendulum_spec_text
+from conftest import cached_design, cached_fixed_plan, pendulum_spec_text
 
 from lpvgen.cli.main import main
 from lpvgen.codegen.fixedpoint.arithmetic import QFormat, frac_for_magnitude, round_shift, word_size
-from lpvgen.codegen.fixedpoint.plan import plan_fixed_point
 from lpvgen.codegen.fixedpoint.schedule import (
     alpha_error_bound,
     fraction_error_bound,
@@ -46,15 +45,9 @@ def fixed_spec_text(tick_hz: str | None = "1e6", ranges: str = OUTPUT_RANGES) ->
     return text
 
 
-_PLANS: dict = {}
-
-
 def cached_plan(precision: str = "q31"):
-    """The pendulum's fixed-point plan, once per test session (its bounds take seconds)."""
-    if precision not in _PLANS:
-        design = cached_design(fixed_spec_text())
-        _PLANS[precision] = plan_fixed_point(design.controller, design.spec.signals, 1e6, precision)
-    return _PLANS[precision]
+    """The pendulum's fixed-point plan (its spec's tick_hz, 1 MHz), once per test session."""
+    return cached_fixed_plan(fixed_spec_text(), precision)
 
 
 def small_controller() -> tuple[LPVController, Signals]:

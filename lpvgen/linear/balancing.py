@@ -55,20 +55,33 @@ def two_norm_scaling(A: np.ndarray, B: np.ndarray, C: np.ndarray, max_steps: int
     def cost(values: np.ndarray) -> float:
         return float(np.sum(W * np.exp(2.0 * (values[None, :] - values[:, None]))))
 
+    def gradient(values: np.ndarray) -> np.ndarray:
+        # Σ_i (E_ij − E_ji) from the antisymmetric E − Eᵀ: a block of states that is balanced within
+        # itself contributes exact zeros, so the few entries that fix the block's scale are not lost in
+        # the rounding of its large internal norms (flex09's last mode moved by 6e-7 between unit sets)
+        E = W * np.exp(2.0 * (values[None, :] - values[:, None]))
+        return 2.0 * (E - E.T).sum(axis=0)[free]
+
     for _ in range(max_steps):
         E = W * np.exp(2.0 * (y[None, :] - y[:, None]))  # the balanced entries, squared
-        gradient = 2.0 * (E.sum(axis=0) - E.sum(axis=1))[free]
+        slope = gradient(y)
         H = -4.0 * (E + E.T)
         np.fill_diagonal(H, 4.0 * (E.sum(axis=0) + E.sum(axis=1)))
         H = H[np.ix_(free, free)]
-        step = -np.linalg.lstsq(H, gradient, rcond=None)[0]
+        step = -np.linalg.lstsq(H, slope, rcond=None)[0]
         here, length = float(E.sum()), 1.0  # cost(y)
-        while length > 1e-12:  # backtracking: the cost must not grow
-            trial = y.copy()
-            trial[free] += length * step
-            if cost(trial) <= here:
-                break
-            length *= 0.5
+        trial = y.copy()
+        trial[free] += step
+        if cost(trial) > here and np.linalg.norm(gradient(trial)) >= np.linalg.norm(slope):
+            # backtracking while the cost must fall; the full Newton step is also taken when it shrinks
+            # the gradient, since near the minimum the cost's rounding hides its decrease (a run that
+            # stopped there left d 2e-9 from the minimiser in some unit sets and not in others)
+            while length > 1e-12:
+                length *= 0.5
+                trial = y.copy()
+                trial[free] += length * step
+                if cost(trial) <= here:
+                    break
         y = trial
         if np.max(np.abs(length * step), initial=0.0) < 1e-13:
             break

@@ -57,6 +57,29 @@ def test_gamma_certified_does_not_depend_on_the_state_units_or_on_the_solver(nam
     assert own.gamma.certified >= own.gamma.lti_optimum_lower
 
 
+def test_every_library_plant_reaches_the_synthesis_in_the_same_matrices_in_any_units():
+    """The whole library (the designs above are a sample: they take minutes each), 5 unit sets each: the
+    unit-free continuous augmented plant the synthesis starts from is the same to rounding. The scaling
+    enters as exp(log d) with |log d| ≤ 14 (10^±6) and each entry is one product or quotient of it, so a
+    few 1e-15 relative to the largest entry is rounding; 1e-13 leaves 30× of it. Before the balancing's
+    gradient was taken from E − Eᵀ and its Newton step kept where the cost's rounding hides the decrease,
+    flex09's last mode differed by 1.9e-8 and flex00's by 2e-9 in some unit sets."""
+    import tomllib
+
+    from lpvgen.synthesis.augment import build_augmented_plant
+
+    rng = np.random.default_rng(26)
+    for name, text in PLANTS.items():
+        reference = build_augmented_plant(parse_spec(text)).continuous
+        n = len(tomllib.loads(text)["plant"]["A"])
+        for _ in range(5):
+            exponents = rng.uniform(-6.0, 6.0, n)
+            other = build_augmented_plant(parse_spec(in_units(text, exponents))).continuous
+            for matrix in ("A", "Bw", "Bu", "Cz", "Cy"):
+                ref, got = getattr(reference, matrix), getattr(other, matrix)
+                assert np.max(np.abs(got - ref)) <= 1e-13 * np.max(np.abs(ref)), (name, matrix, exponents)
+
+
 def test_the_spec_change_of_units_is_a_change_of_state_coordinates():
     """The helper itself: the scaled plant has the same transfer function (an independent check)."""
     import control

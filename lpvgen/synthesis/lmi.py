@@ -650,7 +650,7 @@ class LmiSolution:
 
 #: The stage-name suffix of the solves in exactly balanced coordinates (:func:`exact_balancing_transform`).
 EXACT_BALANCING = " (exact balancing)"
-#: The stage-name suffix of the γ stages after a second presolve round (:func:`_gamma_stage`).
+#: The stage-name suffix of the γ stages after a second presolve round (:func:`_gamma_stages`).
 SECOND_PRESOLVE = " (second presolve)"
 
 
@@ -693,21 +693,33 @@ def _presolved(dp_base: DeltaPlant, solver: str, options: LmiOptions, time_limit
     return dp_base.transformed(T)
 
 
-def _gamma_stage(dp_base: DeltaPlant, solver: str, options: LmiOptions, time_limit, suffix: str,
-                 reports: list, failed_bounds: list, rounds: int = 1) -> "_GammaStage | str":
-    """Presolve, its balancing, then the γ minimisation at ρ, ρ/10, ρ/100 in ``dp_base``'s coordinates.
+def _gamma_stages(dp_base: DeltaPlant, solver: str, options: LmiOptions, time_limit, suffix: str,
+                  reports: list, failed_bounds: list, rounds: int = 1) -> "list[_GammaStage | str]":
+    """The γ stages of presolve rounds 1 to ``rounds``: one entry each, a verified result or why none.
 
-    With ``rounds = 2`` the presolve runs again in the coordinates of the first one: they then depend
-    less on ``dp_base`` (the pendulum: γ_opt 1.15690 after one round, 1.15589 after two). Appends every
-    report (stages ``presolve`` and ``gamma``, with ``suffix``) and every failed ``(solver, ρ)``;
-    returns the first verified result, or why there is none.
+    Each round: the presolve, its balancing, then the γ minimisation at ρ, ρ/10, ρ/100 in those
+    coordinates.
+
+    Round 2 presolves again in the coordinates of round 1, which then depend less on ``dp_base`` (the
+    pendulum: γ_opt 1.15690 after one round, 1.1559 after two); it continues from round 1's coordinates
+    rather than solving round 1's presolve again. Appends every report (stages ``presolve`` and
+    ``gamma``, with ``suffix`` and, from round 2, :data:`SECOND_PRESOLVE`) and every failed
+    ``(solver, ρ)``. A failed presolve ends the rounds.
     """
+    stages: list[_GammaStage | str] = []
     dp = dp_base
-    for _ in range(rounds):
-        dp = _presolved(dp, solver, options, time_limit, suffix, reports)
+    for count in range(1, rounds + 1):
+        name = suffix + (SECOND_PRESOLVE if count == 2 else "")
+        dp = _presolved(dp, solver, options, time_limit, name, reports)
         if isinstance(dp, str):
-            return dp
-    # The largest bound whose result verifies: ρ, then ρ/10, ρ/100.
+            return stages + [dp]
+        stages.append(_minimised_gamma(dp, solver, options, time_limit, name, reports, failed_bounds))
+    return stages
+
+
+def _minimised_gamma(dp: DeltaPlant, solver: str, options: LmiOptions, time_limit, suffix: str,
+                     reports: list, failed_bounds: list) -> "_GammaStage | str":
+    """The γ minimisation at ρ, ρ/10, ρ/100 in ``dp``'s coordinates: the first verified result, or why not."""
     status = "not solved again (failed before at these bounds)"
     for bound in (options.bound, options.bound / 10.0, options.bound / 100.0):
         if any(name == solver and np.isclose(bound, failed, rtol=1e-9, atol=0.0)
@@ -735,13 +747,8 @@ def _consulted_stages(base: tuple[str, DeltaPlant], solver: str, options: LmiOpt
     unit set, but in one unit set it stopped with "float division by zero" at ρ after one round.
     """
     suffix, dp = base
-    stages = []
-    for rounds in (1, 2):
-        name = suffix + (SECOND_PRESOLVE if rounds == 2 else "")
-        stage = _gamma_stage(dp, solver, options, time_limit, name, reports, failed_bounds, rounds)
-        if not isinstance(stage, str):
-            stages.append(stage)
-    return stages
+    stages = _gamma_stages(dp, solver, options, time_limit, suffix, reports, failed_bounds, rounds=2)
+    return [stage for stage in stages if not isinstance(stage, str)]
 
 
 def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL",),
@@ -775,12 +782,10 @@ def synthesise(augmented: AugmentedPlant, solvers: tuple[str, ...] = ("CLARABEL"
     for solver in solvers:
         stages, problems = [], []
         # Clarabel's γ stages are cheap (0.07 s on the pendulum): also after a second presolve round
-        rounds = (1, 2) if solver in DIRECT_SOLVERS else (1,)
+        rounds = 2 if solver in DIRECT_SOLVERS else 1
         for suffix, dp_base in bases[-1:] if solver == STRUCTURED_SOLVER else bases:
-            for count in rounds:
-                stage = _gamma_stage(dp_base, solver, options, time_limit,
-                                     suffix + (SECOND_PRESOLVE if count == 2 else ""), reports, failed_bounds,
-                                     count)
+            for stage in _gamma_stages(dp_base, solver, options, time_limit, suffix, reports, failed_bounds,
+                                       rounds):
                 (problems if isinstance(stage, str) else stages).append(stage)
         if consulted is None:  # once: the same problem in coordinates that do not depend on the units
             consulted = [stage for other in options.consult if other not in solvers[:1]

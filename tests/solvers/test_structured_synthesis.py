@@ -141,16 +141,22 @@ def test_an_unknown_stop_with_a_small_gap_gives_its_point_to_the_eigenvalue_chec
     assert checked <= g_c * (1 + 1e-3)
 
 
-def test_a_cvxopt_ne_design_is_certified_and_verifies_from_its_file(tmp_path):
+def test_a_cvxopt_ne_design_is_certified_and_verifies_from_its_file(tmp_path, monkeypatch):
     """Library plant unst07 (augmented order 16): the chain's first solver is CVXOPT-NE, the design is
-    certified with it, and ``lpvgen verify`` (which re-runs the certificate with Clarabel) passes."""
+    certified with it, and ``lpvgen verify`` (which re-runs the certificate with Clarabel) passes.
+
+    CVXOPT-NE's γ minimisation on unst07 ends "unknown" in some coordinates (a rounding-level change of
+    the unit-free states flipped it), and the design then also asks Clarabel and keeps the lower
+    certified γ (tests/synthesis/test_solver_second_opinion.py): that second opinion is switched off here, so that the file is
+    CVXOPT-NE's whatever its status."""
     import subprocess
     import sys
 
-    from lpvgen.pipeline.design import design
+    from lpvgen.pipeline import design as pipeline_design
 
+    monkeypatch.setattr(pipeline_design, "_second_opinion", lambda solution, chain, solver: None)
     plant = PLANTS["unst07"]
-    result = design(parse_spec(plant.spec))
+    result = pipeline_design.design(parse_spec(plant.spec))
     assert result.solver.name == lmi.STRUCTURED_SOLVER and not result.solver.fallback_used
     assert result.gamma.optimal_verified <= result.gamma.certified
     saved = tmp_path / "unst07.json"

@@ -284,6 +284,7 @@ def read_design(cls: type, text: str, origin: str):
         spec = replace(spec, sampling=replace(spec.sampling, polytope="reduced"))
     elif "polytope" in data or spec.sampling.polytope in ("grid", "auto"):  # the kind kept, its periods
         spec = _chosen_polytope(top, spec)
+    _check_switching(top, spec)
     if top.text("name") != spec.name:
         raise top.error("name", f"{_short(data['name'])} differs from the spec's name {spec.name!r}")
     augmented = build_augmented_plant(spec)
@@ -383,6 +384,21 @@ def _unit_free_transform(lyapunov: "_Fields", augmented) -> np.ndarray:
     moved = transform.copy()
     moved[:d.size] /= d[:, None]
     return moved
+
+
+def _check_switching(top: "_Fields", spec) -> None:
+    """``switching`` must state the spec's class; a file without it (written before it) is arbitrary."""
+    declared = spec.sampling.switching.to_dict()
+    if "switching" not in top.data:
+        if declared["kind"] != "arbitrary":
+            raise top.error("switching", "missing, but the spec declares sampling.max_rate or dwell")
+        return
+    record = top.object("switching")
+    stored = {key: record.get(key) for key in declared}
+    if stored != declared or set(record.data) != set(declared):
+        words = ", ".join(f"{key} = {_short(value)}" for key, value in stored.items())
+        raise record.error("switching", f"{words} is not the class of the spec's sampling.max_rate and "
+                           f"dwell ({spec.sampling.switching.describe()})")
 
 
 def _chosen_polytope(top: "_Fields", spec):

@@ -97,7 +97,9 @@ class Design:
         embedded spec, their one source (:meth:`loads` rebuilds the polytope from it); only with
         ``taylor_order = "auto"`` is the order chosen stored, as ``auto_taylor_order``, and with
         ``polytope = "grid"`` or ``"auto"`` the kind kept and the grid's periods (it may have been
-        refined), as ``polytope = {"kind": …, "grid_periods": …}``.
+        refined), as ``polytope = {"kind": …, "grid_periods": …}``. ``switching`` states the class of
+        period sequences the guarantee is for (:class:`~lpvgen.spec.switching.SwitchingClass`, from the
+        spec's ``max_rate`` and ``dwell``).
         """
         data = {
             "format": FORMAT_VERSION,
@@ -130,6 +132,9 @@ class Design:
             data["polytope"] = {"kind": self.polytope.kind}
             if self.polytope.kind == "grid":
                 data["polytope"]["grid_periods"] = self.polytope.num_vertices
+        # the switching class the guarantee is for (the spec's max_rate, dwell); a file without it is
+        # one written before the class could be declared: arbitrary switching
+        data["switching"] = self.spec.sampling.switching.to_dict()
         data["integrity"] = integrity_hash(json.loads(json.dumps(data, allow_nan=True)))
         return data
 

@@ -79,9 +79,13 @@ def gamma_lines(result) -> list[str]:
         kept = (("reduced", g.certified_reduced), ("grid", g.certified_grid))
         lines[0] += "; polytope = auto kept the lowest of " + ", ".join(
             f"{kind} {value:.6g}" for kind, value in kept if value is not None)
+    switching = result.spec.sampling.switching
+    if not switching.arbitrary:
+        lines[0] += (f"; the spec claims {switching.describe()} (sampling.max_rate, dwell), which "
+                     "γ_certified covers")
     if g.parameter_dependent is not None:
         lines[0] += (f"; the same controller with a parameter-dependent Lyapunov matrix (one per grid "
-                     f"period, arbitrary switching): γ = {g.parameter_dependent:.6g}")
+                     f"period, {pd_class_words(switching)}): γ = {g.parameter_dependent:.6g}")
     lines[0] += "; " + lti_optimum_words(g.certified, g.lti_optimum, g.lti_optimum_period)
     worst = result.certificate.worst_channel
     if g.certified > 1.0 and worst:
@@ -91,6 +95,18 @@ def gamma_lines(result) -> list[str]:
     if getattr(result, "saturation", None) is not None:
         lines.append(f"{result.name}: {result.saturation.summary()}")
     return lines
+
+
+def pd_class_words(switching) -> str:
+    """The switching the parameter-dependent proof covers, in words.
+
+    The claimed class: a dwell time alone by the arbitrary-rate proof, which covers it; a rate bound by
+    the proof on the pairs of periods within it.
+    """
+    if switching.max_rate is None:
+        return ("arbitrary switching" if switching.arbitrary
+                else f"arbitrary switching, which covers the claimed {switching.describe()}")
+    return switching.describe()
 
 
 def frozen_loop_words(norm: float, gap: float) -> str:
@@ -206,7 +222,8 @@ def run_verify(args: argparse.Namespace) -> int:
           f"closed-loop spectral radius <= {radius:.9f}")
     if parameter_dependent is not None:
         print(f"{args.design}: the synthesis controllers with the stored parameter-dependent Lyapunov "
-              f"matrices (one per grid period, arbitrary switching): γ = {parameter_dependent:.6g}, "
+              f"matrices (one per grid period, {pd_class_words(loaded.spec.sampling.switching)}): "
+              f"γ = {parameter_dependent:.6g}, "
               "re-proved")
     if loaded.anti_windup is not None:
         _verify_saturation(loaded, args.design)

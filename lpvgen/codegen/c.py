@@ -25,6 +25,7 @@ from lpvgen.runtime.outputs import write_folder
 from lpvgen.runtime.resources import data_folder
 from lpvgen.spec.identifiers import prefix_problem
 from lpvgen.spec.signals import Signals, controller_inputs
+from lpvgen.spec.switching import ARBITRARY, SwitchingClass
 from lpvgen.synthesis.controller import (
     PERIOD_END_TOLERANCE,
     SINGLE_END_ULPS,
@@ -372,7 +373,8 @@ PERIOD_TO_PASS = {
 
 def template_context(controller: LPVController, *, prefix: str, precision: Precision = "double",
                      provenance: Mapping[str, Any] | None = None,
-                     signals: Signals | None = None, schedule: str = "ahead") -> dict[str, Any]:
+                     signals: Signals | None = None, schedule: str = "ahead",
+                     switching: SwitchingClass = ARBITRARY) -> dict[str, Any]:
     """Everything the C templates need, as strings and plain values.
 
     Parameters
@@ -395,6 +397,9 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
         ``sampling.schedule``: the header says which period to pass to ``*_set_period``; with
         ``"behind"`` the C also has ``{prefix}_step_behind`` (the update a sample late, over the
         measured interval), which needs one output map (``has_one_output_map``).
+    switching : SwitchingClass
+        The switching class the design claims (``sampling.max_rate``, ``dwell``): a header comment
+        line and the macros ``{PREFIX}_MAX_RATE`` (0: no bound) and ``{PREFIX}_DWELL`` (1: none).
 
     Returns
     -------
@@ -440,6 +445,7 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
         "period_to_pass": PERIOD_TO_PASS[schedule],
         "behind": schedule == "behind",
         "anti_windup": _anti_windup_context(controller, lit),
+        "switching": _switching_context(switching, lit),
     }
     context.update(_signal_context(controller, signals, prefix.upper(), lit, precision))
     if context["anti_windup"] is not None and len(context["limited_outputs"]) != nu:
@@ -447,6 +453,15 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
                         "(pass the spec's signals)")
     context.update(_coordinate_context(controller, lit))
     return context
+
+
+def _switching_context(switching: SwitchingClass, lit) -> dict[str, str]:
+    """The header's switching line and the literals of its two macros."""
+    words = switching.describe()
+    if not switching.arbitrary:
+        words += " (sampling.max_rate, sampling.dwell); gamma_certified also holds for arbitrary switching"
+    return {"words": _comment(words), "kind": switching.kind,
+            "max_rate": lit(switching.max_rate or 0.0, "max_rate"), "dwell": str(switching.dwell or 1)}
 
 
 def _anti_windup_context(controller: LPVController, lit) -> list[dict[str, Any]] | None:
@@ -510,7 +525,8 @@ def render_files(context: Mapping[str, Any], templates: tuple[tuple[str, str], .
 
 def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
            precision: Precision = "double", provenance: Mapping[str, Any] | None = None,
-           force: bool = False, signals: Signals | None = None, schedule: str = "ahead") -> Path:
+           force: bool = False, signals: Signals | None = None, schedule: str = "ahead",
+           switching: SwitchingClass = ARBITRARY) -> Path:
     """Emit ``controller`` as a folder of C99 sources.
 
     The folder holds ``{prefix}.h`` (the API), ``{prefix}.c`` (vertex tables and α(h)),
@@ -539,6 +555,8 @@ def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
         Names, units and limits of the signals (``spec.signals``), see :func:`template_context`.
     schedule : {"ahead", "behind"}
         ``sampling.schedule``, see :func:`template_context`.
+    switching : SwitchingClass
+        The switching class the design claims, see :func:`template_context`.
 
     Returns
     -------
@@ -554,7 +572,7 @@ def emit_c(controller: LPVController, outdir: str | Path, *, prefix: str,
 
     """
     context = template_context(controller, prefix=prefix, precision=precision, provenance=provenance,
-                               signals=signals, schedule=schedule)
+                               signals=signals, schedule=schedule, switching=switching)
     files = render_files(context)
     path = write_folder(files, outdir, force=force)
     log.info("emitted C controller '%s' (%s precision) into %s", prefix, precision, path)

@@ -108,7 +108,7 @@ def emit_floating_point(design: Design, outdir: str | Path, target: Literal["c"]
     provenance, proof = _checked_provenance(design, target, prefix)
     path = emit_c(design.controller, outdir, prefix=prefix or design.name, precision=precision,
                   provenance=provenance, force=force, signals=design.spec.signals,
-                  schedule=design.spec.sampling.schedule)
+                  schedule=design.spec.sampling.schedule, switching=design.spec.sampling.switching)
     return path, proof
 
 

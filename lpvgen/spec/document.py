@@ -28,6 +28,7 @@ from lpvgen.spec.builder import general_toml, tracking_toml
 from lpvgen.spec.identifiers import is_c_identifier, prefix_problem  # noqa: F401  (is_c_identifier: one rule)
 from lpvgen.spec.limits import FREQUENCY, PERIOD, POSITIVE_BOUND, Range, check_grid_periods
 from lpvgen.spec.signals import Signal, Signals, signals_from_tables, take_signal_tables
+from lpvgen.spec.switching import SwitchingClass
 from lpvgen.spec.tables import Table
 
 #: Upper bound on the Taylor order: beyond it δ_max^N underflows the LMI scaling and the full box
@@ -109,6 +110,15 @@ class SamplingSpec:
     auto_polytope: bool = False
     #: The spec names its polytope (without it, files written when the default was "reduced" read so).
     polytope_given: bool = True
+    #: ``max_rate``: the largest change of h from one sample to the next (s per sample); None: any.
+    max_rate: float | None = None
+    #: ``dwell``: the samples h is held after each change; None: no dwell time.
+    dwell: int | None = None
+
+    @property
+    def switching(self) -> SwitchingClass:
+        """The switching class the design claims (arbitrary without ``max_rate`` and ``dwell``)."""
+        return SwitchingClass(self.max_rate, self.dwell)
 
     @property
     def expansion_point(self) -> float:
@@ -302,9 +312,36 @@ def _sampling(table: Table) -> SamplingSpec:
                             "expansion point of a Taylor polytope); remove h0")
     tick_hz = _tick_rate(table, h_min, h_max) if "tick_hz" in table.data else None
     schedule = table.string("schedule", "ahead", SCHEDULES)
+    max_rate = _max_rate(table, h_min, h_max) if "max_rate" in table.data else None
+    dwell = _dwell(table, h_min, h_max) if "dwell" in table.data else None
     table.finish()
     return SamplingSpec(h_min, h_max, order, polytope, h0, auto, tick_hz, schedule, grid_periods,
-                        polytope == "auto", given)
+                        polytope == "auto", given, max_rate, dwell)
+
+
+#: Largest ``sampling.dwell`` (samples).
+MAX_DWELL = 1_000_000
+
+
+def _max_rate(table: Table, h_min: float, h_max: float) -> float:
+    """``sampling.max_rate`` (s per sample): > 0 and below h_max − h_min, or it bounds no step."""
+    rate = table.number("max_rate", positive=True)
+    if rate >= h_max - h_min:
+        raise SpecError(f"sampling.max_rate = {rate!r}: not below h_max - h_min = {h_max - h_min:.6g} s, so "
+                        "it bounds no change of h; remove it (arbitrary switching) or give a smaller rate "
+                        "(s per sample)")
+    return rate
+
+
+def _dwell(table: Table, h_min: float, h_max: float) -> int:
+    """``sampling.dwell`` (samples): an integer >= 2 (1 admits every sequence), with a period range."""
+    dwell = table.integer("dwell", high=MAX_DWELL)
+    if dwell < 2:
+        raise SpecError(f"sampling.dwell = {dwell}: must be >= 2 (samples h is held after each change; 1 is "
+                        "arbitrary switching); remove it or give 2 or more")
+    if h_max == h_min:
+        raise SpecError("sampling.dwell: a single period (h_max = h_min) never changes; remove it")
+    return dwell
 
 
 #: ``sampling.schedule``: the period passed to the C at sample k is the interval ahead of it or behind it.

@@ -37,7 +37,8 @@ def _rehashed(data: dict) -> str:
 
 def _with_new_names(data: dict) -> dict:
     """``data`` with the keys of RENAMED renamed in gamma and certificate, each in its place, and its
-    Lyapunov transform moved to the unit-free plant states (``plant_states`` added)."""
+    Lyapunov transform moved to the unit-free plant states (``plant_states`` added) and the switching
+    class they were proved for stated (``switching``: arbitrary)."""
     data = copy.deepcopy(data)
     for block in ("gamma", "certificate"):
         data[block] = {RENAMED.get(key, key): value for key, value in data[block].items()}
@@ -46,6 +47,10 @@ def _with_new_names(data: dict) -> dict:
         transform = np.array(data["lyapunov"]["transform"])
         transform[:d.size] /= d[:, None]  # x_user = diag(d) x: T_new = blkdiag(diag(1/d), I)·T_old
         data["lyapunov"] = {**data["lyapunov"], "transform": transform.tolist(), "plant_states": "unit_free"}
+    if "switching" not in data:  # the class the guarantee is for: arbitrary, as every file of that time
+        integrity = data.pop("integrity")
+        data["switching"] = {"kind": "arbitrary", "max_rate": None, "dwell": None}
+        data["integrity"] = integrity
     return data
 
 

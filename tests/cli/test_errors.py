@@ -133,6 +133,20 @@ CASES = [
     Case("h_min_not_positive", "design", r("h_min = 0.001", "h_min = 0.0"), 2, "sampling.h_min = 0.0: must be > 0"),
     Case("schedule_unknown", "design", r("taylor_order = 2", 'taylor_order = 2\nschedule = "late"'), 2,
          "sampling.schedule = 'late': use one of 'ahead', 'behind'"),
+    Case("max_rate_not_positive", "design", r("h_max = 0.003", "h_max = 0.003\nmax_rate = 0.0"), 2,
+         "sampling.max_rate = 0.0: must be > 0"),
+    Case("max_rate_bounds_nothing", "design", r("h_max = 0.003", "h_max = 0.003\nmax_rate = 0.002"), 2,
+         "sampling.max_rate = 0.002: not below h_max - h_min = 0.002 s, so it bounds no change of h; remove it "
+         "(arbitrary switching) or give a smaller rate (s per sample)"),
+    Case("dwell_too_short", "design", r("h_max = 0.003", "h_max = 0.003\ndwell = 1"), 2,
+         "sampling.dwell = 1: must be >= 2 (samples h is held after each change; 1 is arbitrary switching); "
+         "remove it or give 2 or more"),
+    Case("dwell_not_integer", "design", r("h_max = 0.003", "h_max = 0.003\ndwell = 2.5"), 2,
+         "sampling.dwell = 2.5: expected an integer"),
+    Case("dwell_single_period", "design", r("h_max = 0.003", "h_max = 0.001\ndwell = 3"), 2,
+         "sampling.dwell: a single period (h_max = h_min) never changes; remove it"),
+    Case("design_switching_edited", "verify", None, 2, "switching: kind = 'dwell', max_rate = None, dwell = 4 is "
+         "not the class of the spec's sampling.max_rate and dwell (arbitrary switching)", design_edit="switching+rehash"),
     Case("h_max_below_h_min", "design", r("h_max = 0.003", "h_max = 0.0005"), 2, "sampling.h_max = 0.0005 < h_min"),
     Case("order_below_one", "design", r("taylor_order = 2", "taylor_order = 0"), 2, "sampling.taylor_order = 0: must be >= 1"),
     Case("order_too_large", "design", r("taylor_order = 2", "taylor_order = 25"), 2, "sampling.taylor_order = 25: at most 20"),
@@ -238,6 +252,8 @@ def _prepare(case: Case, tmp_path, design_json: str):
         data["format"] = 7
     elif case.design_edit.startswith("hash"):
         data["spec"] = data["spec"].replace("M_U = 5.0", "M_U = 50.0")
+    elif case.design_edit.startswith("switching"):  # a class the spec does not declare
+        data["switching"] = {"kind": "dwell", "max_rate": None, "dwell": 4}
     elif case.design_edit.startswith("drop"):
         del data["lyapunov"]
     if case.design_edit.endswith("+rehash"):  # a hand-made file with a correct integrity hash

@@ -203,3 +203,92 @@ def check_design(design, augmented) -> SwitchingWitness:
     horizon = [loops[k % len(loops)] for k in range(max(200, 2 * len(loops)))]
     finite = finite_horizon_gain(horizon)
     return SwitchingWitness(max(witness.gain, finite), witness.pattern, witness.spectral_radius)
+
+
+# ------------------------------------------------------------------ rate-bounded and dwell-time classes
+def admissible(pattern, max_rate=None, dwell=None) -> bool:
+    """Whether the periodic repetition of ``pattern`` is in the class (wrap-around step included).
+
+    ``max_rate``: every step ``|h_(k+1) − h_k| <= max_rate``; ``dwell``: every run of one period, taken
+    cyclically, at least ``dwell`` samples long (a constant pattern never changes).
+    """
+    h = np.asarray(pattern, dtype=float)
+    steps = np.roll(h, -1) - h
+    if max_rate is not None and np.any(np.abs(steps) > max_rate * (1 + 1e-9)):
+        return False
+    changes = np.flatnonzero(steps != 0.0)
+    if dwell is None or len(changes) == 0:
+        return True
+    runs = np.diff(np.concatenate([changes, [changes[0] + len(h)]]))
+    return bool(np.all(runs >= dwell))
+
+
+def _held(levels, hold: int) -> tuple[float, ...]:
+    return tuple(float(h) for h in levels for _ in range(hold))
+
+
+def _sweep(a: float, b: float, max_rate: float) -> list[float]:
+    """a, a ± ν, …, b: the levels of a ramp from a to b whose steps are at most ν (the last one smaller)."""
+    count = int(np.ceil(abs(b - a) / max_rate * (1 - 1e-12)))
+    return list(np.linspace(a, b, count + 1))
+
+
+def class_patterns(h_min: float, h_max: float, max_rate: float | None = None, dwell: int | None = None,
+                   grid_size: int = 5, max_length: int = 240) -> list[tuple[float, ...]]:
+    """Periodic patterns of periods admissible for the class, each checked by :func:`admissible`.
+
+    Without a rate bound: each constant period and a^j b^k over a grid of periods, j, k >= ``dwell``.
+    With ``max_rate`` ν: alternations a^j (a ± ν)^k at each grid period, and triangle waves (up by
+    steps of at most ν, down again) over the whole range, each half and each grid interval, each
+    level held ``dwell`` samples (1 without), the ends held 1 or 4 times longer.
+    """
+    hold = dwell or 1
+    periods = np.linspace(h_min, h_max, grid_size)
+    repeats = [(j, k) for j, k in REPEATS if j >= hold and k >= hold]
+    if dwell is not None:
+        repeats += [(dwell, dwell), (dwell, 2 * dwell), (2 * dwell, dwell)]
+    patterns = [(float(h),) for h in periods]
+    if max_rate is None:
+        patterns += [(float(a),) * j + (float(b),) * k for a, b in combinations(periods, 2) for j, k in repeats]
+    else:
+        for a in periods:
+            for b in (a + max_rate, a - max_rate):
+                if h_min <= b <= h_max:
+                    patterns += [(float(a),) * j + (float(b),) * k for j, k in repeats or [(1, 1)]]
+        spans = [(h_min, h_max), (h_min, 0.5 * (h_min + h_max)), (0.5 * (h_min + h_max), h_max)]
+        spans += list(zip(periods[:-1], periods[1:], strict=True))
+        for a, b in spans:
+            up = _sweep(float(a), float(b), max_rate)
+            for end in (1, 4):
+                levels = [up[0]] * (end - 1) + up + [up[-1]] * (end - 1) + up[-2:0:-1]
+                pattern = _held(levels, hold)
+                if len(pattern) <= max_length:
+                    patterns.append(pattern)
+    kept = [p for p in dict.fromkeys(patterns) if admissible(p, max_rate, dwell)]
+    assert len(kept) == len(set(patterns)), "a pattern outside the class"
+    return kept
+
+
+def class_search(design, augmented, max_rate=None, dwell=None, grid_size: int = 5) -> SwitchingWitness:
+    """The worst of :func:`class_patterns` (lifting and frequency sweep), then power iteration over 200+
+    steps of it: a gain some sequence of the class attains, with the design's information pattern."""
+    polytope = design.polytope
+    schedule = design_schedule(design)
+    patterns = class_patterns(polytope.h_min, polytope.h_max, max_rate, dwell, grid_size)
+    pairs = {(h, theta) for pattern in patterns
+             for h, theta in zip(pattern, controller_periods(pattern, schedule), strict=True)}
+    pairs = sorted(pairs)
+    loops = dict(zip(pairs, exact_loops(design, augmented, [p[0] for p in pairs], [p[1] for p in pairs]),
+                     strict=True))
+    worst, radius = SwitchingWitness(0.0, (), 0.0), 0.0
+    for pattern in patterns:
+        sequence = [loops[pair] for pair in zip(pattern, controller_periods(pattern, schedule), strict=True)]
+        A, B, C, D = lifted(sequence)
+        radius = max(radius, float(np.max(np.abs(np.linalg.eigvals(A)))) ** (1.0 / len(pattern)))
+        gain = hinf_sweep(A, B, C, D)
+        if gain > worst.gain:
+            worst = SwitchingWitness(gain, pattern, 0.0)
+    sequence = [loops[pair] for pair in zip(worst.pattern, controller_periods(worst.pattern, schedule),
+                                            strict=True)]
+    horizon = [sequence[k % len(sequence)] for k in range(max(200, 2 * len(sequence)))]
+    return SwitchingWitness(max(worst.gain, finite_horizon_gain(horizon)), worst.pattern, radius)

@@ -207,6 +207,20 @@ def _comparison(name: str, run: dict, base: str, reference: dict, duration: floa
             f"{_cell(reference['mean_period'])} s; `{name}` {state}.")
 
 
+def _switching_flags(result: CosimResult) -> list[str]:
+    """A flagged sentence per run whose period changes leave the class its design claims."""
+    lines = []
+    for name, run in result.metrics["controllers"].items():
+        count = run.get("switching_violations")
+        if count:
+            switching = result.design.spec.sampling.switching
+            lines.append(f"- **`{name}`: {count} period changes outside the design's switching class** "
+                         f"({switching.describe()}, sampling.max_rate and dwell): the guarantee claimed "
+                         "for that class does not cover this run (γ_certified, proved for arbitrary "
+                         "switching, is not affected).")
+    return lines
+
+
 def summary_markdown(result: CosimResult, wall_seconds: float | None = None) -> str:
     """The metrics table and one sentence per comparison with ``lpv``."""
     controllers = result.metrics["controllers"]
@@ -229,6 +243,7 @@ def summary_markdown(result: CosimResult, wall_seconds: float | None = None) -> 
                 lines.append(_comparison(name, run, "lpv", controllers["lpv"], scenario.duration))
     for name, run in controllers.items():
         lines.append(f"- `{name}` run: {run['background_misses']} background/scheduler deadline misses.")
+    lines += _switching_flags(result)
     if wall_seconds is not None:
         simulated = result.scenario.duration * len(result.runs)
         designs = ", ".join(f"{k} {v:.3g} s" for k, v in result.design_seconds.items())

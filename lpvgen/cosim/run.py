@@ -38,7 +38,8 @@ log = logging.getLogger(__name__)
 #: Metrics of each controller, in the order of metrics.json.
 METRIC_KEYS = ("ise", "iu2", "max_abs_error", "bounded", "lost_at", "lost_reason", "ise_common",
                "common_horizon", "deadline_misses", "jobs", "mean_period", "min_period", "max_period",
-               "utilisation", "c_flags", "controller_code", "off_schedule_steps", "background_misses")
+               "utilisation", "c_flags", "controller_code", "off_schedule_steps", "background_misses",
+               "switching_class", "switching_violations")
 
 _SINGLE_PERIOD_DESIGNS: dict[tuple[str, float], Design] = {}
 
@@ -219,6 +220,7 @@ def metrics_of(run: LoopRun, step: float, design: Design | None = None, lost_rea
 
     grid_t = np.asarray(run.grid_t, dtype=float)
     common = run.duration if horizon is None else horizon
+    switching = None if design is None else design.spec.sampling.switching
     return {
         "ise": float(np.sum(error**2) * step),
         "iu2": float(run.iu2),
@@ -239,6 +241,9 @@ def metrics_of(run: LoopRun, step: float, design: Design | None = None, lost_rea
         "off_schedule_steps": None if design is None else off_schedule_steps(
             run.jobs, design.spec.sampling.schedule, design.polytope.h_min, design.polytope.h_max),
         "background_misses": sum(1 for job in run.schedule.jobs if job.task != CONTROL and job.missed),
+        "switching_class": None if switching is None else switching.kind,
+        # changes of the real interval outside the class the controller's design claims
+        "switching_violations": None if switching is None else switching.violations(periods),
     }
 
 

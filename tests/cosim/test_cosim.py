@@ -406,3 +406,26 @@ def test_off_schedule_steps_count_what_the_design_does_not_certify():
     assert off_schedule_steps(late, "behind", 0.001, 0.003) == 1
     on_time = jobs([(0.001, 0.001), (0.003, 0.003), (0.003 * (1 + 1e-12), 0.003)])
     assert off_schedule_steps(on_time, "ahead", 0.001, 0.003) == 0
+
+
+def test_period_changes_outside_the_claimed_switching_class_are_counted_and_flagged(design, loaded_run):
+    """The loaded scenario moves the period across the range; a design claiming |Δh| <= 50 µs per sample
+    (the same controller) has the changes of the real intervals above it counted, by a plain loop here,
+    and flagged in summary.md. The arbitrary-switching design has none."""
+    from lpvgen.cosim.output import summary_markdown
+    from lpvgen.spec.document import parse_spec
+
+    plain = loaded_run.metrics["controllers"]["lpv"]
+    assert plain["switching_class"] == "arbitrary" and plain["switching_violations"] == 0
+    assert "outside the design's switching class" not in summary_markdown(loaded_run)
+    text = pendulum_spec_text().replace("h_max = 0.003", "h_max = 0.003\nmax_rate = 5e-5", 1)
+    claimed = replace(design, spec=parse_spec(text))
+    result = cosim(scenario(), claimed)
+    m = result.metrics["controllers"]["lpv"]
+    intervals = [job.interval for job in result.runs["lpv"].jobs[:-1]]
+    expected = sum(1 for a, b in zip(intervals, intervals[1:], strict=False) if abs(b - a) > 5e-5 * (1 + 1e-9))
+    assert m["switching_class"] == "rate_bounded"
+    assert m["switching_violations"] == expected > 0
+    summary = summary_markdown(result)
+    assert f"**`lpv`: {expected} period changes outside the design's switching class**" in summary
+    assert list(m) == list(plain)  # the same keys, in the order of METRIC_KEYS

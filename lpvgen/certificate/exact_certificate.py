@@ -495,7 +495,7 @@ MAX_GAMMA_RAISES = 20
 
 def prove_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
                 gamma_scale: float, initial_cells: int = 16, rtol: float = 1e-4,
-                max_evaluations: int = 20000) -> ExactProof:
+                max_evaluations: int = 20000, band: tuple[float, float] | None = None) -> ExactProof:
     """Prove the L2 gain of the exact sampled loop on the continuum of h, with one common P̂.
 
     Parameters
@@ -515,6 +515,11 @@ def prove_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
         factor again whenever the cell budget runs out.
     max_evaluations : int
         Budget of cell evaluations per γ tried.
+    band : (float, float), optional
+        Prove the BRL for the periods of ``[low, high] ⊂ [h_min, h_max]`` only (the cells cover that
+        band; α, the expansion and its self-check are still those of the whole range): the current
+        periods from which a rate-bounded step can reach a given next matrix
+        (:mod:`lpvgen.certificate.pd_lyapunov`). Default: the whole range.
 
     Returns
     -------
@@ -522,17 +527,20 @@ def prove_exact(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
     """
     polytope = augmented.polytope
     if polytope.kind == "grid" and polytope.num_vertices > 1:
-        return _prove_grid(augmented, raw, brl, gamma_scale, initial_cells, rtol, max_evaluations)
+        return _prove_grid(augmented, raw, brl, gamma_scale, initial_cells, rtol, max_evaluations, band)
     start = time.perf_counter()
     n = augmented.continuous.A.shape[0]
     h_min, h_max = polytope.h_min, polytope.h_max
+    low, high = (h_min, h_max) if band is None else band
+    if band is not None and not h_min <= low < high <= h_max:
+        raise ValueError(f"band [{low!r}, {high!r}] is not a sub-interval of [{h_min!r}, {h_max!r}]")
     if h_max == h_min:
         centres, radii = np.array([h_min]), np.zeros(1)
     else:
-        edges = np.linspace(h_min, h_max, initial_cells + 1)
+        edges = np.linspace(low, high, initial_cells + 1)
         centres, radii = 0.5 * (edges[1:] + edges[:-1]), 0.5 * np.diff(edges)
         # the end points are where the Taylor error peaks: make them centres of small cells too
-        centres = np.concatenate([centres, [h_min, h_max]])
+        centres = np.concatenate([centres, [low, high]])
         radii = np.concatenate([radii, [0.0, 0.0]])
     scale = jacobi_scale(augmented, raw, brl, gamma_scale)  # one midpoint evaluation for both
     failing = _clearly_failing_period(augmented, raw, brl, scale, centres)
@@ -616,18 +624,29 @@ def grid_intervals(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...]
 
 
 def _prove_grid(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
-                gamma_scale: float, initial_cells: int, rtol: float, max_evaluations: int) -> ExactProof:
+                gamma_scale: float, initial_cells: int, rtol: float, max_evaluations: int,
+                band: tuple[float, float] | None = None) -> ExactProof:
     """:func:`prove_exact` for the grid kind: every interval of :func:`grid_intervals`, one P̂.
 
-    Every γ above the largest interval's γ holds on every interval, hence on the range.
+    Every γ above the largest interval's γ holds on every interval, hence on the range. With
+    ``band``, only the intervals that share more than a point with it, each on that common part (a
+    point shared with one interval is a period of the interval on its other side, which is proved).
     """
     start = time.perf_counter()
     parts = grid_intervals(augmented, raw)
     cells = max(2, -(-initial_cells // len(parts)))
     proofs = []
     for index, (local, local_raw) in enumerate(parts):
+        local_band = None
+        if band is not None:
+            low, high = max(band[0], local.polytope.h_min), min(band[1], local.polytope.h_max)
+            if not low < high:
+                continue
+            if (low, high) != (local.polytope.h_min, local.polytope.h_max):
+                local_band = (low, high)
         local_brl = brl.restricted(index, index + 2) if isinstance(brl, PairBrl) else brl
-        proof = prove_exact(local, local_raw, local_brl, gamma_scale, cells, rtol, max_evaluations)
+        proof = prove_exact(local, local_raw, local_brl, gamma_scale, cells, rtol, max_evaluations,
+                            local_band)
         proofs.append(proof)
         if not np.isfinite(proof.gamma):
             break  # the range is not proved: the later intervals cannot change that

@@ -18,6 +18,16 @@ Three pieces:
 - :func:`prove_parameter_dependent` — the exact-plant proof on the continuum of h_k for every j
   (:func:`~lpvgen.certificate.exact_certificate.prove_exact` with a PairBrl); its γ is the largest.
 
+Rate-bounded switching (``sampling.max_rate`` ν, ``|h_(k+1) − h_k| <= ν``): for a current period h_k
+the periods ahead lie in ``[h_k − ν, h_k + ν]``, and 𝒫(h_(k+1)) there is a convex combination of the
+𝒫_j whose hat support (``(h_(j−1), h_(j+1))``, the ends included at the ends of the range) meets that
+window, so those j alone are needed. Turned around, 𝒫_j is needed for the current periods of
+:func:`rate_band` ``= [h_(j−1) − ν, h_(j+1) + ν] ∩ [h_min, h_max]`` only: the proof for each j runs on
+that band (:func:`~lpvgen.certificate.exact_certificate.prove_exact`'s ``band``), the SDPs keep the
+pairs inside it. Without ν the band is the whole range (arbitrary switching). A dwell time alone
+needs nothing of this: every sequence with a dwell time is a sequence, which the arbitrary-rate proof
+covers (a dwell time is not used to lower γ).
+
 Nothing a solver returns is trusted: only the proof's γ is claimed.
 """
 
@@ -43,6 +53,26 @@ LOWER, UPPER = 1e-6, 1e4
 MARGIN = 1e-7
 #: Back-offs of the margin solve above the smallest γ of :func:`pd_lyapunov`.
 BACKOFFS = (1e-3, 1e-2)
+
+
+def rate_band(periods: np.ndarray, j: int, max_rate: float | None) -> tuple[float, float]:
+    """The current periods from which a step of at most ``max_rate`` can reach the hat support of 𝒫_j.
+
+    ``[h_(j−1) − ν, h_(j+1) + ν] ∩ [h_min, h_max]`` (h_(−1) = h_0 and h_(m+1) = h_m: the hat of an end
+    period reaches no further); the whole range when ``max_rate`` is None. A closed band holds the
+    open one that is needed, so proving it is enough.
+    """
+    periods = np.asarray(periods, dtype=float)
+    h_min, h_max = float(periods[0]), float(periods[-1])
+    if max_rate is None:
+        return h_min, h_max
+    last = len(periods) - 1
+    return (max(h_min, float(periods[max(j - 1, 0)]) - max_rate),
+            min(h_max, float(periods[min(j + 1, last)]) + max_rate))
+
+
+def _in_band(period: float, band: tuple[float, float]) -> bool:
+    return band[0] <= period <= band[1]
 
 
 def _blend(raw: tuple[VertexMatrices, ...], alpha: np.ndarray) -> VertexMatrices:
@@ -88,7 +118,7 @@ def _solve(problem, solver: str) -> str:
 
 def pd_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
                 periods: np.ndarray, gamma_scale: float, solver: str = "CLARABEL",
-                target: float | None = None) -> PdLyapunov:
+                target: float | None = None, max_rate: float | None = None) -> PdLyapunov:
     """The 𝒫_i (one per grid period) of the loop with the controllers ``raw`` fixed.
 
     Parameters
@@ -108,6 +138,9 @@ def pd_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
     target : float, optional
         Without it: the smallest γ, then the widest margin at ``(1 + b)`` times it (b in BACKOFFS).
         With it: the widest margin at ``target`` only.
+    max_rate : float, optional
+        ``sampling.max_rate``: only the pairs (h_k, j) with h_k in :func:`rate_band` of j; the ends
+        of the bands join ``periods``.
 
     Returns
     -------
@@ -120,6 +153,9 @@ def pd_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
     polytope = augmented.polytope
     r = polytope.num_vertices
     h = brl.h_scale
+    bands = [rate_band(polytope.periods, j, max_rate) for j in range(r)]
+    if max_rate is not None:  # the ends of each band too: the proof needs the pairs up to them
+        periods = np.unique(np.concatenate([np.asarray(periods, dtype=float), np.ravel(bands)]))
     loops = []
     for period in periods:
         alpha = grid_coordinates(float(period), polytope.h_min, polytope.h_max, r)
@@ -147,12 +183,14 @@ def pd_lyapunov(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl:
     gamma, t = cp.Variable(), cp.Variable()
     eye = np.eye(n2)
     lmis = []
-    for alpha, (At, Bt, Ct, Dd) in loops:
+    for period, (alpha, (At, Bt, Ct, Dd)) in zip(periods, loops, strict=True):
         constant = delta_brl(np.zeros((n2, n2)), At, Bt, Ct, Dd, h) * outer
         linear = np.array([delta_brl(E, At, Bt, Ct, Dd, h) for E in basis]) * outer[None] - constant[None]
         linear = linear.reshape(len(rows), -1).T
         current = sum(a * xi for a, xi in zip(alpha, x, strict=True) if a != 0.0)
-        for xn in x:   # the period ahead at each grid period
+        for xn, band in zip(x, bands, strict=True):   # the period ahead at each grid period
+            if not _in_band(float(period), band):
+                continue
             form = constant + cp.reshape(linear @ xn + jump @ (xn - current), (size, size), order="C")
             lmis.append(form - gamma * mask)
     bounds = [c for Xi in X for c in (Xi >> LOWER * eye, Xi << UPPER * eye)]
@@ -205,12 +243,14 @@ def _controller_basis(plant, K0: VertexMatrices, h: float) -> list[VertexMatrice
 
 
 def pd_controllers(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
-                   matrices: tuple[np.ndarray, ...], gamma_scale: float, solver: str = "CLARABEL"
+                   matrices: tuple[np.ndarray, ...], gamma_scale: float, solver: str = "CLARABEL",
+                   max_rate: float | None = None
                    ) -> tuple[tuple[VertexMatrices, ...], tuple[float, ...]] | None:
     """With the 𝒫_i fixed, the controller of each grid vertex i minimising γ_i over the pairs (i, j).
 
     The Schur form of :class:`PairBrl` is affine in the closed loop, so in K_i; the pairs of vertex i
-    involve K_i alone. Returns the controllers and the γ_i, or None when a solve fails.
+    involve K_i alone (with ``max_rate``, the j whose :func:`rate_band` holds h_i). Returns the
+    controllers and the γ_i, or None when a solve fails.
     """
     import cvxpy as cp
 
@@ -229,7 +269,10 @@ def pd_controllers(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], b
         weights[i] = 1.0
         gamma, theta = cp.Variable(), cp.Variable(len(basis))
         cons = []
+        periods = augmented.polytope.periods
         for j in range(r):
+            if not _in_band(float(periods[i]), rate_band(periods, j, max_rate)):
+                continue
             pair = PairBrl.of(brl, matrices[j], matrices)
             F0 = pair.blocks(*base_loop)
             F0 = F0 + pair.pair_term(weights, F0.shape[0])
@@ -258,19 +301,24 @@ def pd_controllers(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], b
 
 
 def prove_parameter_dependent(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], brl: CongruentBrl,
-                              matrices: tuple[np.ndarray, ...], gamma_scale: float) -> ExactProof:
+                              matrices: tuple[np.ndarray, ...], gamma_scale: float,
+                              max_rate: float | None = None) -> ExactProof:
     """The exact-plant proof with P(h) the hat blend of ``matrices``, for every grid period ahead.
 
-    One :func:`prove_exact` per grid period j (𝒬 = 𝒫_j) on the continuum of the current period;
-    the γ proved is the largest of them (every admissible pair of periods is covered).
+    One :func:`prove_exact` per grid period j (𝒬 = 𝒫_j) on the continuum of the current period (with
+    ``max_rate``, on its :func:`rate_band`); the γ proved is the largest of them (every admissible
+    pair of periods is covered: see the module docstring).
     """
     start = time.perf_counter()
     proofs = []
-    for matrix in matrices:
+    periods = augmented.polytope.periods
+    for j, matrix in enumerate(matrices):
         if not np.all(np.linalg.eigvalsh((matrix + matrix.T) / 2) > 0):
             return ExactProof(float("inf"), float("inf"), False, augmented.polytope.h_min, 0, 0, 0,
                               time.perf_counter() - start)
-        proof = prove_exact(augmented, raw, PairBrl.of(brl, matrix, matrices), gamma_scale)
+        band = rate_band(periods, j, max_rate)
+        proof = prove_exact(augmented, raw, PairBrl.of(brl, matrix, matrices), gamma_scale,
+                            band=None if band == (periods[0], periods[-1]) else band)
         proofs.append(proof)
         if not np.isfinite(proof.gamma):
             break

@@ -244,7 +244,8 @@ def _verify_parameter_dependent(loaded, augmented, origin: str) -> float | None:
                                 "together; re-run `lpvgen design`")
     raw = loaded.synthesis_controller.vertices
     brl = CongruentBrl.from_lyapunov(loaded.lyapunov, raw[0].A.shape[0])
-    proof = prove_parameter_dependent(augmented, raw, brl, matrices, loaded.gamma.certified)
+    proof = prove_parameter_dependent(augmented, raw, brl, matrices, loaded.gamma.certified,
+                                      loaded.spec.sampling.max_rate)
     if not abs(proof.gamma - claimed) <= GAMMA_AGREEMENT * abs(claimed):
         raise NotCertifiedError(f"{origin}: gamma.parameter_dependent: the file claims {claimed:.9g}, the "
                                 f"proof with its matrices computes {proof.gamma:.9g}; re-run `lpvgen design`")

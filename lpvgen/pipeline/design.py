@@ -120,7 +120,7 @@ def _with_parameter_dependent(result: Design) -> Design:
     if result.lyapunov.exact is not None:
         brl = brl.with_lyapunov(result.lyapunov.exact)
     pd = improve(augmented, raw, brl, result.gamma.certified, sdp_solver_for(result.solver.name),
-                 iterations=0)
+                 iterations=0, max_rate=spec.sampling.max_rate)
     seconds = time.perf_counter() - start
     timings = {**result.timings, "parameter_dependent": seconds,
                "total": result.timings.get("total", 0.0) + seconds}

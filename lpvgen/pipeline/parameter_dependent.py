@@ -78,7 +78,8 @@ class PdDesign:
 
 
 def improve(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], coordinates: CongruentBrl,
-            gamma_common: float, solver: str = "CLARABEL", iterations: int = ITERATIONS) -> PdDesign:
+            gamma_common: float, solver: str = "CLARABEL", iterations: int = ITERATIONS,
+            max_rate: float | None = None) -> PdDesign:
     """The alternation from a common design's controllers and Lyapunov matrix, then its proof.
 
     Parameters
@@ -95,6 +96,10 @@ def improve(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], coordina
         cvxpy solver of the SDPs.
     iterations : int
         Rounds of the alternation.
+    max_rate : float, optional
+        ``sampling.max_rate``: every step and the proof keep only the pairs of periods within it
+        (:func:`lpvgen.certificate.pd_lyapunov.rate_band`); the certificate is the lower proved of the
+        SDP on those pairs and the SDP on every pair. None: arbitrary switching.
     """
     start = time.perf_counter()
     controllers = raw
@@ -102,10 +107,11 @@ def improve(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], coordina
     gamma_lmi = float("inf")
     for _ in range(iterations):
         step = pd_lyapunov(augmented, controllers, coordinates, augmented.polytope.periods, gamma_common,
-                           solver)
+                           solver, max_rate=max_rate)
         if step.matrices is None:
             break
-        found = pd_controllers(augmented, controllers, coordinates, step.matrices, gamma_common, solver)
+        found = pd_controllers(augmented, controllers, coordinates, step.matrices, gamma_common, solver,
+                               max_rate)
         if found is None:
             break
         controllers, gammas = found[0], found[1]
@@ -115,12 +121,21 @@ def improve(augmented: AugmentedPlant, raw: tuple[VertexMatrices, ...], coordina
         if np.isfinite(previous) and gamma_lmi > (1 - STALL) * previous:
             break
     periods = current_periods(augmented, CERTIFICATE_POINTS)
-    certificate = pd_lyapunov(augmented, controllers, coordinates, periods, gamma_common, solver)
-    proof = None
-    if certificate.matrices is not None:
-        proof = prove_parameter_dependent(augmented, controllers, coordinates, certificate.matrices,
-                                          gamma_common)
-    matrices = certificate.matrices if proof is not None and np.isfinite(proof.gamma) else None
+    proof, matrices = None, None
+    # with a rate bound the arbitrary-rate SDP's matrices are a candidate too (proved on the bands as
+    # well): the SDP with fewer pairs can land on matrices whose proof on the continuum is worse
+    for rate in (max_rate, None) if max_rate is not None else (None,):
+        certificate = pd_lyapunov(augmented, controllers, coordinates, periods, gamma_common, solver,
+                                  max_rate=rate)
+        if certificate.matrices is None:
+            continue
+        candidate = prove_parameter_dependent(augmented, controllers, coordinates, certificate.matrices,
+                                              gamma_common, max_rate)
+        log.info("parameter-dependent certificate (SDP %s): γ proved %.6g", "on the rate's pairs"
+                 if rate is not None else "on every pair", candidate.gamma)
+        if proof is None or candidate.gamma < proof.gamma:
+            proof = candidate
+            matrices = certificate.matrices if np.isfinite(candidate.gamma) else None
     result = PdDesign(controllers, matrices, coordinates, gamma_lmi, proof, tuple(history),
                       time.perf_counter() - start)
     log.info("parameter-dependent design: γ proved %.6g (common %.6g), %.2f s", result.gamma, gamma_common,

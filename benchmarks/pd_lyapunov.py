@@ -3,11 +3,19 @@
     PYTHONPATH=. nice python benchmarks/pd_lyapunov.py --json build/pd.jsonl pendulum flex00 unst02 …
     PYTHONPATH=. nice python benchmarks/pd_lyapunov.py --iterations 0 --json build/pd0.jsonl pendulum …
     PYTHONPATH=. python benchmarks/pd_lyapunov.py --table build/pd0.jsonl --merge build/pd.jsonl
+    PYTHONPATH=. nice python benchmarks/pd_lyapunov.py --rates 1e-3 2.5e-4 5e-5 1e-5 --json build/nu.jsonl \
+        pendulum
+    PYTHONPATH=. python benchmarks/pd_lyapunov.py --rate-table build/nu.jsonl
 
 Per plant: the default grid design (common P, its time), then the parameter-dependent alternation
 from it and its proof on the continuum of pairs (lpvgen.pipeline.parameter_dependent), both proved;
 γ*_LTI is the design's ``gamma.lti_optimum``. "pendulum" is examples/t_pendulum/design.toml with
 polytope = "grid".
+
+``--rates``: the ν curve. The common grid design once, then the same controllers proved with P(h)
+under ``|h_(k+1) − h_k| <= ν`` for each ν (lpvgen.certificate.pd_lyapunov, ``max_rate``): the SDP on
+the pairs within ν, and the arbitrary-rate SDP's matrices (solved once), each proved on the bands of
+ν; the lower is what ``lyapunov = "parameter_dependent"`` with ``sampling.max_rate = ν`` keeps.
 """
 
 import argparse
@@ -55,6 +63,72 @@ def run_plant(name: str, iterations: int = 2) -> dict:
     return {"plant": name, "common": result.gamma.certified, "pd": pd.gamma, "pd_lmi": pd.gamma_lmi,
             "lti": result.gamma.lti_optimum, "periods": periods, "common_seconds": common_seconds,
             "pd_seconds": pd.seconds, "history": list(pd.history), "iterations": iterations}
+
+
+def run_rates(name: str, rates: list[float], json_path: Path | None = None) -> list[dict]:
+    """The ν curve of one plant: one record per ν (the first, ν = None, arbitrary switching), each
+    appended to ``json_path`` as it is measured."""
+    from lpvgen.certificate.brl import CongruentBrl
+    from lpvgen.certificate.pd_lyapunov import current_periods, pd_lyapunov, prove_parameter_dependent
+    from lpvgen.pipeline.design import design
+    from lpvgen.pipeline.parameter_dependent import CERTIFICATE_POINTS
+    from lpvgen.spec.document import parse_spec
+    from lpvgen.synthesis.augment import build_augmented_plant
+
+    spec = parse_spec(spec_text(name))
+    start = time.perf_counter()
+    result = design(spec)
+    common_seconds = time.perf_counter() - start
+    fixed = replace(spec, sampling=replace(spec.sampling, polytope="grid",
+                                           grid_periods=result.polytope.num_vertices))
+    augmented = build_augmented_plant(fixed)
+    raw = result.synthesis_controller.vertices
+    brl = CongruentBrl.from_lyapunov(result.lyapunov, raw[0].A.shape[0])
+    if result.lyapunov.exact is not None:
+        brl = brl.with_lyapunov(result.lyapunov.exact)
+    gamma = result.gamma.certified
+    periods = current_periods(augmented, CERTIFICATE_POINTS)
+    start = time.perf_counter()
+    arbitrary = pd_lyapunov(augmented, raw, brl, periods, gamma)
+    arbitrary_sdp_seconds = time.perf_counter() - start
+    base = {"plant": name, "common": gamma, "lti": result.gamma.lti_optimum,
+            "frozen": result.gamma.frozen_loop_norm, "periods": result.polytope.num_vertices,
+            "h_min": result.polytope.h_min, "h_max": result.polytope.h_max, "common_seconds": common_seconds}
+    records = []
+    for rate in [None, *rates]:
+        start = time.perf_counter()
+        candidates = {}
+        if arbitrary.matrices is not None:
+            candidates["arbitrary_sdp"] = prove_parameter_dependent(augmented, raw, brl, arbitrary.matrices,
+                                                                    gamma, rate).gamma
+        if rate is not None:
+            own = pd_lyapunov(augmented, raw, brl, periods, gamma, max_rate=rate)
+            candidates["rate_sdp"] = (prove_parameter_dependent(augmented, raw, brl, own.matrices, gamma,
+                                                                rate).gamma
+                                      if own.matrices is not None else float("inf"))
+        seconds = time.perf_counter() - start + (arbitrary_sdp_seconds if rate is None else 0.0)
+        best = min(candidates.values(), default=float("inf"))
+        records.append({**base, "max_rate": rate, **candidates, "pd": best, "pd_seconds": seconds})
+        print(json.dumps(records[-1]), flush=True)
+        append_json_line(json_path, records[-1])
+    return records
+
+
+def rate_table(records: list[dict]) -> str:
+    """The ν curve's table (one plant's records, ν = None first)."""
+    rows = ["| ν (s per sample) | ν/(h_max − h_min) | γ P(h), SDP within ν | γ P(h), arbitrary-rate SDP "
+            "| γ P(h) kept | γ common | frozen-period norm | γ*_LTI | kept/LTI − 1 | P(h) (s) |",
+            "|---" * 10 + "|"]
+    for r in records:
+        span = r["h_max"] - r["h_min"]
+        nu = "arbitrary" if r["max_rate"] is None else f"{r['max_rate']:g}"
+        share = "–" if r["max_rate"] is None else f"{r['max_rate'] / span:.3g}"
+        own = f"{r['rate_sdp']:.6g}" if "rate_sdp" in r else "–"
+        other = f"{r['arbitrary_sdp']:.6g}" if "arbitrary_sdp" in r else "–"
+        rows.append(f"| {nu} | {share} | {own} | {other} | {r['pd']:.6g} | {r['common']:.6g} | "
+                    f"{r['frozen']:.6g} | {r['lti']:.6g} | {_gap(min(r['pd'], r['common']), r['lti'])} | "
+                    f"{r['pd_seconds']:.1f} |")
+    return "\n".join(rows)
 
 
 def _gap(value: float, lti: float | None) -> str:
@@ -111,7 +185,17 @@ def main(argv=None) -> int:
     parser.add_argument("--merge", type=Path, help="an --iterations 2 run's JSON lines, for --table")
     parser.add_argument("--iterations", type=int, default=2,
                         help="rounds of the alternation (0: the certificate of the common controllers)")
+    parser.add_argument("--rates", type=float, nargs="+",
+                        help="the ν curve: the common controllers proved with P(h) at each max_rate ν (s)")
+    parser.add_argument("--rate-table", type=Path, help="print the ν curve's table of a --rates run")
     args = parser.parse_args(argv)
+    if args.rate_table:
+        print(rate_table(_records(args.rate_table)))
+        return 0
+    if args.rates:
+        for name in args.plants:
+            run_rates(name, args.rates, args.json)
+        return 0
     if args.table:
         merged = {r["plant"]: r for r in _records(args.merge)} if args.merge else None
         print(table(_records(args.table), merged))

@@ -312,6 +312,7 @@ def _sampling(table: Table) -> SamplingSpec:
                             "expansion point of a Taylor polytope); remove h0")
     tick_hz = _tick_rate(table, h_min, h_max) if "tick_hz" in table.data else None
     schedule = table.string("schedule", "ahead", SCHEDULES)
+    table.asked.update(("max_rate", "dwell"))  # the candidates of a "did you mean" when misspelt
     max_rate = _max_rate(table, h_min, h_max) if "max_rate" in table.data else None
     dwell = _dwell(table, h_min, h_max) if "dwell" in table.data else None
     table.finish()

@@ -52,6 +52,8 @@ def test_the_spec_reads_the_class_and_defaults_to_arbitrary():
         parse_spec(_with("max_rate = 0.005"))
     with pytest.raises(SpecError, match=r"^sampling.dwell = 0: must be >= 2"):
         parse_spec(_with("dwell = 0"))
+    with pytest.raises(SpecError, match=r"^sampling.max_rat: unknown key .*did you mean max_rate"):
+        parse_spec(_with("max_rat = 1e-4"))
 
 
 @pytest.mark.parametrize("max_rate, dwell", [(None, None), (2e-4, None), (None, 3), (2e-4, 3), (1e-9, 7)])

@@ -81,6 +81,13 @@ class SaturationCheck:
                 f"step ≤ {self.reference_step:.4g} (frozen period) recover under the actuator limits"
                 f"{contraction}")
 
+    def margins(self) -> str:
+        """The margins a failed check names: decrease, region, and contraction when there is one."""
+        contraction = ("" if self.contraction_margin is None else
+                       f", contraction margin {self.contraction_margin:.3g}")
+        return (f"decrease margin {self.decrease_margin:.3g}, region margin {self.region_margin:.3g}"
+                f"{contraction}")
+
     def to_dict(self) -> dict:
         """JSON-ready (``design.json``'s ``anti_windup.check``)."""
         data = {"holds": self.holds, "decrease_margin": self.decrease_margin,

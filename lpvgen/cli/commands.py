@@ -241,11 +241,8 @@ def _verify_saturation(loaded, origin: str) -> None:
 
     check = check_saturation(saturated_plant(loaded.spec), loaded.controller, loaded.anti_windup)
     if not check.holds:
-        contraction = ("" if check.contraction_margin is None else
-                       f", contraction margin {check.contraction_margin:.3g}")
-        raise NotCertifiedError(f"{origin}: anti_windup: the region fails its numpy check (decrease margin "
-                                f"{check.decrease_margin:.3g}, region margin {check.region_margin:.3g}"
-                                f"{contraction})")
+        raise NotCertifiedError(f"{origin}: anti_windup: the region fails its numpy check "
+                                f"({check.margins()})")
     claimed = loaded.saturation
     if claimed is not None and (claimed.radius > check.radius * (1 + 1e-9)
                                 or claimed.reference_step > check.reference_step * (1 + 1e-9)):

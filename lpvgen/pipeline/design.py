@@ -488,11 +488,8 @@ def _with_anti_windup(result: Design) -> Design:
     controller = controller.with_anti_windup(aw.E)
     check = check_saturation(plant, controller, aw)
     if not check.holds:
-        contraction = ("" if check.contraction_margin is None else
-                       f", contraction margin {check.contraction_margin:.3g}")
         raise NotCertifiedError(f"problem.anti_windup: the region of the anti-windup loop fails its numpy "
-                                f"check (decrease margin {check.decrease_margin:.3g}, region margin "
-                                f"{check.region_margin:.3g}{contraction}); use anti_windup = \"none\"")
+                                f"check ({check.margins()}); use anti_windup = \"none\"")
     seconds = time.perf_counter() - start
     progress.stage_done("anti-windup", seconds)
     timings = {**result.timings, "anti_windup": seconds, "total": result.timings.get("total", 0.0) + seconds}

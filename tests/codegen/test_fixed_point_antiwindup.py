@@ -141,16 +141,11 @@ def test_error_bound_holds_in_a_saturating_closed_loop(plans):
 def test_q31_anti_windup_on_the_cortex_m3_is_bit_identical_to_the_reference_and_the_host(plans, tmp_path):
     # random in-range input words and tick counts (saturation active at most samples), replayed on
     # QEMU's mps2-an385 (Cortex-M3, no FPU): every u, x and flag word as the Python reference's
-    import importlib.util
     import subprocess
-    import sys
-    from pathlib import Path
 
-    root = Path(__file__).resolve().parents[2]
-    spec = importlib.util.spec_from_file_location("run_pil_fixed", root / "benchmarks" / "pil" / "run_pil_fixed.py")
-    run_pil_fixed = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("run_pil_fixed", run_pil_fixed)
-    spec.loader.exec_module(run_pil_fixed)
+    from pil_fixed_driver import run_pil_fixed as load_driver
+
+    run_pil_fixed = load_driver()
     missing = run_pil_fixed.run_pil.missing_tools()
     if missing:
         pytest.skip(f"PIL needs {' and '.join(missing)} on PATH")

@@ -3,19 +3,12 @@ nonlinear closed loop replayed on the target gives the same words as the Python 
 host C build, bit for bit (driver: benchmarks/pil/run_pil_fixed.py). Skipped without
 arm-none-eabi-gcc or qemu-system-arm."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from pil_fixed_driver import run_pil_fixed as load_driver
 from test_fixed_point import cached_plan, fixed_spec_text
 
-ROOT = Path(__file__).resolve().parents[2]
-_spec = importlib.util.spec_from_file_location("run_pil_fixed", ROOT / "benchmarks" / "pil" / "run_pil_fixed.py")
-run_pil_fixed = importlib.util.module_from_spec(_spec)
-sys.modules.setdefault("run_pil_fixed", run_pil_fixed)
-_spec.loader.exec_module(run_pil_fixed)
+run_pil_fixed = load_driver()
 
 _missing = run_pil_fixed.run_pil.missing_tools()
 pytestmark = pytest.mark.skipif(bool(_missing), reason=f"PIL needs {' and '.join(_missing)} on PATH")

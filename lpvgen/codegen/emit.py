@@ -106,10 +106,52 @@ def emit_floating_point(design: Design, outdir: str | Path, target: Literal["c"]
     from lpvgen.codegen import emit_c
 
     provenance, proof = _checked_provenance(design, target, prefix)
+    if precision == "single" and design.anti_windup is not None:
+        region = float32_region(design)
+        provenance["anti_windup_float32"] = (
+            f"region re-proved for the float32 tables and their E (|E_32 - E| = {region.gain_error:.2e}"
+            f"{', solved again' if region.solved_again else ''}): initial tracked offset <= "
+            f"{region.check.radius:.4g}, decrease margin {region.check.decrease_margin:.2e}")
     path = emit_c(design.controller, outdir, prefix=prefix or design.name, precision=precision,
                   provenance=provenance, force=force, signals=design.spec.signals,
                   schedule=design.spec.sampling.schedule)
     return path, proof
+
+
+def float32_realisation(vertices):
+    """The vertex matrices a single-precision C holds: ``I + fl32(A − I)``, ``fl32(B)``, ``fl32(C)``, ...
+
+    The C's tables are the increment form ``[[A − I, B], [C, D]]`` rounded to float32 (its literals).
+    """
+    import numpy as np
+
+    from lpvgen.synthesis.controller import VertexMatrices
+
+    def f32(a):
+        return np.asarray(a, dtype=np.float32).astype(float)
+
+    return tuple(VertexMatrices(np.eye(v.A.shape[0]) + f32(v.A - np.eye(v.A.shape[0])), f32(v.B), f32(v.C),
+                                f32(v.D)) for v in vertices)
+
+
+def float32_region(design: Design):
+    """The saturation region proved for the float32 tables and float32 E of a single-precision C.
+
+    :func:`lpvgen.certificate.saturation_certificate.implemented_region`; NotCertifiedError (no C
+    written) if none is proved.
+    """
+    import numpy as np
+
+    from lpvgen.certificate.saturation_certificate import implemented_region
+    from lpvgen.synthesis.antiwindup import saturated_plant
+
+    E = np.asarray(design.anti_windup.E, dtype=np.float32).astype(float)
+    try:
+        return implemented_region(saturated_plant(design.spec), design.controller, design.anti_windup,
+                                  float32_realisation(design.controller.vertices), E)
+    except NotCertifiedError as error:
+        raise NotCertifiedError(f"--precision single: {error}; no C written; use --precision "
+                                "double") from None
 
 
 def emit_fixed_point(design: Design, outdir: str | Path, target: Literal["c"] = "c",

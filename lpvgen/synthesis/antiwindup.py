@@ -206,19 +206,23 @@ def closed_loops(plant: SaturatedPlant, controller: LPVController, periods: np.n
 
 
 def decrease_margins(plant: SaturatedPlant, controller: LPVController, aw: AntiWindup,
-                     periods: np.ndarray) -> np.ndarray:
+                     periods: np.ndarray, loops: list[tuple[np.ndarray, np.ndarray]] | None = None
+                     ) -> np.ndarray:
     """Largest eigenvalue of (D)/h, Jacobi-scaled, at each period: negative where V decreases.
 
     (D) is evaluated in the coordinates ζ = Lᵀξ, P = LLᵀ (there P = I: cond(P) reaches 1e10 on the
     pendulum, and in ξ its small margins drown in rounding), and ``(A_clᵀPA_cl − P)/h`` as
-    ``ÂᵀP + PÂ + hÂᵀPÂ`` (no cancellation as h → 0).
+    ``ÂᵀP + PÂ + hÂᵀPÂ`` (no cancellation as h → 0). ``loops``: :func:`closed_loops` of ``periods``
+    with ``aw.E``, if already computed (the plant's matrix exponentials are most of the cost).
     """
     L = np.linalg.cholesky(aw.P)
     L_inv_T = np.linalg.inv(L.T)
     G = aw.G @ L_inv_T
     T = np.diag(aw.T)
     out = []
-    for h, (Ah, Bpsi) in zip(periods, closed_loops(plant, controller, periods, aw.E), strict=True):
+    if loops is None:
+        loops = closed_loops(plant, controller, periods, aw.E)
+    for h, (Ah, Bpsi) in zip(periods, loops, strict=True):
         Az = L.T @ Ah @ L_inv_T
         Bz = L.T @ Bpsi
         A = np.eye(Az.shape[0]) + h * Az
@@ -261,12 +265,14 @@ def _scaling(loops: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
 def solve_region(plant: SaturatedPlant, controller: LPVController, periods: np.ndarray, limits: np.ndarray,
                  direction: np.ndarray, E_fixed: np.ndarray | None, solver: str,
                  start: np.ndarray | None = None,
-                 contraction: "Contraction | None" = None) -> AntiWindup | None:
+                 contraction: "Contraction | None" = None,
+                 margins: tuple[float, ...] = LMI_MARGINS) -> AntiWindup | None:
     """The LMIs on ``periods`` in the coordinates of :func:`_scaling`, then in those of the region found.
 
     ``E_fixed``: the region of that gain (None: E designed too); ``start``: a P whose coordinates the
     first solve uses; ``contraction``: E is also asked to satisfy (C) for a fixed metric, with fixed
-    sector multipliers (:class:`Contraction`). Returns None if no solve succeeded.
+    sector multipliers (:class:`Contraction`); ``margins``: the solves' margins (one solve each).
+    Returns None if no solve succeeded.
 
     The second and third solves (:data:`LMI_MARGINS`) are in ζ = Rξ with RᵀR ∝ the P just found: the
     optimal ℰ is thin (cond(P) ~ 1e10 on the pendulum) and the solver's absolute accuracy is then
@@ -276,7 +282,7 @@ def solve_region(plant: SaturatedPlant, controller: LPVController, periods: np.n
                          if E_fixed is None else E_fixed)
     R = _scaling(loops) if start is None else np.linalg.cholesky(start).T
     best = None
-    for margin in LMI_MARGINS:
+    for margin in margins:
         found = _solve_in(plant, controller, periods, limits, direction, E_fixed, solver, loops, R, margin,
                           contraction)
         if found is None:  # the next margin from the same coordinates (the unit-free pendulum's first
@@ -361,13 +367,15 @@ def _solve_in(plant: SaturatedPlant, controller: LPVController, periods: np.ndar
 
 def design_antiwindup(plant: SaturatedPlant, controller: LPVController, direction: np.ndarray,
                       limits: np.ndarray, E_fixed: np.ndarray | None = None,
-                      solver: str = "CLARABEL", start: np.ndarray | None = None) -> AntiWindup:
+                      solver: str = "CLARABEL", start: np.ndarray | None = None,
+                      margins: tuple[float, ...] = LMI_MARGINS) -> AntiWindup:
     """E (or, with ``E_fixed``, only the region of that gain) maximising ℰ along ``direction``.
 
     The LMIs of the module doc on :data:`SYNTHESIS_GRID` periods; the periods of a
     :data:`CHECK_GRID`-point check where (D) fails are added and the LMIs solved again, at most
     :data:`CUTTING_ROUNDS` times. ``start`` (a P) gives the coordinates of the first solve (the region
-    of another gain: the regions of fixed gains solve more reliably from there). The region is then
+    of another gain: the regions of fixed gains solve more reliably from there); ``margins`` those of
+    :func:`solve_region` (from a nearby region's P one solve at the last margin suffices). The region is then
     shrunk, if need be, until ℰ lies in the polyhedron (:func:`region_margins` ≥ 0).
 
     Raises
@@ -379,7 +387,8 @@ def design_antiwindup(plant: SaturatedPlant, controller: LPVController, directio
     periods = np.linspace(h_min, h_max, SYNTHESIS_GRID)
     check = np.linspace(h_min, h_max, CHECK_GRID)
     for _ in range(CUTTING_ROUNDS + 1):
-        aw = solve_region(plant, controller, periods, limits, direction, E_fixed, solver, start)
+        aw = solve_region(plant, controller, periods, limits, direction, E_fixed, solver, start,
+                          margins=margins)
         if aw is None:
             raise InfeasibleError(f"problem.anti_windup: the anti-windup LMI ({solver}) found no solution on "
                                   f"{len(periods)} periods; use anti_windup = \"none\"")

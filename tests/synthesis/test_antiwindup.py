@@ -6,14 +6,15 @@ is the subject.
 """
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from conftest import pendulum_antiwindup_text, rehashed
 
 from lpvgen.artifact.design_record import Design
-from lpvgen.certificate.saturation_certificate import check_saturation
-from lpvgen.runtime.errors import SpecError
+from lpvgen.certificate.saturation_certificate import check_saturation, implemented_region
+from lpvgen.runtime.errors import NotCertifiedError, SpecError
 from lpvgen.spec.document import parse_spec
 from lpvgen.synthesis.antiwindup import (
     AntiWindup,
@@ -21,6 +22,7 @@ from lpvgen.synthesis.antiwindup import (
     region_margins,
     saturated_plant,
 )
+from lpvgen.synthesis.controller import LPVController, VertexMatrices
 from lpvgen.synthesis.sampling import zoh
 
 
@@ -57,25 +59,90 @@ def _periods(rng, design, count):
     return rng.uniform(poly.h_min, poly.h_max, count)
 
 
-def test_lyapunov_function_decreases_from_the_boundary_of_the_region(pendulum_antiwindup_design):
-    # from points just inside ℰ, at periods drawn from the continuum (not the synthesis grid), V must
-    # fall at every step: the property the certificate claims, tested on trajectories
-    design = pendulum_antiwindup_design
-    loop, P = SaturatedLoop(design), design.anti_windup.P
-    rng = np.random.default_rng(3)
+def _saturating_steps_while_decreasing(loop: SaturatedLoop, P: np.ndarray, rng, points: int, steps: int) -> int:
+    """From ``points`` random points just inside {ξᵀPξ ≤ 1}, ``steps`` random periods each: V must fall at
+    every step (asserted); returns how many steps had u in the deadzone."""
     L = np.linalg.cholesky(np.linalg.inv(P))
     saturating = 0
-    for _ in range(12):
+    for _ in range(points):
         xi = L @ rng.standard_normal(P.shape[0])
         xi *= 0.999 / np.sqrt(xi @ P @ xi)
         V = xi @ P @ xi
-        for h in _periods(rng, design, 300):
+        for h in _periods(rng, loop.design, steps):
             saturating += bool(np.any(np.abs(loop.controller.vertices[0].C @ xi[loop.n:]) > loop.limit))
             xi = loop.step(xi, h)
             V_next = xi @ P @ xi
             assert V_next < V, (V, V_next)
             V = V_next
+    return saturating
+
+
+def test_lyapunov_function_decreases_from_the_boundary_of_the_region(pendulum_antiwindup_design):
+    # from points just inside ℰ, at periods drawn from the continuum (not the synthesis grid), V must
+    # fall at every step: the property the certificate claims, tested on trajectories
+    design = pendulum_antiwindup_design
+    saturating = _saturating_steps_while_decreasing(SaturatedLoop(design), design.anti_windup.P,
+                                                    np.random.default_rng(3), 12, 300)
     assert saturating > 0  # the boundary of ℰ reaches into the deadzone: the sector part is exercised
+
+
+def _implemented_loop(design, vertices, E) -> SaturatedLoop:
+    """The saturated loop with the controller a C implements: ``vertices`` and gain ``E``."""
+    c = design.controller
+    loop = SaturatedLoop(design)
+    loop.controller = LPVController(c.polytope, tuple(vertices), c.input_names, c.output_names, c.output_limits,
+                                    anti_windup=E)
+    loop.E = E
+    return loop
+
+
+def test_a_rounded_gain_the_design_region_does_not_cover_gets_its_own_proved_region(pendulum_antiwindup_design):
+    # E on a 2^-21 grid (|ΔE| = 4.3e-7, the size of the q31 tables' rounding of E): the design's P, G, T
+    # no longer prove the decrease for it (the optimal ℰ is thin), so the region is solved again with
+    # that E fixed; the new region is checked here on trajectories of the loop with the rounded E
+    design = pendulum_antiwindup_design
+    plant, aw = saturated_plant(design.spec), design.anti_windup
+    rounded = np.round(aw.E * 2.0**21) / 2.0**21
+    assert not check_saturation(plant, design.controller.with_anti_windup(rounded), replace(aw, E=rounded)).holds
+    region = implemented_region(plant, design.controller, aw, design.controller.vertices, rounded)
+    assert region.solved_again and region.check.holds
+    np.testing.assert_array_equal(region.anti_windup.E, rounded)
+    assert region.gain_error == pytest.approx(np.linalg.norm(rounded - aw.E, 2))
+    # a relative change of 2e-5 in E moves the largest region by little: within 1 % of the design's
+    assert 0.99 * aw.radius <= region.check.radius <= 1.01 * aw.radius
+    loop = _implemented_loop(design, design.controller.vertices, rounded)
+    assert _saturating_steps_while_decreasing(loop, region.anti_windup.P, np.random.default_rng(4), 4, 150) > 0
+
+
+def test_a_single_precision_c_states_the_region_of_its_float32_tables_and_gain(pendulum_antiwindup_design,
+                                                                                tmp_path):
+    from lpvgen.codegen.emit import emit, float32_region
+
+    design = pendulum_antiwindup_design
+    controller, aw = design.controller, design.anti_windup
+    E32 = aw.E.astype(np.float32).astype(float)
+    region = float32_region(design)
+    assert region.check.holds
+    np.testing.assert_array_equal(region.anti_windup.E, E32)
+    # independent: the tables rounded here from the increment form the C holds, in the simulated loop
+    n, vertices = controller.nx, []
+    for v in controller.vertices:
+        table = v.increment_form().astype(np.float32).astype(float)
+        vertices.append(VertexMatrices(np.eye(n) + table[:n, :n], table[:n, n:], table[n:, :n], table[n:, n:]))
+    loop = _implemented_loop(design, vertices, E32)
+    _saturating_steps_while_decreasing(loop, region.anti_windup.P, np.random.default_rng(6), 4, 150)
+    header = (emit(design, tmp_path / "c", precision="single") / "t_pendulum.h").read_text()
+    assert "anti_windup_float32: region re-proved for the float32 tables and their E (|E_32 - E| = " in header
+    assert f"initial tracked offset <= {region.check.radius:.4g}" in header
+
+
+def test_a_rounded_controller_that_loses_the_contraction_is_refused(pendulum_antiwindup_design):
+    # the fixed-point error bound needs (C) in the design's metric; no region solve can restore it
+    design = pendulum_antiwindup_design
+    bogus = replace(design.anti_windup, metric=np.eye(design.controller.nx), decay=0.5)
+    with pytest.raises(NotCertifiedError, match="does not contract in the design's metric"):
+        implemented_region(saturated_plant(design.spec), design.controller, bogus, design.controller.vertices,
+                           bogus.E)
 
 
 def test_divergence_under_switching_starts_outside_the_region(pendulum_antiwindup_design):
@@ -227,7 +294,6 @@ def test_emit_check_refuses_a_c_without_the_anti_windup_term(pendulum_antiwindup
 def test_verify_rechecks_the_contraction_of_the_anti_windup_controller(pendulum_antiwindup_design, tmp_path):
     # a metric the clamped controller does not contract at the claimed decay fails the check (and
     # verify's saturation check) although the region holds; the metric and decay survive design.json
-    from dataclasses import replace
 
     from lpvgen.cli.commands import _verify_saturation
     from lpvgen.runtime.errors import NotCertifiedError

@@ -100,6 +100,9 @@ class FixedPointPlan:
         The state rows read the clamped outputs too: the tables' columns are x, y, then sat(u) in
         the outputs' formats, the state rows ``[A_i − I − EC, B_i, E]`` and the output rows
         ``[C, D_i, 0]`` (``quantised`` is then the equivalent linear controller ``Ã_i + ẼC̃``).
+    anti_windup_gain : ndarray, shape (nx, nu), or None
+        Ẽ, the anti-windup gain the tables realise (the real value of their sat(u) columns, the same
+        at every vertex); None without anti-windup.
     """
 
     word: WordSize
@@ -123,6 +126,7 @@ class FixedPointPlan:
     num_vertices: int
     polytope_kind: str = "reduced"
     anti_windup: bool = False
+    anti_windup_gain: np.ndarray | None = None
 
     @property
     def nx(self) -> int:
@@ -383,11 +387,13 @@ def plan_fixed_point(controller: LPVController, signals: Signals | None, tick_hz
                 "input actuator limits (plant.inputs min/max) or use --precision q31")
     log.info("%s plan: x formats %s, u formats %s, error bound on u %s", precision,
              [f.describe() for f in x_formats], [f.describe() for f in u_formats], list(error.output))
+    gain = None
     if anti_windup:
+        gain = np.array(quantised[0].B[:, len(y_formats):], dtype=float)
         quantised = _linear_equivalent(quantised, len(y_formats))
     return FixedPointPlan(word, y_formats, x_formats, tuple(u_formats), tables, quantised, tuple(u_clamps),
                           ticks, seconds, alpha_error, np.asarray(signal.state, float),
                           np.asarray(signal.output, float), state_rounding, output_rounding,
                           np.asarray(error.state, float), np.asarray(error.output, float),
                           (signal.method, error.method), controller.polytope.order,
-                          controller.polytope.num_vertices, controller.polytope.kind, anti_windup)
+                          controller.polytope.num_vertices, controller.polytope.kind, anti_windup, gain)

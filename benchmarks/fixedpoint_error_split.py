@@ -155,29 +155,24 @@ def main() -> int:
                   " ".join(f"{v:.3g}" for v in t[0]))
     # exact ℓ1 of each frozen corner, per state channel, without and with error feedback
     eye = np.eye(nx)
-    worst_plain = {name: np.zeros(nx) for name in sources}
-    worst_ef = np.zeros(nx)
-    worst_corner = np.zeros(len(matrices))
+    rows = []
     for c, (M, C) in enumerate(pairs):
         plain = l1_rows(M, C, eye, np.zeros((nu, nx)))[0]          # lag ≥ 1: C M^(k−1)
         shaped = l1_rows(M, C, eye - M, -C)[0]                     # −C at lag 0, C M^(k−1)(I − M)
-        for name, d in sources.items():
-            worst_plain[name] = np.maximum(worst_plain[name], plain * d)
-        worst_ef = np.maximum(worst_ef, shaped * sources["final shift"])
-        worst_corner[c] = float(sum(float((plain * d).sum()) for d in sources.values()))
+        parts = {name: plain * d for name, d in sources.items()}
+        rows.append((sum(float(p.sum()) for p in parts.values()), parts, shaped * sources["final shift"]))
         print(f"corner {c} (vertex {c % len(quantised)}, clamp {c // len(quantised)}): "
               f"ℓ1 gain per state {' '.join(f'{v:.3g}' for v in plain)}; "
               f"shaped {' '.join(f'{v:.3g}' for v in shaped)}")
-    print("frozen-corner ℓ1 peak of |Δu| (worst corner per state and source; a lower bound of the "
-          "switched sup):")
-    for name in sources:
-        print(f"  {name:15s} {worst_plain[name].sum():10.4g} per state:",
-              " ".join(f"{v:.3g}" for v in worst_plain[name]))
-    others = sum(worst_plain[name].sum() for name in sources if name != "final shift")
-    print(f"  with error feedback, final shift shaped: {worst_ef.sum():.4g} (was "
-          f"{worst_plain['final shift'].sum():.4g}); all sources {others + worst_ef.sum():.4g} "
-          f"(was {others + worst_plain['final shift'].sum():.4g}); output's own terms add "
-          f"{sum(float(v[0]) for v in direct.values()):.3g}")
+    total, parts, shaped_shift = max(rows, key=lambda row: row[0])
+    print(f"frozen-corner ℓ1 peak of |Δu| at the worst corner (a lower bound of the switched sup): "
+          f"{total:.4g}")
+    for name, part in parts.items():
+        print(f"  {name:15s} {part.sum():10.4g} per state:", " ".join(f"{v:.3g}" for v in part))
+    with_ef = [row[0] - float(row[1]["final shift"].sum()) + float(row[2].sum()) for row in rows]
+    print(f"  with error feedback (final shift shaped), worst corner: {max(with_ef):.4g} (the shift term "
+          f"{shaped_shift.sum():.4g} instead of {parts['final shift'].sum():.4g} at the corner above); "
+          f"the output's own terms add {sum(float(v[0]) for v in direct.values()):.3g}")
     limit = min(abs(lo) for lo in design.spec.signals.input_limits[0])
     print(f"1 % of the actuator range: {0.02 * limit:.4g} {unit}")
     # closed loop with the plant (frozen periods, unsaturated, exact controller matrices)

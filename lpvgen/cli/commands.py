@@ -161,6 +161,10 @@ def run_design(args: argparse.Namespace) -> int:
 
 def _verify_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("design", help="design.json to check")
+    parser.add_argument("--precision", choices=["double", "single", "q31", "q15"], default="double",
+                        help="with anti-windup: also re-prove the saturation region for the rounded tables "
+                             "and E of the C that `emit --precision` writes (docs/antiwindup.md) (default: "
+                             "double, whose C holds the design's own)")
 
 
 @command("verify", "re-run the independent certificate of a design.json", _verify_args)
@@ -209,7 +213,7 @@ def run_verify(args: argparse.Namespace) -> int:
               f"matrices (one per grid period, arbitrary switching): γ = {parameter_dependent:.6g}, "
               "re-proved")
     if loaded.anti_windup is not None:
-        _verify_saturation(loaded, args.design)
+        _verify_saturation(loaded, args.design, getattr(args, "precision", "double"))
     return 0
 
 
@@ -234,8 +238,12 @@ def _verify_parameter_dependent(loaded, augmented, origin: str) -> float | None:
     return proof.gamma
 
 
-def _verify_saturation(loaded, origin: str) -> None:
-    """Re-check the anti-windup region in numpy; NotCertifiedError if it fails or the file claims more."""
+def _verify_saturation(loaded, origin: str, precision: str = "double") -> None:
+    """Re-check the anti-windup region in numpy; NotCertifiedError if it fails or the file claims more.
+
+    ``precision`` other than double: the region is also re-proved for the rounded tables and E of the
+    C in that precision (as ``emit`` does before writing it).
+    """
     from lpvgen.certificate.saturation_certificate import check_saturation
     from lpvgen.synthesis.antiwindup import saturated_plant
 
@@ -251,6 +259,25 @@ def _verify_saturation(loaded, origin: str) -> None:
                                 f"computes {check.radius:.9g} and {check.reference_step:.9g}; "
                                 "re-run `lpvgen design`")
     print(f"{origin}: {check.summary()}")
+    if precision == "single":
+        from lpvgen.codegen.emit import float32_region
+
+        try:
+            region = float32_region(loaded)
+        except NotCertifiedError as error:
+            raise NotCertifiedError(f"{origin}: --precision single: {error}") from None
+        print(f"{origin}: single: {region.summary('the float32 tables')}")
+    elif precision in ("q31", "q15"):
+        from lpvgen.codegen.fixedpoint.emit import quantised_region
+        from lpvgen.codegen.fixedpoint.plan import plan_fixed_point
+
+        spec = loaded.spec
+        plan = plan_fixed_point(loaded.controller, spec.signals, spec.sampling.tick_hz, precision)
+        try:
+            region = quantised_region(loaded, plan)
+        except NotCertifiedError as error:
+            raise NotCertifiedError(f"{origin}: --precision {precision}: {error}") from None
+        print(f"{origin}: {precision}: {region.summary(f'the {precision} tables')}")
 
 
 def _emit_args(parser: argparse.ArgumentParser) -> None:

@@ -107,7 +107,11 @@ def emit_floating_point(design: Design, outdir: str | Path, target: Literal["c"]
 
     provenance, proof = _checked_provenance(design, target, prefix)
     if precision == "single" and design.anti_windup is not None:
-        region = float32_region(design)
+        try:
+            region = float32_region(design)
+        except NotCertifiedError as error:
+            raise NotCertifiedError(f"--precision single: {error}; no C written; use --precision "
+                                    "double") from None
         provenance["anti_windup_float32"] = (
             f"region re-proved for the float32 tables and their E (|E_32 - E| = {region.gain_error:.2e}"
             f"{', solved again' if region.solved_again else ''}): initial tracked offset <= "
@@ -137,8 +141,8 @@ def float32_realisation(vertices):
 def float32_region(design: Design):
     """The saturation region proved for the float32 tables and float32 E of a single-precision C.
 
-    :func:`lpvgen.certificate.saturation_certificate.implemented_region`; NotCertifiedError (no C
-    written) if none is proved.
+    :func:`lpvgen.certificate.saturation_certificate.implemented_region`; NotCertifiedError if none
+    is proved.
     """
     import numpy as np
 
@@ -146,12 +150,8 @@ def float32_region(design: Design):
     from lpvgen.synthesis.antiwindup import saturated_plant
 
     E = np.asarray(design.anti_windup.E, dtype=np.float32).astype(float)
-    try:
-        return implemented_region(saturated_plant(design.spec), design.controller, design.anti_windup,
-                                  float32_realisation(design.controller.vertices), E)
-    except NotCertifiedError as error:
-        raise NotCertifiedError(f"--precision single: {error}; no C written; use --precision "
-                                "double") from None
+    return implemented_region(saturated_plant(design.spec), design.controller, design.anti_windup,
+                              float32_realisation(design.controller.vertices), E)
 
 
 def emit_fixed_point(design: Design, outdir: str | Path, target: Literal["c"] = "c",

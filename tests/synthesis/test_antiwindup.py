@@ -136,6 +136,17 @@ def test_a_single_precision_c_states_the_region_of_its_float32_tables_and_gain(p
     assert f"initial tracked offset <= {region.check.radius:.4g}" in header
 
 
+def test_verify_with_a_precision_re_proves_the_region_of_that_c(pendulum_antiwindup_design, tmp_path, capsys):
+    from lpvgen.cli.commands import _verify_saturation
+
+    path = tmp_path / "design.json"
+    pendulum_antiwindup_design.save(path)
+    _verify_saturation(Design.load(path), str(path), "single")
+    lines = capsys.readouterr().out.splitlines()
+    assert "float32" not in lines[-2]  # the design's own region first, then the float32 C's
+    assert lines[-1].startswith(f"{path}: single: saturation region re-proved for the float32 tables and their E")
+
+
 def test_a_rounded_controller_that_loses_the_contraction_is_refused(pendulum_antiwindup_design):
     # the fixed-point error bound needs (C) in the design's metric; no region solve can restore it
     design = pendulum_antiwindup_design

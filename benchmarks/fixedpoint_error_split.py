@@ -33,6 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from lpvgen.artifact.design_record import Design  # noqa: E402
 from lpvgen.codegen.fixedpoint import bounds  # noqa: E402
+from lpvgen.codegen.fixedpoint.bounds_lower import achieved_peaks  # noqa: E402
 from lpvgen.codegen.fixedpoint.plan import (  # noqa: E402
     anti_windup_vertices,
     clamp_formats,
@@ -42,6 +43,7 @@ from lpvgen.codegen.fixedpoint.plan import (  # noqa: E402
 from lpvgen.codegen.fixedpoint.tables import quantised_vertices  # noqa: E402
 from lpvgen.synthesis.antiwindup import closed_loops, saturated_plant  # noqa: E402
 from lpvgen.synthesis.antiwindup_contraction import common_metric  # noqa: E402
+from lpvgen.synthesis.controller import VertexMatrices  # noqa: E402
 
 BLOCK = 4096
 HORIZON = 8_000_000
@@ -111,7 +113,7 @@ def drives(design, plan):
     }
     direct = {"coefficients": coef_u, "alpha": alpha_u, "blend rounding": blend_u, "final shift": shift_u}
     state_only = {"coefficients": coef_x, "alpha": alpha_x, "blend rounding": blend_x, "final shift": shift_x}
-    return quantised, gain, sources, direct, state_only
+    return quantised, gain, sources, direct, state_only, signal
 
 
 def norm_split(matrices, outputs, sources):
@@ -138,7 +140,7 @@ def main() -> int:
     unit = design.spec.signals.inputs[0].unit
     print(f"{args.design} {args.precision}: proved |Δu| <= {plan.error_output[0]:.4g} {unit}; "
           f"{plan.methods[1]}")
-    quantised, gain, sources, direct, state_only = drives(design, plan)
+    quantised, gain, sources, direct, state_only, signal = drives(design, plan)
     nx, nu = plan.nx, plan.nu
     pairs = corners(quantised, gain, nu)
     matrices, outputs = [m for m, _ in pairs], [c for _, c in pairs]
@@ -153,6 +155,35 @@ def main() -> int:
         for name, t in table.items():
             print(f"  {name:15s} {t[0].sum():10.4g} ({100 * t[0].sum() / total:5.1f} %) per state:",
                   " ".join(f"{v:.3g}" for v in t[0]))
+    # the planner's other method, the error system's invariant ellipsoid, per source (e is the sum of
+    # the errors each source drives, so the per-source bounds add up to a bound of the whole)
+    eye_n = [np.eye(nx)] * len(matrices)
+    system = [VertexMatrices(M, np.eye(nx), C, np.zeros((nu, nx))) for M, C in pairs]
+    for name, d in sources.items():
+        peaks = achieved_peaks(system, d, max_pattern=1).state     # the planner's scaling hints, and more
+        level = signal.state / np.max(signal.state)
+        hints = [peaks, level * np.max(peaks), level * np.max(d) * 1e4]
+        found_bounds = []
+        for hint in hints:  # each hint is one state scaling of the SDP; the smallest checked bound is kept
+            try:
+                found, _ = bounds.box_ellipsoid(matrices, eye_n, d, [hint], refine=False)
+            except bounds.NotCertifiedError:
+                continue
+            found_bounds.append(float(np.max([found.support(C)[0] for C in outputs])))
+        print(f"  ellipsoid, {name} alone: " + (f"{min(found_bounds):.4g} {unit}" if found_bounds else
+                                                  "no checked ellipsoid"))
+    # with error feedback: ε⁺ = Mε + (I − M)ρ, Δu = C̃ε − C̃ρ, ρ in the final shift's box
+    d = sources["final shift"]
+    shaped_in = [np.eye(nx) - M for M in matrices]
+    found_bounds = []
+    for hint in (d, d * 1e2, d * 1e4):
+        try:
+            found, _ = bounds.box_ellipsoid(matrices, shaped_in, d, [hint], refine=False)
+        except bounds.NotCertifiedError:
+            continue
+        found_bounds.append(float(np.max([found.support(C)[0] + np.abs(C[0]) @ d for C in outputs])))
+    shaped = f"{min(found_bounds):.4g} {unit}" if found_bounds else "no checked ellipsoid"
+    print(f"  ellipsoid, final shift with error feedback: {shaped}")
     # exact ℓ1 of each frozen corner, per state channel, without and with error feedback
     eye = np.eye(nx)
     rows = []

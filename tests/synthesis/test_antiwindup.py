@@ -114,6 +114,23 @@ def test_a_rounded_gain_the_design_region_does_not_cover_gets_its_own_proved_reg
     assert _saturating_steps_while_decreasing(loop, region.anti_windup.P, np.random.default_rng(4), 4, 150) > 0
 
 
+def test_the_fixed_point_emit_proves_the_region_of_the_tables_it_plans(pendulum_antiwindup_design):
+    # quantised_region reads the plan's linear equivalent Ã_i + ẼC̃ and Ẽ (a stand-in plan here: the
+    # design's vertices and E on a 2^-24 grid, 3.6e-8 off, which the design's region still covers)
+    from types import SimpleNamespace
+
+    from lpvgen.codegen.fixedpoint.emit import quantised_region
+
+    design = pendulum_antiwindup_design
+    gain = np.round(design.anti_windup.E * 2.0**24) / 2.0**24
+    plan = SimpleNamespace(quantised=design.controller.vertices, anti_windup_gain=gain)
+    region = quantised_region(design, plan)
+    assert region.check.holds and not region.solved_again
+    np.testing.assert_array_equal(region.anti_windup.E, gain)
+    np.testing.assert_array_equal(region.anti_windup.P, design.anti_windup.P)
+    assert quantised_region(replace(design, anti_windup=None), plan) is None
+
+
 def test_a_single_precision_c_states_the_region_of_its_float32_tables_and_gain(pendulum_antiwindup_design,
                                                                                 tmp_path):
     from lpvgen.codegen.emit import emit, float32_region

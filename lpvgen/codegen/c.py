@@ -455,12 +455,17 @@ def template_context(controller: LPVController, *, prefix: str, precision: Preci
     return context
 
 
-def _switching_context(switching: SwitchingClass, lit) -> dict[str, str]:
-    """The header's switching line and the literals of its two macros."""
+def switching_words(switching: SwitchingClass) -> str:
+    """The header's "Switching class the design claims" line (a safe C comment), for every precision."""
     words = switching.describe()
     if not switching.arbitrary:
         words += " (sampling.max_rate, sampling.dwell); gamma_certified also holds for arbitrary switching"
-    return {"words": _comment(words), "kind": switching.kind,
+    return _comment(words)
+
+
+def _switching_context(switching: SwitchingClass, lit) -> dict[str, str]:
+    """The header's switching line and the literals of its two macros."""
+    return {"words": switching_words(switching), "kind": switching.kind,
             "max_rate": lit(switching.max_rate or 0.0, "max_rate"), "dwell": str(switching.dwell or 1)}
 
 

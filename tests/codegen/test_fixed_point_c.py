@@ -182,6 +182,29 @@ def test_fixed_point_c_is_warning_free_and_reproducible(tmp_path, compiler, prec
     _strict_compile(compiler, tmp_path / "a", "-O2")
 
 
+def test_the_fixed_point_header_states_the_switching_class_in_timer_ticks(tmp_path):
+    """A rate bound ν in s per sample is |Δticks| ≤ ⌊ν·tick_hz⌋ (rounded down, so that it implies ν);
+    the header says the class, and a C file using the macros compiles warning-free."""
+    from lpvgen.spec.switching import SwitchingClass
+
+    controller, signals = small_controller()
+    plan = plan_fixed_point(controller, signals, 1e6, "q31")
+    emit_fixed_c(plan, controller, tmp_path / "c", prefix="small", signals=signals,
+                 switching=SwitchingClass(2.5e-5, 4))
+    header = (tmp_path / "c" / "small.h").read_text()
+    assert "Switching class the design claims: rate-bounded" in header
+    use = tmp_path / "c" / "use.c"
+    use.write_text('#include "small.h"\n'
+                   "_Static_assert(SMALL_MAX_RATE_TICKS == 25u, \"25 us at 1 MHz\");\n"
+                   "_Static_assert(SMALL_DWELL == 4, \"dwell\");\n"
+                   "int small_use(void) { return (int)SMALL_MAX_RATE_TICKS; }\n")
+    result = subprocess.run(["gcc", *[f for f in STRICT if f != "-std=c99"], "-std=c11", "-c", str(use), "-o",
+                             str(use) + ".o"], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    emit_fixed_c(plan, controller, tmp_path / "any", prefix="small", signals=signals)
+    assert "SMALL_MAX_RATE_TICKS 0u" in (tmp_path / "any" / "small.h").read_text()
+
+
 @pytest.mark.parametrize("precision", ["q31", "q15"])
 def test_no_floating_point_in_the_fixed_point_build(tmp_path, precision):
     """Cortex-M3 soft-float build: no __aeabi_f*/__aeabi_d* helper (float arithmetic) is referenced."""

@@ -20,6 +20,7 @@ from lpvgen.codegen.c import (
     render_files,
     runtime_version,
     safe_comment,
+    switching_words,
 )
 from lpvgen.codegen.fixedpoint.plan import FixedPointPlan
 from lpvgen.codegen.fixedpoint.schedule import seconds_frac_bits
@@ -27,6 +28,7 @@ from lpvgen.runtime.errors import SpecError
 from lpvgen.runtime.outputs import write_folder
 from lpvgen.spec.identifiers import identifier_problem
 from lpvgen.spec.signals import Signals, controller_inputs
+from lpvgen.spec.switching import ARBITRARY, SwitchingClass
 from lpvgen.synthesis.controller import LPVController
 
 #: Templates (in ``templates/c/``) of the fixed-point target and the files they render to.
@@ -114,7 +116,8 @@ def _time_base_literal(base) -> list[str]:
 
 def fixed_template_context(plan: FixedPointPlan, controller: LPVController, *, prefix: str,
                            provenance: Mapping[str, Any] | None = None,
-                           signals: Signals | None = None, schedule: str = "ahead") -> dict[str, Any]:
+                           signals: Signals | None = None, schedule: str = "ahead",
+                           switching: SwitchingClass = ARBITRARY) -> dict[str, Any]:
     """Everything the fixed-point templates need, as strings and plain values.
 
     Parameters
@@ -131,6 +134,10 @@ def fixed_template_context(plan: FixedPointPlan, controller: LPVController, *, p
         The spec's signals (names, units, roles).
     schedule : {"ahead", "behind"}
         ``sampling.schedule``: the header says which period to pass.
+    switching : SwitchingClass
+        The switching class the design claims: a header line, ``{PREFIX}_MAX_RATE_TICKS`` (the rate in
+        timer ticks per sample, rounded down so that it implies the bound in seconds; 0: no bound) and
+        ``{PREFIX}_DWELL`` (1: none).
     """
     check_prefix(prefix)
     if identifier_problem(prefix) is not None:  # pragma: no cover - check_prefix is stricter
@@ -162,6 +169,8 @@ def fixed_template_context(plan: FixedPointPlan, controller: LPVController, *, p
         "vertices": _vertex_rows(plan, controller),
         "period_to_pass": PERIOD_TO_PASS[schedule],
         "behind": schedule == "behind",
+        "switching": {"words": switching_words(switching), "dwell": str(switching.dwell or 1),
+                      "max_rate_ticks": f"{math.floor((switching.max_rate or 0.0) * tick_hz)}u"},
         "anti_windup": ("states bounded through x+ = (A - EC)x + B y + E sat(u), the error through the "
                         "clamp's slope in [0, 1]" if plan.anti_windup else ""),
     }
@@ -171,7 +180,8 @@ def fixed_template_context(plan: FixedPointPlan, controller: LPVController, *, p
 
 def emit_fixed_c(plan: FixedPointPlan, controller: LPVController, outdir: str | Path, *, prefix: str,
                  provenance: Mapping[str, Any] | None = None, force: bool = False,
-                 signals: Signals | None = None, schedule: str = "ahead") -> Path:
+                 signals: Signals | None = None, schedule: str = "ahead",
+                 switching: SwitchingClass = ARBITRARY) -> Path:
     """Emit the fixed-point controller of ``plan`` as a folder of C99 sources.
 
     The folder holds ``{prefix}.h`` (API, Q formats, guarantees), ``{prefix}.c`` (integer tables),
@@ -184,5 +194,5 @@ def emit_fixed_c(plan: FixedPointPlan, controller: LPVController, outdir: str | 
         The output folder.
     """
     context = fixed_template_context(plan, controller, prefix=prefix, provenance=provenance, signals=signals,
-                                     schedule=schedule)
+                                     schedule=schedule, switching=switching)
     return write_folder(render_files(context, FIXED_TEMPLATES, FIXED_RUNTIME_FILES), outdir, force=force)

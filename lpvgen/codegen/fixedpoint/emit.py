@@ -141,6 +141,7 @@ def emit_fixed(design: Design, outdir: str | Path, precision: str, *, prefix: st
             f"{', solved again' if region.solved_again else ''}): initial tracked offset <= "
             f"{region.check.radius:.4g}, decrease margin {region.check.decrease_margin:.2e}")
     path = emit_fixed_c(plan, design.controller, outdir, prefix=prefix, provenance=lines, force=force,
-                        signals=design.spec.signals, schedule=design.spec.sampling.schedule)
+                        signals=design.spec.signals, schedule=design.spec.sampling.schedule,
+                        switching=design.spec.sampling.switching)
     log.info("emitted %s controller '%s' into %s", precision, prefix, path)
     return FixedEmitResult(path, plan, gamma, method, region)

@@ -292,3 +292,13 @@ def class_search(design, augmented, max_rate=None, dwell=None, grid_size: int = 
                                             strict=True)]
     horizon = [sequence[k % len(sequence)] for k in range(max(200, 2 * len(sequence)))]
     return SwitchingWitness(max(worst.gain, finite_horizon_gain(horizon)), worst.pattern, radius)
+
+
+def textbook_brl(loop, P: np.ndarray, Q: np.ndarray, gamma: float) -> float:
+    """The textbook discrete bounded-real LMI of one step, V = xᵀPx now and xᵀQx next: its largest
+    eigenvalue (≤ 0 where the step keeps the ℓ2 gain below γ), for the loop ``(A, B, C, D)``."""
+    A, B, C, D = loop
+    m, p = B.shape[1], C.shape[0]
+    M = np.block([[A.T @ Q @ A - P, A.T @ Q @ B, C.T], [B.T @ Q @ A, B.T @ Q @ B - gamma * np.eye(m), D.T],
+                  [C, D, -gamma * np.eye(p)]])
+    return float(np.linalg.eigvalsh((M + M.T) / 2)[-1])

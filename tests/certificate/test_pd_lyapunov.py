@@ -47,15 +47,6 @@ def test_the_pd_gamma_lies_between_the_lti_optimum_and_the_common_gamma(pd_case)
     assert result.gamma >= optimum.lower
 
 
-def _discrete_brl(loop, P, Q, gamma):
-    """The textbook BRL of one step with V = xᵀPx now and xᵀQx next (largest eigenvalue)."""
-    A, B, C, D = loop
-    m, p = B.shape[1], C.shape[0]
-    M = np.block([[A.T @ Q @ A - P, A.T @ Q @ B, C.T], [B.T @ Q @ A, B.T @ Q @ B - gamma * np.eye(m), D.T],
-                  [C, D, -gamma * np.eye(p)]])
-    return np.linalg.eigvalsh((M + M.T) / 2)[-1]
-
-
 def test_the_discrete_brl_holds_at_random_pairs_of_periods(pd_case):
     """The proved matrices, taken back to the loop's own coordinates, satisfy the plain discrete BRL
     ``AᵀQA − P …`` (P at h_k, Q at h_(k+1), both blended) at random pairs: independent of PairBrl's
@@ -78,8 +69,8 @@ def test_the_discrete_brl_holds_at_random_pairs_of_periods(pd_case):
     for now, ahead in pairs:
         loop = closed_loop(augmented.exact_at_period(now), design.synthesis_controller.matrices_at(now))
         P, Q = lyapunov_at(now), lyapunov_at(ahead)
-        worst_at = max(worst_at, _discrete_brl(loop, P, Q, result.gamma * (1 + 1e-6)))
-        worst_below = max(worst_below, _discrete_brl(loop, P, Q, 0.95 * result.gamma))
+        worst_at = max(worst_at, sf.textbook_brl(loop, P, Q, result.gamma * (1 + 1e-6)))
+        worst_below = max(worst_below, sf.textbook_brl(loop, P, Q, 0.95 * result.gamma))
     assert worst_at < 0.0
     assert worst_below > 0.0
 

@@ -51,15 +51,6 @@ def rate_case():
     return design, augmented
 
 
-def _discrete_brl(loop, P, Q, gamma):
-    """The textbook BRL of one step with V = xᵀPx now and xᵀQx next (largest eigenvalue)."""
-    A, B, C, D = loop
-    m, p = B.shape[1], C.shape[0]
-    M = np.block([[A.T @ Q @ A - P, A.T @ Q @ B, C.T], [B.T @ Q @ A, B.T @ Q @ B - gamma * np.eye(m), D.T],
-                  [C, D, -gamma * np.eye(p)]])
-    return np.linalg.eigvalsh((M + M.T) / 2)[-1]
-
-
 def test_the_discrete_brl_holds_at_random_admissible_pairs(rate_case):
     """P at h_k, Q at h_(k+1) within ν, both blended from the stored matrices taken back to the loop's
     coordinates: the plain BRL holds at the proved γ, and fails at some admissible pair 5 % below it."""
@@ -86,13 +77,13 @@ def test_the_discrete_brl_holds_at_random_admissible_pairs(rate_case):
         assert abs(h_ahead - h_now) <= RATE + 1e-15
         loop = closed_loop(augmented.exact_at_period(h_now), design.synthesis_controller.matrices_at(h_now))
         P, Q = lyapunov_at(h_now), lyapunov_at(h_ahead)
-        worst_at = max(worst_at, _discrete_brl(loop, P, Q, gamma * (1 + 1e-6)))
-        worst_below = max(worst_below, _discrete_brl(loop, P, Q, 0.95 * gamma))
+        worst_at = max(worst_at, sf.textbook_brl(loop, P, Q, gamma * (1 + 1e-6)))
+        worst_below = max(worst_below, sf.textbook_brl(loop, P, Q, 0.95 * gamma))
     assert worst_at < 0.0
     assert worst_below > 0.0
     # the matrices kept use the bound: a step of 150 ms, outside the class, breaks the BRL at γ
     outside = closed_loop(augmented.exact_at_period(0.05), design.synthesis_controller.matrices_at(0.05))
-    assert _discrete_brl(outside, lyapunov_at(0.05), lyapunov_at(0.2), gamma * (1 + 1e-6)) > 0.0
+    assert sf.textbook_brl(outside, lyapunov_at(0.05), lyapunov_at(0.2), gamma * (1 + 1e-6)) > 0.0
 
 
 def test_no_rate_bounded_switching_beats_the_rate_bounded_gamma(rate_case):

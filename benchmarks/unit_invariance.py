@@ -1,6 +1,7 @@
 """γ_certified with the states in other units, and against each configured solver alone (docs/synthesis.md).
 
-    PYTHONPATH=. python benchmarks/unit_invariance.py [PLANT ...] [--scalings 5] [--seed 26] [--json F]
+    PYTHONPATH=. python benchmarks/unit_invariance.py [PLANT ...] [--scalings 5] [--seed 26] [--grid] \
+        [--json F]
     PYTHONPATH=. python benchmarks/unit_invariance.py --table F     # the table of the recorded rows
 
 PLANT is ``maglev`` (the magnetic-levitation plant of tests/unit_scaling.py) or a
@@ -10,9 +11,11 @@ the weights are the same), so the problem and its optimum are the same and every
 the same. Each plant is also designed with each interior-point solver of the default chain alone
 (``synthesis.solver = X``, no fallbacks). One row per plant: γ_certified in its own units, the spread
 of the scaled designs (max |γ/γ_own − 1|), each solver alone, and the default's excess over the best
-of them. ``--json F`` appends each plant's record (every γ, the exponents, the seconds) to F as one JSON
-line; ``--table F`` prints the table of docs/synthesis.md from such a file without designing anything
-(tests/test_doc_tables.py checks the docs' table against benchmarks/records/unit_invariance.jsonl).
+of them. The library's specs name ``polytope = "reduced"`` (the paper's simplex); ``--grid`` designs
+them with ``polytope = "grid"``, the default of a spec that names none (as the maglev spec). ``--json
+F`` appends each plant's record (every γ, the exponents, the seconds) to F as one JSON line; ``--table
+F`` prints the table of docs/synthesis.md from such a file without designing anything
+(tests/test_doc_tables.py checks the docs' tables against benchmarks/records/unit_invariance*.jsonl).
 """
 
 import argparse
@@ -36,9 +39,10 @@ from unit_scaling import in_units, maglev_text, with_solver  # noqa: E402
 SOLVERS = ("CLARABEL", "CVXOPT")
 
 
-def plant_texts(names: list[str]) -> dict[str, str]:
-    """Spec text by plant name."""
-    plants = {p.name: p.spec for p in library()}
+def plant_texts(names: list[str], grid: bool = False) -> dict[str, str]:
+    """Spec text by plant name (with ``grid``, the library's on the exact-plant grid)."""
+    plants = {p.name: p.spec.replace('polytope = "reduced"', 'polytope = "grid"') if grid else p.spec
+              for p in library()}
     if names == ["all"]:
         names = ["maglev", *plants]
     texts = {}
@@ -115,6 +119,7 @@ def main() -> None:
     parser.add_argument("--scalings", type=int, default=5)
     parser.add_argument("--seed", type=int, default=26)
     parser.add_argument("--json", type=Path, default=None, help="append each plant's record to this file")
+    parser.add_argument("--grid", action="store_true", help='the library\'s specs with polytope = "grid"')
     parser.add_argument("--table", type=Path, default=None, help="print the table of these records and stop")
     args = parser.parse_args()
     if args.table is not None:
@@ -122,7 +127,7 @@ def main() -> None:
         return
     rng = np.random.default_rng(args.seed)
     print(header(args.scalings))
-    for name, text in plant_texts(args.plants).items():
+    for name, text in plant_texts(args.plants, args.grid).items():
         with item(name):
             entry = record(name, text, args.scalings, rng)
         append_json_line(args.json, entry)

@@ -135,3 +135,22 @@ def test_the_cosim_tables_are_the_committed_runs():
     assert _table_at(docs, tables.docs_table()[0]) == tables.docs_table()
     for seed in tables.SEEDS:
         assert set(tables.controllers(seed)) == {"lpv", "fixed_hmin", "fixed_hmax"}
+
+
+def _benchmark(name: str):
+    """benchmarks/<name>.py, imported."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_unit_invariance_table_is_the_committed_run():
+    """docs/synthesis.md's unit-invariance table and its summary line are ``unit_invariance.py --table``'s
+    print of benchmarks/records/unit_invariance.jsonl, the JSON lines its run wrote (``--json``)."""
+    printed = _benchmark("unit_invariance").table(ROOT / "benchmarks" / "records" / "unit_invariance.jsonl")
+    table, _, summary = printed.partition("\n\n")
+    docs = (ROOT / "docs" / "synthesis.md").read_text(encoding="utf-8")
+    lines = table.splitlines()
+    assert _table_at(docs, lines[0]) == lines
+    assert summary.strip() in docs

@@ -5,7 +5,7 @@
     PYTHONPATH=. python benchmarks/pd_lyapunov.py --table build/pd0.jsonl --merge build/pd.jsonl
     PYTHONPATH=. nice python benchmarks/pd_lyapunov.py --rates 1e-3 2.5e-4 5e-5 1e-5 --json build/nu.jsonl \
         pendulum
-    PYTHONPATH=. python benchmarks/pd_lyapunov.py --rate-table build/nu.jsonl
+    PYTHONPATH=. python benchmarks/pd_lyapunov.py --rate-table build/nu.jsonl [--rate-figure F.png]
 
 Per plant: the default grid design (common P, its time), then the parameter-dependent alternation
 from it and its proof on the continuum of pairs (lpvgen.pipeline.parameter_dependent), both proved;
@@ -131,6 +131,34 @@ def rate_table(records: list[dict]) -> str:
     return "\n".join(rows)
 
 
+def rate_figure(records: list[dict], path: Path) -> None:
+    """The ν curve as a figure: γ of P(h) against ν (log scale), beside the common γ, the frozen-period
+    norm of the same controllers and γ*_LTI (horizontal lines)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rated = [r for r in records if r["max_rate"] is not None]
+    arbitrary = next(r for r in records if r["max_rate"] is None)
+    span = arbitrary["h_max"] - arbitrary["h_min"]
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    ax.semilogx([r["max_rate"] / span for r in rated], [r["pd"] for r in rated], "o-",
+                label="P(h), rate-bounded (same controllers)")
+    for value, color, style, label in ((arbitrary["common"], "k", "--", "common P (γ_certified)"),
+                                       (arbitrary["pd"], "C0", ":", "P(h), arbitrary rate"),
+                                       (arbitrary["frozen"], "C2", "-.", "frozen-period norm (h held)"),
+                                       (arbitrary["lti"], "C3", "-", "γ*_LTI (best LTI at the worst h)")):
+        ax.axhline(value, linestyle=style, color=color, label=label)
+    ax.set_xlabel("ν / (h_max − h_min)  (largest change of h per sample)")
+    ax.set_ylabel("proved γ")
+    ax.set_title(f"{arbitrary['plant']}: γ against the rate bound ν")
+    ax.legend(fontsize=7, loc="center right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, metadata={"Software": None})
+    plt.close(fig)
+
+
 def _gap(value: float, lti: float | None) -> str:
     return f"{value / lti - 1:.1%}" if lti else "–"
 
@@ -188,9 +216,12 @@ def main(argv=None) -> int:
     parser.add_argument("--rates", type=float, nargs="+",
                         help="the ν curve: the common controllers proved with P(h) at each max_rate ν (s)")
     parser.add_argument("--rate-table", type=Path, help="print the ν curve's table of a --rates run")
+    parser.add_argument("--rate-figure", type=Path, help="with --rate-table: draw the ν curve here (PNG)")
     args = parser.parse_args(argv)
     if args.rate_table:
         print(rate_table(_records(args.rate_table)))
+        if args.rate_figure:
+            rate_figure(_records(args.rate_table), args.rate_figure)
         return 0
     if args.rates:
         for name in args.plants:

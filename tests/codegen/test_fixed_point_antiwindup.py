@@ -226,3 +226,33 @@ def test_error_bound_covers_the_clamp_feeding_back_the_fixed_point_error():
             xq = quantised[i].A @ xq + quantised[i].B @ np.concatenate([level, sat(uq)]) + r
     assert worst <= float(proved.output[0])
     assert worst > 0.1 * float(proved.output[0])  # the model is close enough to the bound to test it
+
+
+def test_the_thermal_example_emits_in_q31_with_its_region_reproved_and_verifies(tmp_path):
+    """End to end through the CLI, on a real anti-windup design (examples/thermal): ``emit --precision q31``
+    re-proves the saturation region for the rounded tables and E and says so in the header; the C builds
+    warning-free; ``verify --precision q31`` re-proves it again from the file."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from lpvgen.codegen.check import STRICT_FLAGS
+
+    spec = Path(__file__).resolve().parents[2] / "examples" / "thermal" / "design.toml"
+    design_file, folder = tmp_path / "thermal.json", tmp_path / "q31"
+
+    def lpvgen(*args):
+        return subprocess.run([sys.executable, "-m", "lpvgen", *args], capture_output=True, text=True)
+
+    assert lpvgen("design", str(spec), "-o", str(design_file)).returncode == 0
+    run = lpvgen("emit", "--target", "c", str(design_file), "-o", str(folder), "--precision", "q31")
+    assert run.returncode == 0, run.stderr
+    header = (folder / "thermal.h").read_text()
+    assert "anti_windup_quantised: region re-proved for the q31 tables and their E" in header
+    for source in ("thermal.c", "lpv_fixed.c"):
+        build = subprocess.run(["gcc", *STRICT_FLAGS, "-c", str(folder / source), "-o", str(tmp_path / "o.o")],
+                               capture_output=True, text=True)
+        assert build.returncode == 0, build.stderr
+    check = lpvgen("verify", str(design_file), "--precision", "q31")
+    assert check.returncode == 0, check.stderr
+    assert "re-proved" in check.stdout + check.stderr

@@ -145,12 +145,24 @@ def _benchmark(name: str):
     return module
 
 
-def test_the_unit_invariance_table_is_the_committed_run():
-    """docs/synthesis.md's unit-invariance table and its summary line are ``unit_invariance.py --table``'s
-    print of benchmarks/records/unit_invariance.jsonl, the JSON lines its run wrote (``--json``)."""
-    printed = _benchmark("unit_invariance").table(ROOT / "benchmarks" / "records" / "unit_invariance.jsonl")
+@pytest.mark.parametrize("record", ["unit_invariance.jsonl", "unit_invariance_grid.jsonl"])
+def test_the_unit_invariance_tables_are_the_committed_runs(record):
+    """docs/units.md's unit-invariance tables and their summary lines are ``unit_invariance.py --table``'s
+    print of benchmarks/records/<record>, the JSON lines its run wrote (``--json``): each table is the
+    first one after the command that prints it."""
+    printed = _benchmark("unit_invariance").table(ROOT / "benchmarks" / "records" / record)
     table, _, summary = printed.partition("\n\n")
-    docs = (ROOT / "docs" / "synthesis.md").read_text(encoding="utf-8")
+    docs = (ROOT / "docs" / "units.md").read_text(encoding="utf-8")
+    after = docs[docs.index(f"--table benchmarks/records/{record}"):]
     lines = table.splitlines()
-    assert _table_at(docs, lines[0]) == lines
-    assert summary.strip() in docs
+    assert _table_at(after, lines[0]) == lines
+    assert summary.strip() in after
+
+
+def test_the_rate_curve_table_is_the_committed_run():
+    """docs/lyapunov.md's ν-curve table is ``pd_lyapunov.py --rate-table``'s print of
+    benchmarks/records/pd_rates.jsonl, the JSON lines its ``--rates`` run wrote."""
+    module = _benchmark("pd_lyapunov")
+    printed = module.rate_table(module._records(ROOT / "benchmarks" / "records" / "pd_rates.jsonl")).splitlines()
+    docs = (ROOT / "docs" / "lyapunov.md").read_text(encoding="utf-8")
+    assert _table_at(docs, printed[0]) == printed

@@ -96,20 +96,26 @@ def _implemented_loop(design, vertices, E) -> SaturatedLoop:
     return loop
 
 
-def test_a_rounded_gain_the_design_region_does_not_cover_gets_its_own_proved_region(pendulum_antiwindup_design):
-    # E on a 2^-21 grid (|ΔE| = 4.3e-7, the size of the q31 tables' rounding of E): the design's P, G, T
-    # no longer prove the decrease for it (the optimal ℰ is thin), so the region is solved again with
-    # that E fixed; the new region is checked here on trajectories of the loop with the rounded E
+def test_a_changed_gain_the_design_region_does_not_cover_gets_its_own_proved_region(pendulum_antiwindup_design):
+    # E changed by the smallest relative step (1e-5 … 1e-3, E·(1 + δ)) for which the design's P, G, T no
+    # longer prove the decrease (the optimal ℰ is thin): the region is solved again with that E fixed,
+    # and the new region is checked here on trajectories of the loop with that E. A C's rounding of E is
+    # such a change (2^-21 broke one pendulum design's certificate; the current one holds to 2^-14), so
+    # the test looks for the step rather than fixing it.
     design = pendulum_antiwindup_design
     plant, aw = saturated_plant(design.spec), design.anti_windup
-    rounded = np.round(aw.E * 2.0**21) / 2.0**21
-    assert not check_saturation(plant, design.controller.with_anti_windup(rounded), replace(aw, E=rounded)).holds
+    for delta in (1e-5, 3e-5, 1e-4, 3e-4, 1e-3):
+        rounded = aw.E * (1.0 + delta)
+        if not check_saturation(plant, design.controller.with_anti_windup(rounded), replace(aw, E=rounded)).holds:
+            break
+    else:
+        pytest.fail("E·(1 + 1e-3) still inside the design's region: nothing to re-prove")
     region = implemented_region(plant, design.controller, aw, design.controller.vertices, rounded)
     assert region.solved_again and region.check.holds
     np.testing.assert_array_equal(region.anti_windup.E, rounded)
     assert region.gain_error == pytest.approx(np.linalg.norm(rounded - aw.E, 2))
-    # a relative change of 2e-5 in E moves the largest region by little: within 1 % of the design's
-    assert 0.99 * aw.radius <= region.check.radius <= 1.01 * aw.radius
+    # a relative change of E of at most 1e-3 moves the largest region by little: within 5 % of the design's
+    assert 0.95 * aw.radius <= region.check.radius <= 1.05 * aw.radius
     loop = _implemented_loop(design, design.controller.vertices, rounded)
     assert _saturating_steps_while_decreasing(loop, region.anti_windup.P, np.random.default_rng(4), 4, 150) > 0
 

@@ -20,12 +20,17 @@ HEADER = "| polytope | N | vertices | γ_opt | Taylor vertices | γ_certified | 
 KERNEL_SPREAD = 1e-3
 
 
-def _script(name: str):
-    """examples/t_pendulum/<name>.py, imported."""
-    spec = importlib.util.spec_from_file_location(name, ROOT / "examples" / "t_pendulum" / f"{name}.py")
+def _module(path: Path):
+    """The Python file at ``path``, imported."""
+    spec = importlib.util.spec_from_file_location(path.stem, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def _script(name: str):
+    """examples/t_pendulum/<name>.py, imported."""
+    return _module(ROOT / "examples" / "t_pendulum" / f"{name}.py")
 
 
 def _reproduce():
@@ -139,10 +144,7 @@ def test_the_cosim_tables_are_the_committed_runs():
 
 def _benchmark(name: str):
     """benchmarks/<name>.py, imported."""
-    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return _module(ROOT / "benchmarks" / f"{name}.py")
 
 
 @pytest.mark.parametrize("record", ["unit_invariance.jsonl", "unit_invariance_grid.jsonl"])

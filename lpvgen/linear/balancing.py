@@ -64,7 +64,7 @@ def two_norm_scaling(A: np.ndarray, B: np.ndarray, C: np.ndarray, max_steps: int
 
     for _ in range(max_steps):
         E = W * np.exp(2.0 * (y[None, :] - y[:, None]))  # the balanced entries, squared
-        slope = gradient(y)
+        slope = 2.0 * (E - E.T).sum(axis=0)[free]  # gradient(y), from the E the Hessian uses too
         H = -4.0 * (E + E.T)
         np.fill_diagonal(H, 4.0 * (E.sum(axis=0) + E.sum(axis=1)))
         H = H[np.ix_(free, free)]

@@ -52,27 +52,28 @@ def two_norm_scaling(A: np.ndarray, B: np.ndarray, C: np.ndarray, max_steps: int
     free = np.flatnonzero((W[:n].sum(axis=1) > 0) & (W[:, :n].sum(axis=0) > 0))
     y = np.zeros(W.shape[0])
 
-    def cost(values: np.ndarray) -> float:
-        return float(np.sum(W * np.exp(2.0 * (values[None, :] - values[:, None]))))
+    def squared_entries(values: np.ndarray) -> np.ndarray:
+        """The balanced entries, squared, at log d = ``values``."""
+        return W * np.exp(2.0 * (values[None, :] - values[:, None]))
 
-    def gradient(values: np.ndarray) -> np.ndarray:
+    def gradient_of(E: np.ndarray) -> np.ndarray:
         # Σ_i (E_ij − E_ji) from the antisymmetric E − Eᵀ: a block of states that is balanced within
         # itself contributes exact zeros, so the few entries that fix the block's scale are not lost in
         # the rounding of its large internal norms (flex09's last mode moved by 6e-7 between unit sets)
-        E = W * np.exp(2.0 * (values[None, :] - values[:, None]))
         return 2.0 * (E - E.T).sum(axis=0)[free]
 
     for _ in range(max_steps):
-        E = W * np.exp(2.0 * (y[None, :] - y[:, None]))  # the balanced entries, squared
-        slope = 2.0 * (E - E.T).sum(axis=0)[free]  # gradient(y), from the E the Hessian uses too
+        E = squared_entries(y)
+        slope = gradient_of(E)
         H = -4.0 * (E + E.T)
         np.fill_diagonal(H, 4.0 * (E.sum(axis=0) + E.sum(axis=1)))
         H = H[np.ix_(free, free)]
         step = -np.linalg.lstsq(H, slope, rcond=None)[0]
-        here, length = float(E.sum()), 1.0  # cost(y)
+        here, length = float(E.sum()), 1.0  # the cost at y
         trial = y.copy()
         trial[free] += step
-        if cost(trial) > here and np.linalg.norm(gradient(trial)) >= np.linalg.norm(slope):
+        E_trial = squared_entries(trial)
+        if float(E_trial.sum()) > here and np.linalg.norm(gradient_of(E_trial)) >= np.linalg.norm(slope):
             # backtracking while the cost must fall; the full Newton step is also taken when it shrinks
             # the gradient, since near the minimum the cost's rounding hides its decrease (a run that
             # stopped there left d 2e-9 from the minimiser in some unit sets and not in others)
@@ -80,7 +81,7 @@ def two_norm_scaling(A: np.ndarray, B: np.ndarray, C: np.ndarray, max_steps: int
                 length *= 0.5
                 trial = y.copy()
                 trial[free] += length * step
-                if cost(trial) <= here:
+                if float(squared_entries(trial).sum()) <= here:
                     break
         y = trial
         if np.max(np.abs(length * step), initial=0.0) < 1e-13:
